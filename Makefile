@@ -1,0 +1,32 @@
+PYTHON ?= python3.11
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test install proto clean
+
+$(BIN)/python:
+	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=/path/to/python3.11)"; exit 1; }
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic
+	@cat runs/basic/summary.json
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q tests
+
+# Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).
+proto: $(BIN)/python
+	$(BIN)/pip install --quiet grpcio-tools
+	$(BIN)/python -m grpc_tools.protoc -Iutsim/proto --python_out=utsim/proto utsim/proto/utsim.proto
+
+clean:
+	rm -rf $(VENV) runs build *.egg-info

@@ -1,0 +1,1 @@
+"""UTSim agents service."""

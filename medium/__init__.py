@@ -1,0 +1,1 @@
+"""UTSim medium service."""

@@ -1,0 +1,1 @@
+"""UTSim recorder service."""

@@ -1,0 +1,84 @@
+"""The lockstep clock protocol.
+
+The world publishes StateFrame k, then waits until every registered participant has
+published its step answer for tick k (keys ``<role>/<name>/step``, tick in field 1),
+then steps physics and publishes frame k+1. Frame k+1 lists in ``answered`` the
+participants whose answer to tick k it used; a consumer that needs another
+participant's tick-k output (the medium needs the agents' transmissions, agents
+need the medium's deliveries) waits, on frame k+1, for exactly those, so every run
+with the same seed sees the same inputs in the same ticks.
+
+A participant that stays silent past the timeout is declared lost by the world and
+dropped from the barrier; the run goes on without it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterable
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+
+DEFAULT_STEP_NS = 20_000_000
+"""Physics step: 0.02 s, Unity's FixedUpdate default."""
+
+
+def ns_to_s(ns: int) -> float:
+    return ns / 1e9
+
+
+def s_to_ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+class Inbox(Generic[T]):
+    """Thread-safe store of per-participant, per-tick items that a consumer waits on."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._items: dict[tuple[str, int], T] = {}
+        self._closed = False
+
+    def put(self, who: str, tick: int, item: T) -> None:
+        with self._cond:
+            self._items[(who, tick)] = item
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        """Wake every waiter; later waits return at once with what is there."""
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def wait(self, tick: int, who: Iterable[str], timeout_s: float | None) -> dict[str, T]:
+        """Items of tick `tick` from each of `who`, waiting up to `timeout_s` (None: no wait)."""
+        wanted = set(who)
+        deadline = time.monotonic() + (timeout_s or 0.0)
+        with self._cond:
+            while True:
+                have = {w: self._items[(w, tick)] for w in wanted if (w, tick) in self._items}
+                if len(have) == len(wanted) or self._closed or timeout_s is None:
+                    return have
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return have
+                self._cond.wait(left)
+
+    def take(self, tick: int, who: Iterable[str], timeout_s: float | None) -> dict[str, T]:
+        """Like wait, and forget every item of `tick` and older afterwards."""
+        have = self.wait(tick, who, timeout_s)
+        self.forget_through(tick)
+        return have
+
+    def latest(self, who: str) -> T | None:
+        """The newest item from `who` (real-time pacing acts on whatever arrived last)."""
+        with self._cond:
+            ticks = [t for (w, t) in self._items if w == who]
+            return self._items[(who, max(ticks))] if ticks else None
+
+    def forget_through(self, tick: int) -> None:
+        with self._cond:
+            for key in [k for k in self._items if k[1] <= tick]:
+                del self._items[key]

@@ -1,0 +1,145 @@
+"""Every zenoh key expression of a run, and which message type each key carries.
+
+All keys live under ``utsim/<run-id>/`` so several runs can share one zenoh network:
+
+==============================================  =====================  =========
+key                                             message                publisher
+==============================================  =====================  =========
+utsim/<run>/world/state                         StateFrame             world
+utsim/<run>/world/events                        EventBatch             world
+utsim/<run>/world/end                           RunEnd                 world
+utsim/<run>/world/join                          JoinRequest/JoinReply  world (queryable)
+utsim/<run>/agents/<host>/step                  AgentStep              agent host
+utsim/<run>/medium/<name>/step                  MediumStep             medium
+utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
+utsim/<run>/recorder/<name>/step                RecorderStep           recorder
+utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
+==============================================  =====================  =========
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from utsim.errors import UtsimError
+
+ROOT = "utsim"
+PROTO_PACKAGE = "utsim.v1"
+ENCODING_PREFIX = "application/protobuf"
+
+ROLES = ("agents", "medium", "recorder")
+
+_NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def check_name(what: str, name: str) -> str:
+    """Run ids, host names and roles become key chunks: no '/', '*', '$', '?', '#'."""
+    if not _NAME.match(name):
+        raise UtsimError(f"{what} {name!r} must be 1-64 characters of letters, digits, '_', '-', '.'")
+    return name
+
+
+@dataclass(frozen=True)
+class Keys:
+    """The key expressions of one run."""
+
+    run_id: str
+
+    def __post_init__(self) -> None:
+        check_name("run id", self.run_id)
+
+    @property
+    def prefix(self) -> str:
+        return f"{ROOT}/{self.run_id}"
+
+    @property
+    def everything(self) -> str:
+        return f"{self.prefix}/**"
+
+    @property
+    def state(self) -> str:
+        return f"{self.prefix}/world/state"
+
+    @property
+    def events(self) -> str:
+        return f"{self.prefix}/world/events"
+
+    @property
+    def end(self) -> str:
+        return f"{self.prefix}/world/end"
+
+    @property
+    def join(self) -> str:
+        return f"{self.prefix}/world/join"
+
+    def step(self, role: str, name: str) -> str:
+        return f"{self.prefix}/{role}/{name}/step"
+
+    @property
+    def any_step(self) -> str:
+        return f"{self.prefix}/*/*/step"
+
+    def agent_steps(self) -> str:
+        return f"{self.prefix}/agents/*/step"
+
+    def deliveries(self, medium: str, host: str) -> str:
+        return f"{self.prefix}/medium/{medium}/deliver/{host}"
+
+    def deliveries_for(self, host: str) -> str:
+        return f"{self.prefix}/medium/*/deliver/{host}"
+
+    def alive(self, role: str, name: str) -> str:
+        return f"{self.prefix}/alive/{role}/{name}"
+
+    @property
+    def any_alive(self) -> str:
+        return f"{self.prefix}/alive/**"
+
+    def relative(self, key: str) -> list[str]:
+        """The chunks of `key` after the run prefix; raises if `key` is not of this run."""
+        head = self.prefix + "/"
+        if not key.startswith(head):
+            raise UtsimError(f"key {key!r} is not under {head}")
+        return key[len(head) :].split("/")
+
+    def participant_of(self, key: str) -> str | None:
+        """'role/name' for a step or liveliness key, None for other keys."""
+        parts = self.relative(key)
+        if len(parts) == 3 and parts[0] in ROLES and parts[2] == "step":
+            return f"{parts[0]}/{parts[1]}"
+        if len(parts) == 3 and parts[0] == "alive":
+            return f"{parts[1]}/{parts[2]}"
+        return None
+
+    def message_type(self, key: str) -> str | None:
+        """Full protobuf name of the message carried on `key`, None for keys UTSim does not define."""
+        try:
+            parts = self.relative(key)
+        except UtsimError:
+            return None
+        name = _type_of(parts)
+        return f"{PROTO_PACKAGE}.{name}" if name else None
+
+
+def _type_of(parts: list[str]) -> str | None:
+    match parts:
+        case ["world", "state"]:
+            return "StateFrame"
+        case ["world", "events"]:
+            return "EventBatch"
+        case ["world", "end"]:
+            return "RunEnd"
+        case ["agents", _, "step"]:
+            return "AgentStep"
+        case ["medium", _, "step"]:
+            return "MediumStep"
+        case ["medium", _, "deliver", _]:
+            return "DeliveryBatch"
+        case ["recorder", _, "step"]:
+            return "RecorderStep"
+    return None
+
+
+def participant(role: str, name: str) -> str:
+    return f"{role}/{name}"

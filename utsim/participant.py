@@ -1,0 +1,46 @@
+"""Joining a run: the handshake every participant (agents, medium, recorder) makes with the world.
+
+A participant sends a JoinRequest to the world's queryable and gets back the
+scenario (file text and name), seed, step and, for agent hosts, the UAVs it flies.
+It then declares a liveliness token so the world notices at once when it goes away.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import zenoh
+
+from utsim.errors import JoinError, WireError
+from utsim.keys import Keys, participant
+from utsim.messages import JoinReply, JoinRequest, parse
+
+log = logging.getLogger(__name__)
+
+
+def join(session: zenoh.Session, keys: Keys, role: str, name: str, *, share_index: int = 0,
+         share_count: int = 0, timeout_s: float = 30.0) -> JoinReply:
+    """Ask the world to admit `role/name`, retrying until it answers or `timeout_s` passes."""
+    request = JoinRequest(role=role, name=name, share_index=share_index, share_count=share_count)
+    payload = request.SerializeToString()
+    deadline = time.monotonic() + timeout_s
+    while True:
+        for reply in session.get(keys.join, payload=payload, timeout=2.0):
+            if reply.ok is None:
+                continue
+            try:
+                answer = parse(JoinReply, reply.ok.payload.to_bytes())
+            except WireError as exc:
+                log.warning("ignoring malformed join reply: %s", exc)
+                continue
+            if not answer.accepted:
+                raise JoinError(f"world refused {participant(role, name)}: {answer.error}")
+            return answer  # type: ignore[return-value]
+        if time.monotonic() > deadline:
+            raise JoinError(f"no world answered on {keys.join} within {timeout_s:.0f} s")
+        time.sleep(0.2)
+
+
+def declare_alive(session: zenoh.Session, keys: Keys, role: str, name: str) -> zenoh.LivelinessToken:
+    return session.liveliness().declare_token(keys.alive(role, name))

@@ -1,0 +1,135 @@
+"""UTSim actions (the `cmdList` strings), parsed once into typed records.
+
+=====================  ======================================================
+``setSpeed V``         cruise speed for later moves, metres per second
+``move xX yY zZ``      go to a point (file coordinates: y is up)
+``takeoff ALT``        climb vertically to ALT metres above the ground
+``land``               descend vertically to the ground
+``wait S``             hold position for S seconds
+``powerOn``            start the motors
+``powerOff``           stop the motors (in the air: the UAV falls)
+=====================  ======================================================
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+from utsim.errors import ScenarioError
+from utsim.scenario.model import Source, Vec
+from utsim.scenario.frames import unity_to_world
+
+
+@dataclass(frozen=True)
+class Action:
+    text: str
+    source: Source
+
+
+@dataclass(frozen=True)
+class SetSpeed(Action):
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class Move(Action):
+    target: Vec
+    """World frame, metres."""
+
+
+@dataclass(frozen=True)
+class TakeOff(Action):
+    altitude_m: float
+
+
+@dataclass(frozen=True)
+class Land(Action):
+    pass
+
+
+@dataclass(frozen=True)
+class Wait(Action):
+    seconds: float
+
+
+@dataclass(frozen=True)
+class PowerOn(Action):
+    pass
+
+
+@dataclass(frozen=True)
+class PowerOff(Action):
+    pass
+
+
+_AXIS = re.compile(r"^([xyz])(.+)$", re.IGNORECASE)
+
+
+def _number(text: str, source: Source, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ScenarioError(source.path, source.line, f"{what}: expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise ScenarioError(source.path, source.line, f"{what}: expected a finite number, got {text!r}")
+    return value
+
+
+def _one_number(args: list[str], text: str, source: Source, minimum: float) -> float:
+    if len(args) != 1:
+        raise ScenarioError(source.path, source.line, f"{text!r}: expected one number")
+    value = _number(args[0], source, text)
+    if value < minimum:
+        raise ScenarioError(source.path, source.line, f"{text!r}: must be at least {minimum}")
+    return value
+
+
+def _no_args(args: list[str], text: str, source: Source) -> None:
+    if args:
+        raise ScenarioError(source.path, source.line, f"{text!r}: takes no arguments")
+
+
+def _move(args: list[str], text: str, source: Source) -> Move:
+    coords: dict[str, float] = {}
+    for arg in args:
+        match = _AXIS.match(arg)
+        if not match:
+            raise ScenarioError(source.path, source.line, f"{text!r}: expected x<num> y<num> z<num>, got {arg!r}")
+        axis = match.group(1).lower()
+        if axis in coords:
+            raise ScenarioError(source.path, source.line, f"{text!r}: {axis} given twice")
+        coords[axis] = _number(match.group(2), source, f"{text!r} {axis}")
+    missing = [a for a in "xyz" if a not in coords]
+    if missing:
+        raise ScenarioError(source.path, source.line, f"{text!r}: missing {', '.join(missing)}")
+    return Move(text, source, unity_to_world((coords["x"], coords["y"], coords["z"])))
+
+
+def parse_action(text: str, source: Source) -> Action:
+    """One `cmdList` string into its action; raises ScenarioError naming the line."""
+    words = text.split()
+    if not words:
+        raise ScenarioError(source.path, source.line, "empty command")
+    verb, args = words[0].lower(), words[1:]
+    match verb:
+        case "setspeed":
+            return SetSpeed(text, source, _one_number(args, text, source, 0.0))
+        case "move" | "goto":
+            return _move(args, text, source)
+        case "takeoff":
+            return TakeOff(text, source, _one_number(args, text, source, 0.0))
+        case "land":
+            _no_args(args, text, source)
+            return Land(text, source)
+        case "wait":
+            return Wait(text, source, _one_number(args, text, source, 0.0))
+        case "poweron":
+            _no_args(args, text, source)
+            return PowerOn(text, source)
+        case "poweroff":
+            _no_args(args, text, source)
+            return PowerOff(text, source)
+    known = "setSpeed, move, takeoff, land, wait, powerOn, powerOff"
+    raise ScenarioError(source.path, source.line, f"unknown command {words[0]!r} (known: {known})")

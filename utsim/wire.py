@@ -1,0 +1,220 @@
+"""Protobuf wire format for struct-of-arrays messages, straight from numpy buffers.
+
+A packed ``repeated float`` field is a tag, a varint length and little-endian
+float32 bytes, so a frame of N UAVs encodes with a few ``tobytes()`` calls and no
+per-UAV Python work. The output is ordinary protobuf: the classes generated from
+``proto/utsim.proto`` parse it, and this module parses what they write.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from utsim.errors import WireError
+
+VARINT = 0
+FIXED64 = 1
+LEN = 2
+FIXED32 = 5
+
+_F32 = np.dtype("<f4")
+
+
+def varint(value: int) -> bytes:
+    """Encode a non-negative integer as a protobuf varint."""
+    if value < 0:
+        raise WireError(f"varint cannot encode negative {value}")
+    out = bytearray()
+    while True:
+        byte = value & 0x7F
+        value >>= 7
+        if value:
+            out.append(byte | 0x80)
+        else:
+            out.append(byte)
+            return bytes(out)
+
+
+def _read_varint(buf: memoryview, pos: int) -> tuple[int, int]:
+    result = 0
+    shift = 0
+    end = len(buf)
+    while True:
+        if pos >= end:
+            raise WireError("truncated varint")
+        byte = buf[pos]
+        pos += 1
+        result |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            return result, pos
+        shift += 7
+        if shift > 63:
+            raise WireError("varint longer than 64 bits")
+
+
+def _tag(field: int, wire_type: int) -> bytes:
+    return varint((field << 3) | wire_type)
+
+
+def uint_field(field: int, value: int) -> bytes:
+    """A scalar uint32/uint64/bool field; proto3 omits zero values."""
+    return _tag(field, VARINT) + varint(int(value)) if value else b""
+
+
+def bytes_field(field: int, data: bytes) -> bytes:
+    """A length-delimited field: string, bytes or an embedded message."""
+    return _tag(field, LEN) + varint(len(data)) + data if data else b""
+
+
+def string_field(field: int, text: str) -> bytes:
+    return bytes_field(field, text.encode("utf-8"))
+
+
+def repeated_strings(field: int, texts: Iterable[str]) -> bytes:
+    tag = _tag(field, LEN)
+    out = bytearray()
+    for text in texts:
+        data = text.encode("utf-8")
+        out += tag + varint(len(data)) + data
+    return bytes(out)
+
+
+def repeated_messages(field: int, encoded: Iterable[bytes]) -> bytes:
+    tag = _tag(field, LEN)
+    out = bytearray()
+    for data in encoded:
+        out += tag + varint(len(data)) + data
+    return bytes(out)
+
+
+def packed_float(field: int, values: np.ndarray) -> bytes:
+    """A packed repeated float field from any float array (flattened, as float32)."""
+    data = np.ascontiguousarray(values, dtype=_F32).tobytes()
+    return bytes_field(field, data)
+
+
+def _varints(values: np.ndarray) -> bytes:
+    """Vectorized varint encoding of a uint64 array."""
+    v = np.ascontiguousarray(values, dtype=np.uint64).ravel()
+    if v.size == 0:
+        return b""
+    if int(v.max()) < 0x80:
+        return v.astype(np.uint8).tobytes()
+    nbytes = np.ones(v.shape, dtype=np.int64)
+    for k in range(1, 10):
+        nbytes += v >= np.uint64(1) << np.uint64(7 * k)
+    total = int(nbytes.sum())
+    out = np.zeros(total, dtype=np.uint8)
+    starts = np.concatenate(([0], np.cumsum(nbytes)[:-1]))
+    rest = v.copy()
+    for k in range(int(nbytes.max())):
+        live = nbytes > k
+        idx = starts[live] + k
+        byte = (rest[live] & np.uint64(0x7F)).astype(np.uint8)
+        more = nbytes[live] > k + 1
+        out[idx] = byte | (more.astype(np.uint8) << 7)
+        rest[live] >>= np.uint64(7)
+    return out.tobytes()
+
+
+def packed_uint(field: int, values: np.ndarray) -> bytes:
+    """A packed repeated uint32/uint64 field."""
+    return bytes_field(field, _varints(values))
+
+
+def _decode_varints(data: memoryview) -> np.ndarray:
+    raw = np.frombuffer(data, dtype=np.uint8)
+    if raw.size == 0:
+        return np.zeros(0, dtype=np.uint64)
+    if raw[-1] & 0x80:
+        raise WireError("truncated packed varint array")
+    ends = np.flatnonzero((raw & 0x80) == 0)
+    if ends.size == raw.size:
+        return raw.astype(np.uint64)
+    starts = np.concatenate(([0], ends[:-1] + 1))
+    lengths = ends - starts + 1
+    if int(lengths.max()) > 10:
+        raise WireError("varint longer than 64 bits in packed array")
+    out = np.zeros(ends.size, dtype=np.uint64)
+    payload = (raw & 0x7F).astype(np.uint64)
+    for k in range(int(lengths.max())):
+        live = lengths > k
+        out[live] |= payload[starts[live] + k] << np.uint64(7 * k)
+    return out
+
+
+Field = tuple[int, int, int | memoryview]
+
+
+def fields(data: bytes | memoryview) -> Iterator[Field]:
+    """Yield (field number, wire type, value) for every field; LEN values are memoryviews."""
+    buf = memoryview(data)
+    pos = 0
+    end = len(buf)
+    while pos < end:
+        key, pos = _read_varint(buf, pos)
+        field, wire_type = key >> 3, key & 7
+        if field == 0:
+            raise WireError("field number 0")
+        if wire_type == VARINT:
+            value, pos = _read_varint(buf, pos)
+            yield field, wire_type, value
+        elif wire_type == LEN:
+            length, pos = _read_varint(buf, pos)
+            if pos + length > end:
+                raise WireError(f"field {field} claims {length} bytes, {end - pos} left")
+            yield field, wire_type, buf[pos : pos + length]
+            pos += length
+        elif wire_type == FIXED64:
+            if pos + 8 > end:
+                raise WireError("truncated fixed64")
+            yield field, wire_type, int.from_bytes(buf[pos : pos + 8], "little")
+            pos += 8
+        elif wire_type == FIXED32:
+            if pos + 4 > end:
+                raise WireError("truncated fixed32")
+            yield field, wire_type, int.from_bytes(buf[pos : pos + 4], "little")
+            pos += 4
+        else:
+            raise WireError(f"unsupported wire type {wire_type} for field {field}")
+
+
+def as_floats(value: int | memoryview) -> np.ndarray:
+    """A packed float field's value as a float32 array (a copy, safe to keep)."""
+    if not isinstance(value, memoryview):
+        raise WireError("expected a packed float field")
+    if len(value) % 4:
+        raise WireError(f"packed float field of {len(value)} bytes is not a multiple of 4")
+    return np.frombuffer(value, dtype=_F32).copy()
+
+
+def as_uints(value: int | memoryview) -> np.ndarray:
+    """A packed varint field's value as a uint64 array (a lone unpacked value is accepted)."""
+    if isinstance(value, int):
+        return np.array([value], dtype=np.uint64)
+    return _decode_varints(value)
+
+
+def as_str(value: int | memoryview) -> str:
+    if not isinstance(value, memoryview):
+        raise WireError("expected a string field")
+    try:
+        return bytes(value).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise WireError(f"string field is not UTF-8: {exc}") from exc
+
+
+def as_int(value: int | memoryview) -> int:
+    if not isinstance(value, int):
+        raise WireError("expected a scalar field")
+    return value
+
+
+def first_tick(data: bytes | memoryview) -> int:
+    """Field 1 of a lockstep answer: its tick (0 when absent)."""
+    for field, wire_type, value in fields(data):
+        if field == 1 and wire_type == VARINT:
+            return int(value)
+    return 0

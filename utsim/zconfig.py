@@ -1,0 +1,123 @@
+"""Zenoh session configuration shared by every service.
+
+Defaults suit one machine: peer mode, multicast scouting off, explicit endpoints.
+A zenoh JSON5 configuration file (TLS, credentials, access control) may be given
+instead or in addition; explicit --listen/--connect endpoints override its lists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import zenoh
+
+from utsim.errors import UtsimError
+
+SIM_TIME_BYTES = 8
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How a service reaches the zenoh network."""
+
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    mode: str = "peer"
+    config_file: str | None = None
+    multicast_scouting: bool = False
+    extra: dict[str, str] = field(default_factory=dict)
+
+    def to_args(self) -> list[str]:
+        """Command-line arguments that reproduce these options in a child process."""
+        args: list[str] = []
+        for endpoint in self.listen:
+            args += ["--listen", endpoint]
+        for endpoint in self.connect:
+            args += ["--connect", endpoint]
+        args += ["--mode", self.mode]
+        if self.config_file:
+            args += ["--zenoh-config", self.config_file]
+        return args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("zenoh")
+    group.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                       help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
+    group.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                       help="zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")
+    group.add_argument("--mode", choices=("peer", "client"), default="peer",
+                       help="zenoh session mode (default: peer)")
+    group.add_argument("--zenoh-config", metavar="FILE", default=None,
+                       help="zenoh JSON5 configuration file (TLS, credentials, access control)")
+
+
+def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    return ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect), mode=args.mode,
+                        config_file=args.zenoh_config)
+
+
+def make_config(options: ZenohOptions) -> zenoh.Config:
+    try:
+        config = zenoh.Config.from_file(options.config_file) if options.config_file else zenoh.Config()
+        config.insert_json5("mode", json.dumps(options.mode))
+        if not options.config_file or not options.multicast_scouting:
+            config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
+        if options.listen:
+            config.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+        if options.connect:
+            config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+        for key, value in options.extra.items():
+            config.insert_json5(key, value)
+    except zenoh.ZError as exc:
+        raise UtsimError(f"bad zenoh configuration: {exc}") from exc
+    return config
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    try:
+        return zenoh.open(make_config(options))
+    except zenoh.ZError as exc:
+        raise UtsimError(f"cannot open zenoh session ({options.listen=}, {options.connect=}): {exc}") from exc
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port that was free a moment ago on `host`."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind((host, 0))
+        return int(sock.getsockname()[1])
+
+
+def loopback_endpoint(port: int) -> str:
+    return f"tcp/127.0.0.1:{port}"
+
+
+def sim_time_attachment(sim_time_ns: int) -> bytes:
+    """Every UTSim sample carries its simulated time as an 8-byte little-endian attachment."""
+    return int(sim_time_ns).to_bytes(SIM_TIME_BYTES, "little")
+
+
+def read_sim_time(sample: zenoh.Sample) -> int | None:
+    attachment = sample.attachment
+    if attachment is None:
+        return None
+    data = attachment.to_bytes()
+    if len(data) != SIM_TIME_BYTES:
+        return None
+    return int.from_bytes(data, "little")
+
+
+def publisher(session: zenoh.Session, key: str, type_name: str | None = None) -> zenoh.Publisher:
+    """A reliable publisher that blocks rather than drops when a reader falls behind."""
+    encoding = zenoh.Encoding(f"application/protobuf;{type_name}") if type_name else None
+    return session.declare_publisher(key, encoding=encoding,
+                                     congestion_control=zenoh.CongestionControl.BLOCK,
+                                     reliability=zenoh.Reliability.RELIABLE)
+
+
+def endpoints(values: Sequence[str]) -> tuple[str, ...]:
+    return tuple(v for v in values if v)

@@ -1,0 +1,1 @@
+"""UTSim world service."""
