@@ -1,0 +1,100 @@
+"""The numpy codec writes real protobuf: the generated classes read it, and it reads theirs."""
+
+import numpy as np
+import pytest
+
+from utsim import wire
+from utsim.errors import WireError
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage, Vec3
+from utsim.proto import utsim_pb2 as pb
+
+
+def frame(n: int) -> StateFrame:
+    rng = np.random.default_rng(n)
+    return StateFrame(tick=7, sim_time_ns=140_000_000, step_ns=20_000_000, lockstep=True,
+                      answered=("agents/a", "medium/medium"), ids=np.arange(1, n + 1, dtype=np.uint32),
+                      position=rng.normal(size=(n, 3)).astype(np.float32) * 1000,
+                      velocity=rng.normal(size=(n, 3)).astype(np.float32),
+                      status=rng.integers(0, 64, n).astype(np.uint32),
+                      battery=rng.random(n).astype(np.float32))
+
+
+@pytest.mark.parametrize("n", [0, 1, 3, 200, 10_000])
+def test_state_frame_is_valid_protobuf(n: int) -> None:
+    original = frame(n)
+    parsed = pb.StateFrame()
+    parsed.ParseFromString(original.encode())
+    assert parsed.tick == 7 and parsed.sim_time_ns == 140_000_000 and parsed.lockstep
+    assert list(parsed.answered) == ["agents/a", "medium/medium"]
+    assert list(parsed.ids) == list(range(1, n + 1))
+    np.testing.assert_array_equal(np.array(parsed.position, np.float32).reshape(n, 3), original.position)
+    np.testing.assert_array_equal(np.array(parsed.status, np.uint32), original.status)
+
+
+@pytest.mark.parametrize("n", [0, 5, 1000])
+def test_state_frame_round_trip_and_reads_generated(n: int) -> None:
+    original = frame(n)
+    back = StateFrame.decode(original.encode())
+    np.testing.assert_array_equal(back.position, original.position)
+    np.testing.assert_array_equal(back.ids, original.ids)
+    np.testing.assert_array_equal(back.battery, original.battery)
+    generated = pb.StateFrame(tick=3, ids=original.ids.tolist(), position=original.position.ravel().tolist(),
+                              velocity=original.velocity.ravel().tolist(), status=original.status.tolist(),
+                              battery=original.battery.tolist())
+    again = StateFrame.decode(generated.SerializeToString())
+    assert again.tick == 3
+    np.testing.assert_array_equal(again.position, original.position)
+    np.testing.assert_array_equal(again.status, original.status)
+
+
+def test_agent_step_with_transmissions() -> None:
+    msg = UavMessage(msg_id=(3 << 32) | 1, kind=pb.MESSAGE_PERIODIC, sender=3, position=Vec3(x=1, y=2, z=3),
+                     speed_mps=5.0)
+    step = AgentStep(tick=9, host="h", ids=np.array([1, 3], np.uint32),
+                     force=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
+                     battery=np.array([0.5, 1.0], np.float32), transmissions=[msg])
+    parsed = pb.AgentStep()
+    parsed.ParseFromString(step.encode())
+    assert parsed.host == "h" and parsed.transmissions[0] == msg
+    back = AgentStep.decode(step.encode())
+    assert back.transmissions == [msg] and back.flags.tolist() == [1, 17]
+    np.testing.assert_array_equal(back.force, step.force)
+
+
+def test_medium_step_and_delivery_batch_round_trip() -> None:
+    step = MediumStep(4, "medium", np.array([1 << 40, 5], np.uint64), np.array([1, 5], np.uint32),
+                      np.array([256, 2], np.uint32), np.array([1, 3], np.uint32), np.array([2, 0], np.uint32),
+                      np.array([0, 9], np.uint32), np.array([3, 3], np.uint64))
+    back = MediumStep.decode(step.encode())
+    assert back.msg_ids.tolist() == [1 << 40, 5] and back.senders.tolist() == [256, 2]
+    parsed = pb.MediumStep()
+    parsed.ParseFromString(step.encode())
+    assert list(parsed.msg_ids) == [1 << 40, 5]
+    batch = DeliveryBatch(5, "h", np.array([2, 3], np.uint32), np.array([0, 0], np.uint32),
+                          [UavMessage(msg_id=1, sender=1)])
+    assert DeliveryBatch.decode(batch.encode()).receivers.tolist() == [2, 3]
+
+
+@pytest.mark.parametrize("values", [[0], [1, 127, 128, 300, 2**32 - 1, 2**63 + 5]])
+def test_varints(values: list[int]) -> None:
+    data = wire.packed_uint(1, np.array(values, np.uint64))
+    (field, _, value), = list(wire.fields(data))
+    assert field == 1 and wire.as_uints(value).tolist() == values
+
+
+@pytest.mark.parametrize("garbage", [b"\xff", b"\x0a\x05ab", b"\x3a\x03abc", b"\x07", bytes(range(256))])
+def test_garbage_raises_wire_error(garbage: bytes) -> None:
+    with pytest.raises(WireError):
+        StateFrame.decode(garbage)
+
+
+def test_nan_positions_are_refused() -> None:
+    bad = frame(2)
+    bad.position[0, 0] = np.nan
+    with pytest.raises(WireError, match="NaN"):
+        StateFrame.decode(bad.encode())
+
+
+def test_unknown_fields_are_skipped() -> None:
+    data = frame(2).encode() + wire.uint_field(99, 5) + wire.bytes_field(98, b"future")
+    assert StateFrame.decode(data).ids.tolist() == [1, 2]

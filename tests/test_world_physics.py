@@ -1,0 +1,129 @@
+"""World dynamics and collisions, without zenoh."""
+
+import numpy as np
+import pytest
+
+from utsim.messages import AIRBORNE, POWERED
+from utsim.scenario import PassiveObject, Source
+from utsim.scenario.model import GRAVITY_MPS2
+from world import collisions, dynamics
+from world.fleet import Fleet
+from world.scene import Scene
+
+DT = 0.02
+
+
+def fleet(positions: list[tuple[float, float, float]], mass: float = 2.0, drag: float = 0.5) -> Fleet:
+    n = len(positions)
+    pos = np.array(positions, dtype=np.float64)
+    return Fleet(ids=np.arange(1, n + 1, dtype=np.uint32), names=tuple(f"u{i + 1}" for i in range(n)),
+                 mass_kg=np.full(n, mass), drag_n_per_mps=np.full(n, drag), radius_m=np.full(n, 0.3),
+                 position=pos, velocity=np.zeros((n, 3)), force=np.zeros((n, 3)),
+                 status=np.where(pos[:, 2] > 0, AIRBORNE | POWERED, POWERED).astype(np.uint32),
+                 battery=np.ones(n, np.float32))
+
+
+def test_thrust_equal_to_weight_hovers() -> None:
+    f = fleet([(0, 0, 10)])
+    f.force[0] = (0, 0, 2.0 * GRAVITY_MPS2)
+    for _ in range(500):
+        dynamics.step(f, DT)
+    np.testing.assert_allclose(f.position[0], (0, 0, 10), atol=1e-9)
+
+
+def test_free_fall_matches_semi_implicit_euler_and_lands_hard() -> None:
+    f = fleet([(0, 0, 20)], drag=0.0)
+    impacts = []
+    for k in range(1, 200):
+        impacts.append(dynamics.step(f, DT)[0])
+        if k == 50:
+            # v_k = -g dt k, z_k = z0 - g dt^2 k(k+1)/2
+            assert f.position[0, 2] == pytest.approx(20 - GRAVITY_MPS2 * DT**2 * 50 * 51 / 2)
+    assert f.position[0, 2] == 0.0 and not f.status[0] & AIRBORNE
+    assert max(impacts) > collisions.CRASH_SPEED_MPS
+
+
+def test_drag_gives_terminal_velocity() -> None:
+    f = fleet([(0, 0, 100)], mass=2.0, drag=0.5)
+    f.force[0] = (1.0, 0, 2.0 * GRAVITY_MPS2)
+    for _ in range(3000):
+        dynamics.step(f, DT)
+    assert f.velocity[0, 0] == pytest.approx(1.0 / 0.5, rel=1e-3)
+
+
+def test_unpowered_uav_gets_no_thrust() -> None:
+    f = fleet([(0, 0, 10)])
+    f.force[0] = (0, 0, 100.0)
+    f.status[0] &= ~np.uint32(POWERED)
+    dynamics.step(f, DT)
+    assert f.velocity[0, 2] < 0
+
+
+def test_resting_on_ground_stays_until_thrust_lifts() -> None:
+    f = fleet([(0, 0, 0)])
+    f.force[0] = (0, 0, 1.0)
+    dynamics.step(f, DT)
+    assert f.position[0, 2] == 0 and not f.status[0] & AIRBORNE
+    f.force[0] = (0, 0, 40.0)
+    dynamics.step(f, DT)
+    assert f.position[0, 2] > 0 and f.status[0] & AIRBORNE
+
+
+def wall() -> PassiveObject:
+    return PassiveObject("wall", "Cube", (0.0, 0.0, 50.0), (0.1, 20.0, 50.0), (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+
+
+def test_fast_uav_cannot_tunnel_through_a_thin_wall() -> None:
+    scene = Scene((wall(),), inflate_m=0.3)
+    try:
+        start = np.array([[-1.0, 0, 10], [-1.0, 30, 10]])
+        end = np.array([[1.0, 0, 10], [1.0, 30, 10]])  # 100 m/s for one 0.02 s step, both sides of the wall
+        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), start, end, np.ones(2, bool), np.zeros(2))
+        assert [(c.row, c.other) for c in found] == [(0, "wall")]
+    finally:
+        scene.close()
+
+
+def test_passing_within_radius_of_a_face_is_a_hit() -> None:
+    scene = Scene((wall(),), inflate_m=0.3)
+    try:
+        # along the face, coming round the wall's end: 0.3 m off the face touches it, 0.5 m does not
+        start = np.array([[-0.3, -25, 10.0], [-0.5, -25, 30.0]])
+        end = np.array([[-0.3, -15, 10.0], [-0.5, -15, 30.0]])
+        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), start, end, np.ones(2, bool), np.zeros(2))
+        assert [c.row for c in found] == [0]
+    finally:
+        scene.close()
+
+
+def test_skimming_inside_the_radius_of_a_face_is_a_hit() -> None:
+    scene = Scene((wall(),), inflate_m=0.3)
+    try:
+        start = np.array([[-0.3, -5, 10.0]])
+        end = np.array([[-0.3, 5, 10.0]])
+        found = collisions.detect(scene, ("a",), np.full(1, 0.3), start, end, np.ones(1, bool), np.zeros(1))
+        assert [(c.row, c.other) for c in found] == [(0, "wall")]
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("gap, collide", [(0.5, True), (0.61, False), (5.0, False)])
+def test_uav_pairs_collide_by_radii(gap: float, collide: bool) -> None:
+    scene = Scene((), inflate_m=0.3)
+    try:
+        end = np.array([[0, 0, 10.0], [gap, 0, 10.0], [100, 0, 10.0]])
+        found = collisions.detect(scene, ("a", "b", "c"), np.full(3, 0.3), end, end, np.ones(3, bool), np.zeros(3))
+        assert sorted((c.row, c.other) for c in found) == ([(0, "b"), (1, "a")] if collide else [])
+    finally:
+        scene.close()
+
+
+def test_object_inside_check_uses_rotation() -> None:
+    rotated = PassiveObject("r", "Cube", (0.0, 0.0, 5.0), (10.0, 0.5, 5.0),
+                            (0.0, 0.0, float(np.sin(np.pi / 4)), float(np.cos(np.pi / 4))), Source("t", 1))
+    scene = Scene((rotated,), inflate_m=0.0)
+    try:
+        # rotated 90 degrees about z: the long side now runs along y
+        assert scene.inside(np.array([[0.0, 8.0, 5.0], [8.0, 0.0, 5.0]]), 0.0).tolist() == [0, -1]
+    finally:
+        scene.close()

@@ -1,0 +1,3 @@
+from utsim.cli import main
+
+raise SystemExit(main())

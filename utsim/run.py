@@ -1,0 +1,183 @@
+"""`utsim run`: one scenario, end to end, on this machine.
+
+Starts world, medium, one agent host and the recorder as separate OS processes that
+talk over zenoh (peer mode, loopback, multicast scouting off: each process listens on
+a free loopback port and connects to the ones started before it), waits for the run
+to end, stops every process it started, and writes ``summary.json`` from the recording.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import re
+import secrets
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from utsim.errors import RunError, UtsimError
+from utsim.scenario import load
+from utsim.summary import summarize
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
+
+log = logging.getLogger(__name__)
+
+STOP_GRACE_S = 10.0
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    scenario: str
+    out_dir: str
+    seed: int | None = None
+    until_s: float | None = None
+    realtime: bool = False
+    speed: float = 1.0
+    run_id: str | None = None
+    answer_timeout_s: float = 5.0
+    log_level: str = "INFO"
+
+
+@dataclass
+class Child:
+    role: str
+    process: subprocess.Popen[bytes]
+    log_path: Path
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            text = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(text[-lines:])
+
+
+class _Stop(Exception):
+    """SIGINT or SIGTERM reached `utsim run`."""
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    raise _Stop(signal.Signals(signum).name)
+
+
+def _run_id(scenario_name: str) -> str:
+    stem = re.sub(r"[^A-Za-z0-9_-]", "-", scenario_name)[:40] or "run"
+    return f"{stem}-{secrets.token_hex(3)}"
+
+
+def _start(role: str, args: list[str], out: Path, log_level: str) -> Child:
+    log_path = out / "logs" / f"{role}.log"
+    stream = open(log_path, "wb")
+    command = [sys.executable, "-m", "utsim", "--log-level", log_level, *args]
+    process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
+                               start_new_session=True)
+    stream.close()
+    log.debug("started %s (pid %d): %s", role, process.pid, " ".join(command))
+    return Child(role, process, log_path)
+
+
+def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM every child still running (recorder last, so it records the others' goodbyes), then SIGKILL."""
+    for child in sorted(children, key=lambda c: c.role == "recorder"):
+        if child.process.poll() is None:
+            child.process.send_signal(signal.SIGTERM)
+    deadline = time.monotonic() + grace_s
+    for child in children:
+        try:
+            child.process.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            log.warning("%s did not stop within %.0f s; killing it", child.role, grace_s)
+            child.process.kill()
+            child.process.wait()
+
+
+def run(options: RunOptions) -> int:
+    """Run one scenario; returns the process exit code."""
+    scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
+    out = Path(options.out_dir)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    mcap_path = out / "run.mcap"
+    if mcap_path.exists():
+        mcap_path.unlink()
+    run_id = options.run_id or _run_id(scenario.name)
+    ports = [free_port() for _ in range(4)]
+    endpoints = [loopback_endpoint(p) for p in ports]
+
+    def zenoh_args(index: int) -> list[str]:
+        return ZenohOptions(listen=(endpoints[index],), connect=tuple(endpoints[:index])).to_args()
+
+    pacing: list[str] = []
+    if options.seed is not None:
+        pacing += ["--seed", str(options.seed)]
+    if options.until_s is not None:
+        pacing += ["--until", str(options.until_s)]
+    if options.realtime:
+        pacing += ["--speed", str(options.speed)]
+    pacing += ["--timeout", str(options.answer_timeout_s)]
+
+    specs = [
+        ("world", ["world", str(Path(options.scenario).resolve()), "--run-id", run_id,
+                   "--expect", "agents:1", "--expect", "medium:1", "--expect", "recorder:1", *pacing]),
+        ("medium", ["medium", "--run-id", run_id]),
+        ("agents", ["agents", "--run-id", run_id]),
+        ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path)]),
+    ]
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    children: list[Child] = []
+    started = time.monotonic()
+    interrupted = None
+    try:
+        for index, (role, args) in enumerate(specs):
+            children.append(_start(role, args + zenoh_args(index), out, options.log_level))
+        world = children[0]
+        while world.process.poll() is None:
+            failed = [c for c in children[1:] if c.process.poll() not in (None, 0)]
+            if failed:
+                break
+            time.sleep(0.05)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for child in children[1:]:
+            try:
+                child.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    except _Stop as stop:
+        interrupted = str(stop)
+        log.warning("%s: stopping every process", interrupted)
+    finally:
+        _stop(children)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    wall_s = time.monotonic() - started
+
+    codes = {c.role: c.process.returncode for c in children}
+    failed = [c for c in children if c.process.returncode not in (0, None)]
+    if not mcap_path.exists():
+        raise RunError(f"no recording was written; recorder log:\n{children[-1].tail()}")
+    summary = summarize(mcap_path, wall_s)
+    summary["run_id"] = run_id
+    summary["exit_codes"] = codes
+    if interrupted:
+        summary["interrupted"] = interrupted
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    if interrupted:
+        return 130
+    if failed:
+        for child in failed:
+            print(f"utsim run: {child.role} exited with code {child.process.returncode}; "
+                  f"last lines of {child.log_path}:\n{child.tail()}", file=sys.stderr)
+        return 1
+    print(f"utsim run: {scenario.name} finished at t={summary['sim_time_s']:.2f} s "
+          f"({summary['end_reason']}); recording {mcap_path}", file=sys.stderr)
+    return 0
+
+
+
+
+__all__ = ["RunOptions", "run", "UtsimError"]

@@ -1,0 +1,62 @@
+"""summary.json of a run, derived from its recording (never counted separately by the services)."""
+
+from __future__ import annotations
+
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+
+from utsim.messages import COLLIDED, KIND_NAMES, LOST, EventKind
+from utsim.recording import records
+
+
+def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
+    last_frame = None
+    collided: set[int] = set()
+    lost_participants: list[str] = []
+    sent: Counter[str] = Counter()
+    delivered = dropped = 0
+    end_reason = ""
+    for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
+        if record.type_name == "StateFrame":
+            last_frame = record
+        elif record.type_name == "EventBatch":
+            for event in record.decode().events:
+                if event.kind == EventKind.EVENT_COLLIDED:
+                    collided.add(event.uav)
+                elif event.kind == EventKind.EVENT_PARTICIPANT_LOST:
+                    lost_participants.append(event.other)
+        elif record.type_name == "AgentStep":
+            for tx in record.decode().transmissions:
+                sent[KIND_NAMES.get(tx.kind, "unknown")] += 1
+        elif record.type_name == "MediumStep":
+            step = record.decode()
+            delivered += int(step.delivered.sum())
+            dropped += int(step.dropped.sum())
+        elif record.type_name == "RunEnd":
+            end_reason = record.decode().reason
+    frame = last_frame.decode() if last_frame else None
+    uavs = int(frame.ids.size) if frame else 0
+    active = int(((frame.status & (COLLIDED | LOST)) == 0).sum()) if frame else 0
+    sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0
+    return {
+        "uavs": uavs,
+        "collided": len(collided),
+        "active_at_end": active,
+        "sim_time_s": sim_time_s,
+        "wall_time_s": round(wall_time_s, 3),
+        "realtime_factor": round(sim_time_s / wall_time_s, 3) if wall_time_s > 0 else None,
+        "end_reason": end_reason,
+        "participants_lost": lost_participants,
+        "messages": {
+            "sent": int(sum(sent.values())),
+            "delivered": delivered,
+            "dropped": dropped,
+            **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
+        },
+        "final_positions": {int(i): [round(float(v), 3) for v in p]
+                            for i, p in zip(frame.ids, frame.position)} if frame and uavs <= 100 else {},
+    }
+
+

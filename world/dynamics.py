@@ -1,0 +1,44 @@
+"""Point-mass UAV flight dynamics, vectorized over the fleet.
+
+a = F / m + g - (c / m) v, semi-implicit Euler (velocity first, then position), with
+the ground at z = 0: a UAV that reaches it stops there, rests while its thrust does
+not lift it, and is reported not airborne.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from utsim.messages import AIRBORNE, POWERED
+from utsim.scenario.model import GRAVITY_MPS2
+from world.fleet import Fleet
+
+GROUND_Z_M = 0.0
+
+
+def step(fleet: Fleet, dt_s: float) -> np.ndarray:
+    """Advance every flying UAV by `dt_s`.
+
+    Returns (N,) metres per second: the downward speed of each UAV that came down on the
+    ground this step, 0 for the others.
+    UAVs without power get no thrust whatever was commanded.
+    """
+    moving = fleet.flying
+    thrust = np.where((fleet.status & POWERED)[:, None] != 0, fleet.force, 0.0)
+    accel = thrust / fleet.mass_kg[:, None] - (fleet.drag_n_per_mps / fleet.mass_kg)[:, None] * fleet.velocity
+    accel[:, 2] -= GRAVITY_MPS2
+    velocity = fleet.velocity + accel * dt_s
+    position = fleet.position + velocity * dt_s
+
+    below = moving & (position[:, 2] <= GROUND_Z_M)
+    touched = below & ((fleet.status & AIRBORNE) != 0)
+    impact_mps = np.where(touched, np.maximum(-velocity[:, 2], 0.0), 0.0)
+    position[below, 2] = GROUND_Z_M
+    velocity[below] = np.where(velocity[below, 2:3] < 0.0, 0.0, velocity[below])
+    fleet.position[moving] = position[moving]
+    fleet.velocity[moving] = velocity[moving]
+
+    on_ground = fleet.position[:, 2] <= GROUND_Z_M
+    fleet.status[moving & on_ground] &= ~np.uint32(AIRBORNE)
+    fleet.status[moving & ~on_ground] |= AIRBORNE
+    return impact_mps

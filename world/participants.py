@@ -1,0 +1,112 @@
+"""Who takes part in a run: join requests, liveliness, UAV ownership, losses.
+
+Zenoh callbacks (join queries, liveliness changes) only record what happened; the
+world's tick loop applies it between ticks (`changes`), so the barrier of a tick
+never changes while that tick is in flight.
+"""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from utsim.errors import JoinError
+from utsim.keys import ROLES, check_name, participant
+
+LAGGED_ROLES = ("recorder",)
+"""Roles the world lets fall behind by a window of ticks instead of waiting every tick."""
+
+
+@dataclass
+class Member:
+    role: str
+    name: str
+    owned: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    alive: bool = False
+
+    @property
+    def key(self) -> str:
+        return participant(self.role, self.name)
+
+
+class Registry:
+    """Participants and the UAVs each agent host flies. Thread-safe."""
+
+    def __init__(self, uav_count: int) -> None:
+        self._lock = threading.Lock()
+        self._uav_count = uav_count
+        self._members: dict[str, Member] = {}
+        self._owner = np.full(uav_count, "", dtype=object)
+        self._appeared: list[str] = []
+        self._vanished: list[str] = []
+
+    def admit(self, role: str, name: str, share_index: int, share_count: int) -> Member:
+        """Register a participant (again, after a restart) and give an agent host its UAVs."""
+        if role not in ROLES:
+            raise JoinError(f"unknown role {role!r} (known: {', '.join(ROLES)})")
+        check_name(f"{role} name", name)
+        with self._lock:
+            key = participant(role, name)
+            member = self._members.get(key)
+            if member is not None and member.alive:
+                raise JoinError(f"{key} is already in the run")
+            if member is None:
+                member = Member(role, name)
+                if role == "agents":
+                    member.owned = self._claim(name, share_index, share_count)
+                self._members[key] = member
+            return member
+
+    def _claim(self, name: str, share_index: int, share_count: int) -> np.ndarray:
+        ids = np.arange(1, self._uav_count + 1, dtype=np.uint32)
+        if share_count:
+            if not 0 <= share_index < share_count:
+                raise JoinError(f"share {share_index} of {share_count} does not exist")
+            wanted = ids[(ids - 1) % share_count == share_index]
+        else:
+            wanted = ids[self._owner == ""]
+        taken = [int(i) for i in wanted if self._owner[i - 1] not in ("", name)]
+        if taken:
+            raise JoinError(f"UAVs {taken[:5]} already belong to {self._owner[taken[0] - 1]}")
+        self._owner[wanted - 1] = name
+        return wanted
+
+    def liveliness(self, key: str, alive: bool) -> None:
+        with self._lock:
+            member = self._members.get(key)
+            if member is None:
+                return
+            (self._appeared if alive else self._vanished).append(key)
+
+    def changes(self) -> tuple[list[Member], list[Member]]:
+        """Participants that appeared and vanished since the last call; applies them."""
+        with self._lock:
+            appeared = [self._members[k] for k in self._appeared if not self._members[k].alive]
+            for m in appeared:
+                m.alive = True
+            vanished = [self._members[k] for k in self._vanished if self._members[k].alive]
+            self._appeared.clear()
+            self._vanished.clear()
+            return appeared, vanished
+
+    def lose(self, key: str) -> Member | None:
+        with self._lock:
+            member = self._members.get(key)
+            if member is None or not member.alive:
+                return None
+            member.alive = False
+            return member
+
+    def alive(self) -> list[Member]:
+        with self._lock:
+            return sorted((m for m in self._members.values() if m.alive), key=lambda m: m.key)
+
+    def count_alive(self, role: str) -> int:
+        return sum(1 for m in self.alive() if m.role == role)
+
+    def owned_rows(self, key: str) -> np.ndarray:
+        with self._lock:
+            member = self._members.get(key)
+            return member.owned.astype(np.int64) - 1 if member is not None else np.zeros(0, np.int64)

@@ -1,0 +1,322 @@
+"""The world service: sim time, the scene, UAV dynamics, collisions; the lockstep barrier.
+
+``main(config, zenoh_options)`` runs one scenario to its end and returns the exit code.
+See docs/protocol.md for the tick protocol.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from utsim import wire
+from utsim.clock import Inbox, ns_to_s, s_to_ns
+from utsim.errors import JoinError, UtsimError, WireError
+from utsim.keys import Keys
+from utsim.messages import (COLLIDED, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
+                            RecorderStep, RunEnd, StateFrame, parse, vec3)
+from utsim.scenario import Scenario, load
+from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
+from world import collisions, dynamics
+from world.events import status_events
+from world.fleet import Fleet
+from world.participants import LAGGED_ROLES, Member, Registry
+from world.scene import Scene
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    scenario_path: str
+    run_id: str
+    seed: int | None = None
+    """Overrides the scenario's seed."""
+    until_s: float | None = None
+    realtime: bool = False
+    speed: float = 1.0
+    """Real-time pacing factor: sim seconds per wall second."""
+    expect: tuple[tuple[str, int], ...] = ()
+    """(role, count) that must have joined before the first tick."""
+    start_timeout_s: float = 60.0
+    answer_timeout_s: float = 5.0
+    recorder_lag_ticks: int = 100
+    end_timeout_s: float = 15.0
+
+
+@dataclass
+class _Counters:
+    garbage: int = 0
+    foreign: int = 0
+
+
+@dataclass
+class World:
+    """Everything the tick loop touches; built by `main`, stepped by `run`."""
+
+    config: WorldConfig
+    scenario: Scenario
+    scenario_xml: bytes
+    keys: Keys
+    session: zenoh.Session
+    fleet: Fleet
+    scene: Scene
+    registry: Registry
+    answers: Inbox[bytes] = field(default_factory=Inbox)
+    counters: _Counters = field(default_factory=_Counters)
+    recorder_final: dict[str, bool] = field(default_factory=dict)
+    step_ns: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        self.step_ns = s_to_ns(self.scenario.step_s)
+        self.seed = self.config.seed if self.config.seed is not None else self.scenario.seed
+        self._state = publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
+        self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
+        self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
+        self._pending: list[Event] = []
+
+    # --- zenoh callbacks: record, never raise -------------------------------------------
+
+    def on_join(self, query: zenoh.Query) -> None:
+        try:
+            request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
+            member = self.registry.admit(request.role, request.name, request.share_index, request.share_count)
+            reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
+                              scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
+                              lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
+                              scenario_dir=str(Path(self.scenario.path).resolve().parent))
+            log.info("admitted %s (%d UAVs)", member.key, member.owned.size)
+        except (WireError, JoinError, UtsimError) as exc:
+            log.warning("refused a join: %s", exc)
+            reply = JoinReply(accepted=False, error=str(exc))
+        query.reply(self.keys.join, reply.SerializeToString())
+
+    def on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            who = self.keys.participant_of(str(sample.key_expr))
+        except UtsimError:
+            return
+        if who:
+            self.registry.liveliness(who, sample.kind == zenoh.SampleKind.PUT)
+
+    def on_step(self, sample: zenoh.Sample) -> None:
+        try:
+            who = self.keys.participant_of(str(sample.key_expr))
+            payload = sample.payload.to_bytes()
+            tick = wire.first_tick(payload)
+            if who and who.startswith("recorder/"):
+                ack = parse(RecorderStep, payload)
+                if ack.final:
+                    self.recorder_final[who] = True
+        except (UtsimError, WireError) as exc:
+            self.counters.garbage += 1
+            log.warning("dropped a malformed answer on %s: %s", sample.key_expr, exc)
+            return
+        if who is None:
+            self.counters.foreign += 1
+            return
+        self.answers.put(who, tick, payload)
+
+    # --- the tick loop -------------------------------------------------------------------
+
+    def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "") -> None:
+        event = Event(kind=kind, other=other, detail=detail)
+        if uav_row is not None:
+            event.uav = int(self.fleet.ids[uav_row])
+            event.uav_name = self.fleet.names[uav_row]
+            event.position.CopyFrom(vec3(self.fleet.position[uav_row]))
+        self._pending.append(event)
+
+    def sim_time_ns(self, tick: int) -> int:
+        return tick * self.step_ns
+
+    def publish_frame(self, tick: int, answered: list[str]) -> None:
+        sim_ns = self.sim_time_ns(tick)
+        attachment = sim_time_attachment(sim_ns)
+        if self._pending:
+            batch = EventBatch(tick=tick, sim_time_ns=sim_ns, events=self._pending)
+            self._events.put(batch.SerializeToString(), attachment=attachment)
+            self._pending = []
+        f = self.fleet
+        frame = StateFrame(tick=tick, sim_time_ns=sim_ns, step_ns=self.step_ns, lockstep=not self.config.realtime,
+                           answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
+                           status=f.status, battery=f.battery)
+        self._state.put(frame.encode(), attachment=attachment)
+
+    def wait_for_start(self) -> None:
+        deadline = time.monotonic() + self.config.start_timeout_s
+        while True:
+            self.apply_membership()
+            missing = [(role, n - self.registry.count_alive(role)) for role, n in self.config.expect
+                       if self.registry.count_alive(role) < n]
+            if not missing:
+                return
+            if time.monotonic() > deadline:
+                wanted = ", ".join(f"{n} more {role}" for role, n in missing)
+                raise UtsimError(f"participants did not join within {self.config.start_timeout_s:.0f} s: {wanted}")
+            time.sleep(0.05)
+
+    def apply_membership(self) -> None:
+        appeared, vanished = self.registry.changes()
+        for member in appeared:
+            self.emit(EventKind.EVENT_PARTICIPANT_JOINED, other=member.key)
+            log.info("%s joined", member.key)
+        for member in vanished:
+            self.lose(member, "its liveliness token disappeared")
+
+    def lose(self, member: Member, why: str) -> None:
+        member.alive = False
+        self.emit(EventKind.EVENT_PARTICIPANT_LOST, other=member.key, detail=why)
+        log.warning("%s lost: %s", member.key, why)
+        rows = self.registry.owned_rows(member.key)
+        if rows.size:
+            self.fleet.mark_lost(rows)
+
+    def collect(self, tick: int) -> dict[str, bytes]:
+        """The answers to `tick` of every live participant; silent ones are declared lost."""
+        members = self.registry.alive()
+        prompt = [m.key for m in members if m.role not in LAGGED_ROLES]
+        if self.config.realtime:
+            latest = {k: self.answers.latest(k) for k in prompt}
+            self.answers.forget_through(tick - 2)
+            return {k: v for k, v in latest.items() if v is not None}
+        have = self.answers.wait(tick, prompt, self.config.answer_timeout_s)
+        for member in members:
+            if member.role in LAGGED_ROLES:
+                lagged = tick - self.config.recorder_lag_ticks
+                if lagged >= 0 and not self.answers.wait(lagged, [member.key], self.config.answer_timeout_s):
+                    self.lose(member, f"no answer to tick {lagged} within {self.config.answer_timeout_s} s")
+            elif member.key not in have:
+                self.lose(member, f"no answer to tick {tick} within {self.config.answer_timeout_s} s")
+        self.answers.forget_through(tick - self.config.recorder_lag_ticks - 1)
+        return have
+
+    def apply_answers(self, answers: dict[str, bytes]) -> None:
+        for who, payload in sorted(answers.items()):
+            if not who.startswith("agents/"):
+                continue
+            try:
+                step = AgentStep.decode(payload)
+            except WireError as exc:
+                self.counters.garbage += 1
+                log.warning("dropped a malformed AgentStep from %s: %s", who, exc)
+                continue
+            owned = self.registry.owned_rows(who)
+            rows = step.ids.astype(np.int64) - 1
+            mine = np.isin(rows, owned)
+            if not mine.all():
+                self.counters.foreign += int((~mine).sum())
+                log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
+            self.fleet.apply_commands(rows[mine], step.force[mine], step.flags[mine], step.battery[mine])
+
+    def physics(self) -> None:
+        f = self.fleet
+        moving = f.flying.copy()
+        start = f.position.copy()
+        before = f.status.copy()
+        impact = dynamics.step(f, ns_to_s(self.step_ns))
+        hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact)
+        for hit in hits:
+            if not f.status[hit.row] & COLLIDED:
+                f.status[hit.row] |= COLLIDED
+                f.velocity[hit.row] = 0.0
+                f.force[hit.row] = 0.0
+                self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
+        for kind, row in status_events(before, f.status):
+            self.emit(kind, row)
+
+    def end_reason(self, tick: int) -> str | None:
+        if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
+            return "until"
+        if self.fleet.done.all():
+            return "all UAVs done"
+        return None
+
+    def run(self) -> RunEnd:
+        self.wait_for_start()
+        self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
+        tick = 0
+        started = time.monotonic()
+        self.publish_frame(tick, [])
+        while True:
+            answers = self.collect(tick)
+            before = self.fleet.status.copy()
+            self.apply_answers(answers)
+            for kind, row in status_events(before, self.fleet.status):
+                self.emit(kind, row)
+            reason = self.end_reason(tick)
+            if reason:
+                break
+            self.apply_membership()
+            self.physics()
+            tick += 1
+            if self.config.realtime:
+                due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            self.publish_frame(tick, sorted(answers))
+        end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
+        if self._pending:
+            self.publish_frame(tick, sorted(answers))
+        self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
+        log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
+        return end
+
+    def wait_for_recorders(self) -> None:
+        recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
+        deadline = time.monotonic() + self.config.end_timeout_s
+        while any(not self.recorder_final.get(r) for r in recorders):
+            if time.monotonic() > deadline:
+                log.warning("recorder did not confirm the end within %.0f s", self.config.end_timeout_s)
+                return
+            time.sleep(0.02)
+
+
+def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
+    """Run the world for one scenario; returns 0 when the run reached its end."""
+    scenario = load(config.scenario_path)
+    xml = Path(config.scenario_path).read_bytes()
+    keys = Keys(config.run_id)
+    fleet = Fleet.from_scenario(scenario)
+    radius = float(fleet.radius_m.max()) if fleet.size else 0.0
+    scene = Scene(scenario.objects, inflate_m=radius)
+    session = open_session(zenoh_options)
+    try:
+        world = World(config, scenario, xml, keys, session, fleet, scene, Registry(fleet.size))
+        _start_inside_objects(world)
+        handles = [
+            session.declare_subscriber(keys.any_step, world.on_step),
+            session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
+            session.declare_queryable(keys.join, world.on_join),
+        ]
+        log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
+                 config.run_id)
+        world.run()
+        world.wait_for_recorders()
+        for handle in handles:
+            handle.undeclare()
+        return 0
+    except KeyboardInterrupt:
+        log.info("interrupted")
+        return 130
+    finally:
+        scene.close()
+        session.close()
+
+
+def _start_inside_objects(world: World) -> None:
+    """A UAV placed inside an object starts collided (the scenario author is told in the log)."""
+    f = world.fleet
+    inside = world.scene.inside(f.position, float(f.radius_m.max()) if f.size else 0.0)
+    for row in np.flatnonzero(inside >= 0):
+        name = world.scenario.objects[int(inside[row])].name
+        log.warning("%s starts inside %s", f.names[row], name)
+        f.status[row] |= COLLIDED
+        world.emit(EventKind.EVENT_COLLIDED, int(row), other=name, detail="placed inside the object")
