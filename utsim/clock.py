@@ -39,12 +39,25 @@ class Inbox(Generic[T]):
     def __init__(self) -> None:
         self._cond = threading.Condition()
         self._items: dict[tuple[str, int], T] = {}
+        self._newest: dict[str, int] = {}
         self._closed = False
 
     def put(self, who: str, tick: int, item: T) -> None:
         with self._cond:
             self._items[(who, tick)] = item
+            self._newest[who] = max(tick, self._newest.get(who, tick))
             self._cond.notify_all()
+
+    def wait_progress(self, who: str, tick: int, timeout_s: float) -> bool:
+        """Wait until `who` has answered `tick` or a later tick (for participants allowed to lag)."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._newest.get(who, -1) < tick:
+                left = deadline - time.monotonic()
+                if left <= 0 or self._closed:
+                    return False
+                self._cond.wait(left)
+            return True
 
     def close(self) -> None:
         """Wake every waiter; later waits return at once with what is there."""

@@ -190,7 +190,7 @@ class World:
         for member in members:
             if member.role in LAGGED_ROLES:
                 lagged = tick - self.config.recorder_lag_ticks
-                if lagged >= 0 and not self.answers.wait(lagged, [member.key], self.config.answer_timeout_s):
+                if lagged >= 0 and not self.answers.wait_progress(member.key, lagged, self.config.answer_timeout_s):
                     self.lose(member, f"no answer to tick {lagged} within {self.config.answer_timeout_s} s")
             elif member.key not in have:
                 self.lose(member, f"no answer to tick {tick} within {self.config.answer_timeout_s} s")
@@ -240,6 +240,7 @@ class World:
 
     def run(self) -> RunEnd:
         self.wait_for_start()
+        self._pending.sort(key=lambda e: (e.kind, e.other))  # joins arrive in any order; record them in one
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = time.monotonic()

@@ -1,0 +1,42 @@
+"""Shared fixtures: the real CLI as a subprocess, and a check that nothing is left running."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import psutil
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BASIC = ROOT / "scenarios" / "paper" / "basic.xml"
+
+
+def utsim(args: Sequence[str], timeout_s: float = 240.0, **kwargs: object) -> subprocess.CompletedProcess[str]:
+    """Run the `utsim` command as a user would (same interpreter as the tests)."""
+    return subprocess.run([sys.executable, "-m", "utsim", *args], capture_output=True, text=True,
+                          timeout=timeout_s, cwd=ROOT, **kwargs)  # type: ignore[call-overload]
+
+
+def processes_mentioning(text: str) -> list[psutil.Process]:
+    found = []
+    for proc in psutil.process_iter(["cmdline"]):
+        try:
+            if any(text in part for part in (proc.info["cmdline"] or [])):
+                found.append(proc)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    return found
+
+
+@pytest.fixture
+def no_orphans():
+    """Yields a list to add run ids to; afterwards asserts no process mentions any of them."""
+    run_ids: list[str] = []
+    yield run_ids
+    leftovers = [p for rid in run_ids for p in processes_mentioning(rid)]
+    for proc in leftovers:
+        proc.kill()
+    assert not leftovers, f"processes left running: {[p.pid for p in leftovers]}"

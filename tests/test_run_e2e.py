@@ -1,0 +1,145 @@
+"""`utsim run` end to end: four processes over zenoh, the paper's first scenario, read back from run.mcap."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from conftest import BASIC, ROOT, utsim
+from utsim.messages import COLLIDED, EventKind, MessageKind
+from utsim.recording import decoded, records
+from utsim.scenario import Move, load
+
+
+@pytest.fixture(scope="module")
+def basic_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("basic")
+    result = utsim(["run", str(BASIC), "--out", str(out), "--seed", "1", "--run-id", "e2e-basic-a"])
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_run_leaves_recording_and_summary(basic_run: Path) -> None:
+    summary = json.loads((basic_run / "summary.json").read_text())
+    for key in ("uavs", "collided", "active_at_end", "sim_time_s", "wall_time_s", "realtime_factor", "messages"):
+        assert key in summary
+    assert summary["uavs"] == 3 and summary["collided"] == 0 and summary["active_at_end"] == 3
+    assert summary["end_reason"] == "all UAVs done"
+    assert set(summary["messages"]) >= {"sent", "delivered", "dropped", "periodic"}
+    assert summary["messages"]["sent"] == summary["messages"]["periodic"] > 0
+    assert summary["messages"]["delivered"] > 0
+    assert all(code == 0 for code in summary["exit_codes"].values())
+
+
+def test_every_uav_ends_at_its_last_move_target(basic_run: Path) -> None:
+    scenario = load(BASIC)
+    *_, (_, last) = decoded(basic_run / "run.mcap", "StateFrame")
+    for uav in scenario.uavs:
+        target = [a for a in uav.actions if isinstance(a, Move)][-1].target
+        row = int(np.flatnonzero(last.ids == uav.id)[0])
+        assert np.linalg.norm(last.position[row] - np.array(target)) < 1.0, uav.name
+    assert not (last.status & COLLIDED).any()
+
+
+def test_no_collision_events(basic_run: Path) -> None:
+    kinds = [e.kind for _, batch in decoded(basic_run / "run.mcap", "EventBatch") for e in batch.events]
+    assert EventKind.EVENT_COLLIDED not in kinds
+    assert kinds.count(EventKind.EVENT_PARTICIPANT_JOINED) == 3
+    assert kinds.count(EventKind.EVENT_PLAN_DONE) == 3
+
+
+def test_periodic_messages_at_the_configured_period(basic_run: Path) -> None:
+    period_ns = int(load(BASIC).periodic_period_s * 1e9)
+    sent: dict[int, list[int]] = {}
+    for _, step in decoded(basic_run / "run.mcap", "AgentStep"):
+        for tx in step.transmissions:
+            assert tx.kind == MessageKind.MESSAGE_PERIODIC
+            sent.setdefault(tx.sender, []).append(tx.sim_time_ns)
+    *_, (end_ns, _) = decoded(basic_run / "run.mcap", "StateFrame")
+    expected = list(range(period_ns, end_ns + 1, period_ns))
+    assert len(expected) >= 4
+    assert sorted(sent) == [1, 2, 3]
+    for sender, times in sent.items():
+        assert times == expected[: len(times)] and len(times) >= len(expected) - 1, sender
+
+
+def test_recording_is_indexed_mcap_with_schemas(basic_run: Path) -> None:
+    with open(basic_run / "run.mcap", "rb") as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes
+        for channel in summary.channels.values():
+            assert channel.message_encoding == "protobuf"
+            schema = summary.schemas[channel.schema_id]
+            assert schema.encoding == "protobuf" and schema.data
+        count = sum(1 for _ in reader.iter_messages())
+        assert count == summary.statistics.message_count > 0
+
+
+def _payloads(path: Path) -> dict[str, list[bytes]]:
+    """Simulation payloads per topic (without the run id); recorder progress is timing, not simulation."""
+    out: dict[str, list[bytes]] = {}
+    for record in records(path):
+        if record.type_name == "RecorderStep":
+            continue
+        topic = record.topic.split("/", 2)[2]
+        out.setdefault(topic, []).append(record.data)
+    return out
+
+
+def test_same_seed_gives_identical_payloads(basic_run: Path, tmp_path: Path, no_orphans: list[str]) -> None:
+    no_orphans.append("e2e-basic-b")
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", "e2e-basic-b"])
+    assert result.returncode == 0, result.stderr
+    first, second = _payloads(basic_run / "run.mcap"), _payloads(tmp_path / "run.mcap")
+    assert sorted(first) == sorted(second)
+    for topic in first:
+        assert first[topic] == second[topic], topic
+
+
+def test_bad_scenario_fails_before_any_process(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.xml"
+    bad.write_text(BASIC.read_text().replace("move x88 y50 z-76.4", "move x88 y50"))
+    out = tmp_path / "out"
+    result = utsim(["run", str(bad), "--out", str(out)], timeout_s=60)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{bad}:" in lines[0] and "missing z" in lines[0]
+    assert not out.exists()
+
+
+def test_missing_scenario_file(tmp_path: Path) -> None:
+    result = utsim(["run", str(tmp_path / "nope.xml"), "--out", str(tmp_path / "out")], timeout_s=60)
+    assert result.returncode == 2 and "nope.xml: no such file" in result.stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, signum: int,
+                                                             no_orphans: list[str]) -> None:
+    run_id = f"e2e-signal-{signum}"
+    no_orphans.append(run_id)
+    proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path),
+                             "--run-id", run_id, "--speed", "1"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    recorder_log = tmp_path / "logs" / "recorder.log"
+    deadline = time.monotonic() + 60
+    while not (recorder_log.exists() and "admitted" in (tmp_path / "logs" / "world.log").read_text(errors="replace")
+               and (tmp_path / "run.mcap").exists()):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.stderr else ""
+        time.sleep(0.1)
+    time.sleep(2.0)  # let a couple of simulated seconds be recorded
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    frames = list(decoded(tmp_path / "run.mcap", "StateFrame"))
+    assert len(frames) > 10
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] in ("SIGINT", "SIGTERM")
