@@ -1,1 +1,24 @@
-"""UTSim agents service."""
+"""UTSim agents service: an agent host flying any number of simulated autopilots.
+
+The host keeps its fleet as struct-of-arrays (one numpy row per UAV) and runs the
+per-tick loop vectorized; per-UAV Python runs only when a UAV's command changes.
+
+==================  ===========================================================
+module              holds
+==================  ===========================================================
+``fleet``           static per-UAV parameters (mass, thrust, drag, battery ...)
+``plan``            the UTSim command lists: sequencing, modes, targets
+``guidance``        desired velocity toward the current target
+``control``         the velocity PID that turns desired velocity into force
+``battery``         state of charge
+``broadcast``       periodic status messages
+``received``        what each UAV has heard (counts, last message per sender)
+``rows``            picking the host's UAV rows out of a StateFrame by id
+``autopilot``       the per-tick step tying the above together (no zenoh)
+``deliveries``      delivery batches waiting to be consumed, per medium and tick
+``link``            the zenoh side: subscriptions, the frame queue, publishing
+``host``            ``AgentHostConfig`` and ``main``: join, serve ticks, end
+==================  ===========================================================
+
+Nothing here imports ``world``, ``medium`` or ``recorder``: only ``utsim``.
+"""

@@ -1,0 +1,72 @@
+"""Periodic broadcasts: every powered, non-collided UAV tells the others where it is.
+
+Transmissions happen at sim times P, 2P, 3P, ... with P the scenario's periodic
+period rounded to a whole number of physics steps. Message ids are
+``sender << 32 | sequence``, the sequence counting each sender's messages from 1.
+Messages come out in UAV id order, so runs are reproducible.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.errors import AgentError
+from agents.fleet import Fleet
+from utsim import messages
+from utsim.proto.utsim_pb2 import MESSAGE_PERIODIC
+
+HOVER_SPEED_MPS = 0.1
+"""Below this speed a UAV reports no direction (a zero vector)."""
+
+
+def period_in_ticks(period_ns: int, step_ns: int) -> int:
+    """The broadcast period as a whole number of physics steps, halves rounded up (at least one)."""
+    return max(1, (int(period_ns) + int(step_ns) // 2) // int(step_ns))
+
+
+class PeriodicBroadcaster:
+    """Decides when the periodic broadcast is due and builds its messages."""
+
+    def __init__(self, fleet: Fleet, period_ns: int) -> None:
+        if period_ns <= 0:
+            raise AgentError(f"periodic period must be positive, got {period_ns} ns")
+        self.fleet = fleet
+        self.period_ns = int(period_ns)
+        self.sequence = np.zeros(fleet.size, dtype=np.uint64)
+        """(N,) how many messages each UAV has sent."""
+        self._last_slot: int | None = None
+
+    def due(self, sim_time_ns: int, step_ns: int) -> bool:
+        """True once per period: at the first tick at or after each multiple k P (k >= 1)."""
+        period = period_in_ticks(self.period_ns, step_ns) * step_ns
+        if self._last_slot is None:
+            self._last_slot = max(0, (sim_time_ns - 1) // period)
+        slot = sim_time_ns // period
+        if slot <= self._last_slot:
+            return False
+        self._last_slot = slot
+        return True
+
+    def messages(self, senders: np.ndarray, tick: int, sim_time_ns: int, position: np.ndarray,
+                 velocity: np.ndarray, battery: np.ndarray) -> list[messages.UavMessage]:
+        """One MESSAGE_PERIODIC per row in the (N,) bool mask `senders`, in id order.
+
+        position: (N, 3) metres; velocity: (N, 3) m/s; battery: (N,) charge 0..1.
+        """
+        rows = np.flatnonzero(senders)
+        if rows.size == 0:
+            return []
+        self.sequence[rows] += np.uint64(1)
+        ids = self.fleet.ids[rows].astype(np.uint64)
+        msg_ids = (ids << np.uint64(32)) | self.sequence[rows]
+        speed = np.linalg.norm(velocity[rows], axis=1)
+        direction = np.divide(velocity[rows], speed[:, None], out=np.zeros((rows.size, 3)),
+                              where=speed[:, None] >= HOVER_SPEED_MPS)
+        out = []
+        for i, row in enumerate(rows):
+            out.append(messages.UavMessage(
+                msg_id=int(msg_ids[i]), kind=MESSAGE_PERIODIC, sender=int(ids[i]), receiver=0,
+                tick=tick, sim_time_ns=sim_time_ns, position=messages.vec3(position[row]),
+                direction=messages.vec3(direction[i]), speed_mps=float(speed[i]),
+                priority=int(self.fleet.priority[row]), battery=float(battery[row])))
+        return out

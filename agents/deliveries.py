@@ -1,0 +1,78 @@
+"""Delivery batches from the media, held until the tick that consumes them.
+
+In lockstep, frame k lists in ``answered`` the media whose tick-(k-1) work the world
+used; if this host was listed in frame k-1 (so the media delivered to it), the host
+waits for each such medium's DeliveryBatch of tick k-1 before it steps. In real time
+it takes whatever has arrived and never waits.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Iterable
+
+from utsim import messages
+from utsim.clock import Inbox
+
+log = logging.getLogger(__name__)
+
+MEDIUM_ROLE = "medium"
+
+
+def media_of(answered: Iterable[str]) -> list[str]:
+    """The "medium/<name>" entries of a frame's `answered`, sorted."""
+    return sorted(a for a in answered if a.startswith(MEDIUM_ROLE + "/"))
+
+
+class Deliveries:
+    """Thread-safe store of DeliveryBatches per medium ("medium/<name>") and tick."""
+
+    def __init__(self) -> None:
+        self._inbox: Inbox[messages.DeliveryBatch] = Inbox()
+        self._lock = threading.Lock()
+        self._media: set[str] = set()
+        self._consumed_through = -1
+
+    def put(self, medium: str, batch: messages.DeliveryBatch) -> None:
+        """Called from the zenoh callback."""
+        with self._lock:
+            self._media.add(medium)
+        self._inbox.put(medium, batch.tick, batch)
+
+    def close(self) -> None:
+        """Wake a waiting consumer for good (the run is over)."""
+        self._inbox.close()
+
+    def lockstep(self, tick: int, media: list[str], timeout_s: float | None) -> list[messages.DeliveryBatch]:
+        """The batches of `tick` from every one of `media`, waiting up to `timeout_s` for them.
+
+        With `timeout_s` None, takes what is already here and does not wait.
+        """
+        have = self._inbox.take(tick, media, timeout_s)
+        self._consumed_through = max(self._consumed_through, tick)
+        missing = [m for m in media if m not in have]
+        if missing and timeout_s is not None:
+            log.warning("tick %d: no deliveries from %s within %.1f s, going on without them",
+                        tick, ", ".join(missing), timeout_s)
+        return [have[m] for m in media if m in have]
+
+    def available(self, through_tick: int) -> list[messages.DeliveryBatch]:
+        """Every batch already here for ticks up to `through_tick` not consumed yet, without waiting.
+
+        A batch arriving after its tick has been consumed is dropped (real-time pacing
+        acts on what it has).
+        """
+        with self._lock:
+            media = sorted(self._media)
+        out: list[messages.DeliveryBatch] = []
+        for tick in range(max(self._consumed_through + 1, through_tick - _REALTIME_LOOKBACK), through_tick + 1):
+            have = self._inbox.wait(tick, media, None)
+            out += [have[m] for m in media if m in have]
+        self._inbox.forget_through(through_tick)
+        self._consumed_through = max(self._consumed_through, through_tick)
+        return out
+
+
+_REALTIME_LOOKBACK = 64
+"""Real time looks back at most this many ticks for unconsumed batches."""

@@ -1,0 +1,60 @@
+"""Guidance: the velocity each UAV should fly now, toward its current target.
+
+All functions take and return struct-of-arrays: positions and velocities are (N, 3)
+float64 arrays in the world frame (x east, y north, z up; metres, m/s), per-UAV
+scalars are (N,) arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GuidanceGains:
+    """How the desired velocity is shaped."""
+
+    approach_gain_per_s: float = 1.0
+    """Near a target the desired speed is gain * distance: the UAV closes the gap
+    exponentially (time constant 1/gain seconds) and its force fades to the hover
+    force as it arrives. Far away the speed is capped at the cruise speed."""
+    land_speed_mps: float = 1.5
+    """Descent speed of a landing, far above the ground."""
+    land_slowdown_per_s: float = 0.5
+    """Below land_speed / slowdown metres the descent speed is slowdown * height."""
+    touchdown_speed_mps: float = 0.3
+    """The descent never gets slower than this, so a landing always reaches the ground."""
+
+
+def toward(position: np.ndarray, target: np.ndarray, speed_cap_mps: np.ndarray,
+           gain_per_s: float) -> np.ndarray:
+    """(N, 3) desired velocity pointing at `target`, of speed min(cap, gain * distance).
+
+    position, target: (N, 3) metres; speed_cap_mps: (N,) m/s.
+    """
+    offset = target - position
+    distance = np.linalg.norm(offset, axis=1)
+    speed = np.minimum(speed_cap_mps, gain_per_s * distance)
+    scale = np.divide(speed, distance, out=np.zeros_like(distance), where=distance > 1e-9)
+    velocity: np.ndarray = offset * scale[:, None]
+    return velocity
+
+
+def landing(position: np.ndarray, target: np.ndarray, speed_cap_mps: np.ndarray,
+            gains: GuidanceGains) -> np.ndarray:
+    """(N, 3) desired velocity of a vertical landing above `target`'s x, y.
+
+    Horizontally the UAV holds target x, y; vertically it sinks at land_speed_mps,
+    slowing near the ground (z = 0) down to touchdown_speed_mps.
+    """
+    flat = position.copy()
+    flat[:, 2] = 0.0
+    aim = target.copy()
+    aim[:, 2] = 0.0
+    velocity = toward(flat, aim, speed_cap_mps, gains.approach_gain_per_s)
+    height = np.maximum(position[:, 2], 0.0)
+    sink = np.clip(gains.land_slowdown_per_s * height, gains.touchdown_speed_mps, gains.land_speed_mps)
+    velocity[:, 2] = -sink
+    return velocity

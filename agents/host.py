@@ -1,0 +1,173 @@
+"""The agent host process: join a run, fly the UAVs the world gives it, answer every tick.
+
+``main`` is what ``utsim agents`` (and the tests) call. Per StateFrame k, in order:
+
+1. in lockstep, wait (up to ``wait_timeout_s``) for this host's DeliveryBatch of
+   tick k-1 from every medium listed in frame k's ``answered`` (only when the host
+   was itself listed in frame k-1, i.e. the media delivered to it); in real time take
+   whatever has arrived;
+2. take the host's UAV rows from the frame by id and step the autopilots;
+3. publish AgentStep k (forces, flags, battery, transmissions).
+
+It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import FrameType
+
+from agents.autopilot import Autopilots
+from agents.deliveries import Deliveries, media_of
+from agents.link import ROLE, FrameArrived, HostLink, RunEnded
+from agents.rows import FrameRows
+from utsim import messages, participant, scenario, zconfig
+from utsim.clock import DEFAULT_STEP_NS
+from utsim.errors import WireError
+from utsim.keys import Keys, check_name
+
+log = logging.getLogger(__name__)
+
+EXIT_OK = 0
+EXIT_INTERRUPTED = 130
+POLL_S = 0.5
+"""How often the loop wakes while idle (so interrupts are seen promptly)."""
+
+
+@dataclass(frozen=True)
+class AgentHostConfig:
+    """Who the host is in the run and how patient it is."""
+
+    run_id: str
+    name: str = "agents"
+    share_index: int = 0
+    share_count: int = 0
+    """Fly share `share_index` of `share_count` of the fleet; 0: all UAVs not yet taken."""
+    join_timeout_s: float = 30.0
+    wait_timeout_s: float = 10.0
+    """How long to wait for a lockstep input (a medium's deliveries) before going on without it."""
+
+
+class AgentHost:
+    """Serves ticks: frames in, steps out, in order, until the run ends."""
+
+    def __init__(self, config: AgentHostConfig, autopilots: Autopilots, link: HostLink,
+                 deliveries: Deliveries, step_ns: int = DEFAULT_STEP_NS) -> None:
+        self.config = config
+        self.autopilots = autopilots
+        self.link = link
+        self.deliveries = deliveries
+        self.step_ns = step_ns or DEFAULT_STEP_NS
+        self.rows = FrameRows(autopilots.ids)
+        self.me = participant_name(config.name)
+        self.last_tick: int | None = None
+        self.was_answered = False
+        """Whether the last frame handled listed this host in `answered`."""
+        self.ticks_served = 0
+
+    def serve(self) -> int:
+        """Handle frames until RunEnd; returns the exit code."""
+        while True:
+            incoming = self.link.next(POLL_S)
+            if incoming is None:
+                continue
+            if isinstance(incoming, RunEnded):
+                end = incoming.end
+                log.info("run ended at tick %d (%s); served %d ticks, UAVs received %d messages", end.tick,
+                         end.reason or "no reason given", self.ticks_served,
+                         int(self.autopilots.received.counts.sum()))
+                return EXIT_OK
+            assert isinstance(incoming, FrameArrived)
+            self.handle(incoming.payload)
+
+    def handle(self, payload: bytes) -> None:
+        """One StateFrame: wait for its inputs, step the autopilots, publish the answer."""
+        try:
+            frame = messages.StateFrame.decode(payload)
+        except WireError as exc:
+            log.warning("ignoring malformed state frame: %s", exc)
+            return
+        if self.last_tick is not None and frame.tick <= self.last_tick:
+            log.warning("ignoring state frame %d: already at tick %d", frame.tick, self.last_tick)
+            return
+        for batch in self._deliveries(frame):
+            self.autopilots.receive(batch)
+        command = self.autopilots.step(self.rows.observe(frame, self.step_ns))
+        self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
+                                             command.flags, command.battery, command.transmissions),
+                          frame.sim_time_ns)
+        self.was_answered = self.me in frame.answered
+        self.last_tick = frame.tick
+        self.ticks_served += 1
+
+    def _deliveries(self, frame: messages.StateFrame) -> list[messages.DeliveryBatch]:
+        if frame.tick == 0:
+            return []
+        if not frame.lockstep:
+            return self.deliveries.available(frame.tick - 1)
+        delivered_to_me = self.was_answered and self.last_tick == frame.tick - 1
+        timeout = self.config.wait_timeout_s if delivered_to_me else None
+        return self.deliveries.lockstep(frame.tick - 1, media_of(frame.answered), timeout)
+
+
+def participant_name(name: str) -> str:
+    return f"{ROLE}/{name}"
+
+
+def main(config: AgentHostConfig, zenoh_options: zconfig.ZenohOptions) -> int:
+    """Run an agent host until the run ends (0) or it is interrupted (130).
+
+    Raises JoinError when no world admits it within join_timeout_s, ScenarioError
+    when the world's scenario does not load, AgentError when it is given a UAV the
+    scenario lacks.
+    """
+    keys = Keys(config.run_id)
+    check_name("agent host name", config.name)
+    restore_sigterm = _sigterm_interrupts()
+    try:
+        return _run(config, keys, zenoh_options)
+    except KeyboardInterrupt:
+        log.info("agent host %s interrupted", config.name)
+        return EXIT_INTERRUPTED
+    finally:
+        restore_sigterm()
+
+
+def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOptions) -> int:
+    session = zconfig.open_session(zenoh_options)
+    link: HostLink | None = None
+    try:
+        reply = participant.join(session, keys, ROLE, config.name, share_index=config.share_index,
+                                 share_count=config.share_count, timeout_s=config.join_timeout_s)
+        loaded = scenario.loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
+        autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids))
+        deliveries = Deliveries()
+        link = HostLink(session, keys, config.name, deliveries)
+        link.declare_alive()
+        log.info("agent host %s joined run %s: %d UAVs of %s (%s)", config.name, config.run_id,
+                 autopilots.ids.size, loaded.name, "lockstep" if reply.lockstep else "real time")
+        return AgentHost(config, autopilots, link, deliveries, reply.step_ns).serve()
+    finally:
+        if link is not None:
+            link.close()
+        session.close()
+
+
+def _sigterm_interrupts() -> Callable[[], None]:
+    """Make SIGTERM raise KeyboardInterrupt (main thread only); returns the undo."""
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def interrupt(signum: int, frame: FrameType | None) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+
+    def restore() -> None:
+        signal.signal(signal.SIGTERM, previous)
+
+    return restore

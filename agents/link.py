@@ -1,0 +1,106 @@
+"""The zenoh side of an agent host: what it subscribes to, and what it publishes.
+
+Zenoh callbacks run on zenoh's threads; they only decode what must be routed and
+hand it over: state frames and the run end go, in arrival order, into one queue the
+host's loop reads; delivery batches go into the Deliveries store.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+from dataclasses import dataclass
+
+import zenoh
+
+from agents.deliveries import MEDIUM_ROLE, Deliveries
+from utsim import messages, participant, zconfig
+from utsim.errors import UtsimError
+from utsim.keys import Keys
+
+log = logging.getLogger(__name__)
+
+ROLE = "agents"
+
+
+@dataclass(frozen=True)
+class FrameArrived:
+    """A StateFrame sample, still encoded (the host's loop decodes it)."""
+
+    payload: bytes
+
+
+@dataclass(frozen=True)
+class RunEnded:
+    end: messages.RunEnd
+
+
+Incoming = FrameArrived | RunEnded
+
+
+class HostLink:
+    """Subscriptions, the in-order event queue and the step publisher of one agent host.
+
+    Declare it before the liveliness token (:meth:`declare_alive`), so nothing the
+    world sends after admitting the host is missed.
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries) -> None:
+        self.session = session
+        self.keys = keys
+        self.name = name
+        self.deliveries = deliveries
+        self.incoming: queue.Queue[Incoming] = queue.Queue()
+        self._token: zenoh.LivelinessToken | None = None
+        self._subscribers = [
+            session.declare_subscriber(keys.state, self._on_state),
+            session.declare_subscriber(keys.end, self._on_end),
+            session.declare_subscriber(keys.deliveries_for(name), self._on_delivery),
+        ]
+        step_key = keys.step(ROLE, name)
+        self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
+
+    def declare_alive(self) -> None:
+        self._token = participant.declare_alive(self.session, self.keys, ROLE, self.name)
+
+    def next(self, timeout_s: float) -> Incoming | None:
+        """The next frame or run end, or None after `timeout_s` seconds without one."""
+        try:
+            return self.incoming.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def publish(self, step: messages.AgentStep, sim_time_ns: int) -> None:
+        self._publisher.put(step.encode(), attachment=zconfig.sim_time_attachment(sim_time_ns))
+
+    def close(self) -> None:
+        """Undeclare the token first (the world stops waiting at once), then everything else."""
+        if self._token is not None:
+            self._token.undeclare()
+            self._token = None
+        for subscriber in self._subscribers:
+            subscriber.undeclare()
+        self._subscribers = []
+        self._publisher.undeclare()
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        self.incoming.put(FrameArrived(sample.payload.to_bytes()))
+
+    def _on_end(self, sample: zenoh.Sample) -> None:
+        try:
+            end = messages.parse(messages.RunEnd, sample.payload.to_bytes())
+        except UtsimError as exc:
+            log.warning("ignoring malformed RunEnd: %s", exc)
+            return
+        self.incoming.put(RunEnded(end))
+        self.deliveries.close()
+
+    def _on_delivery(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            parts = self.keys.relative(key)
+            batch = messages.DeliveryBatch.decode(sample.payload.to_bytes())
+        except UtsimError as exc:
+            log.warning("ignoring delivery on %s: %s", key, exc)
+            return
+        self.deliveries.put(f"{MEDIUM_ROLE}/{parts[1]}", batch)

@@ -1,0 +1,135 @@
+"""What each UAV has heard: message counts and the last message from every sender.
+
+A compact, sorted struct-of-arrays table keyed by ``receiver_row << 32 | sender``,
+one entry per (receiver, sender) pair ever heard; a receiver's entries are
+contiguous, so a sense-and-avoid plug-in reads its neighbours as array slices.
+Batches merge in with numpy (searchsorted), with no per-delivery Python.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.rows import lookup
+from utsim import messages
+
+log = logging.getLogger(__name__)
+
+_SHIFT = np.uint64(32)
+
+
+@dataclass
+class Heard:
+    """Columns of last-heard messages, K entries (one per pair or per message)."""
+
+    sender: np.ndarray       # (K,) uint32 sender UAV id
+    msg_id: np.ndarray       # (K,) uint64
+    kind: np.ndarray         # (K,) uint32 MessageKind
+    tick: np.ndarray         # (K,) uint64 tick the message was sent in
+    sim_time_ns: np.ndarray  # (K,) uint64 sim time it was sent at
+    position: np.ndarray     # (K, 3) float32 metres, sender's position when sent
+    direction: np.ndarray    # (K, 3) float32 unit vector (zero when hovering)
+    speed_mps: np.ndarray    # (K,) float32
+    priority: np.ndarray     # (K,) uint32
+    battery: np.ndarray      # (K,) float32 charge 0..1
+
+    @classmethod
+    def empty(cls) -> Heard:
+        return cls.of([])
+
+    @classmethod
+    def of(cls, msgs: list[messages.UavMessage]) -> Heard:
+        """Columns of `msgs`, in their order (the one per-message Python pass over a batch)."""
+        def vecs(get: str) -> np.ndarray:
+            return np.array([(getattr(m, get).x, getattr(m, get).y, getattr(m, get).z) for m in msgs],
+                            dtype=np.float32).reshape(len(msgs), 3)
+
+        return cls(
+            sender=np.array([m.sender for m in msgs], dtype=np.uint32),
+            msg_id=np.array([m.msg_id for m in msgs], dtype=np.uint64),
+            kind=np.array([m.kind for m in msgs], dtype=np.uint32),
+            tick=np.array([m.tick for m in msgs], dtype=np.uint64),
+            sim_time_ns=np.array([m.sim_time_ns for m in msgs], dtype=np.uint64),
+            position=vecs("position"), direction=vecs("direction"),
+            speed_mps=np.array([m.speed_mps for m in msgs], dtype=np.float32),
+            priority=np.array([m.priority for m in msgs], dtype=np.uint32),
+            battery=np.array([m.battery for m in msgs], dtype=np.float32),
+        )
+
+    def take(self, index: np.ndarray) -> Heard:
+        return Heard(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
+
+    def put(self, index: np.ndarray, other: Heard) -> None:
+        """Overwrite entries `index` with `other`'s entries, in order."""
+        for name in self.__dataclass_fields__:
+            getattr(self, name)[index] = getattr(other, name)
+
+    def insert(self, index: np.ndarray, other: Heard) -> Heard:
+        """A new table with `other`'s entries inserted before positions `index` (np.insert)."""
+        return Heard(**{name: np.insert(getattr(self, name), index, getattr(other, name), axis=0)
+                        for name in self.__dataclass_fields__})
+
+
+class ReceivedTable:
+    """Per-UAV receive counters and last message per (receiver, sender), for N receivers."""
+
+    def __init__(self, ids: np.ndarray) -> None:
+        self.ids = ids
+        """(N,) uint32 receiver ids, ascending (the host's UAVs)."""
+        self.counts = np.zeros(ids.size, dtype=np.uint64)
+        """(N,) messages received by each UAV."""
+        self.keys = np.zeros(0, dtype=np.uint64)
+        """(K,) ascending receiver_row << 32 | sender."""
+        self.last = Heard.empty()
+        """(K,) the last message of each key's sender heard by its receiver."""
+
+    def add(self, batch: messages.DeliveryBatch) -> int:
+        """Merge a DeliveryBatch in; returns the number of deliveries kept."""
+        if batch.receivers.size == 0:
+            return 0
+        rows, found = lookup(self.ids, batch.receivers.astype(np.uint32))
+        if not found.all():
+            log.debug("delivery batch of tick %d names %d receivers this host does not fly",
+                      batch.tick, int((~found).sum()))
+        rows, index = rows[found], batch.message_index[found].astype(np.int64)
+        if rows.size == 0:
+            return 0
+        np.add.at(self.counts, rows, np.uint64(1))
+        heard = Heard.of(batch.messages).take(index)
+        keys = (rows.astype(np.uint64) << _SHIFT) | heard.sender.astype(np.uint64)
+        # Keep one delivery per key: the newest (latest send time, then the later in the batch).
+        order = np.lexsort((np.arange(keys.size), heard.sim_time_ns, keys))
+        keys, heard = keys[order], heard.take(order)
+        last = np.r_[keys[1:] != keys[:-1], True]
+        keys, heard = keys[last], heard.take(last)
+        self._merge(keys, heard)
+        return int(rows.size)
+
+    def _merge(self, keys: np.ndarray, heard: Heard) -> None:
+        at = np.searchsorted(self.keys, keys)
+        known = at < self.keys.size
+        known[known] = self.keys[at[known]] == keys[known]
+        # A known pair is overwritten unless the stored message is newer (media can deliver out of order).
+        update = known.copy()
+        update[known] = self.last.sim_time_ns[at[known]] <= heard.sim_time_ns[known]
+        self.last.put(at[update], heard.take(update))
+        fresh = ~known
+        if fresh.any():
+            self.keys = np.insert(self.keys, at[fresh], keys[fresh])
+            self.last = self.last.insert(at[fresh], heard.take(fresh))
+
+    def heard_by(self, receiver_id: int) -> Heard:
+        """The last message from every sender the UAV `receiver_id` has heard, by sender id."""
+        rows, found = lookup(self.ids, np.array([receiver_id], dtype=np.uint32))
+        if not found[0]:
+            return Heard.empty()
+        lo = np.searchsorted(self.keys, np.uint64(rows[0]) << _SHIFT)
+        hi = np.searchsorted(self.keys, np.uint64(rows[0] + 1) << _SHIFT)
+        return self.last.take(np.arange(lo, hi))
+
+    def count(self, receiver_id: int) -> int:
+        rows, found = lookup(self.ids, np.array([receiver_id], dtype=np.uint32))
+        return int(self.counts[rows[0]]) if found[0] else 0

@@ -1,0 +1,287 @@
+"""The autopilots against a point-mass world with the world's own equations.
+
+    a = F/m + (0, 0, -g) - (drag/m) v,  semi-implicit Euler, dt = 0.02 s, ground at z = 0
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from agents.autopilot import Autopilots, Command, Gains
+from agents.control import ControlGains, clip_thrust
+from agents.plan import Mode
+from agents.rows import Observation
+from utsim import messages
+from utsim.scenario import Uav, UavType, parse_action
+from utsim.scenario.model import GRAVITY_MPS2, Source
+
+STEP_NS = 20_000_000
+DT_S = STEP_NS * 1e-9
+TICKS_PER_S = 50
+SOURCE = Source("test.xml", 1)
+
+
+def uav(uav_id: int, position: Sequence[float] | np.ndarray, commands: Sequence[str] = (), *,
+        kind: UavType | None = None, powered: bool = True) -> Uav:
+    actions = tuple(parse_action(c, SOURCE) for c in commands)
+    x, y, z = (float(p) for p in position)
+    return Uav(uav_id, f"uav {uav_id}", kind or UavType(), (x, y, z), 0.0, actions, SOURCE, powered=powered)
+
+
+def autopilots(uavs: Sequence[Uav], period_s: float = 5.0) -> Autopilots:
+    return Autopilots.for_uavs(uavs, int(period_s * 1e9))
+
+
+class PointMassWorld:
+    """The world's flight dynamics for N point masses, and the frames it would publish."""
+
+    def __init__(self, uavs: Sequence[Uav], mass_factor: float = 1.0) -> None:
+        self.position = np.array([u.position for u in uavs], dtype=float)
+        self.velocity = np.zeros_like(self.position)
+        self.mass_kg = np.array([u.type.mass_kg for u in uavs]) * mass_factor
+        self.drag = np.array([u.type.drag_n_per_mps for u in uavs])
+        self.collided = np.zeros(len(uavs), dtype=bool)
+        self.tick = 0
+
+    def airborne(self) -> np.ndarray:
+        return self.position[:, 2] > 0.0
+
+    def observe(self, sim_time_offset_ns: int = 0) -> Observation:
+        status = np.where(self.airborne(), messages.AIRBORNE, 0) | np.where(self.collided, messages.COLLIDED, 0)
+        return Observation(self.tick, self.tick * STEP_NS + sim_time_offset_ns, STEP_NS,
+                           self.position.astype(np.float32).astype(float),
+                           self.velocity.astype(np.float32).astype(float), status.astype(np.uint32))
+
+    def apply(self, force_n: np.ndarray) -> None:
+        accel = force_n / self.mass_kg[:, None] - (self.drag / self.mass_kg)[:, None] * self.velocity
+        accel[:, 2] -= GRAVITY_MPS2
+        self.velocity += accel * DT_S
+        self.position += self.velocity * DT_S
+        grounded = self.position[:, 2] <= 0.0
+        self.position[grounded, 2] = 0.0
+        self.velocity[grounded] = 0.0
+        self.tick += 1
+
+
+def fly(pilots: Autopilots, world: PointMassWorld, seconds: float) -> list[tuple[Observation, Command]]:
+    """Run the closed loop; returns what was observed and commanded at every tick."""
+    log = []
+    for _ in range(int(seconds * TICKS_PER_S)):
+        obs = world.observe()
+        command = pilots.step(obs)
+        log.append((obs, command))
+        world.apply(command.force.astype(float))
+    return log
+
+
+def first_tick(log: list[tuple[Observation, Command]], flag: int, row: int = 0) -> int | None:
+    return next((obs.tick for obs, cmd in log if cmd.flags[row] & flag), None)
+
+
+# -- control -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("speed_mps, mass_kg", [(5.0, 1.5), (5.0, 4.0), (12.0, 1.5)])
+def test_a_130_m_move_arrives_without_overshoot_and_stays(speed_mps: float, mass_kg: float) -> None:
+    start = np.array([0.0, 0.0, 40.0])
+    target = np.array([90.0, 90.0, 55.0])  # 128 m away, diagonally, climbing
+    # The file's y is up: "move xX yY zZ" is world (X, Z, Y).
+    craft = uav(1, start, [f"setSpeed {speed_mps}", f"move x{target[0]} y{target[2]} z{target[1]}"],
+                kind=UavType(mass_kg=mass_kg))
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 130 / speed_mps + 15)
+
+    positions = np.array([obs.position[0] for obs, _ in log])
+    heading = (target - start) / np.linalg.norm(target - start)
+    beyond_m = (positions - target) @ heading
+    assert beyond_m.max() < 1.0
+    done = first_tick(log, messages.PLAN_DONE)
+    assert done is not None
+    after = positions[done:]
+    assert np.linalg.norm(after - target, axis=1).max() < 0.3
+    speeds = np.array([np.linalg.norm(obs.velocity[0]) for obs, _ in log])
+    assert speeds.max() < speed_mps * 1.05
+    assert np.linalg.norm(world.position[0] - target) < 0.05
+
+
+def test_a_derivative_term_does_not_spoil_convergence() -> None:
+    craft = uav(1, (0, 0, 30), ["move x40 y30 z0"])
+    world = PointMassWorld([craft])
+    pilots = Autopilots.for_uavs([craft], 5_000_000_000, Gains(control=ControlGains(kd=0.3)))
+    log = fly(pilots, world, 15)
+    assert max(obs.position[0, 0] for obs, _ in log) < 41.0
+    assert np.linalg.norm(world.position[0] - (40, 0, 30)) < 0.3
+
+
+def test_a_heavier_uav_than_modelled_still_holds_its_target() -> None:
+    """The integral term absorbs what the feed-forward gets wrong (here 10 % of the weight)."""
+    craft = uav(1, (0, 0, 30), ["move x20 y30 z0"])
+    world = PointMassWorld([craft], mass_factor=1.1)
+    fly(autopilots([craft]), world, 20)
+    assert np.linalg.norm(world.position[0] - (20, 0, 30)) < 0.3
+
+
+def test_takeoff_then_land_reaches_the_ground_and_idles_powered() -> None:
+    craft = uav(1, (5, 5, 0), ["takeoff 12", "land"])
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 30)
+
+    heights = np.array([obs.position[0, 2] for obs, _ in log])
+    assert abs(heights.max() - 12.0) < 0.3
+    assert not world.airborne()[0]
+    assert np.allclose(world.position[0, :2], (5, 5), atol=0.05)
+    last = log[-1][1]
+    assert np.all(last.force == 0.0)
+    assert last.flags[0] == messages.POWERED | messages.PLAN_DONE
+    descent = np.array([obs.velocity[0, 2] for obs, _ in log])
+    assert descent.min() > -1.6  # about 1.5 m/s down, slowing near the ground
+    touchdown = next(i for i, (obs, _) in enumerate(log) if i > 10 and obs.position[0, 2] == 0.0)
+    assert -0.5 < log[touchdown - 1][0].velocity[0, 2] < 0.0
+
+
+def test_power_off_cuts_force_and_the_uav_falls() -> None:
+    craft = uav(1, (0, 0, 20), ["wait 1", "powerOff"])
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 3)
+
+    off = first_tick(log, messages.PLAN_DONE)
+    assert off == TICKS_PER_S
+    for _, cmd in log[off:]:
+        assert np.all(cmd.force == 0.0)
+        assert cmd.flags[0] == messages.PLAN_DONE
+    assert all(cmd.flags[0] & messages.POWERED for _, cmd in log[:off])
+    fallen_m = log[off][0].position[0, 2] - log[off + TICKS_PER_S][0].position[0, 2]
+    assert 0.9 * 0.5 * GRAVITY_MPS2 < fallen_m < 0.5 * GRAVITY_MPS2 + 0.2  # free fall (and a little drag)
+
+
+def test_a_collided_uav_gets_no_force_and_counts_as_done() -> None:
+    craft = uav(1, (0, 0, 20), ["move x50 y20 z0"])
+    world = PointMassWorld([craft])
+    pilots = autopilots([craft], period_s=0.1)
+    fly(pilots, world, 1)
+    world.collided[0] = True
+    command = pilots.step(world.observe())
+    assert np.all(command.force == 0.0)
+    assert command.flags[0] & messages.PLAN_DONE
+    assert not fly(pilots, world, 1)[-1][1].transmissions
+
+
+def test_thrust_is_clipped_keeping_vertical_support_first() -> None:
+    force = np.array([[30.0, 40.0, 10.0], [0.0, 0.0, 80.0], [3.0, 4.0, 5.0], [1.0, 0.0, -5.0]])
+    clipped, hit = clip_thrust(force, np.full(4, 20.0))
+    assert np.allclose(clipped[0], (6.0 * np.sqrt(3), 8.0 * np.sqrt(3), 10.0))
+    assert np.allclose(clipped[1], (0.0, 0.0, 20.0))
+    assert np.allclose(clipped[2], force[2])
+    assert np.allclose(clipped[3], (1.0, 0.0, 0.0))
+    assert hit.tolist() == [True, True, False, True]
+    assert np.all(np.linalg.norm(clipped, axis=1) <= 20.0 + 1e-9)
+
+
+def test_the_battery_drains_by_hover_power_times_thrust_over_weight() -> None:
+    kind = UavType(battery_wh=10.0, hover_power_w=180.0)
+    craft = uav(1, (0, 0, 10), [], kind=kind)
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 10)
+    # Hovering pushes m g: 180 W for 10 s out of 10 Wh.
+    assert log[-1][1].battery[0] == pytest.approx(1.0 - 180.0 * 10 / 3600 / 10.0, rel=1e-4)
+
+
+# -- plan sequencing ---------------------------------------------------------------------------
+
+def test_a_uav_without_commands_is_done_from_the_start_and_hovers() -> None:
+    craft = uav(1, (3, 4, 25))
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 5)
+    assert all(cmd.flags[0] == messages.POWERED | messages.PLAN_DONE for _, cmd in log)
+    assert np.linalg.norm(world.position[0] - (3, 4, 25)) < 0.01
+
+
+def test_wait_lasts_its_seconds_of_sim_time() -> None:
+    craft = uav(1, (0, 0, 10), ["wait 1.5"])
+    log = fly(autopilots([craft]), PointMassWorld([craft]), 3)
+    assert first_tick(log, messages.PLAN_DONE) == int(1.5 * TICKS_PER_S)
+
+
+def test_commands_run_in_order_setspeed_move_wait_land() -> None:
+    craft = uav(1, (0, 0, 10), ["setSpeed 3", "move x30 y10 z0", "wait 2", "land"])
+    pilots = autopilots([craft])
+    world = PointMassWorld([craft])
+    modes: list[tuple[int, Mode]] = []
+    log = []
+    for _ in range(40 * TICKS_PER_S):
+        obs = world.observe()
+        cmd = pilots.step(obs)
+        log.append((obs, cmd))
+        mode = Mode(pilots.plan.mode[0])
+        if not modes or modes[-1][1] != mode:
+            modes.append((obs.tick, mode))
+        world.apply(cmd.force.astype(float))
+
+    assert [m for _, m in modes] == [Mode.MOVE, Mode.HOLD, Mode.LAND, Mode.IDLE]
+    (_, _), (arrived, _), (landing, _), (landed, _) = modes
+    assert landing - arrived == 2 * TICKS_PER_S
+    speeds = [np.linalg.norm(obs.velocity[0]) for obs, _ in log[:arrived]]
+    assert 2.9 < max(speeds) < 3.15
+    assert np.linalg.norm(log[arrived][0].position[0] - (30, 0, 10)) < 0.3
+    assert first_tick(log, messages.PLAN_DONE) == landed
+    assert not world.airborne()[0]
+
+
+def test_power_on_after_power_off_in_the_air_holds_where_it_is() -> None:
+    craft = uav(1, (0, 0, 50), ["powerOff", "wait 0.5", "powerOn", "wait 5"])
+    world = PointMassWorld([craft])
+    log = fly(autopilots([craft]), world, 6)
+    resumed = int(0.5 * TICKS_PER_S)
+    assert log[resumed][1].flags[0] & messages.POWERED
+    assert abs(world.position[0, 2] - log[resumed][0].position[0, 2]) < 0.3
+
+
+# -- periodic broadcast ------------------------------------------------------------------------
+
+def test_periodic_broadcasts_go_out_every_period_with_sender_sequence_ids() -> None:
+    uavs = [uav(2, (10, 0, 20)), uav(1, (0, 0, 20), ["move x100 y20 z0"]), uav(3, (0, 5, 20), powered=False)]
+    pilots = autopilots(uavs, period_s=5.0)
+    log = fly(pilots, PointMassWorld(sorted(uavs, key=lambda u: u.id)), 16)
+
+    sent = [(obs.tick, m) for obs, cmd in log for m in cmd.transmissions]
+    assert sorted({tick for tick, _ in sent}) == [250, 500, 750]
+    assert [(m.sender, m.msg_id) for tick, m in sent if tick == 250] == [(1, 1 << 32 | 1), (2, 2 << 32 | 1)]
+    assert [m.msg_id for _, m in sent if m.sender == 1] == [1 << 32 | 1, 1 << 32 | 2, 1 << 32 | 3]
+    for tick, m in sent:
+        assert m.kind == messages.MessageKind.Value("MESSAGE_PERIODIC")
+        assert m.receiver == 0 and m.tick == tick and m.sim_time_ns == tick * STEP_NS
+        assert m.priority == 1 and 0.9 < m.battery < 1.0
+    moving = next(m for _, m in sent if m.sender == 1)
+    assert moving.speed_mps == pytest.approx(5.0, abs=0.05)
+    assert (moving.direction.x, moving.direction.y, moving.direction.z) == pytest.approx((1, 0, 0), abs=1e-3)
+    hovering = next(m for _, m in sent if m.sender == 2)
+    assert (hovering.direction.x, hovering.direction.y, hovering.direction.z) == (0, 0, 0)
+    assert (hovering.position.x, hovering.position.y, hovering.position.z) == pytest.approx((10, 0, 20), abs=1e-3)
+
+
+@pytest.mark.parametrize("period_s, expected_ticks", [
+    (0.1, [5, 10, 15]),    # an exact number of steps
+    (0.05, [3, 6, 9]),     # 2.5 steps: rounded up to 3
+    (0.001, [1, 2, 3]),    # shorter than a step: every tick
+])
+def test_the_period_is_rounded_to_whole_steps(period_s: float, expected_ticks: list[int]) -> None:
+    craft = uav(1, (0, 0, 10))
+    log = fly(autopilots([craft], period_s=period_s), PointMassWorld([craft]), 0.4)
+    assert [obs.tick for obs, cmd in log if cmd.transmissions][:3] == expected_ticks
+
+
+def test_a_host_joining_late_broadcasts_at_the_next_multiple_of_the_period() -> None:
+    craft = uav(1, (0, 0, 10))
+    pilots = autopilots([craft], period_s=5.0)
+    world = PointMassWorld([craft])
+    late_ns = 7_000_000_000
+    ticks = []
+    for _ in range(5 * TICKS_PER_S):
+        obs = world.observe(late_ns)
+        command = pilots.step(obs)
+        if command.transmissions:
+            ticks.append(obs.sim_time_ns)
+        world.apply(command.force.astype(float))
+    assert ticks == [10_000_000_000]

@@ -1,0 +1,204 @@
+"""An agent host against a fake world (and fake medium) over zenoh on loopback.
+
+The test session plays the world: it answers the join queryable with the paper's
+basic scenario, waits for the host's liveliness token, publishes StateFrames,
+integrates the forces of each AgentStep with the world's equations and relays the
+host's transmissions back as a medium would. It ends the run with RunEnd.
+"""
+
+from __future__ import annotations
+
+import queue
+import signal
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from agents.host import AgentHostConfig, main
+from utsim import messages, scenario, zconfig
+from utsim.keys import Keys
+from utsim.scenario import Move
+from utsim.scenario.model import GRAVITY_MPS2
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
+STEP_NS = 20_000_000
+DT_S = STEP_NS * 1e-9
+HOST = "pilots"
+MEDIUM = "fake"
+MAX_TICKS = 2000
+PERIODIC_TICKS = 250  # the scenario's 5 s period
+
+
+class FakeWorld:
+    """The world's side of the protocol, run from the test thread."""
+
+    def __init__(self, run_id: str, port: int, lockstep: bool = True) -> None:
+        self.keys = Keys(run_id)
+        self.lockstep = lockstep
+        self.xml = SCENARIO.read_bytes()
+        self.scenario = scenario.loads(self.xml, SCENARIO.name)
+        self.session = zconfig.open_session(zconfig.ZenohOptions(listen=(zconfig.loopback_endpoint(port),)))
+        self.joined: queue.Queue[messages.JoinRequest] = queue.Queue()
+        self.alive = threading.Event()
+        self.gone = threading.Event()
+        self.steps: queue.Queue[tuple[messages.AgentStep, int | None]] = queue.Queue()
+        self._declared: list[zenoh.Queryable[None] | zenoh.Subscriber[None]] = [
+            self.session.declare_queryable(self.keys.join, self._on_join),
+            self.session.liveliness().declare_subscriber(self.keys.alive("agents", HOST), self._on_alive),
+            self.session.declare_subscriber(self.keys.step("agents", HOST), self._on_step),
+        ]
+        self.state = zconfig.publisher(self.session, self.keys.state)
+        self.deliver = zconfig.publisher(self.session, self.keys.deliveries(MEDIUM, HOST))
+        self.end = zconfig.publisher(self.session, self.keys.end)
+        uavs = self.scenario.uavs
+        self.ids = np.array([u.id for u in uavs], dtype=np.uint32)
+        self.position = np.array([u.position for u in uavs], dtype=float)
+        self.velocity = np.zeros_like(self.position)
+        self.mass_kg = np.array([u.type.mass_kg for u in uavs])
+        self.drag = np.array([u.type.drag_n_per_mps for u in uavs])
+        self.flags = np.zeros(len(uavs), dtype=np.uint32)
+
+    def _on_join(self, query: zenoh.Query) -> None:
+        request = messages.parse(messages.JoinRequest, query.payload.to_bytes() if query.payload else b"")
+        self.joined.put(request)
+        reply = messages.JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
+                                   scenario_xml=self.xml, seed=1, step_ns=STEP_NS, lockstep=self.lockstep,
+                                   owned_ids=self.ids.tolist())
+        query.reply(self.keys.join, reply.SerializeToString())
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.set()
+        else:
+            self.gone.set()
+
+    def _on_step(self, sample: zenoh.Sample) -> None:
+        self.steps.put((messages.AgentStep.decode(sample.payload.to_bytes()), zconfig.read_sim_time(sample)))
+
+    def publish_frame(self, tick: int, answered: tuple[str, ...]) -> None:
+        status = np.where(self.position[:, 2] > 0, messages.AIRBORNE, 0).astype(np.uint32) | self.flags
+        frame = messages.StateFrame(tick, tick * STEP_NS, STEP_NS, self.lockstep, answered, self.ids,
+                                    self.position.astype(np.float32), self.velocity.astype(np.float32),
+                                    status, np.ones(self.ids.size, dtype=np.float32))
+        self.state.put(frame.encode(), attachment=zconfig.sim_time_attachment(tick * STEP_NS))
+
+    def apply(self, step: messages.AgentStep) -> None:
+        order = np.searchsorted(self.ids, step.ids)
+        force = np.zeros_like(self.position)
+        force[order] = step.force
+        accel = force / self.mass_kg[:, None] - (self.drag / self.mass_kg)[:, None] * self.velocity
+        accel[:, 2] -= GRAVITY_MPS2
+        self.velocity += accel * DT_S
+        self.position += self.velocity * DT_S
+        self.flags[order] = step.flags
+
+    def relay(self, tick: int, step: messages.AgentStep) -> None:
+        """As the medium would on frame tick+1: every transmission reaches every other UAV."""
+        receivers, index = [], []
+        for i, msg in enumerate(step.transmissions):
+            for uav in self.ids:
+                if uav != msg.sender:
+                    receivers.append(uav)
+                    index.append(i)
+        batch = messages.DeliveryBatch(tick + 1, HOST, np.array(receivers, dtype=np.uint32),
+                                       np.array(index, dtype=np.uint32), list(step.transmissions))
+        self.deliver.put(batch.encode(), attachment=zconfig.sim_time_attachment((tick + 1) * STEP_NS))
+
+    def finish(self, tick: int) -> None:
+        end = messages.RunEnd(tick=tick, sim_time_ns=tick * STEP_NS, reason="test over")
+        self.end.put(end.SerializeToString(), attachment=zconfig.sim_time_attachment(tick * STEP_NS))
+
+    def close(self) -> None:
+        for declared in self._declared:
+            declared.undeclare()
+        self.session.close()
+
+
+def targets(world: FakeWorld) -> np.ndarray:
+    return np.array([[a.target for a in u.actions if isinstance(a, Move)][-1] for u in world.scenario.uavs])
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("lockstep", [True, False], ids=["lockstep", "real-time"])
+def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockstep: bool) -> None:
+    port = zconfig.free_port()
+    world = FakeWorld("agents-host-test", port, lockstep)
+    result: dict[str, int] = {}
+    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=5.0)
+    options = zconfig.ZenohOptions(connect=(zconfig.loopback_endpoint(port),))
+    host = threading.Thread(target=lambda: result.update(code=main(config, options)), daemon=True)
+    tick = 0
+    try:
+        host.start()
+        request = world.joined.get(timeout=15)
+        assert (request.role, request.name) == ("agents", HOST)
+        assert world.alive.wait(timeout=15)
+
+        answered: tuple[str, ...] = ()
+        sent: list[messages.UavMessage] = []
+        while tick < MAX_TICKS:
+            world.publish_frame(tick, answered)
+            step, sim_time_ns = world.steps.get(timeout=10)
+            assert (step.tick, step.host, sim_time_ns) == (tick, HOST, tick * STEP_NS)
+            assert step.ids.tolist() == [1, 2, 3] and step.force.shape == (3, 3)
+            world.apply(step)
+            world.relay(tick, step)
+            sent += step.transmissions
+            answered = (f"agents/{HOST}", f"medium/{MEDIUM}")
+            if np.all(step.flags & messages.PLAN_DONE):
+                break
+            tick += 1
+        world.finish(tick)
+        host.join(timeout=15)
+    finally:
+        if host.is_alive():
+            world.finish(tick)
+            host.join(timeout=15)
+        world.close()
+
+    assert not host.is_alive()
+    assert result == {"code": 0}
+    assert tick < MAX_TICKS, "the UAVs did not finish their plans"
+    assert np.linalg.norm(world.position - targets(world), axis=1).max() < 0.3
+    assert world.steps.empty()
+    periodic_ticks = sorted({m.tick for m in sent})
+    assert periodic_ticks == list(range(PERIODIC_TICKS, tick + 1, PERIODIC_TICKS))
+    assert [m.msg_id for m in sent if m.sender == 1][:2] == [1 << 32 | 1, 1 << 32 | 2]
+
+
+HOST_PROCESS = """
+import logging, sys
+from agents.host import AgentHostConfig, main
+from utsim.zconfig import ZenohOptions
+logging.basicConfig(level=logging.INFO)
+sys.exit(main(AgentHostConfig(run_id=sys.argv[1], name=sys.argv[2]), ZenohOptions(connect=(sys.argv[3],))))
+"""
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_an_interrupted_host_leaves_the_run_and_exits_130(signum: signal.Signals) -> None:
+    port = zconfig.free_port()
+    world = FakeWorld("agents-signal-test", port)
+    endpoint = zconfig.loopback_endpoint(port)
+    process = subprocess.Popen([sys.executable, "-c", HOST_PROCESS, world.keys.run_id, HOST, endpoint],
+                               cwd=SCENARIO.parents[2], stderr=subprocess.PIPE, text=True)
+    try:
+        assert world.alive.wait(timeout=30)
+        world.publish_frame(0, ())
+        step, _ = world.steps.get(timeout=10)
+        assert step.tick == 0
+        process.send_signal(signum)
+        _, stderr = process.communicate(timeout=15)
+        assert process.returncode == 130, stderr
+        assert world.gone.wait(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+        world.close()
