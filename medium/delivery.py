@@ -1,0 +1,153 @@
+"""One medium tick: the transmissions of the agent steps, delivered with frame positions.
+
+Pure functions over wire records, no zenoh: :func:`deliver` takes the state frame,
+the agent steps whose transmissions it handles (already in deterministic order) and
+the hosts to answer, and returns one DeliveryBatch per host and the MediumStep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from medium.range import BROADCAST, NOWHERE, ReachModel, reach
+from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage
+from utsim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class TickOutput:
+    """What the medium publishes for one tick."""
+
+    batches: dict[str, DeliveryBatch]
+    """One batch per answered agent host (possibly empty), by host name."""
+    step: MediumStep
+    unroutable: int = 0
+    """Links to receivers whose agent host is not among those answered (counted as dropped)."""
+
+
+class HostMap:
+    """Which agent host flies each UAV id, learnt from the ids of the AgentSteps seen."""
+
+    def __init__(self) -> None:
+        self._codes = np.full(1, -1, np.int32)   # (max id + 1,) host code per UAV id, -1 unknown
+        self._names: list[str] = []
+        self._index: dict[str, int] = {}
+
+    def code(self, host: str) -> int:
+        if host not in self._index:
+            self._index[host] = len(self._names)
+            self._names.append(host)
+        return self._index[host]
+
+    def update(self, step: AgentStep) -> None:
+        if step.ids.size == 0:
+            return
+        top = int(step.ids.max())
+        if top >= self._codes.size:
+            self._codes = np.concatenate([self._codes, np.full(top + 1 - self._codes.size, -1, np.int32)])
+        self._codes[step.ids.astype(np.int64)] = self.code(step.host)
+
+    def codes_of(self, ids: np.ndarray) -> np.ndarray:
+        """(K,) host code of each UAV id, -1 where no host is known."""
+        ids = np.asarray(ids, np.int64)
+        out = np.full(ids.size, -1, np.int32)
+        inside = ids < self._codes.size
+        out[inside] = self._codes[ids[inside]]
+        return out
+
+
+def tx_ranges_by_id(scenario: Scenario) -> np.ndarray:
+    """(N + 1,) transmit range in metres of each UAV id (index 0 unused, 0 m)."""
+    out = np.zeros(len(scenario.uavs) + 1, np.float64)
+    for uav in scenario.uavs:
+        out[uav.id] = uav.type.tx_range_m
+    return out
+
+
+def active_mask(status: np.ndarray) -> np.ndarray:
+    """(N,) bool: powered, not collided, not lost."""
+    status = np.asarray(status, np.uint32)
+    return ((status & POWERED) != 0) & ((status & (COLLIDED | LOST)) == 0)
+
+
+def rows_of(frame_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(K,) int64 frame row of each id, NOWHERE for ids not in the frame."""
+    ids = np.asarray(ids, np.int64)
+    frame_ids = np.asarray(frame_ids, np.int64)
+    if frame_ids.size == 0:
+        return np.full(ids.size, NOWHERE, np.int64)
+    order = np.argsort(frame_ids, kind="stable")
+    sorted_ids = frame_ids[order]
+    at = np.minimum(np.searchsorted(sorted_ids, ids), sorted_ids.size - 1)
+    found = sorted_ids[at] == ids
+    return np.where(found, order[at], NOWHERE).astype(np.int64)
+
+
+def gather(steps: Iterable[AgentStep]) -> list[UavMessage]:
+    """Transmissions of the steps, in step order then order within each step."""
+    return [m for step in steps for m in step.transmissions]
+
+
+def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np.ndarray,
+             dropped: np.ndarray) -> MediumStep:
+    m = len(messages)
+    return MediumStep(
+        tick=tick, name=name,
+        msg_ids=np.fromiter((x.msg_id for x in messages), np.uint64, m),
+        kinds=np.fromiter((x.kind for x in messages), np.uint32, m),
+        senders=np.fromiter((x.sender for x in messages), np.uint32, m),
+        priorities=np.fromiter((x.priority for x in messages), np.uint32, m),
+        delivered=delivered.astype(np.uint32), dropped=dropped.astype(np.uint32),
+        sent_ticks=np.fromiter((x.tick for x in messages), np.uint64, m))
+
+
+def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts: Sequence[str],
+            tx_range_by_id: np.ndarray, host_map: HostMap, model: ReachModel = reach) -> TickOutput:
+    """Deliver `messages` among the UAVs of `frame`, batched for each of `hosts`.
+
+    Args:
+        frame: the state frame of this tick; its positions and status are used.
+        name: this medium's name, written into the MediumStep.
+        messages: the transmissions to handle, in deterministic order.
+        hosts: the agent hosts that get a DeliveryBatch (each one, even when empty).
+        tx_range_by_id: (max id + 1,) transmit range in metres per sender id.
+        host_map: the host of each UAV id, for routing.
+        model: the reach model (range only by default).
+    """
+    m = len(messages)
+    targets = sorted(set(hosts))
+    empty = np.zeros(0, np.uint32)
+    batches = {h: DeliveryBatch(frame.tick, h, empty, empty, []) for h in targets}
+    if m == 0:
+        return TickOutput(batches, MediumStep.empty(frame.tick, name))
+
+    sender_ids = np.fromiter((x.sender for x in messages), np.int64, m)
+    receiver_ids = np.fromiter((x.receiver for x in messages), np.int64, m)
+    sender = rows_of(frame.ids, sender_ids)
+    receiver = np.where(receiver_ids == 0, BROADCAST, rows_of(frame.ids, receiver_ids))
+    known_sender = (sender_ids >= 0) & (sender_ids < tx_range_by_id.size)
+    tx = np.where(known_sender, tx_range_by_id[np.clip(sender_ids, 0, tx_range_by_id.size - 1)], 0.0)
+    links = model(frame.position, active_mask(frame.status), sender, receiver, tx)
+
+    # Route every link to the host that flies its receiver; links to other hosts are missed.
+    rx_ids = frame.ids[links.receiver].astype(np.int64)
+    link_host = host_map.codes_of(rx_ids)
+    target_codes = np.array([host_map.code(h) for h in targets], np.int32)
+    routable = np.isin(link_host, target_codes)
+    msg, rx_ids, link_host = links.message[routable], rx_ids[routable], link_host[routable]
+    delivered = np.bincount(msg, minlength=m).astype(np.uint32)
+    dropped = links.dropped + (links.delivered - delivered)
+
+    for host, code in zip(targets, target_codes, strict=True):
+        mine = link_host == code
+        if not mine.any():
+            continue
+        used = np.unique(msg[mine])
+        batches[host] = DeliveryBatch(frame.tick, host, rx_ids[mine].astype(np.uint32),
+                                      np.searchsorted(used, msg[mine]).astype(np.uint32),
+                                      [messages[int(i)] for i in used])
+    return TickOutput(batches, _outcome(frame.tick, name, messages, delivered, dropped),
+                      unroutable=int((~routable).sum()))

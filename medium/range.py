@@ -1,0 +1,124 @@
+"""Who hears a transmission: the range model of the Space Communication Medium.
+
+A message reaches a receiver when the receiver is active (powered, not collided, not
+lost), is not the sender, and lies within the sender's transmit range of the sender's
+position. A broadcast has every other active UAV as candidate receiver; a unicast has
+only its addressee. The decision is one pure, vectorized function over the whole tick:
+a k-d tree of the active UAVs answers the broadcast neighbour queries (never N x N),
+unicasts are a row-wise distance test.
+
+Fading and congestion models can be added later as further :class:`ReachModel`
+callables (for instance one that calls :func:`reach` and then thins the links it
+returns); the medium takes any callable with this signature.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+BROADCAST = -1
+"""Receiver row of a broadcast message."""
+NOWHERE = -2
+"""Sender or receiver row of a UAV that is not in the frame: it has no position."""
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The links of one tick, ordered by message, then by receiver row.
+
+    ``message`` and ``receiver`` have one entry per (message, receiver) delivery;
+    ``delivered`` and ``dropped`` one entry per message.
+    """
+
+    message: np.ndarray    # (L,) int64 index into the tick's messages
+    receiver: np.ndarray   # (L,) int64 row of the receiving UAV in the frame
+    delivered: np.ndarray  # (M,) uint32 receivers reached
+    dropped: np.ndarray    # (M,) uint32 active candidate receivers not reached
+
+    @classmethod
+    def nothing(cls, n_messages: int) -> Reach:
+        empty = np.zeros(0, np.int64)
+        zeros = np.zeros(n_messages, np.uint32)
+        return cls(empty, empty, zeros, zeros.copy())
+
+
+class ReachModel(Protocol):
+    """Decides which candidate receivers each message of a tick reaches."""
+
+    def __call__(self, positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray,
+                 receiver: np.ndarray, tx_range_m: np.ndarray) -> Reach: ...
+
+
+def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, receiver: np.ndarray,
+          tx_range_m: np.ndarray) -> Reach:
+    """Range-only reach of M messages among N UAVs.
+
+    Args:
+        positions_m: (N, 3) UAV positions, metres, world frame.
+        active: (N,) bool, the UAVs that can receive (powered, not collided, not lost).
+        sender: (M,) int row of each message's sender, or NOWHERE.
+        receiver: (M,) int row of each message's addressee, BROADCAST, or NOWHERE.
+        tx_range_m: (M,) the sender's transmit range, metres; a receiver at exactly
+            this distance is reached.
+
+    Returns:
+        The links, ordered by message then receiver row, and per-message counts.
+    """
+    sender = np.asarray(sender, np.int64)
+    receiver = np.asarray(receiver, np.int64)
+    tx_range_m = np.asarray(tx_range_m, np.float64)
+    active = np.asarray(active, bool)
+    n_messages = sender.size
+    if n_messages == 0:
+        return Reach.nothing(0)
+    pos = np.asarray(positions_m, np.float64).reshape(-1, 3)
+    known = sender >= 0
+    sender_active = np.zeros(n_messages, bool)
+    sender_active[known] = active[sender[known]]
+
+    # Candidates: every other active UAV for a broadcast, the active addressee for a unicast.
+    is_bcast = receiver == BROADCAST
+    unicast = ~is_bcast & (receiver >= 0)
+    candidates = np.zeros(n_messages, np.int64)
+    candidates[is_bcast] = int(active.sum()) - sender_active[is_bcast]
+    uni_ok = np.zeros(n_messages, bool)
+    uni_ok[unicast] = active[receiver[unicast]] & (receiver[unicast] != sender[unicast])
+    candidates[unicast] = uni_ok[unicast]
+
+    parts_msg: list[np.ndarray] = []
+    parts_rx: list[np.ndarray] = []
+
+    bcast = np.flatnonzero(is_bcast & known)
+    active_rows = np.flatnonzero(active)
+    if bcast.size and active_rows.size:
+        tree = cKDTree(pos[active_rows])
+        hits = tree.query_ball_point(pos[sender[bcast]], r=tx_range_m[bcast], return_sorted=True)
+        counts = np.fromiter((len(h) for h in hits), np.int64, bcast.size)
+        if counts.sum():
+            rows = active_rows[np.concatenate([np.asarray(h, np.int64) for h in hits])]
+            msgs = np.repeat(bcast, counts)
+            keep = rows != sender[msgs]
+            parts_msg.append(msgs[keep])
+            parts_rx.append(rows[keep])
+
+    uni = np.flatnonzero(unicast & known & uni_ok)
+    if uni.size:
+        gap = pos[receiver[uni]] - pos[sender[uni]]
+        inside = np.einsum("ij,ij->i", gap, gap) <= tx_range_m[uni] ** 2
+        parts_msg.append(uni[inside])
+        parts_rx.append(receiver[uni[inside]])
+
+    if parts_msg:
+        msg = np.concatenate(parts_msg)
+        rx = np.concatenate(parts_rx)
+        order = np.lexsort((rx, msg))
+        msg, rx = msg[order], rx[order]
+    else:
+        msg = rx = np.zeros(0, np.int64)
+    delivered = np.bincount(msg, minlength=n_messages).astype(np.uint32)
+    dropped = (candidates - delivered).astype(np.uint32)
+    return Reach(msg, rx, delivered, dropped)

@@ -1,0 +1,235 @@
+"""The Space Communication Medium service: who hears what, tick by tick.
+
+On StateFrame k the medium takes the AgentSteps of tick k-1 (lockstep: waits for
+exactly the agent hosts the frame lists as answered; real time: every step of an
+earlier tick that arrived and was not handled yet), delivers their transmissions with
+frame k positions, publishes one DeliveryBatch per answered agent host (possibly
+empty; in real time also to every host it has heard from) and then its MediumStep k.
+See docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+import zenoh
+
+from medium.arrivals import StepArrivals
+from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
+from medium.garbage import DropCounter
+from medium.range import ReachModel, reach
+from utsim.errors import UtsimError, WireError
+from utsim.keys import Keys, check_name
+from utsim.messages import AgentStep, RunEnd, StateFrame, parse
+from utsim.participant import declare_alive, join
+from utsim.scenario import Scenario, loads
+from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
+
+log = logging.getLogger(__name__)
+
+ROLE = "medium"
+POLL_S = 0.2
+"""How often the serving loop looks at its stop event, seconds."""
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class MediumConfig:
+    run_id: str
+    name: str = "medium"
+    join_timeout_s: float = 30.0
+    """How long to keep asking the world to admit us, seconds."""
+    wait_timeout_s: float = 10.0
+    """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds."""
+
+
+class _End:
+    """Marker queued behind the last frame when RunEnd arrives."""
+
+    def __init__(self, run_end: RunEnd) -> None:
+        self.run_end = run_end
+
+
+class Medium:
+    """The medium's state and zenoh plumbing for one run; `serve` runs it."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, config: MediumConfig, scenario: Scenario,
+                 model: ReachModel = reach) -> None:
+        self._session = session
+        self._keys = keys
+        self._config = config
+        self._model = model
+        self._tx_range_by_id = tx_ranges_by_id(scenario)
+        self._hosts = HostMap()
+        self._seen_hosts: set[str] = set()
+        self._arrivals = StepArrivals()
+        self._frames: queue.Queue[StateFrame | _End] = queue.Queue()
+        self._drops = DropCounter(log)
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._last_tick: int | None = None
+        self.ticks_handled = 0
+
+    # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
+
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        try:
+            frame = StateFrame.decode(sample.payload.to_bytes())
+        except WireError as exc:
+            self._drops.drop(str(sample.key_expr), exc)
+            return
+        self._frames.put(frame)
+
+    def _on_step(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            host = self._keys.relative(key)[1]
+            step = AgentStep.decode(sample.payload.to_bytes())
+            if step.host != host:
+                raise WireError(f"AgentStep of host {step.host!r} published on {key}")
+        except (WireError, UtsimError, IndexError) as exc:
+            self._drops.drop(key, exc)
+            return
+        self._arrivals.put(step)
+
+    def _on_end(self, sample: zenoh.Sample) -> None:
+        try:
+            run_end = parse(RunEnd, sample.payload.to_bytes())
+        except WireError as exc:
+            self._drops.drop(str(sample.key_expr), exc)
+            return
+        self._frames.put(_End(run_end))
+        self._arrivals.close()
+
+    # serving --------------------------------------------------------------------------------
+
+    def serve(self, stop: threading.Event | None = None) -> int:
+        """Subscribe, declare liveliness, handle frames until RunEnd (0) or `stop` (130)."""
+        subs = [
+            self._session.declare_subscriber(self._keys.agent_steps(), self._on_step),
+            self._session.declare_subscriber(self._keys.state, self._on_frame),
+            self._session.declare_subscriber(self._keys.end, self._on_end),
+        ]
+        token = declare_alive(self._session, self._keys, ROLE, self._config.name)
+        log.info("medium %s serving run %s", self._config.name, self._keys.run_id)
+        try:
+            while True:
+                if stop is not None and stop.is_set():
+                    return EXIT_INTERRUPTED
+                try:
+                    item = self._frames.get(timeout=POLL_S)
+                except queue.Empty:
+                    continue
+                if isinstance(item, _End):
+                    log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
+                             self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,
+                             self._drops.total)
+                    return 0
+                self.handle(item)
+        finally:
+            for sub in subs:
+                sub.undeclare()
+            token.undeclare()
+            for pub in self._publishers.values():
+                pub.undeclare()
+            self._publishers.clear()
+
+    def handle(self, frame: StateFrame) -> TickOutput | None:
+        """Deliver the transmissions due on `frame` and publish the tick's answers."""
+        if self._last_tick is not None and frame.tick <= self._last_tick:
+            log.debug("ignoring frame %d: tick %d already handled", frame.tick, self._last_tick)
+            return None
+        self._last_tick = frame.tick
+        answered = sorted({p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")})
+        if frame.lockstep:
+            hosts = answered
+            steps = self._arrivals.lockstep(frame.tick - 1, hosts, self._config.wait_timeout_s) if frame.tick else []
+            missing = set(hosts) - {s.host for s in steps}
+            if missing:
+                log.warning("tick %d: no AgentStep %d from %s within %.1f s", frame.tick, frame.tick - 1,
+                            ", ".join(sorted(missing)), self._config.wait_timeout_s)
+        else:
+            steps = self._arrivals.realtime(frame.tick)
+            hosts = sorted(set(answered) | self._seen_hosts | {s.host for s in steps})
+        for step in steps:
+            self._hosts.update(step)
+            self._seen_hosts.add(step.host)
+        out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
+                      self._model)
+        if out.unroutable:
+            log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
+        attachment = sim_time_attachment(frame.sim_time_ns)
+        for host, batch in out.batches.items():
+            self._publisher(self._keys.deliveries(self._config.name, host)).put(batch.encode(),
+                                                                                attachment=attachment)
+        self._publisher(self._keys.step(ROLE, self._config.name)).put(out.step.encode(), attachment=attachment)
+        self.ticks_handled += 1
+        if out.step.msg_ids.size:
+            log.debug("tick %d: %d messages, %d deliveries", frame.tick, out.step.msg_ids.size,
+                      int(np.sum(out.step.delivered)))
+        return out
+
+    def _publisher(self, key: str) -> zenoh.Publisher:
+        pub = self._publishers.get(key)
+        if pub is None:
+            pub = publisher(self._session, key, self._keys.message_type(key))
+            self._publishers[key] = pub
+        return pub
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into KeyboardInterrupt while serving (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
+         model: ReachModel = reach) -> int:
+    """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure to join (1).
+
+    `stop` lets an embedding program (or a test) end the service from another thread;
+    `model` replaces the range-only reach model.
+    """
+    try:
+        check_name("medium name", config.name)
+        keys = Keys(config.run_id)
+    except UtsimError as exc:
+        log.error("%s", exc)
+        return 1
+    with _sigterm_as_interrupt():
+        try:
+            session = open_session(zenoh_options)
+        except UtsimError as exc:
+            log.error("%s", exc)
+            return 1
+        try:
+            reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
+            scenario = loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
+            log.info("medium %s joined run %s: scenario %s, %d UAVs", config.name, config.run_id,
+                     scenario.name, len(scenario.uavs))
+            return Medium(session, keys, config, scenario, model).serve(stop)
+        except KeyboardInterrupt:
+            log.info("medium %s interrupted", config.name)
+            return EXIT_INTERRUPTED
+        except UtsimError as exc:
+            log.error("medium %s: %s", config.name, exc)
+            return 1
+        finally:
+            session.close()

@@ -1,0 +1,147 @@
+"""The MCAP file of a run, written with mcap's low-level writer.
+
+Chunked (about 1 MB a chunk), ZSTD-compressed, with every index and the summary.
+One channel per zenoh key, registered the first time the key is seen, with the
+protobuf schema of its message type (one schema per type); a key that later claims
+another type is refused. Written chunks reach the OS at once (:class:`WriteThroughFile`),
+so a recording whose process is killed stays readable up to its last whole chunk.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import IO, Any, cast
+
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
+
+from recorder.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set
+from utsim.errors import UtsimError
+
+CHUNK_SIZE_BYTES = 1024 * 1024
+SCENARIO_MEDIA_TYPE = "application/xml"
+
+
+class RecordingError(UtsimError):
+    """The recording cannot take what it was given (a key changing type, a closed file)."""
+
+
+class WriteThroughFile:
+    """A binary file that hands every write to the OS at once.
+
+    mcap's writer only writes to its stream when a chunk (or a metadata or attachment
+    record) is complete, so flushing after each write means flushing after each chunk.
+    It is deliberately not an ``io.RawIOBase``: mcap would wrap that in a buffer.
+    """
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self._file = open(path, "wb")
+
+    def write(self, data: bytes) -> int:
+        n = self._file.write(data)
+        self._file.flush()
+        return n
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._file.closed
+
+
+class McapRecording:
+    """One MCAP file being written; not thread-safe (the recorder writes from one thread)."""
+
+    def __init__(self, output: IO[bytes] | WriteThroughFile, *, chunk_size: int = CHUNK_SIZE_BYTES,
+                 library: str = "", close_output: bool = False) -> None:
+        """Start an MCAP file on `output` (a binary stream with write and tell).
+
+        `library` names the writing program in the header; `close_output` closes
+        `output` in :meth:`finish`.
+        """
+        self._output = output
+        self._close_output = close_output
+        self._writer = Writer(cast(IO[Any], output), chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                              index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
+                              use_chunking=True, use_statistics=True, use_summary_offsets=True)
+        self._writer.start(profile="", library=f"{library} {LIBRARY_IDENTIFIER}".strip())
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}
+        self._sequence: dict[int, int] = {}
+        self._finished = False
+        self.messages_written = 0
+
+    @classmethod
+    def create(cls, path: str | os.PathLike[str], *, chunk_size: int = CHUNK_SIZE_BYTES,
+               library: str = "") -> McapRecording:
+        """A recording into a new file at `path` (parent folders are made)."""
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        return cls(WriteThroughFile(path), chunk_size=chunk_size, library=library, close_output=True)
+
+    @property
+    def finished(self) -> bool:
+        return self._finished
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """Message type of every channel registered so far, by topic."""
+        return {topic: type_name for topic, (_, type_name) in self._channels.items()}
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._check_open()
+        self._writer.add_metadata(name, data)
+
+    def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time_ns: int = 0,
+                       create_time_ns: int = 0) -> None:
+        self._check_open()
+        self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,
+                                    media_type=media_type, data=data)
+
+    def write(self, topic: str, type_name: str, log_time_ns: int, publish_time_ns: int, data: bytes) -> None:
+        """Add one message of protobuf type `type_name` (full name) on channel `topic`."""
+        self._check_open()
+        channel_id = self._channel(topic, type_name)
+        sequence = self._sequence[channel_id] = (self._sequence[channel_id] + 1) & 0xFFFFFFFF
+        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                 publish_time=publish_time_ns, sequence=sequence)
+        self.messages_written += 1
+
+    def finish(self) -> None:
+        """Write the last chunk, the indexes and the summary; close the file if owned."""
+        if self._finished:
+            return
+        self._finished = True
+        self._writer.finish()
+        if self._close_output:
+            self._output.close()
+        else:
+            self._output.flush()
+
+    def _channel(self, topic: str, type_name: str) -> int:
+        known = self._channels.get(topic)
+        if known is not None:
+            channel_id, known_type = known
+            if known_type != type_name:
+                raise RecordingError(f"topic {topic!r} carries {known_type}, refusing a {type_name} message")
+            return channel_id
+        schema_id = self._schemas.get(type_name)
+        if schema_id is None:
+            schema_id = self._writer.register_schema(name=type_name, encoding=SCHEMA_ENCODING,
+                                                     data=file_descriptor_set())
+            self._schemas[type_name] = schema_id
+        channel_id = self._writer.register_channel(topic=topic, message_encoding=MESSAGE_ENCODING,
+                                                   schema_id=schema_id)
+        self._channels[topic] = (channel_id, type_name)
+        self._sequence[channel_id] = 0
+        return channel_id
+
+    def _check_open(self) -> None:
+        if self._finished:
+            raise RecordingError("the recording is finished")

@@ -1,0 +1,192 @@
+"""The recorder's writer thread: received samples in, MCAP messages and RecorderSteps out.
+
+The zenoh callback only queues :class:`Received` items; :class:`Pipeline` (one thread)
+checks each sample, writes it, tracks the latest frame and every participant's latest
+step answer, and ends the file when the run ends:
+
+* after writing StateFrame k it announces tick k (at most once per tick, the latest
+  tick written when several are pending);
+* on RunEnd it keeps recording until the step answers of tick RunEnd.tick of every
+  participant RunEnd lists are written (or `end_timeout_s` passes), then writes the
+  RunEnd itself and finishes the file.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import cast
+
+from recorder.garbage import DropCounter
+from recorder.mcap_file import McapRecording
+from utsim import wire
+from utsim.errors import WireError
+from utsim.keys import PROTO_PACKAGE, Keys
+from utsim.messages import RunEnd, parse
+
+log = logging.getLogger(__name__)
+
+POLL_S = 0.1
+STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
+RUN_END = f"{PROTO_PACKAGE}.RunEnd"
+
+StepCallback = Callable[[int, int, int, bool], None]
+"""publish_step(tick, sim_time_ns, messages_written, final)."""
+
+
+@dataclass(frozen=True)
+class Received:
+    """One zenoh sample as the callback queued it."""
+
+    key: str
+    payload: bytes
+    sim_time_ns: int | None
+    """From the sample's attachment; None when it had none."""
+    wall_ns: int
+    """Wall clock when received, ns since the Unix epoch (MCAP publish time)."""
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """How the writer thread ended."""
+
+    run_end: RunEnd | None
+    """The RunEnd recorded, None when stopped before the run ended."""
+    messages_written: int
+    complete: bool
+    """Whether every step answer RunEnd asked for was recorded."""
+
+
+def _header(data: bytes) -> tuple[int, int]:
+    """Fields 1 and 2 of a message (tick and, for frames, sim time); checks the whole structure."""
+    first = second = 0
+    for num, wire_type, value in wire.fields(data):
+        if wire_type == wire.VARINT and num == 1:
+            first = wire.as_int(value)
+        elif wire_type == wire.VARINT and num == 2:
+            second = wire.as_int(value)
+    return first, second
+
+
+class Pipeline:
+    """Writes queued samples into `recording`; every method runs in the writer thread."""
+
+    def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
+                 end_timeout_s: float, drops: DropCounter) -> None:
+        self._recording = recording
+        self._keys = keys
+        self._self = f"recorder/{name}"
+        self._publish_step = publish_step
+        self._end_timeout_s = end_timeout_s
+        self._drops = drops
+        self._unknown: dict[str, int] = {}
+        self._answers: dict[str, int] = {}
+        self._frame_tick: int | None = None
+        self._frame_sim_ns = 0
+        self._announced: int | None = None
+        self._end: tuple[RunEnd, Received] | None = None
+        self._end_deadline = 0.0
+
+    @property
+    def unknown_keys(self) -> dict[str, int]:
+        """Samples not written because UTSim defines no type for their key, by key."""
+        return dict(self._unknown)
+
+    def run(self, inbox: queue.Queue[Received], stop: threading.Event) -> Outcome:
+        """Consume `inbox` until the run ends (and its answers are in) or `stop` is set."""
+        while True:
+            if self._end is not None and (self._end_ready() or time.monotonic() >= self._end_deadline):
+                return self._close()
+            if stop.is_set():
+                self._drain(inbox)
+                return self._close()
+            try:
+                item = inbox.get(timeout=POLL_S)
+            except queue.Empty:
+                continue
+            self.handle(item)
+            self._drain(inbox)
+            self._announce()
+
+    def handle(self, item: Received) -> None:
+        """Check and write one sample (RunEnd is held back until the end)."""
+        type_name = self._keys.message_type(item.key)
+        if type_name is None:
+            count = self._unknown.get(item.key, 0)
+            self._unknown[item.key] = count + 1
+            if not count:
+                log.warning("not recording %s: UTSim defines no message type for this key", item.key)
+            return
+        try:
+            tick, second = _header(item.payload)
+            run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
+        except WireError as exc:
+            self._drops.drop(item.key, exc)
+            return
+        if run_end is not None:
+            if self._end is None:
+                self._end = (run_end, item)
+                self._end_deadline = time.monotonic() + self._end_timeout_s
+                log.info("run ended at tick %d (%s); waiting for the answers of %s", run_end.tick,
+                         run_end.reason, ", ".join(run_end.answered) or "nobody")
+            return
+        if type_name == STATE_FRAME:
+            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else second
+            log_time = sim_ns
+        else:
+            log_time = item.sim_time_ns if item.sim_time_ns is not None else self._frame_sim_ns
+        self._recording.write(item.key, type_name, log_time, item.wall_ns, item.payload)
+        if type_name == STATE_FRAME:
+            if self._frame_tick is None or tick >= self._frame_tick:
+                self._frame_tick, self._frame_sim_ns = tick, log_time
+        else:
+            who = self._keys.participant_of(item.key)
+            if who is not None:
+                self._answers[who] = max(self._answers.get(who, -1), tick)
+
+    def _drain(self, inbox: queue.Queue[Received]) -> None:
+        while True:
+            try:
+                item = inbox.get_nowait()
+            except queue.Empty:
+                return
+            self.handle(item)
+
+    def _announce(self) -> None:
+        if self._frame_tick is not None and (self._announced is None or self._frame_tick > self._announced):
+            self._announced = self._frame_tick
+            self._publish_step(self._frame_tick, self._frame_sim_ns, self._recording.messages_written, False)
+
+    def _waiting_for(self) -> list[str]:
+        assert self._end is not None
+        run_end = self._end[0]
+        return [p for p in run_end.answered if p != self._self and self._answers.get(p, -1) < run_end.tick]
+
+    def _end_ready(self) -> bool:
+        return not self._waiting_for()
+
+    def _close(self) -> Outcome:
+        self._announce()
+        complete = True
+        run_end: RunEnd | None = None
+        if self._end is not None:
+            run_end, item = self._end
+            missing = self._waiting_for()
+            if missing:
+                complete = False
+                log.warning("closing the recording without the tick-%d answers of %s (%.1f s timeout)",
+                            run_end.tick, ", ".join(missing), self._end_timeout_s)
+            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else run_end.sim_time_ns
+            self._recording.write(item.key, RUN_END, sim_ns, item.wall_ns, item.payload)
+        else:
+            complete = False
+        written = self._recording.messages_written
+        self._recording.finish()
+        if self._unknown:
+            log.info("%d samples on %d keys without a UTSim type were not recorded",
+                     sum(self._unknown.values()), len(self._unknown))
+        return Outcome(run_end, written, complete)

@@ -1,0 +1,228 @@
+"""The recorder service: everything published under a run's key prefix, into one MCAP file.
+
+Joins the run (to get the scenario and seed), writes the run's metadata and the
+scenario file, subscribes to ``utsim/<run>/**`` and hands every sample to one writer
+thread (:mod:`recorder.pipeline`). It answers each tick with a RecorderStep once it
+has written that tick's frame, and on RunEnd closes the file and publishes a final
+RecorderStep. See docs/protocol.md.
+"""
+
+from __future__ import annotations
+
+import logging
+import platform
+import queue
+import shlex
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
+
+import zenoh
+
+from recorder.garbage import DropCounter
+from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
+from recorder.pipeline import Outcome, Pipeline, Received
+from utsim.errors import UtsimError
+from utsim.keys import Keys, check_name
+from utsim.messages import JoinReply, RecorderStep
+from utsim.participant import declare_alive, join
+from utsim.zconfig import ZenohOptions, open_session, publisher, read_sim_time, sim_time_attachment
+
+log = logging.getLogger(__name__)
+
+ROLE = "recorder"
+POLL_S = 0.2
+EXIT_INTERRUPTED = 130
+METADATA_NAME = "utsim"
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    run_id: str
+    out_path: str
+    """The .mcap file to write (parent folders are made)."""
+    name: str = "recorder"
+    join_timeout_s: float = 30.0
+    """How long to keep asking the world to admit us, seconds."""
+    end_timeout_s: float = 10.0
+    """After RunEnd, how long to wait for the final answers it lists, seconds."""
+    command_line: tuple[str, ...] = ()
+    """The command that started the run, for the metadata (default: this process's argv)."""
+
+
+def _version(package: str) -> str:
+    try:
+        return version(package)
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def run_metadata(config: RecorderConfig, reply: JoinReply) -> dict[str, str]:
+    """The ``utsim`` metadata record: what ran, with which software."""
+    return {
+        "run_id": config.run_id,
+        "seed": str(reply.seed),
+        "scenario": reply.scenario_name,
+        "step_ns": str(reply.step_ns),
+        "lockstep": str(bool(reply.lockstep)).lower(),
+        "utsim_version": _version("utsim"),
+        "python_version": platform.python_version(),
+        "zenoh_version": _version("eclipse-zenoh"),
+        "mcap_version": _version("mcap"),
+        "protobuf_version": _version("protobuf"),
+        "command_line": shlex.join(config.command_line or tuple(sys.argv)),
+    }
+
+
+class Recorder:
+    """The recorder's zenoh plumbing for one run; `serve` runs it."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, config: RecorderConfig,
+                 recording: McapRecording) -> None:
+        self._session = session
+        self._keys = keys
+        self._config = config
+        self._recording = recording
+        self._own_step = keys.step(ROLE, config.name)
+        self._alive_prefix = keys.any_alive.removesuffix("**")
+        self._inbox: queue.Queue[Received] = queue.Queue()
+        self._drops = DropCounter(log)
+        self._step_pub: zenoh.Publisher | None = None
+        self.outcome: Outcome | None = None
+        self._failure: Exception | None = None
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        key = str(sample.key_expr)
+        if key == self._own_step or key.startswith(self._alive_prefix):
+            return
+        self._inbox.put(Received(key, sample.payload.to_bytes(), read_sim_time(sample), time.time_ns()))
+
+    def _publish_step(self, tick: int, sim_time_ns: int, written: int, final: bool) -> None:
+        assert self._step_pub is not None
+        step = RecorderStep(tick=tick, name=self._config.name, final=final, messages_written=written)
+        self._step_pub.put(step.SerializeToString(), attachment=sim_time_attachment(sim_time_ns))
+
+    def _write(self, pipeline: Pipeline, stop: threading.Event, done: threading.Event) -> None:
+        try:
+            self.outcome = pipeline.run(self._inbox, stop)
+        except Exception as exc:  # reported by serve in the main thread
+            log.exception("recorder writer thread failed")
+            self._failure = exc
+            if not self._recording.finished:
+                try:
+                    self._recording.finish()
+                except (OSError, UtsimError) as close_exc:
+                    log.error("cannot finish the recording: %s", close_exc)
+        finally:
+            done.set()
+
+    def serve(self, stop: threading.Event | None = None) -> int:
+        """Record until RunEnd (0), an interrupt or `stop` (130); the file is finished either way."""
+        sub = self._session.declare_subscriber(self._keys.everything, self._on_sample)
+        self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
+        pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
+                            self._config.end_timeout_s, self._drops)
+        halt = threading.Event()
+        done = threading.Event()
+        writer = threading.Thread(target=self._write, args=(pipeline, halt, done), name="recorder-writer",
+                                  daemon=True)
+        writer.start()
+        token = declare_alive(self._session, self._keys, ROLE, self._config.name)
+        log.info("recorder %s recording run %s into %s", self._config.name, self._keys.run_id,
+                 self._config.out_path)
+        code = 0
+        # Wait on an Event, not Thread.join: an interrupted join can leave the thread looking finished.
+        try:
+            while not done.wait(POLL_S):
+                if stop is not None and stop.is_set():
+                    halt.set()
+                    code = EXIT_INTERRUPTED
+        except KeyboardInterrupt:
+            log.info("recorder %s interrupted; finishing %s", self._config.name, self._config.out_path)
+            halt.set()
+            while not done.wait(POLL_S):
+                pass
+            code = EXIT_INTERRUPTED
+        finally:
+            sub.undeclare()
+            token.undeclare()
+        writer.join()
+        try:
+            if self._failure is not None:
+                log.error("recorder %s failed: %s", self._config.name, self._failure)
+                return 1
+            outcome = self.outcome
+            assert outcome is not None
+            if outcome.run_end is not None and code == 0:
+                self._publish_step(outcome.run_end.tick, outcome.run_end.sim_time_ns, outcome.messages_written,
+                                   True)
+            log.info("recorder %s wrote %d messages to %s (%d samples dropped)", self._config.name,
+                     outcome.messages_written, self._config.out_path, self._drops.total)
+            return code
+        finally:
+            self._step_pub.undeclare()
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into KeyboardInterrupt while recording (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
+    """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
+
+    `stop` lets an embedding program (or a test) end the recorder from another thread;
+    the file is finished in every case.
+    """
+    try:
+        check_name("recorder name", config.name)
+        keys = Keys(config.run_id)
+    except UtsimError as exc:
+        log.error("%s", exc)
+        return 1
+    with _sigterm_as_interrupt():
+        try:
+            session = open_session(zenoh_options)
+        except UtsimError as exc:
+            log.error("%s", exc)
+            return 1
+        recording: McapRecording | None = None
+        serving = False
+        try:
+            reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
+            recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}")
+            recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
+            recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
+                                     bytes(reply.scenario_xml), create_time_ns=time.time_ns())
+            recorder = Recorder(session, keys, config, recording)
+            serving = True  # from here on the writer thread owns (and finishes) the file
+            return recorder.serve(stop)
+        except KeyboardInterrupt:
+            log.info("recorder %s interrupted", config.name)
+            return EXIT_INTERRUPTED
+        except (UtsimError, OSError) as exc:
+            log.error("recorder %s: %s", config.name, exc)
+            return 1
+        finally:
+            if recording is not None and not serving and not recording.finished:
+                recording.finish()
+            session.close()

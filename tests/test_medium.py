@@ -1,0 +1,345 @@
+"""The Space Communication Medium: who hears what, and the service's tick protocol."""
+
+from __future__ import annotations
+
+import queue
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from medium.arrivals import StepArrivals
+from medium.delivery import HostMap, active_mask, deliver, rows_of
+from medium.range import BROADCAST, NOWHERE, reach
+from medium.service import MediumConfig, main
+from utsim.keys import Keys
+from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, JoinReply, JoinRequest,
+                            MediumStep, RunEnd, StateFrame, UavMessage, parse)
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
+ON = POWERED | AIRBORNE
+TIMEOUT_S = 10.0
+
+# ---------------------------------------------------------------------------------------------
+# The range filter, as a table. Three UAVs on the x axis at 0, 30 and 100 m unless a case says
+# otherwise; transmit range 50 m.
+
+LINE = [(0.0, 0.0, 10.0), (30.0, 0.0, 10.0), (100.0, 0.0, 10.0)]
+
+
+@pytest.mark.parametrize(
+    ("case", "positions", "status", "sender", "receiver", "tx_range_m", "reached", "dropped"),
+    [
+        ("broadcast in range", LINE, [ON, ON, ON], 0, BROADCAST, 50.0, [1], 1),
+        ("broadcast out of range", LINE, [ON, ON, ON], 0, BROADCAST, 20.0, [], 2),
+        ("broadcast reaches all in range", LINE, [ON, ON, ON], 1, BROADCAST, 75.0, [0, 2], 0),
+        ("range boundary is inclusive", LINE, [ON, ON, ON], 0, BROADCAST, 30.0, [1], 1),
+        ("sender never hears itself", [(5.0, 5.0, 5.0)] * 3, [ON, ON, ON], 1, BROADCAST, 50.0, [0, 2], 0),
+        ("collided receiver excluded", LINE, [ON, ON | COLLIDED, ON], 0, BROADCAST, 200.0, [2], 0),
+        ("unpowered receiver excluded", LINE, [ON, AIRBORNE, ON], 0, BROADCAST, 200.0, [2], 0),
+        ("lost receiver excluded", LINE, [ON, ON | LOST, ON], 0, BROADCAST, 200.0, [2], 0),
+        ("unicast in range", LINE, [ON, ON, ON], 0, 1, 50.0, [1], 0),
+        ("unicast out of range", LINE, [ON, ON, ON], 0, 2, 50.0, [], 1),
+        ("unicast to a collided UAV", LINE, [ON, ON | COLLIDED, ON], 0, 1, 50.0, [], 0),
+        ("unicast to itself", LINE, [ON, ON, ON], 0, 0, 50.0, [], 0),
+        ("unicast to a UAV not in the frame", LINE, [ON, ON, ON], 0, NOWHERE, 50.0, [], 0),
+        ("sender not in the frame", LINE, [ON, ON, ON], NOWHERE, BROADCAST, 50.0, [], 3),
+    ],
+    ids=lambda v: v if isinstance(v, str) else None,
+)
+def test_range_filter(case: str, positions: list[tuple[float, float, float]], status: list[int], sender: int,
+                      receiver: int, tx_range_m: float, reached: list[int], dropped: int) -> None:
+    links = reach(np.array(positions, np.float32), active_mask(np.array(status, np.uint32)), np.array([sender]),
+                  np.array([receiver]), np.array([tx_range_m]))
+    assert links.receiver.tolist() == reached
+    assert links.message.tolist() == [0] * len(reached)
+    assert links.delivered.tolist() == [len(reached)]
+    assert links.dropped.tolist() == [dropped]
+
+
+def test_range_filter_matches_all_pairs_on_a_crowd() -> None:
+    rng = np.random.default_rng(7)
+    n, m = 400, 60
+    pos = rng.uniform(0, 300, (n, 3)).astype(np.float32)
+    active = rng.random(n) > 0.2
+    sender = rng.integers(0, n, m)
+    receiver = np.where(rng.random(m) < 0.5, BROADCAST, rng.integers(0, n, m))
+    tx = rng.uniform(10, 80, m)
+    links = reach(pos, active, sender, receiver, tx)
+
+    dist = np.linalg.norm(pos[None, :, :].astype(np.float64) - pos[sender][:, None, :], axis=2)  # (m, n)
+    wanted = active[None, :] & (np.arange(n)[None, :] != sender[:, None])
+    wanted &= (receiver[:, None] == BROADCAST) | (np.arange(n)[None, :] == receiver[:, None])
+    hit = wanted & (dist <= tx[:, None])
+    expect_msg, expect_rx = np.nonzero(hit)
+    assert links.message.tolist() == expect_msg.tolist()
+    assert links.receiver.tolist() == expect_rx.tolist()
+    assert links.delivered.tolist() == hit.sum(1).tolist()
+    assert links.dropped.tolist() == (wanted.sum(1) - hit.sum(1)).tolist()
+
+
+def test_lockstep_takes_exactly_the_listed_hosts_of_one_tick() -> None:
+    arrivals = StepArrivals()
+    for host, tick in [("h2", 3), ("h1", 3), ("h3", 3), ("h1", 4)]:
+        arrivals.put(agent_step(tick, host, [], []))
+    assert [(s.host, s.tick) for s in arrivals.lockstep(3, ["h2", "h1"], TIMEOUT_S)] == [("h1", 3), ("h2", 3)]
+    assert [(s.host, s.tick) for s in arrivals.lockstep(4, ["h1", "h9"], 0.05)] == [("h1", 4)]
+
+
+def test_real_time_takes_every_step_that_arrived_once() -> None:
+    arrivals = StepArrivals()
+    for host, tick in [("h2", 0), ("h1", 1), ("h1", 0), ("h1", 5)]:
+        arrivals.put(agent_step(tick, host, [], []))
+    assert [(s.host, s.tick) for s in arrivals.realtime(2)] == [("h1", 0), ("h1", 1), ("h2", 0)]
+    assert arrivals.realtime(2) == []
+    assert [(s.host, s.tick) for s in arrivals.realtime(6)] == [("h1", 5)]
+
+
+def test_rows_of_maps_ids_to_frame_rows() -> None:
+    assert rows_of(np.array([3, 1, 2]), np.array([1, 2, 3, 9])).tolist() == [1, 2, 0, NOWHERE]
+    assert rows_of(np.zeros(0), np.array([1])).tolist() == [NOWHERE]
+
+
+# ---------------------------------------------------------------------------------------------
+# One tick, without zenoh.
+
+def frame(tick: int, answered: tuple[str, ...] = (), status: list[int] | None = None,
+          positions: list[tuple[float, float, float]] = LINE, lockstep: bool = True) -> StateFrame:
+    n = len(positions)
+    return StateFrame(tick=tick, sim_time_ns=tick * 20_000_000, step_ns=20_000_000, lockstep=lockstep,
+                      answered=answered, ids=np.arange(1, n + 1, dtype=np.uint32),
+                      position=np.array(positions, np.float32), velocity=np.zeros((n, 3), np.float32),
+                      status=np.array(status or [ON] * n, np.uint32), battery=np.ones(n, np.float32))
+
+
+def message(seq: int, sender: int, receiver: int = 0, tick: int = 0) -> UavMessage:
+    return UavMessage(msg_id=(sender << 32) | seq, kind=1, sender=sender, receiver=receiver, tick=tick,
+                      priority=sender, text=f"m{seq}")
+
+
+def agent_step(tick: int, host: str, ids: list[int], tx: list[UavMessage]) -> AgentStep:
+    n = len(ids)
+    return AgentStep(tick=tick, host=host, ids=np.array(ids, np.uint32), force=np.zeros((n, 3), np.float32),
+                     flags=np.full(n, POWERED, np.uint32), battery=np.ones(n, np.float32), transmissions=tx)
+
+
+def test_deliver_batches_per_host_and_reports_outcomes() -> None:
+    hosts = HostMap()
+    steps = [agent_step(0, "h1", [1], [message(1, 1)]),
+             agent_step(0, "h2", [2, 3], [message(2, 2), message(3, 3, receiver=1)])]
+    for step in steps:
+        hosts.update(step)
+    tx = np.array([0.0, 50.0, 50.0, 50.0])
+    msgs = [m for s in steps for m in s.transmissions]
+    out = deliver(frame(1), "m", msgs, ["h2", "h1", "h3"], tx, hosts)
+
+    assert sorted(out.batches) == ["h1", "h2", "h3"]
+    h1, h2, h3 = out.batches["h1"], out.batches["h2"], out.batches["h3"]
+    assert (h1.receivers.tolist(), [m.text for m in h1.messages], h1.message_index.tolist()) == ([1], ["m2"], [0])
+    assert (h2.receivers.tolist(), [m.text for m in h2.messages], h2.message_index.tolist()) == ([2], ["m1"], [0])
+    assert (h3.receivers.size, h3.messages, h3.tick) == (0, [], 1)
+    outcome = out.step
+    assert outcome.tick == 1 and outcome.name == "m"
+    assert outcome.msg_ids.tolist() == [(1 << 32) | 1, (2 << 32) | 2, (3 << 32) | 3]
+    assert outcome.senders.tolist() == [1, 2, 3]
+    assert outcome.priorities.tolist() == [1, 2, 3]
+    assert outcome.delivered.tolist() == [1, 1, 0]
+    assert outcome.dropped.tolist() == [1, 1, 1]
+    assert MediumStep.decode(outcome.encode()).delivered.tolist() == [1, 1, 0]
+
+
+def test_deliver_counts_receivers_of_unanswered_hosts_as_dropped() -> None:
+    hosts = HostMap()
+    hosts.update(agent_step(0, "h1", [1], []))
+    hosts.update(agent_step(0, "h2", [2, 3], []))
+    out = deliver(frame(1), "m", [message(1, 1)], ["h1"], np.array([0.0, 500.0, 500.0, 500.0]), hosts)
+    assert list(out.batches) == ["h1"] and out.batches["h1"].receivers.size == 0
+    assert (out.step.delivered.tolist(), out.step.dropped.tolist(), out.unroutable) == ([0], [2], 2)
+
+
+def test_deliver_without_messages_still_answers_every_host() -> None:
+    out = deliver(frame(4), "m", [], ["a", "b"], np.zeros(4), HostMap())
+    assert [(b.host, b.tick, b.receivers.size) for b in out.batches.values()] == [("a", 4, 0), ("b", 4, 0)]
+    assert out.step.tick == 4 and out.step.msg_ids.size == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# The service over zenoh, against a fake world in this test.
+
+class FakeWorld:
+    """A zenoh peer that answers the join queryable and publishes what the test tells it to."""
+
+    def __init__(self, run_id: str) -> None:
+        self.keys = Keys(run_id)
+        self.endpoint = loopback_endpoint(free_port())
+        self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
+        self.joined: queue.Queue[str] = queue.Queue()
+        self.alive: queue.Queue[str] = queue.Queue()
+        self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
+            self.session.declare_queryable(self.keys.join, self._on_join),
+            self.session.liveliness().declare_subscriber(self.keys.any_alive, self._on_alive, history=True),
+        ]
+
+    def _on_join(self, query: zenoh.Query) -> None:
+        request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
+        reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
+                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=True)
+        query.reply(self.keys.join, reply.SerializeToString())
+        self.joined.put(f"{request.role}/{request.name}")  # type: ignore[attr-defined]
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.put("/".join(self.keys.relative(str(sample.key_expr))[1:]))
+
+    def wait_alive(self, who: str) -> None:
+        while True:
+            if self.alive.get(timeout=TIMEOUT_S) == who:
+                return
+
+    def listen(self, key: str) -> queue.Queue[zenoh.Sample]:
+        q: queue.Queue[zenoh.Sample] = queue.Queue()
+        self._decls.append(self.session.declare_subscriber(key, q.put))
+        return q
+
+    def put(self, key: str, payload: bytes, sim_time_ns: int) -> None:
+        self.session.put(key, payload, attachment=sim_time_attachment(sim_time_ns))
+
+    def close(self) -> None:
+        for decl in self._decls:
+            decl.undeclare()
+        self.session.close()
+
+
+class Service:
+    """A service main() running in a thread, stopped for sure at teardown."""
+
+    def __init__(self, target: object, *args: object) -> None:
+        self.stop = threading.Event()
+        self.result: queue.Queue[int] = queue.Queue()
+        self.thread = threading.Thread(target=lambda: self.result.put(target(*args, stop=self.stop)),  # type: ignore[operator]
+                                       daemon=True)
+        self.thread.start()
+
+    def exit_code(self) -> int:
+        return self.result.get(timeout=TIMEOUT_S)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(TIMEOUT_S)
+        assert not self.thread.is_alive()
+
+
+@pytest.fixture()
+def world(request: pytest.FixtureRequest) -> Iterator[FakeWorld]:
+    w = FakeWorld(f"medium-{request.node.name[-20:].replace('[', '-').replace(']', '')}")
+    yield w
+    w.close()
+
+
+def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWorld) -> None:
+    keys = world.keys
+    steps_out = world.listen(keys.step("medium", "medium"))
+    deliveries = world.listen(keys.deliveries("medium", "*"))
+    service = Service(main, MediumConfig(run_id=keys.run_id, wait_timeout_s=TIMEOUT_S),
+                      ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("medium/medium")
+        assert world.joined.get(timeout=TIMEOUT_S) == "medium/medium"
+
+        def answers(tick: int, hosts: int) -> tuple[MediumStep, dict[str, DeliveryBatch]]:
+            batches = {}
+            for _ in range(hosts):
+                sample = deliveries.get(timeout=TIMEOUT_S)
+                batch = DeliveryBatch.decode(sample.payload.to_bytes())
+                assert (batch.tick, read_sim_time(sample)) == (tick, tick * 20_000_000)
+                batches[str(sample.key_expr).rsplit("/", 1)[1]] = batch
+            sample = steps_out.get(timeout=TIMEOUT_S)
+            step = MediumStep.decode(sample.payload.to_bytes())
+            assert (step.tick, read_sim_time(sample)) == (tick, tick * 20_000_000)
+            return step, batches
+
+        # Garbage on every subscribed key is dropped; the medium carries on.
+        world.put(keys.state, b"\xff\xff\xff", 0)
+        world.put(keys.step("agents", "h1"), b"\x0a\x05ab", 0)
+        world.put(keys.end, b"\xff", 0)
+
+        world.put(keys.state, frame(0).encode(), 0)
+        step0, batches0 = answers(0, hosts=0)
+        assert step0.msg_ids.size == 0 and batches0 == {}
+
+        world.put(keys.step("agents", "h1"), agent_step(0, "h1", [1], [message(1, 1)]).encode(), 0)
+        world.put(keys.step("agents", "h2"),
+                  agent_step(0, "h2", [2, 3], [message(2, 2), message(3, 3, receiver=1)]).encode(), 0)
+        hosts = ("agents/h1", "agents/h2", "medium/medium")
+        world.put(keys.state, frame(1, hosts).encode(), 20_000_000)
+        step1, batches1 = answers(1, hosts=2)
+        assert step1.delivered.tolist() == [1, 1, 0] and step1.dropped.tolist() == [1, 1, 1]
+        assert [m.text for m in batches1["h1"].messages] == ["m2"] and batches1["h1"].receivers.tolist() == [1]
+        assert [m.text for m in batches1["h2"].messages] == ["m1"] and batches1["h2"].receivers.tolist() == [2]
+
+        # Frame 2 comes before the AgentStep 1 it lists: the medium waits for it. UAV 2 has collided.
+        world.put(keys.state, frame(2, ("agents/h1",), status=[ON, ON | COLLIDED, ON]).encode(), 40_000_000)
+        world.put(keys.step("agents", "h1"), agent_step(1, "h1", [1], [message(4, 1, tick=1)]).encode(), 20_000_000)
+        step2, batches2 = answers(2, hosts=1)
+        assert step2.msg_ids.tolist() == [(1 << 32) | 4] and step2.sent_ticks.tolist() == [1]
+        assert (step2.delivered.tolist(), step2.dropped.tolist()) == ([0], [1])
+        assert list(batches2) == ["h1"] and batches2["h1"].receivers.size == 0
+
+        # Real time: nobody waits; a step is delivered on the first frame after it arrived, once,
+        # and every host heard from so far gets a batch.
+        world.put(keys.step("agents", "h2"), agent_step(2, "h2", [2, 3], [message(5, 3, receiver=1)]).encode(), 0)
+        outcomes = []
+        for tick in range(3, 100):
+            world.put(keys.state, frame(tick, lockstep=False, positions=[(0, 0, 0), (0, 0, 0), (40, 0, 0)]).encode(),
+                      tick * 20_000_000)
+            step_rt, batches_rt = answers(tick, hosts=2)
+            if step_rt.msg_ids.size:
+                outcomes.append((step_rt, batches_rt))
+                break
+        ((step_rt, batches_rt),) = outcomes
+        assert (step_rt.delivered.tolist(), step_rt.dropped.tolist()) == ([1], [0])
+        assert batches_rt["h1"].receivers.tolist() == [1] and batches_rt["h2"].receivers.size == 0
+        world.put(keys.state, frame(tick + 1, lockstep=False).encode(), (tick + 1) * 20_000_000)
+        assert answers(tick + 1, hosts=2)[0].msg_ids.size == 0
+
+        world.put(keys.end, RunEnd(tick=tick + 1, reason="until").SerializeToString(), (tick + 1) * 20_000_000)
+        assert service.exit_code() == 0
+    finally:
+        service.close()
+
+
+def test_medium_service_stops_on_request(world: FakeWorld) -> None:
+    service = Service(main, MediumConfig(run_id=world.keys.run_id), ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("medium/medium")
+        service.stop.set()
+        assert service.exit_code() == 130
+    finally:
+        service.close()
+
+
+MEDIUM_PROCESS = """
+import sys
+from medium.service import MediumConfig, main
+from utsim.zconfig import ZenohOptions
+sys.exit(main(MediumConfig(run_id=sys.argv[1]), ZenohOptions(connect=(sys.argv[2],))))
+"""
+
+
+def test_medium_process_exits_130_on_sigterm(world: FakeWorld) -> None:
+    proc = subprocess.Popen([sys.executable, "-c", MEDIUM_PROCESS, world.keys.run_id, world.endpoint])
+    try:
+        world.wait_alive("medium/medium")
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(TIMEOUT_S) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

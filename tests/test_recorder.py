@@ -1,0 +1,373 @@
+"""The recorder: MCAP files with schemas that decode back, and the service's end-of-run protocol."""
+
+from __future__ import annotations
+
+import io
+import queue
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from recorder.mcap_file import McapRecording, RecordingError
+from recorder.reading import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
+from recorder.schemas import message_names
+from recorder.service import RecorderConfig, main
+from utsim.keys import Keys
+from utsim.messages import (POWERED, AgentStep, Event, EventBatch, JoinReply, JoinRequest, MediumStep, RecorderStep,
+                            RunEnd, StateFrame, UavMessage, parse)
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
+TIMEOUT_S = 10.0
+STEP_NS = 20_000_000
+KEYS = Keys("rec")
+
+
+def frame(tick: int, answered: tuple[str, ...] = ()) -> StateFrame:
+    n = 3
+    return StateFrame(tick=tick, sim_time_ns=tick * STEP_NS, step_ns=STEP_NS, lockstep=True, answered=answered,
+                      ids=np.arange(1, n + 1, dtype=np.uint32),
+                      position=np.arange(3 * n, dtype=np.float32).reshape(n, 3) + tick,
+                      velocity=np.zeros((n, 3), np.float32), status=np.full(n, POWERED, np.uint32),
+                      battery=np.ones(n, np.float32))
+
+
+def agent_step(tick: int, host: str = "h1") -> AgentStep:
+    return AgentStep(tick=tick, host=host, ids=np.array([1, 2, 3], np.uint32), force=np.ones((3, 3), np.float32),
+                     flags=np.full(3, POWERED, np.uint32), battery=np.ones(3, np.float32),
+                     transmissions=[UavMessage(msg_id=(1 << 32) | tick, sender=1, tick=tick, text="hello")])
+
+
+def medium_step(tick: int) -> MediumStep:
+    return MediumStep.empty(tick, "medium")
+
+
+def events(tick: int) -> EventBatch:
+    return EventBatch(tick=tick, sim_time_ns=tick * STEP_NS, events=[Event(kind=9, uav=1, other="drone 2")])
+
+
+# ---------------------------------------------------------------------------------------------
+# The MCAP file, in memory.
+
+def sample_recording(out: io.BytesIO) -> list[tuple[str, str, int, bytes]]:
+    """Write a small recording to `out`; returns what was written (topic, type, log time, data)."""
+    written = [
+        (KEYS.state, "utsim.v1.StateFrame", 0, frame(0).encode()),
+        (KEYS.step("agents", "h1"), "utsim.v1.AgentStep", 0, agent_step(0).encode()),
+        (KEYS.step("medium", "medium"), "utsim.v1.MediumStep", 0, medium_step(0).encode()),
+        (KEYS.events, "utsim.v1.EventBatch", STEP_NS, events(1).SerializeToString()),
+        (KEYS.state, "utsim.v1.StateFrame", STEP_NS, frame(1).encode()),
+        (KEYS.step("recorder", "r"), "utsim.v1.RecorderStep", STEP_NS,
+         RecorderStep(tick=1, name="r", messages_written=5).SerializeToString()),
+        (KEYS.end, "utsim.v1.RunEnd", STEP_NS, RunEnd(tick=1, reason="until").SerializeToString()),
+    ]
+    recording = McapRecording(out, chunk_size=256, library="test")
+    recording.add_metadata("utsim", {"run_id": "rec"})
+    recording.add_attachment("basic.xml", "application/xml", SCENARIO.read_bytes())
+    for topic, type_name, log_time, data in written:
+        recording.write(topic, type_name, log_time, 1_700_000_000_000_000_000 + log_time, data)
+    assert recording.messages_written == len(written)
+    recording.finish()
+    return written
+
+
+def test_mcap_round_trip_has_a_protobuf_schema_on_every_channel() -> None:
+    out = io.BytesIO()
+    written = sample_recording(out)
+    out.seek(0)
+    reader = make_reader(out)
+    summary = reader.get_summary()
+    assert summary is not None
+    assert summary.statistics is not None and summary.statistics.message_count == len(written)
+    assert len(summary.chunk_indexes) > 1
+    assert {c.topic for c in summary.channels.values()} == {t for t, *_ in written}
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "protobuf"
+        assert channel.schema_id != 0, f"schemaless channel {channel.topic}"
+        schema = summary.schemas[channel.schema_id]
+        assert schema.encoding == "protobuf"
+        assert schema.name == KEYS.message_type(channel.topic)
+    assert len(summary.schemas) == len({ty for _, ty, *_ in written})
+
+    got = [(channel.topic, schema.name if schema else "", message.log_time, message.data)
+           for schema, channel, message in reader.iter_messages(log_time_order=False)]
+    assert got == written
+    assert [m.metadata for m in reader.iter_metadata()] == [{"run_id": "rec"}]
+    (attachment,) = reader.iter_attachments()
+    assert (attachment.name, attachment.media_type, attachment.data) == ("basic.xml", "application/xml",
+                                                                         SCENARIO.read_bytes())
+
+
+def test_mcap_messages_decode_with_the_schema_stored_in_the_file() -> None:
+    out = io.BytesIO()
+    sample_recording(out)
+    out.seek(0)
+    reader = make_reader(out)
+    for schema, _, message in reader.iter_messages():
+        assert schema is not None
+        files = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
+        assert [f.name for f in files.file] == ["utsim.proto"]
+        pool = descriptor_pool.DescriptorPool()  # not the default pool utsim_pb2 registered in
+        for f in files.file:
+            pool.Add(f)
+        cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+        decoded = cls.FromString(message.data)
+        if schema.name == "utsim.v1.StateFrame":
+            assert list(decoded.ids) == [1, 2, 3] and len(decoded.position) == 9
+        if schema.name == "utsim.v1.AgentStep":
+            assert decoded.transmissions[0].text == "hello"
+    # mcap's own protobuf decoder, as Foxglove-style tools read the file.
+    out.seek(0)
+    decoded = [(c.topic, m) for _, c, _, m in make_reader(out, decoder_factories=[DecoderFactory()])
+               .iter_decoded_messages()]
+    assert [type(m).DESCRIPTOR.full_name for _, m in decoded] == [KEYS.message_type(t) for t, _ in decoded]
+
+
+def test_every_utsim_message_has_a_schema() -> None:
+    assert {"utsim.v1.StateFrame", "utsim.v1.RunEnd", "utsim.v1.DeliveryBatch"} <= set(message_names())
+
+
+def test_a_topic_cannot_change_type() -> None:
+    recording = McapRecording(io.BytesIO())
+    recording.write(KEYS.state, "utsim.v1.StateFrame", 0, 0, frame(0).encode())
+    with pytest.raises(RecordingError, match="StateFrame"):
+        recording.write(KEYS.state, "utsim.v1.RunEnd", 0, 0, b"")
+
+
+def test_reading_helpers_decode_typed_records(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    recording = McapRecording.create(path, library="test")
+    recording.add_metadata("utsim", {"run_id": "rec", "seed": "1"})
+    for tick in range(3):
+        recording.write(KEYS.state, "utsim.v1.StateFrame", tick * STEP_NS, 0, frame(tick).encode())
+        recording.write(KEYS.step("agents", "h1"), "utsim.v1.AgentStep", tick * STEP_NS, 0, agent_step(tick).encode())
+    recording.write(KEYS.end, "utsim.v1.RunEnd", 2 * STEP_NS, 0, RunEnd(tick=2).SerializeToString())
+    recording.finish()
+
+    with open(path, "rb") as stream:
+        assert is_complete(stream)
+    got = list(iter_messages(path))
+    assert [type(m).__name__ for _, _, m in got] == ["StateFrame", "AgentStep"] * 3 + ["RunEnd"]
+    frames = [m for _, _, m in iter_messages(path, topics=[KEYS.state])]
+    assert [f.tick for f in frames] == [0, 1, 2]  # type: ignore[union-attr]
+    assert np.array_equal(frames[2].position, frame(2).position)  # type: ignore[union-attr]
+    assert [t for _, t, _ in got] == [0, 0, STEP_NS, STEP_NS, 2 * STEP_NS, 2 * STEP_NS, 2 * STEP_NS]
+    assert read_metadata(path) == {"utsim": {"run_id": "rec", "seed": "1"}}
+
+
+def test_an_unfinished_recording_reads_up_to_its_last_chunk(tmp_path: Path) -> None:
+    """What a SIGKILLed recorder leaves: whole chunks on disk, no summary, no footer."""
+    path = tmp_path / "killed.mcap"
+    recording = McapRecording.create(path, chunk_size=2048)
+    for tick in range(200):
+        recording.write(KEYS.state, "utsim.v1.StateFrame", tick * STEP_NS, 0, frame(tick).encode())
+    # Not finished: only the chunks completed so far are in the file.
+    with open(path, "rb") as stream:
+        assert not is_complete(stream)
+    ticks = [m.tick for _, _, m in iter_messages(path)]  # type: ignore[union-attr]
+    assert 0 < len(ticks) < 200
+    assert ticks == list(range(len(ticks)))
+    recording.finish()
+    assert [m.tick for _, _, m in iter_messages(path)] == list(range(200))  # type: ignore[union-attr]
+
+
+def test_reading_something_else_than_mcap_fails(tmp_path: Path) -> None:
+    path = tmp_path / "not.mcap"
+    path.write_bytes(b"<ArrayOfObjectState/>")
+    with pytest.raises(RecordingReadError, match="not an MCAP"):
+        list(iter_messages(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# The service over zenoh, against a fake world in this test.
+
+class FakeWorld:
+    """A zenoh peer that answers the join queryable and publishes what the test tells it to."""
+
+    def __init__(self, run_id: str) -> None:
+        self.keys = Keys(run_id)
+        self.endpoint = loopback_endpoint(free_port())
+        self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
+        self.alive: queue.Queue[str] = queue.Queue()
+        self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
+            self.session.declare_queryable(self.keys.join, self._on_join),
+            self.session.liveliness().declare_subscriber(self.keys.any_alive, self._on_alive, history=True),
+        ]
+
+    def _on_join(self, query: zenoh.Query) -> None:
+        parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
+        reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
+                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=STEP_NS, lockstep=True)
+        query.reply(self.keys.join, reply.SerializeToString())
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.alive.put("/".join(self.keys.relative(str(sample.key_expr))[1:]))
+
+    def wait_alive(self, who: str) -> None:
+        while self.alive.get(timeout=TIMEOUT_S) != who:
+            pass
+
+    def listen(self, key: str) -> queue.Queue[zenoh.Sample]:
+        q: queue.Queue[zenoh.Sample] = queue.Queue()
+        self._decls.append(self.session.declare_subscriber(key, q.put))
+        return q
+
+    def put(self, key: str, payload: bytes, sim_time_ns: int | None) -> None:
+        attachment = sim_time_attachment(sim_time_ns) if sim_time_ns is not None else None
+        self.session.put(key, payload, attachment=attachment)
+
+    def close(self) -> None:
+        for decl in self._decls:
+            decl.undeclare()
+        self.session.close()
+
+
+class Service:
+    """A service main() running in a thread, stopped for sure at teardown."""
+
+    def __init__(self, config: RecorderConfig, options: ZenohOptions) -> None:
+        self.stop = threading.Event()
+        self.result: queue.Queue[int] = queue.Queue()
+        self.thread = threading.Thread(target=lambda: self.result.put(main(config, options, stop=self.stop)),
+                                       daemon=True)
+        self.thread.start()
+
+    def exit_code(self) -> int:
+        return self.result.get(timeout=TIMEOUT_S)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.thread.join(TIMEOUT_S)
+        assert not self.thread.is_alive()
+
+
+@pytest.fixture()
+def world(request: pytest.FixtureRequest) -> Iterator[FakeWorld]:
+    w = FakeWorld(f"rec-{request.node.name[-24:]}")
+    yield w
+    w.close()
+
+
+def recorder_steps(world: FakeWorld) -> queue.Queue[zenoh.Sample]:
+    return world.listen(world.keys.step("recorder", "recorder"))
+
+
+def next_step(steps: queue.Queue[zenoh.Sample]) -> tuple[RecorderStep, int | None]:
+    sample = steps.get(timeout=TIMEOUT_S)
+    return parse(RecorderStep, sample.payload.to_bytes()), read_sim_time(sample)  # type: ignore[return-value]
+
+
+def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, tmp_path: Path) -> None:
+    keys = world.keys
+    out = tmp_path / "runs" / "run.mcap"
+    steps = recorder_steps(world)
+    service = Service(RecorderConfig(run_id=keys.run_id, out_path=str(out), end_timeout_s=TIMEOUT_S,
+                                     command_line=("utsim", "run", "basic.xml")),
+                      ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("recorder/recorder")
+        world.put(keys.state, frame(0).encode(), 0)
+        step, sim = next_step(steps)
+        assert (step.tick, step.final, sim, step.messages_written) == (0, False, 0, 1)
+
+        world.put(keys.step("agents", "h1"), agent_step(0).encode(), 0)
+        world.put(keys.step("medium", "medium"), medium_step(0).encode(), None)  # log time: latest frame's
+        world.put(keys.events, b"\xff\xff", STEP_NS)                             # garbage: dropped
+        world.put(f"{keys.prefix}/somebody/else", b"x", STEP_NS)                 # no UTSim type: not recorded
+        world.put(keys.events, events(1).SerializeToString(), STEP_NS)
+        answered = ("agents/h1", "medium/medium", "recorder/recorder")
+        world.put(keys.state, frame(1, answered).encode(), STEP_NS)
+        step, sim = next_step(steps)
+        assert (step.tick, sim, step.messages_written) == (1, STEP_NS, 5)
+
+        # RunEnd comes before the tick-1 answers it lists: the recorder waits for them.
+        world.put(keys.end, RunEnd(tick=1, sim_time_ns=STEP_NS, reason="until",
+                                   answered=answered).SerializeToString(), STEP_NS)
+        world.put(keys.step("agents", "h1"), agent_step(1).encode(), STEP_NS)
+        world.put(keys.step("medium", "medium"), medium_step(1).encode(), STEP_NS)
+        step, sim = next_step(steps)
+        assert (step.tick, step.final, step.messages_written, sim) == (1, True, 8, STEP_NS)
+        assert service.exit_code() == 0
+    finally:
+        service.close()
+
+    got = list(iter_messages(out, log_time_order=False))
+    assert [(topic.removeprefix(keys.prefix + "/"), t) for topic, t, _ in got] == [
+        ("world/state", 0), ("agents/h1/step", 0), ("medium/medium/step", 0), ("world/events", STEP_NS),
+        ("world/state", STEP_NS), ("agents/h1/step", STEP_NS), ("medium/medium/step", STEP_NS),
+        ("world/end", STEP_NS)]
+    assert isinstance(got[1][2], AgentStep) and got[1][2].transmissions[0].text == "hello"
+    assert isinstance(got[4][2], StateFrame) and got[4][2].answered == answered
+    assert got[-1][2].reason == "until"  # type: ignore[union-attr]
+
+    meta = read_metadata(out)["utsim"]
+    assert (meta["run_id"], meta["seed"], meta["scenario"]) == (keys.run_id, "1", "basic.xml")
+    assert meta["command_line"] == "utsim run basic.xml"
+    assert {"utsim_version", "python_version", "zenoh_version", "mcap_version"} <= set(meta)
+    (scenario,) = read_attachments(out)
+    assert (scenario.name, scenario.media_type, scenario.data) == ("basic.xml", "application/xml",
+                                                                   SCENARIO.read_bytes())
+    with open(out, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert all(channel.schema_id for channel in reader.get_summary().channels.values())  # type: ignore[union-attr]
+        assert len(list(reader.iter_decoded_messages())) == 8
+
+
+def test_recorder_service_finishes_the_file_when_stopped(world: FakeWorld, tmp_path: Path) -> None:
+    out = tmp_path / "stopped.mcap"
+    steps = recorder_steps(world)
+    service = Service(RecorderConfig(run_id=world.keys.run_id, out_path=str(out)),
+                      ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("recorder/recorder")
+        world.put(world.keys.state, frame(0).encode(), 0)
+        assert next_step(steps)[0].tick == 0
+        service.stop.set()
+        assert service.exit_code() == 130
+    finally:
+        service.close()
+    with open(out, "rb") as stream:
+        assert is_complete(stream)
+    assert [m.tick for _, _, m in iter_messages(out)] == [0]  # type: ignore[union-attr]
+
+
+RECORDER_PROCESS = """
+import logging, sys
+from recorder.service import RecorderConfig, main
+from utsim.zconfig import ZenohOptions
+logging.basicConfig(level=logging.INFO)
+sys.exit(main(RecorderConfig(run_id=sys.argv[1], out_path=sys.argv[2]), ZenohOptions(connect=(sys.argv[3],))))
+"""
+
+
+def test_recorder_process_finishes_the_file_on_sigterm(world: FakeWorld, tmp_path: Path) -> None:
+    out = tmp_path / "terminated.mcap"
+    steps = recorder_steps(world)
+    proc = subprocess.Popen([sys.executable, "-c", RECORDER_PROCESS, world.keys.run_id, str(out), world.endpoint],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        world.wait_alive("recorder/recorder")
+        world.put(world.keys.state, frame(0).encode(), 0)
+        assert next_step(steps)[0].tick == 0
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(TIMEOUT_S) == 130
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        assert proc.stdout is not None
+        proc.stdout.close()
+    with open(out, "rb") as stream:
+        assert is_complete(stream)
+    assert [m.tick for _, _, m in iter_messages(out)] == [0]  # type: ignore[union-attr]
