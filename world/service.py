@@ -136,13 +136,18 @@ class World:
     def sim_time_ns(self, tick: int) -> int:
         return tick * self.step_ns
 
+    def publish_events(self, tick: int) -> None:
+        if self._pending:
+            sim_ns = self.sim_time_ns(tick)
+            batch = EventBatch(tick=tick, sim_time_ns=sim_ns, events=self._pending)
+            self._events.put(batch.SerializeToString(), attachment=sim_time_attachment(sim_ns))
+            self._pending = []
+
     def publish_frame(self, tick: int, answered: list[str]) -> None:
+        """The tick's events (if any), then its state frame."""
+        self.publish_events(tick)
         sim_ns = self.sim_time_ns(tick)
         attachment = sim_time_attachment(sim_ns)
-        if self._pending:
-            batch = EventBatch(tick=tick, sim_time_ns=sim_ns, events=self._pending)
-            self._events.put(batch.SerializeToString(), attachment=attachment)
-            self._pending = []
         f = self.fleet
         frame = StateFrame(tick=tick, sim_time_ns=sim_ns, step_ns=self.step_ns, lockstep=not self.config.realtime,
                            answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
@@ -264,8 +269,7 @@ class World:
                     time.sleep(delay)
             self.publish_frame(tick, sorted(answers))
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
-        if self._pending:
-            self.publish_frame(tick, sorted(answers))
+        self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
