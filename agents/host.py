@@ -15,11 +15,7 @@ It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
 from __future__ import annotations
 
 import logging
-import signal
-import threading
-from collections.abc import Callable
 from dataclasses import dataclass
-from types import FrameType
 
 from agents.autopilot import Autopilots
 from agents.deliveries import Deliveries, media_of
@@ -27,6 +23,7 @@ from agents.link import ROLE, FrameArrived, HostLink, RunEnded
 from agents.rows import FrameRows
 from utsim import messages, participant, scenario, zconfig
 from utsim.clock import DEFAULT_STEP_NS
+from utsim.signals import sigterm_as_interrupt
 from utsim.errors import WireError
 from utsim.keys import Keys, check_name
 
@@ -127,14 +124,12 @@ def main(config: AgentHostConfig, zenoh_options: zconfig.ZenohOptions) -> int:
     """
     keys = Keys(config.run_id)
     check_name("agent host name", config.name)
-    restore_sigterm = _sigterm_interrupts()
     try:
-        return _run(config, keys, zenoh_options)
+        with sigterm_as_interrupt():
+            return _run(config, keys, zenoh_options)
     except KeyboardInterrupt:
         log.info("agent host %s interrupted", config.name)
         return EXIT_INTERRUPTED
-    finally:
-        restore_sigterm()
 
 
 def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOptions) -> int:
@@ -157,17 +152,3 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
         session.close()
 
 
-def _sigterm_interrupts() -> Callable[[], None]:
-    """Make SIGTERM raise KeyboardInterrupt (main thread only); returns the undo."""
-    if threading.current_thread() is not threading.main_thread():
-        return lambda: None
-
-    def interrupt(signum: int, frame: FrameType | None) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-
-    def restore() -> None:
-        signal.signal(signal.SIGTERM, previous)
-
-    return restore

@@ -12,10 +12,7 @@ from __future__ import annotations
 
 import logging
 import queue
-import signal
 import threading
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,8 +20,9 @@ import zenoh
 
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
-from medium.garbage import DropCounter
+from utsim.garbage import DropCounter
 from medium.range import ReachModel, reach
+from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
@@ -183,23 +181,6 @@ class Medium:
         return pub
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM into KeyboardInterrupt while serving (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
          model: ReachModel = reach) -> int:
     """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure to join (1).
@@ -213,7 +194,7 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     except UtsimError as exc:
         log.error("%s", exc)
         return 1
-    with _sigterm_as_interrupt():
+    with sigterm_as_interrupt():
         try:
             session = open_session(zenoh_options)
         except UtsimError as exc:

@@ -15,7 +15,7 @@ from typing import IO, Any, cast
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
-from recorder.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set
+from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set
 from utsim.errors import UtsimError
 
 CHUNK_SIZE_BYTES = 1024 * 1024

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
-from recorder.garbage import DropCounter
+from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
 from utsim import wire
 from utsim.errors import WireError

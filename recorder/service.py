@@ -13,20 +13,18 @@ import logging
 import platform
 import queue
 import shlex
-import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 
 import zenoh
 
-from recorder.garbage import DropCounter
+from utsim.garbage import DropCounter
 from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
+from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
@@ -170,23 +168,6 @@ class Recorder:
             self._step_pub.undeclare()
 
 
-@contextmanager
-def _sigterm_as_interrupt() -> Iterator[None]:
-    """Turn SIGTERM into KeyboardInterrupt while recording (main thread only)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def interrupt(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
     """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
 
@@ -199,7 +180,7 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
     except UtsimError as exc:
         log.error("%s", exc)
         return 1
-    with _sigterm_as_interrupt():
+    with sigterm_as_interrupt():
         try:
             session = open_session(zenoh_options)
         except UtsimError as exc:

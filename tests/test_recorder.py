@@ -19,8 +19,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from recorder.mcap_file import McapRecording, RecordingError
-from recorder.reading import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
-from recorder.schemas import message_names
+from utsim.recording import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
+from utsim.schemas import message_names
 from recorder.service import RecorderConfig, main
 from utsim.keys import Keys
 from utsim.messages import (POWERED, AgentStep, Event, EventBatch, JoinReply, JoinRequest, MediumStep, RecorderStep,

@@ -7,24 +7,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 from collections.abc import Sequence
-from types import FrameType
 
 from utsim import zconfig
 from utsim.errors import UtsimError
 
 log = logging.getLogger("utsim")
-
-
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt
-
-
-def _service_signals() -> None:
-    """SIGTERM stops a service the way Ctrl-C does: cleanly, finishing what it writes."""
-    signal.signal(signal.SIGTERM, _interrupt)
 
 
 def _expect(text: str) -> tuple[str, int]:
@@ -116,7 +105,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, metavar="DIR", help="directory for run.mcap, summary.json, logs/")
     run.add_argument("--run-id", default=None, help="zenoh run id (default: derived from the scenario name)")
     _pacing(run)
-    run.set_defaults(handler=_cmd_run, service=False)
+    run.set_defaults(handler=_cmd_run)
 
     world = sub.add_parser("world", help="the world service alone")
     world.add_argument("scenario", help="UTSim scenario XML file")
@@ -126,7 +115,7 @@ def parser() -> argparse.ArgumentParser:
     world.add_argument("--start-timeout", type=_positive, default=60.0, metavar="SECONDS")
     _pacing(world)
     zconfig.add_arguments(world)
-    world.set_defaults(handler=_cmd_world, service=True)
+    world.set_defaults(handler=_cmd_world)
 
     for name, handler, what in (("agents", _cmd_agents, "an agent host (autopilots)"),
                                 ("medium", _cmd_medium, "the communication medium"),
@@ -141,7 +130,7 @@ def parser() -> argparse.ArgumentParser:
         if name == "recorder":
             p.add_argument("--out", required=True, metavar="FILE", help="the .mcap file to write")
         zconfig.add_arguments(p)
-        p.set_defaults(handler=handler, service=True)
+        p.set_defaults(handler=handler)
     return top
 
 
@@ -149,8 +138,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)
-    if args.service:
-        _service_signals()
     try:
         return int(args.handler(args))
     except UtsimError as exc:

@@ -1,53 +1,221 @@
-"""Reading a UTSim MCAP recording back into typed records."""
+"""Reading a UTSim recording back: messages as typed records, metadata, attachments.
+
+Complete files are read through their summary and indexes (messages in log-time
+order); a recording whose writer was killed has no summary and is read linearly up
+to its last whole chunk (messages in file order).
+
+Struct-of-arrays messages come back as the records of :mod:`utsim.messages`
+(StateFrame, AgentStep, MediumStep, DeliveryBatch), the other UTSim messages as the
+generated protobuf classes; a message type UTSim does not know is decoded with the
+protobuf schema stored in the file.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import io
+import logging
+import os
+import struct
+from collections.abc import Callable, Iterable, Iterator
+from functools import lru_cache
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import IO, Any, TypeAlias
 
-from mcap.reader import make_reader
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.message import Message
+from mcap.exceptions import McapError
+from mcap.reader import SeekingReader
+from mcap.records import Attachment, Channel, Metadata, Schema
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
 
-from utsim import messages
+from utsim.schemas import SCHEMA_ENCODING, generated_class
+from utsim.errors import UtsimError
 from utsim.keys import PROTO_PACKAGE
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, parse
 
-_DECODERS: dict[str, Any] = {
-    "StateFrame": messages.StateFrame.decode,
-    "AgentStep": messages.AgentStep.decode,
-    "MediumStep": messages.MediumStep.decode,
-    "DeliveryBatch": messages.DeliveryBatch.decode,
-    "EventBatch": lambda data: messages.parse(messages.EventBatch, data),
-    "RecorderStep": lambda data: messages.parse(messages.RecorderStep, data),
-    "RunEnd": lambda data: messages.parse(messages.RunEnd, data),
+log = logging.getLogger(__name__)
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+Decoded: TypeAlias = StateFrame | AgentStep | MediumStep | DeliveryBatch | Message
+Raw: TypeAlias = tuple[Schema | None, Channel, McapMessage]
+
+TYPED: dict[str, Callable[[bytes], Decoded]] = {
+    f"{PROTO_PACKAGE}.StateFrame": StateFrame.decode,
+    f"{PROTO_PACKAGE}.AgentStep": AgentStep.decode,
+    f"{PROTO_PACKAGE}.MediumStep": MediumStep.decode,
+    f"{PROTO_PACKAGE}.DeliveryBatch": DeliveryBatch.decode,
 }
+"""Decoders of the struct-of-arrays messages, by full message name."""
+
+_TRUNCATED = (McapError, struct.error, EOFError, ValueError)
+
+
+class RecordingReadError(UtsimError):
+    """A recording that cannot be read, or a message in it without a usable schema."""
+
+
+def decode(type_name: str, data: bytes, schema: Schema | None = None) -> Decoded:
+    """Decode one message of full type name `type_name`; WireError on garbage.
+
+    UTSim types give typed records; other types need `schema`, the MCAP schema
+    record the message was stored with.
+    """
+    typed = TYPED.get(type_name)
+    if typed is not None:
+        return typed(data)
+    cls = generated_class(type_name)
+    if cls is not None:
+        return parse(cls, data)
+    if schema is None:
+        raise RecordingReadError(f"no schema to decode a {type_name or 'schemaless'} message")
+    return parse(schema_class(schema), data)
+
+
+def schema_class(schema: Schema) -> type[Message]:
+    """The protobuf class of an MCAP protobuf schema, built from the schema's own FileDescriptorSet."""
+    if schema.encoding != SCHEMA_ENCODING:
+        raise RecordingReadError(f"schema {schema.name!r} is {schema.encoding!r}, not protobuf")
+    return _class_from(bytes(schema.data), schema.name)
+
+
+@lru_cache(maxsize=64)
+def _class_from(descriptor_set: bytes, name: str) -> type[Message]:
+    files = descriptor_pb2.FileDescriptorSet.FromString(descriptor_set)
+    pool = descriptor_pool.DescriptorPool()
+    for proto in files.file:
+        pool.Add(proto)
+    try:
+        descriptor = pool.FindMessageTypeByName(name)
+    except KeyError:
+        raise RecordingReadError(f"the schema of {name} does not define it") from None
+    return message_factory.GetMessageClass(descriptor)
+
+
+def is_complete(stream: IO[bytes]) -> bool:
+    """Whether the MCAP on `stream` ends with its footer and magic (a finished recording)."""
+    try:
+        stream.seek(-len(MCAP_MAGIC), io.SEEK_END)
+    except OSError:
+        return False
+    if stream.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+        return False
+    try:
+        stream.seek(0)
+        SeekingReader(stream).get_summary()
+    except _TRUNCATED:
+        return False
+    return True
+
+
+def _linear(stream: IO[bytes], topics: set[str] | None) -> Iterator[Raw]:
+    """Messages in file order, stopping quietly where the file was cut."""
+    stream.seek(0)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    records = StreamReader(stream, skip_magic=False).records
+    started = False
+    while True:
+        try:
+            record = next(records)
+        except StopIteration:
+            return
+        except _TRUNCATED as exc:
+            if not started:
+                raise RecordingReadError(f"not an MCAP recording: {exc}") from exc
+            log.warning("recording ends early (%s); read up to its last whole chunk", exc)
+            return
+        started = True
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, McapMessage):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                raise RecordingReadError(f"message on unknown channel {record.channel_id}")
+            if topics is None or channel.topic in topics:
+                yield schemas.get(channel.schema_id), channel, record
+
+
+def iter_raw(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,
+             log_time_order: bool = True) -> Iterator[Raw]:
+    """(schema, channel, message) records of the recording at `path`, optionally of some topics."""
+    wanted = set(topics) if topics is not None else None
+    with open(path, "rb") as stream:
+        if is_complete(stream):
+            stream.seek(0)
+            reader = SeekingReader(stream)
+            yield from reader.iter_messages(topics=wanted, log_time_order=log_time_order)
+        else:
+            yield from _linear(stream, wanted)
+
+
+def iter_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,
+                  log_time_order: bool = True) -> Iterator[tuple[str, int, Decoded]]:
+    """(topic, log time in ns of sim time, decoded message) for every message of the recording."""
+    for schema, channel, message in iter_raw(path, topics, log_time_order=log_time_order):
+        if schema is None:
+            raise RecordingReadError(f"channel {channel.topic!r} has no schema")
+        yield channel.topic, message.log_time, decode(schema.name, message.data, schema)
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """Every metadata record of the recording, by name."""
+    return {m.name: dict(m.metadata) for m in _records(path, Metadata)}
+
+
+def read_attachments(path: str | os.PathLike[str]) -> list[Attachment]:
+    """Every attachment of the recording (the scenario file among them)."""
+    return list(_records(path, Attachment))
+
+
+def _records(path: str | os.PathLike[str], kind: type) -> Iterator[Any]:
+    with open(path, "rb") as stream:
+        if is_complete(stream):
+            stream.seek(0)
+            reader = SeekingReader(stream)
+            yield from (reader.iter_metadata() if kind is Metadata else reader.iter_attachments())
+            return
+        stream.seek(0)
+        records = StreamReader(stream, skip_magic=False).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except _TRUNCATED:
+                return
+            if isinstance(record, kind):
+                yield record
 
 
 @dataclass(frozen=True)
 class Record:
+    """One recorded UTSim message, decoded on demand."""
+
     topic: str
     log_time_ns: int
     type_name: str
     """Short message name, e.g. 'StateFrame'."""
     data: bytes
 
-    def decode(self) -> Any:
-        return _DECODERS[self.type_name](self.data)
+    def decode(self) -> Decoded:
+        return decode(f"{PROTO_PACKAGE}.{self.type_name}", self.data)
 
 
-def records(path: str | Path, types: Iterable[str] | None = None) -> Iterator[Record]:
-    """Every message of a recording in log-time order, optionally only of the given short type names."""
+def records(path: str | os.PathLike[str], types: Iterable[str] | None = None) -> Iterator[Record]:
+    """UTSim messages of the recording (optionally of some short type names), undecoded."""
     wanted = set(types) if types is not None else None
-    with open(path, "rb") as stream:
-        reader = make_reader(stream)
-        for schema, channel, message in reader.iter_messages(log_time_order=True):
-            name = schema.name.removeprefix(PROTO_PACKAGE + ".") if schema else ""
-            if name not in _DECODERS or (wanted is not None and name not in wanted):
-                continue
-            yield Record(channel.topic, message.log_time, name, message.data)
+    for schema, channel, message in iter_raw(path):
+        name = schema.name.removeprefix(PROTO_PACKAGE + ".") if schema else ""
+        if generated_class(f"{PROTO_PACKAGE}.{name}") is None or (wanted is not None and name not in wanted):
+            continue
+        yield Record(channel.topic, message.log_time, name, bytes(message.data))
 
 
-def decoded(path: str | Path, type_name: str) -> Iterator[tuple[int, Any]]:
-    """(log time ns, decoded record) of every message of one type."""
+def decoded(path: str | os.PathLike[str], type_name: str) -> Iterator[tuple[int, Any]]:
+    """(log time ns, decoded record) of every message of one short type name, e.g. 'StateFrame'."""
     for record in records(path, [type_name]):
         yield record.log_time_ns, record.decode()

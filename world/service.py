@@ -17,6 +17,8 @@ import zenoh
 from utsim import wire
 from utsim.clock import Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
+from utsim.garbage import DropCounter
+from utsim.signals import sigterm_as_interrupt
 from utsim.keys import Keys
 from utsim.messages import (COLLIDED, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, parse, vec3)
@@ -50,12 +52,6 @@ class WorldConfig:
 
 
 @dataclass
-class _Counters:
-    garbage: int = 0
-    foreign: int = 0
-
-
-@dataclass
 class World:
     """Everything the tick loop touches; built by `main`, stepped by `run`."""
 
@@ -68,7 +64,9 @@ class World:
     scene: Scene
     registry: Registry
     answers: Inbox[bytes] = field(default_factory=Inbox)
-    counters: _Counters = field(default_factory=_Counters)
+    garbage: DropCounter = field(default_factory=lambda: DropCounter(log))
+    foreign_commands: int = 0
+    """Commands refused because the sender does not fly that UAV."""
     recorder_final: dict[str, bool] = field(default_factory=dict)
     step_ns: int = 0
     seed: int = 0
@@ -115,11 +113,10 @@ class World:
                 if ack.final:
                     self.recorder_final[who] = True
         except (UtsimError, WireError) as exc:
-            self.counters.garbage += 1
-            log.warning("dropped a malformed answer on %s: %s", sample.key_expr, exc)
+            self.garbage.drop(str(sample.key_expr), exc)
             return
         if who is None:
-            self.counters.foreign += 1
+            self.garbage.drop(str(sample.key_expr), "not a participant's step key")
             return
         self.answers.put(who, tick, payload)
 
@@ -209,14 +206,13 @@ class World:
             try:
                 step = AgentStep.decode(payload)
             except WireError as exc:
-                self.counters.garbage += 1
-                log.warning("dropped a malformed AgentStep from %s: %s", who, exc)
+                self.garbage.drop(self.keys.step("agents", who.split("/", 1)[1]), exc)
                 continue
             owned = self.registry.owned_rows(who)
             rows = step.ids.astype(np.int64) - 1
             mine = np.isin(rows, owned)
             if not mine.all():
-                self.counters.foreign += int((~mine).sum())
+                self.foreign_commands += int((~mine).sum())
                 log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
             self.fleet.apply_commands(rows[mine], step.force[mine], step.flags[mine], step.battery[mine])
 
@@ -303,8 +299,9 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         ]
         log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
                  config.run_id)
-        world.run()
-        world.wait_for_recorders()
+        with sigterm_as_interrupt():
+            world.run()
+            world.wait_for_recorders()
         for handle in handles:
             handle.undeclare()
         return 0

@@ -1,0 +1,74 @@
+"""Each service started on its own, as on separate machines: explicit endpoints, a shared run id.
+
+Two agent hosts split the fleet; one is killed mid-run. The world declares it lost after the
+answer timeout, records the loss, and the run goes on to its end with the other host.
+"""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from conftest import BASIC, ROOT
+from utsim.messages import LOST, EventKind
+from utsim.recording import decoded
+from utsim.zconfig import free_port, loopback_endpoint
+
+
+def start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with open(log, "wb") as stream:
+        return subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdout=stream,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = "by-hand-lost"
+    no_orphans.append(run_id)
+    world_ep = loopback_endpoint(free_port())
+    eps = [loopback_endpoint(free_port()) for _ in range(4)]
+    procs = {
+        "world": start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1",
+                        "--expect", "agents:2", "--expect", "medium", "--expect", "recorder", "--speed", "4"],
+                       tmp_path / "world.log"),
+        "medium": start(["medium", "--run-id", run_id, "--connect", world_ep, "--listen", eps[0]],
+                        tmp_path / "medium.log"),
+        "agents-a": start(["agents", "--run-id", run_id, "--name", "agents-a", "--share", "0/2",
+                           "--connect", world_ep, "--listen", eps[1]], tmp_path / "agents-a.log"),
+        "agents-b": start(["agents", "--run-id", run_id, "--name", "agents-b", "--share", "1/2",
+                           "--connect", world_ep, "--listen", eps[2]], tmp_path / "agents-b.log"),
+        "recorder": start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
+                           "--connect", world_ep, "--listen", eps[3]], tmp_path / "recorder.log"),
+    }
+    try:
+        deadline = time.monotonic() + 60
+        while "joined" not in (tmp_path / "world.log").read_text() or \
+                (tmp_path / "world.log").read_text().count("joined") < 4:
+            assert time.monotonic() < deadline and procs["world"].poll() is None
+            time.sleep(0.1)
+        time.sleep(1.0)  # a few simulated seconds with both hosts
+        procs["agents-b"].send_signal(signal.SIGKILL)
+        assert procs["world"].wait(120) == 0
+        for role in ("medium", "agents-a", "recorder"):
+            assert procs[role].wait(30) == 0, role
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+
+    events = [e for _, batch in decoded(tmp_path / "run.mcap", "EventBatch") for e in batch.events]
+    lost = [e for e in events if e.kind == EventKind.EVENT_PARTICIPANT_LOST]
+    assert [e.other for e in lost] == ["agents/agents-b"]
+    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
+    # agents-b flew share 1 of 2: UAV 2; UAVs 1 and 3 flew on and finished
+    lost_ids = last.ids[(last.status & LOST) != 0].tolist()
+    assert lost_ids == [2]
+    assert "agents/agents-b" not in last.answered and "agents/agents-a" in last.answered
+    done = [e.uav for e in events if e.kind == EventKind.EVENT_PLAN_DONE]
+    assert sorted(done) == [1, 3]
+    assert np.isfinite(last.position).all()
