@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from conftest import BASIC, ROOT, utsim
+from conftest import BASIC, ROOT, processes_mentioning, utsim
 from utsim.messages import COLLIDED, EventKind, MessageKind
 from utsim.recording import decoded, records
 from utsim.scenario import Move, load
@@ -143,3 +143,33 @@ def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, sig
     assert len(frames) > 10
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] in ("SIGINT", "SIGTERM")
+
+
+def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: list[str]) -> None:
+    no_orphans.append("e2e-realtime")
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--run-id", "e2e-realtime", "--speed", "4",
+                    "--until", "6"])
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end_reason"] == "until" and summary["sim_time_s"] == pytest.approx(6.0)
+    frames = [f for _, f in decoded(tmp_path / "run.mcap", "StateFrame")]
+    assert not any(f.lockstep for f in frames)
+    # 6 simulated seconds at 4x take at least 1.5 s of wall time (an upper bound belongs to benchmarks)
+    assert summary["wall_time_s"] >= 1.5
+
+
+def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = "e2e-sigkill"
+    no_orphans.append(run_id)
+    proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path),
+                             "--run-id", run_id, "--speed", "1"], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while len(processes_mentioning(run_id)) < 5:  # utsim run and its four services
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.1)
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 30
+    while processes_mentioning(run_id) and time.monotonic() < deadline:
+        time.sleep(0.1)

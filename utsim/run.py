@@ -8,6 +8,7 @@ to end, stops every process it started, and writes ``summary.json`` from the rec
 
 from __future__ import annotations
 
+import ctypes
 import json
 import logging
 
@@ -29,6 +30,7 @@ from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
 log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 10.0
+_PR_SET_PDEATHSIG = 1
 
 
 @dataclass(frozen=True)
@@ -71,12 +73,20 @@ def _run_id(scenario_name: str) -> str:
     return f"{stem}-{secrets.token_hex(3)}"
 
 
+def _die_with_parent() -> None:
+    """In the child, before exec: get SIGTERM if `utsim run` itself dies (Linux prctl PR_SET_PDEATHSIG)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
 def _start(role: str, args: list[str], out: Path, log_level: str) -> Child:
     log_path = out / "logs" / f"{role}.log"
     stream = open(log_path, "wb")
     command = [sys.executable, "-m", "utsim", "--log-level", log_level, *args]
     process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
-                               start_new_session=True)
+                               start_new_session=True, preexec_fn=_die_with_parent)
     stream.close()
     log.debug("started %s (pid %d): %s", role, process.pid, " ".join(command))
     return Child(role, process, log_path)
