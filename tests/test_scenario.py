@@ -131,3 +131,16 @@ def test_bad_files_name_file_and_line(data: bytes, line: int | None, message: st
 def test_missing_file() -> None:
     with pytest.raises(ScenarioError, match="no such file"):
         load("/nonexistent/scenario.xml")
+
+
+@pytest.mark.parametrize("command, message", [
+    ("setSpeed 40", "flies at most 15 m/s"),
+    ("move x0 y500 z0", "flies at most 120 m high"),
+    ("takeoff 200", "flies at most 120 m high"),
+    ("gotoStation depot", "unknown station 'depot'"),
+])
+def test_commands_checked_against_the_uav_type_and_scene(command: str, message: str) -> None:
+    data = _replace(b"<string>setSpeed 5</string>", f"<string>{command}</string>".encode())
+    with pytest.raises(ScenarioError, match=message) as info:
+        loads(data, "bad.xml")
+    assert info.value.line == 18

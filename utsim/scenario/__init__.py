@@ -1,10 +1,12 @@
 """The scenario model: UTSim XML parsed once into frozen dataclasses."""
 
-from utsim.scenario.actions import Action, Land, Move, PowerOff, PowerOn, SetSpeed, TakeOff, Wait, parse_action
+from utsim.scenario.actions import (Action, GotoStation, Land, Move, PowerOff, PowerOn, Recharge, Refuel, SetAltitude,
+                                    SetHeading, SetSpeed, TakeOff, Wait, parse_action)
 from utsim.scenario.loader import load, loads
-from utsim.scenario.model import PassiveObject, Scenario, Source, Uav, UavType
+from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, Source, Station, Uav, UavType
 
 __all__ = [
-    "Action", "Land", "Move", "PowerOff", "PowerOn", "SetSpeed", "TakeOff", "Wait", "parse_action",
-    "load", "loads", "PassiveObject", "Scenario", "Source", "Uav", "UavType",
+    "Action", "GotoStation", "Land", "Move", "PowerOff", "PowerOn", "Recharge", "Refuel", "SetAltitude",
+    "SetHeading", "SetSpeed", "TakeOff", "Wait", "parse_action",
+    "load", "loads", "GeoOrigin", "PassiveObject", "Scenario", "Source", "Station", "Uav", "UavType",
 ]

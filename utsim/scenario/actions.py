@@ -8,7 +8,14 @@
 ``wait S``             hold position for S seconds
 ``powerOn``            start the motors
 ``powerOff``           stop the motors (in the air: the UAV falls)
+``gotoStation NAME``   fly to a named station (at cruise altitude, then land)
+``setAltitude ALT``    change the altitude of the current/next leg, metres
+``setHeading DEG``     fly on along a compass heading (0 north, 90 east)
+``recharge``           at a station: battery back to full over its charge time
+``refuel``             at a station: fuel back to full
 =====================  ======================================================
+
+``goto X Y Z`` (positional, file coordinates) is an alias of ``move``.
 """
 
 from __future__ import annotations
@@ -64,6 +71,33 @@ class PowerOff(Action):
     pass
 
 
+@dataclass(frozen=True)
+class GotoStation(Action):
+    station: str
+
+
+@dataclass(frozen=True)
+class SetAltitude(Action):
+    altitude_m: float
+    """World z, metres above the ground."""
+
+
+@dataclass(frozen=True)
+class SetHeading(Action):
+    heading_deg: float
+    """Compass heading in the world frame: 0 north (+y), 90 east (+x)."""
+
+
+@dataclass(frozen=True)
+class Recharge(Action):
+    pass
+
+
+@dataclass(frozen=True)
+class Refuel(Action):
+    pass
+
+
 _AXIS = re.compile(r"^([xyz])(.+)$", re.IGNORECASE)
 
 
@@ -92,6 +126,9 @@ def _no_args(args: list[str], text: str, source: Source) -> None:
 
 
 def _move(args: list[str], text: str, source: Source) -> Move:
+    if len(args) == 3 and not any(_AXIS.match(a) for a in args):
+        x, y, z = (_number(a, source, text) for a in args)
+        return Move(text, source, unity_to_world((x, y, z)))
     coords: dict[str, float] = {}
     for arg in args:
         match = _AXIS.match(arg)
@@ -131,5 +168,23 @@ def parse_action(text: str, source: Source) -> Action:
         case "poweroff":
             _no_args(args, text, source)
             return PowerOff(text, source)
-    known = "setSpeed, move, takeoff, land, wait, powerOn, powerOff"
+        case "gotostation":
+            if len(args) != 1:
+                raise ScenarioError(source.path, source.line, f"{text!r}: expected one station name")
+            return GotoStation(text, source, args[0])
+        case "setaltitude":
+            return SetAltitude(text, source, _one_number(args, text, source, 0.0))
+        case "setheading":
+            heading = _one_number(args, text, source, -360.0)
+            if heading > 360.0:
+                raise ScenarioError(source.path, source.line, f"{text!r}: heading must be within -360..360")
+            return SetHeading(text, source, heading % 360.0)
+        case "recharge":
+            _no_args(args, text, source)
+            return Recharge(text, source)
+        case "refuel":
+            _no_args(args, text, source)
+            return Refuel(text, source)
+    known = ("setSpeed, move (goto), takeoff, land, wait, powerOn, powerOff, gotoStation, setAltitude, "
+             "setHeading, recharge, refuel")
     raise ScenarioError(source.path, source.line, f"unknown command {words[0]!r} (known: {known})")

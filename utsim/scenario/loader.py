@@ -14,10 +14,10 @@ from pathlib import Path
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.actions import Action, parse_action
+from utsim.scenario.actions import Action, GotoStation, Move, SetAltitude, SetSpeed, TakeOff, parse_action
 from utsim.scenario.frames import (matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world,
                                    unity_to_world, unity_yaw_to_world)
-from utsim.scenario.model import PassiveObject, Scenario, Source, Uav, UavType, Vec
+from utsim.scenario.model import PassiveObject, Scenario, Source, Station, Uav, UavType, Vec
 
 XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
 ROOT_TAG = "ArrayOfObjectState"
@@ -200,9 +200,30 @@ def parse_tree(root: etree._Element, path: str) -> Scenario:
             raise reader.error(el, f"xsi:type must be uavObjectState or visibleObjectState, got {kind or 'nothing'!r}")
     if not uavs:
         raise reader.error(root, "the scenario has no UAV (objectState xsi:type=\"uavObjectState\")")
+    stations: tuple[Station, ...] = ()
+    _check_actions(uavs, stations)
     return Scenario(path=path, name=Path(path).stem, uavs=tuple(uavs), objects=tuple(objects),
                     periodic_period_s=settings.get("periodic_period_s", 5.0),
-                    step_s=settings.get("step_s", 0.02), seed=int(settings.get("seed", 0)))
+                    step_s=settings.get("step_s", 0.02), seed=int(settings.get("seed", 0)), stations=stations)
+
+
+def _check_actions(uavs: list[Uav], stations: tuple[Station, ...]) -> None:
+    """Command arguments the UAV's type or the scene cannot honour are errors at load time."""
+    names = {s.name for s in stations}
+    for uav in uavs:
+        for action in uav.actions:
+            src = action.source
+            if isinstance(action, GotoStation) and action.station not in names:
+                known = ", ".join(sorted(names)) or "the scenario defines none"
+                raise ScenarioError(src.path, src.line, f"unknown station {action.station!r} (known: {known})")
+            if isinstance(action, SetSpeed) and action.speed_mps > uav.type.max_speed_mps:
+                raise ScenarioError(src.path, src.line, f"{action.text!r}: {uav.name} ({uav.type.name}) flies at "
+                                                        f"most {uav.type.max_speed_mps:g} m/s")
+            altitude = (action.target[2] if isinstance(action, Move) else
+                        action.altitude_m if isinstance(action, (TakeOff, SetAltitude)) else None)
+            if altitude is not None and altitude > uav.type.max_elevation_m:
+                raise ScenarioError(src.path, src.line, f"{action.text!r}: {uav.name} ({uav.type.name}) flies at "
+                                                        f"most {uav.type.max_elevation_m:g} m high")
 
 
 def loads(text: bytes, path: str = "<scenario>") -> Scenario:

@@ -84,6 +84,28 @@ class PassiveObject:
 
 
 @dataclass(frozen=True)
+class GeoOrigin:
+    """The geodetic point of the world frame's origin (WGS-84): local metres map to lat/lon/alt from here."""
+
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+    """Altitude above mean sea level of the ground at the origin (PX4 SITL's default home)."""
+
+
+@dataclass(frozen=True)
+class Station:
+    """A named landing and charging point."""
+
+    name: str
+    position: Vec
+    """World frame, metres (z: the landing surface)."""
+    charge_time_s: float
+    """Time to recharge an empty battery to full."""
+    source: Source
+
+
+@dataclass(frozen=True)
 class Scenario:
     path: str
     name: str
@@ -92,7 +114,12 @@ class Scenario:
     periodic_period_s: float = 5.0
     step_s: float = 0.02
     seed: int = 0
+    origin: GeoOrigin = field(default_factory=GeoOrigin)
+    stations: tuple[Station, ...] = ()
     extras: dict[str, str] = field(default_factory=dict)
+
+    def station(self, name: str) -> Station | None:
+        return next((s for s in self.stations if s.name == name), None)
 
     def uav(self, uav_id: int) -> Uav:
         return self.uavs[uav_id - 1]
