@@ -1,5 +1,6 @@
 """Scenario files: the paper's format parsed by name, converted once to the world frame, clear errors."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -106,41 +107,89 @@ def test_bad_actions_name_line(text: str, message: str) -> None:
 
 def _replace(old: bytes, new: bytes) -> bytes:
     assert old in PAPER_EXAMPLE
-    return PAPER_EXAMPLE.replace(old, new)
+    return PAPER_EXAMPLE.replace(old, new, 1)
 
 
-@pytest.mark.parametrize("data, line, message", [
+def _line_of(data: bytes, marker: bytes) -> int:
+    return data[: data.index(marker)].count(b"\n") + 1
+
+
+ENV = b'<ArrayOfObjectState xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"\nxmlns:xsd="http://www.w3.org/2001/XMLSchema">'
+
+
+def _env(body: bytes) -> bytes:
+    return _replace(ENV, ENV + b"\n  <environment>\n    " + body + b"\n  </environment>")
+
+
+# (file contents, text on the line the error must name (None: no line), words the message must hold)
+MALFORMED = [
     (_replace(b"</ArrayOfObjectState>", b""), None, "not well-formed XML"),
-    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88 y50</string>"), 19, "missing z"),
-    (_replace(b"<prefabName>basicDrone</prefabName>", b"<prefabName>jumbo</prefabName>"), 16, "unknown UAV type"),
-    (_replace(b"<Key>mass</Key>", b"<Key>colour</Key>"), 22, "unknown uavData key"),
-    (_replace(b"<Value>4</Value>", b"<Value>heavy</Value>"), 24, "expected a number"),
-    (_replace(b"<x>-5</x>", b"<x>west</x>"), 7, "<position><x>: expected a number"),
-    (_replace(b"<name>drone 1</name>", b""), 5, "needs a <name>"),
-    (_replace(b"<name>Passive Object 1</name>", b"<name>drone 1</name>"), 28, "already used at line 5"),
-    (_replace(b'xsi:type="visibleObjectState"', b'xsi:type="tree"'), 28, "xsi:type must be"),
-    (_replace(b"<prefabName>Cube</prefabName>", b"<prefabName>Torus</prefabName>"), 39, "shape 'Torus'"),
-])
-def test_bad_files_name_file_and_line(data: bytes, line: int | None, message: str) -> None:
-    with pytest.raises(ScenarioError, match=message) as info:
-        loads(data, "bad.xml")
-    if line is not None:
-        assert info.value.line == line and str(info.value).startswith(f"bad.xml:{line}: ")
+    (_replace(b"<name>drone 1</name>", b"<name>drone 1</nam>"), b"</nam>", "not well-formed XML"),
+    (b"<ArrayOfThings/>", b"<ArrayOfThings", "No matching global declaration"),
+    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88 y50</string>"), b"move x88 y50", "missing z"),
+    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88 y50 z-76.4 z1</string>"), b"z1<", "z given twice"),
+    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88 y50 zdown</string>"), b"zdown", "expected a number"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>fly 5</string>"), b"fly 5", "unknown command 'fly'"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>setSpeed</string>"), b"<string>setSpeed<", "expected one number"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>setSpeed 1 2</string>"), b"setSpeed 1 2", "expected one number"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>setSpeed fast</string>"), b"fast", "expected a number"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>setSpeed 40</string>"), b"setSpeed 40", "at most 15 m/s"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>land now</string>"), b"land now", "takes no arguments"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>wait -3</string>"), b"wait -3", "at least 0"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>takeoff 500</string>"), b"takeoff 500", "at most 120 m high"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string>gotoStation depot</string>"), b"depot", "unknown station"),
+    (_replace(b"<string>setSpeed 5</string>", b"<string></string>"), b"<string></string>", "empty command"),
+    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88 y500 z-76.4</string>"), b"y500", "m high"),
+    (_replace(b"<prefabName>basicDrone</prefabName>", b"<prefabName>jumbo</prefabName>"), b"jumbo", "unknown UAV type"),
+    (_replace(b"<prefabName>Cube</prefabName>", b"<prefabName>Torus</prefabName>"), b"Torus", "shape 'Torus'"),
+    (_replace(b"<Key>mass</Key>", b"<Key>colour</Key>"), b"<KeyValuePairOfStringString>", "unknown uavData key"),
+    (_replace(b"<Value>4</Value>", b"<Value>heavy</Value>"), b"heavy", "expected a number"),
+    (_replace(b"<Value>4</Value>", b"<Value>-4</Value>"), b"<Value>-4", "must not be negative"),
+    (_replace(b"<Key>mass</Key>\n        <Value>4</Value>", b"<Key>priority</Key><Value>1.5</Value>"), b"1.5", "whole number"),
+    (_replace(b"<x>-5</x>", b"<x>west</x>"), b"west", "not a valid value of the atomic type 'xs:double'"),
+    (_replace(b"<x>-5</x> <y>50</y> <z>16.6</z>", b"<x>-5</x> <y>50</y>"), b"<position>", "Expected is ( z )"),
+    (_replace(b"<name>drone 1</name>", b""), b'xsi:type="uavObjectState"', "Expected is ( name )"),
+    (_replace(b"<name>drone 1</name>", b"<name>   </name>"), b"<name>   </name>", "name"),
+    (_replace(b"<name>Passive Object 1</name>", b"<name>drone 1</name>"), b"<name>drone 1</name>\n    <prefabName>Cube",
+     "already used at line"),
+    (_replace(b'xsi:type="visibleObjectState"', b'xsi:type="tree"'), b'"tree"', "xsi:type"),
+    (_replace(b'<objectState xsi:type="visibleObjectState">', b"<objectState>"), b"<objectState>\n", "abstract"),
+    (_replace(b"<prefabName>Cube</prefabName>", b"<prefabName>Cube</prefabName><cmdList/>"), b"<cmdList/>",
+     "not expected"),
+    (_replace(b"<scale>\n      <x>1</x>", b"<scale><x>1</x><colour/>"), b"<colour/>", "not expected"),
+    (_env(b"<physicsStep>0</physicsStep>"), b"<physicsStep>", "minExclusive"),
+    (_env(b"<periodicMessagePeriod>often</periodicMessagePeriod>"), b"often", "not a valid value"),
+    (_env(b"<seed>-1</seed>"), b"<seed>", "nonNegativeInteger"),
+    (_env(b"<seed>1</seed><seed>2</seed>"), b"<seed>1</seed><seed>2", "given twice"),
+    (_env(b"<origin><latitude>91</latitude><longitude>0</longitude></origin>"), b"<latitude>", "maxInclusive"),
+    (_env(b"<weather><rain>-2</rain></weather>"), b"<rain>", "minInclusive"),
+    (_env(b"<area><min><x>0</x><y>0</y><z>0</z></min><max><x>10</x><y>10</y><z>10</z></max></area>"), b"<position>",
+     "drone 1 is outside the area"),
+    (_env(b"<uavTypes>missing.xml</uavTypes>"), None, "no such file"),
+    (_env(b'<uavType name="big" base="huge"><mass>9</mass></uavType>'), b'<uavType name="big"', "unknown base type"),
+    (_env(b'<uavType name="big"><mass>0</mass></uavType>'), b"<mass>0", "minExclusive"),
+    (_env(b'<uavType><mass>2</mass></uavType>'), b"<uavType>", "name"),
+    (_env(b"<wind>3</wind>"), b"<wind>", "not expected"),
+]
+
+
+@pytest.mark.parametrize("data, marker, message", MALFORMED)
+def test_malformed_scenarios_name_file_and_line(data: bytes, marker: bytes | None, message: str,
+                                                tmp_path: Path) -> None:
+    path = tmp_path / "bad.xml"
+    path.write_bytes(data)
+    with pytest.raises(ScenarioError, match=re.escape(message)) as info:
+        load(path)
+    if marker is not None:
+        assert info.value.line == _line_of(data, marker), str(info.value)
+        assert str(info.value).startswith(f"{path}:{info.value.line}: ")
+    assert "\n" not in str(info.value)
+
+
+def test_there_are_at_least_thirty_distinct_malformed_cases() -> None:
+    assert len({d for d, _, _ in MALFORMED}) >= 30
 
 
 def test_missing_file() -> None:
     with pytest.raises(ScenarioError, match="no such file"):
         load("/nonexistent/scenario.xml")
-
-
-@pytest.mark.parametrize("command, message", [
-    ("setSpeed 40", "flies at most 15 m/s"),
-    ("move x0 y500 z0", "flies at most 120 m high"),
-    ("takeoff 200", "flies at most 120 m high"),
-    ("gotoStation depot", "unknown station 'depot'"),
-])
-def test_commands_checked_against_the_uav_type_and_scene(command: str, message: str) -> None:
-    data = _replace(b"<string>setSpeed 5</string>", f"<string>{command}</string>".encode())
-    with pytest.raises(ScenarioError, match=message) as info:
-        loads(data, "bad.xml")
-    assert info.value.line == 18

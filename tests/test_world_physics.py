@@ -70,7 +70,8 @@ def test_resting_on_ground_stays_until_thrust_lifts() -> None:
 
 
 def wall() -> PassiveObject:
-    return PassiveObject("wall", "Cube", (0.0, 0.0, 50.0), (0.1, 20.0, 50.0), (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+    return PassiveObject("wall", "Cube", (0.0, 0.0, 50.0), (0.1, 20.0, 50.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0),
+                         Source("t", 1))
 
 
 def test_fast_uav_cannot_tunnel_through_a_thin_wall() -> None:
@@ -119,7 +120,7 @@ def test_uav_pairs_collide_by_radii(gap: float, collide: bool) -> None:
 
 
 def test_object_inside_check_uses_rotation() -> None:
-    rotated = PassiveObject("r", "Cube", (0.0, 0.0, 5.0), (10.0, 0.5, 5.0),
+    rotated = PassiveObject("r", "Cube", (0.0, 0.0, 5.0), (10.0, 0.5, 5.0), (0.0, -90.0, 0.0),
                             (0.0, 0.0, float(np.sin(np.pi / 4)), float(np.cos(np.pi / 4))), Source("t", 1))
     scene = Scene((rotated,), inflate_m=0.0)
     try:

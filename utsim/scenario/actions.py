@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from utsim.errors import ScenarioError
 from utsim.scenario.model import Source, Vec
@@ -32,7 +32,7 @@ from utsim.scenario.frames import unity_to_world
 @dataclass(frozen=True)
 class Action:
     text: str
-    source: Source
+    source: Source = field(compare=False)
 
 
 @dataclass(frozen=True)

@@ -1,220 +1,186 @@
 """Parse a UTSim scenario file (the paper's ``ArrayOfObjectState`` XML) with lxml.
 
-Elements are read by name, never by position; every error names the file, the line
-and what was expected. Coordinates in the file follow Unity (y up) and are converted
-once, here, to the world frame.
+The file is validated against ``utsim/data/scenario.xsd``, then read by element name,
+never by position; every error names the file, the line and what was expected.
+Coordinates in the file follow Unity (y is up) and are converted once, here, to the
+world frame (x east, y north, z up).
+
+Object kinds (``xsi:type``): ``uavObjectState`` (a UAV; ``prefabName`` is its type),
+``visibleObjectState`` (a static obstacle: ``Cube``, ``Cylinder``, ``Sphere``),
+``movingObjectState`` (an obstacle that follows a waypoint loop, e.g. a bird),
+``stationObjectState`` (a named landing/charging point), ``groundStationObjectState``
+and ``satelliteObjectState``. Scene-wide settings live in one ``<environment>``.
 """
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
 from lxml import etree
 
 from utsim.errors import ScenarioError
+from utsim.scenario import catalogue
 from utsim.scenario.actions import Action, GotoStation, Move, SetAltitude, SetSpeed, TakeOff, parse_action
-from utsim.scenario.frames import (matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world,
-                                   unity_to_world, unity_yaw_to_world)
-from utsim.scenario.model import PassiveObject, Scenario, Source, Station, Uav, UavType, Vec
+from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
+from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, RadioSite, Scenario, Station, Uav, UavType, Vec,
+                                  Weather)
+from utsim.scenario.xmlread import XSI_TYPE, Reader, children, local, parse_xml
 
-XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
-ROOT_TAG = "ArrayOfObjectState"
-
-BUILTIN_TYPES = {"basicDrone": UavType()}
-SHAPES = ("Cube",)
-
-# uavData keys (as UTSim users write them) to UavType fields.
-UAV_DATA_KEYS = {
-    "mass": "mass_kg",
-    "radius": "radius_m",
-    "sensingrange": "sensing_range_m",
-    "txrange": "tx_range_m",
-    "transmitrange": "tx_range_m",
-    "maxspeed": "max_speed_mps",
-    "maxelevation": "max_elevation_m",
-    "maxthrustperweight": "max_thrust_per_weight",
-    "drag": "drag_n_per_mps",
-    "battery": "battery_wh",
-    "batterycapacity": "battery_wh",
-    "hoverpower": "hover_power_w",
-    "priority": "priority",
-}
-
-ENVIRONMENT_KEYS = {"periodicmessageperiod": "periodic_period_s", "physicsstep": "step_s", "seed": "seed"}
+SHAPES = ("Cube", "Cylinder", "Sphere")
+MOVING_SHAPES = {"Cube": "Cube", "Cylinder": "Cylinder", "Sphere": "Sphere", "Bird": "Sphere"}
+CATALOGUE_BESIDE = "uav_types.xml"
+DEFAULT_CHARGE_TIME_S = 600.0
+ONE: Vec = (1.0, 1.0, 1.0)
+ZERO: Vec = (0.0, 0.0, 0.0)
 
 
-def _local(el: etree._Element) -> str:
-    return etree.QName(el).localname if isinstance(el.tag, str) else ""
+def half_extents(shape: str, unity_scale: Vec) -> Vec:
+    """Half size of a Unity primitive of that scale, world axes (Unity's cylinder is 2 units tall)."""
+    sx, sy, sz = unity_scale_to_world(unity_scale)
+    if shape == "Cylinder":
+        return (sx / 2, sy / 2, sz)
+    return (sx / 2, sy / 2, sz / 2)
 
 
-def _children(el: etree._Element) -> list[etree._Element]:
-    return [c for c in el if isinstance(c.tag, str)]
+class _Scene:
+    def __init__(self, reader: Reader, types: dict[str, UavType], area: Area | None) -> None:
+        self.reader = reader
+        self.types = types
+        self.area = area
+        self.uavs: list[Uav] = []
+        self.objects: list[PassiveObject] = []
+        self.stations: list[Station] = []
+        self.sites: list[RadioSite] = []
+        self.names: dict[str, int | None] = {}
 
-
-class _Reader:
-    def __init__(self, path: str) -> None:
-        self.path = path
-
-    def error(self, el: etree._Element | None, what: str) -> ScenarioError:
-        return ScenarioError(self.path, el.sourceline if el is not None else None, what)
-
-    def source(self, el: etree._Element) -> Source:
-        return Source(self.path, el.sourceline)
-
-    def child(self, el: etree._Element, name: str, required: bool = True) -> etree._Element | None:
-        found = [c for c in _children(el) if _local(c) == name]
-        if len(found) > 1:
-            raise self.error(found[1], f"<{name}> given twice in <{_local(el)}>")
-        if not found and required:
-            raise self.error(el, f"<{_local(el)}> needs a <{name}> element")
-        return found[0] if found else None
-
-    def text(self, el: etree._Element, name: str) -> str:
-        node = self.child(el, name)
-        assert node is not None
-        value = (node.text or "").strip()
-        if not value:
-            raise self.error(node, f"<{name}> is empty")
-        return value
-
-    def number(self, el: etree._Element, what: str) -> float:
-        raw = (el.text or "").strip()
-        try:
-            value = float(raw)
-        except ValueError:
-            raise self.error(el, f"{what}: expected a number, got {raw!r}") from None
-        if not math.isfinite(value):
-            raise self.error(el, f"{what}: expected a finite number, got {raw!r}")
-        return value
-
-    def vector(self, el: etree._Element, name: str, default: Vec | None = None) -> Vec:
-        node = self.child(el, name, required=default is None)
-        if node is None:
-            assert default is not None
-            return default
-        axes = []
-        for axis in "xyz":
-            comp = self.child(node, axis)
-            assert comp is not None
-            axes.append(self.number(comp, f"<{name}><{axis}>"))
-        return (axes[0], axes[1], axes[2])
-
-
-def _uav_type(reader: _Reader, el: etree._Element, types: dict[str, UavType]) -> UavType:
-    name = reader.text(el, "prefabName")
-    base = types.get(name)
-    if base is None:
-        raise reader.error(reader.child(el, "prefabName"), f"unknown UAV type {name!r} (known: {', '.join(types)})")
-    data = reader.child(el, "uavData", required=False)
-    if data is None:
-        return base
-    kinds = UavType.field_names()
-    overrides: dict[str, float] = {}
-    for pair in _children(data):
-        if _local(pair) != "KeyValuePairOfStringString":
-            raise reader.error(pair, f"<uavData> holds <KeyValuePairOfStringString>, not <{_local(pair)}>")
-        key = reader.text(pair, "Key")
-        value_el = reader.child(pair, "Value")
-        assert value_el is not None
-        field_name = UAV_DATA_KEYS.get(key.lower())
-        if field_name is None:
-            raise reader.error(pair, f"unknown uavData key {key!r} (known: {', '.join(sorted(UAV_DATA_KEYS))})")
-        value = reader.number(value_el, f"uavData {key}")
-        if value < 0:
-            raise reader.error(value_el, f"uavData {key} must not be negative")
-        overrides[field_name] = int(value) if kinds[field_name] is int else value
-    if overrides.get("mass_kg", 1.0) <= 0:
-        raise reader.error(data, "uavData mass must be positive")
-    return base.overridden(overrides)
-
-
-def _actions(reader: _Reader, el: etree._Element) -> tuple[Action, ...]:
-    cmds = reader.child(el, "cmdList", required=False)
-    if cmds is None:
-        return ()
-    out = []
-    for item in _children(cmds):
-        if _local(item) != "string":
-            raise reader.error(item, f"<cmdList> holds <string> commands, not <{_local(item)}>")
-        out.append(parse_action((item.text or "").strip(), reader.source(item)))
-    return tuple(out)
-
-
-def _passive(reader: _Reader, el: etree._Element, name: str) -> PassiveObject:
-    shape = reader.text(el, "prefabName")
-    if shape not in SHAPES:
-        raise reader.error(reader.child(el, "prefabName"),
-                           f"passive object shape {shape!r} is not supported (known: {', '.join(SHAPES)})")
-    scale = unity_scale_to_world(reader.vector(el, "scale", (1.0, 1.0, 1.0)))
-    rotation = reader.vector(el, "rotation", (0.0, 0.0, 0.0))
-    return PassiveObject(
-        name=name, shape=shape, position=unity_to_world(reader.vector(el, "position")),
-        half_extents=(scale[0] / 2, scale[1] / 2, scale[2] / 2),
-        orientation=matrix_to_quat(unity_euler_to_matrix(rotation)), source=reader.source(el))
-
-
-def _environment(reader: _Reader, el: etree._Element) -> dict[str, float]:
-    values: dict[str, float] = {}
-    for item in _children(el):
-        key = ENVIRONMENT_KEYS.get(_local(item).lower())
-        if key is None:
-            raise reader.error(item, f"unknown environment setting <{_local(item)}> "
-                                     f"(known: periodicMessagePeriod, physicsStep, seed)")
-        values[key] = reader.number(item, f"<{_local(item)}>")
-    if values.get("periodic_period_s", 1.0) <= 0 or values.get("step_s", 1.0) <= 0:
-        raise reader.error(el, "periodicMessagePeriod and physicsStep must be positive")
-    return values
-
-
-def parse_tree(root: etree._Element, path: str) -> Scenario:
-    reader = _Reader(path)
-    if _local(root) != ROOT_TAG:
-        raise reader.error(root, f"root element must be <{ROOT_TAG}>, not <{_local(root)}>")
-    uavs: list[Uav] = []
-    objects: list[PassiveObject] = []
-    names: dict[str, int | None] = {}
-    settings: dict[str, float] = {}
-    for el in _children(root):
-        tag = _local(el)
-        if tag == "environment":
-            settings.update(_environment(reader, el))
-            continue
-        if tag != "objectState":
-            raise reader.error(el, f"<{ROOT_TAG}> holds <objectState> and <environment>, not <{tag}>")
+    def add(self, el: etree._Element) -> None:
+        r = self.reader
         kind = (el.get(XSI_TYPE) or "").split(":")[-1]
-        name = reader.text(el, "name")
-        if name in names:
-            raise reader.error(el, f"name {name!r} already used at line {names[name]}")
-        names[name] = el.sourceline
+        name = r.text(el, "name")
+        if name in self.names:
+            raise r.error(r.child(el, "name"), f"name {name!r} already used at line {self.names[name]}")
+        self.names[name] = el.sourceline
+        position_el = r.child(el, "position")
+        position = unity_to_world(r.vector(position_el, "<position>"))  # type: ignore[arg-type]
+        if self.area is not None and not self.area.contains(position):
+            raise r.error(position_el, f"{name} is outside the area (file coordinates {r.vector(position_el, '')})")
+        rotation = r.optional_vector(el, "rotation", ZERO)
+        scale = r.optional_vector(el, "scale", ONE)
         if kind == "uavObjectState":
-            rotation = reader.vector(el, "rotation", (0.0, 0.0, 0.0))
-            uavs.append(Uav(id=len(uavs) + 1, name=name, type=_uav_type(reader, el, BUILTIN_TYPES),
-                            position=unity_to_world(reader.vector(el, "position")),
-                            yaw_rad=unity_yaw_to_world(rotation[1]), actions=_actions(reader, el),
-                            source=reader.source(el)))
-        elif kind == "visibleObjectState":
-            objects.append(_passive(reader, el, name))
-        else:
-            raise reader.error(el, f"xsi:type must be uavObjectState or visibleObjectState, got {kind or 'nothing'!r}")
-    if not uavs:
-        raise reader.error(root, "the scenario has no UAV (objectState xsi:type=\"uavObjectState\")")
-    stations: tuple[Station, ...] = ()
-    _check_actions(uavs, stations)
-    return Scenario(path=path, name=Path(path).stem, uavs=tuple(uavs), objects=tuple(objects),
-                    periodic_period_s=settings.get("periodic_period_s", 5.0),
-                    step_s=settings.get("step_s", 0.02), seed=int(settings.get("seed", 0)), stations=stations)
+            type_el = r.child(el, "prefabName")
+            base = self.types.get(r.text(el, "prefabName"))
+            if base is None:
+                raise r.error(type_el, f"unknown UAV type {r.text(el, 'prefabName')!r} "
+                                       f"(known: {', '.join(self.types)})")
+            uav_type = catalogue.overrides(r, r.child(el, "uavData"), base)
+            self.uavs.append(Uav(id=len(self.uavs) + 1, name=name, type=uav_type, position=position,
+                                 rotation_deg=rotation, actions=self._actions(el), source=r.source(el)))
+        elif kind in ("visibleObjectState", "movingObjectState"):
+            shape_el = r.child(el, "prefabName")
+            shape = r.text(el, "prefabName")
+            shapes = SHAPES if kind == "visibleObjectState" else tuple(MOVING_SHAPES)
+            if shape not in shapes:
+                raise r.error(shape_el, f"object shape {shape!r} is not supported (known: {', '.join(shapes)})")
+            waypoints: tuple[Vec, ...] = ()
+            speed = 0.0
+            if kind == "movingObjectState":
+                shape = MOVING_SHAPES[shape]
+                waypoints = tuple(unity_to_world(r.vector(w, "<waypoint>"))
+                                  for w in children(r.child(el, "waypoints"), "waypoint"))  # type: ignore[arg-type]
+                speed = r.optional_number(el, "speed", 0.0)
+            self.objects.append(PassiveObject(
+                name=name, shape=shape, position=position, half_extents=half_extents(shape, scale),
+                rotation_deg=rotation, orientation=matrix_to_quat(unity_euler_to_matrix(rotation)),
+                source=r.source(el), waypoints=waypoints, speed_mps=speed))
+        elif kind == "stationObjectState":
+            self.stations.append(Station(name, position, r.optional_number(el, "chargeTime", DEFAULT_CHARGE_TIME_S),
+                                         r.source(el)))
+        elif kind == "groundStationObjectState":
+            self.sites.append(RadioSite(name, "groundStation", position, r.optional_number(el, "range", 0.0),
+                                        r.source(el)))
+        elif kind == "satelliteObjectState":
+            self.sites.append(RadioSite(name, "satellite", position, r.optional_number(el, "footprint", 0.0),
+                                        r.source(el)))
+        else:  # the schema admits no other type; keep the reader honest if it grows
+            raise r.error(el, f"objects of xsi:type {kind!r} are not supported")
+
+    def _actions(self, el: etree._Element) -> tuple[Action, ...]:
+        cmds = self.reader.child(el, "cmdList")
+        if cmds is None:
+            return ()
+        return tuple(parse_action((item.text or "").strip(), self.reader.source(item))
+                     for item in children(cmds, "string"))
 
 
-def _check_actions(uavs: list[Uav], stations: tuple[Station, ...]) -> None:
-    """Command arguments the UAV's type or the scene cannot honour are errors at load time."""
-    names = {s.name for s in stations}
-    for uav in uavs:
+def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
+    found = children(root, "environment")
+    if len(found) > 1:
+        raise reader.error(found[1], f"only one <environment> per scenario (the first is at line {found[0].sourceline})")
+    env = found[0] if found else None
+    if env is not None:
+        for name in ("origin", "area", "weather", "uavTypes", "periodicMessagePeriod", "physicsStep", "seed"):
+            repeated = children(env, name)
+            if len(repeated) > 1:
+                raise reader.error(repeated[1], f"<{name}> given twice in <environment>")
+    return env
+
+
+def _catalogue(reader: Reader, env: etree._Element | None, base_dir: Path | None) -> dict[str, UavType]:
+    types = {catalogue.BUILTIN.name: catalogue.BUILTIN}
+    ref = reader.child(env, "uavTypes") if env is not None else None
+    if ref is not None:
+        if base_dir is None:
+            raise reader.error(ref, "a catalogue file is referenced, but the scenario has no folder to find it in")
+        types = catalogue.load_file(base_dir / (ref.text or "").strip(), types)
+    elif base_dir is not None and (base_dir / CATALOGUE_BESIDE).is_file():
+        types = catalogue.load_file(base_dir / CATALOGUE_BESIDE, types)
+    if env is not None:
+        types = catalogue.parse_types(reader, children(env, "uavType"), types)
+    return types
+
+
+def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
+    if env is None:
+        return {}
+    out: dict[str, object] = {}
+    for key, name in (("periodic_period_s", "periodicMessagePeriod"), ("step_s", "physicsStep")):
+        node = reader.child(env, name)
+        if node is not None:
+            out[key] = reader.number(node, f"<{name}>")
+    seed = reader.child(env, "seed")
+    if seed is not None:
+        out["seed"] = int(reader.number(seed, "<seed>"))
+    origin = reader.child(env, "origin")
+    if origin is not None:
+        out["origin"] = GeoOrigin(reader.optional_number(origin, "latitude", 0.0),
+                                  reader.optional_number(origin, "longitude", 0.0),
+                                  reader.optional_number(origin, "altitude", GeoOrigin().alt_m))
+    area = reader.child(env, "area")
+    if area is not None:
+        a = unity_to_world(reader.vector(reader.child(area, "min"), "<area><min>"))  # type: ignore[arg-type]
+        b = unity_to_world(reader.vector(reader.child(area, "max"), "<area><max>"))  # type: ignore[arg-type]
+        low = (min(a[0], b[0]), min(a[1], b[1]), min(a[2], b[2]))
+        high = (max(a[0], b[0]), max(a[1], b[1]), max(a[2], b[2]))
+        if any(lo == hi for lo, hi in zip(low, high)):
+            raise reader.error(area, "<area> has no volume: min and max share a coordinate")
+        out["area"] = Area(low, high)
+    weather = reader.child(env, "weather")
+    if weather is not None:
+        out["weather"] = Weather(unity_to_world(reader.optional_vector(weather, "wind", ZERO)),
+                                 reader.optional_number(weather, "gust", 0.0),
+                                 reader.optional_number(weather, "rain", 0.0))
+    return out
+
+
+def _check(reader: Reader, scene: _Scene, area: Area | None) -> None:
+    """What the schema cannot say: commands within the UAV type's limits, known stations, the area."""
+    stations = {s.name for s in scene.stations}
+    for uav in scene.uavs:
         for action in uav.actions:
             src = action.source
-            if isinstance(action, GotoStation) and action.station not in names:
-                known = ", ".join(sorted(names)) or "the scenario defines none"
+            if isinstance(action, GotoStation) and action.station not in stations:
+                known = ", ".join(sorted(stations)) or "the scenario defines none"
                 raise ScenarioError(src.path, src.line, f"unknown station {action.station!r} (known: {known})")
             if isinstance(action, SetSpeed) and action.speed_mps > uav.type.max_speed_mps:
                 raise ScenarioError(src.path, src.line, f"{action.text!r}: {uav.name} ({uav.type.name}) flies at "
@@ -224,16 +190,34 @@ def _check_actions(uavs: list[Uav], stations: tuple[Station, ...]) -> None:
             if altitude is not None and altitude > uav.type.max_elevation_m:
                 raise ScenarioError(src.path, src.line, f"{action.text!r}: {uav.name} ({uav.type.name}) flies at "
                                                         f"most {uav.type.max_elevation_m:g} m high")
+            if isinstance(action, Move) and area is not None and not area.contains(action.target):
+                raise ScenarioError(src.path, src.line, f"{action.text!r}: the target is outside the area")
+    for obj in scene.objects:
+        if obj.moving and len(obj.waypoints) < 2:
+            raise ScenarioError(obj.source.path, obj.source.line, f"{obj.name}: a moving object needs 2 waypoints")
 
 
-def loads(text: bytes, path: str = "<scenario>") -> Scenario:
-    """Parse scenario file contents; `path` names it in errors."""
-    parser = etree.XMLParser(resolve_entities=False, no_network=True, remove_comments=True)
-    try:
-        root = etree.fromstring(text, parser)
-    except etree.XMLSyntaxError as exc:
-        raise ScenarioError(path, exc.lineno, f"not well-formed XML: {exc.msg}") from None
-    return parse_tree(root, path)
+def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenario:
+    reader = Reader(path)
+    env = _environment(reader, root)
+    types = _catalogue(reader, env, base_dir)
+    settings = _settings(reader, env)
+    area = settings.get("area")
+    scene = _Scene(reader, types, area)  # type: ignore[arg-type]
+    for el in children(root, "objectState"):
+        scene.add(el)
+    if not scene.uavs:
+        raise reader.error(root, "the scenario has no UAV (objectState xsi:type=\"uavObjectState\")")
+    _check(reader, scene, area)  # type: ignore[arg-type]
+    return Scenario(path=path, name=Path(path).stem, uavs=tuple(scene.uavs), objects=tuple(scene.objects),
+                    stations=tuple(scene.stations), radio_sites=tuple(scene.sites),
+                    uav_types=tuple(types.values()), **settings)  # type: ignore[arg-type]
+
+
+def loads(text: bytes, path: str = "<scenario>", base_dir: str | os.PathLike[str] | None = None) -> Scenario:
+    """Parse scenario file contents; `path` names it in errors, `base_dir` is where a catalogue is looked for."""
+    root = parse_xml(text, path, "scenario.xsd")
+    return parse_tree(root, path, Path(base_dir) if base_dir is not None else None)
 
 
 def load(path: str | os.PathLike[str]) -> Scenario:
@@ -243,6 +227,8 @@ def load(path: str | os.PathLike[str]) -> Scenario:
         data = Path(name).read_bytes()
     except FileNotFoundError:
         raise ScenarioError(name, None, "no such file") from None
+    except IsADirectoryError:
+        raise ScenarioError(name, None, "is a directory, not a scenario file") from None
     except OSError as exc:
         raise ScenarioError(name, None, f"cannot read: {exc.strerror}") from None
-    return loads(data, name)
+    return loads(data, name, Path(name).resolve().parent)

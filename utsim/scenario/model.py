@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING
 
@@ -17,7 +18,7 @@ GRAVITY_MPS2 = 9.81
 
 @dataclass(frozen=True)
 class Source:
-    """Where something was written: file and 1-based line."""
+    """Where something was written: file and 1-based line (never part of model equality)."""
 
     path: str
     line: int | None
@@ -31,7 +32,9 @@ class UavType:
     """A UAV type of the catalogue; per-UAV `uavData` overrides make a modified copy."""
 
     name: str = "basicDrone"
+    aircraft_type: str = "multirotor"
     mass_kg: float = 1.5
+    height_m: float = 0.2
     radius_m: float = 0.3
     """Collision radius: half the largest horizontal dimension."""
     sensing_range_m: float = 20.0
@@ -43,6 +46,11 @@ class UavType:
     """Linear drag coefficient: drag force = -drag * velocity."""
     battery_wh: float = 100.0
     hover_power_w: float = 150.0
+    """Electrical power drawn while hovering; drain scales with thrust over weight."""
+    fuel_kg: float = 0.0
+    """Fuel capacity, for fuel-powered types (0: electric)."""
+    fuel_burn_kg_per_s: float = 0.0
+    """Fuel burnt per second while hovering."""
     priority: int = 1
 
     @property
@@ -54,7 +62,8 @@ class UavType:
 
     @classmethod
     def field_names(cls) -> dict[str, type]:
-        return {f.name: type(getattr(cls(), f.name)) for f in fields(cls) if f.name != "name"}
+        """Numeric fields (the ones a catalogue entry or uavData may set), with their types."""
+        return {f.name: type(getattr(cls(), f.name)) for f in fields(cls) if f.name not in ("name", "aircraft_type")}
 
 
 @dataclass(frozen=True)
@@ -64,23 +73,41 @@ class Uav:
     name: str
     type: UavType
     position: Vec
-    yaw_rad: float
+    rotation_deg: Vec
+    """Unity Euler angles as written in the file."""
     actions: tuple[Action, ...]
-    source: Source
+    source: Source = field(compare=False)
     powered: bool = True
+
+    @property
+    def yaw_rad(self) -> float:
+        """Heading about the world's up axis (counter-clockwise from east)."""
+        return -math.radians(self.rotation_deg[1])
 
 
 @dataclass(frozen=True)
 class PassiveObject:
-    """A static obstacle, a box in the world scene."""
+    """An obstacle: a box, an upright cylinder or a sphere (Unity's primitive shapes and sizes)."""
 
     name: str
     shape: str
+    """'Cube', 'Cylinder' or 'Sphere'."""
     position: Vec
     """Centre, metres."""
     half_extents: Vec
+    """Half size along the object's own axes, metres (a cylinder: radius, radius, half height)."""
+    rotation_deg: Vec
+    """Unity Euler angles as written in the file."""
     orientation: Quat
-    source: Source
+    """The same rotation in the world frame."""
+    source: Source = field(compare=False)
+    waypoints: tuple[Vec, ...] = ()
+    """Moving objects (birds): the loop of points the centre follows; empty for static objects."""
+    speed_mps: float = 0.0
+
+    @property
+    def moving(self) -> bool:
+        return bool(self.waypoints) and self.speed_mps > 0
 
 
 @dataclass(frozen=True)
@@ -102,13 +129,47 @@ class Station:
     """World frame, metres (z: the landing surface)."""
     charge_time_s: float
     """Time to recharge an empty battery to full."""
-    source: Source
+    source: Source = field(compare=False)
+
+
+@dataclass(frozen=True)
+class RadioSite:
+    """A control ground station or a satellite: a fixed transmitter/receiver with a range."""
+
+    name: str
+    kind: str
+    """'groundStation' or 'satellite'."""
+    position: Vec
+    range_m: float
+    """Radio range of a ground station; footprint radius (on the ground) of a satellite."""
+    source: Source = field(compare=False)
+
+
+@dataclass(frozen=True)
+class Weather:
+    wind_mps: Vec = (0.0, 0.0, 0.0)
+    """Mean wind, world frame."""
+    gust_mps: float = 0.0
+    """Standard deviation of the gusts around the mean wind."""
+    rain_mm_per_h: float = 0.0
+    """Rain rate; the medium shortens radio range with it."""
+
+
+@dataclass(frozen=True)
+class Area:
+    """Bounds of the simulated sky, world frame; the ground is z = 0."""
+
+    low: Vec
+    high: Vec
+
+    def contains(self, point: Vec) -> bool:
+        return all(lo <= p <= hi for lo, p, hi in zip(self.low, point, self.high))
 
 
 @dataclass(frozen=True)
 class Scenario:
-    path: str
-    name: str
+    path: str = field(compare=False)
+    name: str = field(compare=False)
     uavs: tuple[Uav, ...]
     objects: tuple[PassiveObject, ...]
     periodic_period_s: float = 5.0
@@ -116,6 +177,12 @@ class Scenario:
     seed: int = 0
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     stations: tuple[Station, ...] = ()
+    radio_sites: tuple[RadioSite, ...] = ()
+    weather: Weather = field(default_factory=Weather)
+    area: Area | None = None
+    """None: unbounded."""
+    uav_types: tuple[UavType, ...] = ()
+    """The catalogue the scenario was read with (referenced or built in)."""
     extras: dict[str, str] = field(default_factory=dict)
 
     def station(self, name: str) -> Station | None:
