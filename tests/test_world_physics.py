@@ -5,10 +5,12 @@ import pytest
 
 from utsim.messages import AIRBORNE, POWERED
 from utsim.scenario import PassiveObject, Source
-from utsim.scenario.model import GRAVITY_MPS2
+from utsim.scenario.model import GRAVITY_MPS2, Weather
 from world import collisions, dynamics
 from world.fleet import Fleet
+from world.moving import Movers
 from world.scene import Scene
+from world.weather import Wind
 
 DT = 0.02
 
@@ -128,3 +130,82 @@ def test_object_inside_check_uses_rotation() -> None:
         assert scene.inside(np.array([[0.0, 8.0, 5.0], [8.0, 0.0, 5.0]]), 0.0).tolist() == [0, -1]
     finally:
         scene.close()
+
+
+def shaped(shape: str, half: tuple[float, float, float], name: str = "o") -> PassiveObject:
+    return PassiveObject(name, shape, (0.0, 0.0, 10.0), half, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+
+
+@pytest.mark.parametrize("shape, half, inside, outside", [
+    ("Cube", (1.0, 2.0, 3.0), (0.9, 1.9, 12.9), (1.1, 0.0, 10.0)),
+    ("Cylinder", (2.0, 2.0, 5.0), (1.4, 1.4, 14.9), (1.5, 1.5, 10.0)),   # radius 2: the box corner is outside
+    ("Sphere", (3.0, 3.0, 3.0), (1.7, 1.7, 11.7), (1.8, 1.8, 11.8)),
+])
+def test_shapes_inside_and_ray_hits(shape: str, half: tuple[float, float, float], inside: tuple[float, ...],
+                                    outside: tuple[float, ...]) -> None:
+    scene = Scene((shaped(shape, half),), inflate_m=0.0)
+    try:
+        assert scene.inside(np.array([inside, outside]), 0.0).tolist() == [0, -1]
+        start = np.array([[-20.0, 0.0, 10.0], [-20.0, 0.0, 40.0]])
+        end = np.array([[20.0, 0.0, 10.0], [20.0, 0.0, 40.0]])
+        assert scene.swept_hits(start, end).tolist() == [0, -1]
+    finally:
+        scene.close()
+
+
+@pytest.mark.parametrize("shape, half, point, distance", [
+    ("Cube", (2.0, 2.0, 50.0), (-5.0, 16.6, 50.0), float(np.hypot(3.0, 14.6))),  # nearest face, not the centre
+    ("Cube", (2.0, 2.0, 5.0), (0.0, 0.0, 20.0), 5.0),
+    ("Cylinder", (2.0, 2.0, 5.0), (5.0, 0.0, 10.0), 3.0),
+    ("Sphere", (3.0, 3.0, 3.0), (0.0, 0.0, 20.0), 7.0),
+    ("Sphere", (3.0, 3.0, 3.0), (0.0, 0.0, 11.0), 0.0),
+])
+def test_surface_distance(shape: str, half: tuple[float, float, float], point: tuple[float, float, float],
+                          distance: float) -> None:
+    obj = PassiveObject("o", shape, (0.0, 0.0, 10.0) if shape != "Cube" or half[2] != 50.0 else (0.0, 0.0, 50.0),
+                        half, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+    scene = Scene((obj,), inflate_m=0.0)
+    try:
+        assert scene.surface_distance(np.array([point]))[0, 0] == pytest.approx(distance)
+    finally:
+        scene.close()
+
+
+def test_a_bird_follows_its_loop_and_can_be_hit() -> None:
+    bird = PassiveObject("bird", "Sphere", (0.0, 0.0, 30.0), (0.25, 0.25, 0.25), (0.0, 0.0, 0.0),
+                         (0.0, 0.0, 0.0, 1.0), Source("t", 1), waypoints=((10.0, 0.0, 30.0), (10.0, 10.0, 30.0)),
+                         speed_mps=5.0)
+    movers = Movers((bird,))
+    np.testing.assert_allclose(movers.positions(1.0), [[5.0, 0.0, 30.0]])
+    np.testing.assert_allclose(movers.positions(3.0), [[10.0, 5.0, 30.0]])
+    loop = 10 + 10 + float(np.hypot(10, 10))
+    np.testing.assert_allclose(movers.positions(loop / 5.0), [[0.0, 0.0, 30.0]], atol=1e-9)
+    scene = Scene((bird,), inflate_m=0.3)
+    try:
+        scene.move_to(movers.indexes, movers.positions(3.0))
+        found = collisions.detect(scene, ("u",), np.full(1, 0.3), np.array([[10.0, 8.0, 30.0]]),
+                                  np.array([[10.0, 2.0, 30.0]]), np.ones(1, bool), np.zeros(1))
+        assert [(c.row, c.other) for c in found] == [(0, "bird")]
+    finally:
+        scene.close()
+
+
+def test_an_unpowered_hovering_uav_drifts_with_the_wind() -> None:
+    f = fleet([(0, 0, 100)], mass=2.0, drag=0.5)
+    f.force[0] = (0, 0, 2.0 * GRAVITY_MPS2)
+    for _ in range(3000):
+        dynamics.step(f, DT, np.array([3.0, -1.0, 0.0]))
+    np.testing.assert_allclose(f.velocity[0], (3.0, -1.0, 0.0), atol=1e-3)
+
+
+def test_gusts_are_seeded_and_have_the_configured_spread() -> None:
+    weather = Weather(wind_mps=(2.0, 0.0, 0.0), gust_mps=1.5)
+    first, second, other = Wind(weather, 7, DT), Wind(weather, 7, DT), Wind(weather, 8, DT)
+    run1 = np.array([first.step() for _ in range(100_000)])  # 2,000 s: ~400 gust time constants
+    run2 = np.array([second.step() for _ in range(100_000)])
+    np.testing.assert_array_equal(run1, run2)
+    assert not np.array_equal(run1[:100], np.array([other.step() for _ in range(100)]))
+    assert run1[:, 0].mean() == pytest.approx(2.0, abs=0.35)
+    assert run1[:, 1].std() == pytest.approx(1.5, rel=0.2)
+    still = Wind(Weather(), 7, DT)
+    np.testing.assert_array_equal(still.step(), np.zeros(3))

@@ -1,6 +1,6 @@
 """Point-mass UAV flight dynamics, vectorized over the fleet.
 
-a = F / m + g - (c / m) v, semi-implicit Euler (velocity first, then position), with
+a = F / m + g - (c / m) (v - w), w the wind, semi-implicit Euler (velocity first, then position), with
 the ground at z = 0: a UAV that reaches it stops there, rests while its thrust does
 not lift it, and is reported not airborne.
 """
@@ -16,8 +16,8 @@ from world.fleet import Fleet
 GROUND_Z_M = 0.0
 
 
-def step(fleet: Fleet, dt_s: float) -> np.ndarray:
-    """Advance every flying UAV by `dt_s`.
+def step(fleet: Fleet, dt_s: float, wind_mps: np.ndarray | None = None) -> np.ndarray:
+    """Advance every flying UAV by `dt_s` in the wind `wind_mps` ((3,) or (N, 3) m/s; None: still air).
 
     Returns (N,) metres per second: the downward speed of each UAV that came down on the
     ground this step, 0 for the others.
@@ -25,7 +25,8 @@ def step(fleet: Fleet, dt_s: float) -> np.ndarray:
     """
     moving = fleet.flying
     thrust = np.where((fleet.status & POWERED)[:, None] != 0, fleet.force, 0.0)
-    accel = thrust / fleet.mass_kg[:, None] - (fleet.drag_n_per_mps / fleet.mass_kg)[:, None] * fleet.velocity
+    airspeed = fleet.velocity if wind_mps is None else fleet.velocity - wind_mps
+    accel = thrust / fleet.mass_kg[:, None] - (fleet.drag_n_per_mps / fleet.mass_kg)[:, None] * airspeed
     accel[:, 2] -= GRAVITY_MPS2
     velocity = fleet.velocity + accel * dt_s
     position = fleet.position + velocity * dt_s

@@ -1,5 +1,8 @@
 """The pybullet scene: a ground plane and the scenario's passive objects.
 
+Boxes, upright cylinders and spheres, as Unity's primitives; moving objects (birds)
+are bodies the world moves along their waypoint loops every tick (`move_to`).
+
 pybullet runs headless (DIRECT). Collision queries are batched: one
 ``rayTestBatch`` per tick tests every moving UAV's swept segment against every
 object, so fast UAVs cannot tunnel through a wall between two ticks. Each box is
@@ -48,15 +51,37 @@ class Scene:
         self._client = _connect_quietly()
         self.objects = objects
         self._body_to_object: dict[int, int] = {}
+        self._bodies: list[int] = []
+        self.positions = np.array([o.position for o in objects], dtype=np.float64).reshape(len(objects), 3)
+        """(M, 3) metres: where each object's centre is now."""
         for index, obj in enumerate(objects):
-            half = [h + inflate_m for h in obj.half_extents]
-            shape = pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half, physicsClientId=self._client)
+            shape = self._shape(obj, inflate_m)
             body = pybullet.createMultiBody(baseMass=0, baseCollisionShapeIndex=shape, basePosition=obj.position,
                                             baseOrientation=obj.orientation, physicsClientId=self._client)
             self._body_to_object[body] = index
+            self._bodies.append(body)
         plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=self._client)
         self.ground_body = pybullet.createMultiBody(baseMass=0, baseCollisionShapeIndex=plane,
                                                     physicsClientId=self._client)
+
+    def _shape(self, obj: PassiveObject, inflate_m: float) -> int:
+        hx, hy, hz = obj.half_extents
+        if obj.shape == "Cylinder":
+            return int(pybullet.createCollisionShape(pybullet.GEOM_CYLINDER, radius=max(hx, hy) + inflate_m,
+                                                     height=2 * (hz + inflate_m), physicsClientId=self._client))
+        if obj.shape == "Sphere":
+            return int(pybullet.createCollisionShape(pybullet.GEOM_SPHERE, radius=max(hx, hy, hz) + inflate_m,
+                                                     physicsClientId=self._client))
+        return int(pybullet.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[hx + inflate_m, hy + inflate_m,
+                                                                                 hz + inflate_m],
+                                                 physicsClientId=self._client))
+
+    def move_to(self, indexes: np.ndarray, positions: np.ndarray) -> None:
+        """Put moving objects `indexes` at `positions` ((K, 3) metres); one pybullet call per moved object."""
+        for index, position in zip(indexes.tolist(), positions):
+            self.positions[index] = position
+            pybullet.resetBasePositionAndOrientation(self._bodies[index], position.tolist(),
+                                                     self.objects[index].orientation, physicsClientId=self._client)
 
     def close(self) -> None:
         if self._client >= 0:
@@ -85,10 +110,33 @@ class Scene:
         found = np.full(points.shape[0], -1, dtype=np.int64)
         for index, obj in enumerate(self.objects):
             rot = _quat_matrix(obj.orientation)
-            local = (points - np.asarray(obj.position)) @ rot
-            half = np.asarray(obj.half_extents) + inflate_m
-            found[(found < 0) & (np.abs(local) <= half).all(axis=1)] = index
+            local = (points - self.positions[index]) @ rot
+            hx, hy, hz = obj.half_extents
+            if obj.shape == "Sphere":
+                inside = np.linalg.norm(local, axis=1) <= max(hx, hy, hz) + inflate_m
+            elif obj.shape == "Cylinder":
+                inside = ((np.hypot(local[:, 0], local[:, 1]) <= max(hx, hy) + inflate_m)
+                          & (np.abs(local[:, 2]) <= hz + inflate_m))
+            else:
+                inside = (np.abs(local) <= np.array([hx, hy, hz]) + inflate_m).all(axis=1)
+            found[(found < 0) & inside] = index
         return found
+
+    def surface_distance(self, points: np.ndarray) -> np.ndarray:
+        """(K, M) metres from each point to the surface of each object (0 inside), for sensing."""
+        out = np.zeros((points.shape[0], len(self.objects)))
+        for index, obj in enumerate(self.objects):
+            local = (points - self.positions[index]) @ _quat_matrix(obj.orientation)
+            hx, hy, hz = obj.half_extents
+            if obj.shape == "Sphere":
+                out[:, index] = np.maximum(np.linalg.norm(local, axis=1) - max(hx, hy, hz), 0.0)
+            elif obj.shape == "Cylinder":
+                radial = np.maximum(np.hypot(local[:, 0], local[:, 1]) - max(hx, hy), 0.0)
+                vertical = np.maximum(np.abs(local[:, 2]) - hz, 0.0)
+                out[:, index] = np.hypot(radial, vertical)
+            else:
+                out[:, index] = np.linalg.norm(np.maximum(np.abs(local) - np.array([hx, hy, hz]), 0.0), axis=1)
+        return out
 
 
 def _connect_quietly() -> int:

@@ -27,6 +27,8 @@ from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attach
 from world import collisions, dynamics
 from world.events import status_events
 from world.fleet import Fleet
+from world.moving import Movers
+from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
 
@@ -78,6 +80,8 @@ class World:
         self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
         self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
         self._pending: list[Event] = []
+        self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
+        self.movers = Movers(self.scenario.objects)
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -216,12 +220,15 @@ class World:
                 log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
             self.fleet.apply_commands(rows[mine], step.force[mine], step.flags[mine], step.battery[mine])
 
-    def physics(self) -> None:
+    def physics(self, next_tick: int) -> None:
+        """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions."""
         f = self.fleet
+        if len(self.movers):
+            self.scene.move_to(self.movers.indexes, self.movers.positions(ns_to_s(self.sim_time_ns(next_tick))))
         moving = f.flying.copy()
         start = f.position.copy()
         before = f.status.copy()
-        impact = dynamics.step(f, ns_to_s(self.step_ns))
+        impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
         hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact)
         for hit in hits:
             if not f.status[hit.row] & COLLIDED:
@@ -256,7 +263,7 @@ class World:
             if reason:
                 break
             self.apply_membership()
-            self.physics()
+            self.physics(tick + 1)
             tick += 1
             if self.config.realtime:
                 due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
