@@ -42,6 +42,30 @@ def _positive(text: str) -> float:
     return value
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from utsim.scenario import load
+    from utsim.scenario.estimate import describe
+
+    print(describe(load(args.scenario)))
+    return 0
+
+
+def _cmd_generate(args: argparse.Namespace) -> int:
+    from utsim.scenario import dumps
+    from utsim.scenario.generate import random_scenario
+
+    scenario = random_scenario(args.uavs, args.area, args.altitude, args.seed, args.cruise, args.period)
+    data = dumps(scenario)
+    if args.out:
+        with open(args.out, "wb") as stream:
+            stream.write(data)
+        print(f"wrote {args.out}: {args.uavs} UAVs in {args.area:g} m x {args.area:g} m at {args.altitude:g} m",
+              file=sys.stderr)
+    else:
+        sys.stdout.buffer.write(data)
+    return 0
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from utsim.run import RunOptions, run
 
@@ -84,6 +108,75 @@ def _cmd_recorder(args: argparse.Namespace) -> int:
     return recorder_main(config, zconfig.options_from_args(args))
 
 
+def _cmd_recover(args: argparse.Namespace) -> int:
+    from recorder.recover import recover
+
+    result = recover(args.recording, args.out)
+    print(f"utsim recover: {result.messages} messages on {result.channels} channels, {result.attachments} "
+          f"attachment(s), up to t={result.last_log_time_ns / 1e9:.2f} s -> {args.out}"
+          + ("" if not result.source_complete else " (the source was complete)"), file=sys.stderr)
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from utsim.replay import ReplayConfig, main as replay_main
+
+    config = ReplayConfig(path=args.recording, speed=args.speed, start_s=args.start, end_s=args.end,
+                          topics=tuple(args.topics), loop=args.loop, run_id=args.run_id,
+                          expect_recorders=args.expect_recorders, start_timeout_s=args.start_timeout)
+    return replay_main(config, zconfig.options_from_args(args), progress=None if args.quiet else sys.stderr)
+
+
+def _cmd_logs(args: argparse.Namespace) -> int:
+    from utsim.logs import write_logs
+
+    logs = write_logs(args.recording, args.out)
+    print(f"utsim logs: {len(logs.tables)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from utsim.report import report
+
+    figures = report(args.source, args.out)
+    print(f"utsim report: {len(figures)} figures and index.html in {args.out}", file=sys.stderr)
+    return 0
+
+
+def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """The recording tools: recover, replay, logs, report."""
+    p = sub.add_parser("recover", help="rewrite a cut recording into a complete, indexed MCAP file")
+    p.add_argument("recording", metavar="BROKEN.mcap")
+    p.add_argument("--out", required=True, metavar="FIXED.mcap")
+    p.set_defaults(handler=_cmd_recover)
+
+    p = sub.add_parser("replay", help="republish a recording over zenoh on its original keys and timing")
+    p.add_argument("recording", metavar="RUN.mcap")
+    p.add_argument("--speed", type=_positive, default=1.0, metavar="X", help="sim seconds per wall second (default 1)")
+    p.add_argument("--start", type=float, default=None, metavar="T", help="from sim time T seconds")
+    p.add_argument("--end", type=float, default=None, metavar="T", help="up to sim time T seconds")
+    p.add_argument("--topics", action="append", default=[], metavar="GLOB",
+                   help="only keys matching GLOB, e.g. 'world/*' (repeatable; default every UTSim key)")
+    p.add_argument("--loop", action="store_true", help="start again at the end")
+    p.add_argument("--run-id", default=None, help="run id of the replayed keys (default: the recorded one)")
+    p.add_argument("--expect-recorders", type=int, default=0, metavar="N",
+                   help="wait for N recorders to join before replaying")
+    p.add_argument("--start-timeout", type=_positive, default=30.0, metavar="SECONDS")
+    p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+    zconfig.add_arguments(p)
+    p.set_defaults(handler=_cmd_replay)
+
+    p = sub.add_parser("logs", help="the paper's logs (CSV and JSON Lines) derived from a recording")
+    p.add_argument("recording", metavar="RUN.mcap")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(handler=_cmd_logs)
+
+    p = sub.add_parser("report", help="the paper's figures (PNG) and an index.html, from a run or a sweep CSV")
+    p.add_argument("source", metavar="RUN_DIR_OR_SWEEP_CSV")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.set_defaults(handler=_cmd_report)
+
+
 def _pacing(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
@@ -99,6 +192,24 @@ def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="utsim", description="UAV air-traffic co-simulator")
     top.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     sub = top.add_subparsers(dest="command", required=True)
+
+    check = sub.add_parser("check", help="validate a scenario without running it and describe it")
+    check.add_argument("scenario", help="UTSim scenario XML file")
+    check.set_defaults(handler=_cmd_check)
+
+    generate = sub.add_parser("generate", help="write a generated scenario")
+    kinds = generate.add_subparsers(dest="kind", required=True)
+    rand = kinds.add_parser("random", help="the paper's third scenario: N UAVs, random start and target, "
+                                           "one altitude, no avoidance")
+    rand.add_argument("--uavs", type=int, required=True, metavar="N")
+    rand.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
+    rand.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
+    rand.add_argument("--seed", type=int, default=0)
+    rand.add_argument("--cruise", type=_positive, default=5.0, metavar="MPS", help="cruise speed (default 5)")
+    rand.add_argument("--period", type=_positive, default=1.0, metavar="S",
+                      help="periodic message period (default 1)")
+    rand.add_argument("--out", default=None, metavar="FILE", help="output file (default: standard output)")
+    rand.set_defaults(handler=_cmd_generate)
 
     run = sub.add_parser("run", help="run a scenario: world, medium, agents and recorder on this machine")
     run.add_argument("scenario", help="UTSim scenario XML file")
@@ -131,6 +242,7 @@ def parser() -> argparse.ArgumentParser:
             p.add_argument("--out", required=True, metavar="FILE", help="the .mcap file to write")
         zconfig.add_arguments(p)
         p.set_defaults(handler=handler)
+    _tools(sub)
     return top
 
 

@@ -22,7 +22,7 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.keys import Keys
 from utsim.messages import (COLLIDED, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, parse, vec3)
-from utsim.scenario import Scenario, load
+from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 from world import collisions, dynamics
 from world.events import status_events
@@ -290,7 +290,7 @@ class World:
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     """Run the world for one scenario; returns 0 when the run reached its end."""
     scenario = load(config.scenario_path)
-    xml = Path(config.scenario_path).read_bytes()
+    xml = dumps(scenario)  # self-contained: catalogue types inline, so other machines need no files
     keys = Keys(config.run_id)
     fleet = Fleet.from_scenario(scenario)
     radius = float(fleet.radius_m.max()) if fleet.size else 0.0

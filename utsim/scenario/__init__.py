@@ -3,10 +3,11 @@
 from utsim.scenario.actions import (Action, GotoStation, Land, Move, PowerOff, PowerOn, Recharge, Refuel, SetAltitude,
                                     SetHeading, SetSpeed, TakeOff, Wait, parse_action)
 from utsim.scenario.loader import load, loads
+from utsim.scenario.writer import dumps
 from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, Source, Station, Uav, UavType
 
 __all__ = [
     "Action", "GotoStation", "Land", "Move", "PowerOff", "PowerOn", "Recharge", "Refuel", "SetAltitude",
     "SetHeading", "SetSpeed", "TakeOff", "Wait", "parse_action",
-    "load", "loads", "GeoOrigin", "PassiveObject", "Scenario", "Source", "Station", "Uav", "UavType",
+    "dumps", "load", "loads", "GeoOrigin", "PassiveObject", "Scenario", "Source", "Station", "Uav", "UavType",
 ]

@@ -15,7 +15,9 @@
 ``refuel``             at a station: fuel back to full
 =====================  ======================================================
 
-``goto X Y Z`` (positional, file coordinates) is an alias of ``move``.
+``goto X Y Z`` (positional, file coordinates) is an alias of ``move``. A UAV starts
+powered, unless its list switches it on with ``powerOn`` before its first flight command
+(so ``wait 30``, ``powerOn``, ``takeoff 20`` keeps it off, and silent, for 30 s).
 """
 
 from __future__ import annotations

@@ -21,7 +21,8 @@ from lxml import etree
 
 from utsim.errors import ScenarioError
 from utsim.scenario import catalogue
-from utsim.scenario.actions import Action, GotoStation, Move, SetAltitude, SetSpeed, TakeOff, parse_action
+from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
+                                    Wait, parse_action)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
 from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, RadioSite, Scenario, Station, Uav, UavType, Vec,
                                   Weather)
@@ -63,7 +64,7 @@ class _Scene:
         self.names[name] = el.sourceline
         position_el = r.child(el, "position")
         position = unity_to_world(r.vector(position_el, "<position>"))  # type: ignore[arg-type]
-        if self.area is not None and not self.area.contains(position):
+        if kind == "uavObjectState" and self.area is not None and not self.area.contains(position):
             raise r.error(position_el, f"{name} is outside the area (file coordinates {r.vector(position_el, '')})")
         rotation = r.optional_vector(el, "rotation", ZERO)
         scale = r.optional_vector(el, "scale", ONE)
@@ -74,8 +75,10 @@ class _Scene:
                 raise r.error(type_el, f"unknown UAV type {r.text(el, 'prefabName')!r} "
                                        f"(known: {', '.join(self.types)})")
             uav_type = catalogue.overrides(r, r.child(el, "uavData"), base)
+            actions = self._actions(el)
             self.uavs.append(Uav(id=len(self.uavs) + 1, name=name, type=uav_type, position=position,
-                                 rotation_deg=rotation, actions=self._actions(el), source=r.source(el)))
+                                 rotation_deg=rotation, actions=actions, source=r.source(el),
+                                 powered=starts_powered(actions)))
         elif kind in ("visibleObjectState", "movingObjectState"):
             shape_el = r.child(el, "prefabName")
             shape = r.text(el, "prefabName")
@@ -111,6 +114,16 @@ class _Scene:
             return ()
         return tuple(parse_action((item.text or "").strip(), self.reader.source(item))
                      for item in children(cmds, "string"))
+
+
+def starts_powered(actions: tuple[Action, ...]) -> bool:
+    """A UAV starts powered unless its plan switches it on (powerOn) before it first flies."""
+    for action in actions:
+        if isinstance(action, PowerOn):
+            return False
+        if not isinstance(action, (Wait, SetSpeed, SetAltitude, SetHeading)):
+            return True
+    return True
 
 
 def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from functools import cache
-from importlib import resources
+from pathlib import Path
 
 from lxml import etree
 
@@ -12,14 +12,14 @@ from utsim.errors import ScenarioError
 from utsim.scenario.model import Source, Vec
 
 XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
+DATA_DIR = Path(__file__).resolve().parent.parent / "data"
+"""Where the package keeps its XML schemas."""
 
 
 @cache
 def schema(name: str) -> etree.XMLSchema:
     """A schema shipped in utsim/data ('scenario.xsd', 'uav_types.xsd')."""
-    data = resources.files("utsim") / "data" / name
-    with resources.as_file(data) as path:
-        return etree.XMLSchema(etree.parse(str(path)))
+    return etree.XMLSchema(etree.parse(str(DATA_DIR / name)))
 
 
 def parse_xml(text: bytes, path: str, schema_name: str) -> etree._Element:

@@ -1,0 +1,117 @@
+"""Shipped scenarios, the writer's round trip, the catalogue, `utsim check` and `utsim generate`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, utsim
+from test_scenario import PAPER_EXAMPLE
+from utsim.errors import ScenarioError
+from utsim.scenario import GotoStation, Move, PowerOn, Wait, dumps, load, loads
+from utsim.scenario.generate import random_scenario
+
+SHIPPED = sorted((ROOT / "scenarios").rglob("*.xml"))
+SCENARIOS = [p for p in SHIPPED if p.name != "uav_types.xml"]
+
+
+def test_every_shipped_scenario_is_found() -> None:
+    names = {p.relative_to(ROOT / "scenarios").as_posix() for p in SCENARIOS}
+    assert {"paper/basic.xml", "paper/periodic.xml", "city/city.xml"} <= names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_shipped_scenarios_round_trip(path: Path) -> None:
+    scenario = load(path)
+    again = loads(dumps(scenario), "rewritten.xml")
+    assert again == scenario
+
+
+def test_the_papers_example_round_trips() -> None:
+    scenario = loads(PAPER_EXAMPLE, "example.xml")
+    text = dumps(scenario)
+    assert loads(text, "again.xml") == scenario
+    assert loads(dumps(loads(text, "again.xml")), "third.xml") == scenario
+
+
+def test_city_uses_the_catalogue_beside_it_and_everything_in_the_environment() -> None:
+    city = load(ROOT / "scenarios" / "city" / "city.xml")
+    types = {t.name: t for t in city.uav_types}
+    assert set(types) == {"basicDrone", "courier", "medical", "surveyor"}
+    assert types["medical"].max_speed_mps == 18 and types["medical"].sensing_range_m == 30  # base: courier
+    assert types["surveyor"].aircraft_type == "vtol" and types["surveyor"].fuel_kg == 1.2
+    assert types["courier"].radius_m == pytest.approx(0.4)
+    courier2 = next(u for u in city.uavs if u.name == "courier 2")
+    assert courier2.type.mass_kg == 4.2 and courier2.type.name == "courier"
+    assert {s.name for s in city.stations} == {"depot", "hospital"}
+    assert [s.kind for s in city.radio_sites] == ["groundStation", "satellite"]
+    assert city.weather.wind_mps == (3.0, 0.5, 0.0) and city.weather.rain_mm_per_h == 2.5
+    birds = [o for o in city.objects if o.moving]
+    assert len(birds) == 2 and all(len(b.waypoints) == 3 and b.shape == "Sphere" for b in birds)
+    tower = next(o for o in city.objects if o.shape == "Cylinder")
+    assert tower.half_extents == (10.0, 10.0, 55.0)  # Unity's cylinder is two units tall
+    assert city.area is not None and city.area.high[2] == 150.0
+    assert any(isinstance(a, GotoStation) for u in city.uavs for a in u.actions)
+
+
+def test_a_referenced_catalogue_and_inline_types(tmp_path: Path) -> None:
+    (tmp_path / "fleet.xml").write_text('<uavTypes><uavType name="heavy"><mass>9</mass></uavType></uavTypes>')
+    text = PAPER_EXAMPLE.replace(b"<prefabName>basicDrone</prefabName>", b"<prefabName>light</prefabName>")
+    text = text.replace(b'XMLSchema">', b'XMLSchema">\n<environment><uavTypes>fleet.xml</uavTypes>'
+                                        b'<uavType name="light" base="heavy"><maxSpeed>3</maxSpeed></uavType>'
+                                        b'</environment>', 1)
+    (tmp_path / "s.xml").write_bytes(text.replace(b"setSpeed 5", b"setSpeed 2"))
+    uav = load(tmp_path / "s.xml").uavs[0]
+    assert uav.type.name == "light" and uav.type.max_speed_mps == 3 and uav.type.mass_kg == 4  # uavData wins
+
+
+def test_a_bad_catalogue_names_its_own_file_and_line(tmp_path: Path) -> None:
+    (tmp_path / "uav_types.xml").write_text('<uavTypes>\n<uavType name="x">\n<mass>-1</mass></uavType></uavTypes>')
+    (tmp_path / "s.xml").write_bytes(PAPER_EXAMPLE)
+    with pytest.raises(ScenarioError) as info:
+        load(tmp_path / "s.xml")
+    assert info.value.path.endswith("uav_types.xml") and info.value.line == 3
+
+
+def test_the_second_scenario_launches_ten_uavs_over_130_seconds() -> None:
+    periodic = load(ROOT / "scenarios" / "paper" / "periodic.xml")
+    assert len(periodic.uavs) == 10 and periodic.periodic_period_s == 10
+    launches = [sum(a.seconds for a in u.actions if isinstance(a, Wait)) for u in periodic.uavs]
+    assert launches[0] == 0 and max(launches) == pytest.approx(130)
+    assert not any(u.powered for u in periodic.uavs)  # off (and silent) until their powerOn
+    assert all(isinstance(u.actions[1 if launch else 0], PowerOn) for u, launch in zip(periodic.uavs, launches))
+    starts = np.array([u.position for u in periodic.uavs])
+    assert np.linalg.norm(starts[:, :2], axis=1).max() <= 2.5  # one launch pad
+
+
+def test_utsim_check_describes_a_scenario() -> None:
+    result = utsim(["check", "scenarios/city/city.xml"], timeout_s=60)
+    assert result.returncode == 0, result.stderr
+    line = result.stdout.strip()
+    assert "\n" not in line and "4 UAVs" in line and "2 stations" in line and "Estimated duration" in line
+
+
+def test_utsim_check_rejects_a_bad_scenario(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.xml"
+    bad.write_bytes(PAPER_EXAMPLE.replace(b"setSpeed 5", b"setSpeed 99"))
+    result = utsim(["check", str(bad)], timeout_s=60)
+    assert result.returncode == 2 and f"{bad}:18:" in result.stderr and "at most 15 m/s" in result.stderr
+
+
+def test_generated_third_scenario(tmp_path: Path) -> None:
+    out = tmp_path / "r.xml"
+    result = utsim(["generate", "random", "--uavs", "300", "--area", "1000", "--altitude", "50", "--seed", "4",
+                    "--out", str(out)], timeout_s=60)
+    assert result.returncode == 0, result.stderr
+    scenario = load(out)
+    assert len(scenario.uavs) == 300 and scenario.periodic_period_s == 1.0
+    starts = np.array([u.position for u in scenario.uavs])
+    targets = np.array([[a.target for a in u.actions if isinstance(a, Move)][0] for u in scenario.uavs])
+    assert (np.abs(starts[:, :2]) <= 500).all() and (np.abs(targets[:, :2]) <= 500).all()
+    assert (starts[:, 2] == 50).all() and (targets[:, 2] == 50).all()
+    gaps = np.linalg.norm(starts[:, None, :] - starts[None, :, :], axis=2) + np.eye(300) * 1e9
+    assert gaps.min() > 2 * scenario.uavs[0].type.radius_m
+    assert dumps(random_scenario(300, 1000, 50, 4)) == out.read_bytes()  # same seed, same file
+    assert dumps(random_scenario(300, 1000, 50, 5)) != out.read_bytes()

@@ -1,0 +1,135 @@
+"""Write a scenario model back to UTSim XML (the inverse of the loader).
+
+The output is self-contained: the UAV types the scenario uses are written inline in
+its <environment>, so a scenario sent to another machine needs no catalogue file.
+Parsing the output gives a model equal to the one written (sources aside).
+"""
+
+from __future__ import annotations
+
+from lxml import etree
+
+from utsim.scenario.catalogue import BUILTIN, SPELLING
+from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, UavType, Vec, Weather
+
+XSI = "http://www.w3.org/2001/XMLSchema-instance"
+XSD = "http://www.w3.org/2001/XMLSchema"
+_XSI_TYPE = f"{{{XSI}}}type"
+
+
+def _num(value: float) -> str:
+    return str(value) if isinstance(value, int) else repr(float(value))
+
+
+def _unity(v: Vec) -> Vec:
+    return (v[0], v[2], v[1])
+
+
+def _sub(parent: etree._Element, tag: str, text: str | None = None) -> etree._Element:
+    el = etree.SubElement(parent, tag)
+    if text is not None:
+        el.text = text
+    return el
+
+
+def _vector(parent: etree._Element, tag: str, v: Vec) -> None:
+    el = _sub(parent, tag)
+    for axis, value in zip("xyz", v):
+        _sub(el, axis, _num(value))
+
+
+def _type_values(t: UavType) -> dict[str, float]:
+    return {name: getattr(t, name) for name in SPELLING if name not in ("radius_m", "height_m")}
+
+
+def _uav_type(parent: etree._Element, t: UavType) -> None:
+    el = _sub(parent, "uavType")
+    el.set("name", t.name)
+    _sub(el, "aircraftType", t.aircraft_type)
+    _vector(el, "dimensions", (2 * t.radius_m, t.height_m, 2 * t.radius_m))
+    for name, value in _type_values(t).items():
+        _sub(el, SPELLING[name], _num(value))
+
+
+def _environment(root: etree._Element, s: Scenario) -> None:
+    env = _sub(root, "environment")
+    if s.origin != GeoOrigin():
+        origin = _sub(env, "origin")
+        _sub(origin, "latitude", _num(s.origin.lat_deg))
+        _sub(origin, "longitude", _num(s.origin.lon_deg))
+        _sub(origin, "altitude", _num(s.origin.alt_m))
+    if s.area is not None:
+        area = _sub(env, "area")
+        _vector(area, "min", _unity(s.area.low))
+        _vector(area, "max", _unity(s.area.high))
+    if s.weather != Weather():
+        weather = _sub(env, "weather")
+        _vector(weather, "wind", _unity(s.weather.wind_mps))
+        _sub(weather, "gust", _num(s.weather.gust_mps))
+        _sub(weather, "rain", _num(s.weather.rain_mm_per_h))
+    for t in s.uav_types:
+        if t != BUILTIN:
+            _uav_type(env, t)
+    _sub(env, "periodicMessagePeriod", _num(s.periodic_period_s))
+    _sub(env, "physicsStep", _num(s.step_s))
+    _sub(env, "seed", str(s.seed))
+
+
+def _object(root: etree._Element, kind: str, name: str, position: Vec, rotation: Vec | None = None,
+            scale: Vec | None = None) -> etree._Element:
+    el = _sub(root, "objectState")
+    el.set(_XSI_TYPE, kind)
+    _vector(el, "position", _unity(position))
+    if scale is not None:
+        _vector(el, "scale", scale)
+    if rotation is not None:
+        _vector(el, "rotation", rotation)
+    _sub(el, "name", name)
+    return el
+
+
+def _scale(obj: PassiveObject) -> Vec:
+    hx, hy, hz = obj.half_extents
+    return (2 * hx, hz if obj.shape == "Cylinder" else 2 * hz, 2 * hy)
+
+
+def to_tree(s: Scenario) -> etree._Element:
+    root = etree.Element("ArrayOfObjectState", nsmap={"xsi": XSI, "xsd": XSD})
+    _environment(root, s)
+    types = {t.name: t for t in s.uav_types} or {BUILTIN.name: BUILTIN}
+    for uav in s.uavs:
+        el = _object(root, "uavObjectState", uav.name, uav.position, uav.rotation_deg)
+        _sub(el, "prefabName", uav.type.name)
+        if uav.actions:
+            cmds = _sub(el, "cmdList")
+            for action in uav.actions:
+                _sub(cmds, "string", action.text)
+        base = types.get(uav.type.name, BUILTIN)
+        changed = {k: v for k, v in vars(uav.type).items() if getattr(base, k) != v}
+        if changed:
+            data = _sub(el, "uavData")
+            for field_name, value in changed.items():
+                pair = _sub(data, "KeyValuePairOfStringString")
+                _sub(pair, "Key", "aircraftType" if field_name == "aircraft_type" else SPELLING[field_name])
+                _sub(pair, "Value", value if isinstance(value, str) else _num(value))
+    for obj in s.objects:
+        kind = "movingObjectState" if obj.moving else "visibleObjectState"
+        el = _object(root, kind, obj.name, obj.position, obj.rotation_deg, _scale(obj))
+        _sub(el, "prefabName", obj.shape)
+        if obj.moving:
+            _sub(el, "speed", _num(obj.speed_mps))
+            points = _sub(el, "waypoints")
+            for point in obj.waypoints:
+                _vector(points, "waypoint", _unity(point))
+    for station in s.stations:
+        el = _object(root, "stationObjectState", station.name, station.position)
+        _sub(el, "chargeTime", _num(station.charge_time_s))
+    for site in s.radio_sites:
+        el = _object(root, f"{site.kind}ObjectState", site.name, site.position)
+        _sub(el, "range" if site.kind == "groundStation" else "footprint", _num(site.range_m))
+    return root
+
+
+def dumps(s: Scenario) -> bytes:
+    """The scenario as a UTSim XML file (UTF-8, with declaration)."""
+    return etree.tostring(to_tree(s), xml_declaration=True, encoding="utf-8", pretty_print=True)
