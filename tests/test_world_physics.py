@@ -10,6 +10,7 @@ from world import collisions, dynamics
 from world.fleet import Fleet
 from world.moving import Movers
 from world.scene import Scene
+from world.sensing import Sensing
 from world.weather import Wind
 
 DT = 0.02
@@ -209,3 +210,27 @@ def test_gusts_are_seeded_and_have_the_configured_spread() -> None:
     assert run1[:, 1].std() == pytest.approx(1.5, rel=0.2)
     still = Wind(Weather(), 7, DT)
     np.testing.assert_array_equal(still.step(), np.zeros(3))
+
+
+def test_sensing_enters_and_leaves_at_the_exact_range() -> None:
+    building = PassiveObject("building", "Cube", (0.0, 0.0, 50.0), (2.0, 2.0, 50.0), (0.0, 0.0, 0.0),
+                             (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+    scene = Scene((building,), inflate_m=0.0)
+    try:
+        sensing = Sensing(("a", "b", "c"), np.array([10.0, 5.0, 10.0]), scene)
+        active = np.ones(3, bool)
+        # a is 12 m from the building's face, b 8 m from a: a senses b (range 10), b does not sense a (range 5)
+        pos = np.array([[14.0, 0.0, 50.0], [22.0, 0.0, 50.0], [100.0, 0.0, 50.0]])
+        changes = sensing.update(pos, active)
+        assert [(c.row, c.other, c.entered) for c in changes] == [(0, "b", True)]
+        pos[0, 0] = 12.0  # exactly 10 m from the face: sensed (the boundary counts)
+        changes = sensing.update(pos, active)
+        assert [(c.row, c.other, c.entered) for c in changes] == [(0, "building", True)]
+        assert changes[0].distance_m == pytest.approx(10.0)
+        assert sensing.of(0) == ["b", "building"]
+        pos[0, 0] = 12.01
+        assert [(c.row, c.other, c.entered) for c in sensing.update(pos, active)] == [(0, "building", False)]
+        active[1] = False  # b collided: removed from the sky, a loses it
+        assert [(c.row, c.other, c.entered) for c in sensing.update(pos, active)] == [(0, "b", False)]
+    finally:
+        scene.close()

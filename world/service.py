@@ -31,6 +31,7 @@ from world.moving import Movers
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
+from world.sensing import Sensing
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +83,8 @@ class World:
         self._pending: list[Event] = []
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
         self.movers = Movers(self.scenario.objects)
+        self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
+                               self.scene)
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -238,6 +241,12 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
+        for change in self.sensing.update(f.position, f.flying):
+            if change.entered:
+                self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
+                          detail=f"{change.distance_m:.2f} m")
+            else:
+                self.emit(EventKind.EVENT_OUT_OF_RANGE, change.row, other=change.other)
 
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):

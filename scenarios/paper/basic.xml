@@ -1,7 +1,10 @@
 <?xml version="1.0" encoding="utf-8"?>
 <!-- The first scenario of the UTSim paper (basic operation): three UAVs fly to three
-     targets past a tall building and a house, with no collision. Coordinates as in
-     Unity: y is up. -->
+     targets past a tall building and a house, with no collision. UAV 1 and the tall
+     building are the paper's own (its appendix); UAV 2, UAV 3 and the house are placed so
+     that UAV 1's log shows the paper's timeline in order: the building sensed and lost,
+     UAV 2 then UAV 3 sensed, UAV 2 lost, the house sensed, UAV 3 lost, the house lost.
+     Coordinates as in Unity: y is up. -->
 <ArrayOfObjectState xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
                     xmlns:xsd="http://www.w3.org/2001/XMLSchema">
   <environment>
@@ -34,7 +37,7 @@
   </objectState>
   <objectState xsi:type="uavObjectState">
     <position>
-      <x>60</x> <y>55</y> <z>10</z>
+      <x>-8.5</x> <y>55</y> <z>-58.1</z>
     </position>
     <scale>
       <x>1</x> <y>1</y> <z>1</z>
@@ -46,12 +49,12 @@
     <prefabName>basicDrone</prefabName>
     <cmdList>
       <string>setSpeed 5</string>
-      <string>move x-20 y55 z-40</string>
+      <string>move x71.5 y55 z44.4</string>
     </cmdList>
   </objectState>
   <objectState xsi:type="uavObjectState">
     <position>
-      <x>80</x> <y>45</y> <z>-10</z>
+      <x>76.4</x> <y>45</y> <z>13.1</z>
     </position>
     <scale>
       <x>1</x> <y>1</y> <z>1</z>
@@ -63,7 +66,7 @@
     <prefabName>basicDrone</prefabName>
     <cmdList>
       <string>setSpeed 5</string>
-      <string>move x0 y45 z-70</string>
+      <string>move x-5.4 y45 z-88</string>
     </cmdList>
   </objectState>
   <!-- tall building -->
@@ -83,13 +86,13 @@
   <!-- house -->
   <objectState xsi:type="visibleObjectState">
     <position>
-      <x>55</x> <y>18</y> <z>-30</z>
+      <x>64.4</x> <y>18</y> <z>-24.7</z>
     </position>
     <scale>
       <x>12</x> <y>36</y> <z>12</z>
     </scale>
     <rotation>
-      <x>0</x> <y>0</y> <z>0</z>
+      <x>0</x> <y>45</y> <z>0</z>
     </rotation>
     <name>Passive Object 2</name>
     <prefabName>Cube</prefabName>
