@@ -8,11 +8,13 @@ the hosts to answer, and returns one DeliveryBatch per host and the MediumStep.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from medium.range import BROADCAST, NOWHERE, ReachModel, reach
+from medium.channel import Channel
+from medium.latency import Held
+from medium.range import BROADCAST, NOWHERE
 from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage
 from utsim.scenario import Scenario
 
@@ -26,6 +28,10 @@ class TickOutput:
     step: MediumStep
     unroutable: int = 0
     """Links to receivers whose agent host is not among those answered (counted as dropped)."""
+    faded: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(M,) receivers in range that fading lost, per message."""
+    congested: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(M,) receivers that dropped the message for lack of capacity, per message."""
 
 
 class HostMap:
@@ -105,7 +111,8 @@ def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np
 
 
 def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts: Sequence[str],
-            tx_range_by_id: np.ndarray, host_map: HostMap, model: ReachModel = reach) -> TickOutput:
+            tx_range_by_id: np.ndarray, host_map: HostMap, channel: Channel | None = None,
+            held: Held | None = None) -> TickOutput:
     """Deliver `messages` among the UAVs of `frame`, batched for each of `hosts`.
 
     Args:
@@ -115,14 +122,17 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
         hosts: the agent hosts that get a DeliveryBatch (each one, even when empty).
         tx_range_by_id: (max id + 1,) transmit range in metres per sender id.
         host_map: the host of each UAV id, for routing.
-        model: the reach model (range only by default).
+        channel: range, fading, congestion and latency (range only by default).
+        held: deliveries delayed by latency: this tick's are handed over, later ones kept.
     """
+    channel = channel or Channel()
+    held = held if held is not None else Held()
     m = len(messages)
     targets = sorted(set(hosts))
-    empty = np.zeros(0, np.uint32)
-    batches = {h: DeliveryBatch(frame.tick, h, empty, empty, []) for h in targets}
+    target_codes = np.array([host_map.code(h) for h in targets], np.int32)
+    due = held.release(frame.tick)
     if m == 0:
-        return TickOutput(batches, MediumStep.empty(frame.tick, name))
+        return TickOutput(_batches(frame.tick, targets, target_codes, due), MediumStep.empty(frame.tick, name))
 
     sender_ids = np.fromiter((x.sender for x in messages), np.int64, m)
     receiver_ids = np.fromiter((x.receiver for x in messages), np.int64, m)
@@ -130,24 +140,47 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     receiver = np.where(receiver_ids == 0, BROADCAST, rows_of(frame.ids, receiver_ids))
     known_sender = (sender_ids >= 0) & (sender_ids < tx_range_by_id.size)
     tx = np.where(known_sender, tx_range_by_id[np.clip(sender_ids, 0, tx_range_by_id.size - 1)], 0.0)
-    links = model(frame.position, active_mask(frame.status), sender, receiver, tx)
+    kinds = np.fromiter((x.kind for x in messages), np.int64, m)
+    priority = np.fromiter((x.priority for x in messages), np.int64, m)
+    links = channel.links(frame.tick, frame.position, frame.velocity, frame.ids, active_mask(frame.status),
+                          sender, receiver, tx, kinds, priority)
 
     # Route every link to the host that flies its receiver; links to other hosts are missed.
     rx_ids = frame.ids[links.receiver].astype(np.int64)
     link_host = host_map.codes_of(rx_ids)
-    target_codes = np.array([host_map.code(h) for h in targets], np.int32)
     routable = np.isin(link_host, target_codes)
-    msg, rx_ids, link_host = links.message[routable], rx_ids[routable], link_host[routable]
+    msg, rx_ids, link_host, extra = (links.message[routable], rx_ids[routable], link_host[routable],
+                                     links.extra_ticks[routable])
     delivered = np.bincount(msg, minlength=m).astype(np.uint32)
-    dropped = links.dropped + (links.delivered - delivered)
+    dropped = links.out_of_range + links.faded + links.congested + (links.delivered - delivered)
+    for wait in np.unique(extra[extra > 0]):
+        later = extra == wait
+        held.hold(frame.tick + int(wait), list(messages), msg[later], np.stack([rx_ids[later], link_host[later]]))
+    now = extra == 0
+    due.append((list(messages), msg[now], np.stack([rx_ids[now], link_host[now]])))
+    return TickOutput(_batches(frame.tick, targets, target_codes, due),
+                      _outcome(frame.tick, name, messages, delivered, dropped),
+                      unroutable=int((~routable).sum()), faded=links.faded, congested=links.congested)
 
+
+def _batches(tick: int, targets: list[str], target_codes: np.ndarray,
+             entries: list[tuple[list[object], np.ndarray, np.ndarray]]) -> dict[str, DeliveryBatch]:
+    """One DeliveryBatch per target host from (messages, message index, [receiver ids; host codes]) entries."""
+    empty = np.zeros(0, np.uint32)
+    batches = {h: DeliveryBatch(tick, h, empty, empty, []) for h in targets}
     for host, code in zip(targets, target_codes, strict=True):
-        mine = link_host == code
-        if not mine.any():
-            continue
-        used = np.unique(msg[mine])
-        batches[host] = DeliveryBatch(frame.tick, host, rx_ids[mine].astype(np.uint32),
-                                      np.searchsorted(used, msg[mine]).astype(np.uint32),
-                                      [messages[int(i)] for i in used])
-    return TickOutput(batches, _outcome(frame.tick, name, messages, delivered, dropped),
-                      unroutable=int((~routable).sum()))
+        receivers: list[np.ndarray] = []
+        indexes: list[np.ndarray] = []
+        messages: list[UavMessage] = []
+        for pool, msg, rx in entries:
+            mine = rx[1] == code
+            if not mine.any():
+                continue
+            used = np.unique(msg[mine])
+            indexes.append(np.searchsorted(used, msg[mine]) + len(messages))
+            receivers.append(rx[0][mine])
+            messages.extend(pool[int(i)] for i in used)  # type: ignore[misc]
+        if messages:
+            batches[host] = DeliveryBatch(tick, host, np.concatenate(receivers).astype(np.uint32),
+                                          np.concatenate(indexes).astype(np.uint32), messages)
+    return batches

@@ -7,14 +7,15 @@ only its addressee. The decision is one pure, vectorized function over the whole
 a k-d tree of the active UAVs answers the broadcast neighbour queries (never N x N),
 unicasts are a row-wise distance test.
 
-Fading and congestion models can be added later as further :class:`ReachModel`
-callables (for instance one that calls :func:`reach` and then thins the links it
-returns); the medium takes any callable with this signature.
+A receiver also only processes messages from within its processing radius (per UAV
+type, growing with its speed, as the paper asks); `reach_m` lets fading models look
+beyond the transmit range. Fading, congestion and latency (medium/fading.py,
+congestion.py, latency.py) then thin and delay the links this returns.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -38,23 +39,25 @@ class Reach:
     receiver: np.ndarray   # (L,) int64 row of the receiving UAV in the frame
     delivered: np.ndarray  # (M,) uint32 receivers reached
     dropped: np.ndarray    # (M,) uint32 active candidate receivers not reached
+    distance_m: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (L,) sender-receiver distance
 
     @classmethod
     def nothing(cls, n_messages: int) -> Reach:
         empty = np.zeros(0, np.int64)
         zeros = np.zeros(n_messages, np.uint32)
-        return cls(empty, empty, zeros, zeros.copy())
+        return cls(empty, empty, zeros, zeros.copy(), np.zeros(0))
 
 
 class ReachModel(Protocol):
     """Decides which candidate receivers each message of a tick reaches."""
 
     def __call__(self, positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray,
-                 receiver: np.ndarray, tx_range_m: np.ndarray) -> Reach: ...
+                 receiver: np.ndarray, tx_range_m: np.ndarray, receiver_radius_m: np.ndarray | None = None,
+                 reach_factor: float = 1.0) -> Reach: ...
 
 
 def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, receiver: np.ndarray,
-          tx_range_m: np.ndarray) -> Reach:
+          tx_range_m: np.ndarray, receiver_radius_m: np.ndarray | None = None, reach_factor: float = 1.0) -> Reach:
     """Range-only reach of M messages among N UAVs.
 
     Args:
@@ -64,6 +67,8 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
         receiver: (M,) int row of each message's addressee, BROADCAST, or NOWHERE.
         tx_range_m: (M,) the sender's transmit range, metres; a receiver at exactly
             this distance is reached.
+        receiver_radius_m: (N,) processing radius of each receiver, metres (None: unlimited).
+        reach_factor: look for receivers out to this multiple of the transmit range.
 
     Returns:
         The links, ordered by message then receiver row, and per-message counts.
@@ -96,7 +101,7 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     active_rows = np.flatnonzero(active)
     if bcast.size and active_rows.size:
         tree = cKDTree(pos[active_rows])
-        hits = tree.query_ball_point(pos[sender[bcast]], r=tx_range_m[bcast], return_sorted=True)
+        hits = tree.query_ball_point(pos[sender[bcast]], r=tx_range_m[bcast] * reach_factor, return_sorted=True)
         counts = np.fromiter((len(h) for h in hits), np.int64, bcast.size)
         if counts.sum():
             rows = active_rows[np.concatenate([np.asarray(h, np.int64) for h in hits])]
@@ -108,7 +113,7 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     uni = np.flatnonzero(unicast & known & uni_ok)
     if uni.size:
         gap = pos[receiver[uni]] - pos[sender[uni]]
-        inside = np.einsum("ij,ij->i", gap, gap) <= tx_range_m[uni] ** 2
+        inside = np.einsum("ij,ij->i", gap, gap) <= (tx_range_m[uni] * reach_factor) ** 2
         parts_msg.append(uni[inside])
         parts_rx.append(receiver[uni[inside]])
 
@@ -119,6 +124,10 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
         msg, rx = msg[order], rx[order]
     else:
         msg = rx = np.zeros(0, np.int64)
+    distance = np.linalg.norm(pos[rx] - pos[sender[msg]], axis=1) if msg.size else np.zeros(0)
+    if receiver_radius_m is not None and msg.size:
+        heard = distance <= np.asarray(receiver_radius_m, float)[rx]
+        msg, rx, distance = msg[heard], rx[heard], distance[heard]
     delivered = np.bincount(msg, minlength=n_messages).astype(np.uint32)
     dropped = (candidates - delivered).astype(np.uint32)
-    return Reach(msg, rx, delivered, dropped)
+    return Reach(msg, rx, delivered, dropped, distance)

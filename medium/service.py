@@ -13,7 +13,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import zenoh
@@ -21,7 +21,9 @@ import zenoh
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
 from utsim.garbage import DropCounter
-from medium.range import ReachModel, reach
+from medium.channel import Channel
+from medium.range import ReachModel
+from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError, WireError
 from utsim.keys import Keys, check_name
@@ -59,11 +61,12 @@ class Medium:
     """The medium's state and zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: MediumConfig, scenario: Scenario,
-                 model: ReachModel = reach) -> None:
+                 channel: Channel) -> None:
         self._session = session
         self._keys = keys
         self._config = config
-        self._model = model
+        self._channel = channel
+        self._held = Held()
         self._tx_range_by_id = tx_ranges_by_id(scenario)
         self._hosts = HostMap()
         self._seen_hosts: set[str] = set()
@@ -159,7 +162,7 @@ class Medium:
             self._hosts.update(step)
             self._seen_hosts.add(step.host)
         out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
-                      self._model)
+                      self._channel, self._held)
         if out.unroutable:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
         attachment = sim_time_attachment(frame.sim_time_ns)
@@ -182,11 +185,11 @@ class Medium:
 
 
 def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
-         model: ReachModel = reach) -> int:
+         model: ReachModel | None = None) -> int:
     """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure to join (1).
 
     `stop` lets an embedding program (or a test) end the service from another thread;
-    `model` replaces the range-only reach model.
+    `model` replaces the range stage of the scenario's channel.
     """
     try:
         check_name("medium name", config.name)
@@ -205,7 +208,10 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             scenario = loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
             log.info("medium %s joined run %s: scenario %s, %d UAVs", config.name, config.run_id,
                      scenario.name, len(scenario.uavs))
-            return Medium(session, keys, config, scenario, model).serve(stop)
+            channel = Channel.for_scenario(scenario, seed=int(reply.seed))
+            if model is not None:
+                channel = replace(channel, reach_model=model)
+            return Medium(session, keys, config, scenario, channel).serve(stop)
         except KeyboardInterrupt:
             log.info("medium %s interrupted", config.name)
             return EXIT_INTERRUPTED

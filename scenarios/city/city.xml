@@ -17,6 +17,15 @@
       <gust>1.0</gust>
       <rain>2.5</rain>
     </weather>
+    <medium>
+      <fading>logDistance</fading>
+      <pathLossExponent>2.7</pathLossExponent>
+      <shadowing>4</shadowing>
+      <rainAttenuation>0.5</rainAttenuation>
+      <slotCapacity>20</slotCapacity>
+      <latency>0.002</latency>
+      <latencyPerKm>0.0033</latencyPerKm>
+    </medium>
     <periodicMessagePeriod>2</periodicMessagePeriod>
     <physicsStep>0.02</physicsStep>
     <seed>7</seed>

@@ -38,12 +38,15 @@ KEYS: dict[str, str] = {
     "priority": "priority",
     "radius": "radius_m",
     "height": "height_m",
+    "processingradius": "processing_radius_m",
+    "processingradiusperspeed": "processing_radius_per_mps",
 }
 SPELLING = {"mass_kg": "mass", "sensing_range_m": "sensingRange", "tx_range_m": "txRange",
             "max_speed_mps": "maxSpeed", "max_elevation_m": "maxElevation",
             "max_thrust_per_weight": "maxThrustPerWeight", "drag_n_per_mps": "drag", "battery_wh": "battery",
             "hover_power_w": "hoverPower", "fuel_kg": "fuel", "fuel_burn_kg_per_s": "fuelBurn",
-            "priority": "priority", "radius_m": "radius", "height_m": "height"}
+            "priority": "priority", "radius_m": "radius", "height_m": "height",
+            "processing_radius_m": "processingRadius", "processing_radius_per_mps": "processingRadiusPerSpeed"}
 AIRCRAFT_TYPES = ("multirotor", "fixedWing", "vtol")
 
 

@@ -24,8 +24,8 @@ from utsim.scenario import catalogue
 from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
                                     Wait, parse_action)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
-from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, RadioSite, Scenario, Station, Uav, UavType, Vec,
-                                  Weather)
+from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station, Uav, UavType,
+                                  Vec, Weather)
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, local, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")
@@ -132,7 +132,8 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
         raise reader.error(found[1], f"only one <environment> per scenario (the first is at line {found[0].sourceline})")
     env = found[0] if found else None
     if env is not None:
-        for name in ("origin", "area", "weather", "uavTypes", "periodicMessagePeriod", "physicsStep", "seed"):
+        for name in ("origin", "area", "weather", "medium", "uavTypes", "periodicMessagePeriod", "physicsStep",
+                     "seed"):
             repeated = children(env, name)
             if len(repeated) > 1:
                 raise reader.error(repeated[1], f"<{name}> given twice in <environment>")
@@ -183,6 +184,17 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
         out["weather"] = Weather(unity_to_world(reader.optional_vector(weather, "wind", ZERO)),
                                  reader.optional_number(weather, "gust", 0.0),
                                  reader.optional_number(weather, "rain", 0.0))
+    medium = reader.child(env, "medium")
+    if medium is not None:
+        d = Radio()
+        out["radio"] = Radio(
+            fading=reader.text(medium, "fading", d.fading),
+            path_loss_exponent=reader.optional_number(medium, "pathLossExponent", d.path_loss_exponent),
+            shadowing_db=reader.optional_number(medium, "shadowing", d.shadowing_db),
+            rain_db_per_km_per_mm_h=reader.optional_number(medium, "rainAttenuation", d.rain_db_per_km_per_mm_h),
+            slot_capacity=int(reader.optional_number(medium, "slotCapacity", d.slot_capacity)),
+            latency_s=reader.optional_number(medium, "latency", d.latency_s),
+            latency_per_km_s=reader.optional_number(medium, "latencyPerKm", d.latency_per_km_s))
     return out
 
 

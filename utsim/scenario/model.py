@@ -52,6 +52,10 @@ class UavType:
     fuel_burn_kg_per_s: float = 0.0
     """Fuel burnt per second while hovering."""
     priority: int = 1
+    processing_radius_m: float = 0.0
+    """Radius within which the UAV processes received messages (0: no limit)."""
+    processing_radius_per_mps: float = 0.0
+    """Growth of the processing radius with speed, metres per (m/s): faster UAVs look farther."""
 
     @property
     def max_thrust_n(self) -> float:
@@ -156,6 +160,21 @@ class Weather:
 
 
 @dataclass(frozen=True)
+class Radio:
+    """The communication medium's models (see medium/fading.py, congestion.py, latency.py)."""
+
+    fading: str = "disk"
+    """'disk' or 'logDistance'."""
+    path_loss_exponent: float = 2.7
+    shadowing_db: float = 4.0
+    rain_db_per_km_per_mm_h: float = 0.5
+    slot_capacity: int = 0
+    """Messages a receiver decodes per tick (0: no limit)."""
+    latency_s: float = 0.0
+    latency_per_km_s: float = 0.0
+
+
+@dataclass(frozen=True)
 class Area:
     """Bounds of the simulated sky, world frame; the ground is z = 0."""
 
@@ -179,6 +198,7 @@ class Scenario:
     stations: tuple[Station, ...] = ()
     radio_sites: tuple[RadioSite, ...] = ()
     weather: Weather = field(default_factory=Weather)
+    radio: Radio = field(default_factory=Radio)
     area: Area | None = None
     """None: unbounded."""
     uav_types: tuple[UavType, ...] = ()

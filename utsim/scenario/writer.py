@@ -10,7 +10,7 @@ from __future__ import annotations
 from lxml import etree
 
 from utsim.scenario.catalogue import BUILTIN, SPELLING
-from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, UavType, Vec, Weather
+from utsim.scenario.model import GeoOrigin, PassiveObject, Radio, Scenario, UavType, Vec, Weather
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"
@@ -67,6 +67,14 @@ def _environment(root: etree._Element, s: Scenario) -> None:
         _vector(weather, "wind", _unity(s.weather.wind_mps))
         _sub(weather, "gust", _num(s.weather.gust_mps))
         _sub(weather, "rain", _num(s.weather.rain_mm_per_h))
+    if s.radio != Radio():
+        radio = _sub(env, "medium")
+        r = s.radio
+        for tag, value in (("fading", r.fading), ("pathLossExponent", r.path_loss_exponent),
+                           ("shadowing", r.shadowing_db), ("rainAttenuation", r.rain_db_per_km_per_mm_h),
+                           ("slotCapacity", r.slot_capacity), ("latency", r.latency_s),
+                           ("latencyPerKm", r.latency_per_km_s)):
+            _sub(radio, tag, value if isinstance(value, str) else _num(value))
     for t in s.uav_types:
         if t != BUILTIN:
             _uav_type(env, t)

@@ -1,0 +1,91 @@
+"""The medium's channel: range, processing radius, fading, congestion and latency in turn.
+
+Each stage is a vectorized function over the tick's links (message, receiver pairs),
+configured from the scenario's ``<environment><medium>``, weather and UAV types. What
+each stage removes is counted per message: out of range, faded, congested.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from medium.congestion import admit
+from medium.fading import Fading
+from medium.latency import Latency
+from medium.range import ReachModel, reach
+from utsim.messages import MessageKind
+from utsim.scenario import Scenario
+
+_RNG_TAG = 0x4D454449  # "MEDI": the medium's own random stream
+
+
+@dataclass(frozen=True)
+class Links:
+    """Links that got through one tick, and what happened to the rest, per message."""
+
+    message: np.ndarray      # (L,) index into the tick's messages
+    receiver: np.ndarray     # (L,) frame row of the receiver
+    extra_ticks: np.ndarray  # (L,) ticks of latency beyond the pipeline's own
+    delivered: np.ndarray    # (M,) receivers that will get it
+    out_of_range: np.ndarray  # (M,)
+    faded: np.ndarray        # (M,)
+    congested: np.ndarray    # (M,)
+
+
+@dataclass(frozen=True)
+class Channel:
+    fading: Fading = field(default_factory=Fading)
+    slot_capacity: int = 0
+    latency: Latency = field(default_factory=Latency)
+    processing_radius_m: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    """(max id + 1,) base processing radius per UAV id (0: no limit)."""
+    processing_per_mps: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    seed: int = 0
+    step_s: float = 0.02
+    reach_model: ReachModel = reach
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, seed: int | None = None) -> Channel:
+        radio = scenario.radio
+        n = len(scenario.uavs) + 1
+        base, per = np.zeros(n), np.zeros(n)
+        for uav in scenario.uavs:
+            base[uav.id] = uav.type.processing_radius_m
+            per[uav.id] = uav.type.processing_radius_per_mps
+        return cls(Fading(radio.fading, radio.path_loss_exponent, radio.shadowing_db,
+                          radio.rain_db_per_km_per_mm_h, scenario.weather.rain_mm_per_h),
+                   radio.slot_capacity, Latency(radio.latency_s, radio.latency_per_km_s), base, per,
+                   scenario.seed if seed is None else seed, scenario.step_s)
+
+    def receiver_radius(self, ids: np.ndarray, speed_mps: np.ndarray) -> np.ndarray | None:
+        """(N,) processing radius of each frame row, inf where unlimited; None when nobody has a limit."""
+        if not self.processing_radius_m.any():
+            return None
+        ids = np.clip(np.asarray(ids, np.int64), 0, self.processing_radius_m.size - 1)
+        base = self.processing_radius_m[ids]
+        return np.where(base > 0, base + self.processing_per_mps[ids] * speed_mps, np.inf)
+
+    def links(self, tick: int, position: np.ndarray, velocity: np.ndarray, ids: np.ndarray, active: np.ndarray,
+              sender: np.ndarray, receiver: np.ndarray, tx_range_m: np.ndarray, kinds: np.ndarray,
+              priority: np.ndarray) -> Links:
+        """The links of M messages among the N UAVs of a frame (rows as in the frame)."""
+        m = sender.size
+        speed = np.linalg.norm(velocity, axis=1) if velocity.size else np.zeros(len(ids))
+        found = self.reach_model(position, active, sender, receiver, tx_range_m,
+                                 self.receiver_radius(ids, speed), self.fading.reach_factor)
+        msg, rx, dist = found.message, found.receiver, found.distance_m
+        # receivers inside the transmit range that fading loses count as faded; beyond it, out of range
+        rng = np.random.default_rng([self.seed, tick, _RNG_TAG])
+        through = self.fading.survive(dist, tx_range_m[msg], rng)
+        inside = dist <= tx_range_m[msg]
+        faded = np.bincount(msg[~through & inside], minlength=m)
+        out_of_range = found.dropped.astype(np.int64) + np.bincount(msg[~through & ~inside], minlength=m)
+        msg, rx, dist = msg[through], rx[through], dist[through]
+        keep = admit(rx, kinds[msg] == MessageKind.MESSAGE_EMERGENCY, priority[msg], dist, msg, self.slot_capacity)
+        congested = np.bincount(msg[~keep], minlength=m)
+        msg, rx, dist = msg[keep], rx[keep], dist[keep]
+        delivered = np.bincount(msg, minlength=m)
+        return Links(msg, rx, self.latency.extra_ticks(dist, self.step_s), delivered.astype(np.uint32),
+                     out_of_range.astype(np.uint32), faded.astype(np.uint32), congested.astype(np.uint32))
