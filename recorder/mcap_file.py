@@ -15,7 +15,7 @@ from typing import IO, Any, cast
 
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
-from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set
+from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set, generated_class
 from utsim.errors import UtsimError
 
 CHUNK_SIZE_BYTES = 1024 * 1024
@@ -104,10 +104,15 @@ class McapRecording:
         self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,
                                     media_type=media_type, data=data)
 
-    def write(self, topic: str, type_name: str, log_time_ns: int, publish_time_ns: int, data: bytes) -> None:
-        """Add one message of protobuf type `type_name` (full name) on channel `topic`."""
+    def write(self, topic: str, type_name: str, log_time_ns: int, publish_time_ns: int, data: bytes, *,
+              schema_data: bytes | None = None) -> None:
+        """Add one message of protobuf type `type_name` (full name) on channel `topic`.
+
+        `schema_data` is the FileDescriptorSet of a type utsim.proto does not define
+        (Foxglove's schemas, or a schema copied from another recording).
+        """
         self._check_open()
-        channel_id = self._channel(topic, type_name)
+        channel_id = self._channel(topic, type_name, schema_data)
         sequence = self._sequence[channel_id] = (self._sequence[channel_id] + 1) & 0xFFFFFFFF
         self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
                                  publish_time=publish_time_ns, sequence=sequence)
@@ -124,7 +129,7 @@ class McapRecording:
         else:
             self._output.flush()
 
-    def _channel(self, topic: str, type_name: str) -> int:
+    def _channel(self, topic: str, type_name: str, schema_data: bytes | None = None) -> int:
         known = self._channels.get(topic)
         if known is not None:
             channel_id, known_type = known
@@ -133,8 +138,11 @@ class McapRecording:
             return channel_id
         schema_id = self._schemas.get(type_name)
         if schema_id is None:
-            schema_id = self._writer.register_schema(name=type_name, encoding=SCHEMA_ENCODING,
-                                                     data=file_descriptor_set())
+            if schema_data is None:
+                if generated_class(type_name) is None:
+                    raise RecordingError(f"no schema for {type_name} messages on {topic!r}")
+                schema_data = file_descriptor_set()
+            schema_id = self._writer.register_schema(name=type_name, encoding=SCHEMA_ENCODING, data=schema_data)
             self._schemas[type_name] = schema_id
         channel_id = self._writer.register_channel(topic=topic, message_encoding=MESSAGE_ENCODING,
                                                    schema_id=schema_id)

@@ -8,7 +8,14 @@ step answer, and ends the file when the run ends:
   tick written when several are pending);
 * on RunEnd it keeps recording until the step answers of tick RunEnd.tick of every
   participant RunEnd lists are written (or `end_timeout_s` passes), then writes the
-  RunEnd itself and finishes the file.
+  RunEnd itself and finishes the file;
+* after a StateFrame it writes the down-sampled visual layer (:mod:`utsim.foxglove`),
+  unless it is behind: with more than `behind_samples` samples waiting it skips the
+  visual update (counted) and says so in the log (at most every `BEHIND_LOG_S`).
+
+When it closes the file it adds the ``utsim.recorder`` metadata record: messages
+written, visual messages, visual updates skipped, samples dropped (undecodable,
+inbox full, no UTSim type) and the largest backlog seen.
 """
 
 from __future__ import annotations
@@ -25,12 +32,17 @@ from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
 from utsim import wire
 from utsim.errors import WireError
+from utsim.foxglove import VisualLayer
 from utsim.keys import PROTO_PACKAGE, Keys
-from utsim.messages import RunEnd, parse
+from utsim.messages import RunEnd, StateFrame, parse
 
 log = logging.getLogger(__name__)
 
 POLL_S = 0.1
+BEHIND_SAMPLES = 2000
+"""Inbox backlog above which the writer skips visual updates and says it is behind."""
+BEHIND_LOG_S = 10.0
+STATS_METADATA = "utsim.recorder"
 STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
 RUN_END = f"{PROTO_PACKAGE}.RunEnd"
 
@@ -57,8 +69,11 @@ class Outcome:
     run_end: RunEnd | None
     """The RunEnd recorded, None when stopped before the run ended."""
     messages_written: int
+    """UTSim messages written (the visual layer not counted)."""
     complete: bool
     """Whether every step answer RunEnd asked for was recorded."""
+    stats: dict[str, int]
+    """What went into the ``utsim.recorder`` metadata record."""
 
 
 def _header(data: bytes) -> tuple[int, int]:
@@ -76,8 +91,17 @@ class Pipeline:
     """Writes queued samples into `recording`; every method runs in the writer thread."""
 
     def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
-                 end_timeout_s: float, drops: DropCounter) -> None:
+                 end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
+                 overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES) -> None:
         self._recording = recording
+        self._visual = visual
+        self._overflow = overflow
+        self._behind_samples = behind_samples
+        self._backlog = 0
+        self._max_backlog = 0
+        self._behind_logged = -BEHIND_LOG_S
+        self.visual_written = 0
+        self.visual_skipped = 0
         self._keys = keys
         self._self = f"recorder/{name}"
         self._publish_step = publish_step
@@ -108,9 +132,22 @@ class Pipeline:
                 item = inbox.get(timeout=POLL_S)
             except queue.Empty:
                 continue
+            self._note_backlog(inbox.qsize())
             self.handle(item)
             self._drain(inbox)
             self._announce()
+
+    def _note_backlog(self, backlog: int) -> None:
+        self._backlog = backlog
+        self._max_backlog = max(self._max_backlog, backlog)
+        if backlog > self._behind_samples and time.monotonic() - self._behind_logged >= BEHIND_LOG_S:
+            self._behind_logged = time.monotonic()
+            log.warning("recorder is behind: %d samples waiting (skipping visual updates; %d skipped so far)",
+                        backlog, self.visual_skipped)
+
+    @property
+    def utsim_written(self) -> int:
+        return self._recording.messages_written - self.visual_written
 
     def handle(self, item: Received) -> None:
         """Check and write one sample (RunEnd is held back until the end)."""
@@ -141,12 +178,30 @@ class Pipeline:
             log_time = item.sim_time_ns if item.sim_time_ns is not None else self._frame_sim_ns
         self._recording.write(item.key, type_name, log_time, item.wall_ns, item.payload)
         if type_name == STATE_FRAME:
+            self._write_visual(item, log_time)
             if self._frame_tick is None or tick >= self._frame_tick:
                 self._frame_tick, self._frame_sim_ns = tick, log_time
         else:
             who = self._keys.participant_of(item.key)
             if who is not None:
                 self._answers[who] = max(self._answers.get(who, -1), tick)
+
+    def _write_visual(self, item: Received, log_time: int) -> None:
+        if self._visual is None or not self._visual.due(log_time):
+            return
+        if self._backlog > self._behind_samples:
+            self._visual.skip(log_time)
+            self.visual_skipped += 1
+            return
+        try:
+            frame = StateFrame.decode(item.payload)
+        except WireError as exc:
+            log.debug("no visual update for a frame that does not decode: %s", exc)
+            return
+        for msg in self._visual.on_frame(log_time, frame):
+            self._recording.write(msg.topic, msg.type_name, log_time, item.wall_ns, msg.data,
+                                  schema_data=msg.schema_data)
+            self.visual_written += 1
 
     def _drain(self, inbox: queue.Queue[Received]) -> None:
         while True:
@@ -159,7 +214,7 @@ class Pipeline:
     def _announce(self) -> None:
         if self._frame_tick is not None and (self._announced is None or self._frame_tick > self._announced):
             self._announced = self._frame_tick
-            self._publish_step(self._frame_tick, self._frame_sim_ns, self._recording.messages_written, False)
+            self._publish_step(self._frame_tick, self._frame_sim_ns, self.utsim_written, False)
 
     def _waiting_for(self) -> list[str]:
         assert self._end is not None
@@ -184,9 +239,19 @@ class Pipeline:
             self._recording.write(item.key, RUN_END, sim_ns, item.wall_ns, item.payload)
         else:
             complete = False
-        written = self._recording.messages_written
+        written = self.utsim_written
+        stats = {
+            "messages_written": written,
+            "visual_messages": self.visual_written,
+            "visual_updates_skipped": self.visual_skipped,
+            "dropped_undecodable": self._drops.total,
+            "dropped_inbox_full": self._overflow.total if self._overflow is not None else 0,
+            "unknown_key_samples": sum(self._unknown.values()),
+            "max_backlog": self._max_backlog,
+        }
+        self._recording.add_metadata(STATS_METADATA, {k: str(v) for k, v in stats.items()})
         self._recording.finish()
         if self._unknown:
             log.info("%d samples on %d keys without a UTSim type were not recorded",
                      sum(self._unknown.values()), len(self._unknown))
-        return Outcome(run_end, written, complete)
+        return Outcome(run_end, written, complete, stats)

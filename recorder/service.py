@@ -5,6 +5,12 @@ scenario file, subscribes to ``utsim/<run>/**`` and hands every sample to one wr
 thread (:mod:`recorder.pipeline`). It answers each tick with a RecorderStep once it
 has written that tick's frame, and on RunEnd closes the file and publishes a final
 RecorderStep. See docs/protocol.md.
+
+Besides the run's own messages it writes a down-sampled visual layer in Foxglove's
+schemas (:mod:`utsim.foxglove`). Samples are never dropped silently: when more than
+`max_backlog` samples wait for the writer (only possible in real-time pacing, where
+the world does not wait for the recorder), new ones are dropped, counted and logged,
+and the counts land in the ``utsim.recorder`` metadata record.
 """
 
 from __future__ import annotations
@@ -26,9 +32,11 @@ from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
+from utsim.foxglove import VisualLayer
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
 from utsim.participant import declare_alive, join
+from utsim.scenario import loads
 from utsim.zconfig import ZenohOptions, open_session, publisher, read_sim_time, sim_time_attachment
 
 log = logging.getLogger(__name__)
@@ -51,6 +59,10 @@ class RecorderConfig:
     """After RunEnd, how long to wait for the final answers it lists, seconds."""
     command_line: tuple[str, ...] = ()
     """The command that started the run, for the metadata (default: this process's argv)."""
+    visual: bool = True
+    """Write the Foxglove visual layer (:mod:`utsim.foxglove`)."""
+    max_backlog: int = 1_000_000
+    """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
 
 
 def _version(package: str) -> str:
@@ -81,7 +93,7 @@ class Recorder:
     """The recorder's zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: RecorderConfig,
-                 recording: McapRecording) -> None:
+                 recording: McapRecording, visual: VisualLayer | None = None) -> None:
         self._session = session
         self._keys = keys
         self._config = config
@@ -90,6 +102,8 @@ class Recorder:
         self._alive_prefix = keys.any_alive.removesuffix("**")
         self._inbox: queue.Queue[Received] = queue.Queue()
         self._drops = DropCounter(log)
+        self._overflow = DropCounter(log)
+        self._visual = visual
         self._step_pub: zenoh.Publisher | None = None
         self.outcome: Outcome | None = None
         self._failure: Exception | None = None
@@ -99,6 +113,9 @@ class Recorder:
             return
         key = str(sample.key_expr)
         if key == self._own_step or key.startswith(self._alive_prefix):
+            return
+        if self._inbox.qsize() >= self._config.max_backlog:
+            self._overflow.drop(key, f"recorder inbox full ({self._config.max_backlog} samples waiting)")
             return
         self._inbox.put(Received(key, sample.payload.to_bytes(), read_sim_time(sample), time.time_ns()))
 
@@ -126,7 +143,8 @@ class Recorder:
         sub = self._session.declare_subscriber(self._keys.everything, self._on_sample)
         self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
-                            self._config.end_timeout_s, self._drops)
+                            self._config.end_timeout_s, self._drops, visual=self._visual,
+                            overflow=self._overflow)
         halt = threading.Event()
         done = threading.Event()
         writer = threading.Thread(target=self._write, args=(pipeline, halt, done), name="recorder-writer",
@@ -161,11 +179,24 @@ class Recorder:
             if outcome.run_end is not None and code == 0:
                 self._publish_step(outcome.run_end.tick, outcome.run_end.sim_time_ns, outcome.messages_written,
                                    True)
-            log.info("recorder %s wrote %d messages to %s (%d samples dropped)", self._config.name,
-                     outcome.messages_written, self._config.out_path, self._drops.total)
+            log.info("recorder %s wrote %d messages (+%d visual) to %s (%d samples dropped: %d undecodable, "
+                     "%d inbox full)", self._config.name, outcome.messages_written,
+                     outcome.stats["visual_messages"], self._config.out_path,
+                     self._drops.total + self._overflow.total, self._drops.total, self._overflow.total)
             return code
         finally:
             self._step_pub.undeclare()
+
+
+def _visual_layer(config: RecorderConfig, reply: JoinReply) -> VisualLayer | None:
+    if not config.visual:
+        return None
+    try:
+        scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")
+    except UtsimError as exc:
+        log.warning("visual layer without the scenario's objects: %s", exc)
+        scenario = None
+    return VisualLayer(scenario)
 
 
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
@@ -194,7 +225,7 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
-            recorder = Recorder(session, keys, config, recording)
+            recorder = Recorder(session, keys, config, recording, _visual_layer(config, reply))
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
         except KeyboardInterrupt:

@@ -302,7 +302,13 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
     finally:
         service.close()
 
-    got = list(iter_messages(out, log_time_order=False))
+    everything = list(iter_messages(out, log_time_order=False))
+    got = [m for m in everything if m[0].startswith(keys.prefix + "/")]
+    visual = {topic: type(m).DESCRIPTOR.full_name for topic, _, m in everything if topic.startswith("/foxglove/")}
+    assert visual == {"/foxglove/scene/static": "foxglove.SceneUpdate", "/foxglove/map/objects": "foxglove.GeoJSON",
+                      "/foxglove/scene/uavs": "foxglove.SceneUpdate", "/foxglove/uavs/drone_1/fix": "foxglove.LocationFix",
+                      "/foxglove/uavs/drone_2/fix": "foxglove.LocationFix",
+                      "/foxglove/uavs/drone_3/fix": "foxglove.LocationFix"}
     assert [(topic.removeprefix(keys.prefix + "/"), t) for topic, t, _ in got] == [
         ("world/state", 0), ("agents/h1/step", 0), ("medium/medium/step", 0), ("world/events", STEP_NS),
         ("world/state", STEP_NS), ("agents/h1/step", STEP_NS), ("medium/medium/step", STEP_NS),
@@ -321,7 +327,10 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
     with open(out, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         assert all(channel.schema_id for channel in reader.get_summary().channels.values())  # type: ignore[union-attr]
-        assert len(list(reader.iter_decoded_messages())) == 8
+        assert len(list(reader.iter_decoded_messages())) == len(everything)
+    stats = read_metadata(out)["utsim.recorder"]
+    assert (stats["messages_written"], stats["dropped_undecodable"], stats["unknown_key_samples"]) == ("8", "1", "1")
+    assert int(stats["visual_messages"]) == len(everything) - 8
 
 
 def test_recorder_service_finishes_the_file_when_stopped(world: FakeWorld, tmp_path: Path) -> None:
@@ -339,7 +348,7 @@ def test_recorder_service_finishes_the_file_when_stopped(world: FakeWorld, tmp_p
         service.close()
     with open(out, "rb") as stream:
         assert is_complete(stream)
-    assert [m.tick for _, _, m in iter_messages(out)] == [0]  # type: ignore[union-attr]
+    assert [m.tick for _, _, m in iter_messages(out, topics=[world.keys.state])] == [0]  # type: ignore[union-attr]
 
 
 RECORDER_PROCESS = """
@@ -370,4 +379,4 @@ def test_recorder_process_finishes_the_file_on_sigterm(world: FakeWorld, tmp_pat
         proc.stdout.close()
     with open(out, "rb") as stream:
         assert is_complete(stream)
-    assert [m.tick for _, _, m in iter_messages(out)] == [0]  # type: ignore[union-attr]
+    assert [m.tick for _, _, m in iter_messages(out, topics=[world.keys.state])] == [0]  # type: ignore[union-attr]

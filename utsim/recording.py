@@ -109,11 +109,9 @@ def is_complete(stream: IO[bytes]) -> bool:
     return True
 
 
-def _linear(stream: IO[bytes], topics: set[str] | None) -> Iterator[Raw]:
-    """Messages in file order, stopping quietly where the file was cut."""
+def _every_record(stream: IO[bytes]) -> Iterator[Any]:
+    """Every MCAP record in file order (chunks opened), stopping quietly where the file was cut."""
     stream.seek(0)
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, Channel] = {}
     records = StreamReader(stream, skip_magic=False).records
     started = False
     while True:
@@ -127,6 +125,30 @@ def _linear(stream: IO[bytes], topics: set[str] | None) -> Iterator[Raw]:
             log.warning("recording ends early (%s); read up to its last whole chunk", exc)
             return
         started = True
+        yield record
+
+
+def salvage(path: str | os.PathLike[str]) -> Iterator[Schema | Channel | McapMessage | Metadata | Attachment]:
+    """Every schema, channel, message, metadata and attachment record readable from `path`, in file order.
+
+    Works on complete and on cut recordings (up to the last whole chunk); raises
+    RecordingReadError for a file that is not MCAP at all.
+    """
+    try:
+        stream = open(path, "rb")
+    except OSError as exc:
+        raise RecordingReadError(f"cannot open {os.fspath(path)}: {exc.strerror}") from exc
+    with stream:
+        for record in _every_record(stream):
+            if isinstance(record, (Schema, Channel, McapMessage, Metadata, Attachment)):
+                yield record
+
+
+def _linear(stream: IO[bytes], topics: set[str] | None) -> Iterator[Raw]:
+    """Messages in file order, stopping quietly where the file was cut."""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    for record in _every_record(stream):
         if isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
@@ -143,7 +165,11 @@ def iter_raw(path: str | os.PathLike[str], topics: Iterable[str] | None = None, 
              log_time_order: bool = True) -> Iterator[Raw]:
     """(schema, channel, message) records of the recording at `path`, optionally of some topics."""
     wanted = set(topics) if topics is not None else None
-    with open(path, "rb") as stream:
+    try:
+        stream = open(path, "rb")
+    except OSError as exc:
+        raise RecordingReadError(f"cannot open {os.fspath(path)}: {exc.strerror}") from exc
+    with stream:
         if is_complete(stream):
             stream.seek(0)
             reader = SeekingReader(stream)
@@ -172,7 +198,11 @@ def read_attachments(path: str | os.PathLike[str]) -> list[Attachment]:
 
 
 def _records(path: str | os.PathLike[str], kind: type) -> Iterator[Any]:
-    with open(path, "rb") as stream:
+    try:
+        stream = open(path, "rb")
+    except OSError as exc:
+        raise RecordingReadError(f"cannot open {os.fspath(path)}: {exc.strerror}") from exc
+    with stream:
         if is_complete(stream):
             stream.seek(0)
             reader = SeekingReader(stream)

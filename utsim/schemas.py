@@ -42,6 +42,13 @@ def file_descriptor_set() -> bytes:
     return out.SerializeToString()
 
 
+def descriptor_set_of(message_class: type[Message]) -> bytes:
+    """The serialized FileDescriptorSet of any generated protobuf class (e.g. Foxglove's well-known schemas)."""
+    out = descriptor_pb2.FileDescriptorSet()
+    _add_file(out, message_class.DESCRIPTOR.file, set())
+    return out.SerializeToString()
+
+
 def message_names() -> tuple[str, ...]:
     """Full names of every message type utsim.proto defines."""
     return tuple(f"{PROTO_PACKAGE}.{name}" for name in utsim_pb2.DESCRIPTOR.message_types_by_name)

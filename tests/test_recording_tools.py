@@ -1,0 +1,313 @@
+"""The recording tools on one real run of the paper's first scenario: visual layer, recover, logs, report, replay."""
+
+from __future__ import annotations
+
+import csv
+import json
+import threading
+import time
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
+from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from conftest import BASIC, utsim
+from recorder.mcap_file import McapRecording
+from recorder.service import RecorderConfig, main as recorder_main
+from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
+from utsim.keys import Keys
+from utsim.messages import AIRBORNE, COLLIDED, StateFrame
+from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
+from utsim.replay import ReplayConfig, replay
+from utsim.report import SWEEP_COLUMNS, report
+from utsim.scenario import GeoOrigin
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
+
+PERIOD_S = 5.0
+STEP_NS = 20_000_000
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("basic")
+    done = utsim(["run", str(BASIC), "--out", str(out), "--run-id", "tools-basic"])
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+def frame(n: int, tick: int = 0) -> StateFrame:
+    rng = np.random.default_rng(tick)
+    status = np.full(n, AIRBORNE, np.uint32)
+    status[::7] |= COLLIDED
+    return StateFrame(tick=tick, sim_time_ns=tick * STEP_NS, step_ns=STEP_NS, lockstep=True, answered=(),
+                      ids=np.arange(1, n + 1, dtype=np.uint32),
+                      position=rng.uniform(-500, 500, (n, 3)).astype(np.float32),
+                      velocity=np.zeros((n, 3), np.float32), status=status, battery=np.ones(n, np.float32))
+
+
+# --- the visual layer -------------------------------------------------------------------
+
+def test_a_run_opens_in_foxglove_with_a_scene_and_map_topics(run_dir: Path) -> None:
+    with open(run_dir / "run.mcap", "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        by_topic: dict[str, list] = defaultdict(list)
+        for schema, channel, message, decoded in reader.iter_decoded_messages():
+            if channel.topic.startswith("/foxglove/"):
+                by_topic[channel.topic].append((message.log_time, schema.name, decoded))
+    assert {t: v[0][1] for t, v in by_topic.items()} == {
+        "/foxglove/scene/static": "foxglove.SceneUpdate", "/foxglove/map/objects": "foxglove.GeoJSON",
+        "/foxglove/scene/uavs": "foxglove.SceneUpdate", "/foxglove/uavs/drone_1/fix": "foxglove.LocationFix",
+        "/foxglove/uavs/drone_2/fix": "foxglove.LocationFix", "/foxglove/uavs/drone_3/fix": "foxglove.LocationFix"}
+    static = by_topic["/foxglove/scene/static"][0][2]
+    assert sorted(e.id for e in static.entities) == ["object/Passive Object 1", "object/Passive Object 2"]
+    assert all(len(e.cubes) == 1 for e in static.entities)
+    scenes = by_topic["/foxglove/scene/uavs"]
+    sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
+    assert abs(len(scenes) - sim_s * 5) <= 2  # 5 Hz of sim time
+    last = scenes[-1][2]
+    assert sorted(e.id for e in last.entities) == ["uav/drone 1", "uav/drone 2", "uav/drone 3"]
+    assert all(len(e.spheres) == 1 and len(e.lines) == 1 and len(e.lines[0].points) > 10 for e in last.entities)
+    fix = by_topic["/foxglove/uavs/drone_1/fix"][-1][2]
+    origin = GeoOrigin()
+    assert abs(fix.latitude - origin.lat_deg) < 0.01 and abs(fix.longitude - origin.lon_deg) < 0.01
+    assert fix.altitude > origin.alt_m
+
+
+def test_local_tangent_plane_conversion() -> None:
+    origin = GeoOrigin(lat_deg=45.0, lon_deg=7.0, alt_m=100.0)
+    geo = to_geodetic(origin, np.array([[0.0, 0.0, 0.0], [0.0, 1000.0, 10.0], [1000.0, 0.0, 0.0]]))
+    assert geo[0] == pytest.approx([45.0, 7.0, 100.0], abs=1e-6)
+    assert geo[1, 0] - 45.0 == pytest.approx(1000 / 111_132, rel=1e-3)   # a degree of latitude at 45 deg
+    assert geo[2, 1] - 7.0 == pytest.approx(1000 / 78_847, rel=1e-3)     # a degree of longitude at 45 deg
+    assert geo[1, 2] == pytest.approx(110.0, abs=0.2)
+
+
+def test_the_visual_layer_at_10000_uavs_is_vectorized_and_down_sampled() -> None:
+    layer = VisualLayer(None)
+    frames = [frame(10_000, tick) for tick in range(0, 60)]
+    started = time.perf_counter()
+    out = [m for f in frames for m in layer.on_frame(f.sim_time_ns, f)]
+    elapsed = time.perf_counter() - started
+    topics = [m.topic for m in out]
+    assert topics.count(UAV_POINTS) == 6          # 60 ticks of 20 ms = 1.2 s at 5 Hz
+    assert topics.count(UAV_GEOJSON) == 2         # 1 Hz
+    assert not [t for t in topics if t.endswith("/fix")]  # no per-UAV topics above 200 UAVs
+    assert elapsed < 5.0, f"{elapsed:.2f} s for 60 frames of 10,000 UAVs"
+    geojson = json.loads(GeoJSON.FromString(next(m for m in out if m.topic == UAV_GEOJSON).data).geojson)
+    assert sum(f["properties"]["count"] for f in geojson["features"]) == 10_000
+
+
+# --- recover -----------------------------------------------------------------------------
+
+def test_recover_rewrites_a_cut_recording_into_a_complete_one(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.mcap"
+    keys = Keys("cut")
+    recording = McapRecording.create(broken, chunk_size=2048)
+    recording.add_metadata("utsim", {"run_id": "cut"})
+    recording.add_attachment("basic.xml", "application/xml", BASIC.read_bytes())
+    for tick in range(300):
+        recording.write(keys.state, "utsim.v1.StateFrame", tick * STEP_NS, 7 + tick, frame(3, tick).encode())
+    # never finished: what a SIGKILLed recorder leaves
+    with open(broken, "rb") as stream:
+        assert not is_complete(stream)
+    readable = [(m.log_time, m.publish_time, bytes(m.data)) for _, _, m in iter_raw(broken)]
+    assert 0 < len(readable) < 300
+
+    fixed = tmp_path / "fixed.mcap"
+    done = utsim(["recover", str(broken), "--out", str(fixed)])
+    assert done.returncode == 0, done.stderr
+    with open(fixed, "rb") as stream:
+        assert is_complete(stream)
+        summary = make_reader(stream).get_summary()
+        assert summary is not None and summary.statistics.message_count == len(readable)
+        assert summary.chunk_indexes
+    assert [(m.log_time, m.publish_time, bytes(m.data)) for _, _, m in iter_raw(fixed)] == readable
+    meta = read_metadata(fixed)
+    assert meta["utsim"] == {"run_id": "cut"} and meta["utsim.recover"]["messages"] == str(len(readable))
+    assert [a.name for a in read_attachments(fixed)] == ["basic.xml"]
+    recording.finish()
+
+
+@pytest.mark.parametrize("command", [["recover", "{bad}", "--out", "{out}"], ["logs", "{bad}", "--out", "{out}"],
+                                     ["replay", "{bad}"], ["report", "{bad}", "--out", "{out}"]])
+def test_a_file_that_is_not_mcap_gives_one_clear_error(tmp_path: Path, command: list[str]) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"<ArrayOfObjectState/>")
+    out = tmp_path / "out"
+    done = utsim([c.format(bad=bad, out=out) for c in command], timeout_s=60)
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr
+    assert f"utsim {command[0]}: not an MCAP recording" in done.stderr.strip().splitlines()[-1]
+
+
+# --- logs --------------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def logs_dir(run_dir: Path) -> Path:
+    out = run_dir / "utsim-logs"
+    done = utsim(["logs", str(run_dir / "run.mcap"), "--out", str(out)])
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
+    messages = read_csv(logs_dir / "messages.csv")
+    assert list(messages[0]) == ["time_s", "msg_id", "type", "sender", "priority", "delivered", "dropped"]
+    sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
+    expected_times = [PERIOD_S * k for k in range(1, int(sim_s // PERIOD_S) + 1)]
+    for uav in ("drone 1", "drone 2", "drone 3"):
+        mine = [m for m in messages if m["sender"] == uav]
+        assert [float(m["time_s"]) for m in mine] == expected_times   # a periodic message every 5 s
+        assert {m["type"] for m in mine} == {"periodic"}
+        assert all(int(m["delivered"]) + int(m["dropped"]) == 2 for m in mine)  # two other UAVs
+    summary = json.loads((run_dir / "summary.json").read_text())["messages"]
+    assert sum(int(m["delivered"]) for m in messages) == summary["delivered"]
+
+    communication = read_csv(logs_dir / "communication.csv")
+    by_msg: dict[str, list[str]] = defaultdict(list)
+    for row in communication:
+        by_msg[row["msg_id"]].append(row["outcome"])
+    for m in messages:
+        outcomes = by_msg[m["msg_id"]]
+        assert outcomes.count("delivered") == int(m["delivered"])
+        assert len(outcomes) - outcomes.count("delivered") == int(m["dropped"])
+    assert set(r["outcome"] for r in communication) <= {"delivered", "out_of_range", "lost"}
+
+    active = read_csv(logs_dir / "active_uavs.csv")
+    frames = sum(1 for _, c, _ in iter_raw(run_dir / "run.mcap") if c.topic.endswith("/world/state"))
+    assert len(active) == frames and {r["active"] for r in active} == {"3"}
+    assert [float(r["time_s"]) for r in active[:3]] == [0.0, 0.02, 0.04]
+    assert read_csv(logs_dir / "collisions.csv") == []
+    assert (logs_dir / "collisions.csv").read_text().strip() == "time_s,uav,other,speed_mps"
+    assert (logs_dir / "satellite.csv").read_text().strip() == "time_s,satellite,event,other,detail"
+    assert (logs_dir / "ground_stations.csv").read_text().strip() == "time_s,station,event,other,detail"
+
+    uav1 = read_csv(logs_dir / "uav" / "drone 1.csv")
+    assert [float(r["time_s"]) for r in uav1 if r["event"] == "sent"] == expected_times
+    received = [r for r in uav1 if r["event"] == "received"]
+    assert received and all(r["detail"].startswith("periodic") for r in received)
+    assert len(received) == sum(1 for c in communication if c["receiver"] == "drone 1" and c["outcome"] == "delivered")
+    assert [r["event"] for r in uav1][-1] == "plan_done"
+    jsonl = [json.loads(line) for line in (logs_dir / "uav" / "drone 1.jsonl").read_text().splitlines()]
+    assert [str(r["time_s"]) for r in jsonl] == [r["time_s"] for r in uav1]
+
+
+# --- report ------------------------------------------------------------------------------
+
+def test_report_of_a_run_plots_the_logs(run_dir: Path, logs_dir: Path, tmp_path: Path) -> None:
+    out = tmp_path / "report"
+    figures = report(run_dir, out)
+    for name in ("timeline_drone_1.png", "periodic.png", "active.png", "trajectories.png"):
+        assert (out / name).stat().st_size > 5000
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    page = (out / "index.html").read_text()
+    assert all(f'src="{name}"' in page for name in figures) and "sim_time_s" in page
+
+    messages = read_csv(logs_dir / "messages.csv")
+    periodic = figures["periodic.png"]
+    per_bin = defaultdict(int)
+    for m in messages:
+        per_bin[int(float(m["time_s"]) // PERIOD_S)] += 1
+    assert periodic["count"] == [per_bin.get(k, 0) for k in range(len(periodic["count"]))]
+    assert periodic["start_s"][:3] == [0.0, 5.0, 10.0]
+
+    timeline = figures["timeline_drone_1.png"]
+    uav1 = read_csv(logs_dir / "uav" / "drone 1.csv")
+    assert timeline == {e: [float(r["time_s"]) for r in uav1 if r["event"] == e] for e in {r["event"] for r in uav1}}
+    active = read_csv(logs_dir / "active_uavs.csv")
+    assert figures["active.png"]["active"] == [int(r["active"]) for r in active]
+    final = json.loads((run_dir / "summary.json").read_text())["final_positions"]
+    track = figures["trajectories.png"]["drone 1"]
+    assert np.allclose(track[-1], final["1"][:2], atol=1.0)
+
+
+def test_report_of_a_sweep_plots_its_columns(tmp_path: Path) -> None:
+    sweep = tmp_path / "sweep.csv"
+    rows = [(20, 2, 10.0, 40, 60), (40, 9, 22.5, 80, 200), (80, 30, 37.5, 160, 900)]
+    sweep.write_text(",".join(SWEEP_COLUMNS) + "\n" + "".join(",".join(map(str, r)) + "\n" for r in rows[::-1]))
+    out = tmp_path / "sweep-report"
+    done = utsim(["report", str(sweep), "--out", str(out)], timeout_s=60)
+    assert done.returncode == 0, done.stderr
+    assert all((out / f).stat().st_size > 5000 for f in ("collided.png", "percent_collided.png", "messages.png"))
+    figures = report(sweep, tmp_path / "again")
+    assert figures["collided.png"] == {"uavs": [20, 40, 80], "collided": [2, 9, 30]}
+    assert figures["percent_collided.png"]["percent_collided"] == [10.0, 22.5, 37.5]
+    assert figures["messages.png"] == {"uavs": [20, 40, 80], "periodic_messages": [40, 80, 160],
+                                       "total_messages": [60, 200, 900]}
+    broken = tmp_path / "broken.csv"
+    broken.write_text("uavs,collided\n1,2\n")
+    done = utsim(["report", str(broken), "--out", str(out)], timeout_s=60)
+    assert done.returncode == 2 and "lacks column(s) percent_collided" in done.stderr
+
+
+# --- replay ------------------------------------------------------------------------------
+
+SIMULATION = ("world/state", "world/events", "world/end", "agents/", "medium/")
+
+
+def simulation_payloads(path: Path, run_id: str) -> dict[str, list[tuple[int, bytes]]]:
+    prefix = f"utsim/{run_id}/"
+    out: dict[str, list[tuple[int, bytes]]] = defaultdict(list)
+    for _, channel, message in iter_raw(path, log_time_order=False):
+        relative = channel.topic.removeprefix(prefix)
+        if channel.topic.startswith(prefix) and relative.startswith(SIMULATION):
+            out[relative].append((message.log_time, bytes(message.data)))
+    return dict(out)
+
+
+class RecorderThread:
+    def __init__(self, run_id: str, out: Path, endpoint: str) -> None:
+        self.stop = threading.Event()
+        self.code: list[int] = []
+        config = RecorderConfig(run_id=run_id, out_path=str(out), end_timeout_s=10.0)
+        self.thread = threading.Thread(
+            target=lambda: self.code.append(recorder_main(config, ZenohOptions(connect=(endpoint,)), stop=self.stop)))
+        self.thread.start()
+
+    def join(self, timeout_s: float) -> None:
+        self.thread.join(timeout_s)
+        if self.thread.is_alive():
+            self.stop.set()
+            self.thread.join(timeout_s)
+
+
+def test_a_replayed_run_recorded_again_has_the_same_payloads(run_dir: Path, tmp_path: Path) -> None:
+    endpoint = loopback_endpoint(free_port())
+    again = tmp_path / "again.mcap"
+    recorder = RecorderThread("tools-replayed", again, endpoint)
+    try:
+        started = time.monotonic()
+        stats = replay(ReplayConfig(path=str(run_dir / "run.mcap"), speed=20.0, run_id="tools-replayed",
+                                    expect_recorders=1, start_timeout_s=20.0), ZenohOptions(listen=(endpoint,)))
+        elapsed = time.monotonic() - started
+    finally:
+        recorder.join(20.0)
+    assert recorder.code == [0]
+    original = simulation_payloads(run_dir / "run.mcap", "tools-basic")
+    assert simulation_payloads(again, "tools-replayed") == original
+    assert stats.published == sum(len(v) for v in original.values())
+    sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
+    assert sim_s / 20 * 0.5 < elapsed < sim_s / 20 + 10  # loosely the recorded timing at x20
+    assert read_metadata(again)["utsim"]["run_id"] == "tools-replayed"
+    assert [a.data for a in read_attachments(again)] == [a.data for a in read_attachments(run_dir / "run.mcap")]
+
+
+def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None:
+    endpoint = loopback_endpoint(free_port())
+    started = time.monotonic()
+    done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "5", "--start", "1", "--end", "4",
+                  "--topics", "world/*", "--run-id", "tools-timing", "--listen", endpoint], timeout_s=60)
+    elapsed = time.monotonic() - started
+    assert done.returncode == 0, done.stderr
+    assert "replay tools-timing: t=" in done.stderr  # the progress line
+    assert 0.5 < elapsed < 8.0                       # 3 s of sim time at x5 is 0.6 s, plus start-up

@@ -1,0 +1,382 @@
+"""The visual layer of a recording: Foxglove's well-known protobuf schemas derived from StateFrames.
+
+A recording opened in Foxglove shows the UAVs flying over the buildings with no
+configuration, because the recorder adds, down-sampled to :data:`VISUAL_PERIOD_NS` of
+sim time (5 Hz):
+
+======================================  ====================  =============================================
+topic                                   schema                what
+======================================  ====================  =============================================
+/foxglove/scene/static                  foxglove.SceneUpdate  passive objects (boxes), stations; every 1 s
+/foxglove/scene/uavs                    foxglove.SceneUpdate  N <= 200: a sphere, a label and a trajectory
+                                                              line per UAV, coloured by state
+/foxglove/uavs/points                   foxglove.PointCloud   N > 200: every UAV as one coloured point
+/foxglove/uavs/<name>/fix               foxglove.LocationFix  N <= 200: each UAV on the Map panel
+/foxglove/uavs/geojson                  foxglove.GeoJSON      N > 200: every UAV on the Map panel, 1 Hz
+/foxglove/map/objects                   foxglove.GeoJSON      the passive objects' footprints; every 1 s
+======================================  ====================  =============================================
+
+Colours: flying blue, landed grey, collided red, lost orange, emergency yellow.
+Geographic positions are the world frame (x east, y north, z up) as a local tangent
+plane at the scenario's origin (:class:`utsim.scenario.GeoOrigin`, WGS-84), converted
+by :mod:`utsim.geo`.
+
+Everything per UAV is numpy; only the N <= 200 path builds one protobuf entity per UAV.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from foxglove_schemas_protobuf.Color_pb2 import Color
+from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive
+from foxglove_schemas_protobuf.CylinderPrimitive_pb2 import CylinderPrimitive
+from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
+from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive
+from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+from foxglove_schemas_protobuf.PackedElementField_pb2 import PackedElementField
+from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
+from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive
+from google.protobuf.message import Message
+
+from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, StateFrame
+from utsim.scenario import GeoOrigin, Scenario
+from utsim.schemas import descriptor_set_of
+
+VISUAL_PERIOD_NS = 200_000_000
+"""Sim time between two visual updates (5 Hz)."""
+STATIC_PERIOD_NS = 1_000_000_000
+"""Sim time between two repeats of the static scene (so a seek in Foxglove shows it soon)."""
+GEOJSON_PERIOD_NS = 1_000_000_000
+MAX_PER_UAV = 200
+"""Per-UAV entities, trajectories and LocationFix topics only up to this many UAVs."""
+TRAIL_POINTS = 120
+"""Trajectory points kept per UAV: the last two minutes, one point per second of sim time."""
+TRAIL_PERIOD_NS = 1_000_000_000
+MAX_TRAILS = 50
+"""Trajectory lines only up to this many UAVs (each update carries every trail whole)."""
+FRAME_ID = "world"
+UAV_DIAMETER_M = 1.5
+
+SCENE_STATIC = "/foxglove/scene/static"
+SCENE_UAVS = "/foxglove/scene/uavs"
+UAV_POINTS = "/foxglove/uavs/points"
+UAV_GEOJSON = "/foxglove/uavs/geojson"
+MAP_OBJECTS = "/foxglove/map/objects"
+
+
+def fix_topic(uav_name: str) -> str:
+    safe = "".join(c if c.isalnum() or c in "_-." else "_" for c in uav_name)
+    return f"/foxglove/uavs/{safe}/fix"
+
+
+# state -> RGBA 0..1
+FLYING = (0.12, 0.47, 0.95, 1.0)
+LANDED = (0.55, 0.55, 0.55, 1.0)
+COLLIDED_RGBA = (0.90, 0.10, 0.10, 1.0)
+LOST_RGBA = (1.0, 0.55, 0.0, 1.0)
+EMERGENCY_RGBA = (1.0, 0.85, 0.0, 1.0)
+BUILDING = (0.62, 0.60, 0.56, 0.85)
+STATION = (0.15, 0.70, 0.30, 0.9)
+STATE_NAMES = ("landed", "flying", "collided", "lost", "emergency")
+_PALETTE = np.array([LANDED, FLYING, COLLIDED_RGBA, LOST_RGBA, EMERGENCY_RGBA], np.float32)
+
+
+def states(status: np.ndarray) -> np.ndarray:
+    """(N,) index into STATE_NAMES of each UAV's status bits (collided wins over lost over emergency)."""
+    status = np.asarray(status, np.uint32)
+    out = ((status & AIRBORNE) != 0).astype(np.int64)
+    out[(status & EMERGENCY) != 0] = 4
+    out[(status & LOST) != 0] = 3
+    out[(status & COLLIDED) != 0] = 2
+    return out
+
+
+def colours(status: np.ndarray) -> np.ndarray:
+    """(N, 4) RGBA 0..1 of each UAV's state."""
+    return _PALETTE[states(status)]
+
+
+# --- local tangent plane -----------------------------------------------------------------
+
+try:
+    from utsim.geo import enu_to_geodetic as _enu_to_geodetic
+except ImportError:  # pragma: no cover - utsim.geo arrived with the MAVLink work
+    _enu_to_geodetic = None
+
+_WGS84_A = 6378137.0
+_WGS84_E2 = 6.69437999014e-3
+
+
+def to_geodetic(origin: GeoOrigin, position: np.ndarray) -> np.ndarray:
+    """(N, 3) latitude deg, longitude deg, altitude m (MSL) of (N, 3) world-frame metres (x east, y north, z up).
+
+    Uses :mod:`utsim.geo` (exact, through ECEF) when present, else a local tangent plane.
+    """
+    p = np.asarray(position, np.float64).reshape(-1, 3)
+    if _enu_to_geodetic is not None:
+        lat, lon, alt = _enu_to_geodetic(origin, p)
+        return np.column_stack([lat, lon, alt]).reshape(-1, 3)
+    lat0 = math.radians(origin.lat_deg)
+    s = math.sin(lat0)
+    w = 1.0 - _WGS84_E2 * s * s
+    r_north = _WGS84_A * (1.0 - _WGS84_E2) / w ** 1.5   # meridian radius of curvature
+    r_east = _WGS84_A / math.sqrt(w) * math.cos(lat0)      # parallel radius
+    out = np.empty_like(p)
+    out[:, 0] = origin.lat_deg + np.degrees(p[:, 1] / r_north)
+    out[:, 1] = origin.lon_deg + np.degrees(p[:, 0] / r_east)
+    out[:, 2] = origin.alt_m + p[:, 2]
+    return out
+
+
+# --- output ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class VisualMessage:
+    """One message of the visual layer, ready for McapRecording.write."""
+
+    topic: str
+    type_name: str
+    schema_data: bytes
+    data: bytes
+
+
+_SCHEMAS: dict[str, bytes] = {}
+
+
+def _message(topic: str, msg: Message) -> VisualMessage:
+    name = msg.DESCRIPTOR.full_name
+    schema = _SCHEMAS.get(name)
+    if schema is None:
+        schema = _SCHEMAS[name] = descriptor_set_of(type(msg))
+    return VisualMessage(topic, name, schema, msg.SerializeToString())
+
+
+def _rgba(values: tuple[float, ...] | np.ndarray) -> Color:
+    r, g, b, a = (float(v) for v in values)
+    return Color(r=r, g=g, b=b, a=a)
+
+
+def _stamp(msg: Message, sim_ns: int) -> None:
+    msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(sim_ns), 1_000_000_000)  # type: ignore[attr-defined]
+
+
+def _yaw_corners(obj_position: tuple[float, float, float], half: tuple[float, float, float],
+                 quat: tuple[float, float, float, float]) -> np.ndarray:
+    """(5, 2) closed footprint (x, y) of a box rotated by `quat` (x, y, z, w) about z."""
+    x, y, z, w = quat
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]], np.float64) * half[:2]
+    rot = np.array([[c, -s], [s, c]])
+    return corners @ rot.T + np.asarray(obj_position[:2])
+
+
+class VisualLayer:
+    """Derives the visual topics from the StateFrames a recorder writes; holds the trajectories."""
+
+    def __init__(self, scenario: Scenario | None, period_ns: int = VISUAL_PERIOD_NS,
+                 max_per_uav: int = MAX_PER_UAV) -> None:
+        self._scenario = scenario
+        self._period_ns = period_ns
+        self._max_per_uav = max_per_uav
+        self._origin = scenario.origin if scenario else GeoOrigin()
+        self._names = {u.id: u.name for u in scenario.uavs} if scenario else {}
+        self._next_ns: int | None = None
+        self._next_static_ns: int | None = None
+        self._next_geojson_ns: int | None = None
+        self._trail: np.ndarray = np.zeros((0, 0, 3), np.float32)   # (N, TRAIL_POINTS, 3) ring
+        self._trail_ids: np.ndarray = np.zeros(0, np.uint32)
+        self._trail_len = 0
+        self._trail_ns = 0
+        self.frames_used = 0
+
+    def due(self, sim_ns: int) -> bool:
+        """Whether a frame at `sim_ns` makes a visual update (cheap: call before decoding)."""
+        return self._next_ns is None or sim_ns >= self._next_ns
+
+    def skip(self, sim_ns: int) -> None:
+        """Give up the update due at `sim_ns` (the recorder is behind)."""
+        self._next_ns = sim_ns + self._period_ns
+
+    def on_frame(self, sim_ns: int, frame: StateFrame) -> list[VisualMessage]:
+        """The visual messages of one frame (empty unless :meth:`due`)."""
+        if not self.due(sim_ns):
+            return []
+        self._next_ns = sim_ns + self._period_ns
+        self.frames_used += 1
+        out: list[VisualMessage] = []
+        if self._next_static_ns is None or sim_ns >= self._next_static_ns:
+            self._next_static_ns = sim_ns + STATIC_PERIOD_NS
+            out += self.static(sim_ns)
+        n = int(frame.ids.size)
+        if n <= self._max_per_uav:
+            self._remember(frame)
+            out.append(_message(SCENE_UAVS, self.uav_scene(sim_ns, frame)))
+            out += self.fixes(sim_ns, frame)
+        else:
+            out.append(_message(UAV_POINTS, self.points(sim_ns, frame)))
+            if self._next_geojson_ns is None or sim_ns >= self._next_geojson_ns:
+                self._next_geojson_ns = sim_ns + GEOJSON_PERIOD_NS
+                out.append(_message(UAV_GEOJSON, self.uav_geojson(frame)))
+        return out
+
+    def name(self, uav_id: int) -> str:
+        return self._names.get(int(uav_id), f"uav{int(uav_id)}")
+
+    # --- static scene -------------------------------------------------------------------
+
+    def static(self, sim_ns: int) -> list[VisualMessage]:
+        if self._scenario is None:
+            return []
+        update = SceneUpdate()
+        for obj in self._scenario.objects:
+            entity = update.entities.add(frame_id=FRAME_ID, id=f"object/{obj.name}", frame_locked=True)
+            _stamp(entity, sim_ns)
+            cube = entity.cubes.add()
+            px, py, pz = obj.position
+            cube.pose.position.x, cube.pose.position.y, cube.pose.position.z = px, py, pz
+            qx, qy, qz, qw = obj.orientation
+            cube.pose.orientation.x, cube.pose.orientation.y = qx, qy
+            cube.pose.orientation.z, cube.pose.orientation.w = qz, qw
+            hx, hy, hz = obj.half_extents
+            cube.size.x, cube.size.y, cube.size.z = 2 * hx, 2 * hy, 2 * hz
+            cube.color.CopyFrom(_rgba(BUILDING))
+            self._label(entity, obj.name, (px, py, pz + hz + 2.0), (0.1, 0.1, 0.1, 1.0))
+        for station in self._scenario.stations:
+            entity = update.entities.add(frame_id=FRAME_ID, id=f"station/{station.name}", frame_locked=True)
+            _stamp(entity, sim_ns)
+            cyl = entity.cylinders.add(bottom_scale=1.0, top_scale=1.0)
+            sx, sy, sz = station.position
+            cyl.pose.position.x, cyl.pose.position.y, cyl.pose.position.z = sx, sy, sz + 0.1
+            cyl.pose.orientation.w = 1.0
+            cyl.size.x = cyl.size.y = 4.0
+            cyl.size.z = 0.2
+            cyl.color.CopyFrom(_rgba(STATION))
+            self._label(entity, station.name, (sx, sy, sz + 2.0), STATION)
+        out = [_message(SCENE_STATIC, update)] if update.entities else []
+        if self._scenario.objects:
+            out.append(_message(MAP_OBJECTS, self.objects_geojson()))
+        return out
+
+    def objects_geojson(self) -> GeoJSON:
+        assert self._scenario is not None
+        features = []
+        for obj in self._scenario.objects:
+            ring = _yaw_corners(obj.position, obj.half_extents, obj.orientation)
+            geo = to_geodetic(self._origin, np.column_stack([ring, np.zeros(len(ring))]))
+            features.append({"type": "Feature", "properties": {"name": obj.name, "height_m": 2 * obj.half_extents[2]},
+                             "geometry": {"type": "Polygon",
+                                          "coordinates": [[[round(lon, 8), round(lat, 8)] for lat, lon, _ in geo]]}})
+        return GeoJSON(geojson=json.dumps({"type": "FeatureCollection", "features": features}))
+
+    @staticmethod
+    def _label(entity: SceneEntity, text: str, at: tuple[float, float, float],
+               rgba: tuple[float, ...]) -> None:
+        label = entity.texts.add(billboard=True, font_size=14.0, scale_invariant=True, text=text)
+        label.pose.position.x, label.pose.position.y, label.pose.position.z = at
+        label.pose.orientation.w = 1.0
+        label.color.CopyFrom(_rgba(rgba))
+
+    # --- UAVs, N <= max_per_uav ------------------------------------------------------------
+
+    def _remember(self, frame: StateFrame) -> None:
+        ids = frame.ids
+        if not np.array_equal(ids, self._trail_ids):
+            self._trail = np.zeros((ids.size, TRAIL_POINTS, 3), np.float32)
+            self._trail_ids = ids.copy()
+            self._trail_len = 0
+            self._trail_ns = 0
+        if self._trail_len and frame.sim_time_ns < self._trail_ns + TRAIL_PERIOD_NS:
+            return
+        self._trail_ns = frame.sim_time_ns
+        if self._trail_len == TRAIL_POINTS:
+            self._trail[:, :-1] = self._trail[:, 1:]
+            self._trail_len -= 1
+        self._trail[:, self._trail_len] = frame.position
+        self._trail_len += 1
+
+    def trails(self) -> dict[int, np.ndarray]:
+        """(K, 3) trajectory so far (down-sampled) of each UAV id."""
+        return {int(i): self._trail[row, :self._trail_len].copy() for row, i in enumerate(self._trail_ids)}
+
+    def uav_scene(self, sim_ns: int, frame: StateFrame) -> SceneUpdate:
+        update = SceneUpdate()
+        rgba = colours(frame.status)
+        names = states(frame.status)
+        for row, uav_id in enumerate(frame.ids):
+            name = self.name(uav_id)
+            entity = update.entities.add(frame_id=FRAME_ID, id=f"uav/{name}", frame_locked=True)
+            _stamp(entity, sim_ns)
+            entity.metadata.add(key="state", value=STATE_NAMES[int(names[row])])
+            colour = _rgba(rgba[row])
+            x, y, z = (float(v) for v in frame.position[row])
+            sphere = entity.spheres.add()
+            sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z = x, y, z
+            sphere.pose.orientation.w = 1.0
+            sphere.size.x = sphere.size.y = sphere.size.z = UAV_DIAMETER_M
+            sphere.color.CopyFrom(colour)
+            self._label(entity, name, (x, y, z + 2.0), tuple(rgba[row]))
+            if self._trail_len >= 2 and frame.ids.size <= MAX_TRAILS:
+                line = entity.lines.add(type=LinePrimitive.LINE_STRIP, thickness=2.0, scale_invariant=True)
+                line.pose.orientation.w = 1.0
+                trail = self._trail[row, :self._trail_len]
+                for px, py, pz in trail.tolist():
+                    line.points.add(x=px, y=py, z=pz)
+                line.color.CopyFrom(_rgba((*rgba[row][:3], 0.6)))
+        return update
+
+    def fixes(self, sim_ns: int, frame: StateFrame) -> list[VisualMessage]:
+        geo = to_geodetic(self._origin, frame.position)
+        rgba = colours(frame.status)
+        out = []
+        for row, uav_id in enumerate(frame.ids):
+            name = self.name(uav_id)
+            fix = LocationFix(frame_id=FRAME_ID, latitude=float(geo[row, 0]), longitude=float(geo[row, 1]),
+                              altitude=float(geo[row, 2]),
+                              position_covariance_type=LocationFix.PositionCovarianceType.UNKNOWN)
+            _stamp(fix, sim_ns)
+            fix.color.CopyFrom(_rgba(rgba[row]))
+            out.append(_message(fix_topic(name), fix))
+        return out
+
+    # --- UAVs, N > max_per_uav: vectorized ------------------------------------------------
+
+    @staticmethod
+    def points(sim_ns: int, frame: StateFrame) -> PointCloud:
+        """Every UAV as one point of x, y, z float32 and red, green, blue, alpha uint8: built from numpy."""
+        n = int(frame.ids.size)
+        packed = np.zeros(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("rgba", "u1", 4)])
+        pos = np.asarray(frame.position, np.float32).reshape(n, 3)
+        packed["x"], packed["y"], packed["z"] = pos[:, 0], pos[:, 1], pos[:, 2]
+        packed["rgba"] = (colours(frame.status) * 255).astype(np.uint8)
+        cloud = PointCloud(frame_id=FRAME_ID, point_stride=16, data=packed.tobytes())
+        _stamp(cloud, sim_ns)
+        cloud.pose.orientation.w = 1.0
+        f32, u8 = PackedElementField.NumericType.FLOAT32, PackedElementField.NumericType.UINT8
+        for offset, name, kind in ((0, "x", f32), (4, "y", f32), (8, "z", f32), (12, "red", u8), (13, "green", u8),
+                                   (14, "blue", u8), (15, "alpha", u8)):
+            cloud.fields.add(name=name, offset=offset, type=kind)
+        return cloud
+
+    def uav_geojson(self, frame: StateFrame) -> GeoJSON:
+        """One MultiPoint feature per UAV state; coordinates formatted by numpy, not per-UAV Python objects."""
+        geo = to_geodetic(self._origin, frame.position)
+        kind = states(frame.status)
+        features = []
+        for index, state in enumerate(STATE_NAMES):
+            rows = np.flatnonzero(kind == index)
+            if not rows.size:
+                continue
+            coords = ",".join(np.char.add(np.char.add("[", np.char.mod("%.7f,", geo[rows, 1])),
+                                          np.char.add(np.char.mod("%.7f", geo[rows, 0]), "]")).tolist())
+            r, g, b, _ = (int(v * 255) for v in _PALETTE[index])
+            features.append('{"type":"Feature","properties":{"state":"%s","count":%d,"style":{"color":"#%02x%02x%02x"}},'
+                            '"geometry":{"type":"MultiPoint","coordinates":[%s]}}' % (state, rows.size, r, g, b, coords))
+        return GeoJSON(geojson='{"type":"FeatureCollection","features":[%s]}' % ",".join(features))

@@ -1,0 +1,251 @@
+"""The paper's logs, derived from a recording only: `utsim logs RUN.mcap --out DIR`.
+
+Every table is written twice, as ``NAME.csv`` and ``NAME.jsonl`` (one JSON object a
+row, same columns). Times are sim seconds; UAVs are named as in the scenario attached
+to the recording (``uav<ID>`` when it has none).
+
+=====================  ===========================================================  ==============================
+file                   columns                                                      from
+=====================  ===========================================================  ==============================
+messages               time_s, msg_id, type, sender, priority, delivered, dropped   AgentStep transmissions (one
+                                                                                    row per message), counts from
+                                                                                    MediumStep
+communication          time_s, msg_id, type, sender, receiver, outcome              DeliveryBatch (delivered);
+                                                                                    the rest derived, see below
+uav/<name>             time_s, event, other, detail                                 that UAV's events, messages
+                                                                                    sent and received
+active_uavs            time_s, active                                               every StateFrame
+collisions             time_s, uav, other, speed_mps                                EVENT_COLLIDED, speed from the
+                                                                                    frame before
+satellite              time_s, satellite, event, other, detail                      (header only: no satellites
+ground_stations        time_s, station, event, other, detail                        or ground stations yet)
+=====================  ===========================================================  ==============================
+
+Communication outcomes: ``delivered`` rows come from the DeliveryBatches. The
+MediumStep only counts the receivers it missed, so for each receiver that was active
+(powered, not collided or lost) in the frame the medium used and did not get the
+message, the outcome is derived: ``out_of_range`` when it was farther from the sender
+than the sender type's tx range, otherwise ``lost`` (the medium does not say why).
+``faded`` and ``congested`` need a medium that reports them per receiver; none does yet.
+
+UAV events: ``detected``, ``out_of_range``, ``collided``, ``landed``, ``took_off``,
+``powered_on``, ``powered_off``, ``plan_done`` (world events), ``emergency`` (the
+EMERGENCY status bit rising in the frames), ``sent`` and ``received`` (detail starts
+with the message type). The recording holds no per-UAV ``command`` events (agent
+hosts do not publish them yet), so none appear.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import os
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from utsim.errors import UtsimError
+from utsim.messages import COLLIDED, EMERGENCY, KIND_NAMES, LOST, POWERED, EventKind, StateFrame
+from utsim.recording import read_attachments, records
+from utsim.scenario import Scenario, loads
+
+log = logging.getLogger(__name__)
+
+NS = 1_000_000_000
+
+COLUMNS: dict[str, tuple[str, ...]] = {
+    "messages": ("time_s", "msg_id", "type", "sender", "priority", "delivered", "dropped"),
+    "communication": ("time_s", "msg_id", "type", "sender", "receiver", "outcome"),
+    "uav": ("time_s", "event", "other", "detail"),
+    "active_uavs": ("time_s", "active"),
+    "collisions": ("time_s", "uav", "other", "speed_mps"),
+    "satellite": ("time_s", "satellite", "event", "other", "detail"),
+    "ground_stations": ("time_s", "station", "event", "other", "detail"),
+}
+
+UAV_EVENTS = {
+    EventKind.EVENT_DETECTED: "detected",
+    EventKind.EVENT_OUT_OF_RANGE: "out_of_range",
+    EventKind.EVENT_COLLIDED: "collided",
+    EventKind.EVENT_LANDED: "landed",
+    EventKind.EVENT_TOOK_OFF: "took_off",
+    EventKind.EVENT_POWERED_ON: "powered_on",
+    EventKind.EVENT_POWERED_OFF: "powered_off",
+    EventKind.EVENT_PLAN_DONE: "plan_done",
+}
+
+Row = tuple[Any, ...]
+
+
+def seconds(ns: int) -> float:
+    return round(int(ns) / NS, 6)
+
+
+def scenario_of(path: str | os.PathLike[str]) -> Scenario | None:
+    """The scenario attached to a recording, None when absent or unreadable."""
+    for attachment in read_attachments(path):
+        if attachment.media_type == "application/xml":
+            try:
+                return loads(bytes(attachment.data), attachment.name)
+            except UtsimError as exc:
+                log.warning("the attached scenario does not load (%s); UAVs are named by id", exc)
+    return None
+
+
+@dataclass
+class Logs:
+    """Every table, by name (``uav/<name>`` for the per-UAV logs); rows in time order."""
+
+    tables: dict[str, list[Row]] = field(default_factory=dict)
+    uav_names: dict[int, str] = field(default_factory=dict)
+
+    def columns(self, table: str) -> tuple[str, ...]:
+        return COLUMNS["uav" if table.startswith("uav/") else table]
+
+    def write(self, out_dir: str | os.PathLike[str]) -> list[Path]:
+        """Write every table as CSV and JSON Lines under `out_dir`; returns the CSV paths."""
+        out = Path(out_dir)
+        written = []
+        for table, rows in self.tables.items():
+            columns = self.columns(table)
+            csv_path = out / f"{table}.csv"
+            csv_path.parent.mkdir(parents=True, exist_ok=True)
+            with open(csv_path, "w", newline="") as stream:
+                writer = csv.writer(stream)
+                writer.writerow(columns)
+                writer.writerows(rows)
+            with open(out / f"{table}.jsonl", "w") as stream:
+                for row in rows:
+                    stream.write(json.dumps(dict(zip(columns, row))) + "\n")
+            written.append(csv_path)
+        return written
+
+
+@dataclass
+class _Sent:
+    time_s: float
+    msg_id: int
+    kind: str
+    sender: int
+    priority: int
+    delivered: int = 0
+    dropped: int = 0
+
+
+def derive(path: str | os.PathLike[str]) -> Logs:
+    """Every log of the recording at `path` (one pass over it)."""
+    scenario = scenario_of(path)
+    names = {u.id: u.name for u in scenario.uavs} if scenario else {}
+    tx_range = {u.id: u.type.tx_range_m for u in scenario.uavs} if scenario else {}
+
+    def name(uav_id: int) -> str:
+        return names.get(int(uav_id), f"uav{int(uav_id)}")
+
+    sent: dict[int, _Sent] = {}
+    uav_rows: dict[int, list[Row]] = defaultdict(list)
+    active: list[Row] = []
+    collisions: list[Row] = []
+    delivered: list[Row] = []
+    got: dict[int, set[int]] = defaultdict(set)
+    medium_ticks: list[tuple[int, int, np.ndarray]] = []   # (log time, tick, msg ids)
+    frames: dict[int, StateFrame] = {}
+    previous: StateFrame | None = None
+    for record in records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]):
+        t = seconds(record.log_time_ns)
+        msg = record.decode()
+        if record.type_name == "StateFrame":
+            assert isinstance(msg, StateFrame)
+            active.append((t, int(((msg.status & (COLLIDED | LOST)) == 0).sum())))
+            if previous is not None and np.array_equal(previous.ids, msg.ids):
+                rising = (msg.status & EMERGENCY & ~previous.status) != 0
+                for row in np.flatnonzero(rising):
+                    uav_rows[int(msg.ids[row])].append((t, "emergency", "", ""))
+            previous = msg
+            frames[msg.tick] = msg
+        elif record.type_name == "EventBatch":
+            for event in msg.events:  # type: ignore[union-attr]
+                kind = UAV_EVENTS.get(event.kind)
+                if kind is None or not event.uav:
+                    continue
+                uav_rows[event.uav].append((t, kind, event.other, event.detail))
+                if event.kind == EventKind.EVENT_COLLIDED:
+                    speed = 0.0
+                    if previous is not None:
+                        rows = np.flatnonzero(previous.ids == event.uav)
+                        if rows.size:
+                            speed = round(float(np.linalg.norm(previous.velocity[rows[0]])), 3)
+                    collisions.append((t, name(event.uav), event.other, speed))
+        elif record.type_name == "AgentStep":
+            for tx in msg.transmissions:  # type: ignore[union-attr]
+                kind = KIND_NAMES.get(tx.kind, "unknown")
+                when = seconds(tx.sim_time_ns) if tx.sim_time_ns else t
+                sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority)
+                to = name(tx.receiver) if tx.receiver else "broadcast"
+                uav_rows[tx.sender].append((when, "sent", to, f"{kind} msg_id={tx.msg_id}"))
+        elif record.type_name == "MediumStep":
+            for i, msg_id in enumerate(msg.msg_ids.tolist()):  # type: ignore[union-attr]
+                entry = sent.get(msg_id)
+                if entry is not None:
+                    entry.delivered += int(msg.delivered[i])  # type: ignore[union-attr]
+                    entry.dropped += int(msg.dropped[i])  # type: ignore[union-attr]
+            medium_ticks.append((record.log_time_ns, msg.tick, msg.msg_ids.copy()))  # type: ignore[union-attr]
+        elif record.type_name == "DeliveryBatch":
+            for receiver, index in zip(msg.receivers.tolist(), msg.message_index.tolist()):  # type: ignore[union-attr]
+                m = msg.messages[index]  # type: ignore[union-attr]
+                kind = KIND_NAMES.get(m.kind, "unknown")
+                delivered.append((t, m.msg_id, kind, name(m.sender), name(receiver), "delivered"))
+                got[m.msg_id].add(int(receiver))
+                uav_rows[receiver].append((t, "received", name(m.sender), f"{kind} msg_id={m.msg_id}"))
+
+    communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name)
+    communication.sort(key=lambda r: (r[0], r[1], r[4]))
+    logs = Logs(uav_names={i: name(i) for i in (names or {})})
+    logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered,
+                                       s.dropped) for s in sent.values()), key=lambda r: (r[0], r[1]))
+    logs.tables["communication"] = communication
+    ids = sorted(set(names) | set(uav_rows))
+    for uav_id in ids:
+        logs.uav_names[uav_id] = name(uav_id)
+        logs.tables[f"uav/{name(uav_id)}"] = sorted(uav_rows.get(uav_id, []), key=lambda r: r[0])
+    logs.tables["active_uavs"] = active
+    logs.tables["collisions"] = collisions
+    logs.tables["satellite"] = []
+    logs.tables["ground_stations"] = []
+    return logs
+
+
+def _missed(medium_ticks: list[tuple[int, int, np.ndarray]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
+            got: dict[int, set[int]], tx_range: dict[int, float], name: Any) -> list[Row]:
+    """Receivers a message did not reach, classified from the frame the medium used (vectorized per message)."""
+    out: list[Row] = []
+    for log_ns, tick, msg_ids in medium_ticks:
+        frame = frames.get(tick)
+        if frame is None or not msg_ids.size:
+            continue
+        ids = frame.ids.astype(np.int64)
+        live = ((frame.status & POWERED) != 0) & ((frame.status & (COLLIDED | LOST)) == 0)
+        for msg_id in msg_ids.tolist():
+            entry = sent.get(msg_id)
+            if entry is None:
+                continue
+            rows = np.flatnonzero(ids == entry.sender)
+            if not rows.size:
+                continue
+            distance = np.linalg.norm(frame.position - frame.position[rows[0]], axis=1)
+            missed = live & (ids != entry.sender) & ~np.isin(ids, list(got.get(msg_id, ())))
+            reach = tx_range.get(entry.sender, float("inf"))
+            for row in np.flatnonzero(missed):
+                outcome = "out_of_range" if distance[row] > reach else "lost"
+                out.append((seconds(log_ns), msg_id, entry.kind, name(entry.sender), name(int(ids[row])), outcome))
+    return out
+
+
+def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Logs:
+    """Derive every log of a recording and write it under `out_dir`."""
+    logs = derive(mcap_path)
+    logs.write(out_dir)
+    return logs

@@ -1,0 +1,256 @@
+"""`utsim replay`: a recording republished over zenoh on its original keys, with its original timing.
+
+Every recorded UTSim sample (the keys of :mod:`utsim.keys`; the Foxglove visual layer
+is not republished) goes out again on its key, the run id replaced by `run_id`
+(default: the recorded one), with its sim time as the usual 8-byte attachment, at the
+recorded sim-time spacing divided by `speed`. `start_s`/`end_s` cut a window of sim
+time, `topics` (globs on the key, with or without the ``utsim/<run>/`` prefix, e.g.
+``world/*``) select keys, `loop` starts again at the end.
+
+So that a recorder can record a replay, the replay answers the world's join
+queryable (``utsim/<run>/world/join``) for role ``recorder`` with the scenario
+attached to the recording, and refuses other roles (nothing can be simulated
+against a replay). With `expect_recorders` it waits for that many recorders'
+liveliness tokens before the first sample.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import logging
+import os
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import TextIO
+
+import zenoh
+
+from utsim.errors import UtsimError, WireError
+from utsim.keys import ROOT, Keys
+from utsim.messages import JoinReply, JoinRequest, parse
+from utsim.recording import iter_raw, read_attachments, read_metadata
+from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
+
+log = logging.getLogger(__name__)
+
+PROGRESS_INTERVAL_S = 0.25
+NS = 1_000_000_000
+
+
+class ReplayError(UtsimError):
+    """A recording that cannot be replayed as asked."""
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    path: str
+    speed: float = 1.0
+    """Sim seconds per wall second."""
+    start_s: float | None = None
+    end_s: float | None = None
+    topics: tuple[str, ...] = ()
+    """Key globs to replay (default: every UTSim key)."""
+    loop: bool = False
+    run_id: str | None = None
+    """Run id of the replayed keys (default: the recorded run's)."""
+    expect_recorders: int = 0
+    """Wait for this many recorders to join before the first sample."""
+    start_timeout_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What a replay needs to know of the recording."""
+
+    run_id: str
+    scenario_name: str
+    scenario_xml: bytes
+    seed: int
+    step_ns: int
+
+
+@dataclass
+class ReplayStats:
+    published: int = 0
+    loops: int = 0
+    last_sim_ns: int = 0
+
+
+def describe(path: str | os.PathLike[str]) -> Recorded:
+    """Run id, scenario and seed of a recording (metadata first, keys as a fallback)."""
+    meta = read_metadata(path).get("utsim", {})
+    run_id = meta.get("run_id", "")
+    if not run_id:
+        for _, channel, _ in iter_raw(path, log_time_order=False):
+            parts = channel.topic.split("/")
+            if len(parts) > 2 and parts[0] == ROOT:
+                run_id = parts[1]
+                break
+    if not run_id:
+        raise ReplayError(f"{os.fspath(path)} holds no UTSim messages (no utsim/<run>/... topic)")
+    scenario = next((a for a in read_attachments(path) if a.media_type == "application/xml"), None)
+    return Recorded(run_id=run_id, scenario_name=scenario.name if scenario else meta.get("scenario", ""),
+                    scenario_xml=bytes(scenario.data) if scenario else b"", seed=int(meta.get("seed", "0") or 0),
+                    step_ns=int(meta.get("step_ns", "0") or 0))
+
+
+def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
+    """Whether `topic` is a UTSim key of the run matching one of `globs` (every key when none)."""
+    if keys.message_type(topic) is None:
+        return False
+    if not globs:
+        return True
+    relative = topic.removeprefix(keys.prefix + "/")
+    return any(fnmatch.fnmatchcase(relative, g) or fnmatch.fnmatchcase(topic, g) for g in globs)
+
+
+def samples(path: str | os.PathLike[str], recorded: Recorded, config: ReplayConfig) -> Iterator[tuple[str, int, bytes]]:
+    """(key relative to the run prefix, sim time ns, payload) to replay, in sim-time order."""
+    keys = Keys(recorded.run_id)
+    start = None if config.start_s is None else round(config.start_s * NS)
+    end = None if config.end_s is None else round(config.end_s * NS)
+    for _, channel, message in iter_raw(path):
+        if start is not None and message.log_time < start:
+            continue
+        if end is not None and message.log_time > end:
+            break
+        if selected(keys, channel.topic, config.topics):
+            yield channel.topic.removeprefix(keys.prefix + "/"), message.log_time, bytes(message.data)
+
+
+class Replay:
+    """The zenoh side of a replay: the join queryable, the recorders' tokens, one publisher per key."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, recorded: Recorded) -> None:
+        self._session = session
+        self._keys = keys
+        self._recorded = recorded
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._recorders: set[str] = set()
+        self._changed = threading.Condition()
+        self._decls = [
+            session.declare_queryable(keys.join, self._on_join),
+            session.liveliness().declare_subscriber(keys.any_alive, self._on_alive, history=True),
+        ]
+
+    def _on_join(self, query: zenoh.Query) -> None:
+        try:
+            request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
+        except WireError as exc:
+            reply = JoinReply(accepted=False, error=str(exc))
+        else:
+            if request.role == "recorder":
+                r = self._recorded
+                reply = JoinReply(accepted=True, run_id=self._keys.run_id, scenario_name=r.scenario_name,
+                                  scenario_xml=r.scenario_xml, seed=r.seed, step_ns=r.step_ns, lockstep=False)
+                log.info("recorder %s joined the replay", request.name)
+            else:
+                reply = JoinReply(accepted=False, error=f"a replay admits recorders only, not {request.role!r}")
+        query.reply(self._keys.join, reply.SerializeToString())
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            who = self._keys.participant_of(str(sample.key_expr))
+        except UtsimError:
+            return
+        if who and who.startswith("recorder/"):
+            with self._changed:
+                if sample.kind == zenoh.SampleKind.PUT:
+                    self._recorders.add(who)
+                else:
+                    self._recorders.discard(who)
+                self._changed.notify_all()
+
+    @property
+    def run_id(self) -> str:
+        return self._keys.run_id
+
+    def wait_for_recorders(self, count: int, timeout_s: float) -> None:
+        with self._changed:
+            if not self._changed.wait_for(lambda: len(self._recorders) >= count, timeout_s):
+                raise ReplayError(f"{count - len(self._recorders)} more recorder(s) did not join within "
+                                  f"{timeout_s:.0f} s")
+
+    def put(self, relative: str, sim_ns: int, payload: bytes) -> None:
+        pub = self._publishers.get(relative)
+        if pub is None:
+            key = f"{self._keys.prefix}/{relative}"
+            pub = self._publishers[relative] = publisher(self._session, key, self._keys.message_type(key))
+        pub.put(payload, attachment=sim_time_attachment(sim_ns))
+
+    def close(self) -> None:
+        for pub in self._publishers.values():
+            pub.undeclare()
+        for decl in self._decls:
+            decl.undeclare()
+
+
+def replay(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
+           progress: TextIO | None = None) -> ReplayStats:
+    """Replay a recording; returns what was published. `stop` ends it early (between samples)."""
+    if config.speed <= 0:
+        raise ReplayError(f"speed must be positive, got {config.speed}")
+    recorded = describe(config.path)
+    keys = Keys(config.run_id or recorded.run_id)
+    stop = stop or threading.Event()
+    stats = ReplayStats()
+    session = open_session(zenoh_options)
+    try:
+        zreplay = Replay(session, keys, recorded)
+        try:
+            if config.expect_recorders:
+                zreplay.wait_for_recorders(config.expect_recorders, config.start_timeout_s)
+            while not stop.is_set():
+                _one_pass(config, recorded, zreplay, stats, stop, progress)
+                stats.loops += 1
+                if not config.loop or stats.published == 0:
+                    break
+        finally:
+            zreplay.close()
+    finally:
+        session.close()
+    if progress is not None:
+        progress.write("\n")
+        progress.flush()
+    return stats
+
+
+def _one_pass(config: ReplayConfig, recorded: Recorded, zreplay: Replay, stats: ReplayStats,
+              stop: threading.Event, progress: TextIO | None) -> None:
+    first_ns: int | None = None
+    started = time.monotonic()
+    shown = 0.0
+    end_label = f"{config.end_s:.1f}" if config.end_s is not None else "end"
+    for relative, sim_ns, payload in samples(config.path, recorded, config):
+        if first_ns is None:
+            first_ns = sim_ns
+        due = started + (sim_ns - first_ns) / NS / config.speed
+        delay = due - time.monotonic()
+        if delay > 0 and stop.wait(delay):
+            return
+        if stop.is_set():
+            return
+        zreplay.put(relative, sim_ns, payload)
+        stats.published += 1
+        stats.last_sim_ns = sim_ns
+        now = time.monotonic()
+        if progress is not None and now - shown >= PROGRESS_INTERVAL_S:
+            shown = now
+            progress.write(f"\rreplay {zreplay.run_id}: t={sim_ns / NS:8.2f} s of {end_label}  "
+                           f"x{config.speed:g}  {stats.published} samples  loop {stats.loops + 1}")
+            progress.flush()
+    if first_ns is None:
+        raise ReplayError(f"nothing to replay in {config.path} with these --start/--end/--topics")
+
+
+def main(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
+         progress: TextIO | None = None) -> int:
+    """Replay and return an exit code: 0 done, 130 interrupted; errors raise UtsimError."""
+    try:
+        stats = replay(config, zenoh_options, stop=stop, progress=progress)
+    except KeyboardInterrupt:
+        return 130
+    log.info("replayed %d samples (%d pass(es)) up to t=%.2f s", stats.published, stats.loops, stats.last_sim_ns / NS)
+    return 0
