@@ -15,7 +15,7 @@ from medium.congestion import admit
 from medium.fading import Fading
 from medium.latency import Latency
 from medium.range import ReachModel, reach
-from utsim.messages import MessageKind
+from utsim.messages import LinkOutcome, MessageKind
 from utsim.scenario import Scenario
 
 _RNG_TAG = 0x4D454449  # "MEDI": the medium's own random stream
@@ -32,6 +32,12 @@ class Links:
     out_of_range: np.ndarray  # (M,)
     faded: np.ndarray        # (M,)
     congested: np.ndarray    # (M,)
+    missed_message: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """(K,) message index of each receiver in range the message missed."""
+    missed_receiver: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """(K,) frame row of that receiver."""
+    missed_outcome: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(K,) LinkOutcome."""
 
 
 @dataclass(frozen=True)
@@ -80,12 +86,20 @@ class Channel:
         rng = np.random.default_rng([self.seed, tick, _RNG_TAG])
         through = self.fading.survive(dist, tx_range_m[msg], rng)
         inside = dist <= tx_range_m[msg]
-        faded = np.bincount(msg[~through & inside], minlength=m)
+        lost = ~through & inside
+        faded = np.bincount(msg[lost], minlength=m)
+        faded_msg, faded_rx = msg[lost], rx[lost]
         out_of_range = found.dropped.astype(np.int64) + np.bincount(msg[~through & ~inside], minlength=m)
         msg, rx, dist = msg[through], rx[through], dist[through]
         keep = admit(rx, kinds[msg] == MessageKind.MESSAGE_EMERGENCY, priority[msg], dist, msg, self.slot_capacity)
         congested = np.bincount(msg[~keep], minlength=m)
+        missed_msg = np.concatenate([faded_msg, msg[~keep]])
+        missed_rx = np.concatenate([faded_rx, rx[~keep]])
+        outcome = np.concatenate([np.full(faded_msg.size, LinkOutcome.LINK_FADED, np.uint32),
+                                  np.full(int((~keep).sum()), LinkOutcome.LINK_CONGESTED, np.uint32)])
+        order = np.lexsort((missed_rx, missed_msg))
         msg, rx, dist = msg[keep], rx[keep], dist[keep]
         delivered = np.bincount(msg, minlength=m)
         return Links(msg, rx, self.latency.extra_ticks(dist, self.step_s), delivered.astype(np.uint32),
-                     out_of_range.astype(np.uint32), faded.astype(np.uint32), congested.astype(np.uint32))
+                     out_of_range.astype(np.uint32), faded.astype(np.uint32), congested.astype(np.uint32),
+                     missed_msg[order], missed_rx[order], outcome[order])

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from medium.channel import Channel
+from medium.channel import Channel, Links
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
 from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage
@@ -98,7 +98,7 @@ def gather(steps: Iterable[AgentStep]) -> list[UavMessage]:
 
 
 def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np.ndarray,
-             dropped: np.ndarray) -> MediumStep:
+             dropped: np.ndarray, links: Links, frame_ids: np.ndarray) -> MediumStep:
     m = len(messages)
     return MediumStep(
         tick=tick, name=name,
@@ -107,7 +107,11 @@ def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np
         senders=np.fromiter((x.sender for x in messages), np.uint32, m),
         priorities=np.fromiter((x.priority for x in messages), np.uint32, m),
         delivered=delivered.astype(np.uint32), dropped=dropped.astype(np.uint32),
-        sent_ticks=np.fromiter((x.tick for x in messages), np.uint64, m))
+        sent_ticks=np.fromiter((x.tick for x in messages), np.uint64, m),
+        faded=links.faded, congested=links.congested,
+        missed_message=links.missed_message.astype(np.uint32),
+        missed_receiver=frame_ids[links.missed_receiver].astype(np.uint32),
+        missed_outcome=links.missed_outcome)
 
 
 def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts: Sequence[str],
@@ -159,7 +163,7 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     now = extra == 0
     due.append((list(messages), msg[now], np.stack([rx_ids[now], link_host[now]])))
     return TickOutput(_batches(frame.tick, targets, target_codes, due),
-                      _outcome(frame.tick, name, messages, delivered, dropped),
+                      _outcome(frame.tick, name, messages, delivered, dropped, links, frame.ids),
                       unroutable=int((~routable).sum()), faded=links.faded, congested=links.congested)
 
 

@@ -131,3 +131,22 @@ def test_latency_delivers_in_the_right_tick() -> None:
     later = deliver(frame(9, positions), "m", [], ["h"], tx, hosts_for(3), channel, held)
     assert later.batches["h"].receivers.tolist() == [3] and later.batches["h"].messages == [msg]
     assert len(held) == 0
+
+
+def test_missed_receivers_in_range_are_named_with_their_outcome() -> None:
+    rng = np.random.default_rng(2)
+    positions = [tuple(p) for p in rng.uniform(-100, 100, size=(60, 3))]
+    msgs = [UavMessage(msg_id=(i << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=i) for i in range(1, 61)]
+    channel = Channel(Fading("logDistance", 2.7, 6.0), slot_capacity=3, seed=1)
+    out = deliver(frame(2, positions), "m", msgs, ["h"], np.full(61, 120.0), hosts_for(60), channel)
+    step = out.step
+    faded = np.bincount(step.missed_message[step.missed_outcome == 1], minlength=60)
+    congested = np.bincount(step.missed_message[step.missed_outcome == 2], minlength=60)
+    assert faded.tolist() == step.faded.tolist() and congested.tolist() == step.congested.tolist()
+    assert step.faded.sum() > 0 and step.congested.sum() > 0
+    delivered_pairs = set(zip(out.batches["h"].receivers.tolist(),
+                              (out.batches["h"].messages[int(k)].sender for k in out.batches["h"].message_index)))
+    missed_pairs = {(int(r), int(step.senders[k])) for k, r in zip(step.missed_message, step.missed_receiver)}
+    assert not delivered_pairs & missed_pairs
+    again = type(step).decode(step.encode())
+    assert again.missed_receiver.tolist() == step.missed_receiver.tolist()

@@ -98,3 +98,13 @@ def test_nan_positions_are_refused() -> None:
 def test_unknown_fields_are_skipped() -> None:
     data = frame(2).encode() + wire.uint_field(99, 5) + wire.bytes_field(98, b"future")
     assert StateFrame.decode(data).ids.tolist() == [1, 2]
+
+
+def test_medium_step_outcome_breakdown_round_trips_and_old_steps_read_as_zero() -> None:
+    full = MediumStep(4, "m", np.array([7], np.uint64), np.array([1], np.uint32), np.array([2], np.uint32),
+                      np.array([1], np.uint32), np.array([3], np.uint32), np.array([5], np.uint32),
+                      np.array([3], np.uint64), np.array([2], np.uint32), np.array([1], np.uint32))
+    back = MediumStep.decode(full.encode())
+    assert back.faded.tolist() == [2] and back.congested.tolist() == [1]
+    old = full.encode().split(wire.packed_uint(10, full.faded))[0]  # what a reader before fields 10-11 wrote
+    assert MediumStep.decode(old).faded.tolist() == [0]

@@ -21,12 +21,12 @@ satellite              time_s, satellite, event, other, detail                  
 ground_stations        time_s, station, event, other, detail                        or ground stations yet)
 =====================  ===========================================================  ==============================
 
-Communication outcomes: ``delivered`` rows come from the DeliveryBatches. The
-MediumStep only counts the receivers it missed, so for each receiver that was active
-(powered, not collided or lost) in the frame the medium used and did not get the
-message, the outcome is derived: ``out_of_range`` when it was farther from the sender
-than the sender type's tx range, otherwise ``lost`` (the medium does not say why).
-``faded`` and ``congested`` need a medium that reports them per receiver; none does yet.
+Communication outcomes: ``delivered`` rows come from the DeliveryBatches; ``faded``
+and ``congested`` from the receivers the MediumStep names as missed in range. Every
+other receiver that was active (powered, not collided or lost) in the frame the medium
+used and did not get the message is ``out_of_range`` when it was farther from the
+sender than the sender type's tx range, otherwise ``lost`` (beyond the receiver's
+processing radius, its host did not answer, or its delivery was still pending).
 
 UAV events: ``detected``, ``out_of_range``, ``collided``, ``landed``, ``took_off``,
 ``powered_on``, ``powered_off``, ``plan_done`` (world events), ``emergency`` (the
@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 
 from utsim.errors import UtsimError
-from utsim.messages import COLLIDED, EMERGENCY, KIND_NAMES, LOST, POWERED, EventKind, StateFrame
+from utsim.messages import COLLIDED, EMERGENCY, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, StateFrame
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 
@@ -151,7 +151,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     collisions: list[Row] = []
     delivered: list[Row] = []
     got: dict[int, set[int]] = defaultdict(set)
-    medium_ticks: list[tuple[int, int, np.ndarray]] = []   # (log time, tick, msg ids)
+    medium_ticks: list[tuple[int, int, Any]] = []   # (log time, tick, MediumStep)
     frames: dict[int, StateFrame] = {}
     previous: StateFrame | None = None
     for record in records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]):
@@ -192,7 +192,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 if entry is not None:
                     entry.delivered += int(msg.delivered[i])  # type: ignore[union-attr]
                     entry.dropped += int(msg.dropped[i])  # type: ignore[union-attr]
-            medium_ticks.append((record.log_time_ns, msg.tick, msg.msg_ids.copy()))  # type: ignore[union-attr]
+            medium_ticks.append((record.log_time_ns, msg.tick, msg))  # type: ignore[union-attr]
         elif record.type_name == "DeliveryBatch":
             for receiver, index in zip(msg.receivers.tolist(), msg.message_index.tolist()):  # type: ignore[union-attr]
                 m = msg.messages[index]  # type: ignore[union-attr]
@@ -218,14 +218,17 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     return logs
 
 
-def _missed(medium_ticks: list[tuple[int, int, np.ndarray]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
+def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
             got: dict[int, set[int]], tx_range: dict[int, float], name: Any) -> list[Row]:
     """Receivers a message did not reach, classified from the frame the medium used (vectorized per message)."""
     out: list[Row] = []
-    for log_ns, tick, msg_ids in medium_ticks:
+    for log_ns, tick, step in medium_ticks:
+        msg_ids = step.msg_ids
         frame = frames.get(tick)
         if frame is None or not msg_ids.size:
             continue
+        named = {(int(msg_ids[k]), int(r)): _LINK_OUTCOMES.get(int(o), "lost")
+                 for k, r, o in zip(step.missed_message, step.missed_receiver, step.missed_outcome)}
         ids = frame.ids.astype(np.int64)
         live = ((frame.status & POWERED) != 0) & ((frame.status & (COLLIDED | LOST)) == 0)
         for msg_id in msg_ids.tolist():
@@ -239,9 +242,12 @@ def _missed(medium_ticks: list[tuple[int, int, np.ndarray]], frames: dict[int, S
             missed = live & (ids != entry.sender) & ~np.isin(ids, list(got.get(msg_id, ())))
             reach = tx_range.get(entry.sender, float("inf"))
             for row in np.flatnonzero(missed):
-                outcome = "out_of_range" if distance[row] > reach else "lost"
+                outcome = named.get((msg_id, int(ids[row])), "out_of_range" if distance[row] > reach else "lost")
                 out.append((seconds(log_ns), msg_id, entry.kind, name(entry.sender), name(int(ids[row])), outcome))
     return out
+
+
+_LINK_OUTCOMES = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}
 
 
 def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Logs:

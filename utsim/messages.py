@@ -29,6 +29,7 @@ JoinReply = pb.JoinReply
 
 MessageKind = pb.MessageKind
 EventKind = pb.EventKind
+LinkOutcome = pb.LinkOutcome
 
 POWERED = pb.STATUS_POWERED
 AIRBORNE = pb.STATUS_AIRBORNE
@@ -189,14 +190,24 @@ class MediumStep:
     senders: np.ndarray      # (M,) uint32
     priorities: np.ndarray   # (M,) uint32
     delivered: np.ndarray    # (M,) uint32 receivers reached
-    dropped: np.ndarray      # (M,) uint32 receivers missed
+    dropped: np.ndarray      # (M,) uint32 receivers missed, for any reason
     sent_ticks: np.ndarray   # (M,) uint64
+    faded: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(M,) uint32: of `dropped`, receivers in range that fading lost (zeros when absent)."""
+    congested: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(M,) uint32: of `dropped`, receivers with no capacity left in the slot."""
+    missed_message: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(K,) uint32 index into msg_ids: one entry per receiver in range that the message missed."""
+    missed_receiver: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(K,) uint32 UAV id of that receiver."""
+    missed_outcome: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(K,) uint32 LinkOutcome (faded, congested)."""
 
     @classmethod
     def empty(cls, tick: int, name: str) -> MediumStep:
         z32 = np.zeros(0, np.uint32)
         z64 = np.zeros(0, np.uint64)
-        return cls(tick, name, z64, z32, z32, z32, z32, z32, z64)
+        return cls(tick, name, z64, z32, z32, z32, z32, z32, z64, z32, z32, z32, z32, z32)
 
     def encode(self) -> bytes:
         return b"".join((
@@ -209,6 +220,11 @@ class MediumStep:
             wire.packed_uint(7, self.delivered),
             wire.packed_uint(8, self.dropped),
             wire.packed_uint(9, self.sent_ticks),
+            wire.packed_uint(10, self.faded),
+            wire.packed_uint(11, self.congested),
+            wire.packed_uint(12, self.missed_message),
+            wire.packed_uint(13, self.missed_receiver),
+            wire.packed_uint(14, self.missed_outcome),
         ))
 
     @classmethod
@@ -221,15 +237,23 @@ class MediumStep:
                 tick = wire.as_int(value)
             elif num == 2:
                 name = wire.as_str(value)
-            elif 3 <= num <= 9:
+            elif 3 <= num <= 14:
                 cols[num] = wire.as_uints(value)
         m = cols.get(3, np.zeros(0, np.uint64)).size
 
         def col(num: int, dtype: type) -> np.ndarray:
             return _column(cols.get(num, np.zeros(0, np.uint64)), m, f"MediumStep field {num}", dtype)
 
+        k = cols.get(12, np.zeros(0, np.uint64)).size
+
+        def missed(num: int) -> np.ndarray:
+            return _column(cols.get(num, np.zeros(0, np.uint64)), k, f"MediumStep field {num}", np.uint32)
+
+        if k and int(cols[12].max()) >= m:
+            raise WireError(f"MediumStep names message {int(cols[12].max())} of {m}")
         return cls(tick, name, col(3, np.uint64), col(4, np.uint32), col(5, np.uint32), col(6, np.uint32),
-                   col(7, np.uint32), col(8, np.uint32), col(9, np.uint64))
+                   col(7, np.uint32), col(8, np.uint32), col(9, np.uint64), col(10, np.uint32), col(11, np.uint32),
+                   missed(12), missed(13), missed(14))
 
 
 @dataclass

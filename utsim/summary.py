@@ -16,7 +16,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     collided: set[int] = set()
     lost_participants: list[str] = []
     sent: Counter[str] = Counter()
-    delivered = dropped = 0
+    delivered = dropped = faded = congested = 0
     end_reason = ""
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
         if record.type_name == "StateFrame":
@@ -34,6 +34,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             step = record.decode()
             delivered += int(step.delivered.sum())
             dropped += int(step.dropped.sum())
+            faded += int(step.faded.sum())
+            congested += int(step.congested.sum())
         elif record.type_name == "RunEnd":
             end_reason = record.decode().reason
     frame = last_frame.decode() if last_frame else None
@@ -53,6 +55,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             "sent": int(sum(sent.values())),
             "delivered": delivered,
             "dropped": dropped,
+            "faded": faded,
+            "congested": congested,
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
         "final_positions": {int(i): [round(float(v), 3) for v in p]
