@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test install proto clean
+.PHONY: demo test install proto clean netns-tools
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=/path/to/python3.11)"; exit 1; }
@@ -20,7 +20,12 @@ demo: $(STAMP)
 	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic
 	@cat runs/basic/summary.json
 
-test: $(STAMP)
+# Network tests build their own hosts in network namespaces: they need iproute2 (installed when missing, as root).
+netns-tools:
+	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq iproute2); } || \
+		echo "note: iproute2 is missing; the network-namespace tests will fail"
+
+test: $(STAMP) netns-tools
 	$(BIN)/python -m pytest -q tests
 
 # Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).

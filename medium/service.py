@@ -25,6 +25,7 @@ from medium.channel import Channel
 from medium.range import ReachModel
 from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
+from utsim.stats import StageTimer
 from utsim.errors import UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
@@ -48,6 +49,8 @@ class MediumConfig:
     """How long to keep asking the world to admit us, seconds."""
     wait_timeout_s: float = 10.0
     """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds."""
+    stats_path: str | None = None
+    """Where to write the per-stage timing (JSON) at the end."""
 
 
 class _End:
@@ -76,6 +79,7 @@ class Medium:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_tick: int | None = None
         self.ticks_handled = 0
+        self.timer = StageTimer()
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
 
@@ -131,6 +135,7 @@ class Medium:
                     log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
                              self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,
                              self._drops.total)
+                    self.timer.write(self._config.stats_path)
                     return 0
                 self.handle(item)
         finally:
@@ -161,15 +166,19 @@ class Medium:
         for step in steps:
             self._hosts.update(step)
             self._seen_hosts.add(step.host)
-        out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
-                      self._channel, self._held)
+        self.timer.tick()
+        with self.timer.stage("deliveries"):
+            out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
+                          self._channel, self._held)
         if out.unroutable:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
         attachment = sim_time_attachment(frame.sim_time_ns)
-        for host, batch in out.batches.items():
-            self._publisher(self._keys.deliveries(self._config.name, host)).put(batch.encode(),
-                                                                                attachment=attachment)
-        self._publisher(self._keys.step(ROLE, self._config.name)).put(out.step.encode(), attachment=attachment)
+        with self.timer.stage("publish"):
+            for host, batch in out.batches.items():
+                self._publisher(self._keys.deliveries(self._config.name, host)).put(batch.encode(),
+                                                                                    attachment=attachment)
+            self._publisher(self._keys.step(ROLE, self._config.name)).put(out.step.encode(),
+                                                                          attachment=attachment)
         self.ticks_handled += 1
         if out.step.msg_ids.size:
             log.debug("tick %d: %d messages, %d deliveries", frame.tick, out.step.msg_ids.size,

@@ -28,6 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
+from utsim.stats import StageTimer
 from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
 from utsim import wire
@@ -102,6 +103,7 @@ class Pipeline:
         self._behind_logged = -BEHIND_LOG_S
         self.visual_written = 0
         self.visual_skipped = 0
+        self.timer = StageTimer()
         self._keys = keys
         self._self = f"recorder/{name}"
         self._publish_step = publish_step
@@ -176,9 +178,12 @@ class Pipeline:
             log_time = sim_ns
         else:
             log_time = item.sim_time_ns if item.sim_time_ns is not None else self._frame_sim_ns
-        self._recording.write(item.key, type_name, log_time, item.wall_ns, item.payload)
+        with self.timer.stage("write"):
+            self._recording.write(item.key, type_name, log_time, item.wall_ns, item.payload)
         if type_name == STATE_FRAME:
-            self._write_visual(item, log_time)
+            self.timer.tick()
+            with self.timer.stage("visual"):
+                self._write_visual(item, log_time)
             if self._frame_tick is None or tick >= self._frame_tick:
                 self._frame_tick, self._frame_sim_ns = tick, log_time
         else:

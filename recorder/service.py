@@ -63,6 +63,8 @@ class RecorderConfig:
     """Write the Foxglove visual layer (:mod:`utsim.foxglove`)."""
     max_backlog: int = 1_000_000
     """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
+    stats_path: str | None = None
+    """Where to write the per-stage timing (JSON) at the end."""
 
 
 def _version(package: str) -> str:
@@ -127,6 +129,7 @@ class Recorder:
     def _write(self, pipeline: Pipeline, stop: threading.Event, done: threading.Event) -> None:
         try:
             self.outcome = pipeline.run(self._inbox, stop)
+            pipeline.timer.write(self._config.stats_path)
         except Exception as exc:  # reported by serve in the main thread
             log.exception("recorder writer thread failed")
             self._failure = exc

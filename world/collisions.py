@@ -9,8 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-
+from world.neighbours import Neighbours
 from world.scene import Scene
 
 CRASH_SPEED_MPS = 3.0
@@ -25,8 +24,11 @@ class Collision:
 
 
 def detect(scene: Scene, names: tuple[str, ...], radius_m: np.ndarray, start: np.ndarray, end: np.ndarray,
-           moving: np.ndarray, impact_mps: np.ndarray) -> list[Collision]:
-    """Collisions of the rows in `moving` over one step from `start` to `end` ((N, 3) metres)."""
+           moving: np.ndarray, impact_mps: np.ndarray, neighbours: Neighbours | None = None) -> list[Collision]:
+    """Collisions of the rows in `moving` over one step from `start` to `end` ((N, 3) metres).
+
+    `neighbours`: the tick's pairs at `end` (a query of at least twice the largest radius), if already found.
+    """
     found: list[Collision] = []
     rows = np.flatnonzero(moving)
     if rows.size == 0:
@@ -40,12 +42,10 @@ def detect(scene: Scene, names: tuple[str, ...], radius_m: np.ndarray, start: np
     for row in np.flatnonzero(impact_mps > CRASH_SPEED_MPS):
         found.append(Collision(int(row), "ground"))
     if rows.size > 1:
-        tree = cKDTree(end[rows])
-        pairs = tree.query_pairs(r=2.0 * float(radius_m[rows].max()), output_type="ndarray")
-        if pairs.size:
-            a, b = rows[pairs[:, 0]], rows[pairs[:, 1]]
-            close = np.linalg.norm(end[a] - end[b], axis=1) < radius_m[a] + radius_m[b]
-            for i, j in zip(a[close], b[close]):
-                found.append(Collision(int(i), names[int(j)]))
-                found.append(Collision(int(j), names[int(i)]))
+        reach = 2.0 * float(radius_m[rows].max())
+        a, b, d = (neighbours or Neighbours(end, rows, reach)).within(reach)
+        close = d < radius_m[a] + radius_m[b]
+        for i, j in zip(a[close], b[close]):
+            found.append(Collision(int(i), names[int(j)]))
+            found.append(Collision(int(j), names[int(i)]))
     return found

@@ -13,8 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
-
+from world.neighbours import Neighbours
 from world.scene import Scene
 
 
@@ -43,17 +42,22 @@ class Sensing:
     def _target_name(self, target: int) -> str:
         return self.names[target] if target < self._n else self.scene.objects[target - self._n].name
 
-    def update(self, position: np.ndarray, active: np.ndarray) -> list[Change]:
-        """Sense from `position` ((N, 3) metres) among `active` ((N,) bool) UAVs; returns what changed."""
+    @property
+    def reach_m(self) -> float:
+        return float(self.range_m.max()) if self.range_m.size else 0.0
+
+    def update(self, position: np.ndarray, active: np.ndarray, neighbours: Neighbours | None = None) -> list[Change]:
+        """Sense from `position` ((N, 3) metres) among `active` ((N,) bool) UAVs; returns what changed.
+
+        `neighbours`: the tick's pairs of active UAVs (a query of at least `reach_m`), if already found.
+        """
         rows = np.flatnonzero(active)
         codes: list[np.ndarray] = []
         dists: list[np.ndarray] = []
         if rows.size > 1 and self.range_m.size:
             reach = float(self.range_m[rows].max())
-            pairs = cKDTree(position[rows]).query_pairs(reach, output_type="ndarray")
-            if pairs.size:
-                a, b = rows[pairs[:, 0]], rows[pairs[:, 1]]
-                d = np.linalg.norm(position[a] - position[b], axis=1)
+            a, b, d = (neighbours or Neighbours(position, rows, reach)).within(reach)
+            if a.size:
                 for obs, tgt in ((a, b), (b, a)):
                     seen = d <= self.range_m[obs]
                     codes.append(obs[seen] * self._width + tgt[seen])

@@ -19,6 +19,7 @@ from utsim.clock import Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
 from utsim.signals import sigterm_as_interrupt
+from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.messages import (COLLIDED, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, parse, vec3)
@@ -28,6 +29,7 @@ from world import collisions, dynamics
 from world.events import status_events
 from world.fleet import Fleet
 from world.moving import Movers
+from world.neighbours import Neighbours
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
@@ -52,6 +54,8 @@ class WorldConfig:
     answer_timeout_s: float = 5.0
     recorder_lag_ticks: int = 100
     end_timeout_s: float = 15.0
+    stats_path: str | None = None
+    """Where to write the per-stage timing of the tick loop (JSON) at the end."""
 
 
 @dataclass
@@ -73,6 +77,7 @@ class World:
     recorder_final: dict[str, bool] = field(default_factory=dict)
     step_ns: int = 0
     seed: int = 0
+    timer: StageTimer = field(default_factory=StageTimer)
 
     def __post_init__(self) -> None:
         self.step_ns = s_to_ns(self.scenario.step_s)
@@ -231,8 +236,13 @@ class World:
         moving = f.flying.copy()
         start = f.position.copy()
         before = f.status.copy()
-        impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
-        hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact)
+        with self.timer.stage("physics"):
+            impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
+        with self.timer.stage("neighbours"):
+            reach = max(self.sensing.reach_m, 2.0 * float(f.radius_m.max()) if f.size else 0.0)
+            near = Neighbours(f.position, np.flatnonzero(moving), reach)
+        with self.timer.stage("collisions"):
+            hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, near)
         for hit in hits:
             if not f.status[hit.row] & COLLIDED:
                 f.status[hit.row] |= COLLIDED
@@ -241,7 +251,11 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
-        for change in self.sensing.update(f.position, f.flying):
+        with self.timer.stage("sensing"):
+            flying = f.flying
+            same = np.array_equal(flying, moving)  # nobody collided this tick: the pairs still hold
+            changes = self.sensing.update(f.position, flying, near if same else None)
+        for change in changes:
             if change.entered:
                 self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
                           detail=f"{change.distance_m:.2f} m")
@@ -263,9 +277,12 @@ class World:
         started = time.monotonic()
         self.publish_frame(tick, [])
         while True:
-            answers = self.collect(tick)
+            with self.timer.stage("wait"):
+                answers = self.collect(tick)
+            self.timer.tick()
             before = self.fleet.status.copy()
-            self.apply_answers(answers)
+            with self.timer.stage("commands"):
+                self.apply_answers(answers)
             for kind, row in status_events(before, self.fleet.status):
                 self.emit(kind, row)
             reason = self.end_reason(tick)
@@ -279,7 +296,8 @@ class World:
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            self.publish_frame(tick, sorted(answers))
+            with self.timer.stage("publish"):
+                self.publish_frame(tick, sorted(answers))
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
@@ -318,6 +336,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         with sigterm_as_interrupt():
             world.run()
             world.wait_for_recorders()
+        world.timer.write(config.stats_path)
         for handle in handles:
             handle.undeclare()
         return 0

@@ -1,0 +1,55 @@
+"""Test hosts in network namespaces: two namespaces joined by a veth pair, made and removed by the test."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+
+def _ip(*args: str) -> None:
+    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=30)
+
+
+@dataclass(frozen=True)
+class Host:
+    namespace: str
+    address: str
+
+    def command(self, argv: list[str]) -> list[str]:
+        """`argv` run inside this host's namespace."""
+        return ["ip", "netns", "exec", self.namespace, *argv]
+
+    def endpoint(self, port: int) -> str:
+        return f"tcp/{self.address}:{port}"
+
+
+@contextmanager
+def two_hosts(tag: str, subnet: str = "10.231.7") -> Iterator[tuple[Host, Host]]:
+    """Namespaces `<tag>-a` (subnet.1) and `<tag>-b` (subnet.2) on one veth link; both removed afterwards."""
+    suffix = f"{os.getpid() % 100000}"
+    names = (f"{tag}a{suffix}", f"{tag}b{suffix}")
+    veth = (f"va{suffix}", f"vb{suffix}")
+    hosts = (Host(names[0], f"{subnet}.1"), Host(names[1], f"{subnet}.2"))
+    try:
+        for ns in names:
+            _ip("netns", "add", ns)
+            _ip("-n", ns, "link", "set", "lo", "up")
+        _ip("link", "add", veth[0], "netns", names[0], "type", "veth", "peer", "name", veth[1], "netns", names[1])
+        for host, dev in zip(hosts, veth):
+            _ip("-n", host.namespace, "addr", "add", f"{host.address}/24", "dev", dev)
+            _ip("-n", host.namespace, "link", "set", dev, "up")
+        yield hosts
+    finally:
+        for ns in names:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
+
+
+def link(host: Host, up: bool) -> None:
+    """Bring the host's end of the veth link down (cut) or up again."""
+    devices = subprocess.run(["ip", "-n", host.namespace, "-o", "link", "show", "type", "veth"],
+                             capture_output=True, text=True, check=True, timeout=30).stdout
+    dev = devices.split(":")[1].strip().split("@")[0]
+    _ip("-n", host.namespace, "link", "set", dev, "up" if up else "down")
