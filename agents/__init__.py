@@ -1,13 +1,20 @@
 """UTSim agents service: an agent host flying any number of simulated autopilots.
 
 The host keeps its fleet as struct-of-arrays (one numpy row per UAV) and runs the
-per-tick loop vectorized; per-UAV Python runs only when a UAV's command changes.
+per-tick loop vectorized; per-UAV Python runs only when a UAV's command starts or
+ends, or a MAVLink message arrives. Scenario command lists, missions and ground
+stations all steer through the same ``commands.CommandHandler``.
 
 ==================  ===========================================================
 module              holds
 ==================  ===========================================================
 ``fleet``           static per-UAV parameters (mass, thrust, drag, battery ...)
-``plan``            the UTSim command lists: sequencing, modes, targets
+``nav``             navigation state (mode, target, armed, PX4 flight mode ...)
+``commands``        the one command handler: MAV_CMD in, navigation state out
+``params``          the autopilot parameters (PX4 names) that change behaviour
+``plan``            the UTSim command lists, issued as MAV_CMD commands
+``mission``         uploaded MAVLink missions, flown through the command handler
+``mavlink``         MAVLink 2 endpoints (UDP, signing, telemetry, protocol, bridge)
 ``guidance``        desired velocity toward the current target
 ``control``         the velocity PID that turns desired velocity into force
 ``battery``         state of charge

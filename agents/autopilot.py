@@ -1,8 +1,12 @@
 """The autopilots of one host: one vectorized step per tick, no zenoh in sight.
 
-Per tick: the plan advances (per-UAV Python only where a command ended), guidance
-turns each UAV's mode and target into a desired velocity, the velocity PID turns
-that into thrust, the battery drains, and the periodic broadcast goes out when due.
+Per tick: the end of every UAV's running command is checked at once; per-UAV Python
+runs only for the rows whose command just ended (the command handler goes on with
+the command's next leg, then the plan or the mission issues the next command);
+guidance turns each UAV's mode and target into a desired velocity, the velocity PID
+turns that into thrust, the battery drains (or charges at a station), the battery
+failsafe fires where the charge is critical, and the periodic broadcast goes out
+when due.
 """
 
 from __future__ import annotations
@@ -15,15 +19,21 @@ import numpy as np
 
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
+from agents.commands import CommandHandler
 from agents.control import ControlGains, VelocityController
 from agents.fleet import Fleet, owned_uavs
 from agents.guidance import GuidanceGains, landing, toward
-from agents.plan import POSITION_MODES, Mode, Plan
+from agents.mission import Missions
+from agents.nav import POSITION_MODES, Driver, Mode, Nav, Until
+from agents.params import Params
+from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.received import ReceivedTable
 from agents.rows import Observation
 from utsim import messages
 from utsim.clock import s_to_ns
+from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY
 from utsim.scenario import Scenario, Uav
+from utsim.scenario.model import GeoOrigin, Station
 
 log = logging.getLogger(__name__)
 
@@ -49,28 +59,45 @@ class Command:
 class Autopilots:
     """N simulated autopilots flying their UTSim plans, rows sorted by UAV id."""
 
-    def __init__(self, fleet: Fleet, plan: Plan, periodic_period_ns: int, gains: Gains = Gains()) -> None:
+    def __init__(self, fleet: Fleet, actions: Sequence[Sequence[object]], powered: np.ndarray,
+                 periodic_period_ns: int, gains: Gains = Gains(), origin: GeoOrigin = GeoOrigin(),
+                 stations: Sequence[Station] = ()) -> None:
         self.fleet = fleet
-        self.plan = plan
         self.gains = gains
-        self.controller = VelocityController(fleet, gains.control)
+        self.nav = Nav(fleet, powered, np.full(fleet.size, DEFAULT_CRUISE_MPS))
+        self.params = Params(fleet.size, fleet.ids.astype(float), DEFAULT_CRUISE_MPS)
         self.battery = Battery(fleet)
+        self.handler = CommandHandler(self.nav, self.params, self.battery, origin, stations)
+        self.plan = Plan(self.handler, actions)  # type: ignore[arg-type]
+        self.missions = Missions(self.handler)
+        self.controller = VelocityController(fleet, gains.control)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
         self.received = ReceivedTable(fleet.ids)
+        self.never_done = np.zeros(fleet.size, dtype=bool)
+        """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
+        self.emergencies: list[tuple[int, str]] = []
+        """(row, reason) of emergencies not yet transmitted."""
+        self.emergency_notes: list[tuple[int, str]] = []
+        """(row, reason) of emergencies transmitted, for the MAVLink side (which empties it)."""
+        self.started = False
+        self.last_force = np.zeros((fleet.size, 3))
+        """(N, 3) newtons: the thrust commanded at the last tick (what the reported attitude follows)."""
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, ids: Sequence[int] | np.ndarray,
                      gains: Gains = Gains()) -> Autopilots:
         """Autopilots for the UAVs `ids` of `scenario`; raises AgentError on an unknown id."""
-        return cls.for_uavs(owned_uavs(scenario, [int(i) for i in ids]), s_to_ns(scenario.periodic_period_s), gains)
+        return cls.for_uavs(owned_uavs(scenario, [int(i) for i in ids]), s_to_ns(scenario.periodic_period_s), gains,
+                            scenario.origin, scenario.stations)
 
     @classmethod
-    def for_uavs(cls, uavs: Sequence[Uav], periodic_period_ns: int, gains: Gains = Gains()) -> Autopilots:
+    def for_uavs(cls, uavs: Sequence[Uav], periodic_period_ns: int, gains: Gains = Gains(),
+                 origin: GeoOrigin = GeoOrigin(), stations: Sequence[Station] = ()) -> Autopilots:
         """Autopilots for `uavs` (any order: rows come out sorted by id)."""
         ordered = sorted(uavs, key=lambda u: u.id)
         fleet = Fleet.of(ordered)
-        plan = Plan(fleet, [u.actions for u in ordered], np.array([u.powered for u in ordered], dtype=bool))
-        return cls(fleet, plan, periodic_period_ns, gains)
+        return cls(fleet, [u.actions for u in ordered], np.array([u.powered for u in ordered], dtype=bool),
+                   periodic_period_ns, gains, origin, stations)
 
     @property
     def ids(self) -> np.ndarray:
@@ -80,31 +107,114 @@ class Autopilots:
         """Take in messages the medium delivered to this host's UAVs."""
         self.received.add(batch)
 
+    def observe(self, obs: Observation) -> None:
+        """Take in where the UAVs are; on the first call, start every plan."""
+        nav = self.nav
+        hit = ((obs.status & messages.COLLIDED) != 0) & ~nav.collided
+        for row in np.flatnonzero(hit):
+            log.info("uav %d collided: stops its plan", self.fleet.ids[row])
+        nav.collided |= hit
+        nav.mode[hit] = Mode.IDLE
+        nav.until[hit] = Until.NOTHING
+        nav.armed[hit] = False
+        nav.observe(obs.position, obs.velocity, obs.status, obs.sim_time_ns)
+        if not self.started:
+            self.started = True
+            nav.target[:] = obs.position
+            nav.home[:] = obs.position
+            nav.home[:, 2] = np.where(nav.airborne, 0.0, obs.position[:, 2])
+            nav.armed[:] = nav.powered & nav.airborne & ~nav.collided
+            nav.mode[:] = np.where(nav.armed, Mode.HOLD, Mode.IDLE)
+            for row in np.flatnonzero(~nav.collided):
+                self.plan.advance(int(row))
+            return
+        for row in np.flatnonzero(nav.ended()):
+            row = int(row)
+            if not self.handler.finish(row):
+                continue
+            if nav.driver[row] == Driver.PLAN:
+                self.plan.advance(row)
+            elif nav.driver[row] == Driver.MISSION:
+                self.missions.advance(row)
+
     def step(self, obs: Observation) -> Command:
         """The answer to one tick: forces, flags, battery and transmissions."""
-        plan = self.plan
-        plan.update(obs.position, obs.velocity, obs.status, obs.sim_time_ns)
+        self.observe(obs)
+        nav = self.nav
         dt_s = obs.step_ns * 1e-9
+        self._failsafe()
         desired = self._desired_velocity(obs)
-        flying = plan.powered & ~plan.collided & (plan.mode != Mode.IDLE)
+        flying = nav.flying()
         force = self.controller.force(desired, obs.velocity, flying, dt_s)
-        charge = self.battery.drain(force, plan.powered, dt_s)
-        flags = np.where(plan.powered, messages.POWERED, 0) | np.where(plan.done, messages.PLAN_DONE, 0)
+        self.last_force = force
+        charging = nav.charge_rate_per_s > 0
+        if charging.any():
+            self.battery.charge[charging] = np.minimum(self.battery.charge[charging]
+                                                       + nav.charge_rate_per_s[charging] * dt_s, 1.0)
+        charge = self.battery.drain(force, nav.powered & ~charging, dt_s)
+        done = self.plan.done & ~self.never_done
+        flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
+                 | np.where(nav.failsafe, messages.EMERGENCY, 0))
         transmissions: list[messages.UavMessage] = []
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
-            senders = plan.powered & ~plan.collided
+            senders = nav.powered & ~nav.collided
             transmissions = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position,
                                                       obs.velocity, charge)
+        transmissions += self._emergency_messages(obs)
         return Command(force.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
                        transmissions)
 
+    def _failsafe(self) -> None:
+        """Critical battery: return (or land) per COM_LOW_BAT_ACT, once; emergency charge: land."""
+        nav, params = self.nav, self.params
+        charge = self.battery.charge
+        action = params.column("COM_LOW_BAT_ACT")
+        live = nav.armed & nav.airborne & ~nav.collided
+        critical = live & ~nav.failsafe & (charge <= params.column("BAT_CRIT_THR")) & (action > 0)
+        for row in np.flatnonzero(critical):
+            row = int(row)
+            nav.failsafe[row] = True
+            nav.driver[row] = Driver.OPERATOR
+            if action[row] == 2:
+                self.handler.land(row)
+                what = "land"
+            else:
+                self.handler.return_to_launch(row)
+                what = "return to launch"
+            reason = f"battery critical ({charge[row]:.0%}): {what}"
+            log.warning("uav %d: %s", self.fleet.ids[row], reason)
+            self.emergencies.append((row, reason))
+        emergency = live & nav.failsafe & (charge <= params.column("BAT_EMERGEN_THR")) & (action == 3) \
+            & (nav.mode != Mode.LAND)
+        for row in np.flatnonzero(emergency):
+            self.handler.land(int(row))
+            self.emergencies.append((int(row), f"battery emergency ({charge[row]:.0%}): land"))
+
+    def _emergency_messages(self, obs: Observation) -> list[messages.UavMessage]:
+        out = []
+        for row, _reason in self.emergencies:
+            self.broadcaster.sequence[row] += np.uint64(1)
+            uid = int(self.fleet.ids[row])
+            out.append(messages.UavMessage(
+                msg_id=(uid << 32) | int(self.broadcaster.sequence[row]), kind=MESSAGE_EMERGENCY, sender=uid,
+                receiver=0, tick=obs.tick, sim_time_ns=obs.sim_time_ns, position=messages.vec3(obs.position[row]),
+                direction=messages.vec3(np.zeros(3)), speed_mps=float(np.linalg.norm(obs.velocity[row])),
+                priority=int(self.fleet.priority[row]), battery=float(self.battery.charge[row])))
+        self.emergency_notes += self.emergencies
+        del self.emergency_notes[:-100]
+        self.emergencies = []
+        return out
+
     def _desired_velocity(self, obs: Observation) -> np.ndarray:
         """(N, 3) m/s: what guidance asks of each UAV in its mode (zero when idle)."""
-        plan = self.plan
+        nav = self.nav
         g = self.gains.guidance
-        desired = toward(obs.position, plan.target, plan.cruise_mps, g.approach_gain_per_s)
-        land = plan.mode == Mode.LAND
+        desired = toward(obs.position, nav.target, nav.cruise_mps, g.approach_gain_per_s)
+        land = nav.mode == Mode.LAND
         if land.any():
-            desired[land] = landing(obs.position[land], plan.target[land], self.fleet.max_speed_mps[land], g)
-        desired[~np.isin(plan.mode, POSITION_MODES) & ~land] = 0.0
+            desired[land] = landing(obs.position[land], nav.target[land], self.fleet.max_speed_mps[land], g)
+        velocity = nav.mode == Mode.VELOCITY
+        if velocity.any():
+            desired[velocity] = nav.velocity_target[velocity]
+        desired[~np.isin(nav.mode, POSITION_MODES) & ~land & ~velocity] = 0.0
         return desired

@@ -15,11 +15,15 @@ It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
 
 from agents.autopilot import Autopilots
 from agents.deliveries import Deliveries, media_of
 from agents.link import ROLE, FrameArrived, HostLink, RunEnded
+from agents.mavlink.config import MavlinkConfig
+from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
 from utsim import messages, participant, scenario, zconfig
 from utsim.clock import DEFAULT_STEP_NS
@@ -33,6 +37,8 @@ EXIT_OK = 0
 EXIT_INTERRUPTED = 130
 POLL_S = 0.5
 """How often the loop wakes while idle (so interrupts are seen promptly)."""
+IDLE_POLL_S = 0.05
+"""With MAVLink endpoints: how often ground-station input is read while no frame comes."""
 
 
 @dataclass(frozen=True)
@@ -47,14 +53,20 @@ class AgentHostConfig:
     join_timeout_s: float = 30.0
     wait_timeout_s: float = 10.0
     """How long to wait for a lockstep input (a medium's deliveries) before going on without it."""
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
+    """Which UAVs are MAVLink vehicles, and where they send (default: none)."""
+    mavlink_ports_file: str | None = None
+    """Write the MAVLink endpoints (JSON) here once they are open (`utsim run` reads it)."""
 
 
 class AgentHost:
     """Serves ticks: frames in, steps out, in order, until the run ends."""
 
     def __init__(self, config: AgentHostConfig, autopilots: Autopilots, link: HostLink,
-                 deliveries: Deliveries, step_ns: int = DEFAULT_STEP_NS) -> None:
+                 deliveries: Deliveries, step_ns: int = DEFAULT_STEP_NS,
+                 endpoints: MavlinkEndpoints | None = None) -> None:
         self.config = config
+        self.endpoints = endpoints
         self.autopilots = autopilots
         self.link = link
         self.deliveries = deliveries
@@ -69,14 +81,18 @@ class AgentHost:
     def serve(self) -> int:
         """Handle frames until RunEnd; returns the exit code."""
         while True:
-            incoming = self.link.next(POLL_S)
+            incoming = self.link.next(IDLE_POLL_S if self.endpoints else POLL_S)
             if incoming is None:
+                if self.endpoints:
+                    self.endpoints.poll()
                 continue
             if isinstance(incoming, RunEnded):
                 end = incoming.end
                 log.info("run ended at tick %d (%s); served %d ticks, UAVs received %d messages", end.tick,
                          end.reason or "no reason given", self.ticks_served,
                          int(self.autopilots.received.counts.sum()))
+                if self.endpoints:
+                    log.info("mavlink: %s", self.endpoints.counters())
                 return EXIT_OK
             assert isinstance(incoming, FrameArrived)
             self.handle(incoming.payload)
@@ -93,7 +109,17 @@ class AgentHost:
             return
         for batch in self._deliveries(frame):
             self.autopilots.receive(batch)
-        command = self.autopilots.step(self.rows.observe(frame, self.step_ns))
+        observation = self.rows.observe(frame, self.step_ns)
+        if self.endpoints:
+            self.endpoints.poll()  # commands act on the state of the previous tick
+        command = self.autopilots.step(observation)
+        if self.endpoints:
+            self.endpoints.stream(frame.sim_time_ns)
+            for sysid, frames_in, frames_out in self.endpoints.frames():
+                if frames_in:
+                    self.link.publish_mavlink(sysid, "in", frames_in, frame.sim_time_ns)
+                if frames_out:
+                    self.link.publish_mavlink(sysid, "out", frames_out, frame.sim_time_ns)
         self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
                                              command.flags, command.battery, command.transmissions),
                           frame.sim_time_ns)
@@ -135,18 +161,29 @@ def main(config: AgentHostConfig, zenoh_options: zconfig.ZenohOptions) -> int:
 def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOptions) -> int:
     session = zconfig.open_session(zenoh_options)
     link: HostLink | None = None
+    endpoints: MavlinkEndpoints | None = None
     try:
         reply = participant.join(session, keys, ROLE, config.name, share_index=config.share_index,
                                  share_count=config.share_count, timeout_s=config.join_timeout_s)
         loaded = scenario.loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
         autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids))
+        if config.mavlink.enabled:
+            endpoints = MavlinkEndpoints(autopilots, config.mavlink, [u.name for u in loaded.uavs])
+            ports = endpoints.ports([u.name for u in loaded.uavs])
+            log.info("mavlink endpoints: %s", json.dumps(ports))
+            if config.mavlink_ports_file:
+                Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
         deliveries = Deliveries()
         link = HostLink(session, keys, config.name, deliveries)
+        if endpoints is not None:
+            link.subscribe_mavlink(endpoints.inject)
         link.declare_alive()
         log.info("agent host %s joined run %s: %d UAVs of %s (%s)", config.name, config.run_id,
                  autopilots.ids.size, loaded.name, "lockstep" if reply.lockstep else "real time")
-        return AgentHost(config, autopilots, link, deliveries, reply.step_ns).serve()
+        return AgentHost(config, autopilots, link, deliveries, reply.step_ns, endpoints).serve()
     finally:
+        if endpoints is not None:
+            endpoints.close()
         if link is not None:
             link.close()
         session.close()

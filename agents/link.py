@@ -9,14 +9,17 @@ from __future__ import annotations
 
 import logging
 import queue
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
+from google.protobuf.message import DecodeError
 
 from agents.deliveries import MEDIUM_ROLE, Deliveries
 from utsim import messages, participant, zconfig
 from utsim.errors import UtsimError
 from utsim.keys import Keys
+from utsim.proto.utsim_pb2 import MavlinkFrames
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +62,7 @@ class HostLink:
         ]
         step_key = keys.step(ROLE, name)
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
+        self._mavlink: dict[str, zenoh.Publisher] = {}
 
     def declare_alive(self) -> None:
         self._token = participant.declare_alive(self.session, self.keys, ROLE, self.name)
@@ -73,6 +77,30 @@ class HostLink:
     def publish(self, step: messages.AgentStep, sim_time_ns: int) -> None:
         self._publisher.put(step.encode(), attachment=zconfig.sim_time_attachment(sim_time_ns))
 
+    def publish_mavlink(self, sysid: int, direction: str, frames: list[bytes], sim_time_ns: int) -> None:
+        """Mirror one tick of a vehicle's raw MAVLink frames on utsim/<run>/mavlink/<sysid>/<direction>."""
+        key = self.keys.mavlink(sysid, direction)
+        publisher = self._mavlink.get(key)
+        if publisher is None:
+            publisher = self._mavlink[key] = zconfig.publisher(self.session, key, self.keys.message_type(key))
+        payload = MavlinkFrames(sim_time_ns=sim_time_ns, sysid=sysid, frames=frames).SerializeToString()
+        publisher.put(payload, attachment=zconfig.sim_time_attachment(sim_time_ns))
+
+    def subscribe_mavlink(self, inject: Callable[[int, list[bytes]], None]) -> None:
+        """Hand frames other processes (`utsim mavlink-bridge`) publish on .../mavlink/<sysid>/in to `inject`."""
+        def on_frames(sample: zenoh.Sample) -> None:
+            try:
+                parts = self.keys.relative(str(sample.key_expr))
+                frames = MavlinkFrames.FromString(sample.payload.to_bytes())
+                sysid = int(parts[1])
+            except (UtsimError, DecodeError, ValueError, IndexError) as exc:
+                log.warning("ignoring mavlink frames on %s: %s", sample.key_expr, exc)
+                return
+            inject(sysid, list(frames.frames))
+
+        self._subscribers.append(self.session.declare_subscriber(self.keys.any_mavlink("in"), on_frames,
+                                                                 allowed_origin=zenoh.Locality.REMOTE))
+
     def close(self) -> None:
         """Undeclare the token first (the world stops waiting at once), then everything else."""
         if self._token is not None:
@@ -82,6 +110,9 @@ class HostLink:
             subscriber.undeclare()
         self._subscribers = []
         self._publisher.undeclare()
+        for publisher in self._mavlink.values():
+            publisher.undeclare()
+        self._mavlink = {}
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         self.incoming.put(FrameArrived(sample.payload.to_bytes()))

@@ -1,98 +1,74 @@
-"""The flight plan: each UAV runs its UTSim command list in order.
+"""The flight plan: each UAV runs its UTSim command list, as a ground station would.
 
-State is struct-of-arrays, one row per UAV. Whether the running command is over is
-checked for every UAV at once each tick; per-UAV Python runs only for the rows whose
-command just ended, to start the next one.
+Every action becomes the MAV_CMD commands a ground station would send for it, and
+they go through the same :class:`agents.commands.CommandHandler` the MAVLink
+endpoints use. The plan only sequences: when a UAV's lasting command ends (checked
+for every UAV at once by ``Nav.ended``) it issues that UAV's next commands.
 
-Commands are instant (setSpeed, powerOn, powerOff: applied, and the next one starts
-in the same tick) or lasting (move, takeoff, land, wait: they end on a condition
-checked from the next tick on):
+=============  =====================================================================
+setSpeed V     DO_CHANGE_SPEED (instant)
+move           (ARM if disarmed) DO_REPOSITION to the point; ends on arrival
+takeoff ALT    (ARM if disarmed) NAV_TAKEOFF to ALT metres above the ground; ends on arrival
+land           NAV_LAND here; ends when the world reports the UAV on the ground
+wait S         NAV_LOITER_TIME S seconds: keeps doing what it does (hold, or fly on a heading)
+powerOn/Off    MAV_CMD_USER_1 1/0 (UTSim's power switch; instant)
+gotoStation N  DO_REPOSITION above the station, then NAV_LAND on it
+setAltitude A  DO_REPOSITION keeping the current leg's horizontal target, at A metres
+setHeading D   OFFBOARD mode and a velocity setpoint along compass heading D at cruise speed
+recharge       MAV_CMD_USER_2: at a station, battery back to full over its charge time
+refuel         MAV_CMD_USER_3: at a station, full at once
+=============  =====================================================================
 
-==========  =================================================================
-move        ends within ARRIVE_DISTANCE_M of the target and slower than
-            ARRIVE_SPEED_MPS; the UAV then holds the target
-takeoff     climbs vertically to the altitude (metres above the ground z = 0);
-            ends as move does
-land        descends vertically; ends when the world reports the UAV not
-            AIRBORNE; the motors then idle (zero force, still powered)
-wait        holds position (or stays idle on the ground) for its seconds of
-            sim time
-==========  =================================================================
+A command the autopilot refuses is logged and skipped; the plan goes on.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from enum import IntEnum
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
+from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, Cmd, CommandHandler
 from agents.errors import AgentError
-from agents.fleet import Fleet
-from utsim import messages
-from utsim.clock import s_to_ns
-from utsim.scenario import Action, Land, Move, PowerOff, PowerOn, SetSpeed, TakeOff, Wait
+from agents.nav import (ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode,
+                        Phase, Until)
+from utsim import geo
+from utsim.scenario import (Action, GotoStation, Land, Move, PowerOff, PowerOn, Recharge, Refuel, SetAltitude,
+                            SetHeading, SetSpeed, TakeOff, Wait)
+
+__all__ = ["ARRIVE_DISTANCE_M", "ARRIVE_SPEED_MPS", "DEFAULT_CRUISE_MPS", "POSITION_MODES", "Mode", "Plan", "Until"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_CRUISE_MPS = 5.0
-"""Cruise speed until a setSpeed, m/s."""
-ARRIVE_DISTANCE_M = 0.3
-ARRIVE_SPEED_MPS = 0.3
-
-
-class Mode(IntEnum):
-    """What the controller does with a UAV."""
-
-    HOLD = 0     # hover at `target`
-    MOVE = 1     # fly to `target`
-    TAKEOFF = 2  # climb vertically to `target`
-    LAND = 3     # sink vertically above `target` x, y to the ground
-    IDLE = 4     # zero force: landed, or powered off
-
-
-POSITION_MODES = (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF)
-"""Modes that steer toward `target`."""
-
-
-class Until(IntEnum):
-    """What ends the command a UAV runs."""
-
-    NOTHING = 0   # no command running: the plan is finished (or the UAV collided)
-    ARRIVED = 1   # near `target` and slow
-    GROUNDED = 2  # the world reports the UAV not airborne
-    TIME = 3      # sim time reaches `wait_until_ns`
+"""Cruise speed until a setSpeed, m/s (PX4's MPC_XY_CRUISE default)."""
+SETPOINT_VELOCITY = -1
+"""Not a MAV_CMD: an offboard velocity setpoint (x, y, z: east, north, up m/s), as SET_POSITION_TARGET_* gives."""
+STATION_CLEARANCE_M = 2.0
+"""gotoStation flies at least this high above the station's landing surface."""
 
 
 class Plan:
-    """Command sequencing for N UAVs (rows in the order of `fleet.ids`)."""
+    """Command sequencing for N UAVs (rows in the order of the handler's fleet)."""
 
-    def __init__(self, fleet: Fleet, actions: Sequence[Sequence[Action]], powered: np.ndarray,
-                 cruise_mps: float = DEFAULT_CRUISE_MPS) -> None:
-        n = fleet.size
-        if len(actions) != n or powered.shape != (n,):
-            raise AgentError(f"plan for {n} UAVs given {len(actions)} command lists and {powered.shape} powered flags")
-        self.fleet = fleet
+    def __init__(self, handler: CommandHandler, actions: Sequence[Sequence[Action]]) -> None:
+        n = handler.nav.size
+        if len(actions) != n:
+            raise AgentError(f"plan for {n} UAVs given {len(actions)} command lists")
+        self.handler = handler
+        self.nav = handler.nav
         self.actions: tuple[tuple[Action, ...], ...] = tuple(tuple(a) for a in actions)
         self.length = np.array([len(a) for a in self.actions], dtype=np.int64)
         self.next_index = np.zeros(n, dtype=np.int64)
-        """(N,) index of the next command to start."""
-        self.mode = np.where(powered, Mode.HOLD, Mode.IDLE).astype(np.uint8)
-        """(N,) Mode."""
-        self.until = np.full(n, Until.NOTHING, dtype=np.uint8)
-        """(N,) Until: the end condition of the running command."""
-        self.target = np.zeros((n, 3))
-        """(N, 3) metres, world frame: the point held, flown to, or landed under."""
-        self.cruise_mps = np.minimum(cruise_mps, fleet.max_speed_mps)
-        """(N,) m/s, speed cap of moves and holds."""
-        self.wait_until_ns = np.zeros(n, dtype=np.int64)
-        """(N,) sim time a running wait ends, ns."""
-        self.powered = powered.astype(bool).copy()
-        """(N,) motors may run."""
-        self.collided = np.zeros(n, dtype=bool)
-        """(N,) removed from the sky by the world."""
-        self.started = False
+        """(N,) index of the next action to start."""
+        self.pending: list[list[Cmd]] = [[] for _ in range(n)]
+        """Per row, commands of a multi-command action still to issue."""
+        self.has_pending = np.zeros(n, dtype=bool)
+        """(N,) whether `pending` of the row is not empty (kept in step with it)."""
+        self.skipped = 0
+        """Actions or commands refused by the autopilot (logged and skipped)."""
 
     @property
     def size(self) -> int:
@@ -100,113 +76,115 @@ class Plan:
 
     @property
     def done(self) -> np.ndarray:
-        """(N,) bool: command list exhausted, or collided."""
-        finished: np.ndarray = (self.until == Until.NOTHING) & (self.next_index >= self.length)
-        done: np.ndarray = self.collided | finished
+        """(N,) bool: command list exhausted (and nothing running), or collided."""
+        nav = self.nav
+        idle = (nav.until == Until.NOTHING) & (nav.phase == Phase.NONE)
+        finished = (nav.driver == Driver.PLAN) & idle & (self.next_index >= self.length) & ~self.has_pending
+        done: np.ndarray = nav.collided | finished
         return done
 
-    def update(self, position: np.ndarray, velocity: np.ndarray, status: np.ndarray, sim_time_ns: int) -> None:
-        """Advance the plans to this tick.
-
-        position, velocity: (N, 3) metres, m/s; status: (N,) world StatusBit flags.
-        The first call takes `position` as the initial hold point and starts every plan.
-        """
-        hit = ((status & messages.COLLIDED) != 0) & ~self.collided
-        for row in np.flatnonzero(hit):
-            log.info("uav %d collided: stops its plan", self.fleet.ids[row])
-        self.collided |= hit
-        self.mode[hit] = Mode.IDLE
-        self.until[hit] = Until.NOTHING
-        if not self.started:
-            self.started = True
-            self.target[:] = position
-            rows = np.flatnonzero(~self.collided)
-            ended = False
-        else:
-            rows = np.flatnonzero(self._ended(position, velocity, status, sim_time_ns) & ~self.collided)
-            ended = True
-        for row in rows:
-            self._advance(int(row), position, status, sim_time_ns, ended)
-
-    def _ended(self, position: np.ndarray, velocity: np.ndarray, status: np.ndarray, sim_time_ns: int) -> np.ndarray:
-        """(N,) bool: rows whose running command is over at this tick."""
-        near = np.linalg.norm(self.target - position, axis=1) < ARRIVE_DISTANCE_M
-        slow = np.linalg.norm(velocity, axis=1) < ARRIVE_SPEED_MPS
-        arrived = (self.until == Until.ARRIVED) & near & slow
-        grounded = (self.until == Until.GROUNDED) & ((status & messages.AIRBORNE) == 0)
-        timed = (self.until == Until.TIME) & (self.wait_until_ns <= sim_time_ns)
-        ended: np.ndarray = arrived | grounded | timed
-        return ended
-
-    def _advance(self, row: int, position: np.ndarray, status: np.ndarray, now_ns: int, ended: bool) -> None:
-        """End row's running command and start commands until a lasting one runs or the list is done."""
-        if ended:
-            mode = Mode(self.mode[row])
-            if mode in (Mode.MOVE, Mode.TAKEOFF):
-                self.mode[row] = Mode.HOLD
-            elif mode == Mode.LAND:
-                self.mode[row] = Mode.IDLE
-        self.until[row] = Until.NOTHING
-        actions = self.actions[row]
-        while self.next_index[row] < len(actions):
+    def advance(self, row: int) -> None:
+        """Issue row's next commands until one lasts or the list is done."""
+        nav = self.nav
+        while nav.driver[row] == Driver.PLAN and not nav.collided[row]:
+            if self.pending[row]:
+                cmd = self.pending[row].pop(0)
+                lasting = self._issue(row, cmd, None)
+                self.has_pending[row] = bool(self.pending[row])
+                if lasting:
+                    return
+                continue
+            actions = self.actions[row]
+            if self.next_index[row] >= len(actions):
+                log.info("uav %d: plan done", nav.fleet.ids[row])
+                return
             action = actions[self.next_index[row]]
             self.next_index[row] += 1
-            log.debug("uav %d: %s (%s)", self.fleet.ids[row], action.text, action.source)
-            if self._start(row, action, position[row], bool(status[row] & messages.AIRBORNE), now_ns):
+            log.debug("uav %d: %s (%s)", nav.fleet.ids[row], action.text, action.source)
+            commands = self._commands(row, action)
+            if commands is None:
+                continue
+            self.pending[row] = commands[1:]
+            lasting = self._issue(row, commands[0], action)
+            self.has_pending[row] = bool(self.pending[row])
+            if lasting:
                 return
-        log.info("uav %d: plan done", self.fleet.ids[row])
 
-    def _start(self, row: int, action: Action, position: np.ndarray, airborne: bool, now_ns: int) -> bool:
-        """Apply `action` to `row`; True if it lasts (the row then waits for its end condition)."""
-        uav = int(self.fleet.ids[row])
+    def _issue(self, row: int, cmd: Cmd, action: Action | None) -> bool:
+        """Send one command; True if it lasts (the row then waits for its end)."""
+        nav = self.nav
+        if cmd.command == SETPOINT_VELOCITY:  # setHeading, after the switch to OFFBOARD
+            self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]))
+            return False
+        result = self.handler.handle(row, cmd, Driver.PLAN)
+        if result != ACCEPTED:
+            self.skipped += 1
+            what = f"{action.text!r} ({action.source})" if action else f"command {cmd.command}"
+            log.warning("uav %d: %s refused by the autopilot (MAV_RESULT %d): skipped", nav.fleet.ids[row], what,
+                        result)
+            if action is not None or cmd.command != mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                return False
+            self.pending[row] = []  # arming failed: the flight it was for is skipped too
+            return False
+        return bool(nav.until[row] != Until.NOTHING or nav.phase[row] != Phase.NONE)
+
+    def _commands(self, row: int, action: Action) -> list[Cmd] | None:
+        """The MAV_CMD commands of one action, None (logged) if the agents cannot run it."""
+        nav, handler = self.nav, self.handler
+        uav = int(nav.fleet.ids[row])
+        arm = [] if nav.armed[row] else [Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)]
         match action:
             case SetSpeed(speed_mps=speed):
-                cap = float(self.fleet.max_speed_mps[row])
-                if speed > cap:
-                    log.warning("uav %d: %s above max speed, flying %.1f m/s (%s)", uav, action.text, cap,
-                                action.source)
-                self.cruise_mps[row] = min(speed, cap)
-                return False
+                return [Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0)]
             case PowerOn():
-                self.powered[row] = True
-                if self.mode[row] == Mode.IDLE and airborne:
-                    self.mode[row] = Mode.HOLD
-                    self.target[row] = position
-                return False
+                return [Cmd(CMD_POWER, 1.0)]
             case PowerOff():
-                self.powered[row] = False
-                self.mode[row] = Mode.IDLE
-                return False
+                return [Cmd(CMD_POWER, 0.0)]
             case Move(target=target):
-                self._fly(row, np.asarray(target, dtype=float), Mode.MOVE, action)
-                return True
+                return arm + [self._reposition(row, np.asarray(target, dtype=float), action)]
             case TakeOff(altitude_m=altitude):
-                self._fly(row, np.array([position[0], position[1], altitude]), Mode.TAKEOFF, action)
-                return True
+                top = float(nav.fleet.max_elevation_m[row])
+                return arm + [Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=handler.amsl(min(max(altitude, 0.0), top)))]
             case Land():
-                self.mode[row] = Mode.LAND
-                self.until[row] = Until.GROUNDED
-                self.target[row] = (position[0], position[1], 0.0)
-                self._check_powered(row, action)
-                return True
+                return [Cmd(mav.MAV_CMD_NAV_LAND)]
             case Wait(seconds=seconds):
-                self.until[row] = Until.TIME
-                self.wait_until_ns[row] = now_ns + s_to_ns(seconds)
-                return True
-        raise AgentError(f"{action.source}: uav {uav}: the agents cannot run {action.text!r}")
+                return [Cmd(mav.MAV_CMD_NAV_LOITER_TIME, seconds)]
+            case GotoStation(station=name):
+                station = handler.stations and next((s for s in handler.stations if s.name == name), None)
+                if not station:
+                    log.warning("uav %d: %s: no station %r here: skipped (%s)", uav, action.text, name, action.source)
+                    return None
+                sx, sy, sz = station.position
+                z = max(float(nav.position[row, 2]), sz + STATION_CLEARANCE_M)
+                lat, lon, _ = geo.enu_to_geodetic(handler.origin, np.array([sx, sy, sz]))
+                return arm + [self._reposition(row, np.array([sx, sy, z]), action),
+                              Cmd(mav.MAV_CMD_NAV_LAND, x=float(lat), y=float(lon))]
+            case SetAltitude(altitude_m=altitude):
+                return arm + [Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(self._capped(row, altitude,
+                                                                                               action)))]
+            case SetHeading(heading_deg=heading):
+                rad = np.radians(heading)
+                speed = float(nav.cruise_mps[row])
+                v = (speed * np.sin(rad), speed * np.cos(rad), 0.0)
+                offboard = Cmd(mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                               float((OFFBOARD_MODE >> 16) & 0xFF), 0.0)
+                return arm + [offboard, Cmd(SETPOINT_VELOCITY, x=v[0], y=v[1], z=v[2])]
+            case Recharge():
+                return [Cmd(CMD_RECHARGE)]
+            case Refuel():
+                return [Cmd(CMD_REFUEL)]
+        log.warning("uav %d: the agents cannot run %r: skipped (%s)", uav, action.text, action.source)
+        self.skipped += 1
+        return None
 
-    def _fly(self, row: int, target: np.ndarray, mode: Mode, action: Action) -> None:
-        top = float(self.fleet.max_elevation_m[row])
-        if not 0.0 <= target[2] <= top:
-            log.warning("uav %d: %s: altitude %.1f m kept within 0..%.1f m (%s)", self.fleet.ids[row],
-                        action.text, target[2], top, action.source)
-            target[2] = min(max(target[2], 0.0), top)
-        self.target[row] = target
-        self.mode[row] = mode
-        self.until[row] = Until.ARRIVED
-        self._check_powered(row, action)
+    def _capped(self, row: int, z: float, action: Action) -> float:
+        top = float(self.nav.fleet.max_elevation_m[row])
+        if not 0.0 <= z <= top:
+            log.warning("uav %d: %s: altitude %.1f m kept within 0..%.1f m (%s)", self.nav.fleet.ids[row],
+                        action.text, z, top, action.source)
+        return min(max(z, 0.0), top)
 
-    def _check_powered(self, row: int, action: Action) -> None:
-        if not self.powered[row]:
-            log.warning("uav %d: %s while powered off: it will not move until powerOn (%s)",
-                        self.fleet.ids[row], action.text, action.source)
+    def _reposition(self, row: int, target: np.ndarray, action: Action) -> Cmd:
+        target[2] = self._capped(row, float(target[2]), action)
+        lat, lon, alt = geo.enu_to_geodetic(self.handler.origin, target)
+        return Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, x=float(lat), y=float(lon), z=float(alt))

@@ -214,7 +214,7 @@ def test_commands_run_in_order_setspeed_move_wait_land() -> None:
         obs = world.observe()
         cmd = pilots.step(obs)
         log.append((obs, cmd))
-        mode = Mode(pilots.plan.mode[0])
+        mode = Mode(pilots.nav.mode[0])
         if not modes or modes[-1][1] != mode:
             modes.append((obs.tick, mode))
         world.apply(cmd.force.astype(float))

@@ -66,12 +66,61 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from utsim.bench import main as bench_main
+
+    return bench_main(args.uavs, args.duration, args.area, args.agent_hosts, args.seed, args.out)
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from utsim.run import RunOptions, run
 
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
                           realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
-                          run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level))
+                          run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
+                          agent_hosts=args.agent_hosts,
+                          mavlink_args=tuple(_mavlink_args(args))))
+
+
+def _mavlink_options(parser: argparse.ArgumentParser) -> None:
+    """MAVLink endpoint options of `utsim run` and `utsim agents` (see agents.mavlink)."""
+    group = parser.add_argument_group("MAVLink endpoints (PX4 SITL ports)")
+    group.add_argument("--mavlink", default="none", metavar="all|none|LIST",
+                       help="vehicles that get a MAVLink endpoint: all, none (default), or comma-separated "
+                            "0-based indexes, ranges A-B or UAV names")
+    group.add_argument("--mavlink-target", default="127.0.0.1", metavar="HOST",
+                       help="send to HOST:14540+i (MAVSDK, MAVProxy) and HOST:14550 (QGroundControl)")
+    group.add_argument("--mavlink-server", type=int, default=None, metavar="PORT",
+                       help="server mode: vehicle i listens on PORT+i and answers whoever talks to it")
+    group.add_argument("--mavlink-bind", default="0.0.0.0", metavar="ADDR",
+                       help="local address of the vehicles' sockets (default 0.0.0.0)")
+    group.add_argument("--mavlink-key", default=None, metavar="KEY",
+                       help="MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256, as MAVProxy)")
+
+
+def _mavlink_args(args: argparse.Namespace) -> list[str]:
+    out = ["--mavlink", args.mavlink, "--mavlink-target", args.mavlink_target, "--mavlink-bind", args.mavlink_bind]
+    if args.mavlink_server is not None:
+        out += ["--mavlink-server", str(args.mavlink_server)]
+    if args.mavlink_key is not None:
+        out += ["--mavlink-key", args.mavlink_key]
+    return out if args.mavlink.strip().lower() != "none" else []
+
+
+def _mavlink_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from agents.mavlink.config import MavlinkConfig, signing_key
+
+    return MavlinkConfig(select=args.mavlink, target_host=args.mavlink_target, server_port=args.mavlink_server,
+                         bind_host=args.mavlink_bind,
+                         key=signing_key(args.mavlink_key) if args.mavlink_key else None)
+
+
+def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
+    from agents.mavlink.bridge import BridgeConfig, main as bridge_main
+
+    config = BridgeConfig(run_id=args.run_id, udp_target=args.udp_target, select=args.mavlink,
+                          base_port=args.base_port, gcs_port=args.gcs_port)
+    return bridge_main(config, zconfig.options_from_args(args))
 
 
 def _cmd_world(args: argparse.Namespace) -> int:
@@ -80,7 +129,7 @@ def _cmd_world(args: argparse.Namespace) -> int:
     config = WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
                          realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                          expect=tuple(args.expect), answer_timeout_s=args.timeout,
-                         start_timeout_s=args.start_timeout)
+                         start_timeout_s=args.start_timeout, stats_path=args.stats)
     return world_main(config, zconfig.options_from_args(args))
 
 
@@ -89,14 +138,16 @@ def _cmd_agents(args: argparse.Namespace) -> int:
 
     index, count = args.share or (0, 0)
     config = AgentHostConfig(run_id=args.run_id, name=args.name, share_index=index, share_count=count,
-                             join_timeout_s=args.join_timeout)
+                             join_timeout_s=args.join_timeout, mavlink=_mavlink_config(args),
+                             mavlink_ports_file=args.mavlink_ports_file)
     return agents_main(config, zconfig.options_from_args(args))
 
 
 def _cmd_medium(args: argparse.Namespace) -> int:
     from medium.service import MediumConfig, main as medium_main
 
-    config = MediumConfig(run_id=args.run_id, name=args.name, join_timeout_s=args.join_timeout)
+    config = MediumConfig(run_id=args.run_id, name=args.name, join_timeout_s=args.join_timeout,
+                          stats_path=args.stats)
     return medium_main(config, zconfig.options_from_args(args))
 
 
@@ -104,7 +155,7 @@ def _cmd_recorder(args: argparse.Namespace) -> int:
     from recorder.service import RecorderConfig, main as recorder_main
 
     config = RecorderConfig(run_id=args.run_id, out_path=args.out, name=args.name,
-                            join_timeout_s=args.join_timeout, command_line=tuple(sys.argv))
+                            join_timeout_s=args.join_timeout, command_line=tuple(sys.argv), stats_path=args.stats)
     return recorder_main(config, zconfig.options_from_args(args))
 
 
@@ -193,6 +244,16 @@ def parser() -> argparse.ArgumentParser:
     top.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
     sub = top.add_subparsers(dest="command", required=True)
 
+    bench = sub.add_parser("bench", help="measure the full pipeline on a generated fleet (JSON on the last line)")
+    bench.add_argument("--uavs", type=int, required=True, metavar="N")
+    bench.add_argument("--duration", type=_positive, default=20.0, metavar="SIM_SECONDS")
+    bench.add_argument("--area", type=_positive, default=None, metavar="M",
+                       help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
+    bench.add_argument("--agent-hosts", type=int, default=1, metavar="K")
+    bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--out", default=None, metavar="DIR", help="keep the run here (default: a temporary folder)")
+    bench.set_defaults(handler=_cmd_bench)
+
     check = sub.add_parser("check", help="validate a scenario without running it and describe it")
     check.add_argument("scenario", help="UTSim scenario XML file")
     check.set_defaults(handler=_cmd_check)
@@ -215,7 +276,10 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="UTSim scenario XML file")
     run.add_argument("--out", required=True, metavar="DIR", help="directory for run.mcap, summary.json, logs/")
     run.add_argument("--run-id", default=None, help="zenoh run id (default: derived from the scenario name)")
+    run.add_argument("--agent-hosts", type=int, default=1, metavar="K",
+                     help="agent host processes sharing the fleet (default 1)")
     _pacing(run)
+    _mavlink_options(run)
     run.set_defaults(handler=_cmd_run)
 
     world = sub.add_parser("world", help="the world service alone")
@@ -224,6 +288,7 @@ def parser() -> argparse.ArgumentParser:
     world.add_argument("--expect", type=_expect, action="append", default=[], metavar="ROLE[:COUNT]",
                        help="wait for these participants before the first tick (repeatable)")
     world.add_argument("--start-timeout", type=_positive, default=60.0, metavar="SECONDS")
+    world.add_argument("--stats", default=None, metavar="FILE", help="write the tick loop's stage timing (JSON)")
     _pacing(world)
     zconfig.add_arguments(world)
     world.set_defaults(handler=_cmd_world)
@@ -235,14 +300,31 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--run-id", required=True)
         p.add_argument("--name", default=name, help=f"participant name, unique among {name} (default {name})")
         p.add_argument("--join-timeout", type=_positive, default=30.0, metavar="SECONDS")
+        p.add_argument("--stats", default=None, metavar="FILE", help="write the tick loop's stage timing (JSON)")
         if name == "agents":
             p.add_argument("--share", type=_share, default=None, metavar="I/K",
                            help="fly share I of K of the fleet (UAVs with (id-1) %% K == I)")
+            _mavlink_options(p)
+            p.add_argument("--mavlink-ports-file", default=None, metavar="FILE",
+                           help="write the MAVLink endpoints opened (JSON) to FILE")
         if name == "recorder":
             p.add_argument("--out", required=True, metavar="FILE", help="the .mcap file to write")
         zconfig.add_arguments(p)
         p.set_defaults(handler=handler)
     _tools(sub)
+    bridge = sub.add_parser("mavlink-bridge",
+                            help="turn a run's MAVLink streams on zenoh into UDP endpoints on this machine")
+    bridge.add_argument("--run-id", required=True)
+    bridge.add_argument("--udp-target", default="127.0.0.1", metavar="HOST",
+                        help="send vehicle i to HOST:14540+i and HOST:14550 (default 127.0.0.1)")
+    bridge.add_argument("--base-port", type=int, default=14540, metavar="PORT",
+                        help="vehicle i is sent to --udp-target:PORT+i (default 14540)")
+    bridge.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
+                        help="and to --udp-target:PORT (default 14550)")
+    bridge.add_argument("--mavlink", default="all", metavar="all|LIST",
+                        help="system ids (1-based) to bridge: all (default) or a comma-separated list / ranges")
+    zconfig.add_arguments(bridge)
+    bridge.set_defaults(handler=_cmd_mavlink_bridge)
     return top
 
 

@@ -14,6 +14,8 @@ utsim/<run>/medium/<name>/step                  MediumStep             medium
 utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
 utsim/<run>/recorder/<name>/step                RecorderStep           recorder
 utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
+utsim/<run>/mavlink/<sysid>/out                 MavlinkFrames          agent host (frames it sent)
+utsim/<run>/mavlink/<sysid>/in                  MavlinkFrames          agent host (frames received)
 ==============================================  =====================  =========
 """
 
@@ -29,6 +31,7 @@ PROTO_PACKAGE = "utsim.v1"
 ENCODING_PREFIX = "application/protobuf"
 
 ROLES = ("agents", "medium", "recorder")
+MAVLINK_DIRECTIONS = ("out", "in")
 
 _NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
@@ -96,6 +99,15 @@ class Keys:
     def any_alive(self) -> str:
         return f"{self.prefix}/alive/**"
 
+    def mavlink(self, sysid: int, direction: str) -> str:
+        """Raw MAVLink frames of vehicle `sysid`: direction "out" (vehicle to ground) or "in"."""
+        if direction not in MAVLINK_DIRECTIONS:
+            raise UtsimError(f"mavlink direction must be one of {MAVLINK_DIRECTIONS}, got {direction!r}")
+        return f"{self.prefix}/mavlink/{int(sysid)}/{direction}"
+
+    def any_mavlink(self, direction: str = "*") -> str:
+        return f"{self.prefix}/mavlink/*/{direction}"
+
     def relative(self, key: str) -> list[str]:
         """The chunks of `key` after the run prefix; raises if `key` is not of this run."""
         head = self.prefix + "/"
@@ -138,6 +150,8 @@ def _type_of(parts: list[str]) -> str | None:
             return "DeliveryBatch"
         case ["recorder", _, "step"]:
             return "RecorderStep"
+        case ["mavlink", sysid, "out" | "in"] if sysid.isdigit():
+            return "MavlinkFrames"
     return None
 
 

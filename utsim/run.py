@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
@@ -44,6 +45,13 @@ class RunOptions:
     run_id: str | None = None
     answer_timeout_s: float = 5.0
     log_level: str = "INFO"
+    agent_hosts: int = 1
+    """Agent host processes sharing the fleet (host i of K flies the UAVs with (id - 1) % K == i)."""
+    mavlink_args: tuple[str, ...] = ()
+    """`--mavlink ...` options for the agent host (empty: no MAVLink endpoints)."""
+
+
+MAVLINK_PORTS_WAIT_S = 60.0
 
 
 @dataclass
@@ -107,7 +115,7 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
             child.process.wait()
 
 
-def run(options: RunOptions) -> int:
+def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
     """Run one scenario; returns the process exit code."""
     scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
     out = Path(options.out_dir)
@@ -116,12 +124,6 @@ def run(options: RunOptions) -> int:
     if mcap_path.exists():
         mcap_path.unlink()
     run_id = options.run_id or _run_id(scenario.name)
-    ports = [free_port() for _ in range(4)]
-    endpoints = [loopback_endpoint(p) for p in ports]
-
-    def zenoh_args(index: int) -> list[str]:
-        return ZenohOptions(listen=(endpoints[index],), connect=tuple(endpoints[:index])).to_args()
-
     pacing: list[str] = []
     if options.seed is not None:
         pacing += ["--seed", str(options.seed)]
@@ -131,13 +133,25 @@ def run(options: RunOptions) -> int:
         pacing += ["--speed", str(options.speed)]
     pacing += ["--timeout", str(options.answer_timeout_s)]
 
+    hosts = options.agent_hosts
+    agents = [("agents", ["agents", "--run-id", run_id, *_mavlink_agent_args(options, out, "agents")])] \
+        if hosts == 1 else [
+        (f"agents-{i}", ["agents", "--run-id", run_id, "--name", f"agents-{i}", "--share", f"{i}/{hosts}",
+                         *_mavlink_agent_args(options, out, f"agents-{i}")])
+        for i in range(hosts)]
     specs = [
         ("world", ["world", str(Path(options.scenario).resolve()), "--run-id", run_id,
-                   "--expect", "agents:1", "--expect", "medium:1", "--expect", "recorder:1", *pacing]),
+                   "--expect", f"agents:{hosts}", "--expect", "medium:1", "--expect", "recorder:1", *pacing]),
         ("medium", ["medium", "--run-id", run_id]),
-        ("agents", ["agents", "--run-id", run_id]),
+        *agents,
         ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path)]),
     ]
+    specs = [(role, [*args, "--stats", str(out / "logs" / f"{role}.stats.json")]) for role, args in specs]
+    endpoints = [loopback_endpoint(free_port()) for _ in specs]
+
+    def zenoh_args(index: int) -> list[str]:
+        return ZenohOptions(listen=(endpoints[index],), connect=tuple(endpoints[:index])).to_args()
+
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
     started = time.monotonic()
@@ -146,10 +160,18 @@ def run(options: RunOptions) -> int:
         for index, (role, args) in enumerate(specs):
             children.append(_start(role, args + zenoh_args(index), out, options.log_level))
         world = children[0]
+        mavlink_pending = bool(options.mavlink_args)
+        mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
         while world.process.poll() is None:
+            if mavlink_pending and ((ports := _mavlink_ports(out, hosts)) is not None or
+                                    time.monotonic() > mavlink_deadline):
+                mavlink_pending = False
+                _print_mavlink_ports(ports)
             failed = [c for c in children[1:] if c.process.poll() not in (None, 0)]
             if failed:
                 break
+            if watch is not None:
+                watch(children)
             time.sleep(0.05)
         deadline = time.monotonic() + STOP_GRACE_S
         for child in children[1:]:
@@ -175,6 +197,8 @@ def run(options: RunOptions) -> int:
     summary["exit_codes"] = codes
     if interrupted:
         summary["interrupted"] = interrupted
+    if options.mavlink_args:
+        summary["mavlink"] = _mavlink_ports(out, 0) or []
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if interrupted:
         return 130
@@ -188,6 +212,42 @@ def run(options: RunOptions) -> int:
     return 0
 
 
+
+
+def _mavlink_agent_args(options: RunOptions, out: Path, host: str) -> list[str]:
+    """The agent host `host`'s MAVLink options; it writes its endpoints to logs/mavlink-<host>.json."""
+    if not options.mavlink_args:
+        return []
+    ports_file = out / "logs" / f"mavlink-{host}.json"
+    if ports_file.exists():
+        ports_file.unlink()
+    return [*options.mavlink_args, "--mavlink-ports-file", str(ports_file)]
+
+
+def _mavlink_ports(out: Path, hosts: int) -> list[dict[str, object]] | None:
+    """The MAVLink endpoints every agent host wrote, by vehicle index; None until `hosts` of them have."""
+    ports: list[dict[str, object]] = []
+    files = sorted((out / "logs").glob("mavlink-*.json"))
+    if len(files) < hosts:
+        return None
+    for path in files:
+        try:
+            entries = json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+        ports += entries if isinstance(entries, list) else []
+    return sorted(ports, key=lambda p: int(p.get("index", 0)))  # type: ignore[call-overload]
+
+
+def _print_mavlink_ports(ports: list[dict[str, object]] | None) -> None:
+    if not ports:
+        print("utsim run: no MAVLink endpoint was opened", file=sys.stderr)
+        return
+    for p in ports:
+        where = f"listening on udp port {p['port']}" if p.get("server") else \
+            f"udp port {p['port']} sending to {', '.join(map(str, p['targets']))}"  # type: ignore[call-overload]
+        print(f"utsim run: MAVLink vehicle {p['index']} ({p['name']}) system id {p['sysid']}: {where}",
+              file=sys.stderr)
 
 
 __all__ = ["RunOptions", "run", "UtsimError"]

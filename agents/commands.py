@@ -1,0 +1,471 @@
+"""The one command handler: MAV_CMD commands in, navigation state changed, a MAV_RESULT out.
+
+Everything that steers a UAV comes through :meth:`CommandHandler.handle`: the
+scenario's command lists (``agents.plan`` turns each UTSim action into the MAV_CMD
+commands a ground station would send), uploaded missions (``agents.mission``) and
+COMMAND_LONG / COMMAND_INT / SET_MODE / SET_POSITION_TARGET_* from ground-control
+software (``agents.mavlink``). Per-UAV Python runs only when a command arrives or a
+lasting command ends (:meth:`CommandHandler.finish`).
+
+Positions in commands are geodetic as in MAVLink (latitude, longitude in degrees,
+altitude in metres AMSL, or relative to home in the *_RELATIVE_ALT frames); the
+handler converts them to the world frame with :mod:`utsim.geo`. UTSim's own
+actions that MAVLink lacks use the user commands: MAV_CMD_USER_1 power on/off
+(param1 1/0), MAV_CMD_USER_2 recharge at a station, MAV_CMD_USER_3 refuel at a station.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from agents.battery import Battery
+from agents.nav import (HOLD_MODE, KNOWN_MODES, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, POSCTL_MODE, RTL_MODE,
+                        TAKEOFF_MODE, Driver, Mode, Nav, Phase, Until)
+from agents.params import Params
+from utsim import geo
+from utsim.scenario.model import GeoOrigin, Station
+
+log = logging.getLogger(__name__)
+
+ACCEPTED = mav.MAV_RESULT_ACCEPTED
+TEMPORARILY_REJECTED = mav.MAV_RESULT_TEMPORARILY_REJECTED
+DENIED = mav.MAV_RESULT_DENIED
+UNSUPPORTED = mav.MAV_RESULT_UNSUPPORTED
+FAILED = mav.MAV_RESULT_FAILED
+
+CMD_POWER = mav.MAV_CMD_USER_1
+CMD_RECHARGE = mav.MAV_CMD_USER_2
+CMD_REFUEL = mav.MAV_CMD_USER_3
+FORCE_DISARM_MAGIC = 21196.0
+STATION_RADIUS_M = 2.0
+"""A UAV recharges or refuels at a station only if it landed within this horizontal distance."""
+
+RELATIVE_FRAMES = (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+TERRAIN_FRAMES = (mav.MAV_FRAME_GLOBAL_TERRAIN_ALT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+NAV_COMMANDS = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
+                mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_NAV_LOITER_TIME,
+                mav.MAV_CMD_MISSION_START)
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class Cmd:
+    """A MAV_CMD with its seven parameters; x, y, z are latitude, longitude (degrees) and altitude."""
+
+    command: int
+    p1: float = NAN
+    p2: float = NAN
+    p3: float = NAN
+    p4: float = NAN
+    x: float = NAN
+    y: float = NAN
+    z: float = NAN
+    frame: int = mav.MAV_FRAME_GLOBAL
+
+
+def finite(value: float) -> bool:
+    return value is not None and math.isfinite(value)
+
+
+class MissionControl(Protocol):
+    """What the handler needs of the mission executor (agents.mission.Missions)."""
+
+    def start(self, row: int, first: int | None = None) -> int: ...
+    def set_current(self, row: int, seq: int) -> int: ...
+
+
+class CommandHandler:
+    """Applies commands to the navigation state of N UAVs."""
+
+    def __init__(self, nav: Nav, params: Params, battery: Battery, origin: GeoOrigin,
+                 stations: Sequence[Station] = ()) -> None:
+        self.nav = nav
+        self.params = params
+        self.battery = battery
+        self.origin = origin
+        self.stations = tuple(stations)
+        self.missions: MissionControl | None = None
+        self.setpoint = np.full((nav.size, 3), np.nan)
+        """(N, 3) the last offboard velocity setpoint, m/s world frame (NaN: none)."""
+        self.on_emergency: Callable[[int, str], None] | None = None
+        self.driver = Driver.OPERATOR
+        """Who sent the command being handled."""
+        self.counts: dict[int, int] = {}
+        """Commands handled, by MAV_RESULT."""
+
+    # -- entry points ------------------------------------------------------------------------
+
+    def handle(self, row: int, cmd: Cmd, driver: Driver = Driver.OPERATOR) -> int:
+        """Apply `cmd` to UAV `row`; returns the MAV_RESULT. `driver` says who sent it."""
+        method = self._table().get(cmd.command)
+        self.driver = driver
+        if method is None:
+            result = UNSUPPORTED
+        else:
+            try:
+                result = method(row, cmd)
+            except (ValueError, OverflowError) as exc:
+                log.warning("uav %d: command %d with bad parameters: %s", self.uid(row), cmd.command, exc)
+                result = DENIED
+        nav = self.nav
+        if result == ACCEPTED and cmd.command in NAV_COMMANDS and driver != Driver.MISSION:
+            started = nav.driver[row] == Driver.MISSION and nav.flight_mode[row] == MISSION_MODE and \
+                cmd.command in (mav.MAV_CMD_MISSION_START, mav.MAV_CMD_DO_SET_MODE)
+            if not started:
+                nav.driver[row] = driver
+        self.counts[result] = self.counts.get(result, 0) + 1
+        if result != ACCEPTED:
+            log.info("uav %d: command %d -> result %d", self.uid(row), cmd.command, result)
+        return result
+
+    def set_mode(self, row: int, custom_mode: int, driver: Driver = Driver.OPERATOR) -> int:
+        """SET_MODE / DO_SET_MODE to a PX4 custom mode."""
+        return self.handle(row, Cmd(mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+                                    float((custom_mode >> 16) & 0xFF), float((custom_mode >> 24) & 0xFF)), driver)
+
+    def set_velocity(self, row: int, velocity_enu: np.ndarray) -> bool:
+        """An offboard velocity setpoint (world frame, m/s), flown while in OFFBOARD mode; False if not finite."""
+        nav = self.nav
+        v = np.asarray(velocity_enu, dtype=float)
+        if not np.isfinite(v).all():
+            return False
+        speed = float(np.linalg.norm(v))
+        cap = float(nav.fleet.max_speed_mps[row])
+        if speed > cap:
+            v = v * (cap / speed)
+        self.setpoint[row] = v
+        if nav.flight_mode[row] == OFFBOARD_MODE and nav.armed[row]:
+            nav.mode[row] = Mode.VELOCITY
+            nav.velocity_target[row] = v
+            nav.until[row] = Until.NOTHING
+        return True
+
+    def set_position(self, row: int, position: np.ndarray) -> bool:
+        """An offboard position setpoint (world frame); False when it cannot be flown."""
+        nav = self.nav
+        if not np.isfinite(position).all() or not (0.0 <= position[2] <= nav.fleet.max_elevation_m[row]):
+            return False
+        self.setpoint[row] = np.nan
+        if nav.flight_mode[row] == OFFBOARD_MODE and nav.armed[row]:
+            nav.target[row] = position
+            nav.mode[row] = Mode.MOVE
+            nav.until[row] = Until.NOTHING
+        return True
+
+    def finish(self, row: int) -> bool:
+        """Row's lasting command ended; go on with its next leg. True when nothing more is to do."""
+        nav = self.nav
+        mode, phase = Mode(nav.mode[row]), Phase(nav.phase[row])
+        nav.until[row] = Until.NOTHING
+        if nav.charge_rate_per_s[row] > 0:
+            self.battery.charge[row] = 1.0  # the recharge lasted exactly the time to full
+            nav.charge_rate_per_s[row] = 0.0
+        if phase == Phase.RTL_CLIMB:
+            nav.phase[row] = Phase.RTL_RETURN
+            self._go(row, np.array([nav.home[row, 0], nav.home[row, 1], nav.target[row, 2]]), Mode.MOVE)
+            return False
+        if phase == Phase.RTL_RETURN:
+            nav.phase[row] = Phase.RTL_LAND
+            self._land_at(row, nav.home[row, :2])
+            return False
+        nav.phase[row] = Phase.NONE
+        if mode in (Mode.MOVE, Mode.TAKEOFF):
+            nav.mode[row] = Mode.HOLD
+            if nav.flight_mode[row] == TAKEOFF_MODE:
+                nav.flight_mode[row] = HOLD_MODE
+        elif mode == Mode.LAND:
+            nav.mode[row] = Mode.IDLE
+            nav.armed[row] = False  # PX4 disarms on landing
+            log.info("uav %d: landed and disarmed", self.uid(row))
+        return True
+
+    def uid(self, row: int) -> int:
+        return int(self.nav.fleet.ids[row])
+
+    # -- conversions -------------------------------------------------------------------------
+
+    def world_point(self, row: int, cmd: Cmd) -> np.ndarray:
+        """(3,) world-frame metres of cmd's x, y, z; NaN lat/lon keep the current target, NaN alt too."""
+        nav = self.nav
+        here = nav.target[row] if nav.mode[row] in (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF) else nav.position[row]
+        point = here.copy()
+        if finite(cmd.z):
+            point[2] = self.altitude_z(row, cmd.z, cmd.frame)
+        if finite(cmd.x) and finite(cmd.y) and not (cmd.x == 0.0 and cmd.y == 0.0):
+            local = geo.geodetic_to_enu(self.origin, np.float64(cmd.x), np.float64(cmd.y),
+                                        np.float64(self.amsl(float(point[2]))))
+            point = local
+        return point
+
+    def altitude_z(self, row: int, alt: float, frame: int) -> float:
+        """World z of an altitude in `frame` (AMSL, relative to home, or above the ground)."""
+        if frame in RELATIVE_FRAMES:
+            return float(self.nav.home[row, 2] + alt)
+        if frame in TERRAIN_FRAMES:
+            return float(alt)
+        return float(alt - self.origin.alt_m)
+
+    def amsl(self, z: float) -> float:
+        return float(self.origin.alt_m + z)
+
+    # -- commands ----------------------------------------------------------------------------
+
+    def _table(self) -> dict[int, Callable[[int, Cmd], int]]:
+        return {
+            mav.MAV_CMD_COMPONENT_ARM_DISARM: self._arm,
+            mav.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            mav.MAV_CMD_NAV_LAND: self._land,
+            mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._rtl,
+            mav.MAV_CMD_DO_SET_MODE: self._do_set_mode,
+            mav.MAV_CMD_DO_REPOSITION: self._reposition,
+            mav.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
+            mav.MAV_CMD_NAV_LOITER_TIME: self._loiter_time,
+            mav.MAV_CMD_DO_SET_HOME: self._set_home,
+            mav.MAV_CMD_MISSION_START: self._mission_start,
+            mav.MAV_CMD_DO_SET_MISSION_CURRENT: self._mission_current,
+            CMD_POWER: self._power,
+            CMD_RECHARGE: self._recharge,
+            CMD_REFUEL: self._refuel,
+        }
+
+    def _arm(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if cmd.p1 == 1.0:
+            if not nav.powered[row] or nav.collided[row]:
+                return DENIED
+            if not nav.armed[row]:
+                nav.armed[row] = True
+                nav.failsafe[row] = False
+                if nav.airborne[row]:
+                    self._hold(row)
+                else:
+                    nav.home[row] = nav.position[row]
+                log.info("uav %d: armed", self.uid(row))
+            return ACCEPTED
+        if cmd.p1 == 0.0:
+            if nav.airborne[row] and cmd.p2 != FORCE_DISARM_MAGIC:
+                return DENIED
+            nav.armed[row] = False
+            nav.mode[row] = Mode.IDLE
+            nav.until[row] = Until.NOTHING
+            nav.phase[row] = Phase.NONE
+            return ACCEPTED
+        return DENIED
+
+    def _takeoff(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if not nav.armed[row]:
+            return DENIED
+        here = nav.position[row]
+        z = self.altitude_z(row, cmd.z, cmd.frame) if finite(cmd.z) else float("nan")
+        if not z > here[2]:
+            # As PX4's navigator: no altitude, or one not above the UAV (MAVProxy's `takeoff 6` means
+            # 6 m up, not 6 m AMSL), takes off to MIS_TAKEOFF_ALT above home.
+            z = float(nav.home[row, 2] + self.params.get(row, "MIS_TAKEOFF_ALT"))
+        if not 0.0 <= z <= nav.fleet.max_elevation_m[row]:
+            return DENIED
+        self._go(row, np.array([here[0], here[1], max(z, here[2])]), Mode.TAKEOFF)
+        self._show(row, TAKEOFF_MODE)
+        return ACCEPTED
+
+    def _land(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if not nav.powered[row]:
+            return DENIED
+        xy = self.world_point(row, Cmd(cmd.command, x=cmd.x, y=cmd.y))[:2] if finite(cmd.x) else nav.position[row, :2]
+        if not nav.airborne[row]:
+            xy = nav.position[row, :2]
+        self._land_at(row, xy)
+        nav.phase[row] = Phase.NONE
+        self._show(row, LAND_MODE)
+        return ACCEPTED
+
+    def _rtl(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if not nav.armed[row] or not nav.airborne[row]:
+            return DENIED
+        return self.return_to_launch(row)
+
+    def land(self, row: int) -> int:
+        """Land where the UAV is (the battery failsafe's land)."""
+        return self._land(row, Cmd(mav.MAV_CMD_NAV_LAND))
+
+    def return_to_launch(self, row: int) -> int:
+        nav = self.nav
+        top = float(nav.fleet.max_elevation_m[row])
+        z = min(max(float(nav.position[row, 2]), float(nav.home[row, 2]) + self.params.get(row, "RTL_RETURN_ALT")), top)
+        here = nav.position[row]
+        self._go(row, np.array([here[0], here[1], z]), Mode.MOVE)
+        nav.phase[row] = Phase.RTL_CLIMB
+        self._show(row, RTL_MODE)
+        return ACCEPTED
+
+    def _do_set_mode(self, row: int, cmd: Cmd) -> int:
+        if not finite(cmd.p1) or not int(cmd.p1) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return UNSUPPORTED
+        main = int(cmd.p2) if finite(cmd.p2) else 0
+        sub = int(cmd.p3) if finite(cmd.p3) else 0
+        custom = (main << 16) | (sub << 24)
+        if custom == (4 << 16):  # AUTO without sub mode: PX4 takes it as hold
+            custom = HOLD_MODE
+        if custom not in KNOWN_MODES:
+            return UNSUPPORTED
+        nav = self.nav
+        if custom == TAKEOFF_MODE:
+            return self._takeoff(row, Cmd(mav.MAV_CMD_NAV_TAKEOFF))
+        if custom == LAND_MODE:
+            return self._land(row, Cmd(mav.MAV_CMD_NAV_LAND))
+        if custom == RTL_MODE:
+            return self._rtl(row, Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH))
+        if custom == MISSION_MODE:
+            return self._mission_start(row, Cmd(mav.MAV_CMD_MISSION_START))
+        if not nav.powered[row]:
+            return DENIED
+        nav.flight_mode[row] = custom
+        nav.phase[row] = Phase.NONE
+        if custom in (HOLD_MODE, POSCTL_MODE):
+            if nav.armed[row] and nav.airborne[row]:
+                self._hold(row)
+        elif custom == OFFBOARD_MODE and nav.armed[row]:
+            if np.isfinite(self.setpoint[row]).all():
+                self.set_velocity(row, self.setpoint[row])
+            else:
+                self._hold(row)
+        return ACCEPTED
+
+    def _reposition(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if not nav.armed[row]:
+            return DENIED
+        point = self.world_point(row, cmd)
+        if not 0.0 <= point[2] <= nav.fleet.max_elevation_m[row]:
+            return DENIED
+        if finite(cmd.p1) and cmd.p1 > 0:
+            nav.cruise_mps[row] = min(cmd.p1, nav.fleet.max_speed_mps[row])
+        self._go(row, point, Mode.MOVE)
+        nav.phase[row] = Phase.NONE
+        if self.driver != Driver.MISSION:
+            nav.flight_mode[row] = HOLD_MODE
+        return ACCEPTED
+
+    def _change_speed(self, row: int, cmd: Cmd) -> int:
+        speed = cmd.p2
+        if not finite(speed) or speed < 0:  # -1: no change
+            return ACCEPTED
+        cap = float(self.nav.fleet.max_speed_mps[row])
+        if speed > cap:
+            log.warning("uav %d: speed %.1f m/s above its max, flying %.1f m/s", self.uid(row), speed, cap)
+        self.nav.cruise_mps[row] = min(speed, cap)
+        return ACCEPTED
+
+    def _loiter_time(self, row: int, cmd: Cmd) -> int:
+        seconds = cmd.p1 if finite(cmd.p1) else 0.0
+        if seconds < 0:
+            return DENIED
+        self.nav.until[row] = Until.TIME
+        self.nav.wait_until_ns[row] = self.nav.now_ns + int(round(seconds * 1e9))
+        return ACCEPTED
+
+    def _set_home(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if cmd.p1 == 1.0:
+            nav.home[row] = nav.position[row]
+        else:
+            if not (finite(cmd.x) and finite(cmd.y) and finite(cmd.z)):
+                return DENIED
+            nav.home[row] = geo.geodetic_to_enu(self.origin, np.float64(cmd.x), np.float64(cmd.y),
+                                                np.float64(cmd.z))
+        return ACCEPTED
+
+    def _mission_start(self, row: int, cmd: Cmd) -> int:
+        if self.missions is None:
+            return UNSUPPORTED
+        first = int(cmd.p1) if finite(cmd.p1) and cmd.p1 >= 0 else None
+        return self.missions.start(row, first)
+
+    def _mission_current(self, row: int, cmd: Cmd) -> int:
+        if self.missions is None or not finite(cmd.p1):
+            return UNSUPPORTED if self.missions is None else DENIED
+        return self.missions.set_current(row, int(cmd.p1))
+
+    def _power(self, row: int, cmd: Cmd) -> int:
+        nav = self.nav
+        if cmd.p1 == 1.0:
+            nav.powered[row] = True
+            if nav.airborne[row] and not nav.collided[row]:
+                nav.armed[row] = True
+                self._hold(row)
+            return ACCEPTED
+        if cmd.p1 == 0.0:
+            nav.powered[row] = False
+            nav.armed[row] = False
+            nav.mode[row] = Mode.IDLE
+            nav.until[row] = Until.NOTHING
+            nav.phase[row] = Phase.NONE
+            return ACCEPTED
+        return DENIED
+
+    def _station_here(self, row: int) -> Station | None:
+        nav = self.nav
+        if nav.airborne[row]:
+            return None
+        for station in self.stations:
+            if np.hypot(*(nav.position[row, :2] - np.asarray(station.position[:2]))) <= STATION_RADIUS_M:
+                return station
+        return None
+
+    def _recharge(self, row: int, cmd: Cmd) -> int:
+        station = self._station_here(row)
+        if station is None:
+            return DENIED
+        nav = self.nav
+        missing = 1.0 - float(self.battery.charge[row])
+        seconds = missing * station.charge_time_s
+        if seconds <= 0.0:
+            self.battery.charge[row] = 1.0
+            return ACCEPTED
+        nav.charge_rate_per_s[row] = 1.0 / station.charge_time_s
+        nav.until[row] = Until.TIME
+        nav.wait_until_ns[row] = nav.now_ns + int(round(seconds * 1e9))
+        log.info("uav %d: recharging at %s for %.1f s", self.uid(row), station.name, seconds)
+        return ACCEPTED
+
+    def _refuel(self, row: int, cmd: Cmd) -> int:
+        station = self._station_here(row)
+        if station is None:
+            return DENIED
+        self.battery.charge[row] = 1.0  # no separate fuel model: the energy store is full again
+        self.nav.failsafe[row] = False
+        return ACCEPTED
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _show(self, row: int, custom_mode: int) -> None:
+        """Report `custom_mode`, unless the command is part of a mission (which reports MISSION)."""
+        if self.driver != Driver.MISSION:
+            self.nav.flight_mode[row] = custom_mode
+
+    def _go(self, row: int, point: np.ndarray, mode: Mode) -> None:
+        nav = self.nav
+        nav.target[row] = point
+        nav.mode[row] = mode
+        nav.until[row] = Until.ARRIVED
+
+    def _hold(self, row: int) -> None:
+        nav = self.nav
+        nav.target[row] = nav.position[row]
+        nav.mode[row] = Mode.HOLD
+        nav.until[row] = Until.NOTHING
+
+    def _land_at(self, row: int, xy: np.ndarray) -> None:
+        nav = self.nav
+        nav.target[row] = (xy[0], xy[1], 0.0)
+        nav.mode[row] = Mode.LAND if nav.armed[row] else Mode.IDLE
+        nav.until[row] = Until.GROUNDED

@@ -1,0 +1,187 @@
+"""The messages a vehicle streams, built from the autopilots' state for one row.
+
+Default rates follow PX4 SITL's onboard link roughly; SET_MESSAGE_INTERVAL changes
+them per vehicle. Times are sim time (time_boot_ms = sim ms since the run started).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from agents.nav import Mode
+from utsim import geo
+
+if TYPE_CHECKING:
+    from agents.autopilot import Autopilots
+
+DEFAULT_INTERVALS_S: dict[int, float] = {
+    mav.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 0.1,
+    mav.MAVLINK_MSG_ID_ATTITUDE: 0.1,
+    mav.MAVLINK_MSG_ID_GPS_RAW_INT: 0.2,
+    mav.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    mav.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
+    mav.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
+    mav.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+}
+SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
+           | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_GPS
+           | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+           | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+           | mav.MAV_SYS_STATUS_SENSOR_BATTERY | mav.MAV_SYS_STATUS_PREARM_CHECK)
+CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # reported as PX4 v1.15.0 release
+GPS_SATELLITES = 12
+
+
+class Telemetry:
+    """Builds the streamed messages of one row of `pilots`."""
+
+    def __init__(self, pilots: Autopilots, row: int) -> None:
+        self.pilots = pilots
+        self.row = row
+
+    @property
+    def _ms(self) -> int:
+        return int(self.pilots.nav.now_ns // 1_000_000) & 0xFFFFFFFF
+
+    def _geodetic(self, point: np.ndarray) -> tuple[int, int, float]:
+        lat, lon, alt = geo.enu_to_geodetic(self.pilots.handler.origin, point)
+        return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt)
+
+    def _heading_cdeg(self) -> int:
+        v = self.pilots.nav.velocity[self.row]
+        if math.hypot(v[0], v[1]) < 0.2:
+            return 0
+        return int(round(math.degrees(math.atan2(v[0], v[1])) % 360.0 * 100)) % 36000
+
+    def build(self, msg_id: int) -> mav.MAVLink_message | None:
+        builder = {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position,
+            mav.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            mav.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw,
+            mav.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            mav.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            mav.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+        }.get(msg_id)
+        return builder() if builder else None
+
+    def heartbeat(self) -> mav.MAVLink_message:
+        nav, row = self.pilots.nav, self.row
+        base = mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mav.MAV_MODE_FLAG_STABILIZE_ENABLED \
+            | mav.MAV_MODE_FLAG_GUIDED_ENABLED | mav.MAV_MODE_FLAG_AUTO_ENABLED
+        if nav.armed[row]:
+            base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
+        if nav.collided[row]:
+            status = mav.MAV_STATE_FLIGHT_TERMINATION
+        elif nav.failsafe[row]:
+            status = mav.MAV_STATE_CRITICAL
+        elif not nav.powered[row]:
+            status = mav.MAV_STATE_POWEROFF
+        else:
+            status = mav.MAV_STATE_ACTIVE if nav.armed[row] else mav.MAV_STATE_STANDBY
+        return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, base,
+                                             int(nav.flight_mode[row]), status, 3)
+
+    def global_position(self) -> mav.MAVLink_message:
+        nav, row = self.pilots.nav, self.row
+        lat, lon, alt = self._geodetic(nav.position[row])
+        ned = geo.enu_to_ned(nav.velocity[row])
+        rel = nav.position[row, 2] - nav.home[row, 2]
+        return mav.MAVLink_global_position_int_message(
+            self._ms, lat, lon, int(round(alt * 1000)), int(round(rel * 1000)),
+            *(int(np.clip(round(c * 100), -32767, 32767)) for c in ned), self._heading_cdeg())
+
+    def attitude(self) -> mav.MAVLink_message:
+        """Yaw along the ground track; roll and pitch tilt the body z axis onto the commanded thrust."""
+        heading = math.radians(self._heading_cdeg() / 100.0)
+        yaw = heading - 2 * math.pi if heading > math.pi else heading
+        east, north, up = (float(c) for c in self.pilots.last_force[self.row])
+        roll = pitch = 0.0
+        if up > 1e-6:
+            forward = north * math.cos(heading) + east * math.sin(heading)
+            right = -north * math.sin(heading) + east * math.cos(heading)
+            pitch, roll = -math.atan2(forward, up), math.atan2(right, up)
+        return mav.MAVLink_attitude_message(self._ms, roll, pitch, yaw, 0.0, 0.0, 0.0)
+
+    def gps_raw(self) -> mav.MAVLink_message:
+        nav, row = self.pilots.nav, self.row
+        lat, lon, alt = self._geodetic(nav.position[row])
+        speed = math.hypot(nav.velocity[row, 0], nav.velocity[row, 1])
+        return mav.MAVLink_gps_raw_int_message(
+            int(nav.now_ns // 1000), mav.GPS_FIX_TYPE_3D_FIX, lat, lon, int(round(alt * 1000)), 80, 120,
+            int(round(speed * 100)), self._heading_cdeg(), GPS_SATELLITES, int(round(alt * 1000)), 500, 800, 100, 0,
+            0)
+
+    def _voltage_v(self) -> float:
+        p, row = self.pilots.params, self.row
+        cells = p.get(row, "BAT1_N_CELLS")
+        empty, full = p.get(row, "BAT1_V_EMPTY"), p.get(row, "BAT1_V_CHARGED")
+        return cells * (empty + float(self.pilots.battery.charge[row]) * (full - empty))
+
+    def _remaining(self) -> int:
+        return int(round(float(self.pilots.battery.charge[self.row]) * 100))
+
+    def sys_status(self) -> mav.MAVLink_message:
+        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 100, int(self._voltage_v() * 1000), -1,
+                                              self._remaining(), 0, 0, 0, 0, 0, 0)
+
+    def extended_sys_state(self) -> mav.MAVLink_message:
+        nav, row = self.pilots.nav, self.row
+        if not nav.airborne[row]:
+            landed = mav.MAV_LANDED_STATE_ON_GROUND
+        elif nav.mode[row] == Mode.LAND:
+            landed = mav.MAV_LANDED_STATE_LANDING
+        elif nav.mode[row] == Mode.TAKEOFF:
+            landed = mav.MAV_LANDED_STATE_TAKEOFF
+        else:
+            landed = mav.MAV_LANDED_STATE_IN_AIR
+        return mav.MAVLink_extended_sys_state_message(mav.MAV_VTOL_STATE_UNDEFINED, landed)
+
+    def home_position(self) -> mav.MAVLink_message:
+        home = self.pilots.nav.home[self.row]
+        lat, lon, alt = self._geodetic(home)
+        n, e, d = (float(c) for c in geo.enu_to_ned(home))
+        return mav.MAVLink_home_position_message(lat, lon, int(round(alt * 1000)), n, e, d, [1.0, 0.0, 0.0, 0.0],
+                                                 0.0, 0.0, 0.0, int(self.pilots.nav.now_ns // 1000))
+
+    def battery_status(self) -> mav.MAVLink_message:
+        p, row = self.pilots.params, self.row
+        cells = int(p.get(row, "BAT1_N_CELLS"))
+        cell_mv = int(self._voltage_v() / cells * 1000)
+        voltages = [cell_mv if i < cells else 65535 for i in range(10)]
+        charge = float(self.pilots.battery.charge[row])
+        state = (mav.MAV_BATTERY_CHARGE_STATE_EMERGENCY if charge <= p.get(row, "BAT_EMERGEN_THR") else
+                 mav.MAV_BATTERY_CHARGE_STATE_CRITICAL if charge <= p.get(row, "BAT_CRIT_THR") else
+                 mav.MAV_BATTERY_CHARGE_STATE_LOW if charge <= p.get(row, "BAT_LOW_THR") else
+                 mav.MAV_BATTERY_CHARGE_STATE_OK)
+        return mav.MAVLink_battery_status_message(0, mav.MAV_BATTERY_FUNCTION_ALL, mav.MAV_BATTERY_TYPE_LIPO, 32767,
+                                                  voltages, -1, -1, -1, self._remaining(), 0, state, [0, 0, 0, 0],
+                                                  0, 0)
+
+    def mission_current(self) -> mav.MAVLink_message:
+        missions, row = self.pilots.missions, self.row
+        total = len(missions.items[row])
+        seq = min(missions.current[row], max(total - 1, 0))
+        state = (mav.MISSION_STATE_NO_MISSION if total == 0 else
+                 mav.MISSION_STATE_COMPLETE if missions.current[row] >= total else
+                 mav.MISSION_STATE_ACTIVE if self.pilots.nav.driver[row] == 1 else mav.MISSION_STATE_PAUSED)
+        return mav.MAVLink_mission_current_message(seq, total, state, 0)
+
+    def autopilot_version(self) -> mav.MAVLink_message:
+        sysid = int(self.pilots.fleet.ids[self.row])
+        return mav.MAVLink_autopilot_version_message(CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, [0] * 8, [0] * 8,
+                                                     [0] * 8, 0, 0, 0x55540000 + sysid, [0] * 18)

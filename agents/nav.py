@@ -1,0 +1,144 @@
+"""The navigation state of N autopilots, struct-of-arrays, and the PX4 flight modes it reports.
+
+Commands (:mod:`agents.commands`) write this state; guidance reads it every tick;
+the end of a lasting command is detected for every UAV at once (:meth:`Nav.ended`).
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+from agents.fleet import Fleet
+from utsim import messages
+
+ARRIVE_DISTANCE_M = 0.3
+ARRIVE_SPEED_MPS = 0.3
+
+
+class Mode(IntEnum):
+    """What guidance does with a UAV."""
+
+    HOLD = 0      # hover at `target`
+    MOVE = 1      # fly to `target`
+    TAKEOFF = 2   # climb vertically to `target`
+    LAND = 3      # sink vertically above `target` x, y to the ground
+    IDLE = 4      # zero force: landed and disarmed, or powered off
+    VELOCITY = 5  # fly `velocity_target` (offboard velocity, setHeading)
+
+
+POSITION_MODES = (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF)
+"""Modes that steer toward `target`."""
+
+
+class Until(IntEnum):
+    """What ends the command a UAV runs."""
+
+    NOTHING = 0   # no lasting command running
+    ARRIVED = 1   # near `target` and slow
+    GROUNDED = 2  # the world reports the UAV not airborne
+    TIME = 3      # sim time reaches `wait_until_ns`
+
+
+class Phase(IntEnum):
+    """Steps of the commands that are several legs."""
+
+    NONE = 0
+    RTL_CLIMB = 1
+    RTL_RETURN = 2
+    RTL_LAND = 3
+
+
+# PX4 custom modes (px4_custom_mode.h): main mode in bits 16..23, sub mode in bits 24..31.
+PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
+PX4_MAIN_ACRO, PX4_MAIN_OFFBOARD, PX4_MAIN_STABILIZED = 5, 6, 7
+PX4_AUTO_READY, PX4_AUTO_TAKEOFF, PX4_AUTO_LOITER, PX4_AUTO_MISSION = 1, 2, 3, 4
+PX4_AUTO_RTL, PX4_AUTO_LAND = 5, 6
+
+
+def px4_mode(main: int, sub: int = 0) -> int:
+    """The HEARTBEAT custom_mode of a PX4 main/sub mode."""
+    return (main << 16) | (sub << 24)
+
+
+HOLD_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_LOITER)
+TAKEOFF_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_TAKEOFF)
+MISSION_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_MISSION)
+RTL_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_RTL)
+LAND_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND)
+POSCTL_MODE = px4_mode(PX4_MAIN_POSCTL)
+OFFBOARD_MODE = px4_mode(PX4_MAIN_OFFBOARD)
+KNOWN_MODES = (HOLD_MODE, TAKEOFF_MODE, MISSION_MODE, RTL_MODE, LAND_MODE, POSCTL_MODE, OFFBOARD_MODE)
+
+
+class Driver(IntEnum):
+    """Who issues a UAV's next command when the running one ends."""
+
+    PLAN = 0      # the scenario's command list
+    MISSION = 1   # the uploaded mission
+    OPERATOR = 2  # nobody: a ground station commands it
+
+
+class Nav:
+    """Per-UAV navigation state; every array has one row per UAV of `fleet`."""
+
+    def __init__(self, fleet: Fleet, powered: np.ndarray, cruise_mps: np.ndarray) -> None:
+        n = fleet.size
+        self.fleet = fleet
+        self.mode = np.full(n, Mode.IDLE, dtype=np.uint8)
+        """(N,) Mode."""
+        self.until = np.full(n, Until.NOTHING, dtype=np.uint8)
+        """(N,) Until: the end condition of the running command."""
+        self.phase = np.full(n, Phase.NONE, dtype=np.uint8)
+        self.target = np.zeros((n, 3))
+        """(N, 3) metres, world frame: the point held, flown to, or landed under."""
+        self.velocity_target = np.zeros((n, 3))
+        """(N, 3) m/s, world frame, in Mode.VELOCITY."""
+        self.cruise_mps = np.minimum(cruise_mps, fleet.max_speed_mps)
+        """(N,) m/s, speed cap of moves and holds."""
+        self.wait_until_ns = np.zeros(n, dtype=np.int64)
+        self.powered = powered.astype(bool).copy()
+        """(N,) the autopilot and motors have power."""
+        self.armed = np.zeros(n, dtype=bool)
+        """(N,) the motors may spin."""
+        self.collided = np.zeros(n, dtype=bool)
+        self.flight_mode = np.full(n, HOLD_MODE, dtype=np.uint32)
+        """(N,) PX4 custom mode reported in HEARTBEAT."""
+        self.driver = np.full(n, Driver.PLAN, dtype=np.uint8)
+        self.home = np.zeros((n, 3))
+        """(N, 3) metres, world frame: where RTL returns to (set at start and on arming)."""
+        self.charge_rate_per_s = np.zeros(n)
+        """(N,) battery charge gained per second while recharging at a station."""
+        self.failsafe = np.zeros(n, dtype=bool)
+        """(N,) the battery failsafe has fired."""
+        # The latest observation, so commands arriving between ticks see where the UAV is.
+        self.position = np.zeros((n, 3))
+        self.velocity = np.zeros((n, 3))
+        self.airborne = np.zeros(n, dtype=bool)
+        self.now_ns = 0
+
+    @property
+    def size(self) -> int:
+        return int(self.fleet.size)
+
+    def observe(self, position: np.ndarray, velocity: np.ndarray, status: np.ndarray, now_ns: int) -> None:
+        self.position = position
+        self.velocity = velocity
+        self.airborne = (status & messages.AIRBORNE) != 0
+        self.now_ns = now_ns
+
+    def ended(self) -> np.ndarray:
+        """(N,) bool: rows whose running command is over at the observed tick."""
+        near = np.linalg.norm(self.target - self.position, axis=1) < ARRIVE_DISTANCE_M
+        slow = np.linalg.norm(self.velocity, axis=1) < ARRIVE_SPEED_MPS
+        arrived = (self.until == Until.ARRIVED) & near & slow
+        grounded = (self.until == Until.GROUNDED) & ~self.airborne
+        timed = (self.until == Until.TIME) & (self.wait_until_ns <= self.now_ns)
+        ended: np.ndarray = (arrived | grounded | timed) & ~self.collided
+        return ended
+
+    def flying(self) -> np.ndarray:
+        """(N,) bool: rows whose motors push."""
+        flying: np.ndarray = self.powered & self.armed & ~self.collided & (self.mode != Mode.IDLE)
+        return flying

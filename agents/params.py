@@ -1,0 +1,88 @@
+"""The autopilot parameters (a small, real PX4 set), one column per parameter, one row per UAV.
+
+Values are float64 in a (N, P) table; INT32 parameters hold whole numbers. The ones
+that change behaviour are read where they act (MIS_TAKEOFF_ALT by takeoff,
+MPC_XY_CRUISE by the cruise speed, RTL_RETURN_ALT by RTL, BAT_* by the battery
+failsafe and the reported voltage).
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numpy as np
+
+REAL32 = 9   # MAV_PARAM_TYPE_REAL32
+INT32 = 6    # MAV_PARAM_TYPE_INT32
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: float
+    kind: int = REAL32
+    minimum: float = -np.inf
+    maximum: float = np.inf
+
+
+SPECS: tuple[ParamSpec, ...] = (
+    ParamSpec("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.0, 1000.0),
+    ParamSpec("MPC_XY_CRUISE", 5.0, REAL32, 0.0, 100.0),
+    ParamSpec("RTL_RETURN_ALT", 60.0, REAL32, 0.0, 1000.0),
+    ParamSpec("CAL_ACC0_ID", 1310988, INT32),
+    ParamSpec("CAL_GYRO0_ID", 1310988, INT32),
+    ParamSpec("CAL_MAG0_ID", 197388, INT32),
+    ParamSpec("SYS_HITL", 0, INT32, 0, 2),
+    ParamSpec("MAV_SYS_ID", 1, INT32, 1, 250),
+    ParamSpec("BAT1_N_CELLS", 4, INT32, 1, 16),
+    ParamSpec("BAT1_V_CHARGED", 4.05, REAL32, 3.0, 5.0),
+    ParamSpec("BAT1_V_EMPTY", 3.5, REAL32, 2.5, 4.5),
+    ParamSpec("BAT_LOW_THR", 0.15, REAL32, 0.0, 0.5),
+    ParamSpec("BAT_CRIT_THR", 0.07, REAL32, 0.0, 0.5),
+    ParamSpec("BAT_EMERGEN_THR", 0.05, REAL32, 0.0, 0.5),
+    ParamSpec("COM_LOW_BAT_ACT", 3, INT32, 0, 3),
+    # 0 warning only, 1 return at critical, 2 land at critical, 3 return at critical and land at emergency.
+)
+INDEX = {spec.name: i for i, spec in enumerate(SPECS)}
+
+
+class Params:
+    """(N, P) parameter values of N UAVs."""
+
+    def __init__(self, n: int, sysids: np.ndarray, cruise_mps: float) -> None:
+        self.values = np.tile(np.array([s.default for s in SPECS], dtype=float), (n, 1))
+        self.values[:, INDEX["MAV_SYS_ID"]] = sysids
+        self.values[:, INDEX["MPC_XY_CRUISE"]] = cruise_mps
+
+    def column(self, name: str) -> np.ndarray:
+        """(N,) the values of parameter `name`."""
+        return self.values[:, INDEX[name]]
+
+    def get(self, row: int, name: str) -> float:
+        return float(self.values[row, INDEX[name]])
+
+    def set(self, row: int, name: str, value: float) -> float | None:
+        """Set one value (clamped to its range, whole for INT32); None if `name` is unknown."""
+        index = INDEX.get(name)
+        if index is None or not np.isfinite(value):
+            return None
+        spec = SPECS[index]
+        value = float(np.clip(value, spec.minimum, spec.maximum))
+        if spec.kind == INT32:
+            value = float(round(value))
+        self.values[row, index] = value
+        return value
+
+
+def encode_value(value: float, kind: int) -> float:
+    """The float of PARAM_VALUE / PARAM_SET: INT32 bytewise (PX4's PARAM_ENCODE_BYTEWISE)."""
+    if kind == INT32:
+        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
+    return float(value)
+
+
+def decode_value(wire: float, kind: int) -> float:
+    if kind == INT32:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)

@@ -1,0 +1,73 @@
+"""A MAVSDK (mavsdk-python 4.x, libcmavsdk) ground station, run as its own process by test_mavlink_mavsdk.py.
+
+    python tests/mavsdk_gcs.py PORT TARGET_LAT TARGET_LON TARGET_ALT_AMSL WP_LAT WP_LON
+
+Listens on udpin://127.0.0.1:PORT; arms, takes off, goes to the target, uploads, downloads
+and flies a two-waypoint mission (the second waypoint at the target), holds, returns to
+launch and lands. Prints one JSON line per step: {"step": ..., "ok": ..., ...}.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+from mavsdk.plugins.telemetry import Telemetry
+
+
+def report(step: str, **values: object) -> None:
+    print(json.dumps({"step": step, **values}), flush=True)
+
+
+def wait(predicate, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def main() -> int:
+    port, lat, lon, alt = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+    wp_lat, wp_lon = float(sys.argv[5]), float(sys.argv[6])
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    sdk.add_any_connection(f"udpin://127.0.0.1:{port}")
+    system = sdk.first_autopilot(20.0)
+    report("connected", ok=system is not None)
+    if system is None:
+        return 1
+    telemetry, action, mission = Telemetry(system), Action(system), Mission(system)
+    report("health", ok=wait(lambda: telemetry.health_all_ok(), 20))
+    report("flight_mode", mode=telemetry.flight_mode().name)
+    action.set_takeoff_altitude(8.0)
+    action.arm()
+    report("arm", ok=wait(lambda: telemetry.armed(), 5))
+    action.takeoff()
+    report("takeoff", ok=wait(lambda: abs(telemetry.position().relative_altitude_m - 8.0) < 0.5, 30))
+    action.goto_location(lat, lon, alt, 0.0)
+    report("goto", ok=wait(lambda: abs(telemetry.position().latitude_deg - lat) < 3e-6
+                           and abs(telemetry.position().longitude_deg - lon) < 3e-6, 30))
+    plan = MissionPlan([MissionItem(latitude_deg=wp_lat, longitude_deg=wp_lon, relative_altitude_m=10.0,
+                                    speed_m_s=6.0, is_fly_through=False, loiter_time_s=0.0),
+                        MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=10.0, speed_m_s=6.0,
+                                    is_fly_through=False, loiter_time_s=0.0)])
+    mission.upload_mission(plan)
+    report("mission_upload", ok=True)
+    report("mission_download", ok=len(mission.download_mission().mission_items) == 2)
+    mission.start_mission()
+    report("mission", ok=wait(lambda: mission.is_mission_finished(), 40), mode=telemetry.flight_mode().name)
+    action.hold()
+    report("hold", ok=wait(lambda: telemetry.flight_mode().name == "HOLD", 5))
+    action.return_to_launch()
+    report("rtl", ok=wait(lambda: not telemetry.in_air(), 60))
+    report("done", ok=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""utsim.geo: the world frame's tangent plane against WGS-84, checked on known points."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from utsim import geo
+from utsim.scenario.model import GeoOrigin
+
+ORIGIN = GeoOrigin()
+
+
+@pytest.mark.parametrize("lat, lon, alt, ecef", [
+    (0.0, 0.0, 0.0, (6378137.0, 0.0, 0.0)),
+    (90.0, 0.0, 0.0, (0.0, 0.0, 6356752.314245)),
+    (0.0, 90.0, 100.0, (0.0, 6378237.0, 0.0)),
+])
+def test_geodetic_to_ecef_known_points(lat: float, lon: float, alt: float, ecef: tuple[float, ...]) -> None:
+    assert geo.geodetic_to_ecef(np.float64(lat), np.float64(lon), np.float64(alt)) == pytest.approx(ecef, abs=1e-3)
+
+
+def test_round_trip_is_sub_millimetre_over_large_offsets() -> None:
+    rng = np.random.default_rng(1)
+    enu = rng.uniform(-50_000, 50_000, size=(1000, 3))
+    enu[:, 2] = rng.uniform(-100, 5000, size=1000)
+    lat, lon, alt = geo.enu_to_geodetic(ORIGIN, enu)
+    assert np.abs(geo.geodetic_to_enu(ORIGIN, lat, lon, alt) - enu).max() < 1e-3
+
+
+def test_local_offsets_match_the_flat_earth_near_the_origin() -> None:
+    lat, lon, alt = geo.enu_to_geodetic(ORIGIN, np.array([[100.0, 0.0, 0.0], [0.0, 100.0, 10.0]]))
+    assert lat[0] == pytest.approx(ORIGIN.lat_deg, abs=1e-7)  # the tangent plane curves away by ~1 mm
+    assert (lon[0] - ORIGIN.lon_deg) * np.radians(1) * 6378137.0 * np.cos(np.radians(ORIGIN.lat_deg)) \
+        == pytest.approx(100.0, rel=5e-3)
+    assert (lat[1] - ORIGIN.lat_deg) * 111_195 == pytest.approx(100.0, rel=5e-3)
+    assert alt[1] == pytest.approx(ORIGIN.alt_m + 10.0, abs=1e-3)
+
+
+def test_enu_ned_swap() -> None:
+    assert geo.enu_to_ned(np.array([1.0, 2.0, 3.0])) == pytest.approx((2.0, 1.0, -3.0))
+    assert geo.ned_to_enu(geo.enu_to_ned(np.array([[1.0, 2.0, 3.0]]))) .tolist() == [[1.0, 2.0, 3.0]]

@@ -1,0 +1,307 @@
+"""MAVLink vehicles against a pymavlink ground station over loopback UDP (no zenoh).
+
+The bench (tests/mavsim.py) steps the autopilots and a point-mass world in a thread;
+the test thread is the ground station.
+"""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
+
+from agents.commands import CMD_RECHARGE
+from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
+from mavsim import Bench, command, until, wait_for
+from test_agents_autopilot import uav
+from utsim import geo, messages
+from utsim.scenario.model import GeoOrigin, Source, Station
+
+ORIGIN = GeoOrigin()
+
+
+def geodetic(x: float, y: float, z: float) -> tuple[float, float, float]:
+    lat, lon, alt = geo.enu_to_geodetic(ORIGIN, np.array([x, y, z]))
+    return float(lat), float(lon), float(alt)
+
+
+def test_heartbeat_identifies_a_px4_quadrotor_standing_by() -> None:
+    with Bench([uav(1, (0, 0, 0)), uav(2, (5, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        seen = {}
+        while len(seen) < 2:
+            hb = wait_for(gcs, "HEARTBEAT")
+            seen[hb.get_srcSystem()] = hb
+        for sysid, hb in seen.items():
+            assert hb.get_srcComponent() == 1
+            assert (hb.type, hb.autopilot) == (mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4)
+            assert hb.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+            assert hb.custom_mode == HOLD_MODE and hb.system_status == mav.MAV_STATE_STANDBY
+        pos = wait_for(gcs, "GLOBAL_POSITION_INT", where=lambda m: m.get_srcSystem() == 2)
+        lat, lon, alt = geodetic(5, 0, 0)
+        assert (pos.lat, pos.lon) == (round(lat * 1e7), round(lon * 1e7))
+        assert abs(pos.alt - alt * 1000) < 5 and pos.relative_alt == 0
+        gps = wait_for(gcs, "GPS_RAW_INT")
+        assert gps.fix_type == 3 and gps.satellites_visible >= 8
+        status = wait_for(gcs, "SYS_STATUS")
+        assert status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK
+        assert status.battery_remaining == 100 and status.voltage_battery == 16200
+        landed = wait_for(gcs, "EXTENDED_SYS_STATE")
+        assert landed.landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+        # No command list, but a ground station may fly it: waiting powered and disarmed, not "plan done".
+        with bench.lock:
+            assert (bench.last_flags == messages.POWERED).all()
+
+
+def test_request_message_autopilot_version_and_message_interval() -> None:
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
+        version = wait_for(gcs, "AUTOPILOT_VERSION")
+        for bit in (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2, mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+                    mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
+            assert version.capabilities & bit
+        assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION) == 0
+        wait_for(gcs, "HOME_POSITION")
+        # ATTITUDE off, then GLOBAL_POSITION_INT at 50 Hz.
+        assert command(gcs, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_ATTITUDE, -1) == 0
+        assert command(gcs, mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 20_000) == 0
+        wait_for(gcs, "HEARTBEAT")
+        times = []
+        attitude = 0
+        while len(times) < 40:
+            m = wait_for(gcs, ["GLOBAL_POSITION_INT", "ATTITUDE"])
+            if m.get_type() == "ATTITUDE":
+                attitude += 1
+            else:
+                times.append(m.time_boot_ms)
+        assert attitude == 0
+        assert np.median(np.diff(times)) == 20
+
+
+def test_unknown_and_impossible_commands_are_answered_once() -> None:
+    with Bench([uav(1, (0, 0, 0), powered=False)]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        assert command(gcs, 42424) == mav.MAV_RESULT_UNSUPPORTED
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == mav.MAV_RESULT_DENIED  # powered off
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, *[0] * 6, 500) == mav.MAV_RESULT_DENIED  # disarmed
+        # Garbage on the socket is dropped and counted; the vehicle still answers.
+        port = bench.endpoints.vehicles[0].link.port
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as junk:
+            junk.sendto(b"\xfd\x09\x00\x00garbage-garbage", ("127.0.0.1", port))
+            junk.sendto(bytes(range(256)), ("127.0.0.1", port))
+        assert command(gcs, 42425) == mav.MAV_RESULT_UNSUPPORTED
+        until(lambda: bench.endpoints.counters()["garbage"] >= 1)
+        acks = []
+        while (m := gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3)) is not None:
+            acks.append(m)
+        assert acks == []  # exactly one ack each, none extra
+
+
+def test_params_list_read_and_set_change_behaviour() -> None:
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        gcs.mav.param_request_list_send(1, 1)
+        values = {}
+        first = wait_for(gcs, "PARAM_VALUE")
+        values[first.param_id] = first
+        while len(values) < first.param_count:
+            m = wait_for(gcs, "PARAM_VALUE")
+            values[m.param_id] = m
+        assert {"MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "RTL_RETURN_ALT", "CAL_ACC0_ID", "CAL_GYRO0_ID", "CAL_MAG0_ID",
+                "SYS_HITL", "MAV_SYS_ID", "BAT_CRIT_THR"} <= set(values)
+        sys_id = values["MAV_SYS_ID"]
+        assert sys_id.param_type == mav.MAV_PARAM_TYPE_INT32
+        assert mavutil.mavlink.MAVLink_param_value_message  # bytewise INT32, as PX4
+        import struct
+        assert struct.unpack("<i", struct.pack("<f", sys_id.param_value))[0] == 1
+        gcs.mav.param_request_read_send(1, 1, b"MIS_TAKEOFF_ALT", -1)
+        assert wait_for(gcs, "PARAM_VALUE", where=lambda m: m.param_id == "MIS_TAKEOFF_ALT").param_value == 2.5
+        gcs.mav.param_request_read_send(1, 1, b"", values["RTL_RETURN_ALT"].param_index)
+        assert wait_for(gcs, "PARAM_VALUE", where=lambda m: m.param_id == "RTL_RETURN_ALT").param_value == 60.0
+        gcs.mav.param_set_send(1, 1, b"MIS_TAKEOFF_ALT", 7.0, mav.MAV_PARAM_TYPE_REAL32)
+        echo = wait_for(gcs, "PARAM_VALUE", where=lambda m: m.param_id == "MIS_TAKEOFF_ALT")
+        assert echo.param_value == 7.0
+        # The new takeoff altitude is what a takeoff without altitude climbs to.
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"),
+                       float("nan")) == 0
+        until(lambda: abs(bench.position()[2] - 7.0) < 0.3 and bench.pilots.nav.flight_mode[0] == HOLD_MODE)
+
+
+def test_arm_takeoff_reposition_land_moves_the_uav() -> None:
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        hb = wait_for(gcs, "HEARTBEAT", where=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert hb.system_status == mav.MAV_STATE_ACTIVE
+        _, _, alt = geodetic(0, 0, 10)
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), float("nan"), float("nan"), alt) == 0
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == TAKEOFF_MODE)
+        until(lambda: abs(bench.position()[2] - 10) < 0.3)
+        lat, lon, alt = geodetic(20, 10, 15)
+        gcs.mav.command_int_send(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, float("nan"),
+                                 round(lat * 1e7), round(lon * 1e7), alt)
+        assert wait_for(gcs, "COMMAND_ACK").result == 0
+        until(lambda: np.linalg.norm(bench.position() - (20, 10, 15)) < 0.3)
+        too_high = geodetic(20, 10, 500)[2]
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, 0, 0, float("nan"), lat, lon, too_high) \
+            == mav.MAV_RESULT_DENIED
+        assert command(gcs, mav.MAV_CMD_DO_CHANGE_SPEED, 1, 2.0, -1) == 0
+        assert bench.pilots.nav.cruise_mps[0] == 2.0
+        assert command(gcs, mav.MAV_CMD_NAV_LAND) == 0
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == LAND_MODE)
+        wait_for(gcs, "EXTENDED_SYS_STATE", 30, lambda m: m.landed_state == mav.MAV_LANDED_STATE_ON_GROUND)
+        wait_for(gcs, "HEARTBEAT", where=lambda m: not m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert np.allclose(bench.position(), (20, 10, 0), atol=0.1)
+        pos = wait_for(gcs, "GLOBAL_POSITION_INT")
+        lat, lon, _ = geodetic(20, 10, 0)
+        assert abs(pos.lat - lat * 1e7) < 20 and abs(pos.lon - lon * 1e7) < 20
+
+
+def test_rtl_climbs_returns_home_and_lands() -> None:
+    with Bench([uav(1, (3, 4, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        gcs.mav.param_set_send(1, 1, b"RTL_RETURN_ALT", 12.0, mav.MAV_PARAM_TYPE_REAL32)
+        wait_for(gcs, "PARAM_VALUE", where=lambda m: m.param_id == "RTL_RETURN_ALT")
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 6, geodetic(0, 0, 5)[2]) == 0
+        until(lambda: abs(bench.position()[2] - 5) < 0.3)
+        lat, lon, alt = geodetic(25, 4, 5)
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, 0, 0, float("nan"), lat, lon, alt) == 0
+        until(lambda: np.linalg.norm(bench.position() - (25, 4, 5)) < 0.3)
+        assert command(gcs, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH) == 0
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == RTL_MODE)
+        highest = [0.0]
+
+        def home() -> bool:
+            p = bench.position()
+            highest[0] = max(highest[0], p[2])
+            return np.linalg.norm(p - (3, 4, 0)) < 0.1
+        until(home, 40)
+        assert 11.5 < highest[0] < 12.5
+
+
+def upload(gcs: mavutil.mavfile, items: list[tuple[int, int, tuple[float, ...], tuple[float, float, float]]],
+           drop_first_request: bool = False) -> None:
+    gcs.mav.mission_count_send(1, 1, len(items), mav.MAV_MISSION_TYPE_MISSION)
+    dropped = False
+    while True:
+        m = wait_for(gcs, ["MISSION_REQUEST_INT", "MISSION_ACK"])
+        if m.get_type() == "MISSION_ACK":
+            assert m.type == mav.MAV_MISSION_ACCEPTED
+            return
+        if drop_first_request and not dropped:
+            dropped = True  # lose the answer: the vehicle asks again
+            continue
+        frame, cmd, params, (x, y, z) = items[m.seq]
+        gcs.mav.mission_item_int_send(1, 1, m.seq, frame, cmd, 0, 1, *params, int(x), int(y), z,
+                                      mav.MAV_MISSION_TYPE_MISSION)
+
+
+def test_mission_upload_download_and_flight_reach_every_item_once() -> None:
+    rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+
+    def at(x: float, y: float) -> tuple[float, float, float]:
+        lat, lon, _ = geodetic(x, y, 0)
+        return round(lat * 1e7), round(lon * 1e7), 0.0
+
+    items = [
+        (rel, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, float("nan")), (0, 0, 6)),
+        (rel, mav.MAV_CMD_DO_CHANGE_SPEED, (1, 8, -1, 0), (0, 0, 0)),
+        (rel, mav.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, float("nan")), (*at(15, 0)[:2], 8)),
+        (rel, mav.MAV_CMD_NAV_LOITER_TIME, (1.0, 0, 0, float("nan")), (*at(15, 15)[:2], 8)),
+        (rel, mav.MAV_CMD_NAV_LAND, (0, 0, 0, float("nan")), (*at(0, 15)[:2], 0)),
+    ]
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        upload(gcs, items, drop_first_request=True)
+        gcs.mav.mission_request_list_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
+        assert wait_for(gcs, "MISSION_COUNT").count == len(items)
+        gcs.mav.mission_request_int_send(1, 1, 2, mav.MAV_MISSION_TYPE_MISSION)
+        got = wait_for(gcs, "MISSION_ITEM_INT")
+        assert (got.seq, got.command, got.x, got.z) == (2, mav.MAV_CMD_NAV_WAYPOINT, items[2][3][0], 8)
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(gcs, mav.MAV_CMD_MISSION_START, 0, 0) == 0
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == MISSION_MODE)
+        reached = []
+        while len(reached) < len(items):
+            reached.append(wait_for(gcs, "MISSION_ITEM_REACHED", 60).seq)
+        assert reached == list(range(len(items)))
+        assert np.allclose(bench.position(), (0, 15, 0), atol=0.15)
+        assert bench.pilots.nav.cruise_mps[0] == 8.0
+        assert gcs.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5) is None
+        gcs.mav.mission_clear_all_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
+        assert wait_for(gcs, "MISSION_ACK").type == mav.MAV_MISSION_ACCEPTED
+        gcs.mav.mission_request_list_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
+        assert wait_for(gcs, "MISSION_COUNT").count == 0
+
+
+@pytest.mark.parametrize("gcs_key, answered", [(b"k" * 32, True), (None, False), (b"x" * 32, False)])
+def test_signing_rejects_unsigned_and_wrongly_signed_commands(gcs_key: bytes | None, answered: bool) -> None:
+    with Bench([uav(1, (0, 0, 0))], key=b"k" * 32) as bench:
+        gcs = bench.gcs(key=gcs_key)
+        if gcs_key in (None, b"k" * 32):
+            wait_for(gcs, "HEARTBEAT")  # the vehicle signs its frames: a keyless reader still decodes them
+        else:
+            until(lambda: gcs.recv_msg() is not None or gcs.last_address is not None)  # learn where it is
+        gcs.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.5)
+        assert (ack is not None) == answered
+        assert bool(bench.pilots.nav.armed[0]) == answered
+        if not answered:
+            assert bench.endpoints.counters()["rejected_signature"] >= 1
+
+
+def test_server_mode_answers_whoever_dials_in() -> None:
+    with Bench([uav(1, (0, 0, 0)), uav(2, (0, 5, 0))], select="1", server=True) as bench:
+        assert [v.sysid for v in bench.endpoints.vehicles] == [2]
+        gcs = bench.gcs(index=1)
+        assert wait_for(gcs, "HEARTBEAT").get_srcSystem() == 2
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, sysid=2) == 0
+
+
+def test_recharge_is_refused_away_from_a_station_and_restores_the_battery_on_one() -> None:
+    station = Station("pad", (10.0, 0.0, 0.0), 20.0, Source("t.xml", 1))
+    with Bench([uav(1, (0, 0, 0))], stations=[station]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        assert command(gcs, CMD_RECHARGE) == mav.MAV_RESULT_DENIED
+        with bench.lock:
+            bench.world.position[0, :2] = (10.2, 0.1)
+            bench.pilots.battery.charge[0] = 0.5
+        until(lambda: bench.pilots.nav.position[0, 0] > 10)
+        assert command(gcs, CMD_RECHARGE) == 0
+        until(lambda: bench.pilots.battery.charge[0] == 1.0, 10)
+
+
+def test_offboard_velocity_and_global_position_targets_and_hold() -> None:
+    with Bench([uav(1, (0, 0, 10))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)  # starts airborne
+        velocity_only = 0b110111000111
+        gcs.mav.set_position_target_local_ned_send(0, 1, 1, mav.MAV_FRAME_LOCAL_NED, velocity_only, 0, 0, 0,
+                                                   2.0, 0, 0, 0, 0, 0, 0, 0)  # 2 m/s north
+        gcs.mav.set_mode_send(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD_MODE)
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == OFFBOARD_MODE)
+        until(lambda: bench.position()[1] > 5)
+        assert abs(bench.position()[0]) < 0.2
+        lat, lon, alt = geodetic(-5, 0, 12)
+        position_only = 0b110111111000
+        gcs.mav.set_position_target_global_int_send(0, 1, 1, mav.MAV_FRAME_GLOBAL_INT, position_only,
+                                                    round(lat * 1e7), round(lon * 1e7), alt, 0, 0, 0, 0, 0, 0, 0, 0)
+        until(lambda: np.linalg.norm(bench.position() - (-5, 0, 12)) < 0.3)
+        gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3,
+                                  0, 0, 0, 0)  # AUTO.LOITER: hold
+        assert wait_for(gcs, "COMMAND_ACK").result == 0
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == HOLD_MODE)
