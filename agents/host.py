@@ -26,7 +26,8 @@ from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
 from utsim import messages, participant, scenario, zconfig
-from utsim.clock import DEFAULT_STEP_NS
+from utsim.stats import StageTimer
+from utsim.clock import DEFAULT_STEP_NS, TickGuard
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import WireError
 from utsim.keys import Keys, check_name
@@ -57,6 +58,8 @@ class AgentHostConfig:
     """Which UAVs are MAVLink vehicles, and where they send (default: none)."""
     mavlink_ports_file: str | None = None
     """Write the MAVLink endpoints (JSON) here once they are open (`utsim run` reads it)."""
+    stats_path: str | None = None
+    """Where to write the per-stage timing of the tick loop (JSON) at the end."""
 
 
 class AgentHost:
@@ -77,6 +80,7 @@ class AgentHost:
         self.was_answered = False
         """Whether the last frame handled listed this host in `answered`."""
         self.ticks_served = 0
+        self.timer = StageTimer()
 
     def serve(self) -> int:
         """Handle frames until RunEnd; returns the exit code."""
@@ -93,6 +97,7 @@ class AgentHost:
                          int(self.autopilots.received.counts.sum()))
                 if self.endpoints:
                     log.info("mavlink: %s", self.endpoints.counters())
+                self.timer.write(self.config.stats_path)
                 return EXIT_OK
             assert isinstance(incoming, FrameArrived)
             self.handle(incoming.payload)
@@ -104,15 +109,24 @@ class AgentHost:
         except WireError as exc:
             log.warning("ignoring malformed state frame: %s", exc)
             return
-        if self.last_tick is not None and frame.tick <= self.last_tick:
-            log.warning("ignoring state frame %d: already at tick %d", frame.tick, self.last_tick)
+        guard = self.link.guard
+        refused = guard.frame(frame.tick, frame.sim_time_ns, frame.step_ns, frame.lockstep, frame.ids) if guard else (
+            f"already at tick {self.last_tick}" if self.last_tick is not None and frame.tick <= self.last_tick
+            else None)
+        if refused:
+            log.warning("ignoring state frame %d: %s", frame.tick, refused)
             return
-        for batch in self._deliveries(frame):
+        self.timer.tick()
+        with self.timer.stage("wait"):
+            batches = self._deliveries(frame)
+        for batch in batches:
             self.autopilots.receive(batch)
         observation = self.rows.observe(frame, self.step_ns)
         if self.endpoints:
-            self.endpoints.poll()  # commands act on the state of the previous tick
-        command = self.autopilots.step(observation)
+            with self.timer.stage("mavlink"):
+                self.endpoints.poll()  # commands act on the state of the previous tick
+        with self.timer.stage("control"):
+            command = self.autopilots.step(observation)
         if self.endpoints:
             self.endpoints.stream(frame.sim_time_ns)
             for sysid, frames_in, frames_out in self.endpoints.frames():
@@ -120,9 +134,10 @@ class AgentHost:
                     self.link.publish_mavlink(sysid, "in", frames_in, frame.sim_time_ns)
                 if frames_out:
                     self.link.publish_mavlink(sysid, "out", frames_out, frame.sim_time_ns)
-        self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
-                                             command.flags, command.battery, command.transmissions),
-                          frame.sim_time_ns)
+        with self.timer.stage("publish"):
+            self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
+                                                 command.flags, command.battery, command.transmissions),
+                              frame.sim_time_ns)
         self.was_answered = self.me in frame.answered
         self.last_tick = frame.tick
         self.ticks_served += 1
@@ -174,7 +189,8 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
             if config.mavlink_ports_file:
                 Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
         deliveries = Deliveries()
-        link = HostLink(session, keys, config.name, deliveries)
+        guard = TickGuard(reply.step_ns, len(loaded.uavs))
+        link = HostLink(session, keys, config.name, deliveries, guard)
         if endpoints is not None:
             link.subscribe_mavlink(endpoints.inject)
         link.declare_alive()

@@ -16,6 +16,7 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from agents.deliveries import MEDIUM_ROLE, Deliveries
+from utsim.clock import TickGuard
 from utsim import messages, participant, zconfig
 from utsim.errors import UtsimError
 from utsim.keys import Keys
@@ -48,8 +49,10 @@ class HostLink:
     world sends after admitting the host is missed.
     """
 
-    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries) -> None:
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries,
+                 guard: TickGuard | None = None) -> None:
         self.session = session
+        self.guard = guard
         self.keys = keys
         self.name = name
         self.deliveries = deliveries
@@ -122,6 +125,10 @@ class HostLink:
             end = messages.parse(messages.RunEnd, sample.payload.to_bytes())
         except UtsimError as exc:
             log.warning("ignoring malformed RunEnd: %s", exc)
+            return
+        refused = self.guard.end(end.tick, end.sim_time_ns, end.reason) if self.guard else None
+        if refused:
+            log.warning("ignoring a RunEnd that does not fit the run: %s", refused)
             return
         self.incoming.put(RunEnded(end))
         self.deliveries.close()

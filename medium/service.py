@@ -25,6 +25,7 @@ from medium.channel import Channel
 from medium.range import ReachModel
 from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
+from utsim.clock import TickGuard, s_to_ns
 from utsim.stats import StageTimer
 from utsim.errors import UtsimError, WireError
 from utsim.keys import Keys, check_name
@@ -80,6 +81,7 @@ class Medium:
         self._last_tick: int | None = None
         self.ticks_handled = 0
         self.timer = StageTimer()
+        self._guard = TickGuard(s_to_ns(scenario.step_s), len(scenario.uavs))
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
 
@@ -132,6 +134,11 @@ class Medium:
                 except queue.Empty:
                     continue
                 if isinstance(item, _End):
+                    end = item.run_end
+                    refused = self._guard.end(end.tick, end.sim_time_ns, end.reason)
+                    if refused:
+                        self._drops.drop(self._keys.end, refused)
+                        continue
                     log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
                              self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,
                              self._drops.total)
@@ -148,8 +155,9 @@ class Medium:
 
     def handle(self, frame: StateFrame) -> TickOutput | None:
         """Deliver the transmissions due on `frame` and publish the tick's answers."""
-        if self._last_tick is not None and frame.tick <= self._last_tick:
-            log.debug("ignoring frame %d: tick %d already handled", frame.tick, self._last_tick)
+        refused = self._guard.frame(frame.tick, frame.sim_time_ns, frame.step_ns, frame.lockstep, frame.ids)
+        if refused:
+            self._drops.drop(self._keys.state, refused)
             return None
         self._last_tick = frame.tick
         answered = sorted({p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")})

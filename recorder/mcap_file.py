@@ -4,12 +4,15 @@ Chunked (about 1 MB a chunk), ZSTD-compressed, with every index and the summary.
 One channel per zenoh key, registered the first time the key is seen, with the
 protobuf schema of its message type (one schema per type); a key that later claims
 another type is refused. Written chunks reach the OS at once (:class:`WriteThroughFile`),
-so a recording whose process is killed stays readable up to its last whole chunk.
+and a chunk is closed at least every FLUSH_INTERVAL_S of wall time, so a recording
+whose process is killed stays readable up to its last whole chunk, at most about a
+second behind.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import IO, Any, cast
 
@@ -19,6 +22,8 @@ from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set
 from utsim.errors import UtsimError
 
 CHUNK_SIZE_BYTES = 1024 * 1024
+FLUSH_INTERVAL_S = 1.0
+"""Longest wall time a written message may wait in an open chunk."""
 SCENARIO_MEDIA_TYPE = "application/xml"
 
 
@@ -77,6 +82,7 @@ class McapRecording:
         self._sequence: dict[int, int] = {}
         self._finished = False
         self.messages_written = 0
+        self._flushed_at = time.monotonic()
 
     @classmethod
     def create(cls, path: str | os.PathLike[str], *, chunk_size: int = CHUNK_SIZE_BYTES,
@@ -117,6 +123,10 @@ class McapRecording:
         self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
                                  publish_time=publish_time_ns, sequence=sequence)
         self.messages_written += 1
+        now = time.monotonic()
+        if now - self._flushed_at >= FLUSH_INTERVAL_S:
+            self._writer.flush()
+            self._flushed_at = now
 
     def finish(self) -> None:
         """Write the last chunk, the indexes and the summary; close the file if owned."""

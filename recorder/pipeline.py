@@ -28,6 +28,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
+from utsim.recording import decode
+from utsim.clock import TickGuard
 from utsim.stats import StageTimer
 from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
@@ -93,7 +95,8 @@ class Pipeline:
 
     def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
                  end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
-                 overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES) -> None:
+                 overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES,
+                 guard: TickGuard | None = None) -> None:
         self._recording = recording
         self._visual = visual
         self._overflow = overflow
@@ -104,6 +107,7 @@ class Pipeline:
         self.visual_written = 0
         self.visual_skipped = 0
         self.timer = StageTimer()
+        self.guard = guard
         self._keys = keys
         self._self = f"recorder/{name}"
         self._publish_step = publish_step
@@ -163,6 +167,18 @@ class Pipeline:
         try:
             tick, second = _header(item.payload)
             run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
+            if run_end is None:
+                with self.timer.stage("check"):
+                    decoded = decode(type_name, item.payload)  # a sample that does not decode whole is not recorded
+                if type_name == STATE_FRAME and self.guard is not None:
+                    f = cast(StateFrame, decoded)
+                    refused = self.guard.frame(f.tick, f.sim_time_ns, f.step_ns, f.lockstep, f.ids)
+                    if refused:
+                        raise WireError(refused)
+            elif self.guard is not None:
+                refused = self.guard.end(run_end.tick, run_end.sim_time_ns, run_end.reason)
+                if refused:
+                    raise WireError(refused)
         except WireError as exc:
             self._drops.drop(item.key, exc)
             return

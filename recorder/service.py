@@ -27,6 +27,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import zenoh
 
+from utsim.clock import TickGuard
 from utsim.garbage import DropCounter
 from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
@@ -95,7 +96,8 @@ class Recorder:
     """The recorder's zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: RecorderConfig,
-                 recording: McapRecording, visual: VisualLayer | None = None) -> None:
+                 recording: McapRecording, visual: VisualLayer | None = None,
+                 guard: TickGuard | None = None) -> None:
         self._session = session
         self._keys = keys
         self._config = config
@@ -106,6 +108,7 @@ class Recorder:
         self._drops = DropCounter(log)
         self._overflow = DropCounter(log)
         self._visual = visual
+        self._guard = guard
         self._step_pub: zenoh.Publisher | None = None
         self.outcome: Outcome | None = None
         self._failure: Exception | None = None
@@ -147,7 +150,7 @@ class Recorder:
         self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
                             self._config.end_timeout_s, self._drops, visual=self._visual,
-                            overflow=self._overflow)
+                            overflow=self._overflow, guard=self._guard)
         halt = threading.Event()
         done = threading.Event()
         writer = threading.Thread(target=self._write, args=(pipeline, halt, done), name="recorder-writer",
@@ -228,7 +231,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
-            recorder = Recorder(session, keys, config, recording, _visual_layer(config, reply))
+            guard = TickGuard(reply.step_ns, len(loads(bytes(reply.scenario_xml), "scenario.xml").uavs))
+            recorder = Recorder(session, keys, config, recording, _visual_layer(config, reply), guard)
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
         except KeyboardInterrupt:

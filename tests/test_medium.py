@@ -309,7 +309,8 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         world.put(keys.state, frame(tick + 1, lockstep=False).encode(), (tick + 1) * 20_000_000)
         assert answers(tick + 1, hosts=2)[0].msg_ids.size == 0
 
-        world.put(keys.end, RunEnd(tick=tick + 1, reason="until").SerializeToString(), (tick + 1) * 20_000_000)
+        world.put(keys.end, RunEnd(tick=tick + 1, sim_time_ns=(tick + 1) * 20_000_000, reason="until").SerializeToString(),
+                  (tick + 1) * 20_000_000)
         assert service.exit_code() == 0
     finally:
         service.close()

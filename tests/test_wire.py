@@ -108,3 +108,10 @@ def test_medium_step_outcome_breakdown_round_trips_and_old_steps_read_as_zero() 
     assert back.faded.tolist() == [2] and back.congested.tolist() == [1]
     old = full.encode().split(wire.packed_uint(10, full.faded))[0]  # what a reader before fields 10-11 wrote
     assert MediumStep.decode(old).faded.tolist() == [0]
+
+
+@pytest.mark.parametrize("decoder", [AgentStep.decode, DeliveryBatch.decode])
+def test_a_message_field_sent_as_a_huge_varint_is_refused(decoder: object) -> None:
+    field = 7 if decoder == AgentStep.decode else 5
+    with pytest.raises(WireError, match="length-delimited"):
+        decoder(wire.uint_field(field, 2**62))  # type: ignore[operator]

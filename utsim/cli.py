@@ -139,7 +139,7 @@ def _cmd_agents(args: argparse.Namespace) -> int:
     index, count = args.share or (0, 0)
     config = AgentHostConfig(run_id=args.run_id, name=args.name, share_index=index, share_count=count,
                              join_timeout_s=args.join_timeout, mavlink=_mavlink_config(args),
-                             mavlink_ports_file=args.mavlink_ports_file)
+                             mavlink_ports_file=args.mavlink_ports_file, stats_path=args.stats)
     return agents_main(config, zconfig.options_from_args(args))
 
 

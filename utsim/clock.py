@@ -17,7 +17,7 @@ from __future__ import annotations
 import threading
 import time
 from collections.abc import Iterable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
 
@@ -95,3 +95,37 @@ class Inbox(Generic[T]):
         with self._cond:
             for key in [k for k in self._items if k[1] <= tick]:
                 del self._items[key]
+
+
+class TickGuard:
+    """Accepts the world's frames and run end only when they continue the run consistently.
+
+    Bytes from anywhere can parse as protobuf; a frame or RunEnd is believed only if its
+    step and sim time agree with the run's, it carries every UAV, and its tick follows
+    the last one (in lockstep, exactly). Each check returns None, or why it was refused.
+    """
+
+    def __init__(self, step_ns: int, uavs: int) -> None:
+        self.step_ns = step_ns
+        self.uavs = uavs
+        self.last_tick: int | None = None
+
+    def frame(self, tick: int, sim_time_ns: int, step_ns: int, lockstep: bool, ids: Any) -> str | None:
+        if step_ns != self.step_ns or sim_time_ns != tick * self.step_ns:
+            return f"frame {tick}: step {step_ns} ns and sim time {sim_time_ns} ns do not fit the run's {self.step_ns} ns"
+        if len(ids) != self.uavs or (self.uavs and (int(ids[0]) != 1 or int(ids[-1]) != self.uavs)):
+            return f"frame {tick}: {len(ids)} UAV rows, the run has {self.uavs}"
+        if self.last_tick is not None:
+            if tick <= self.last_tick:
+                return f"frame {tick}: already at tick {self.last_tick}"
+            if lockstep and tick != self.last_tick + 1:
+                return f"frame {tick}: lockstep frames follow one another, expected {self.last_tick + 1}"
+        self.last_tick = tick
+        return None
+
+    def end(self, tick: int, sim_time_ns: int, reason: str) -> str | None:
+        if not reason or sim_time_ns != tick * self.step_ns:
+            return f"run end at tick {tick}: no reason, or sim time {sim_time_ns} ns does not fit the run's step"
+        if self.last_tick is not None and not self.last_tick <= tick <= self.last_tick + 1:
+            return f"run end at tick {tick}: the last frame was tick {self.last_tick}"
+        return None

@@ -172,7 +172,7 @@ class AgentStep:
                 case 4: force = wire.as_floats(value)
                 case 5: flags = wire.as_uints(value)
                 case 6: battery = wire.as_floats(value)
-                case 7: tx.append(parse(pb.UavMessage, bytes(value)))  # type: ignore[arg-type]
+                case 7: tx.append(parse(pb.UavMessage, wire.as_bytes(value)))
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
@@ -287,7 +287,7 @@ class DeliveryBatch:
                 case 2: host = wire.as_str(value)
                 case 3: receivers = wire.as_uints(value)
                 case 4: index = wire.as_uints(value)
-                case 5: messages.append(parse(pb.UavMessage, bytes(value)))  # type: ignore[arg-type]
+                case 5: messages.append(parse(pb.UavMessage, wire.as_bytes(value)))
         if receivers.size != index.size:
             raise WireError(f"DeliveryBatch has {receivers.size} receivers but {index.size} message indexes")
         if index.size and int(index.max()) >= len(messages):

@@ -16,6 +16,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     collided: set[int] = set()
     lost_participants: list[str] = []
     sent: Counter[str] = Counter()
+    transmitted: set[int] = set()
+    handled: set[int] = set()
     delivered = dropped = faded = congested = 0
     end_reason = ""
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
@@ -30,12 +32,14 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
         elif record.type_name == "AgentStep":
             for tx in record.decode().transmissions:
                 sent[KIND_NAMES.get(tx.kind, "unknown")] += 1
+                transmitted.add(tx.msg_id)
         elif record.type_name == "MediumStep":
             step = record.decode()
             delivered += int(step.delivered.sum())
             dropped += int(step.dropped.sum())
             faded += int(step.faded.sum())
             congested += int(step.congested.sum())
+            handled.update(step.msg_ids.tolist())
         elif record.type_name == "RunEnd":
             end_reason = record.decode().reason
     frame = last_frame.decode() if last_frame else None
@@ -57,6 +61,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             "dropped": dropped,
             "faded": faded,
             "congested": congested,
+            "lost": len(transmitted - handled),
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
         "final_positions": {int(i): [round(float(v), 3) for v in p]

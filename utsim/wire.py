@@ -197,6 +197,13 @@ def as_uints(value: int | memoryview) -> np.ndarray:
     return _decode_varints(value)
 
 
+def as_bytes(value: int | memoryview) -> bytes:
+    """A length-delimited field's value (an embedded message, bytes)."""
+    if not isinstance(value, memoryview):
+        raise WireError("expected a length-delimited field")
+    return bytes(value)
+
+
 def as_str(value: int | memoryview) -> str:
     if not isinstance(value, memoryview):
         raise WireError("expected a string field")

@@ -26,7 +26,7 @@ from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltit
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
 from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station, Uav, UavType,
                                   Vec, Weather)
-from utsim.scenario.xmlread import XSI_TYPE, Reader, children, local, parse_xml
+from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")
 MOVING_SHAPES = {"Cube": "Cube", "Cylinder": "Cylinder", "Sphere": "Sphere", "Bird": "Sphere"}

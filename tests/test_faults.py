@@ -1,0 +1,149 @@
+"""Faults: the medium killed and restarted, the recorder killed, garbage on every key."""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from conftest import BASIC, ROOT, processes_mentioning, utsim
+from utsim.keys import Keys
+from utsim.messages import EventKind, StateFrame
+from utsim.recording import decoded
+from utsim.summary import summarize
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
+
+
+def start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with open(log, "wb") as stream:
+        return subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdout=stream,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not path.exists() or path.read_text(errors="replace").count(text) < count:
+        assert time.monotonic() < deadline, f"{text!r} never appeared in {path}"
+        time.sleep(0.05)
+
+
+def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_path: Path,
+                                                                         no_orphans: list[str]) -> None:
+    run_id = "medium-restart"
+    no_orphans.append(run_id)
+    world_ep = loopback_endpoint(free_port())
+    world_log = tmp_path / "world.log"
+    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "4",
+                   "--expect", "agents", "--expect", "medium", "--expect", "recorder"], world_log)
+    medium_args = ["medium", "--run-id", run_id, "--connect", world_ep]
+    others = [start(medium_args, tmp_path / "medium-1.log"),
+              start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
+              start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
+                    tmp_path / "recorder.log")]
+    try:
+        wait_for(world_log, "joined", 3)
+        time.sleep(1.5)  # let the run go a few simulated seconds past the first periodic broadcast
+        others[0].send_signal(signal.SIGKILL)
+        others[0].wait()
+        wait_for(world_log, "medium/medium lost")
+        time.sleep(2.0)  # messages sent while no medium runs
+        others.append(start(medium_args, tmp_path / "medium-2.log"))
+        assert world.wait(120) == 0
+        assert all(p.wait(30) == 0 for p in others[1:])
+    finally:
+        for p in [world, *others]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    events = [e for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events]
+    medium_events = [(e.kind, e.other) for e in events if e.other == "medium/medium"]
+    assert medium_events == [(EventKind.EVENT_PARTICIPANT_JOINED, "medium/medium"),
+                             (EventKind.EVENT_PARTICIPANT_LOST, "medium/medium"),
+                             (EventKind.EVENT_PARTICIPANT_JOINED, "medium/medium")]
+    summary = summarize(tmp_path / "run.mcap", 1.0)
+    assert summary["messages"]["lost"] > 0
+    assert summary["messages"]["delivered"] > 0  # before the kill and after the restart
+
+
+def test_a_killed_recorder_fails_the_run_and_its_file_is_recovered(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = "recorder-killed"
+    no_orphans.append(run_id)
+    proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path / "out"),
+                             "--run-id", run_id, "--speed", "2"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    wait_for(tmp_path / "out" / "logs" / "world.log", "joined", 3)
+    time.sleep(3.0)  # a few chunks' worth of wall time recorded
+    recorders = [p for p in processes_mentioning(run_id) if "recorder" in p.cmdline()]
+    assert len(recorders) == 1
+    os.kill(recorders[0].pid, signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1 and "recorder exited with code -9" in err
+    fixed = tmp_path / "fixed.mcap"
+    result = utsim(["recover", str(tmp_path / "out" / "run.mcap"), "--out", str(fixed)], timeout_s=60)
+    assert result.returncode == 0, result.stderr
+    frames = [f for _, f in decoded(fixed, "StateFrame")]
+    assert len(frames) > 50 and [f.tick for f in frames] == sorted(f.tick for f in frames)
+
+
+def _garbage(rng: random.Random) -> list[bytes]:
+    good = StateFrame(3, 60_000_000, 20_000_000, True, (), np.arange(1, 4, dtype=np.uint32),
+                      np.zeros((3, 3), np.float32), np.zeros((3, 3), np.float32), np.ones(3, np.uint32),
+                      np.ones(3, np.float32)).encode()
+    nan = StateFrame(3, 60_000_000, 20_000_000, True, (), np.arange(1, 4, dtype=np.uint32),
+                     np.full((3, 3), np.nan, np.float32), np.full((3, 3), np.inf, np.float32),
+                     np.ones(3, np.uint32), np.ones(3, np.float32)).encode()
+    return [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))) for _ in range(20)] + [
+        b"", good[: len(good) // 2], good + b"\xff\xff", good[:-3], b"\x0a\xff\xff\xff\xff\x0f" + bytes(50), nan,
+        bytes(200_000), b"\x08" + b"\xff" * 11]
+
+
+def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path: Path,
+                                                                       no_orphans: list[str]) -> None:
+    run_id = "garbage-run"
+    no_orphans.append(run_id)
+    reference = utsim(["run", str(BASIC), "--out", str(tmp_path / "ref"), "--run-id", "garbage-ref"])
+    assert reference.returncode == 0, reference.stderr
+    world_ep = loopback_endpoint(free_port())
+    world_log = tmp_path / "world.log"
+    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--expect", "agents",
+                   "--expect", "medium", "--expect", "recorder", "--timeout", "10"], world_log)
+    others = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
+              start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
+              start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
+                    tmp_path / "recorder.log")]
+    keys = Keys(run_id)
+    targets = [keys.state, keys.events, keys.end, keys.step("agents", "agents"), keys.step("medium", "medium"),
+               keys.step("recorder", "recorder"), keys.deliveries("medium", "agents"), keys.step("agents", "rogue")]
+    rng = random.Random(7)
+    session = open_session(ZenohOptions(connect=(world_ep,)))
+    try:
+        wait_for(world_log, "joined", 3)
+        for _ in range(5):
+            for key in targets:
+                for payload in _garbage(rng):
+                    session.put(key, payload, attachment=rng.randbytes(rng.choice([0, 3, 8])) or None)
+            for reply in session.get(keys.join, payload=rng.randbytes(40), timeout=2.0):
+                assert reply.ok is not None  # the world answers garbage joins with a refusal
+        assert world.wait(120) == 0 and all(p.wait(30) == 0 for p in others)
+    finally:
+        session.close()
+        for p in [world, *others]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    logs = "".join((tmp_path / f).read_text() for f in ("world.log", "medium.log", "agents.log", "recorder.log"))
+    assert "dropped" in logs and "Traceback" not in logs
+    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
+    *_, (_, ref) = decoded(tmp_path / "ref" / "run.mcap", "StateFrame")
+    np.testing.assert_allclose(last.position, ref.position, atol=0.5)
+    summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
+    assert summary["collided"] == 0
+    assert zenoh  # the rogue peer above is a plain zenoh session

@@ -1,0 +1,124 @@
+"""`utsim bench`: the full pipeline on a generated third-paper-scenario fleet, measured.
+
+World, medium, agent host(s) and recorder run as separate processes over zenoh, in
+lockstep, with recording on, exactly as `utsim run` runs them. The last line printed is
+one JSON object: throughput (sim seconds per wall second while ticking), per-process CPU
+and peak memory (sampled), each service's per-tick stage costs, message and delivery
+rates, and recording size.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import psutil
+
+from utsim.errors import RunError
+from utsim.run import Child, RunOptions, run
+from utsim.scenario import dumps
+from utsim.scenario.generate import density_area_m, random_scenario
+
+SAMPLE_S = 0.25
+
+
+class _Sampler:
+    """Peak RSS and CPU time of each child process, sampled while the run goes."""
+
+    def __init__(self) -> None:
+        self.peak_rss: dict[str, int] = {}
+        self.cpu_s: dict[str, float] = {}
+        self._procs: dict[int, psutil.Process] = {}
+        self._last = 0.0
+
+    def __call__(self, children: list[Child]) -> None:
+        now = time.monotonic()
+        if now - self._last < SAMPLE_S:
+            return
+        self._last = now
+        for child in children:
+            try:
+                proc = self._procs.setdefault(child.process.pid, psutil.Process(child.process.pid))
+                with proc.oneshot():
+                    rss = proc.memory_info().rss
+                    times = proc.cpu_times()
+            except psutil.Error:
+                continue
+            self.peak_rss[child.role] = max(self.peak_rss.get(child.role, 0), rss)
+            self.cpu_s[child.role] = times.user + times.system
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {psutil.virtual_memory().total / 2**30:.0f} GiB"
+
+
+def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agent_hosts: int = 1,
+          seed: int = 1, out_dir: str | None = None) -> dict[str, Any]:
+    """Run the benchmark and return its figures (see the module docstring)."""
+    area = area_m if area_m is not None else max(density_area_m(uavs), 100.0)
+    workdir = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix=f"utsim-bench-{uavs}-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    scenario_path = workdir / "scenario.xml"
+    scenario_path.write_bytes(dumps(random_scenario(uavs, area, 50.0, seed, period_s=1.0)))
+    sampler = _Sampler()
+    started = time.monotonic()
+    code = run(RunOptions(str(scenario_path), str(workdir), until_s=duration_s, agent_hosts=agent_hosts,
+                          log_level="WARNING", run_id=f"bench-{uavs}-{os.getpid()}"), watch=sampler)
+    total_wall = time.monotonic() - started
+    if code != 0:
+        raise RunError(f"the benchmark run failed (exit {code}); logs in {workdir / 'logs'}")
+    summary = json.loads((workdir / "summary.json").read_text())
+    stages: dict[str, float] = {}
+    ticking = total_wall
+    for path in sorted((workdir / "logs").glob("*.stats.json")):
+        role = path.name.removesuffix(".stats.json")
+        stats = json.loads(path.read_text())
+        for stage, ms in stats["ms_per_tick"].items():
+            stages[f"{role}.{stage}"] = ms
+        if role == "world" and stats["ticking_wall_s"]:
+            ticking = stats["ticking_wall_s"]
+    sim_s = summary["sim_time_s"]
+    mcap = workdir / "run.mcap"
+    messages = summary["messages"]
+    return {
+        "uavs": uavs,
+        "area_m": round(area, 1),
+        "agent_hosts": agent_hosts,
+        "sim_s": sim_s,
+        "wall_s": round(ticking, 3),
+        "wall_s_with_startup": round(total_wall, 3),
+        "realtime_factor": round(sim_s / ticking, 3) if ticking else None,
+        "peak_rss_mb_total": round(sum(sampler.peak_rss.values()) / 2**20, 1),
+        "processes": {role: {"cpu_s": round(sampler.cpu_s.get(role, 0.0), 2),
+                             "peak_rss_mb": round(sampler.peak_rss.get(role, 0) / 2**20, 1)}
+                      for role in sampler.peak_rss},
+        "stage_ms_per_tick": stages,
+        "messages_per_s": round(messages["sent"] / ticking, 1) if ticking else None,
+        "deliveries_per_s": round(messages["delivered"] / ticking, 1) if ticking else None,
+        "mcap_bytes_per_sim_s": round(mcap.stat().st_size / sim_s) if sim_s else None,
+        "collided": summary["collided"],
+        "machine": machine(),
+        "out_dir": str(workdir),
+    }
+
+
+def main(uavs: int, duration_s: float, area_m: float | None, agent_hosts: int, seed: int,
+         out_dir: str | None) -> int:
+    result = bench(uavs, duration_s, area_m, agent_hosts, seed, out_dir)
+    print(json.dumps(result))
+    return 0
+
+
