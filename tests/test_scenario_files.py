@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +46,7 @@ def test_city_uses_the_catalogue_beside_it_and_everything_in_the_environment() -
     assert types["courier"].radius_m == pytest.approx(0.4)
     courier2 = next(u for u in city.uavs if u.name == "courier 2")
     assert courier2.type.mass_kg == 4.2 and courier2.type.name == "courier"
-    assert {s.name for s in city.stations} == {"depot", "hospital"}
+    assert {s.name for s in city.stations} == {"depot", "hospital", "airfield"}
     assert [s.kind for s in city.radio_sites] == ["groundStation", "satellite"]
     assert city.weather.wind_mps == (3.0, 0.5, 0.0) and city.weather.rain_mm_per_h == 2.5
     birds = [o for o in city.objects if o.moving]
@@ -91,7 +92,7 @@ def test_utsim_check_describes_a_scenario() -> None:
     result = utsim(["check", "scenarios/city/city.xml"], timeout_s=60)
     assert result.returncode == 0, result.stderr
     line = result.stdout.strip()
-    assert "\n" not in line and "4 UAVs" in line and "2 stations" in line and "Estimated duration" in line
+    assert "\n" not in line and "4 UAVs" in line and "3 stations" in line and "Estimated duration" in line
 
 
 def test_utsim_check_rejects_a_bad_scenario(tmp_path: Path) -> None:
@@ -116,3 +117,14 @@ def test_generated_third_scenario(tmp_path: Path) -> None:
     assert gaps.min() > 2 * scenario.uavs[0].type.radius_m
     assert dumps(random_scenario(300, 1000, 50, 4)) == out.read_bytes()  # same seed, same file
     assert dumps(random_scenario(300, 1000, 50, 5)) != out.read_bytes()
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
+def test_every_shipped_scenario_runs(path: Path, tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = f"shipped-{path.stem}"
+    no_orphans.append(run_id)
+    result = utsim(["run", str(path), "--out", str(tmp_path), "--until", "8", "--run-id", run_id])
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["uavs"] == len(load(path).uavs) and summary["collided"] == 0
+    assert summary["sim_time_s"] == pytest.approx(8.0) or summary["end_reason"] == "all UAVs done"

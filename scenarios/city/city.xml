@@ -42,6 +42,11 @@
     <name>hospital</name>
     <chargeTime>60</chargeTime>
   </objectState>
+  <objectState xsi:type="stationObjectState">
+    <position><x>200</x> <y>0</y> <z>-250</z></position>
+    <name>airfield</name>
+    <chargeTime>300</chargeTime>
+  </objectState>
   <objectState xsi:type="groundStationObjectState">
     <position><x>0</x> <y>5</y> <z>-250</z></position>
     <name>control tower</name>
@@ -148,8 +153,9 @@
       <string>setSpeed 16</string>
       <string>gotoStation hospital</string>
       <string>recharge</string>
-      <string>takeoff 80</string>
-      <string>gotoStation depot</string>
+      <string>takeoff 75</string>
+      <string>move x-100 y75 z-200</string>
+      <string>land</string>
     </cmdList>
   </objectState>
   <objectState xsi:type="uavObjectState">
@@ -162,8 +168,7 @@
       <string>move x250 y120 z250</string>
       <string>move x-250 y120 z250</string>
       <string>move x-250 y120 z-250</string>
-      <string>move x200 y120 z-250</string>
-      <string>land</string>
+      <string>gotoStation airfield</string>
       <string>refuel</string>
     </cmdList>
   </objectState>
