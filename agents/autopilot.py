@@ -29,6 +29,8 @@ from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.received import ReceivedTable
 from agents.rows import Observation
+from pymavlink.dialects.v20 import common as mav
+
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY
@@ -102,6 +104,18 @@ class Autopilots:
     @property
     def ids(self) -> np.ndarray:
         return self.fleet.ids
+
+    def command_events(self) -> list[messages.Event]:
+        """Every command the autopilots handled since the last call, as EVENT_COMMAND events (in order)."""
+        journal, self.handler.journal = self.handler.journal, []
+        out = []
+        for row, command, result, driver, note in journal:
+            what = note or _enum_name(mav.enums["MAV_CMD"], command, "MAV_CMD_")
+            out.append(messages.Event(kind=messages.EventKind.EVENT_COMMAND, uav=int(self.fleet.ids[row]),
+                                      uav_name=self.fleet.names[row] if self.fleet.names else "",
+                                      other=Driver(driver).name.lower(),
+                                      detail=f"{what}: {_enum_name(mav.enums['MAV_RESULT'], result, 'MAV_RESULT_')}"))
+        return out
 
     def receive(self, batch: messages.DeliveryBatch) -> None:
         """Take in messages the medium delivered to this host's UAVs."""
@@ -218,3 +232,9 @@ class Autopilots:
             desired[velocity] = nav.velocity_target[velocity]
         desired[~np.isin(nav.mode, POSITION_MODES) & ~land & ~velocity] = 0.0
         return desired
+
+
+def _enum_name(enum: dict[int, object], value: int, prefix: str) -> str:
+    entry = enum.get(value)
+    name = getattr(entry, "name", None)
+    return str(name).removeprefix(prefix) if name else str(value)

@@ -97,13 +97,15 @@ class CommandHandler:
         self.on_emergency: Callable[[int, str], None] | None = None
         self.driver = Driver.OPERATOR
         """Who sent the command being handled."""
+        self.journal: list[tuple[int, int, int, int, str]] = []
+        """(row, MAV_CMD, MAV_RESULT, driver, note) of every command handled since the host last drained it."""
         self.counts: dict[int, int] = {}
         """Commands handled, by MAV_RESULT."""
 
     # -- entry points ------------------------------------------------------------------------
 
-    def handle(self, row: int, cmd: Cmd, driver: Driver = Driver.OPERATOR) -> int:
-        """Apply `cmd` to UAV `row`; returns the MAV_RESULT. `driver` says who sent it."""
+    def handle(self, row: int, cmd: Cmd, driver: Driver = Driver.OPERATOR, note: str = "") -> int:
+        """Apply `cmd` to UAV `row`; returns the MAV_RESULT. `driver` says who sent it, `note` what for."""
         method = self._table().get(cmd.command)
         self.driver = driver
         if method is None:
@@ -121,6 +123,7 @@ class CommandHandler:
             if not started:
                 nav.driver[row] = driver
         self.counts[result] = self.counts.get(result, 0) + 1
+        self.journal.append((row, cmd.command, result, int(driver), note))
         if result != ACCEPTED:
             log.info("uav %d: command %d -> result %d", self.uid(row), cmd.command, result)
         return result

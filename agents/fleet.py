@@ -32,6 +32,8 @@ class Fleet:
     battery_wh: np.ndarray      # (N,) float64 watt-hours
     hover_power_w: np.ndarray   # (N,) float64 watts drawn while hovering
     priority: np.ndarray        # (N,) uint32 message priority of the type
+    names: tuple[str, ...] = ()
+    """The UAVs' names, in row order (empty when built without them)."""
 
     @property
     def size(self) -> int:
@@ -60,6 +62,7 @@ class Fleet:
             battery_wh=col(lambda t: t.battery_wh, np.float64),
             hover_power_w=col(lambda t: t.hover_power_w, np.float64),
             priority=col(lambda t: t.priority, np.uint32),
+            names=tuple(u.name for u in ordered),
         )
 
 

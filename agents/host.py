@@ -137,7 +137,7 @@ class AgentHost:
         with self.timer.stage("publish"):
             self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
                                                  command.flags, command.battery, command.transmissions),
-                              frame.sim_time_ns)
+                              frame.sim_time_ns, self.autopilots.command_events())
         self.was_answered = self.me in frame.answered
         self.last_tick = frame.tick
         self.ticks_served += 1

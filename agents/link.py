@@ -66,6 +66,7 @@ class HostLink:
         step_key = keys.step(ROLE, name)
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
         self._mavlink: dict[str, zenoh.Publisher] = {}
+        self._events: zenoh.Publisher | None = None
 
     def declare_alive(self) -> None:
         self._token = participant.declare_alive(self.session, self.keys, ROLE, self.name)
@@ -77,8 +78,17 @@ class HostLink:
         except queue.Empty:
             return None
 
-    def publish(self, step: messages.AgentStep, sim_time_ns: int) -> None:
-        self._publisher.put(step.encode(), attachment=zconfig.sim_time_attachment(sim_time_ns))
+    def publish(self, step: messages.AgentStep, sim_time_ns: int,
+                events: list[messages.Event] | None = None) -> None:
+        """The tick's command events (if any), then its answer."""
+        attachment = zconfig.sim_time_attachment(sim_time_ns)
+        if events:
+            if self._events is None:
+                key = self.keys.agent_events(self.name)
+                self._events = zconfig.publisher(self.session, key, self.keys.message_type(key))
+            batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events)
+            self._events.put(batch.SerializeToString(), attachment=attachment)
+        self._publisher.put(step.encode(), attachment=attachment)
 
     def publish_mavlink(self, sysid: int, direction: str, frames: list[bytes], sim_time_ns: int) -> None:
         """Mirror one tick of a vehicle's raw MAVLink frames on utsim/<run>/mavlink/<sysid>/<direction>."""
@@ -113,6 +123,9 @@ class HostLink:
             subscriber.undeclare()
         self._subscribers = []
         self._publisher.undeclare()
+        if self._events is not None:
+            self._events.undeclare()
+            self._events = None
         for publisher in self._mavlink.values():
             publisher.undeclare()
         self._mavlink = {}

@@ -116,7 +116,7 @@ class Plan:
         if cmd.command == SETPOINT_VELOCITY:  # setHeading, after the switch to OFFBOARD
             self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]))
             return False
-        result = self.handler.handle(row, cmd, Driver.PLAN)
+        result = self.handler.handle(row, cmd, Driver.PLAN, action.text if action else "")
         if result != ACCEPTED:
             self.skipped += 1
             what = f"{action.text!r} ({action.source})" if action else f"command {cmd.command}"

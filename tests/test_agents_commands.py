@@ -27,7 +27,7 @@ def test_the_plan_issues_mav_commands_through_the_handler(monkeypatch: pytest.Mo
     pilots = pilots_for([craft])
     issued: list[int] = []
     handle = pilots.handler.handle
-    monkeypatch.setattr(pilots.handler, "handle", lambda row, cmd, driver: issued.append(cmd.command)
+    monkeypatch.setattr(pilots.handler, "handle", lambda row, cmd, driver, note="": issued.append(cmd.command)
                         or handle(row, cmd, driver))
     world = PointMassWorld([craft])
     fly(pilots, world, 30)

@@ -173,3 +173,15 @@ def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: l
     deadline = time.monotonic() + 30
     while processes_mentioning(run_id) and time.monotonic() < deadline:
         time.sleep(0.1)
+
+
+def test_every_command_reaching_an_autopilot_is_recorded(basic_run: Path) -> None:
+    commands: dict[str, list[tuple[str, str]]] = {}
+    for record in records(basic_run / "run.mcap", ["EventBatch"]):
+        for e in record.decode().events:
+            if e.kind == EventKind.EVENT_COMMAND:
+                assert record.topic.endswith("/agents/agents/events")
+                commands.setdefault(e.uav_name, []).append((e.other, e.detail))
+    scenario = load(BASIC)
+    for uav in scenario.uavs:
+        assert commands[uav.name] == [("plan", f"{a.text}: ACCEPTED") for a in uav.actions]

@@ -10,6 +10,7 @@ utsim/<run>/world/events                        EventBatch             world
 utsim/<run>/world/end                           RunEnd                 world
 utsim/<run>/world/join                          JoinRequest/JoinReply  world (queryable)
 utsim/<run>/agents/<host>/step                  AgentStep              agent host
+utsim/<run>/agents/<host>/events                EventBatch             agent host (commands)
 utsim/<run>/medium/<name>/step                  MediumStep             medium
 utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
 utsim/<run>/recorder/<name>/step                RecorderStep           recorder
@@ -83,6 +84,9 @@ class Keys:
     def any_step(self) -> str:
         return f"{self.prefix}/*/*/step"
 
+    def agent_events(self, host: str) -> str:
+        return f"{self.prefix}/agents/{host}/events"
+
     def agent_steps(self) -> str:
         return f"{self.prefix}/agents/*/step"
 
@@ -144,6 +148,8 @@ def _type_of(parts: list[str]) -> str | None:
             return "RunEnd"
         case ["agents", _, "step"]:
             return "AgentStep"
+        case ["agents", _, "events"]:
+            return "EventBatch"
         case ["medium", _, "step"]:
             return "MediumStep"
         case ["medium", _, "deliver", _]:

@@ -76,6 +76,7 @@ UAV_EVENTS = {
     EventKind.EVENT_POWERED_ON: "powered_on",
     EventKind.EVENT_POWERED_OFF: "powered_off",
     EventKind.EVENT_PLAN_DONE: "plan_done",
+    EventKind.EVENT_COMMAND: "command",
 }
 
 Row = tuple[Any, ...]
