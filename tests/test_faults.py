@@ -16,7 +16,7 @@ import zenoh
 
 from conftest import BASIC, ROOT, processes_mentioning, utsim
 from utsim.keys import Keys
-from utsim.messages import EventKind, StateFrame
+from utsim.messages import LOST, EventKind, StateFrame
 from utsim.recording import decoded
 from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
@@ -147,3 +147,41 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
     summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
     assert summary["collided"] == 0
     assert zenoh  # the rogue peer above is a plain zenoh session
+
+
+def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = "agents-restart"
+    no_orphans.append(run_id)
+    world_ep = loopback_endpoint(free_port())
+    world_log = tmp_path / "world.log"
+    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "2",
+                   "--expect", "agents:2", "--expect", "medium", "--expect", "recorder"], world_log)
+    host_b = ["agents", "--run-id", run_id, "--name", "agents-b", "--share", "1/2", "--connect", world_ep]
+    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
+             start(["agents", "--run-id", run_id, "--name", "agents-a", "--share", "0/2", "--connect", world_ep],
+                   tmp_path / "agents-a.log"),
+             start(host_b, tmp_path / "agents-b1.log"),
+             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
+                   tmp_path / "recorder.log")]
+    try:
+        wait_for(world_log, "joined", 4)
+        time.sleep(2.0)  # agents-b flies UAV 2 for a few simulated seconds
+        procs[2].send_signal(signal.SIGKILL)
+        procs[2].wait()
+        wait_for(world_log, "agents/agents-b lost")
+        procs.append(start(host_b, tmp_path / "agents-b2.log"))
+        wait_for(world_log, "re-attached")
+        assert world.wait(120) == 0
+        assert all(p.wait(30) == 0 for i, p in enumerate(procs) if i != 2)
+    finally:
+        for p in [world, *procs]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    events = [e for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events]
+    assert [(e.kind, e.other) for e in events if e.other == "agents/agents-b"] == [
+        (EventKind.EVENT_PARTICIPANT_JOINED, "agents/agents-b"), (EventKind.EVENT_PARTICIPANT_LOST, "agents/agents-b"),
+        (EventKind.EVENT_PARTICIPANT_JOINED, "agents/agents-b")]
+    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
+    assert not (last.status & LOST).any()  # no UAV is left marked lost
+    assert np.linalg.norm(last.position[1] - np.array([71.5, 44.4, 55.0])) < 1.0  # UAV 2 reached its target

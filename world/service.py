@@ -21,7 +21,7 @@ from utsim.garbage import DropCounter
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
-from utsim.messages import (COLLIDED, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
+from utsim.messages import (COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, parse, vec3)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
@@ -181,6 +181,10 @@ class World:
         for member in appeared:
             self.emit(EventKind.EVENT_PARTICIPANT_JOINED, other=member.key)
             log.info("%s joined", member.key)
+            rows = self.registry.owned_rows(member.key)
+            if rows.size and (self.fleet.status[rows] & LOST).any():
+                self.fleet.status[rows] &= ~np.uint32(LOST)  # re-attached: they fly on from where they are
+                log.info("%s re-attached %d UAVs", member.key, rows.size)
         for member in vanished:
             self.lose(member, "its liveliness token disappeared")
 
