@@ -189,7 +189,7 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
             if config.mavlink_ports_file:
                 Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
         deliveries = Deliveries()
-        guard = TickGuard(reply.step_ns, len(loaded.uavs))
+        guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
         link = HostLink(session, keys, config.name, deliveries, guard)
         if endpoints is not None:
             link.subscribe_mavlink(endpoints.inject)

@@ -93,8 +93,8 @@ def rows_of(frame_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
 
 
 def gather(steps: Iterable[AgentStep]) -> list[UavMessage]:
-    """Transmissions of the steps, in step order then order within each step."""
-    return [m for step in steps for m in step.transmissions]
+    """Transmissions of the steps, by sender then message id: the same order however the fleet is split."""
+    return sorted((m for step in steps for m in step.transmissions), key=lambda m: (m.sender, m.msg_id))
 
 
 def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np.ndarray,

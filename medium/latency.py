@@ -6,7 +6,6 @@ in the batch of the tick it falls due.
 
 from __future__ import annotations
 
-import math
 from collections import defaultdict
 from dataclasses import dataclass, field
 
@@ -41,6 +40,3 @@ class Held:
     def __len__(self) -> int:
         return sum(len(v) for v in self.due.values())
 
-
-def ticks_for(seconds: float, step_s: float) -> int:
-    return max(0, math.ceil(seconds / step_s - 1e-9))

@@ -65,7 +65,7 @@ class Medium:
     """The medium's state and zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: MediumConfig, scenario: Scenario,
-                 channel: Channel) -> None:
+                 channel: Channel, lockstep: bool = True) -> None:
         self._session = session
         self._keys = keys
         self._config = config
@@ -81,7 +81,8 @@ class Medium:
         self._last_tick: int | None = None
         self.ticks_handled = 0
         self.timer = StageTimer()
-        self._guard = TickGuard(s_to_ns(scenario.step_s), len(scenario.uavs))
+        self._guard = TickGuard(s_to_ns(scenario.step_s), len(scenario.uavs), lockstep)
+        self._uav_count = len(scenario.uavs)
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
 
@@ -100,6 +101,11 @@ class Medium:
             step = AgentStep.decode(sample.payload.to_bytes())
             if step.host != host:
                 raise WireError(f"AgentStep of host {step.host!r} published on {key}")
+            if step.ids.size and (int(step.ids.min()) < 1 or int(step.ids.max()) > self._uav_count):
+                raise WireError(f"AgentStep of {host} names UAVs outside 1..{self._uav_count}")
+            own = set(step.ids.tolist())
+            if any(m.sender not in own for m in step.transmissions):
+                raise WireError(f"AgentStep of {host} transmits for UAVs it does not fly")
         except (WireError, UtsimError, IndexError) as exc:
             self._drops.drop(key, exc)
             return
@@ -228,7 +234,7 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             channel = Channel.for_scenario(scenario, seed=int(reply.seed))
             if model is not None:
                 channel = replace(channel, reach_model=model)
-            return Medium(session, keys, config, scenario, channel).serve(stop)
+            return Medium(session, keys, config, scenario, channel, reply.lockstep).serve(stop)
         except KeyboardInterrupt:
             log.info("medium %s interrupted", config.name)
             return EXIT_INTERRUPTED

@@ -231,7 +231,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
-            guard = TickGuard(reply.step_ns, len(loads(bytes(reply.scenario_xml), "scenario.xml").uavs))
+            guard = TickGuard(reply.step_ns, len(loads(bytes(reply.scenario_xml), "scenario.xml").uavs),
+                              reply.lockstep)
             recorder = Recorder(session, keys, config, recording, _visual_layer(config, reply), guard)
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)

@@ -176,8 +176,9 @@ def test_deliver_without_messages_still_answers_every_host() -> None:
 class FakeWorld:
     """A zenoh peer that answers the join queryable and publishes what the test tells it to."""
 
-    def __init__(self, run_id: str) -> None:
+    def __init__(self, run_id: str, lockstep: bool = True) -> None:
         self.keys = Keys(run_id)
+        self.lockstep = lockstep
         self.endpoint = loopback_endpoint(free_port())
         self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
         self.joined: queue.Queue[str] = queue.Queue()
@@ -190,7 +191,7 @@ class FakeWorld:
     def _on_join(self, query: zenoh.Query) -> None:
         request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
         reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
-                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=True)
+                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=self.lockstep)
         query.reply(self.keys.join, reply.SerializeToString())
         self.joined.put(f"{request.role}/{request.name}")  # type: ignore[attr-defined]
 
@@ -292,25 +293,15 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         assert (step2.delivered.tolist(), step2.dropped.tolist()) == ([0], [1])
         assert list(batches2) == ["h1"] and batches2["h1"].receivers.size == 0
 
-        # Real time: nobody waits; a step is delivered on the first frame after it arrived, once,
-        # and every host heard from so far gets a batch.
-        world.put(keys.step("agents", "h2"), agent_step(2, "h2", [2, 3], [message(5, 3, receiver=1)]).encode(), 0)
-        outcomes = []
-        for tick in range(3, 100):
-            world.put(keys.state, frame(tick, lockstep=False, positions=[(0, 0, 0), (0, 0, 0), (40, 0, 0)]).encode(),
-                      tick * 20_000_000)
-            step_rt, batches_rt = answers(tick, hosts=2)
-            if step_rt.msg_ids.size:
-                outcomes.append((step_rt, batches_rt))
-                break
-        ((step_rt, batches_rt),) = outcomes
-        assert (step_rt.delivered.tolist(), step_rt.dropped.tolist()) == ([1], [0])
-        assert batches_rt["h1"].receivers.tolist() == [1] and batches_rt["h2"].receivers.size == 0
-        world.put(keys.state, frame(tick + 1, lockstep=False).encode(), (tick + 1) * 20_000_000)
-        assert answers(tick + 1, hosts=2)[0].msg_ids.size == 0
+        # A frame that does not follow (a skipped tick in lockstep) or claims real-time pacing is refused.
+        world.put(keys.state, frame(4, ("agents/h1",)).encode(), 80_000_000)
+        world.put(keys.state, frame(3, ("agents/h1",), lockstep=False).encode(), 60_000_000)
+        world.put(keys.step("agents", "h1"), agent_step(2, "h1", [1], []).encode(), 40_000_000)
+        world.put(keys.state, frame(3, ("agents/h1",)).encode(), 60_000_000)
+        assert answers(3, hosts=1)[0].tick == 3
 
-        world.put(keys.end, RunEnd(tick=tick + 1, sim_time_ns=(tick + 1) * 20_000_000, reason="until").SerializeToString(),
-                  (tick + 1) * 20_000_000)
+        world.put(keys.end, RunEnd(tick=3, sim_time_ns=3 * 20_000_000, reason="until").SerializeToString(),
+                  3 * 20_000_000)
         assert service.exit_code() == 0
     finally:
         service.close()
@@ -344,3 +335,44 @@ def test_medium_process_exits_130_on_sigterm(world: FakeWorld) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_medium_service_in_real_time_delivers_what_arrived_once() -> None:
+    world = FakeWorld("medium-real-time", lockstep=False)
+    keys = world.keys
+    steps_out = world.listen(keys.step("medium", "medium"))
+    deliveries = world.listen(keys.deliveries("medium", "*"))
+    service = Service(main, MediumConfig(run_id=keys.run_id), ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("medium/medium")
+        positions = [(0, 0, 0), (0, 0, 0), (40, 0, 0)]
+        world.put(keys.state, frame(0, ("agents/h1", "agents/h2"), lockstep=False, positions=positions).encode(), 0)
+        steps_out.get(timeout=TIMEOUT_S)
+        world.put(keys.step("agents", "h1"), agent_step(0, "h1", [1], []).encode(), 0)  # the medium learns who flies 1
+        world.put(keys.state, frame(1, ("agents/h1", "agents/h2"), lockstep=False, positions=positions).encode(),
+                  20_000_000)
+        steps_out.get(timeout=TIMEOUT_S)
+        world.put(keys.step("agents", "h2"), agent_step(1, "h2", [2, 3], [message(5, 3, receiver=1)]).encode(),
+                  20_000_000)
+        outcome = None
+        for tick in range(2, 100):  # nobody waits: the step goes out with the first frame after it arrived
+            world.put(keys.state, frame(tick, ("agents/h1", "agents/h2"), lockstep=False,
+                                        positions=positions).encode(), tick * 20_000_000)
+            step = MediumStep.decode(steps_out.get(timeout=TIMEOUT_S).payload.to_bytes())
+            if step.msg_ids.size:
+                outcome = step
+                break
+        assert outcome is not None and (outcome.delivered.tolist(), outcome.dropped.tolist()) == ([1], [0])
+        received = {}
+        while not deliveries.empty():
+            sample = deliveries.get_nowait()
+            batch = DeliveryBatch.decode(sample.payload.to_bytes())
+            if batch.tick == outcome.tick:
+                received[batch.host] = batch.receivers.tolist()
+        assert received["h1"] == [1] and received["h2"] == []
+        world.put(keys.end, RunEnd(tick=tick, sim_time_ns=tick * 20_000_000, reason="until").SerializeToString(),
+                  tick * 20_000_000)
+        assert service.exit_code() == 0
+    finally:
+        service.close()
+        world.close()

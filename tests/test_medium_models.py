@@ -150,3 +150,13 @@ def test_missed_receivers_in_range_are_named_with_their_outcome() -> None:
     assert not delivered_pairs & missed_pairs
     again = type(step).decode(step.encode())
     assert again.missed_receiver.tolist() == step.missed_receiver.tolist()
+
+
+def test_delivery_order_does_not_depend_on_how_the_fleet_is_split() -> None:
+    from medium.delivery import gather
+    msgs = [UavMessage(msg_id=(i << 32) | 1, sender=i) for i in (3, 1, 2)]
+    a = AgentStep(0, "a", np.array([1, 3], np.uint32), np.zeros((2, 3), np.float32), np.zeros(2, np.uint32),
+                  np.ones(2, np.float32), [msgs[0], msgs[1]])
+    b = AgentStep(0, "b", np.array([2], np.uint32), np.zeros((1, 3), np.float32), np.zeros(1, np.uint32),
+                  np.ones(1, np.float32), [msgs[2]])
+    assert [m.sender for m in gather([a, b])] == [m.sender for m in gather([b, a])] == [1, 2, 3]

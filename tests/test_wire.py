@@ -115,3 +115,8 @@ def test_a_message_field_sent_as_a_huge_varint_is_refused(decoder: object) -> No
     field = 7 if decoder == AgentStep.decode else 5
     with pytest.raises(WireError, match="length-delimited"):
         decoder(wire.uint_field(field, 2**62))  # type: ignore[operator]
+
+
+def test_varints_beyond_64_bits_are_wire_errors() -> None:
+    with pytest.raises(WireError, match="64 bits"):
+        AgentStep.decode(b"\x18" + b"\xff" * 9 + b"\x03")  # field 3 (ids), one unpacked varint of 65 bits

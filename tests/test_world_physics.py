@@ -234,3 +234,12 @@ def test_sensing_enters_and_leaves_at_the_exact_range() -> None:
         assert [(c.row, c.other, c.entered) for c in sensing.update(pos, active)] == [(0, "b", False)]
     finally:
         scene.close()
+
+
+def test_commanded_thrust_is_cut_to_what_the_type_can_give() -> None:
+    f = fleet([(0, 0, 10), (5, 0, 10)])
+    f.max_thrust_n = np.array([30.0, 30.0])
+    f.apply_commands(np.array([0, 1]), np.array([[0.0, 0.0, 3e38], [0.0, 10.0, 20.0]]),
+                     np.full(2, POWERED, np.uint32), np.ones(2, np.float32))
+    np.testing.assert_allclose(f.force[0], (0, 0, 30.0))
+    np.testing.assert_allclose(f.force[1], (0, 10.0, 20.0))

@@ -35,6 +35,16 @@ def _share(text: str) -> tuple[int, int]:
     return i, k
 
 
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value < 2**63:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number from 0 to 2^63 - 1, got {text}")
+    return value
+
+
 def _positive(text: str) -> float:
     value = float(text)
     if value <= 0:
@@ -229,7 +239,7 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _pacing(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--seed", type=int, default=None, help="random seed (default: the scenario's)")
+    parser.add_argument("--seed", type=_seed, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
                         help="stop at this sim time (default: when every UAV is done)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
@@ -250,7 +260,7 @@ def parser() -> argparse.ArgumentParser:
     bench.add_argument("--area", type=_positive, default=None, metavar="M",
                        help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
     bench.add_argument("--agent-hosts", type=int, default=1, metavar="K")
-    bench.add_argument("--seed", type=int, default=1)
+    bench.add_argument("--seed", type=_seed, default=1)
     bench.add_argument("--out", default=None, metavar="DIR", help="keep the run here (default: a temporary folder)")
     bench.set_defaults(handler=_cmd_bench)
 
@@ -265,7 +275,7 @@ def parser() -> argparse.ArgumentParser:
     rand.add_argument("--uavs", type=int, required=True, metavar="N")
     rand.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
     rand.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
-    rand.add_argument("--seed", type=int, default=0)
+    rand.add_argument("--seed", type=_seed, default=0)
     rand.add_argument("--cruise", type=_positive, default=5.0, metavar="MPS", help="cruise speed (default 5)")
     rand.add_argument("--period", type=_positive, default=1.0, metavar="S",
                       help="periodic message period (default 1)")

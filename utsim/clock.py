@@ -1,7 +1,7 @@
 """The lockstep clock protocol.
 
 The world publishes StateFrame k, then waits until every registered participant has
-published its step answer for tick k (keys ``<role>/<name>/step``, tick in field 1),
+published its step answer for tick k (the recorder may lag by a window of ticks) (keys ``<role>/<name>/step``, tick in field 1),
 then steps physics and publishes frame k+1. Frame k+1 lists in ``answered`` the
 participants whose answer to tick k it used; a consumer that needs another
 participant's tick-k output (the medium needs the agents' transmissions, agents
@@ -43,8 +43,9 @@ class Inbox(Generic[T]):
         self._closed = False
 
     def put(self, who: str, tick: int, item: T) -> None:
+        """Keep `item` as `who`'s answer to `tick`; the first answer stands (a later one is ignored)."""
         with self._cond:
-            self._items[(who, tick)] = item
+            self._items.setdefault((who, tick), item)
             self._newest[who] = max(tick, self._newest.get(who, tick))
             self._cond.notify_all()
 
@@ -101,13 +102,19 @@ class TickGuard:
     """Accepts the world's frames and run end only when they continue the run consistently.
 
     Bytes from anywhere can parse as protobuf; a frame or RunEnd is believed only if its
-    step and sim time agree with the run's, it carries every UAV, and its tick follows
-    the last one (in lockstep, exactly). Each check returns None, or why it was refused.
+    step, sim time and pacing agree with the run's, it carries every UAV, and its tick
+    follows the last one (in lockstep, exactly; a run end may come while a participant
+    is behind). Each check returns None, or why it was refused.
     """
 
-    def __init__(self, step_ns: int, uavs: int) -> None:
+    MAX_JUMP_TICKS = 50_000
+    """In real time frames may be skipped, but not by more than this (1,000 s at 0.02 s)."""
+
+    def __init__(self, step_ns: int, uavs: int, lockstep: bool = True) -> None:
         self.step_ns = step_ns
         self.uavs = uavs
+        self.lockstep = lockstep
+        """The run's pacing, from the join reply (a frame's own flag is not trusted)."""
         self.last_tick: int | None = None
 
     def frame(self, tick: int, sim_time_ns: int, step_ns: int, lockstep: bool, ids: Any) -> str | None:
@@ -118,14 +125,18 @@ class TickGuard:
         if self.last_tick is not None:
             if tick <= self.last_tick:
                 return f"frame {tick}: already at tick {self.last_tick}"
-            if lockstep and tick != self.last_tick + 1:
+            if self.lockstep and tick != self.last_tick + 1:
                 return f"frame {tick}: lockstep frames follow one another, expected {self.last_tick + 1}"
+            if tick - self.last_tick > self.MAX_JUMP_TICKS:
+                return f"frame {tick}: jumps {tick - self.last_tick} ticks past {self.last_tick}"
+        if lockstep != self.lockstep:
+            return f"frame {tick}: pacing {'lockstep' if lockstep else 'real time'} is not the run's"
         self.last_tick = tick
         return None
 
     def end(self, tick: int, sim_time_ns: int, reason: str) -> str | None:
         if not reason or sim_time_ns != tick * self.step_ns:
             return f"run end at tick {tick}: no reason, or sim time {sim_time_ns} ns does not fit the run's step"
-        if self.last_tick is not None and not self.last_tick <= tick <= self.last_tick + 1:
-            return f"run end at tick {tick}: the last frame was tick {self.last_tick}"
+        if self.last_tick is not None and tick < self.last_tick:
+            return f"run end at tick {tick}: the last frame was already tick {self.last_tick}"
         return None

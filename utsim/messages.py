@@ -158,7 +158,8 @@ class AgentStep:
         ))
 
     @classmethod
-    def decode(cls, data: bytes) -> AgentStep:
+    def decode(cls, data: bytes, transmissions: bool = True) -> AgentStep:
+        """`transmissions=False` skips parsing the messages (the world needs only the commands)."""
         tick = 0
         host = ""
         ids = flags = np.zeros(0, np.uint64)
@@ -172,11 +173,14 @@ class AgentStep:
                 case 4: force = wire.as_floats(value)
                 case 5: flags = wire.as_uints(value)
                 case 6: battery = wire.as_floats(value)
-                case 7: tx.append(parse(pb.UavMessage, wire.as_bytes(value)))
+                case 7:
+                    if transmissions:
+                        tx.append(parse(pb.UavMessage, wire.as_bytes(value)))
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
-                   _column(flags, n, "flags", np.uint32), _column(battery, n, "battery", np.float32), tx)
+                   _column(flags, n, "flags", np.uint32),
+                   _finite(_column(battery, n, "battery", np.float32), "battery"), tx)
 
 
 @dataclass

@@ -69,6 +69,8 @@ class Recorded:
     scenario_xml: bytes
     seed: int
     step_ns: int
+    lockstep: bool = True
+    """The recorded run's pacing: a recorder of the replay believes frames of that pacing only."""
 
 
 @dataclass
@@ -93,7 +95,7 @@ def describe(path: str | os.PathLike[str]) -> Recorded:
     scenario = next((a for a in read_attachments(path) if a.media_type == "application/xml"), None)
     return Recorded(run_id=run_id, scenario_name=scenario.name if scenario else meta.get("scenario", ""),
                     scenario_xml=bytes(scenario.data) if scenario else b"", seed=int(meta.get("seed", "0") or 0),
-                    step_ns=int(meta.get("step_ns", "0") or 0))
+                    step_ns=int(meta.get("step_ns", "0") or 0), lockstep=meta.get("lockstep", "true") == "true")
 
 
 def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
@@ -144,7 +146,8 @@ class Replay:
             if request.role == "recorder":
                 r = self._recorded
                 reply = JoinReply(accepted=True, run_id=self._keys.run_id, scenario_name=r.scenario_name,
-                                  scenario_xml=r.scenario_xml, seed=r.seed, step_ns=r.step_ns, lockstep=False)
+                                  scenario_xml=r.scenario_xml, seed=r.seed, step_ns=r.step_ns,
+                                  lockstep=r.lockstep)
                 log.info("recorder %s joined the replay", request.name)
             else:
                 reply = JoinReply(accepted=False, error=f"a replay admits recorders only, not {request.role!r}")

@@ -101,7 +101,7 @@ def _start(role: str, args: list[str], out: Path, log_level: str) -> Child:
 
 
 def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
-    """SIGTERM every child still running (recorder last, so it records the others' goodbyes), then SIGKILL."""
+    """SIGTERM every child still running, then SIGKILL those that outlive the grace period."""
     for child in sorted(children, key=lambda c: c.role == "recorder"):
         if child.process.poll() is None:
             child.process.send_signal(signal.SIGTERM)

@@ -48,6 +48,8 @@ def _read_varint(buf: memoryview, pos: int) -> tuple[int, int]:
         pos += 1
         result |= (byte & 0x7F) << shift
         if not byte & 0x80:
+            if result >> 64:
+                raise WireError("varint beyond 64 bits")
             return result, pos
         shift += 7
         if shift > 63:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -24,6 +24,8 @@ class Fleet:
     force: np.ndarray        # (N, 3) newtons, the latest commanded thrust
     status: np.ndarray       # (N,) uint32 StatusBit flags
     battery: np.ndarray      # (N,) state of charge as reported by the agent
+    max_thrust_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(N,) newtons: the most thrust each type can give (commands beyond it are cut to it)."""
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> Fleet:
@@ -42,18 +44,12 @@ class Fleet:
             force=np.zeros((n, 3), dtype=np.float64),
             status=status,
             battery=np.ones(n, dtype=np.float32),
+            max_thrust_n=np.array([u.type.max_thrust_n for u in scenario.uavs], dtype=np.float64),
         )
 
     @property
     def size(self) -> int:
         return int(self.ids.size)
-
-    def rows(self, ids: np.ndarray) -> np.ndarray:
-        """Row indexes of UAV ids; raises IndexError for ids outside 1..N."""
-        rows = ids.astype(np.int64) - 1
-        if rows.size and (rows.min() < 0 or rows.max() >= self.size):
-            raise IndexError(f"UAV ids outside 1..{self.size}")
-        return rows
 
     @property
     def flying(self) -> np.ndarray:
@@ -66,7 +62,18 @@ class Fleet:
         return (self.status & (COLLIDED | LOST | PLAN_DONE)) != 0
 
     def apply_commands(self, rows: np.ndarray, force: np.ndarray, flags: np.ndarray, battery: np.ndarray) -> None:
-        """Take an agent host's answer for its rows; collided and lost UAVs keep no thrust."""
+        """Take an agent host's answer for its rows; collided and lost UAVs keep no thrust.
+
+        Thrust beyond what the UAV's type can give is cut to that (a command cannot launch a UAV out of the sky).
+        """
+        force = np.asarray(force, dtype=np.float64)
+        if self.max_thrust_n.size:
+            norm = np.linalg.norm(force, axis=1)
+            limit = self.max_thrust_n[rows]
+            over = norm > limit
+            if over.any():
+                force = force.copy()
+                force[over] *= (limit[over] / norm[over])[:, None]
         self.force[rows] = force
         self.status[rows] = (self.status[rows] & ~np.uint32(AGENT_FLAGS)) | (flags.astype(np.uint32) & AGENT_FLAGS)
         self.battery[rows] = battery

@@ -83,10 +83,10 @@ class Registry:
     def changes(self) -> tuple[list[Member], list[Member]]:
         """Participants that appeared and vanished since the last call; applies them."""
         with self._lock:
-            appeared = [self._members[k] for k in self._appeared if not self._members[k].alive]
+            appeared = [self._members[k] for k in sorted(set(self._appeared)) if not self._members[k].alive]
             for m in appeared:
                 m.alive = True
-            vanished = [self._members[k] for k in self._vanished if self._members[k].alive]
+            vanished = [self._members[k] for k in sorted(set(self._vanished)) if self._members[k].alive]
             self._appeared.clear()
             self._vanished.clear()
             return appeared, vanished

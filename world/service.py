@@ -124,6 +124,10 @@ class World:
                 ack = parse(RecorderStep, payload)
                 if ack.final:
                     self.recorder_final[who] = True
+            elif who and who.startswith("agents/"):
+                step = AgentStep.decode(payload, transmissions=False)
+                if step.host != who.split("/", 1)[1]:
+                    raise WireError(f"AgentStep of host {step.host!r} on {who}'s key")
         except (UtsimError, WireError) as exc:
             self.garbage.drop(str(sample.key_expr), exc)
             return
@@ -189,7 +193,7 @@ class World:
             self.lose(member, "its liveliness token disappeared")
 
     def lose(self, member: Member, why: str) -> None:
-        member.alive = False
+        self.registry.lose(member.key)
         self.emit(EventKind.EVENT_PARTICIPANT_LOST, other=member.key, detail=why)
         log.warning("%s lost: %s", member.key, why)
         rows = self.registry.owned_rows(member.key)
@@ -212,7 +216,7 @@ class World:
                     self.lose(member, f"no answer to tick {lagged} within {self.config.answer_timeout_s} s")
             elif member.key not in have:
                 self.lose(member, f"no answer to tick {tick} within {self.config.answer_timeout_s} s")
-        self.answers.forget_through(tick - self.config.recorder_lag_ticks - 1)
+        self.answers.forget_through(tick - 1)  # lagged roles are tracked by their newest tick alone
         return have
 
     def apply_answers(self, answers: dict[str, bytes]) -> None:
@@ -220,7 +224,7 @@ class World:
             if not who.startswith("agents/"):
                 continue
             try:
-                step = AgentStep.decode(payload)
+                step = AgentStep.decode(payload, transmissions=False)
             except WireError as exc:
                 self.garbage.drop(self.keys.step("agents", who.split("/", 1)[1]), exc)
                 continue
