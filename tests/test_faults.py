@@ -185,3 +185,34 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
     *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
     assert not (last.status & LOST).any()  # no UAV is left marked lost
     assert np.linalg.norm(last.position[1] - np.array([71.5, 44.4, 55.0])) < 1.0  # UAV 2 reached its target
+
+
+def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = "realtime-silent"
+    no_orphans.append(run_id)
+    world_ep = loopback_endpoint(free_port())
+    world_log = tmp_path / "world.log"
+    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "2",
+                   "--until", "12", "--expect", "agents:2", "--expect", "medium", "--expect", "recorder"], world_log)
+    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
+             start(["agents", "--run-id", run_id, "--name", "agents-a", "--share", "0/2", "--connect", world_ep],
+                   tmp_path / "agents-a.log"),
+             start(["agents", "--run-id", run_id, "--name", "agents-b", "--share", "1/2", "--connect", world_ep],
+                   tmp_path / "agents-b.log"),
+             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
+                   tmp_path / "recorder.log")]
+    try:
+        wait_for(world_log, "joined", 4)
+        procs[2].send_signal(signal.SIGSTOP)  # hung, not dead: its liveliness token outlives the timeout
+        wait_for(world_log, "agents/agents-b lost: no answer for 1.0 s", timeout_s=30)
+        procs[2].send_signal(signal.SIGCONT)
+        procs[2].kill()
+        assert world.wait(120) == 0
+    finally:
+        for p in [world, *procs]:
+            if p.poll() is None:
+                p.send_signal(signal.SIGCONT)
+                p.kill()
+            p.wait()
+    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
+    assert (last.status & LOST).tolist() == [0, LOST, 0]

@@ -86,6 +86,8 @@ class World:
         self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
         self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
         self._pending: list[Event] = []
+        self._heard: dict[str, float] = {}
+        """Wall time (monotonic) each participant last answered, or joined."""
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
@@ -135,6 +137,7 @@ class World:
             self.garbage.drop(str(sample.key_expr), "not a participant's step key")
             return
         self.answers.put(who, tick, payload)
+        self._heard[who] = time.monotonic()
 
     # --- the tick loop -------------------------------------------------------------------
 
@@ -183,6 +186,7 @@ class World:
     def apply_membership(self) -> None:
         appeared, vanished = self.registry.changes()
         for member in appeared:
+            self._heard[member.key] = time.monotonic()
             self.emit(EventKind.EVENT_PARTICIPANT_JOINED, other=member.key)
             log.info("%s joined", member.key)
             rows = self.registry.owned_rows(member.key)
@@ -205,7 +209,11 @@ class World:
         members = self.registry.alive()
         prompt = [m.key for m in members if m.role not in LAGGED_ROLES]
         if self.config.realtime:
-            latest = {k: self.answers.latest(k) for k in prompt}
+            now = time.monotonic()
+            for member in members:  # nobody is waited for, but a participant silent too long is lost
+                if now - self._heard.get(member.key, now) > self.config.answer_timeout_s:
+                    self.lose(member, f"no answer for {self.config.answer_timeout_s} s")
+            latest = {k: self.answers.latest(k) for k in prompt if k in self._heard}
             self.answers.forget_through(tick - 2)
             return {k: v for k, v in latest.items() if v is not None}
         have = self.answers.wait(tick, prompt, self.config.answer_timeout_s)
