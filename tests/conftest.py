@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -11,6 +12,12 @@ import psutil
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+SESSION = os.getpid()
+
+
+def rid(name: str) -> str:
+    """A run id unique to this test session (several suites may share a machine and its process table)."""
+    return f"{name}-{SESSION}"
 BASIC = ROOT / "scenarios" / "paper" / "basic.xml"
 
 
@@ -18,6 +25,17 @@ def utsim(args: Sequence[str], timeout_s: float = 240.0, **kwargs: object) -> su
     """Run the `utsim` command as a user would (same interpreter as the tests)."""
     return subprocess.run([sys.executable, "-m", "utsim", *args], capture_output=True, text=True,
                           timeout=timeout_s, cwd=ROOT, **kwargs)  # type: ignore[call-overload]
+
+
+def start_argv(argv: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
+    """Start a command in its own session with its output in `log` (the caller stops it)."""
+    with open(log, "wb") as stream:
+        return subprocess.Popen(list(argv), cwd=ROOT, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def start(args: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
+    """Start `utsim ARGS...` (one service, as on its own machine) with its output in `log`."""
+    return start_argv([sys.executable, "-m", "utsim", *args], log)
 
 
 def processes_mentioning(text: str) -> list[psutil.Process]:

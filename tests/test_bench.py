@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from conftest import BASIC, utsim
+from conftest import BASIC, rid, utsim
 from utsim.recording import decoded
 
 KEYS = {"uavs", "sim_s", "wall_s", "realtime_factor", "peak_rss_mb_total", "processes", "stage_ms_per_tick",
@@ -27,8 +27,8 @@ def test_bench_smoke_with_200_uavs(tmp_path: Path) -> None:
 
 
 def test_a_fleet_split_over_agent_hosts_flies_as_one(tmp_path: Path, no_orphans: list[str]) -> None:
-    no_orphans.append("split-hosts")
-    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--agent-hosts", "2", "--run-id", "split-hosts"])
+    no_orphans.append(rid("split-hosts"))
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--agent-hosts", "2", "--run-id", rid("split-hosts")])
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary["exit_codes"]) == {"world", "medium", "agents-0", "agents-1", "recorder"}

@@ -2,40 +2,36 @@
 
 from __future__ import annotations
 
-import subprocess
 import time
 import sys
 from pathlib import Path
 
-from conftest import BASIC, ROOT, utsim
+from conftest import BASIC, rid, start_argv, utsim
 from netns import link, two_hosts
 from test_run_e2e import _payloads
 
 
-def _start(argv: list[str], log: Path) -> subprocess.Popen[bytes]:
-    with open(log, "wb") as stream:
-        return subprocess.Popen(argv, cwd=ROOT, stdout=stream, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "two-hosts"
+    run_id = rid("two-hosts")
     no_orphans.append(run_id)
     local = tmp_path / "local"
-    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", "one-host"])
+    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", rid("one-host")])
     assert result.returncode == 0, result.stderr
 
     py = [sys.executable, "-m", "utsim"]
     with two_hosts("ut") as (a, b):
         world_ep, medium_ep, rec_ep, agents_ep = a.endpoint(7447), a.endpoint(7448), a.endpoint(7449), b.endpoint(7450)
         procs = [
-            _start(a.command([*py, "world", str(BASIC), "--run-id", run_id, "--seed", "1", "--listen", world_ep,
+            start_argv(a.command([*py, "world", str(BASIC), "--run-id", run_id, "--seed", "1", "--listen", world_ep,
                               "--expect", "agents:1", "--expect", "medium", "--expect", "recorder"]),
                    tmp_path / "world.log"),
-            _start(a.command([*py, "medium", "--run-id", run_id, "--connect", world_ep, "--listen", medium_ep]),
+            start_argv(a.command([*py, "medium", "--run-id", run_id, "--connect", world_ep, "--listen", medium_ep]),
                    tmp_path / "medium.log"),
-            _start(a.command([*py, "recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
+            start_argv(a.command([*py, "recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
                               "--connect", world_ep, "--listen", rec_ep]), tmp_path / "recorder.log"),
-            _start(b.command([*py, "agents", "--run-id", run_id, "--connect", world_ep, "--listen", agents_ep]),
+            start_argv(b.command([*py, "agents", "--run-id", run_id, "--connect", world_ep, "--listen", agents_ep]),
                    tmp_path / "agents.log"),
         ]
         try:
@@ -53,10 +49,10 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
 
 
 def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "cut-link"
+    run_id = rid("cut-link")
     no_orphans.append(run_id)
     local = tmp_path / "local"
-    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", "cut-link-ref"])
+    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", rid("cut-link-ref")])
     assert result.returncode == 0, result.stderr
 
     py = [sys.executable, "-m", "utsim"]
@@ -64,14 +60,14 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
         world_ep = a.endpoint(7447)
         world_log = tmp_path / "world.log"
         procs = [
-            _start(a.command([*py, "world", str(BASIC), "--run-id", run_id, "--seed", "1", "--listen", world_ep,
+            start_argv(a.command([*py, "world", str(BASIC), "--run-id", run_id, "--seed", "1", "--listen", world_ep,
                               "--timeout", "30", "--expect", "agents:1", "--expect", "medium",
                               "--expect", "recorder"]), world_log),
-            _start(a.command([*py, "medium", "--run-id", run_id, "--connect", world_ep,
+            start_argv(a.command([*py, "medium", "--run-id", run_id, "--connect", world_ep,
                               "--listen", a.endpoint(7448)]), tmp_path / "medium.log"),
-            _start(a.command([*py, "recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
+            start_argv(a.command([*py, "recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
                               "--connect", world_ep, "--listen", a.endpoint(7449)]), tmp_path / "recorder.log"),
-            _start(b.command([*py, "agents", "--run-id", run_id, "--connect", world_ep,
+            start_argv(b.command([*py, "agents", "--run-id", run_id, "--connect", world_ep,
                               "--listen", b.endpoint(7450)]), tmp_path / "agents.log"),
         ]
         try:

@@ -12,9 +12,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import zenoh
 
-from conftest import BASIC, ROOT, processes_mentioning, utsim
+from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
 from utsim.keys import Keys
 from utsim.messages import LOST, EventKind, StateFrame
 from utsim.recording import decoded
@@ -22,10 +21,6 @@ from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
 
 
-def start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
-    with open(log, "wb") as stream:
-        return subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdout=stream,
-                                stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> None:
@@ -37,7 +32,7 @@ def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> 
 
 def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_path: Path,
                                                                          no_orphans: list[str]) -> None:
-    run_id = "medium-restart"
+    run_id = rid("medium-restart")
     no_orphans.append(run_id)
     world_ep = loopback_endpoint(free_port())
     world_log = tmp_path / "world.log"
@@ -74,7 +69,7 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
 
 
 def test_a_killed_recorder_fails_the_run_and_its_file_is_recovered(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "recorder-killed"
+    run_id = rid("recorder-killed")
     no_orphans.append(run_id)
     proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path / "out"),
                              "--run-id", run_id, "--speed", "2"], cwd=ROOT, stdout=subprocess.PIPE,
@@ -107,9 +102,9 @@ def _garbage(rng: random.Random) -> list[bytes]:
 
 def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path: Path,
                                                                        no_orphans: list[str]) -> None:
-    run_id = "garbage-run"
+    run_id = rid("garbage-run")
     no_orphans.append(run_id)
-    reference = utsim(["run", str(BASIC), "--out", str(tmp_path / "ref"), "--run-id", "garbage-ref"])
+    reference = utsim(["run", str(BASIC), "--out", str(tmp_path / "ref"), "--run-id", rid("garbage-ref")])
     assert reference.returncode == 0, reference.stderr
     world_ep = loopback_endpoint(free_port())
     world_log = tmp_path / "world.log"
@@ -146,11 +141,10 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
     np.testing.assert_allclose(last.position, ref.position, atol=0.5)
     summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
     assert summary["collided"] == 0
-    assert zenoh  # the rogue peer above is a plain zenoh session
 
 
 def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "agents-restart"
+    run_id = rid("agents-restart")
     no_orphans.append(run_id)
     world_ep = loopback_endpoint(free_port())
     world_log = tmp_path / "world.log"
@@ -188,7 +182,7 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
 
 
 def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "realtime-silent"
+    run_id = rid("realtime-silent")
     no_orphans.append(run_id)
     world_ep = loopback_endpoint(free_port())
     world_log = tmp_path / "world.log"

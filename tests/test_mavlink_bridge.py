@@ -16,7 +16,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from agents.mavlink.bridge import Bridge, BridgeConfig
-from conftest import BASIC, ROOT
+from conftest import BASIC, ROOT, rid
 from mavsim import Bench, free_udp_port, until, wait_for
 from test_agents_autopilot import uav
 from utsim import zconfig
@@ -101,7 +101,7 @@ def test_bridge_forwards_out_frames_to_udp_and_publishes_what_comes_back() -> No
 
 def test_mavlink_bridge_command_line_relays_a_vehicle_of_a_run(tmp_path: Path, no_orphans: list[str]) -> None:
     """World and agent host by hand; `utsim mavlink-bridge` gives the vehicle a UDP endpoint elsewhere."""
-    run_id = "bridge-e2e"
+    run_id = rid("bridge-e2e")
     no_orphans.append(run_id)
     world_ep = zconfig.loopback_endpoint(zconfig.free_port())
     gcs_port = free_udp_port()

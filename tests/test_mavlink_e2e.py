@@ -12,7 +12,7 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from conftest import BASIC, ROOT
+from conftest import BASIC, ROOT, rid
 from mavsim import free_udp_port, wait_for
 from utsim import geo
 from utsim.recording import decoded
@@ -21,7 +21,7 @@ from utsim.proto.utsim_pb2 import MavlinkFrames
 
 
 def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "e2e-mavlink"
+    run_id = rid("e2e-mavlink")
     no_orphans.append(run_id)
     port = free_udp_port()
     origin = load(BASIC).origin

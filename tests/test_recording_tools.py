@@ -15,7 +15,7 @@ from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import BASIC, utsim
+from conftest import BASIC, rid, utsim
 from recorder.mcap_file import McapRecording
 from recorder.service import RecorderConfig, main as recorder_main
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
@@ -34,7 +34,7 @@ STEP_NS = 20_000_000
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("basic")
-    done = utsim(["run", str(BASIC), "--out", str(out), "--run-id", "tools-basic"])
+    done = utsim(["run", str(BASIC), "--out", str(out), "--run-id", rid("tools-basic")])
     assert done.returncode == 0, done.stderr
     return out
 
@@ -283,21 +283,21 @@ class RecorderThread:
 def test_a_replayed_run_recorded_again_has_the_same_payloads(run_dir: Path, tmp_path: Path) -> None:
     endpoint = loopback_endpoint(free_port())
     again = tmp_path / "again.mcap"
-    recorder = RecorderThread("tools-replayed", again, endpoint)
+    recorder = RecorderThread(rid("tools-replayed"), again, endpoint)
     try:
         started = time.monotonic()
-        stats = replay(ReplayConfig(path=str(run_dir / "run.mcap"), speed=20.0, run_id="tools-replayed",
+        stats = replay(ReplayConfig(path=str(run_dir / "run.mcap"), speed=20.0, run_id=rid("tools-replayed"),
                                     expect_recorders=1, start_timeout_s=20.0), ZenohOptions(listen=(endpoint,)))
         elapsed = time.monotonic() - started
     finally:
         recorder.join(20.0)
     assert recorder.code == [0]
-    original = simulation_payloads(run_dir / "run.mcap", "tools-basic")
-    assert simulation_payloads(again, "tools-replayed") == original
+    original = simulation_payloads(run_dir / "run.mcap", rid("tools-basic"))
+    assert simulation_payloads(again, rid("tools-replayed")) == original
     assert stats.published == sum(len(v) for v in original.values())
     sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
     assert sim_s / 20 * 0.5 < elapsed < sim_s / 20 + 10  # loosely the recorded timing at x20
-    assert read_metadata(again)["utsim"]["run_id"] == "tools-replayed"
+    assert read_metadata(again)["utsim"]["run_id"] == rid("tools-replayed")
     assert [a.data for a in read_attachments(again)] == [a.data for a in read_attachments(run_dir / "run.mcap")]
 
 
@@ -305,8 +305,8 @@ def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None
     endpoint = loopback_endpoint(free_port())
     started = time.monotonic()
     done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "5", "--start", "1", "--end", "4",
-                  "--topics", "world/*", "--run-id", "tools-timing", "--listen", endpoint], timeout_s=60)
+                  "--topics", "world/*", "--run-id", rid("tools-timing"), "--listen", endpoint], timeout_s=60)
     elapsed = time.monotonic() - started
     assert done.returncode == 0, done.stderr
-    assert "replay tools-timing: t=" in done.stderr  # the progress line
+    assert f"replay {rid('tools-timing')}: t=" in done.stderr  # the progress line
     assert 0.5 < elapsed < 8.0                       # 3 s of sim time at x5 is 0.6 s, plus start-up

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from conftest import BASIC, ROOT, processes_mentioning, utsim
+from conftest import BASIC, ROOT, processes_mentioning, rid, utsim
 from utsim.messages import COLLIDED, EventKind, MessageKind
 from utsim.recording import decoded, records
 from utsim.scenario import Move, load
@@ -22,7 +22,7 @@ from utsim.scenario import Move, load
 @pytest.fixture(scope="module")
 def basic_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("basic")
-    result = utsim(["run", str(BASIC), "--out", str(out), "--seed", "1", "--run-id", "e2e-basic-a"])
+    result = utsim(["run", str(BASIC), "--out", str(out), "--seed", "1", "--run-id", rid("e2e-basic-a")])
     assert result.returncode == 0, result.stderr
     return out
 
@@ -96,8 +96,8 @@ def _payloads(path: Path) -> dict[str, list[bytes]]:
 
 
 def test_same_seed_gives_identical_payloads(basic_run: Path, tmp_path: Path, no_orphans: list[str]) -> None:
-    no_orphans.append("e2e-basic-b")
-    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", "e2e-basic-b"])
+    no_orphans.append(rid("e2e-basic-b"))
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", rid("e2e-basic-b")])
     assert result.returncode == 0, result.stderr
     first, second = _payloads(basic_run / "run.mcap"), _payloads(tmp_path / "run.mcap")
     assert sorted(first) == sorted(second)
@@ -124,7 +124,7 @@ def test_missing_scenario_file(tmp_path: Path) -> None:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, signum: int,
                                                              no_orphans: list[str]) -> None:
-    run_id = f"e2e-signal-{signum}"
+    run_id = rid(f"e2e-signal-{signum}")
     no_orphans.append(run_id)
     proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path),
                              "--run-id", run_id, "--speed", "1"], cwd=ROOT,
@@ -146,8 +146,8 @@ def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, sig
 
 
 def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: list[str]) -> None:
-    no_orphans.append("e2e-realtime")
-    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--run-id", "e2e-realtime", "--speed", "4",
+    no_orphans.append(rid("e2e-realtime"))
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--run-id", rid("e2e-realtime"), "--speed", "4",
                     "--until", "6"])
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -159,7 +159,7 @@ def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: lis
 
 
 def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "e2e-sigkill"
+    run_id = rid("e2e-sigkill")
     no_orphans.append(run_id)
     proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path),
                              "--run-id", run_id, "--speed", "1"], cwd=ROOT,

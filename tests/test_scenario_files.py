@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, utsim
+from conftest import ROOT, rid, utsim
 from test_scenario import PAPER_EXAMPLE
 from utsim.errors import ScenarioError
 from utsim.scenario import GotoStation, Move, PowerOn, Wait, dumps, load, loads
@@ -121,7 +121,7 @@ def test_generated_third_scenario(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_every_shipped_scenario_runs(path: Path, tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = f"shipped-{path.stem}"
+    run_id = rid(f"shipped-{path.stem}")
     no_orphans.append(run_id)
     result = utsim(["run", str(path), "--out", str(tmp_path), "--until", "8", "--run-id", run_id])
     assert result.returncode == 0, result.stderr

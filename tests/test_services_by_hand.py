@@ -7,27 +7,21 @@ answer timeout, records the loss, and the run goes on to its end with the other 
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from conftest import BASIC, ROOT
+from conftest import BASIC, rid, start
 from utsim.messages import LOST, EventKind
 from utsim.recording import decoded
 from utsim.zconfig import free_port, loopback_endpoint
 
 
-def start(args: list[str], log: Path) -> subprocess.Popen[bytes]:
-    with open(log, "wb") as stream:
-        return subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdout=stream,
-                                stderr=subprocess.STDOUT, start_new_session=True)
 
 
 def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = "by-hand-lost"
+    run_id = rid("by-hand-lost")
     no_orphans.append(run_id)
     world_ep = loopback_endpoint(free_port())
     eps = [loopback_endpoint(free_port()) for _ in range(4)]

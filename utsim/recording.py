@@ -165,11 +165,7 @@ def iter_raw(path: str | os.PathLike[str], topics: Iterable[str] | None = None, 
              log_time_order: bool = True) -> Iterator[Raw]:
     """(schema, channel, message) records of the recording at `path`, optionally of some topics."""
     wanted = set(topics) if topics is not None else None
-    try:
-        stream = open(path, "rb")
-    except OSError as exc:
-        raise RecordingReadError(f"cannot open {os.fspath(path)}: {exc.strerror}") from exc
-    with stream:
+    with _open(path) as stream:
         if is_complete(stream):
             stream.seek(0)
             reader = SeekingReader(stream)
@@ -197,12 +193,15 @@ def read_attachments(path: str | os.PathLike[str]) -> list[Attachment]:
     return list(_records(path, Attachment))
 
 
-def _records(path: str | os.PathLike[str], kind: type) -> Iterator[Any]:
+def _open(path: str | os.PathLike[str]) -> IO[bytes]:
     try:
-        stream = open(path, "rb")
+        return open(path, "rb")
     except OSError as exc:
         raise RecordingReadError(f"cannot open {os.fspath(path)}: {exc.strerror}") from exc
-    with stream:
+
+
+def _records(path: str | os.PathLike[str], kind: type) -> Iterator[Any]:
+    with _open(path) as stream:
         if is_complete(stream):
             stream.seek(0)
             reader = SeekingReader(stream)
