@@ -21,7 +21,7 @@ from pathlib import Path
 
 from agents.autopilot import Autopilots
 from agents.deliveries import Deliveries, media_of
-from agents.link import ROLE, FrameArrived, HostLink, RunEnded
+from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
@@ -36,6 +36,8 @@ log = logging.getLogger(__name__)
 
 EXIT_OK = 0
 EXIT_INTERRUPTED = 130
+EXIT_WORLD_GONE = 1
+WORLD_GONE_GRACE_S = 2.0
 POLL_S = 0.5
 """How often the loop wakes while idle (so interrupts are seen promptly)."""
 IDLE_POLL_S = 0.05
@@ -99,6 +101,15 @@ class AgentHost:
                     log.info("mavlink: %s", self.endpoints.counters())
                 self.timer.write(self.config.stats_path)
                 return EXIT_OK
+            if isinstance(incoming, WorldGone):
+                late = self.link.next(WORLD_GONE_GRACE_S)  # a RunEnd may trail the world's goodbye
+                if isinstance(late, RunEnded):
+                    self.timer.write(self.config.stats_path)
+                    return EXIT_OK
+                log.error("the world is gone; agent host %s stops after %d ticks", self.config.name,
+                          self.ticks_served)
+                self.timer.write(self.config.stats_path)
+                return EXIT_WORLD_GONE
             assert isinstance(incoming, FrameArrived)
             self.handle(incoming.payload)
 

@@ -39,7 +39,11 @@ class RunEnded:
     end: messages.RunEnd
 
 
-Incoming = FrameArrived | RunEnded
+class WorldGone:
+    """The world's liveliness token disappeared: no frame will come."""
+
+
+Incoming = FrameArrived | RunEnded | WorldGone
 
 
 class HostLink:
@@ -62,6 +66,7 @@ class HostLink:
             session.declare_subscriber(keys.state, self._on_state),
             session.declare_subscriber(keys.end, self._on_end),
             session.declare_subscriber(keys.deliveries_for(name), self._on_delivery),
+            participant.watch_world(session, keys, self._on_world_gone),
         ]
         step_key = keys.step(ROLE, name)
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
@@ -132,6 +137,10 @@ class HostLink:
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         self.incoming.put(FrameArrived(sample.payload.to_bytes()))
+
+    def _on_world_gone(self) -> None:
+        self.incoming.put(WorldGone())
+        self.deliveries.close()
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         try:

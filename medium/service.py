@@ -30,7 +30,7 @@ from utsim.stats import StageTimer
 from utsim.errors import UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
-from utsim.participant import declare_alive, join
+from utsim.participant import declare_alive, join, watch_world
 from utsim.scenario import Scenario, loads
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 
@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 
 ROLE = "medium"
 POLL_S = 0.2
+WORLD_GONE_GRACE_S = 2.0
 """How often the serving loop looks at its stop event, seconds."""
 EXIT_INTERRUPTED = 130
 
@@ -52,6 +53,10 @@ class MediumConfig:
     """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds."""
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
+
+
+class _WorldGone:
+    """Marker queued when the world's liveliness token disappears."""
 
 
 class _End:
@@ -75,7 +80,7 @@ class Medium:
         self._hosts = HostMap()
         self._seen_hosts: set[str] = set()
         self._arrivals = StepArrivals()
-        self._frames: queue.Queue[StateFrame | _End] = queue.Queue()
+        self._frames: queue.Queue[StateFrame | _End | _WorldGone] = queue.Queue()
         self._drops = DropCounter(log)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_tick: int | None = None
@@ -128,6 +133,7 @@ class Medium:
             self._session.declare_subscriber(self._keys.agent_steps(), self._on_step),
             self._session.declare_subscriber(self._keys.state, self._on_frame),
             self._session.declare_subscriber(self._keys.end, self._on_end),
+            watch_world(self._session, self._keys, lambda: self._frames.put(_WorldGone())),
         ]
         token = declare_alive(self._session, self._keys, ROLE, self._config.name)
         log.info("medium %s serving run %s", self._config.name, self._keys.run_id)
@@ -139,6 +145,17 @@ class Medium:
                     item = self._frames.get(timeout=POLL_S)
                 except queue.Empty:
                     continue
+                if isinstance(item, _WorldGone):
+                    try:  # a RunEnd may trail the world's goodbye
+                        late = self._frames.get(timeout=WORLD_GONE_GRACE_S)
+                    except queue.Empty:
+                        late = None
+                    if isinstance(late, _End):
+                        self.timer.write(self._config.stats_path)
+                        return 0
+                    log.error("medium %s: the world is gone after %d ticks", self._config.name, self.ticks_handled)
+                    self.timer.write(self._config.stats_path)
+                    return 1
                 if isinstance(item, _End):
                     end = item.run_end
                     refused = self._guard.end(end.tick, end.sim_time_ns, end.reason)

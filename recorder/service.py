@@ -36,7 +36,7 @@ from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
-from utsim.participant import declare_alive, join
+from utsim.participant import declare_alive, join, watch_world
 from utsim.scenario import loads
 from utsim.zconfig import ZenohOptions, open_session, publisher, read_sim_time, sim_time_attachment
 
@@ -160,12 +160,19 @@ class Recorder:
         log.info("recorder %s recording run %s into %s", self._config.name, self._keys.run_id,
                  self._config.out_path)
         code = 0
+        world_gone = threading.Event()
+        watcher = watch_world(self._session, self._keys, world_gone.set)
         # Wait on an Event, not Thread.join: an interrupted join can leave the thread looking finished.
         try:
             while not done.wait(POLL_S):
                 if stop is not None and stop.is_set():
                     halt.set()
                     code = EXIT_INTERRUPTED
+                if world_gone.is_set() and not halt.is_set():
+                    log.error("recorder %s: the world is gone; finishing %s", self._config.name,
+                              self._config.out_path)
+                    halt.set()
+                    code = 1
         except KeyboardInterrupt:
             log.info("recorder %s interrupted; finishing %s", self._config.name, self._config.out_path)
             halt.set()
@@ -173,6 +180,7 @@ class Recorder:
                 pass
             code = EXIT_INTERRUPTED
         finally:
+            watcher.undeclare()
             sub.undeclare()
             token.undeclare()
         writer.join()

@@ -16,7 +16,7 @@ import numpy as np
 from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
 from utsim.keys import Keys
 from utsim.messages import LOST, EventKind, StateFrame
-from utsim.recording import decoded
+from utsim.recording import decoded, is_complete
 from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
 
@@ -210,3 +210,32 @@ def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: P
             p.wait()
     *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
     assert (last.status & LOST).tolist() == [0, LOST, 0]
+
+
+def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finished(tmp_path: Path,
+                                                                                 no_orphans: list[str]) -> None:
+    run_id = rid("world-killed")
+    no_orphans.append(run_id)
+    world_ep = loopback_endpoint(free_port())
+    world_log = tmp_path / "world.log"
+    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--speed", "1",
+                   "--expect", "agents", "--expect", "medium", "--expect", "recorder"], world_log)
+    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
+             start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
+             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
+                   tmp_path / "recorder.log")]
+    try:
+        wait_for(world_log, "joined", 3)
+        time.sleep(2.0)  # a couple of simulated seconds
+        world.send_signal(signal.SIGKILL)
+        world.wait()
+        codes = [p.wait(30) for p in procs]
+    finally:
+        for p in [world, *procs]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert codes == [1, 1, 1]
+    with open(tmp_path / "run.mcap", "rb") as stream:
+        assert is_complete(stream)
+    assert len(list(decoded(tmp_path / "run.mcap", "StateFrame"))) > 20

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 
 import zenoh
 
@@ -42,5 +43,22 @@ def join(session: zenoh.Session, keys: Keys, role: str, name: str, *, share_inde
         time.sleep(0.2)
 
 
+WORLD = ("world", "world")
+"""Role and name of the world's liveliness token."""
+
+
 def declare_alive(session: zenoh.Session, keys: Keys, role: str, name: str) -> zenoh.LivelinessToken:
     return session.liveliness().declare_token(keys.alive(role, name))
+
+
+def watch_world(session: zenoh.Session, keys: Keys, on_gone: Callable[[], None]) -> zenoh.Subscriber:
+    """Call `on_gone` when the world's liveliness token disappears (the world crashed or its link did).
+
+    Participants use it to end instead of waiting for frames that will never come.
+    """
+    def handler(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            log.error("the world of run %s is gone", keys.run_id)
+            on_gone()
+
+    return session.liveliness().declare_subscriber(keys.alive(*WORLD), handler, history=True)

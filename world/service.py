@@ -21,6 +21,7 @@ from utsim.garbage import DropCounter
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
+from utsim.participant import WORLD, declare_alive
 from utsim.messages import (COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, parse, vec3)
 from utsim.scenario import Scenario, dumps, load
@@ -346,6 +347,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
             session.declare_subscriber(keys.any_step, world.on_step),
             session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
             session.declare_queryable(keys.join, world.on_join),
+            declare_alive(session, keys, *WORLD),
         ]
         log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
                  config.run_id)
