@@ -60,6 +60,14 @@ class Scene:
                                             baseOrientation=obj.orientation, physicsClientId=self._client)
             self._body_to_object[body] = index
             self._bodies.append(body)
+        self._object_of_body = np.full(max(self._bodies, default=-1) + 2, -1, dtype=np.int64)
+        """Object index of each pybullet body id (the ground and other bodies: -1)."""
+        for body, index in self._body_to_object.items():
+            self._object_of_body[body] = index
+        self._boxes = np.zeros((len(objects), 2, 3))
+        """(M, 2, 3) world-axis bounding box (low, high) of each inflated object, for culling rays."""
+        for index in range(len(objects)):
+            self._refresh_box(index)
         plane = pybullet.createCollisionShape(pybullet.GEOM_PLANE, physicsClientId=self._client)
         self.ground_body = pybullet.createMultiBody(baseMass=0, baseCollisionShapeIndex=plane,
                                                     physicsClientId=self._client)
@@ -76,12 +84,17 @@ class Scene:
                                                                                  hz + inflate_m],
                                                  physicsClientId=self._client))
 
+    def _refresh_box(self, index: int) -> None:
+        low, high = pybullet.getAABB(self._bodies[index], physicsClientId=self._client)
+        self._boxes[index] = (low, high)
+
     def move_to(self, indexes: np.ndarray, positions: np.ndarray) -> None:
-        """Put moving objects `indexes` at `positions` ((K, 3) metres); one pybullet call per moved object."""
+        """Put moving objects `indexes` at `positions` ((K, 3) metres); a few pybullet calls per moved object."""
         for index, position in zip(indexes.tolist(), positions):
             self.positions[index] = position
             pybullet.resetBasePositionAndOrientation(self._bodies[index], position.tolist(),
                                                      self.objects[index].orientation, physicsClientId=self._client)
+            self._refresh_box(index)
 
     def close(self) -> None:
         if self._client >= 0:
@@ -96,13 +109,16 @@ class Scene:
         hits = np.full(start.shape[0], -1, dtype=np.int64)
         if not self.objects or start.shape[0] == 0:
             return hits
-        for lo in range(0, start.shape[0], _BATCH):
-            results = pybullet.rayTestBatch(start[lo:lo + _BATCH].tolist(), end[lo:lo + _BATCH].tolist(),
-                                            physicsClientId=self._client)
-            for offset, result in enumerate(results):
-                index = self._body_to_object.get(result[0])
-                if index is not None:
-                    hits[lo + offset] = index
+        # only segments whose bounding box meets some object's are ray-tested (vectorized cull, (K, M))
+        seg_low, seg_high = np.minimum(start, end), np.maximum(start, end)
+        near = ((seg_low[:, None, :] <= self._boxes[None, :, 1, :])
+                & (seg_high[:, None, :] >= self._boxes[None, :, 0, :])).all(axis=2).any(axis=1)
+        rows = np.flatnonzero(near)
+        for lo in range(0, rows.size, _BATCH):
+            part = rows[lo:lo + _BATCH]
+            results = pybullet.rayTestBatch(start[part].tolist(), end[part].tolist(), physicsClientId=self._client)
+            bodies = np.fromiter((r[0] for r in results), np.int64, len(results))
+            hits[part] = np.where(bodies >= 0, self._object_of_body[np.clip(bodies, 0, None)], -1)
         return hits
 
     def inside(self, points: np.ndarray, inflate_m: float) -> np.ndarray:
