@@ -348,25 +348,26 @@ def test_medium_service_in_real_time_delivers_what_arrived_once() -> None:
         positions = [(0, 0, 0), (0, 0, 0), (40, 0, 0)]
         world.put(keys.state, frame(0, ("agents/h1", "agents/h2"), lockstep=False, positions=positions).encode(), 0)
         steps_out.get(timeout=TIMEOUT_S)
-        world.put(keys.step("agents", "h1"), agent_step(0, "h1", [1], []).encode(), 0)  # the medium learns who flies 1
-        world.put(keys.state, frame(1, ("agents/h1", "agents/h2"), lockstep=False, positions=positions).encode(),
-                  20_000_000)
-        steps_out.get(timeout=TIMEOUT_S)
-        world.put(keys.step("agents", "h2"), agent_step(1, "h2", [2, 3], [message(5, 3, receiver=1)]).encode(),
-                  20_000_000)
-        outcome = None
-        for tick in range(2, 100):  # nobody waits: the step goes out with the first frame after it arrived
-            world.put(keys.state, frame(tick, ("agents/h1", "agents/h2"), lockstep=False,
-                                        positions=positions).encode(), tick * 20_000_000)
-            step = MediumStep.decode(steps_out.get(timeout=TIMEOUT_S).payload.to_bytes())
-            if step.msg_ids.size:
-                outcome = step
-                break
+        def first_outcome(start: int) -> tuple[int, MediumStep]:
+            """Frames until the medium reports a message (nobody waits: a step goes out with the next frame)."""
+            for tick in range(start, start + 100):
+                world.put(keys.state, frame(tick, ("agents/h1", "agents/h2"), lockstep=False,
+                                            positions=positions).encode(), tick * 20_000_000)
+                step = MediumStep.decode(steps_out.get(timeout=TIMEOUT_S).payload.to_bytes())
+                if step.msg_ids.size:
+                    return tick, step
+            raise AssertionError("the medium never handled the step")
+
+        # h1's step carries a message of its own: once its outcome is out, the medium knows who flies UAV 1
+        world.put(keys.step("agents", "h1"), agent_step(0, "h1", [1], [message(1, 1)]).encode(), 0)
+        tick, _ = first_outcome(1)
+        world.put(keys.step("agents", "h2"), agent_step(tick, "h2", [2, 3], [message(5, 3, receiver=1)]).encode(),
+                  tick * 20_000_000)
+        tick, outcome = first_outcome(tick + 1)
         assert outcome is not None and (outcome.delivered.tolist(), outcome.dropped.tolist()) == ([1], [0])
-        received = {}
-        while not deliveries.empty():
-            sample = deliveries.get_nowait()
-            batch = DeliveryBatch.decode(sample.payload.to_bytes())
+        received: dict[str, list[int]] = {}
+        while len(received) < 2:  # the batches of that tick, on their own key, may trail the step
+            batch = DeliveryBatch.decode(deliveries.get(timeout=TIMEOUT_S).payload.to_bytes())
             if batch.tick == outcome.tick:
                 received[batch.host] = batch.receivers.tolist()
         assert received["h1"] == [1] and received["h2"] == []
