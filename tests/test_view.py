@@ -1,0 +1,446 @@
+"""The live view: binary frames and down-sampling, the zenoh feed, Foxglove live, and the page in headless Chromium.
+
+The end-to-end test runs `utsim run --view` (real CLI), opens the page in Debian's chromium through
+chromedriver, counts the drawn markers, clicks a UAV with the mouse and reads its panel; then replays
+the recording and watches the replay with `utsim view`.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import struct
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from websockets.sync.client import connect
+
+from conftest import BASIC, rid, start
+from utsim.foxglove import SCENE_STATIC, SCENE_UAVS, STATE_NAMES
+from utsim.keys import Keys
+from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, POWERED, DeliveryBatch, Event, EventBatch, EventKind,
+                            MediumStep, StateFrame, UavMessage)
+from utsim.recording import decoded
+from utsim.scenario import load
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
+from viewer.feed import RunFeed
+from viewer.foxglove_live import FoxgloveLive
+from viewer.frames import HEADER_BYTES, Counters, Headings, Throttle, decode_frame, encode_frame, scene_json
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMEDRIVER = "/usr/bin/chromedriver"
+STEP_NS = 20_000_000
+FOXGLOVE_SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
+
+
+def frame_of(n: int, tick: int = 7, seed: int = 0) -> StateFrame:
+    rng = np.random.default_rng(seed)
+    status = rng.choice(np.array([POWERED, POWERED | AIRBORNE, POWERED | AIRBORNE | COLLIDED, LOST,
+                                  POWERED | AIRBORNE | EMERGENCY], np.uint32), n)
+    return StateFrame(tick=tick, sim_time_ns=tick * STEP_NS, step_ns=STEP_NS, lockstep=True, answered=(),
+                      ids=np.arange(1, n + 1, dtype=np.uint32),
+                      position=rng.uniform(-500, 500, (n, 3)).astype(np.float32),
+                      velocity=rng.uniform(-5, 5, (n, 3)).astype(np.float32), status=status,
+                      battery=np.ones(n, np.float32))
+
+
+# --- down-sampling and the binary frame ------------------------------------------------------------
+
+@pytest.mark.parametrize("tick_hz, rate_hz", [(50, 15), (1000, 15), (5000, 10), (5, 15)])
+def test_updates_leave_at_most_the_rate_whatever_the_tick_rate(tick_hz: float, rate_hz: float) -> None:
+    throttle = Throttle(rate_hz)
+    wall_s = np.arange(0, 10.0, 1.0 / tick_hz)  # ten seconds of frames arriving at tick_hz
+    sent = [t for t in wall_s if throttle.due(float(t))]
+    assert len(sent) <= 10 * rate_hz + 1
+    assert len(sent) >= min(10 * tick_hz, 10 * rate_hz) * 0.9  # and the view does not starve
+    assert np.diff(sent).min() >= 1.0 / rate_hz - 1.0 / tick_hz - 1e-9
+
+
+def test_a_throttle_needs_a_positive_rate() -> None:
+    with pytest.raises(ValueError, match="max_rate_hz must be positive"):
+        Throttle(0)
+
+
+@pytest.mark.parametrize("n, arcs", [(0, 0), (3, 2), (10_000, 2000)])
+def test_a_frame_is_one_binary_message_of_typed_arrays(n: int, arcs: int) -> None:
+    frame = frame_of(n)
+    pairs = np.column_stack([np.arange(arcs) % max(n, 1) + 1, (np.arange(arcs) + 1) % max(n, 1) + 1]).astype(np.uint32)
+    heading = Headings().update(frame.ids, frame.velocity)
+    data = encode_frame(frame, heading, pairs, Counters(realtime_factor=2.5, messages_per_s=42.0, ended=True))
+    assert len(data) == HEADER_BYTES + 16 * n + 8 * arcs + n
+    got = decode_frame(data)
+    assert (got.n, got.tick, got.sim_time_ns) == (n, frame.tick, frame.sim_time_ns)
+    assert got.realtime_factor == pytest.approx(2.5) and got.messages_per_s == pytest.approx(42.0) and got.ended
+    np.testing.assert_array_equal(got.ids, frame.ids)
+    np.testing.assert_array_equal(got.x, frame.position[:, 0])
+    np.testing.assert_array_equal(got.y, frame.position[:, 1])
+    moving = np.hypot(frame.velocity[:, 0], frame.velocity[:, 1]) >= 0.2
+    np.testing.assert_allclose(got.heading[moving], np.arctan2(frame.velocity[moving, 1], frame.velocity[moving, 0]),
+                               atol=1e-6)
+    assert not got.heading[~moving].any()  # a UAV first seen hovering points east
+    np.testing.assert_array_equal(got.arcs, pairs)
+    names = [STATE_NAMES[s] for s in got.state]
+    status = frame.status
+    assert names.count("collided") == int(((status & COLLIDED) != 0).sum())
+    assert names.count("lost") == int(((status & LOST) != 0).sum())
+    assert names.count("emergency") == int(((status & EMERGENCY) != 0).sum())
+    active = ((status & AIRBORNE) != 0) & ((status & (COLLIDED | LOST)) == 0)
+    assert got.active == int(active.sum()) and got.collided == int(((status & COLLIDED) != 0).sum())
+    # every array starts 4-byte aligned so the page can view it as a typed array without copying
+    assert (HEADER_BYTES % 8, (HEADER_BYTES + 16 * n) % 4) == (0, 0)
+
+
+def test_encoding_10000_uavs_is_vectorized() -> None:
+    frame = frame_of(10_000)
+    heading = Headings().update(frame.ids, frame.velocity)
+    started = time.perf_counter()
+    for _ in range(20):
+        encode_frame(frame, heading, np.zeros((0, 2), np.uint32), Counters())
+    assert (time.perf_counter() - started) / 20 < 0.02  # well under one update period
+
+
+def test_a_hovering_uav_keeps_its_heading() -> None:
+    headings = Headings()
+    ids = np.array([1, 2], np.uint32)
+    first = headings.update(ids, np.array([[0, 3, 0], [-2, 0, 0]], np.float32))
+    np.testing.assert_allclose(first, [np.pi / 2, np.pi])
+    still = headings.update(ids, np.array([[0.01, 0, 0], [0, -4, 0]], np.float32))
+    np.testing.assert_allclose(still, [np.pi / 2, -np.pi / 2])
+
+
+def test_a_truncated_frame_is_refused() -> None:
+    data = encode_frame(frame_of(5), np.zeros(5, np.float32), np.zeros((0, 2), np.uint32), Counters())
+    with pytest.raises(ValueError, match="expected"):
+        decode_frame(data[:-1])
+    with pytest.raises(ValueError, match="not a UTV1"):
+        decode_frame(b"nope" + data[4:])
+
+
+def test_the_scene_holds_buildings_uavs_and_ranges_of_the_first_scenario() -> None:
+    scenario = load(BASIC)
+    scene = scene_json(scenario, "r1")
+    assert [o["name"] for o in scene["objects"]] == [o.name for o in scenario.objects]
+    assert scene["uavs"]["names"] == [u.name for u in scenario.uavs]
+    assert scene["uavs"]["sensing_m"] == [u.type.sensing_range_m for u in scenario.uavs]
+    assert scene["uavs"]["tx_m"] == [u.type.tx_range_m for u in scenario.uavs]
+    x0, y0, x1, y1 = scene["bounds"]
+    for uav in scenario.uavs:
+        assert x0 <= uav.position[0] <= x1 and y0 <= uav.position[1] <= y1
+    assert json.loads(json.dumps(scene)) == scene
+
+
+# --- the zenoh feed --------------------------------------------------------------------------------
+
+def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
+    keys = Keys(rid("view-feed"))
+    endpoint = loopback_endpoint(free_port())
+    pub_side = open_session(ZenohOptions(listen=(endpoint,)))
+    sub_side = open_session(ZenohOptions(connect=(endpoint,)))
+    feed = RunFeed(keys)
+    feed.expect(STEP_NS, 3)
+    subs = feed.subscribe(sub_side)
+    synced = threading.Semaphore(0)
+    probe = sub_side.declare_subscriber(keys.end, lambda s: synced.release())
+    try:
+        time.sleep(0.5)  # let the subscriptions reach the publisher's session
+        state = publisher(pub_side, keys.state)
+        for tick in range(1, 101):
+            state.put(frame_of(3, tick).encode(), attachment=sim_time_attachment(tick * STEP_NS))
+        msgs = [UavMessage(msg_id=(1 << 32) | k, kind=1, sender=1) for k in range(3)]
+        batch = DeliveryBatch(100, "agents", np.array([2, 3, 2], np.uint32), np.array([0, 1, 2], np.uint32), msgs)
+        pub_side.put(keys.deliveries("medium", "agents"), batch.encode(), attachment=sim_time_attachment(100 * STEP_NS))
+        step = MediumStep.empty(100, "medium")
+        step.msg_ids = np.arange(5, dtype=np.uint64)
+        for name in ("kinds", "senders", "priorities", "delivered", "dropped", "faded", "congested"):
+            setattr(step, name, np.ones(5, np.uint32))
+        step.sent_ticks = np.full(5, 99, np.uint64)
+        pub_side.put(keys.step("medium", "medium"), step.encode(), attachment=sim_time_attachment(100 * STEP_NS))
+        events = EventBatch(tick=100, sim_time_ns=100 * STEP_NS,
+                            events=[Event(kind=EventKind.EVENT_TOOK_OFF, uav=2, uav_name="drone 2")])
+        pub_side.put(keys.events, events.SerializeToString(), attachment=sim_time_attachment(100 * STEP_NS))
+        pub_side.put(keys.end, b"")
+        assert synced.acquire(timeout=10)
+        time.sleep(0.2)
+        update = feed.collect()
+        assert update.frame is not None and update.frame.tick == 100  # the newest one, not all 100
+        assert update.messages_per_s == 5.0
+        np.testing.assert_array_equal(update.arcs, [[1, 2], [1, 3], [1, 2]])
+        assert [e["kind"] for e in update.new_events] == ["took_off"]
+        assert feed.uav_events(2)[0]["name"] == "drone 2"
+        assert [m["dir"] for m in feed.uav_messages(1)] == ["sent"] * 3
+        assert feed.collect().frame is None  # nothing new
+        state.put(frame_of(4, 101).encode(), attachment=sim_time_attachment(101 * STEP_NS))  # not the run's fleet
+        pub_side.put(keys.end, b"")
+        assert synced.acquire(timeout=10)
+        time.sleep(0.2)
+        assert feed.collect().frame is None
+    finally:
+        probe.undeclare()
+        for sub in subs:
+            sub.undeclare()
+        sub_side.close()
+        pub_side.close()
+
+
+# --- Foxglove live ---------------------------------------------------------------------------------
+
+def _foxglove_text(ws, op: str, timeout_s: float = 10.0) -> dict:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        message = ws.recv(timeout=max(0.1, deadline - time.monotonic()))
+        if isinstance(message, str) and json.loads(message).get("op") == op:
+            return json.loads(message)
+    raise AssertionError(f"no {op!r} from the Foxglove server")
+
+
+def test_foxglove_live_advertises_the_visual_layer_and_sends_it() -> None:
+    scenario = load(BASIC)
+    live = FoxgloveLive(scenario, "127.0.0.1", 0)
+    try:
+        live.on_frame(frame_of(3, 1))  # the first frame makes the channels
+        # foxglove-sdk 0.30 speaks the Foxglove WebSocket protocol under its current name, foxglove.sdk.v1
+        # (the successor of foxglove.websocket.v1: same JSON ops and binary message frames).
+        with connect(f"ws://127.0.0.1:{live.port}", subprotocols=FOXGLOVE_SUBPROTOCOLS) as ws:
+            assert ws.subprotocol in FOXGLOVE_SUBPROTOCOLS
+            assert _foxglove_text(ws, "serverInfo")["name"] == "utsim"
+            channels: dict[str, dict] = {}
+            deadline = time.monotonic() + 10
+            while not {SCENE_STATIC, SCENE_UAVS} <= set(channels) and time.monotonic() < deadline:
+                for ch in _foxglove_text(ws, "advertise")["channels"]:
+                    channels[ch["topic"]] = ch
+            assert {SCENE_STATIC, SCENE_UAVS} <= set(channels)
+            uavs = channels[SCENE_UAVS]
+            assert (uavs["encoding"], uavs["schemaName"]) == ("protobuf", "foxglove.SceneUpdate")
+            ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": uavs["id"]}]}))
+            tick = 1
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                tick += 20  # 0.4 s of sim time: every frame is due
+                live.on_frame(frame_of(3, tick))
+                try:
+                    message = ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(message, bytes) and message[0] == 0x01:
+                    sub_id, log_time = struct.unpack_from("<IQ", message, 1)
+                    update = SceneUpdate.FromString(message[13:])
+                    break
+            else:
+                raise AssertionError("no message on the subscribed channel")
+    finally:
+        live.close()
+    assert sub_id == 7 and log_time % STEP_NS == 0
+    assert sorted(e.id for e in update.entities) == sorted(f"uav/{u.name}" for u in scenario.uavs)
+
+
+# --- the page, end to end --------------------------------------------------------------------------
+
+def _chrome():  # type: ignore[no-untyped-def]
+    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not Path(p).exists()]
+    if missing:
+        pytest.fail(f"the live-view test needs Debian's chromium and chromium-driver ({', '.join(missing)} missing): "
+                    "run `make browser-tools` (as root: apt-get install -y chromium chromium-driver)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                 "--disable-background-networking", "--no-first-run", "--disable-extensions",
+                 "--window-size=1280,800"):
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
+
+
+def _until(what: str, check, timeout_s: float = 30.0, proc: subprocess.Popen | None = None):  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = check()
+        if value:
+            return value
+        assert proc is None or proc.poll() is None, f"the run ended before {what}"
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _page_up(port: int) -> bool:
+    import urllib.request
+    try:
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=1) as response:
+            return response.status == 200
+    except OSError:
+        return False
+
+
+def _stop(proc: subprocess.Popen) -> None:  # type: ignore[type-arg]
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no_orphans: list[str]) -> None:
+    if not shutil.which("chromium") and not Path(CHROMIUM).exists():
+        pytest.fail("chromium is missing: run `make browser-tools`")
+    scenario = load(BASIC)
+    run_id = rid("view-e2e")
+    no_orphans.append(run_id)
+    port, fox_port = free_port(), free_port()
+    out = tmp_path / "run"
+    run = start(["run", str(BASIC), "--out", str(out), "--run-id", run_id, "--speed", "1.5", "--view", str(port),
+                 "--foxglove-port", str(fox_port)], tmp_path / "run.log")
+    driver = None
+    try:
+        _until("the page", lambda: _page_up(port), 60, run)
+        driver = _chrome()
+        driver.get(f"http://127.0.0.1:{port}/")
+        view = "window.utsimView"
+        _until("a frame with airborne UAVs", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.active > 0 && {view}.scene().uavs.ids.length > 0"), 60, run)
+        frame = driver.execute_script(f"return {view}.lastFrame()")
+        assert frame["n"] == len(scenario.uavs)
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == frame["n"]
+        active_states = sum(s in ("flying", "emergency") for s in frame["states"])
+        assert frame["active"] == active_states
+
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.common.by import By
+
+        driver.find_element(By.ID, "pause").click()  # hold the picture still, then click a marker on it
+        assert driver.execute_script(f"return {view}.paused()")
+        frame = driver.execute_script(f"return {view}.lastFrame()")
+        row = next(i for i, s in enumerate(frame["states"]) if s == "flying")
+        uav_id = frame["ids"][row]
+        at = driver.execute_script(f"return {view}.markerAt(arguments[0])", uav_id)
+        canvas = driver.find_element(By.ID, "map")
+        size = canvas.size
+        ActionChains(driver).move_to_element_with_offset(canvas, round(at["x"] - size["width"] / 2),
+                                                         round(at["y"] - size["height"] / 2)).click().perform()
+        assert driver.execute_script(f"return {view}.selected()") == uav_id
+        name = scenario.uavs[uav_id - 1].name
+        _until("the UAV's details", lambda: driver.find_elements(By.ID, "panel-events"), 15, run)
+        assert driver.find_element(By.ID, "panel-name").text == name
+        assert driver.find_element(By.ID, "panel-id").text == str(uav_id)
+        assert driver.find_element(By.ID, "panel-state").text == frame["states"][row] == "flying"
+        assert "sensing" in driver.find_element(By.ID, "panel").text
+        driver.save_screenshot(str(tmp_path / "view.png"))
+        assert (tmp_path / "view.png").stat().st_size > 10_000
+        with connect(f"ws://127.0.0.1:{fox_port}", subprotocols=FOXGLOVE_SUBPROTOCOLS) as fox:  # Foxglove live too
+            topics = {ch["topic"] for ch in _foxglove_text(fox, "advertise")["channels"]}
+        assert SCENE_UAVS in topics
+        driver.find_element(By.ID, "pause").click()
+        later = _until("frames after resuming", lambda: (f := driver.execute_script(f"return {view}.lastFrame()"))
+                       and f["tick"] > frame["tick"] and f, 30, run)
+        assert later["n"] == len(scenario.uavs)
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not errors, errors
+        assert run.wait(120) == 0, (tmp_path / "run.log").read_text()[-2000:]
+    finally:
+        if driver is not None:
+            driver.quit()
+        _stop(run)
+    viewer_log = (out / "logs" / "viewer.log").read_text()
+    assert "ended; view stops" in viewer_log
+    joined = [e.other for _, b in decoded(out / "run.mcap", "EventBatch") for e in b.events
+              if e.kind == EventKind.EVENT_PARTICIPANT_JOINED]
+    assert sorted(joined) == ["agents/agents", "medium/medium", "recorder/recorder"]  # the view never joined ticks
+
+    # The recording replayed over zenoh, watched by `utsim view` the same way.
+    replay_id = rid("view-replay")
+    no_orphans.append(replay_id)
+    zport, vport = free_port(), free_port()
+    replay = start(["replay", str(out / "run.mcap"), "--run-id", replay_id, "--speed", "4", "--loop", "--quiet",
+                    "--listen", loopback_endpoint(zport)], tmp_path / "replay.log")
+    viewer = start(["view", "--run-id", replay_id, "--port", str(vport), "--connect", loopback_endpoint(zport)],
+                   tmp_path / "view.log")
+    try:
+        _until("the replay's page", lambda: _page_up(vport), 60, viewer)
+        with connect(f"ws://127.0.0.1:{vport}/ws") as ws:
+            scene = None
+            deadline = time.monotonic() + 30
+            frames = []
+            while len(frames) < 3 and time.monotonic() < deadline:
+                message = ws.recv(timeout=30)
+                if isinstance(message, str) and json.loads(message)["type"] == "scene":
+                    scene = json.loads(message)
+                elif isinstance(message, bytes):
+                    frames.append(decode_frame(message))
+        assert scene is not None and scene["uavs"]["names"] == [u.name for u in scenario.uavs]
+        assert len(frames) == 3 and all(f.n == len(scenario.uavs) for f in frames)
+        assert frames[-1].sim_time_ns != frames[0].sim_time_ns
+    finally:
+        _stop(viewer)
+        _stop(replay)
+    assert viewer.returncode == 0, (tmp_path / "view.log").read_text()[-2000:]
+
+
+def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
+    """10,000 UAVs published at 50 Hz: the page gets at most the view's rate, draws every marker, and draws fast."""
+    from utsim.scenario import dumps
+    from utsim.scenario.generate import random_scenario
+    from viewer.service import ViewerConfig, main as view_main
+
+    n = 10_000
+    scenario_path = tmp_path / "fleet.xml"
+    scenario_path.write_bytes(dumps(random_scenario(n, 1000.0, 50.0, 3)))
+    keys = Keys(rid("view-10k"))
+    endpoint = loopback_endpoint(free_port())
+    session = open_session(ZenohOptions(listen=(endpoint,)))
+    stop, ready = threading.Event(), threading.Event()
+    urls: list[str] = []
+    config = ViewerConfig(run_id=keys.run_id, port=0, max_rate_hz=10.0, scenario_path=str(scenario_path))
+    viewer = threading.Thread(target=view_main, args=(config, ZenohOptions(connect=(endpoint,))),
+                              kwargs={"stop": stop, "on_ready": lambda url, _: (urls.append(url), ready.set())})
+    base = frame_of(n)
+
+    def publish() -> None:
+        pub = publisher(session, keys.state)
+        tick = 0
+        while not stop.is_set():
+            tick += 1
+            base.tick, base.sim_time_ns = tick, tick * STEP_NS
+            base.position[:, :2] += base.velocity[:, :2] * 0.02
+            pub.put(base.encode(), attachment=sim_time_attachment(base.sim_time_ns))
+            time.sleep(0.02)
+        pub.undeclare()
+
+    feeder = threading.Thread(target=publish)
+    driver = None
+    viewer.start()
+    try:
+        assert ready.wait(20)
+        feeder.start()
+        driver = _chrome()
+        driver.get(urls[0])
+        view = "window.utsimView"
+        _until("a 10,000-UAV frame", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.n === {n} && {view}.scene().uavs.ids.length === {n}"), 60)
+        first = driver.execute_script(f"return {view}.received()")
+        time.sleep(3.0)
+        got = driver.execute_script(f"return {view}.received()") - first
+        assert 5 <= got <= 3 * 10 + 2  # down-sampled server-side to the view's 10 Hz, not the 50 Hz of the run
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == n
+        draw_ms = driver.execute_script(f"return {view}.drawMs()")
+        assert draw_ms < 100, f"one draw of 10,000 UAVs took {draw_ms:.0f} ms"
+        driver.save_screenshot(str(tmp_path / "view-10k.png"))
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not errors, errors
+    finally:
+        if driver is not None:
+            driver.quit()
+        stop.set()
+        if feeder.is_alive():
+            feeder.join(10)
+        viewer.join(20)
+        session.close()
+    assert not viewer.is_alive()

@@ -1,0 +1,296 @@
+"""`utsim view`: a run (or a replay) watched live in the browser, and optionally in Foxglove.
+
+A passive consumer: it fetches the scenario with a join request (role ``recorder``, which
+the world and ``utsim replay`` both answer) but declares no liveliness token, so it never
+enters the world's lockstep barrier and the run never waits for it. Its update loop
+decodes only the newest StateFrame, at most `max_rate_hz` times a wall second.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import secrets
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from types import FrameType
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from utsim.errors import UtsimError
+from utsim.foxglove import STATE_NAMES, states
+from utsim.keys import ROOT, Keys
+from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, StateFrame
+from utsim.participant import WORLD, join
+from utsim.scenario import Scenario, load, loads
+from utsim.zconfig import ZenohOptions, open_session
+from viewer.errors import ViewerError
+from viewer.feed import RunFeed, Update
+from viewer.frames import Counters, Headings, Throttle, encode_frame, scene_json
+from viewer.web import PageServer
+
+log = logging.getLogger(__name__)
+
+EXIT_INTERRUPTED = 130
+DETAIL_PERIOD_S = 0.25
+END_LINGER_S = 1.0
+"""After the run's end, how long the last frames keep going out before an exit-on-end view stops."""
+SLICE_S = 0.05
+
+_BITS = ((POWERED, "powered"), (AIRBORNE, "airborne"), (COLLIDED, "collided"), (LOST, "lost"),
+         (PLAN_DONE, "plan_done"), (EMERGENCY, "emergency"))
+
+
+@dataclass(frozen=True)
+class ViewerConfig:
+    run_id: str | None = None
+    """The run to watch (default: the one run found on the network)."""
+    host: str = "127.0.0.1"
+    port: int = 8080
+    """Web page port (0: any free port, logged)."""
+    foxglove_port: int | None = None
+    """Also serve Foxglove's WebSocket protocol on this port (None: no)."""
+    max_rate_hz: float = 15.0
+    """Frames per wall second to the page at most, whatever the tick rate."""
+    scenario_path: str | None = None
+    """Read the scene from this file instead of asking the run for it."""
+    join_timeout_s: float = 60.0
+    """How long to look for the run and its scenario, seconds."""
+    exit_on_end: bool = False
+    """Stop when the run ends (as `utsim run --view` does)."""
+    name: str | None = None
+    """Name in the join request (default: viewer-<random>)."""
+
+
+def discover_run(session: zenoh.Session, timeout_s: float) -> str:
+    """The run id of the one run on the network: its world's liveliness token or its state frames (a replay)."""
+    found: set[str] = set()
+    seen = threading.Event()
+
+    def on_state(sample: zenoh.Sample) -> None:
+        found.add(str(sample.key_expr).split("/")[1])
+        seen.set()
+
+    sub = session.declare_subscriber(f"{ROOT}/*/world/state", on_state)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            for reply in session.liveliness().get(f"{ROOT}/*/alive/world/world", timeout=1.0):
+                if reply.ok is not None:
+                    found.add(str(reply.ok.key_expr).split("/")[1])
+            if found or seen.wait(0.2):
+                break
+            if time.monotonic() > deadline:
+                raise ViewerError(f"no run found on the zenoh network within {timeout_s:.0f} s "
+                                  "(no world liveliness token, no state frames); give --run-id or --connect")
+    finally:
+        sub.undeclare()
+    if len(found) > 1:
+        raise ViewerError(f"several runs on the network: {', '.join(sorted(found))}; choose one with --run-id")
+    return found.pop()
+
+
+def uav_detail(frame: StateFrame, row: int, scenario: Scenario | None, feed: RunFeed) -> dict[str, Any]:
+    """What the panel of one UAV shows: its state now, its last messages and its event log."""
+    uav = int(frame.ids[row])
+    status = int(frame.status[row])
+    x, y, z = (float(v) for v in frame.position[row])
+    vx, vy, vz = (float(v) for v in frame.velocity[row])
+    name, kind = f"uav{uav}", ""
+    if scenario is not None and 0 < uav <= len(scenario.uavs):
+        name, kind = scenario.uavs[uav - 1].name, scenario.uavs[uav - 1].type.name
+    return {"type": "detail", "id": uav, "name": name, "uav_type": kind,
+            "state": STATE_NAMES[int(states(np.array([status]))[0])],
+            "flags": [label for bit, label in _BITS if status & bit], "t": frame.sim_time_ns / 1e9,
+            "position_m": [round(x, 2), round(y, 2), round(z, 2)],
+            "speed_mps": round(math.sqrt(vx * vx + vy * vy + vz * vz), 2), "climb_mps": round(vz, 2),
+            "battery": round(float(frame.battery[row]), 4),
+            "messages": feed.uav_messages(uav), "events": feed.uav_events(uav)[::-1]}
+
+
+class Viewer:
+    """The update loop: feed -> page frames, UAV details, Foxglove visual layer."""
+
+    def __init__(self, session: zenoh.Session, keys: Keys, config: ViewerConfig, page: PageServer,
+                 foxglove: Any | None = None) -> None:
+        self._session = session
+        self.keys = keys
+        self._config = config
+        self._page = page
+        self._foxglove = foxglove
+        self.feed = RunFeed(keys)
+        self._headings = Headings()
+        self._throttle = Throttle(config.max_rate_hz)
+        self.scenario: Scenario | None = None
+        self._scenario_lock = threading.Lock()
+        self._last: StateFrame | None = None
+        self._next_detail_s = 0.0
+        self.frames_sent = 0
+        self.world_gone = threading.Event()
+
+    def on_world_token(self, sample: zenoh.Sample) -> None:
+        """The world's liveliness token went away: the run is over (or its link is), nothing more will come."""
+        if sample.kind == zenoh.SampleKind.DELETE:
+            log.info("the world of run %s is gone", self.keys.run_id)
+            self.world_gone.set()
+
+    def set_scenario(self, scenario: Scenario | None, step_ns: int | None) -> None:
+        with self._scenario_lock:
+            self.scenario = scenario
+        if scenario is not None and step_ns:
+            self.feed.expect(step_ns, len(scenario.uavs))
+        self._page.set_scene(scene_json(scenario, self.keys.run_id))
+        if self._foxglove is not None:
+            self._foxglove.set_scenario(scenario)
+
+    def fetch_scenario(self, name: str, timeout_s: float) -> None:
+        """Ask the run (world or replay) for its scenario; runs on its own thread."""
+        try:
+            reply = join(self._session, self.keys, "recorder", name, timeout_s=timeout_s)
+            scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")
+        except UtsimError as exc:
+            log.error("view of %s without a scene: %s", self.keys.run_id, exc)
+            return
+        log.info("scene of %s: %s, %d UAVs", self.keys.run_id, scenario.name, len(scenario.uavs))
+        self.set_scenario(scenario, int(reply.step_ns))
+
+    def step(self, now_s: float) -> Update | None:
+        """One update if due: returns what was collected (None when not due)."""
+        if not self._throttle.due(now_s):
+            return None
+        update = self.feed.collect()
+        frame = update.frame
+        if frame is not None:
+            self._last = frame
+            heading = self._headings.update(frame.ids, frame.velocity)
+            counters = Counters(update.realtime_factor, update.messages_per_s, self.feed.ended is not None)
+            self._page.broadcast_frame(encode_frame(frame, heading, update.arcs, counters))
+            self.frames_sent += 1
+            if self._foxglove is not None:
+                self._foxglove.on_frame(frame)
+        if update.new_events:
+            self._page.send_text({"type": "events", "events": update.new_events[-50:]}, keep=True)
+        if update.ended is not None:
+            self._page.send_text({"type": "end", "reason": update.ended.reason,  # type: ignore[attr-defined]
+                                  "t": update.ended.sim_time_ns / 1e9})  # type: ignore[attr-defined]
+        if now_s >= self._next_detail_s and self._last is not None:
+            self._next_detail_s = now_s + DETAIL_PERIOD_S
+            self._details(self._last)
+        return update
+
+    def _details(self, frame: StateFrame) -> None:
+        wanted = self._page.selections()
+        if not wanted:
+            return
+        rows = {int(uav): row for row, uav in enumerate(frame.ids.tolist()) if int(uav) in wanted}
+        with self._scenario_lock:
+            scenario = self.scenario
+        self._page.send_details({uav: uav_detail(frame, row, scenario, self.feed) for uav, row in rows.items()})
+
+    def wait_s(self, now_s: float) -> float:
+        return min(SLICE_S, self._throttle.wait_s(now_s))
+
+
+class _Signals:
+    """SIGTERM (and SIGINT) set an event instead of raising, so the loop ends between updates."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self.signal: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._previous[sig] = signal.signal(sig, self._on)
+        return self
+
+    def _on(self, signum: int, frame: FrameType | None) -> None:
+        self.signal = signum
+        self.stop.set()
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+
+def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
+         on_ready: Any | None = None) -> int:
+    """Serve the view until an interrupt or `stop` (0 after SIGTERM or `stop`, 130 after Ctrl-C), or the run's
+    end with `exit_on_end` (0); 1 when it cannot start. `on_ready(page_url, foxglove_port)` is called once serving.
+    """
+    try:
+        scenario = load(config.scenario_path) if config.scenario_path else None
+    except UtsimError as exc:
+        log.error("%s", exc)
+        return 1
+    with _Signals() as signals:
+        try:
+            session = open_session(zenoh_options)
+        except UtsimError as exc:
+            log.error("%s", exc)
+            return 1
+        page: PageServer | None = None
+        live = None
+        declarations: list[Any] = []
+        try:
+            page = PageServer(config.host, config.port)
+            page.start()
+            if config.foxglove_port is not None:
+                from viewer.foxglove_live import FoxgloveLive
+                try:
+                    live = FoxgloveLive(scenario, config.host, config.foxglove_port)
+                except RuntimeError as exc:
+                    raise ViewerError(f"cannot serve Foxglove on {config.host}:{config.foxglove_port}: {exc}") \
+                        from exc
+            log.info("view on %s%s", page.url, f" (Foxglove ws://{config.host}:{live.port})" if live else "")
+            if on_ready is not None:
+                on_ready(page.url, live.port if live else None)
+            run_id = config.run_id or discover_run(session, config.join_timeout_s)
+            keys = Keys(run_id)
+            viewer = Viewer(session, keys, config, page, live)
+            declarations += viewer.feed.subscribe(session)
+            declarations.append(session.liveliness().declare_subscriber(keys.alive(*WORLD), viewer.on_world_token,
+                                                                        history=True))
+            if scenario is not None:
+                viewer.set_scenario(scenario, None)
+            else:
+                viewer.set_scenario(None, None)
+                name = config.name or f"viewer-{secrets.token_hex(3)}"
+                threading.Thread(target=viewer.fetch_scenario, args=(name, config.join_timeout_s),
+                                 name="viewer-join", daemon=True).start()
+            log.info("watching run %s", run_id)
+            return _serve(viewer, config, signals, stop)
+        except (UtsimError, OSError) as exc:
+            log.error("view: %s", exc)
+            return 1
+        finally:
+            for decl in declarations:
+                decl.undeclare()
+            if live is not None:
+                live.close()
+            if page is not None:
+                page.stop()
+            session.close()
+
+
+def _serve(viewer: Viewer, config: ViewerConfig, signals: _Signals, stop: threading.Event | None) -> int:
+    end_at: float | None = None
+    while True:
+        now = time.monotonic()
+        if signals.stop.is_set():
+            log.info("view of %s stopped by %s", viewer.keys.run_id, signal.Signals(signals.signal or 15).name)
+            return EXIT_INTERRUPTED if signals.signal == signal.SIGINT else 0
+        if stop is not None and stop.is_set():
+            return 0
+        viewer.step(now)
+        if config.exit_on_end and end_at is None and (viewer.feed.ended is not None or viewer.world_gone.is_set()):
+            end_at = now + END_LINGER_S
+        if end_at is not None and now >= end_at:
+            log.info("run %s ended; view stops", viewer.keys.run_id)
+            return 0
+        time.sleep(viewer.wait_s(time.monotonic()) or 0.005)
