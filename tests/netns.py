@@ -53,3 +53,16 @@ def link(host: Host, up: bool) -> None:
                              capture_output=True, text=True, check=True, timeout=30).stdout
     dev = devices.split(":")[1].strip().split("@")[0]
     _ip("-n", host.namespace, "link", "set", dev, "up" if up else "down")
+
+
+def unavailable() -> str | None:
+    """Why this machine cannot make network namespaces (not root, no `ip`, forbidden), or None when it can."""
+    probe = f"utprobe{os.getpid() % 100000}"
+    try:
+        made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"cannot run `ip netns`: {exc}"
+    if made.returncode != 0:
+        return f"network namespaces are not allowed here: {made.stderr.strip()}"
+    subprocess.run(["ip", "netns", "del", probe], capture_output=True, timeout=30)
+    return None
