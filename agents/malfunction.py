@@ -1,0 +1,53 @@
+"""Injected equipment malfunctions: when each UAV of a host fails, from the scenario.
+
+A malfunction with a time strikes its UAV (or every UAV) at that sim time; one with a
+rate strikes each UAV at an exponentially distributed time with that many failures per
+hour of sim time, drawn from a generator seeded by (run seed, UAV id, the malfunction's
+index), so the same seed gives the same failures however the fleet is split over hosts.
+Each UAV fails at most once per malfunction entry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from utsim.clock import s_to_ns
+from utsim.scenario.model import Malfunction
+
+_RNG_TAG = 0x4641554C  # "FAUL"
+
+
+@dataclass(frozen=True)
+class Strike:
+    time_ns: int
+    row: int
+    malfunction: Malfunction
+
+
+class Malfunctions:
+    """The strikes due for the UAVs `ids` (rows in order), soonest first."""
+
+    def __init__(self, ids: np.ndarray, malfunctions: Sequence[Malfunction], seed: int) -> None:
+        strikes = []
+        for index, fault in enumerate(malfunctions):
+            for row, uav in enumerate(np.asarray(ids).tolist()):
+                if fault.uav and fault.uav != uav:
+                    continue
+                if fault.time_s is not None:
+                    at_s = fault.time_s
+                else:
+                    rng = np.random.default_rng([int(seed), int(uav), _RNG_TAG, index])
+                    at_s = float(rng.exponential(3600.0 / fault.rate_per_h))
+                strikes.append(Strike(s_to_ns(at_s), row, fault))
+        self.strikes = sorted(strikes, key=lambda s: (s.time_ns, s.row))
+
+    def due(self, now_ns: int) -> list[Strike]:
+        """The strikes whose time has come, removed."""
+        count = 0
+        while count < len(self.strikes) and self.strikes[count].time_ns <= now_ns:
+            count += 1
+        due, self.strikes = self.strikes[:count], self.strikes[count:]
+        return due

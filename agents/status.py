@@ -1,0 +1,116 @@
+"""Status-change messages: a UAV tells the others when what it last reported no longer holds.
+
+Every ``status_check_s`` each powered, airborne UAV compares its altitude, direction of
+flight and speed with the values of its last status message, and the UAVs within its
+sensing range with those it saw at the last check. It broadcasts a MESSAGE_STATUS when
+the altitude moved more than ``altitude_change_m``, the direction turned more than
+``direction_change_deg`` (both moving faster than a hover), the speed changed more than
+``speed_change_mps``, or another UAV came into sensing range; at most one message per
+``status_min_interval_s``. The text lists the reasons, e.g. ``altitude,detected:7``.
+The thresholds keep a controller's wobble from counting as a change.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
+from agents.fleet import Fleet
+from agents.rows import Observation
+from utsim.clock import s_to_ns
+from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED
+from utsim.scenario.model import MessageRules
+
+_SHIFT = np.uint64(32)
+
+
+class StatusChanges:
+    """Decides, for N UAVs, which send a status message this tick and why."""
+
+    def __init__(self, fleet: Fleet, rules: MessageRules, sensing_range_m: np.ndarray) -> None:
+        self.fleet = fleet
+        self.rules = rules
+        self.sensing_range_m = np.asarray(sensing_range_m, float)
+        """(N,) metres: how far each UAV sees other UAVs."""
+        n = fleet.size
+        self.altitude_m = np.full(n, np.nan)
+        """(N,) altitude of the last status message (NaN: none yet, the first check sets it)."""
+        self.direction = np.zeros((n, 3))
+        """(N, 3) unit direction of flight at the last status message (zero: hovering)."""
+        self.speed_mps = np.zeros(n)
+        self.last_sent_ns = np.full(n, -(1 << 62), np.int64)
+        self.seen = np.zeros(0, np.uint64)
+        """Sorted keys row << 32 | other id of the UAVs in sensing range at the last check."""
+        self._next_check_ns = 0
+
+    def check(self, obs: Observation) -> tuple[np.ndarray, list[str]]:
+        """Rows (ascending) that send a status message now, and each one's reasons."""
+        step_ns = obs.step_ns
+        if obs.sim_time_ns < self._next_check_ns:
+            return np.zeros(0, np.int64), []
+        self._next_check_ns = obs.sim_time_ns + period_in_ticks(s_to_ns(self.rules.status_check_s), step_ns) * step_ns
+        rules = self.rules
+        live = ((obs.status & POWERED) != 0) & ((obs.status & AIRBORNE) != 0) & ((obs.status & (COLLIDED | LOST)) == 0)
+        speed = np.linalg.norm(obs.velocity, axis=1)
+        moving = speed >= HOVER_SPEED_MPS
+        direction = np.divide(obs.velocity, speed[:, None], out=np.zeros_like(obs.velocity), where=moving[:, None])
+        first = np.isnan(self.altitude_m)
+        if first.any():
+            self.altitude_m[first] = obs.position[first, 2]
+            self.direction[first] = direction[first]
+            self.speed_mps[first] = speed[first]
+        was_moving = np.linalg.norm(self.direction, axis=1) > 0
+        cos_turn = np.einsum("ij,ij->i", direction, self.direction)
+        reasons = {
+            "altitude": np.abs(obs.position[:, 2] - self.altitude_m) > rules.altitude_change_m,
+            "direction": moving & was_moving & (cos_turn < np.cos(np.radians(rules.direction_change_deg))),
+            "speed": np.abs(speed - self.speed_mps) > rules.speed_change_mps,
+        }
+        detected = self._detections(obs, live)
+        ready = live & (obs.sim_time_ns - self.last_sent_ns >= s_to_ns(rules.status_min_interval_s))
+        changed = np.zeros(self.fleet.size, bool)
+        for mask in reasons.values():
+            changed |= mask
+        new_rows = np.unique((detected >> _SHIFT).astype(np.int64))
+        changed[new_rows] = True
+        rows = np.flatnonzero(changed & ready)
+        unsent = ~np.isin((detected >> _SHIFT).astype(np.int64), rows)
+        if unsent.any():  # seen again at the next check, when the UAV may send
+            self.seen = self.seen[~np.isin(self.seen, detected[unsent])]
+        if rows.size == 0:
+            return rows, []
+        texts = []
+        for row in rows:
+            parts = [name for name, mask in reasons.items() if mask[row]]
+            lo, hi = np.searchsorted(detected, [np.uint64(row) << _SHIFT, np.uint64(row + 1) << _SHIFT])
+            parts += [f"detected:{int(k & np.uint64(0xFFFFFFFF))}" for k in detected[lo:hi]]
+            texts.append(",".join(parts))
+        self.altitude_m[rows] = obs.position[rows, 2]
+        self.direction[rows] = direction[rows]
+        self.speed_mps[rows] = speed[rows]
+        self.last_sent_ns[rows] = obs.sim_time_ns
+        return rows, texts
+
+    def _detections(self, obs: Observation, live: np.ndarray) -> np.ndarray:
+        """Sorted keys of (row, other UAV) pairs in sensing range now that were not at the last check."""
+        frame = obs.frame
+        own = np.flatnonzero(live)
+        if frame is None or frame.ids.size == 0 or own.size == 0:
+            self.seen = np.zeros(0, np.uint64)
+            return self.seen
+        others = ((frame.status & POWERED) != 0) & ((frame.status & (COLLIDED | LOST)) == 0)
+        other_rows = np.flatnonzero(others)
+        if other_rows.size == 0:
+            self.seen = np.zeros(0, np.uint64)
+            return self.seen
+        reach = float(self.sensing_range_m[own].max())
+        pairs = cKDTree(obs.position[own]).sparse_distance_matrix(
+            cKDTree(np.asarray(frame.position, float)[other_rows]), reach, output_type="ndarray")
+        row = own[pairs["i"]]
+        other_id = frame.ids[other_rows[pairs["j"]]].astype(np.uint64)
+        near = (pairs["v"] <= self.sensing_range_m[row]) & (other_id != self.fleet.ids[row].astype(np.uint64))
+        keys = np.unique((row[near].astype(np.uint64) << _SHIFT) | other_id[near])
+        new = keys[~np.isin(keys, self.seen)]
+        self.seen = keys
+        return new
