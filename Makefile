@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test install proto clean netns-tools
+.PHONY: demo test install proto clean netns-tools browser-tools
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=/path/to/python3.11)"; exit 1; }
@@ -25,7 +25,13 @@ netns-tools:
 	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq iproute2); } || \
 		echo "note: iproute2 is missing; the network-namespace tests will fail"
 
-test: $(STAMP) netns-tools
+# The live-view test drives headless Chromium through chromedriver (installed when missing, as root).
+browser-tools:
+	@{ command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; } || \
+		{ [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq chromium chromium-driver); } || \
+		echo "note: chromium or chromium-driver is missing; tests/test_view.py will fail"
+
+test: $(STAMP) netns-tools browser-tools
 	$(BIN)/python -m pytest -q tests
 
 # Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).

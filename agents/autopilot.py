@@ -12,8 +12,9 @@ when due.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -27,15 +28,26 @@ from agents.mission import Missions
 from agents.nav import POSITION_MODES, Driver, Mode, Nav, Until
 from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
+from agents.errors import AgentError
+from agents.malfunction import Malfunctions
 from agents.received import ReceivedTable
-from agents.rows import Observation
+from agents.requests import Answers, Radio, ack_message
+from agents.rows import Observation, lookup
+from agents.sites import RadioSites
+from agents.status import StatusChanges
 from pymavlink.dialects.v20 import common as mav
 
 from utsim import messages
 from utsim.clock import s_to_ns
-from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY
-from utsim.scenario import Scenario, Uav
-from utsim.scenario.model import GeoOrigin, Station
+from utsim.errors import ScenarioError
+from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY, MESSAGE_REQUEST, MESSAGE_STATUS
+from utsim.scenario import GotoStation, Scenario, SetAltitude, SetSpeed, Uav
+from utsim.scenario.model import GeoOrigin, Malfunction, MessageRules, Station
+from utsim.scenario.radio import request_action
+
+if TYPE_CHECKING:
+    from agents.avoidance.runner import AvoidanceRunner
+    from agents.planning.route import Routes
 
 log = logging.getLogger(__name__)
 
@@ -46,6 +58,19 @@ class Gains:
 
     guidance: GuidanceGains = field(default_factory=GuidanceGains)
     control: ControlGains = field(default_factory=ControlGains)
+
+
+@dataclass(frozen=True)
+class AgentRadio:
+    """How the autopilots talk: message rules, injected malfunctions, the sites they run, names for events."""
+
+    rules: MessageRules = field(default_factory=MessageRules)
+    malfunctions: tuple[Malfunction, ...] = ()
+    seed: int = 0
+    sensing_range_m: np.ndarray | None = None
+    """(N,) metres per row, for status-change detections (None: each UAV type's)."""
+    sites: RadioSites | None = None
+    names: Mapping[int, str] = field(default_factory=dict)
 
 
 @dataclass
@@ -63,7 +88,7 @@ class Autopilots:
 
     def __init__(self, fleet: Fleet, actions: Sequence[Sequence[object]], powered: np.ndarray,
                  periodic_period_ns: int, gains: Gains = Gains(), origin: GeoOrigin = GeoOrigin(),
-                 stations: Sequence[Station] = ()) -> None:
+                 stations: Sequence[Station] = (), radio: AgentRadio | None = None) -> None:
         self.fleet = fleet
         self.gains = gains
         self.nav = Nav(fleet, powered, np.full(fleet.size, DEFAULT_CRUISE_MPS))
@@ -82,24 +107,59 @@ class Autopilots:
         self.emergency_notes: list[tuple[int, str]] = []
         """(row, reason) of emergencies transmitted, for the MAVLink side (which empties it)."""
         self.started = False
+        radio = radio or AgentRadio()
+        sensing = radio.sensing_range_m if radio.sensing_range_m is not None else np.full(fleet.size, 20.0)
+        self.status = StatusChanges(fleet, radio.rules, sensing)
+        self.malfunctions = Malfunctions(fleet.ids, radio.malfunctions, radio.seed)
+        self.sites = radio.sites
+        """The ground stations and satellites this host runs (None: none)."""
+        self.names = dict(radio.names)
+        """Every UAV's and site's name by id, for events."""
+        self.answers = Answers()
+        self._requests: list[tuple[int, messages.UavMessage]] = []
+        """(row, request) heard since the last tick, answered at the next."""
+        self.events: list[messages.Event] = []
+        """Emergencies raised and requests answered since the host last drained them."""
         self.last_force = np.zeros((fleet.size, 3))
         """(N, 3) newtons: the thrust commanded at the last tick (what the reported attitude follows)."""
+        self.avoidance: AvoidanceRunner | None = None
+        """Sense-and-avoid (agents.avoidance): corrects the desired velocity; None: none."""
+        self.routes: Routes | None = None
+        """Path planning (agents.planning): moves that would cross an obstacle fly waypoints; None: straight."""
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, ids: Sequence[int] | np.ndarray,
-                     gains: Gains = Gains()) -> Autopilots:
-        """Autopilots for the UAVs `ids` of `scenario`; raises AgentError on an unknown id."""
-        return cls.for_uavs(owned_uavs(scenario, [int(i) for i in ids]), s_to_ns(scenario.periodic_period_s), gains,
-                            scenario.origin, scenario.stations)
+                     gains: Gains = Gains(), seed: int | None = None, site_ids: Sequence[int] = ()) -> Autopilots:
+        """Autopilots for the UAVs `ids` of `scenario` (and the radio sites `site_ids`); AgentError on an unknown id."""
+        names = {u.id: u.name for u in scenario.uavs} | {s.id: s.name for s in scenario.radio_sites}
+        wanted = {int(i) for i in site_ids}
+        unknown = wanted - {s.id for s in scenario.radio_sites}
+        if unknown:
+            raise AgentError(f"scenario {scenario.name!r} has no radio site with id {sorted(unknown)}")
+        sites = RadioSites([s for s in scenario.radio_sites if s.id in wanted], scenario.messages, names) \
+            if wanted else None
+        owned = owned_uavs(scenario, [int(i) for i in ids])
+        radio = AgentRadio(scenario.messages, scenario.malfunctions, scenario.seed if seed is None else int(seed),
+                           np.array([u.type.sensing_range_m for u in owned]), sites, names)
+        return cls.for_uavs(owned, s_to_ns(scenario.periodic_period_s), gains, scenario.origin, scenario.stations,
+                            radio)
 
     @classmethod
     def for_uavs(cls, uavs: Sequence[Uav], periodic_period_ns: int, gains: Gains = Gains(),
-                 origin: GeoOrigin = GeoOrigin(), stations: Sequence[Station] = ()) -> Autopilots:
-        """Autopilots for `uavs` (any order: rows come out sorted by id)."""
+                 origin: GeoOrigin = GeoOrigin(), stations: Sequence[Station] = (),
+                 radio: AgentRadio | None = None) -> Autopilots:
+        """Autopilots for `uavs` (any order: rows come out sorted by id; `radio` rows as given, in id order)."""
         ordered = sorted(uavs, key=lambda u: u.id)
         fleet = Fleet.of(ordered)
+        if radio is not None and radio.sensing_range_m is None:
+            radio = replace(radio, sensing_range_m=np.array([u.type.sensing_range_m for u in ordered]))
         return cls(fleet, [u.actions for u in ordered], np.array([u.powered for u in ordered], dtype=bool),
-                   periodic_period_ns, gains, origin, stations)
+                   periodic_period_ns, gains, origin, stations, radio)
+
+    @property
+    def site_ids(self) -> np.ndarray:
+        """(S,) uint32 ids of the radio sites this host runs."""
+        return self.sites.ids if self.sites is not None else np.zeros(0, np.uint32)
 
     @property
     def ids(self) -> np.ndarray:
@@ -115,11 +175,28 @@ class Autopilots:
                                       uav_name=self.fleet.names[row] if self.fleet.names else "",
                                       other=Driver(driver).name.lower(),
                                       detail=f"{what}: {_enum_name(mav.enums['MAV_RESULT'], result, 'MAV_RESULT_')}"))
+        out += self.events
+        self.events = []
+        if self.sites is not None:
+            out += self.sites.drain_events()
+        for source in (self.routes, self.avoidance):
+            if source is not None:
+                out += source.drain_events()
         return out
 
     def receive(self, batch: messages.DeliveryBatch) -> None:
-        """Take in messages the medium delivered to this host's UAVs."""
+        """Take in messages the medium delivered to this host's UAVs (and sites)."""
         self.received.add(batch)
+        if self.sites is not None:
+            self.sites.receive(batch)
+        asked = [j for j, m in enumerate(batch.messages) if m.kind == MESSAGE_REQUEST]
+        if not asked:
+            return
+        for i in np.flatnonzero(np.isin(batch.message_index, asked)):
+            msg = batch.messages[int(batch.message_index[i])]
+            rows, found = lookup(self.fleet.ids, np.array([batch.receivers[i]], np.uint32))
+            if found[0] and msg.receiver == batch.receivers[i]:
+                self._requests.append((int(rows[0]), msg))
 
     def observe(self, obs: Observation) -> None:
         """Take in where the UAVs are; on the first call, start every plan."""
@@ -157,6 +234,7 @@ class Autopilots:
         nav = self.nav
         dt_s = obs.step_ns * 1e-9
         self._failsafe()
+        self._strike(obs.sim_time_ns)
         desired = self._desired_velocity(obs)
         flying = nav.flying()
         force = self.controller.force(desired, obs.velocity, flying, dt_s)
@@ -166,7 +244,8 @@ class Autopilots:
             self.battery.charge[charging] = np.minimum(self.battery.charge[charging]
                                                        + nav.charge_rate_per_s[charging] * dt_s, 1.0)
         charge = self.battery.drain(force, nav.powered & ~charging, dt_s)
-        done = self.plan.done & ~self.never_done
+        landed_in_emergency = nav.failsafe & (nav.mode == Mode.IDLE) & ~nav.airborne
+        done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
                  | np.where(nav.failsafe, messages.EMERGENCY, 0))
         transmissions: list[messages.UavMessage] = []
@@ -174,7 +253,11 @@ class Autopilots:
             senders = nav.powered & ~nav.collided
             transmissions = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position,
                                                       obs.velocity, charge)
+        transmissions += self._status_messages(obs, charge)
         transmissions += self._emergency_messages(obs)
+        transmissions += self._answers(obs)
+        if self.sites is not None:
+            transmissions += self.sites.step(obs.tick, obs.sim_time_ns)
         return Command(force.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
                        transmissions)
 
@@ -204,16 +287,99 @@ class Autopilots:
             self.handler.land(int(row))
             self.emergencies.append((int(row), f"battery emergency ({charge[row]:.0%}): land"))
 
+    def _strike(self, now_ns: int) -> None:
+        """Injected malfunctions whose time has come: an emergency, then the scenario's response."""
+        nav = self.nav
+        for strike in self.malfunctions.due(now_ns):
+            row, fault = strike.row, strike.malfunction
+            if not nav.powered[row] or nav.collided[row]:
+                continue
+            what = fault.what or "equipment malfunction"
+            if fault.response != "continue" and nav.armed[row] and nav.airborne[row]:
+                nav.failsafe[row] = True
+                nav.driver[row] = Driver.OPERATOR
+                if fault.response == "returnToLaunch":
+                    self.handler.return_to_launch(row)
+                else:
+                    self.handler.land(row)
+            reason = f"malfunction: {what}: {fault.response}"
+            log.warning("uav %d: %s", self.fleet.ids[row], reason)
+            self.emergencies.append((row, reason))
+
+    def _status_messages(self, obs: Observation, charge: np.ndarray) -> list[messages.UavMessage]:
+        rows, texts = self.status.check(obs)
+        if rows.size == 0:
+            return []
+        senders = np.zeros(self.fleet.size, bool)
+        senders[rows] = True
+        out = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity, charge,
+                                        MESSAGE_STATUS)
+        for msg, text in zip(out, texts, strict=True):
+            msg.text = text
+        return out
+
+    def _answers(self, obs: Observation) -> list[messages.UavMessage]:
+        """One acknowledgement per request heard; a request is acted on the first time only."""
+        out = []
+        requests, self._requests = self._requests, []
+        for row, request in requests:
+            uid = int(self.fleet.ids[row])
+            if not self.nav.powered[row] or self.nav.collided[row]:
+                continue  # cannot transmit: the sender will retry, then give up
+            known = self.answers.known(uid, request)
+            if known is None:
+                known = self._decide(row, request)
+                self.answers.record(uid, request, *known)
+                self.events.append(messages.Event(
+                    kind=messages.EventKind.EVENT_COMMAND, uav=uid, uav_name=self._name(uid),
+                    other=self._name(request.sender),
+                    detail=f"request {request.text}: {'accepted' if known[0] else 'refused: ' + known[1]}",
+                    position=messages.vec3(obs.position[row])))
+            self.broadcaster.sequence[row] += np.uint64(1)
+            radio = Radio(uid, obs.position[row], obs.velocity[row], int(self.fleet.priority[row]),
+                          float(self.battery.charge[row]))
+            out.append(ack_message(radio, (uid << 32) | int(self.broadcaster.sequence[row]), request, known[0],
+                                   known[1], obs.tick, obs.sim_time_ns))
+        return out
+
+    def _decide(self, row: int, request: messages.UavMessage) -> tuple[bool, str]:
+        """Whether UAV `row` complies with `request` (doing it if so), and why not."""
+        nav, fleet = self.nav, self.fleet
+        try:
+            action = request_action(request.text, "request", None)
+        except ScenarioError as exc:
+            return False, f"not understood: {exc.what}"
+        if nav.failsafe[row]:
+            return False, "in an emergency"
+        if not isinstance(action, SetSpeed) and not (nav.armed[row] and nav.airborne[row]):
+            return False, "not flying"
+        if isinstance(action, SetAltitude) and not 0.0 <= action.altitude_m <= fleet.max_elevation_m[row]:
+            return False, f"{action.altitude_m:g} m is outside 0..{fleet.max_elevation_m[row]:g} m, its elevation range"
+        if isinstance(action, SetSpeed) and action.speed_mps > fleet.max_speed_mps[row]:
+            return False, f"{action.speed_mps:g} m/s is above its maximum speed {fleet.max_speed_mps[row]:g} m/s"
+        if isinstance(action, GotoStation) and not any(s.name == action.station for s in self.handler.stations):
+            return False, f"no station {action.station!r}"
+        if not self.plan.request(row, action, f"request from {self._name(request.sender)}: {request.text}"):
+            return False, "the autopilot refused it"
+        return True, ""
+
+    def _name(self, uid: int) -> str:
+        return self.names.get(int(uid), str(uid))
+
     def _emergency_messages(self, obs: Observation) -> list[messages.UavMessage]:
         out = []
-        for row, _reason in self.emergencies:
+        for row, reason in self.emergencies:
+            uid_ = int(self.fleet.ids[row])
+            self.events.append(messages.Event(kind=messages.EventKind.EVENT_EMERGENCY, uav=uid_,
+                                              uav_name=self._name(uid_), detail=reason,
+                                              position=messages.vec3(obs.position[row])))
             self.broadcaster.sequence[row] += np.uint64(1)
             uid = int(self.fleet.ids[row])
             out.append(messages.UavMessage(
                 msg_id=(uid << 32) | int(self.broadcaster.sequence[row]), kind=MESSAGE_EMERGENCY, sender=uid,
                 receiver=0, tick=obs.tick, sim_time_ns=obs.sim_time_ns, position=messages.vec3(obs.position[row]),
                 direction=messages.vec3(np.zeros(3)), speed_mps=float(np.linalg.norm(obs.velocity[row])),
-                priority=int(self.fleet.priority[row]), battery=float(self.battery.charge[row])))
+                priority=int(self.fleet.priority[row]), battery=float(self.battery.charge[row]), text=reason))
         self.emergency_notes += self.emergencies
         del self.emergency_notes[:-100]
         self.emergencies = []
@@ -223,6 +389,8 @@ class Autopilots:
         """(N, 3) m/s: what guidance asks of each UAV in its mode (zero when idle)."""
         nav = self.nav
         g = self.gains.guidance
+        if self.routes is not None:
+            self.routes.update(nav)
         desired = toward(obs.position, nav.target, nav.cruise_mps, g.approach_gain_per_s)
         land = nav.mode == Mode.LAND
         if land.any():
@@ -231,6 +399,9 @@ class Autopilots:
         if velocity.any():
             desired[velocity] = nav.velocity_target[velocity]
         desired[~np.isin(nav.mode, POSITION_MODES) & ~land & ~velocity] = 0.0
+        if self.avoidance is not None:
+            desired = self.avoidance.correct(desired, obs.position, obs.velocity, nav, self.received,
+                                             obs.sim_time_ns)
         return desired
 
 

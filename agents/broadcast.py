@@ -48,8 +48,8 @@ class PeriodicBroadcaster:
         return True
 
     def messages(self, senders: np.ndarray, tick: int, sim_time_ns: int, position: np.ndarray,
-                 velocity: np.ndarray, battery: np.ndarray) -> list[messages.UavMessage]:
-        """One MESSAGE_PERIODIC per row in the (N,) bool mask `senders`, in id order.
+                 velocity: np.ndarray, battery: np.ndarray, kind: int = MESSAGE_PERIODIC) -> list[messages.UavMessage]:
+        """One message of `kind` (periodic by default) per row in the (N,) bool mask `senders`, in id order.
 
         position: (N, 3) metres; velocity: (N, 3) m/s; battery: (N,) charge 0..1.
         """
@@ -65,7 +65,7 @@ class PeriodicBroadcaster:
         out = []
         for i, row in enumerate(rows):
             out.append(messages.UavMessage(
-                msg_id=int(msg_ids[i]), kind=MESSAGE_PERIODIC, sender=int(ids[i]), receiver=0,
+                msg_id=int(msg_ids[i]), kind=kind, sender=int(ids[i]), receiver=0,
                 tick=tick, sim_time_ns=sim_time_ns, position=messages.vec3(position[row]),
                 direction=messages.vec3(direction[i]), speed_mps=float(speed[i]),
                 priority=int(self.fleet.priority[row]), battery=float(battery[row])))

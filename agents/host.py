@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from agents.autopilot import Autopilots
+from agents.avoidance.attach import attach as attach_algorithms
 from agents.deliveries import Deliveries, media_of
 from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.mavlink.config import MavlinkConfig
@@ -62,6 +63,8 @@ class AgentHostConfig:
     """Write the MAVLink endpoints (JSON) here once they are open (`utsim run` reads it)."""
     stats_path: str | None = None
     """Where to write the per-stage timing of the tick loop (JSON) at the end."""
+    avoid: str | None = None
+    """A sense-and-avoid algorithm (registered name) instead of the scenario's <avoidance>."""
 
 
 class AgentHost:
@@ -137,6 +140,8 @@ class AgentHost:
             with self.timer.stage("mavlink"):
                 self.endpoints.poll()  # commands act on the state of the previous tick
         with self.timer.stage("control"):
+            if self.autopilots.avoidance is not None:
+                self.autopilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
             command = self.autopilots.step(observation)
         if self.endpoints:
             self.endpoints.stream(frame.sim_time_ns)
@@ -147,7 +152,8 @@ class AgentHost:
                     self.link.publish_mavlink(sysid, "out", frames_out, frame.sim_time_ns)
         with self.timer.stage("publish"):
             self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
-                                                 command.flags, command.battery, command.transmissions),
+                                                 command.flags, command.battery, command.transmissions,
+                                                 self.autopilots.site_ids),
                               frame.sim_time_ns, self.autopilots.command_events())
         self.was_answered = self.me in frame.answered
         self.last_tick = frame.tick
@@ -192,7 +198,9 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
         reply = participant.join(session, keys, ROLE, config.name, share_index=config.share_index,
                                  share_count=config.share_count, timeout_s=config.join_timeout_s)
         loaded = scenario.loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
-        autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids))
+        autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids), seed=int(reply.seed),
+                                             site_ids=list(reply.owned_sites))
+        attach_algorithms(autopilots, loaded, reply.scenario_dir or None, int(reply.seed), config.avoid)
         if config.mavlink.enabled:
             endpoints = MavlinkEndpoints(autopilots, config.mavlink, [u.name for u in loaded.uavs])
             ports = endpoints.ports([u.name for u in loaded.uavs])

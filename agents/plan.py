@@ -110,6 +110,40 @@ class Plan:
             if lasting:
                 return
 
+    def request(self, row: int, action: Action, note: str) -> bool:
+        """Do what a request asks, now; False if the autopilot refused it.
+
+        setSpeed and setAltitude change the running leg (the plan, or mission, goes on from
+        it); gotoStation ends the plan there (the UAV lands on the station); setHeading hands
+        the UAV to its operator, flying the heading until told otherwise.
+        """
+        nav, handler = self.nav, self.handler
+        driver = Driver(nav.driver[row])
+        match action:
+            case SetSpeed(speed_mps=speed):
+                return handler.handle(row, Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0), driver, note) == ACCEPTED
+            case SetAltitude(altitude_m=altitude):
+                cmd = Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(altitude))
+                return handler.handle(row, cmd, driver, note) == ACCEPTED
+            case GotoStation():
+                nav.driver[row] = Driver.PLAN
+                self.next_index[row] = self.length[row]
+                self.pending[row] = []
+                self.has_pending[row] = False
+                commands = self._commands(row, action) or []
+                if not commands:
+                    return False
+                self.pending[row] = commands[1:]
+                self.has_pending[row] = bool(self.pending[row])
+                return self._issue(row, commands[0], action) or True
+            case SetHeading():
+                nav.driver[row] = Driver.OPERATOR
+                commands = self._commands(row, action) or []
+                ok = all(self._issue(row, cmd, None) or True for cmd in commands)
+                nav.driver[row] = Driver.OPERATOR
+                return ok and bool(commands)
+        return False
+
     def _issue(self, row: int, cmd: Cmd, action: Action | None) -> bool:
         """Send one command; True if it lasts (the row then waits for its end)."""
         nav = self.nav

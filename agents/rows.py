@@ -34,6 +34,8 @@ class Observation:
     position: np.ndarray  # (N, 3) float64 metres, world frame
     velocity: np.ndarray  # (N, 3) float64 m/s
     status: np.ndarray    # (N,) uint32 StatusBit flags from the world
+    frame: messages.StateFrame | None = None
+    """The whole frame (every UAV of the run), for what a UAV can see of the others."""
 
 
 class FrameRows:
@@ -69,7 +71,7 @@ class FrameRows:
             velocity[~found] = 0.0
             status[~found] = messages.COLLIDED | messages.LOST
         return Observation(frame.tick, frame.sim_time_ns, frame.step_ns or fallback_step_ns,
-                           position, velocity, status)
+                           position, velocity, status, frame)
 
     def _remap(self, frame_ids: np.ndarray) -> None:
         self._frame_ids = frame_ids.copy()

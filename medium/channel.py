@@ -14,7 +14,7 @@ import numpy as np
 from medium.congestion import admit
 from medium.fading import Fading
 from medium.latency import Latency
-from medium.range import ReachModel, reach
+from medium.range import BROADCAST, NOWHERE, ReachModel, reach
 from utsim.messages import LinkOutcome, MessageKind
 from utsim.scenario import Scenario
 
@@ -55,7 +55,7 @@ class Channel:
     @classmethod
     def for_scenario(cls, scenario: Scenario, seed: int | None = None) -> Channel:
         radio = scenario.radio
-        n = len(scenario.uavs) + 1
+        n = len(scenario.uavs) + len(scenario.radio_sites) + 1  # sites have no processing limit
         base, per = np.zeros(n), np.zeros(n)
         for uav in scenario.uavs:
             base[uav.id] = uav.type.processing_radius_m
@@ -75,21 +75,50 @@ class Channel:
 
     def links(self, tick: int, position: np.ndarray, velocity: np.ndarray, ids: np.ndarray, active: np.ndarray,
               sender: np.ndarray, receiver: np.ndarray, tx_range_m: np.ndarray, kinds: np.ndarray,
-              priority: np.ndarray) -> Links:
-        """The links of M messages among the N UAVs of a frame (rows as in the frame)."""
+              priority: np.ndarray, site_range_m: np.ndarray | None = None) -> Links:
+        """The links of M messages among the rows of a frame: N UAVs, then S radio sites.
+
+        position, velocity, ids, active: one row per UAV, then one per site (`site_range_m` (S,) their ranges;
+        None: no sites). A site hears a sender within its own range (or the sender's, if longer), and its own
+        messages reach every UAV within its range, whatever the UAV's processing radius.
+        """
         m = sender.size
+        site_range_m = np.zeros(0) if site_range_m is None else np.asarray(site_range_m, float)
+        n = len(ids) - site_range_m.size
         speed = np.linalg.norm(velocity, axis=1) if velocity.size else np.zeros(len(ids))
-        found = self.reach_model(position, active, sender, receiver, tx_range_m,
-                                 self.receiver_radius(ids, speed), self.fading.reach_factor)
-        msg, rx, dist = found.message, found.receiver, found.distance_m
-        # receivers inside the transmit range that fading loses count as faded; beyond it, out of range
+        uav_active = active.copy()
+        uav_active[n:] = False
+        from_site = sender >= n
+        to_uav = np.where(receiver >= n, NOWHERE, receiver)
+        radius = self.receiver_radius(ids, speed)
+        found = self.reach_model(position, uav_active, np.where(from_site, NOWHERE, sender), to_uav, tx_range_m,
+                                 radius, self.fading.reach_factor)
+        msg, rx, dist, link_range = found.message, found.receiver, found.distance_m, tx_range_m[found.message]
+        dropped = found.dropped.astype(np.int64)
+        if from_site.any():
+            by_site = self.reach_model(position, uav_active, np.where(from_site, sender, NOWHERE), to_uav,
+                                       tx_range_m, None, self.fading.reach_factor)
+            dropped = np.where(from_site, by_site.dropped, dropped)
+            msg, rx, dist = (np.concatenate([msg, by_site.message]), np.concatenate([rx, by_site.receiver]),
+                             np.concatenate([dist, by_site.distance_m]))
+            link_range = np.concatenate([link_range, tx_range_m[by_site.message]])
+        if site_range_m.size:
+            s_msg, s_rx, s_dist, s_range, s_missed = site_links(position, active, sender, receiver, tx_range_m,
+                                                                site_range_m, self.fading.reach_factor)
+            dropped = dropped + s_missed
+            msg, rx, dist = np.concatenate([msg, s_msg]), np.concatenate([rx, s_rx]), np.concatenate([dist, s_dist])
+            link_range = np.concatenate([link_range, s_range])
+        if from_site.any() or site_range_m.size:  # reach gives links by message then receiver; merged, sort again
+            order = np.lexsort((rx, msg))
+            msg, rx, dist, link_range = msg[order], rx[order], dist[order], link_range[order]
+        # receivers inside the link's range that fading loses count as faded; beyond it, out of range
         rng = np.random.default_rng([self.seed, tick, _RNG_TAG])
-        through = self.fading.survive(dist, tx_range_m[msg], rng)
-        inside = dist <= tx_range_m[msg]
+        through = self.fading.survive(dist, link_range, rng)
+        inside = dist <= link_range
         lost = ~through & inside
         faded = np.bincount(msg[lost], minlength=m)
         faded_msg, faded_rx = msg[lost], rx[lost]
-        out_of_range = found.dropped.astype(np.int64) + np.bincount(msg[~through & ~inside], minlength=m)
+        out_of_range = dropped + np.bincount(msg[~through & ~inside], minlength=m)
         msg, rx, dist = msg[through], rx[through], dist[through]
         keep = admit(rx, kinds[msg] == MessageKind.MESSAGE_EMERGENCY, priority[msg], dist, msg, self.slot_capacity)
         congested = np.bincount(msg[~keep], minlength=m)
@@ -103,3 +132,27 @@ class Channel:
         return Links(msg, rx, self.latency.extra_ticks(dist, self.step_s), delivered.astype(np.uint32),
                      out_of_range.astype(np.uint32), faded.astype(np.uint32), congested.astype(np.uint32),
                      missed_msg[order], missed_rx[order], outcome[order])
+
+
+def site_links(position: np.ndarray, active: np.ndarray, sender: np.ndarray, receiver: np.ndarray,
+               tx_range_m: np.ndarray, site_range_m: np.ndarray, reach_factor: float = 1.0
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Links from M messages to the S radio sites, the last S rows (few: a dense M x S test).
+
+    A link's range is the longer of the sender's transmit range and the site's range. Returns
+    (message, receiver row, distance, link range) per candidate link within reach, and (M,) the
+    active candidate sites out of reach.
+    """
+    s = site_range_m.size
+    n = len(position) - s
+    known = sender >= 0
+    rows = np.arange(n, n + s)
+    gap = position[rows][None, :, :] - position[np.where(known, sender, 0)][:, None, :]
+    dist = np.sqrt(np.einsum("msk,msk->ms", gap, gap))
+    link_range = np.maximum(tx_range_m[:, None], site_range_m[None, :])
+    candidate = (known[:, None] & active[rows][None, :] & (rows[None, :] != sender[:, None])
+                 & ((receiver[:, None] == BROADCAST) | (receiver[:, None] == rows[None, :])))
+    within = candidate & (dist <= link_range * reach_factor)
+    mi, si = np.nonzero(within)
+    missed = (candidate & ~within).sum(axis=1)
+    return mi.astype(np.int64), rows[si].astype(np.int64), dist[mi, si], link_range[mi, si], missed.astype(np.int64)

@@ -49,12 +49,13 @@ class HostMap:
         return self._index[host]
 
     def update(self, step: AgentStep) -> None:
-        if step.ids.size == 0:
+        ids = np.concatenate([step.ids, step.sites]).astype(np.int64)
+        if ids.size == 0:
             return
-        top = int(step.ids.max())
+        top = int(ids.max())
         if top >= self._codes.size:
             self._codes = np.concatenate([self._codes, np.full(top + 1 - self._codes.size, -1, np.int32)])
-        self._codes[step.ids.astype(np.int64)] = self.code(step.host)
+        self._codes[ids] = self.code(step.host)
 
     def codes_of(self, ids: np.ndarray) -> np.ndarray:
         """(K,) host code of each UAV id, -1 where no host is known."""
@@ -66,11 +67,29 @@ class HostMap:
 
 
 def tx_ranges_by_id(scenario: Scenario) -> np.ndarray:
-    """(N + 1,) transmit range in metres of each UAV id (index 0 unused, 0 m)."""
-    out = np.zeros(len(scenario.uavs) + 1, np.float64)
+    """(N + S + 1,) transmit range in metres of each UAV and radio site id (index 0 unused, 0 m)."""
+    out = np.zeros(len(scenario.uavs) + len(scenario.radio_sites) + 1, np.float64)
     for uav in scenario.uavs:
         out[uav.id] = uav.type.tx_range_m
+    for site in scenario.radio_sites:
+        out[site.id] = site.range_m
     return out
+
+
+@dataclass(frozen=True)
+class Sites:
+    """The scenario's radio sites as the medium sees them: fixed rows after the frame's UAVs."""
+
+    ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))  # (S,)
+    position: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # (S, 3) metres, where ranges start
+    range_m: np.ndarray = field(default_factory=lambda: np.zeros(0))         # (S,)
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> Sites:
+        sites = scenario.radio_sites
+        return cls(np.array([s.id for s in sites], np.uint32),
+                   np.array([s.radio_position for s in sites], np.float64).reshape(-1, 3),
+                   np.array([s.range_m for s in sites], np.float64))
 
 
 def active_mask(status: np.ndarray) -> np.ndarray:
@@ -116,7 +135,7 @@ def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np
 
 def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts: Sequence[str],
             tx_range_by_id: np.ndarray, host_map: HostMap, channel: Channel | None = None,
-            held: Held | None = None) -> TickOutput:
+            held: Held | None = None, sites: Sites | None = None) -> TickOutput:
     """Deliver `messages` among the UAVs of `frame`, batched for each of `hosts`.
 
     Args:
@@ -128,6 +147,7 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
         host_map: the host of each UAV id, for routing.
         channel: range, fading, congestion and latency (range only by default).
         held: deliveries delayed by latency: this tick's are handed over, later ones kept.
+        sites: the radio sites (ground stations, satellites); a site is active once its host is known.
     """
     channel = channel or Channel()
     held = held if held is not None else Held()
@@ -138,19 +158,24 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     if m == 0:
         return TickOutput(_batches(frame.tick, targets, target_codes, due), MediumStep.empty(frame.tick, name))
 
+    sites = sites or Sites()
+    ids = np.concatenate([frame.ids, sites.ids]).astype(np.uint32)
+    position = np.concatenate([np.asarray(frame.position, np.float64).reshape(-1, 3), sites.position])
+    velocity = np.concatenate([np.asarray(frame.velocity, np.float64).reshape(-1, 3), np.zeros_like(sites.position)])
+    active = np.concatenate([active_mask(frame.status), host_map.codes_of(sites.ids) >= 0])
     sender_ids = np.fromiter((x.sender for x in messages), np.int64, m)
     receiver_ids = np.fromiter((x.receiver for x in messages), np.int64, m)
-    sender = rows_of(frame.ids, sender_ids)
-    receiver = np.where(receiver_ids == 0, BROADCAST, rows_of(frame.ids, receiver_ids))
+    sender = rows_of(ids, sender_ids)
+    receiver = np.where(receiver_ids == 0, BROADCAST, rows_of(ids, receiver_ids))
     known_sender = (sender_ids >= 0) & (sender_ids < tx_range_by_id.size)
     tx = np.where(known_sender, tx_range_by_id[np.clip(sender_ids, 0, tx_range_by_id.size - 1)], 0.0)
     kinds = np.fromiter((x.kind for x in messages), np.int64, m)
     priority = np.fromiter((x.priority for x in messages), np.int64, m)
-    links = channel.links(frame.tick, frame.position, frame.velocity, frame.ids, active_mask(frame.status),
-                          sender, receiver, tx, kinds, priority)
+    links = channel.links(frame.tick, position, velocity, ids, active, sender, receiver, tx, kinds, priority,
+                          sites.range_m if sites.ids.size else None)
 
-    # Route every link to the host that flies its receiver; links to other hosts are missed.
-    rx_ids = frame.ids[links.receiver].astype(np.int64)
+    # Route every link to the host that flies (or runs) its receiver; links to other hosts are missed.
+    rx_ids = ids[links.receiver].astype(np.int64)
     link_host = host_map.codes_of(rx_ids)
     routable = np.isin(link_host, target_codes)
     msg, rx_ids, link_host, extra = (links.message[routable], rx_ids[routable], link_host[routable],
@@ -163,7 +188,7 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     now = extra == 0
     due.append((list(messages), msg[now], np.stack([rx_ids[now], link_host[now]])))
     return TickOutput(_batches(frame.tick, targets, target_codes, due),
-                      _outcome(frame.tick, name, messages, delivered, dropped, links, frame.ids),
+                      _outcome(frame.tick, name, messages, delivered, dropped, links, ids),
                       unroutable=int((~routable).sum()), faded=links.faded, congested=links.congested)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 import zenoh
 
 from medium.arrivals import StepArrivals
-from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
+from medium.delivery import HostMap, Sites, TickOutput, deliver, gather, tx_ranges_by_id
 from utsim.garbage import DropCounter
 from medium.channel import Channel
 from medium.range import ReachModel
@@ -77,6 +77,7 @@ class Medium:
         self._channel = channel
         self._held = Held()
         self._tx_range_by_id = tx_ranges_by_id(scenario)
+        self._sites = Sites.of(scenario)
         self._hosts = HostMap()
         self._seen_hosts: set[str] = set()
         self._arrivals = StepArrivals()
@@ -108,9 +109,11 @@ class Medium:
                 raise WireError(f"AgentStep of host {step.host!r} published on {key}")
             if step.ids.size and (int(step.ids.min()) < 1 or int(step.ids.max()) > self._uav_count):
                 raise WireError(f"AgentStep of {host} names UAVs outside 1..{self._uav_count}")
-            own = set(step.ids.tolist())
+            if step.sites.size and not np.isin(step.sites, self._sites.ids).all():
+                raise WireError(f"AgentStep of {host} runs radio sites the scenario does not have")
+            own = set(step.ids.tolist()) | set(step.sites.tolist())
             if any(m.sender not in own for m in step.transmissions):
-                raise WireError(f"AgentStep of {host} transmits for UAVs it does not fly")
+                raise WireError(f"AgentStep of {host} transmits for UAVs or sites it does not run")
         except (WireError, UtsimError, IndexError) as exc:
             self._drops.drop(key, exc)
             return
@@ -200,7 +203,7 @@ class Medium:
         self.timer.tick()
         with self.timer.stage("deliveries"):
             out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
-                          self._channel, self._held)
+                          self._channel, self._held, self._sites)
         if out.unroutable:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
         attachment = sim_time_attachment(frame.sim_time_ns)

@@ -166,9 +166,11 @@ def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockste
     assert tick < MAX_TICKS, "the UAVs did not finish their plans"
     assert np.linalg.norm(world.position - targets(world), axis=1).max() < 0.3
     assert world.steps.empty()
-    periodic_ticks = sorted({m.tick for m in sent})
+    periodic_ticks = sorted({m.tick for m in sent if m.kind == messages.MessageKind.MESSAGE_PERIODIC})
     assert periodic_ticks == list(range(PERIODIC_TICKS, tick + 1, PERIODIC_TICKS))
-    assert [m.msg_id for m in sent if m.sender == 1][:2] == [1 << 32 | 1, 1 << 32 | 2]
+    first = [m.msg_id for m in sent if m.sender == 1]
+    assert first[:2] == [1 << 32 | 1, 1 << 32 | 2]  # periodic and status messages share one sequence per sender
+    assert first == sorted(set(first))
 
 
 HOST_PROCESS = """

@@ -165,10 +165,11 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
     sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
     expected_times = [PERIOD_S * k for k in range(1, int(sim_s // PERIOD_S) + 1)]
     for uav in ("drone 1", "drone 2", "drone 3"):
-        mine = [m for m in messages if m["sender"] == uav]
+        sent = [m for m in messages if m["sender"] == uav]
+        mine = [m for m in sent if m["type"] == "periodic"]
         assert [float(m["time_s"]) for m in mine] == expected_times   # a periodic message every 5 s
-        assert {m["type"] for m in mine} == {"periodic"}
-        assert all(int(m["delivered"]) + int(m["dropped"]) == 2 for m in mine)  # two other UAVs
+        assert {m["type"] for m in sent} == {"periodic", "status"}
+        assert all(int(m["delivered"]) + int(m["dropped"]) == 2 for m in sent)  # two other UAVs
     summary = json.loads((run_dir / "summary.json").read_text())["messages"]
     assert sum(int(m["delivered"]) for m in messages) == summary["delivered"]
 
@@ -192,9 +193,11 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
     assert (logs_dir / "ground_stations.csv").read_text().strip() == "time_s,station,event,other,detail"
 
     uav1 = read_csv(logs_dir / "uav" / "drone 1.csv")
-    assert [float(r["time_s"]) for r in uav1 if r["event"] == "sent"] == expected_times
+    sent = [r for r in uav1 if r["event"] == "sent"]
+    assert [float(r["time_s"]) for r in sent if r["detail"].startswith("periodic")] == expected_times
+    assert all(r["detail"].startswith(("periodic", "status")) for r in sent)
     received = [r for r in uav1 if r["event"] == "received"]
-    assert received and all(r["detail"].startswith("periodic") for r in received)
+    assert received and all(r["detail"].startswith(("periodic", "status")) for r in received)
     assert len(received) == sum(1 for c in communication if c["receiver"] == "drone 1" and c["outcome"] == "delivered")
     assert [r["event"] for r in uav1][-1] == "plan_done"
     jsonl = [json.loads(line) for line in (logs_dir / "uav" / "drone 1.jsonl").read_text().splitlines()]
@@ -216,7 +219,8 @@ def test_report_of_a_run_plots_the_logs(run_dir: Path, logs_dir: Path, tmp_path:
     periodic = figures["periodic.png"]
     per_bin = defaultdict(int)
     for m in messages:
-        per_bin[int(float(m["time_s"]) // PERIOD_S)] += 1
+        if m["type"] == "periodic":
+            per_bin[int(float(m["time_s"]) // PERIOD_S)] += 1
     assert periodic["count"] == [per_bin.get(k, 0) for k in range(len(periodic["count"]))]
     assert periodic["start_s"][:3] == [0.0, 5.0, 10.0]
 

@@ -34,7 +34,8 @@ def test_run_leaves_recording_and_summary(basic_run: Path) -> None:
     assert summary["uavs"] == 3 and summary["collided"] == 0 and summary["active_at_end"] == 3
     assert summary["end_reason"] == "all UAVs done"
     assert set(summary["messages"]) >= {"sent", "delivered", "dropped", "periodic"}
-    assert summary["messages"]["sent"] == summary["messages"]["periodic"] > 0
+    assert summary["messages"]["sent"] == summary["messages"]["periodic"] + summary["messages"]["status"]
+    assert summary["messages"]["periodic"] > 0 and summary["messages"]["status"] > 0
     assert summary["messages"]["delivered"] > 0
     assert all(code == 0 for code in summary["exit_codes"].values())
 
@@ -61,8 +62,9 @@ def test_periodic_messages_at_the_configured_period(basic_run: Path) -> None:
     sent: dict[int, list[int]] = {}
     for _, step in decoded(basic_run / "run.mcap", "AgentStep"):
         for tx in step.transmissions:
-            assert tx.kind == MessageKind.MESSAGE_PERIODIC
-            sent.setdefault(tx.sender, []).append(tx.sim_time_ns)
+            assert tx.kind in (MessageKind.MESSAGE_PERIODIC, MessageKind.MESSAGE_STATUS)
+            if tx.kind == MessageKind.MESSAGE_PERIODIC:
+                sent.setdefault(tx.sender, []).append(tx.sim_time_ns)
     *_, (end_ns, _) = decoded(basic_run / "run.mcap", "StateFrame")
     expected = list(range(period_ns, end_ns + 1, period_ns))
     assert len(expected) >= 4

@@ -9,6 +9,7 @@ import argparse
 import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from utsim import zconfig
 from utsim.errors import UtsimError
@@ -88,8 +89,36 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
                           realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
-                          agent_hosts=args.agent_hosts,
-                          mavlink_args=tuple(_mavlink_args(args))))
+                          agent_hosts=args.agent_hosts, avoid=args.avoid,
+                          mavlink_args=tuple(_mavlink_args(args)),
+                          view_port=args.view, view_foxglove_port=args.foxglove_port))
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    from viewer.service import ViewerConfig, main as view_main
+
+    config = ViewerConfig(run_id=args.run_id, host=args.host, port=args.port, foxglove_port=args.foxglove_port,
+                          max_rate_hz=args.rate, scenario_path=args.scenario, join_timeout_s=args.join_timeout,
+                          exit_on_end=args.exit_on_end)
+    return view_main(config, zconfig.options_from_args(args))
+
+
+def _view_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("view", help="watch a run (or a replay) live in the browser, and in Foxglove")
+    p.add_argument("--run-id", default=None, help="the run to watch (default: the one run found on the network)")
+    p.add_argument("--host", default="127.0.0.1", help="address the page (and Foxglove) listen on")
+    p.add_argument("--port", type=int, default=8080, help="web page port (default 8080; 0: any free port)")
+    p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
+                   help="also serve the Foxglove WebSocket protocol on PORT (e.g. 8765)")
+    p.add_argument("--rate", type=_positive, default=15.0, metavar="HZ",
+                   help="updates per second to the page at most (default 15)")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="read the scene from FILE instead of asking the run")
+    p.add_argument("--join-timeout", type=_positive, default=60.0, metavar="SECONDS",
+                   help="how long to look for the run and its scenario (default 60)")
+    p.add_argument("--exit-on-end", action="store_true", help="stop when the run ends")
+    zconfig.add_arguments(p)
+    p.set_defaults(handler=_cmd_view)
 
 
 def _mavlink_options(parser: argparse.ArgumentParser) -> None:
@@ -149,7 +178,7 @@ def _cmd_agents(args: argparse.Namespace) -> int:
     index, count = args.share or (0, 0)
     config = AgentHostConfig(run_id=args.run_id, name=args.name, share_index=index, share_count=count,
                              join_timeout_s=args.join_timeout, mavlink=_mavlink_config(args),
-                             mavlink_ports_file=args.mavlink_ports_file, stats_path=args.stats)
+                             mavlink_ports_file=args.mavlink_ports_file, stats_path=args.stats, avoid=args.avoid)
     return agents_main(config, zconfig.options_from_args(args))
 
 
@@ -204,6 +233,57 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_secure_config(args: argparse.Namespace) -> int:
+    from utsim import security
+    from utsim.scenario import load
+
+    def names(text: str) -> list[str]:
+        return [n for n in text.split(",") if n]
+
+    addresses = {}
+    for item in args.address:
+        name, sep, address = item.partition("=")
+        if not sep or not name or not address:
+            raise UtsimError(f"--address expects NAME=ADDRESS, got {item!r}")
+        addresses[name] = address
+    hosts = names(args.hosts)
+    sysids = None
+    if args.scenario:
+        sysids = security.fleet_split([u.id for u in load(args.scenario).uavs], hosts)
+    authority = None
+    if args.ca or args.ca_key:
+        if not (args.ca and args.ca_key):
+            raise UtsimError("--ca and --ca-key go together (the authority's certificate and private key)")
+        authority = security.load_authority(Path(args.ca), Path(args.ca_key))
+    written = security.write_run_configs(args.out, args.run_id, hosts, mediums=names(args.mediums),
+                                         recorders=names(args.recorders), bridges=names(args.bridges),
+                                         addresses=addresses, world_endpoint=args.world_endpoint,
+                                         authority=authority, sysids=sysids, access=not args.no_access_control)
+    for name, path in written.items():
+        print(f"{name}\t{path}")
+    return 0
+
+
+def _secure(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("secure-config", help="write zenoh TLS, credential and access-control files for a run")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for certificates, users.txt and configs")
+    p.add_argument("--run-id", required=True)
+    p.add_argument("--hosts", required=True, metavar="A,B,...", help="agent host names (host i flies share i/K)")
+    p.add_argument("--mediums", default="medium", metavar="NAMES", help="medium names (default medium)")
+    p.add_argument("--recorders", default="recorder", metavar="NAMES", help="recorder names (default recorder)")
+    p.add_argument("--bridges", default="", metavar="NAMES", help="mavlink-bridge names (default none)")
+    p.add_argument("--address", action="append", default=[], metavar="NAME=ADDRESS",
+                   help="address a service listens on, named in its certificate (default 127.0.0.1; repeatable)")
+    p.add_argument("--world-endpoint", default=None, metavar="tls/HOST:PORT",
+                   help="where the world listens and the others connect (default tls/<world address>:7447)")
+    p.add_argument("--ca", default=None, metavar="CA.pem", help="reuse this certificate authority (with --ca-key)")
+    p.add_argument("--ca-key", default=None, metavar="CA-KEY.pem")
+    p.add_argument("--scenario", default=None, metavar="FILE",
+                   help="limit each host's MAVLink keys to the vehicles it flies in this scenario")
+    p.add_argument("--no-access-control", action="store_true", help="TLS and credentials only")
+    p.set_defaults(handler=_cmd_secure_config)
+
+
 def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """The recording tools: recover, replay, logs, report."""
     p = sub.add_parser("recover", help="rewrite a cut recording into a complete, indexed MCAP file")
@@ -236,6 +316,55 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("source", metavar="RUN_DIR_OR_SWEEP_CSV")
     p.add_argument("--out", required=True, metavar="DIR")
     p.set_defaults(handler=_cmd_report)
+
+
+def _avoid_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--avoid", default=None, metavar="NAME",
+                        help="sense-and-avoid algorithm (entry point of group utsim.avoidance: none, tcas, mvp, ...) "
+                             "instead of the scenario's <avoidance>")
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from utsim.sweep import SweepOptions, sweep
+
+    rows = sweep(SweepOptions(uavs=tuple(args.uavs), avoid=tuple(args.avoid), seeds=args.seeds, jobs=args.jobs,
+                              out_dir=args.out, area_m=args.area, altitude_m=args.altitude, until_s=args.until,
+                              log_level=args.log_level))
+    print(f"utsim sweep: {len(rows)} runs -> {args.out}/sweep.csv", file=sys.stderr)
+    return 0
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated whole numbers, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected fleet sizes of at least 1, got {text!r}")
+    return values
+
+
+def _name_list(text: str) -> list[str]:
+    values = [v.strip() for v in text.split(",") if v.strip()]
+    if not values:
+        raise argparse.ArgumentTypeError("expected comma-separated algorithm names")
+    return values
+
+
+def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("sweep", help="the paper's third scenario for several fleet sizes, algorithms and seeds "
+                                     "(one `utsim run` each) into sweep.csv")
+    p.add_argument("--uavs", type=_int_list, required=True, metavar="N1,N2,...")
+    p.add_argument("--avoid", type=_name_list, default=["none"], metavar="A1,A2,...",
+                   help="sense-and-avoid algorithms (default none)")
+    p.add_argument("--seeds", type=int, default=1, metavar="K", help="seeds 1..K per fleet size (default 1)")
+    p.add_argument("--jobs", type=int, default=None, metavar="J", help="runs at once (default: cores / 2, at least 1)")
+    p.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
+    p.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
+    p.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
+                   help="stop each run at this sim time (default: when every UAV is done)")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep.csv and one folder per run")
+    p.set_defaults(handler=_cmd_sweep)
 
 
 def _pacing(parser: argparse.ArgumentParser) -> None:
@@ -289,8 +418,14 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--agent-hosts", type=int, default=1, metavar="K",
                      help="agent host processes sharing the fleet (default 1)")
     _pacing(run)
+    _avoid_option(run)
+    run.add_argument("--view", type=int, nargs="?", const=8080, default=None, metavar="PORT",
+                     help="also serve the live view on http://127.0.0.1:PORT/ (default port 8080)")
+    run.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
+                     help="also serve Foxglove live on ws://127.0.0.1:PORT (starts the view)")
     _mavlink_options(run)
     run.set_defaults(handler=_cmd_run)
+    _view_parser(sub)
 
     world = sub.add_parser("world", help="the world service alone")
     world.add_argument("scenario", help="UTSim scenario XML file")
@@ -317,11 +452,14 @@ def parser() -> argparse.ArgumentParser:
             _mavlink_options(p)
             p.add_argument("--mavlink-ports-file", default=None, metavar="FILE",
                            help="write the MAVLink endpoints opened (JSON) to FILE")
+            _avoid_option(p)
         if name == "recorder":
             p.add_argument("--out", required=True, metavar="FILE", help="the .mcap file to write")
         zconfig.add_arguments(p)
         p.set_defaults(handler=handler)
     _tools(sub)
+    _sweep_parser(sub)
+    _secure(sub)
     bridge = sub.add_parser("mavlink-bridge",
                             help="turn a run's MAVLink streams on zenoh into UDP endpoints on this machine")
     bridge.add_argument("--run-id", required=True)

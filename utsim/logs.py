@@ -17,8 +17,10 @@ uav/<name>             time_s, event, other, detail                             
 active_uavs            time_s, active                                               every StateFrame
 collisions             time_s, uav, other, speed_mps                                EVENT_COLLIDED, speed from the
                                                                                     frame before
-satellite              time_s, satellite, event, other, detail                      (header only: no satellites
-ground_stations        time_s, station, event, other, detail                        or ground stations yet)
+satellite              time_s, satellite, event, other, detail                      what each satellite received,
+                                                                                    sent, relayed
+ground_stations        time_s, station, event, other, detail                        what each ground station
+                                                                                    received, sent, requested
 =====================  ===========================================================  ==============================
 
 Communication outcomes: ``delivered`` rows come from the DeliveryBatches; ``faded``
@@ -29,10 +31,15 @@ sender than the sender type's tx range, otherwise ``lost`` (beyond the receiver'
 processing radius, its host did not answer, or its delivery was still pending).
 
 UAV events: ``detected``, ``out_of_range``, ``collided``, ``landed``, ``took_off``,
-``powered_on``, ``powered_off``, ``plan_done`` (world events), ``emergency`` (the
-EMERGENCY status bit rising in the frames), ``sent`` and ``received`` (detail starts
-with the message type). The recording holds no per-UAV ``command`` events (agent
-hosts do not publish them yet), so none appear.
+``powered_on``, ``powered_off``, ``plan_done`` (world events), ``command`` (a command
+or request reached its autopilot), ``avoidance`` (a sense-and-avoid advisory),
+``emergency`` (raised: battery or malfunction), ``sent`` and ``received`` (detail starts with the message type).
+
+Site events (ground stations and satellites): ``received`` and ``emergency`` (an
+emergency received; listed first among rows of the same time, as a site handles it
+first), ``sent``, ``request`` (a request's life: sent, sent again, accepted, refused,
+given up) and ``relay`` (a satellite passing an emergency on to the ground stations).
+Messages sent by sites have no ``communication`` rows for receivers they missed.
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from utsim.errors import UtsimError
-from utsim.messages import COLLIDED, EMERGENCY, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, StateFrame
+from utsim.messages import COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, StateFrame
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 
@@ -77,7 +84,13 @@ UAV_EVENTS = {
     EventKind.EVENT_POWERED_OFF: "powered_off",
     EventKind.EVENT_PLAN_DONE: "plan_done",
     EventKind.EVENT_COMMAND: "command",
+    EventKind.EVENT_EMERGENCY: "emergency",
+    EventKind.EVENT_REQUEST: "request",
+    EventKind.EVENT_AVOIDANCE: "avoidance",
 }
+SITE_EVENTS = {EventKind.EVENT_REQUEST: "request", EventKind.EVENT_EMERGENCY: "relay"}
+_FIRST = {"emergency": 0}
+"""Sort rank of site log events within one time (emergencies first), others after."""
 
 Row = tuple[Any, ...]
 
@@ -142,9 +155,15 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     scenario = scenario_of(path)
     names = {u.id: u.name for u in scenario.uavs} if scenario else {}
     tx_range = {u.id: u.type.tx_range_m for u in scenario.uavs} if scenario else {}
+    sites = {s.id: s for s in scenario.radio_sites} if scenario else {}
+    site_rows: dict[int, list[Row]] = defaultdict(list)
 
     def name(uav_id: int) -> str:
-        return names.get(int(uav_id), f"uav{int(uav_id)}")
+        site = sites.get(int(uav_id))
+        return site.name if site else names.get(int(uav_id), f"uav{int(uav_id)}")
+
+    def rows_of(party: int) -> list[Row]:
+        return site_rows[party] if party in sites else uav_rows[party]
 
     sent: dict[int, _Sent] = {}
     uav_rows: dict[int, list[Row]] = defaultdict(list)
@@ -161,18 +180,14 @@ def derive(path: str | os.PathLike[str]) -> Logs:
         if record.type_name == "StateFrame":
             assert isinstance(msg, StateFrame)
             active.append((t, int(((msg.status & (COLLIDED | LOST)) == 0).sum())))
-            if previous is not None and np.array_equal(previous.ids, msg.ids):
-                rising = (msg.status & EMERGENCY & ~previous.status) != 0
-                for row in np.flatnonzero(rising):
-                    uav_rows[int(msg.ids[row])].append((t, "emergency", "", ""))
             previous = msg
             frames[msg.tick] = msg
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
-                kind = UAV_EVENTS.get(event.kind)
+                kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
                 if kind is None or not event.uav:
                     continue
-                uav_rows[event.uav].append((t, kind, event.other, event.detail))
+                rows_of(event.uav).append((t, kind, event.other, event.detail))
                 if event.kind == EventKind.EVENT_COLLIDED:
                     speed = 0.0
                     if previous is not None:
@@ -186,7 +201,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 when = seconds(tx.sim_time_ns) if tx.sim_time_ns else t
                 sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority)
                 to = name(tx.receiver) if tx.receiver else "broadcast"
-                uav_rows[tx.sender].append((when, "sent", to, f"{kind} msg_id={tx.msg_id}"))
+                rows_of(tx.sender).append((when, "sent", to, _detail(kind, tx)))
         elif record.type_name == "MediumStep":
             for i, msg_id in enumerate(msg.msg_ids.tolist()):  # type: ignore[union-attr]
                 entry = sent.get(msg_id)
@@ -200,7 +215,8 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 kind = KIND_NAMES.get(m.kind, "unknown")
                 delivered.append((t, m.msg_id, kind, name(m.sender), name(receiver), "delivered"))
                 got[m.msg_id].add(int(receiver))
-                uav_rows[receiver].append((t, "received", name(m.sender), f"{kind} msg_id={m.msg_id}"))
+                what = "emergency" if receiver in sites and kind == "emergency" else "received"
+                rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
 
     communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name)
     communication.sort(key=lambda r: (r[0], r[1], r[4]))
@@ -208,15 +224,27 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered,
                                        s.dropped) for s in sent.values()), key=lambda r: (r[0], r[1]))
     logs.tables["communication"] = communication
-    ids = sorted(set(names) | set(uav_rows))
+    ids = sorted((set(names) | set(uav_rows)) - set(sites))
     for uav_id in ids:
         logs.uav_names[uav_id] = name(uav_id)
         logs.tables[f"uav/{name(uav_id)}"] = sorted(uav_rows.get(uav_id, []), key=lambda r: r[0])
     logs.tables["active_uavs"] = active
     logs.tables["collisions"] = collisions
-    logs.tables["satellite"] = []
-    logs.tables["ground_stations"] = []
+    for table, site_kind in (("satellite", "satellite"), ("ground_stations", "groundStation")):
+        logs.tables[table] = sorted(((r[0], sites[i].name, *r[1:]) for i, rows in site_rows.items()
+                                     if sites[i].kind == site_kind for r in rows),
+                                    key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1]))
     return logs
+
+
+def _detail(kind: str, m: Any) -> str:
+    """A message's type, id and, when it has one, its text (request, reason, advisory)."""
+    text = f"{kind} msg_id={m.msg_id}"
+    if m.kind in (3, 4):  # request, ack
+        text += f" request_id={m.request_id}"
+    if m.kind == 4:
+        text += " accepted" if m.accepted else " refused"
+    return f"{text}: {m.text}" if m.text else text
 
 
 def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],

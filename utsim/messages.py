@@ -46,6 +46,7 @@ KIND_NAMES = {
     pb.MESSAGE_REQUEST: "request",
     pb.MESSAGE_ACK: "ack",
     pb.MESSAGE_EMERGENCY: "emergency",
+    pb.MESSAGE_ADVISORY: "advisory",
 }
 
 
@@ -145,6 +146,8 @@ class AgentStep:
     flags: np.ndarray        # (N,) uint32, bits of AGENT_FLAGS
     battery: np.ndarray      # (N,) float32
     transmissions: list[pb.UavMessage] = field(default_factory=list)
+    sites: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """(S,) uint32 ids of the radio sites (ground stations, satellites) the host runs."""
 
     def encode(self) -> bytes:
         return b"".join((
@@ -155,6 +158,7 @@ class AgentStep:
             wire.packed_uint(5, self.flags),
             wire.packed_float(6, self.battery),
             wire.repeated_messages(7, (m.SerializeToString() for m in self.transmissions)),
+            wire.packed_uint(8, self.sites),
         ))
 
     @classmethod
@@ -165,6 +169,7 @@ class AgentStep:
         ids = flags = np.zeros(0, np.uint64)
         force = battery = np.zeros(0, np.float32)
         tx: list[pb.UavMessage] = []
+        sites = np.zeros(0, np.uint64)
         for num, _, value in wire.fields(data):
             match num:
                 case 1: tick = wire.as_int(value)
@@ -176,11 +181,12 @@ class AgentStep:
                 case 7:
                     if transmissions:
                         tx.append(parse(pb.UavMessage, wire.as_bytes(value)))
+                case 8: sites = wire.as_uints(value)
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
                    _column(flags, n, "flags", np.uint32),
-                   _finite(_column(battery, n, "battery", np.float32), "battery"), tx)
+                   _finite(_column(battery, n, "battery", np.float32), "battery"), tx, sites.astype(np.uint32))
 
 
 @dataclass

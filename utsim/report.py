@@ -19,7 +19,10 @@ A sweep CSV (one row per run of one scenario at different fleet sizes) has the c
 ``total_messages``     messages transmitted, of every type
 
 (:func:`sweep_row` makes one from a summary.json) and gives ``collided.png`` (Figure 12),
-``percent_collided.png`` (Figure 13) and ``messages.png`` (Figure 14).
+``percent_collided.png`` (Figure 13) and ``messages.png`` (Figure 14). A CSV of `utsim sweep`
+also has ``avoid`` (the sense-and-avoid algorithm), ``seed`` and ``flight_time_overhead``; it
+gives ``collided_by_avoid.png``, ``percent_collided_by_avoid.png`` and
+``flight_time_overhead.png``: one line per algorithm, means over seeds.
 
 Every plotting function returns the data series it drew, so tests compare them with the logs.
 """
@@ -266,7 +269,61 @@ def sweep_report(csv_path: str | os.PathLike[str], out_dir: str | os.PathLike[st
                                 "total_messages": sweep["total_messages"]}, "starting UAVs", "messages",
                             "Periodic and total messages", out / "messages.png"),
     }
+    by_avoid = read_sweep_by_avoid(csv_path)
+    if by_avoid:
+        figures.update(_per_algorithm(by_avoid, out))
     _index(out, f"UTSim sweep {Path(csv_path).name}", figures, {"runs": len(x)})
+    return figures
+
+
+def read_sweep_by_avoid(path: str | os.PathLike[str]) -> dict[str, dict[str, list[float]]]:
+    """Per `avoid` column value (utsim sweep), each numeric column's mean over seeds by fleet size; {} without it."""
+    with open(path, newline="") as stream:
+        reader = csv.DictReader(stream)
+        if "avoid" not in (reader.fieldnames or []):
+            return {}
+        columns = [c for c in (reader.fieldnames or []) if c not in ("avoid", "seed", "uavs")]
+        groups: dict[str, dict[float, list[dict[str, float]]]] = {}
+        for line, row in enumerate(reader, start=2):
+            try:
+                values = {c: float(row[c]) for c in columns if row.get(c) not in (None, "")}
+                uavs = float(row["uavs"])
+            except ValueError:
+                raise ReportError(f"{path}:{line}: expected numbers in {','.join(columns)}") from None
+            groups.setdefault(row["avoid"], {}).setdefault(uavs, []).append(values)
+    out: dict[str, dict[str, list[float]]] = {}
+    for avoid, by_n in groups.items():
+        sizes = sorted(by_n)
+        series: dict[str, list[float]] = {"uavs": sizes}
+        for c in columns:
+            series[c] = [float(np.mean([r[c] for r in by_n[n] if c in r] or [math.nan])) for n in sizes]
+        out[avoid] = series
+    return out
+
+
+def _per_algorithm(by_avoid: Mapping[str, Mapping[str, list[float]]], out: Path) -> dict[str, Series]:
+    """Collisions (count and %) and flight-time overhead by fleet size, one line per algorithm."""
+    figures: dict[str, Series] = {}
+    for column, file, ylabel, title in (
+            ("collided", "collided_by_avoid.png", "collided UAVs", "Collisions per sense-and-avoid algorithm"),
+            ("percent_collided", "percent_collided_by_avoid.png", "collided (%)",
+             "Percentage collided per sense-and-avoid algorithm"),
+            ("flight_time_overhead", "flight_time_overhead.png", "flight time / straight-line time",
+             "Flight-time overhead per sense-and-avoid algorithm")):
+        if not all(column in series for series in by_avoid.values()):
+            continue
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        drawn: Series = {}
+        for avoid, series in sorted(by_avoid.items()):
+            ax.plot(series["uavs"], series[column], marker="o", label=avoid)
+            drawn[avoid] = {"uavs": list(series["uavs"]), column: list(series[column])}
+        ax.set_xlabel("starting UAVs")
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.legend(title="avoid")
+        ax.grid(alpha=0.3)
+        _save(fig, out / file)
+        figures[file] = drawn
     return figures
 
 

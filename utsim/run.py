@@ -24,7 +24,8 @@ from pathlib import Path
 from types import FrameType
 
 from utsim.errors import RunError, UtsimError
-from utsim.scenario import load
+from utsim.scenario import Scenario, load
+from utsim.scenario.model import AlgorithmRef, Source
 from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
 
@@ -49,6 +50,12 @@ class RunOptions:
     """Agent host processes sharing the fleet (host i of K flies the UAVs with (id - 1) % K == i)."""
     mavlink_args: tuple[str, ...] = ()
     """`--mavlink ...` options for the agent host (empty: no MAVLink endpoints)."""
+    avoid: str | None = None
+    """Sense-and-avoid algorithm name for every agent host, instead of the scenario's <avoidance>."""
+    view_port: int | None = None
+    """Also start the live view (`utsim view`) with its page on this port."""
+    view_foxglove_port: int | None = None
+    """And Foxglove live on this port (starts the view too)."""
 
 
 MAVLINK_PORTS_WAIT_S = 60.0
@@ -118,6 +125,7 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
 def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
     """Run one scenario; returns the process exit code."""
     scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
+    _check_algorithms(scenario, options)
     out = Path(options.out_dir)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     mcap_path = out / "run.mcap"
@@ -134,9 +142,10 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     pacing += ["--timeout", str(options.answer_timeout_s)]
 
     hosts = options.agent_hosts
-    agents = [("agents", ["agents", "--run-id", run_id, *_mavlink_agent_args(options, out, "agents")])] \
+    avoid = ["--avoid", options.avoid] if options.avoid else []
+    agents = [("agents", ["agents", "--run-id", run_id, *avoid, *_mavlink_agent_args(options, out, "agents")])] \
         if hosts == 1 else [
-        (f"agents-{i}", ["agents", "--run-id", run_id, "--name", f"agents-{i}", "--share", f"{i}/{hosts}",
+        (f"agents-{i}", ["agents", "--run-id", run_id, "--name", f"agents-{i}", "--share", f"{i}/{hosts}", *avoid,
                          *_mavlink_agent_args(options, out, f"agents-{i}")])
         for i in range(hosts)]
     specs = [
@@ -147,6 +156,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path)]),
     ]
     specs = [(role, [*args, "--stats", str(out / "logs" / f"{role}.stats.json")]) for role, args in specs]
+    if options.view_port is not None or options.view_foxglove_port is not None:
+        specs.insert(len(specs) - 1, ("viewer", _viewer_args(options, run_id)))  # the recorder stays last
     endpoints = [loopback_endpoint(free_port()) for _ in specs]
 
     def zenoh_args(index: int) -> list[str]:
@@ -212,6 +223,30 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     return 0
 
 
+
+
+def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
+    """`utsim view` for this run: a passive consumer that stops when the run ends."""
+    args = ["view", "--run-id", run_id, "--exit-on-end", "--port", str(options.view_port or 8080),
+            "--scenario", str(Path(options.scenario).resolve())]
+    if options.view_foxglove_port is not None:
+        args += ["--foxglove-port", str(options.view_foxglove_port)]
+    page = f"http://127.0.0.1:{options.view_port or 8080}/"
+    fox = f", Foxglove live on ws://127.0.0.1:{options.view_foxglove_port}" if options.view_foxglove_port else ""
+    print(f"utsim run: live view on {page}{fox}", file=sys.stderr)
+    return args
+
+
+def _check_algorithms(scenario: Scenario, options: RunOptions) -> None:
+    """Find and make the scenario's sense-and-avoid and planner now (ScenarioError), not in the agent hosts."""
+    from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load as load_algorithm
+
+    folder = Path(options.scenario).resolve().parent
+    avoidance = AlgorithmRef(name=options.avoid, source=Source("--avoid", None)) if options.avoid \
+        else scenario.avoidance
+    for ref, group in ((avoidance, AVOIDANCE_GROUP), (scenario.planner, PLANNER_GROUP)):
+        if ref is not None:
+            load_algorithm(ref, group, folder)
 
 
 def _mavlink_agent_args(options: RunOptions, out: Path, host: str) -> list[str]:

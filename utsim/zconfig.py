@@ -73,9 +73,22 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
             config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
         for key, value in options.extra.items():
             config.insert_json5(key, value)
+        _check_protocols(config, options)
     except zenoh.ZError as exc:
         raise UtsimError(f"bad zenoh configuration: {exc}") from exc
     return config
+
+
+def _check_protocols(config: zenoh.Config, options: ZenohOptions) -> None:
+    """Explicit endpoints must use a link protocol the configuration allows (a TLS-only file needs tls/HOST:PORT)."""
+    allowed = json.loads(config.get_json("transport/link/protocols"))
+    if not allowed:
+        return
+    for endpoint in (*options.listen, *options.connect):
+        protocol = endpoint.split("/", 1)[0]
+        if protocol not in allowed:
+            raise UtsimError(f"endpoint {endpoint!r} uses {protocol!r} but {options.config_file or 'the configuration'} "
+                             f"allows only {allowed}: write it as {allowed[0]}/{endpoint.split('/', 1)[-1]}")
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:

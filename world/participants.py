@@ -24,6 +24,8 @@ class Member:
     role: str
     name: str
     owned: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    sites: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
+    """Radio sites (ground stations, satellites) an agent host runs: all of them, on one host."""
     alive: bool = False
 
     @property
@@ -34,9 +36,12 @@ class Member:
 class Registry:
     """Participants and the UAVs each agent host flies. Thread-safe."""
 
-    def __init__(self, uav_count: int) -> None:
+    def __init__(self, uav_count: int, site_count: int = 0) -> None:
         self._lock = threading.Lock()
         self._uav_count = uav_count
+        self._site_ids = np.arange(uav_count + 1, uav_count + 1 + site_count, dtype=np.uint32)
+        self._site_host = ""
+        """The agent host that runs the radio sites: the one taking share 0, or the first to take what is left."""
         self._members: dict[str, Member] = {}
         self._owner = np.full(uav_count, "", dtype=object)
         self._appeared: list[str] = []
@@ -56,6 +61,10 @@ class Registry:
                 member = Member(role, name)
                 if role == "agents":
                     member.owned = self._claim(name, share_index, share_count)
+                    if not self._site_host and (share_count == 0 or share_index == 0):
+                        self._site_host = name
+                    if self._site_host == name:
+                        member.sites = self._site_ids
                 self._members[key] = member
             return member
 

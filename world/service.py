@@ -103,6 +103,7 @@ class World:
             reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
                               scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
+                              owned_sites=member.sites.tolist(),
                               scenario_dir=str(Path(self.scenario.path).resolve().parent))
             log.info("admitted %s (%d UAVs)", member.key, member.owned.size)
         except (WireError, JoinError, UtsimError) as exc:
@@ -341,7 +342,8 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     scene = Scene(scenario.objects, inflate_m=radius)
     session = open_session(zenoh_options)
     try:
-        world = World(config, scenario, xml, keys, session, fleet, scene, Registry(fleet.size))
+        registry = Registry(fleet.size, len(scenario.radio_sites))
+        world = World(config, scenario, xml, keys, session, fleet, scene, registry)
         _start_inside_objects(world)
         handles = [
             session.declare_subscriber(keys.any_step, world.on_step),

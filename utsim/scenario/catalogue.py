@@ -40,19 +40,29 @@ KEYS: dict[str, str] = {
     "height": "height_m",
     "processingradius": "processing_radius_m",
     "processingradiusperspeed": "processing_radius_per_mps",
+    "sensorrange": "sensor_range_m",
+    "sensorfov": "sensor_fov_deg",
+    "sensornoise": "sensor_noise_m",
+    "sensordetectprobability": "sensor_p_detect",
 }
 SPELLING = {"mass_kg": "mass", "sensing_range_m": "sensingRange", "tx_range_m": "txRange",
             "max_speed_mps": "maxSpeed", "max_elevation_m": "maxElevation",
             "max_thrust_per_weight": "maxThrustPerWeight", "drag_n_per_mps": "drag", "battery_wh": "battery",
             "hover_power_w": "hoverPower", "fuel_kg": "fuel", "fuel_burn_kg_per_s": "fuelBurn",
             "priority": "priority", "radius_m": "radius", "height_m": "height",
-            "processing_radius_m": "processingRadius", "processing_radius_per_mps": "processingRadiusPerSpeed"}
+            "processing_radius_m": "processingRadius", "processing_radius_per_mps": "processingRadiusPerSpeed",
+            "sensor_range_m": "sensorRange", "sensor_fov_deg": "sensorFov", "sensor_noise_m": "sensorNoise",
+            "sensor_p_detect": "sensorDetectProbability"}
+LIMITS = {"sensor_fov_deg": 360.0, "sensor_p_detect": 1.0}
+"""Upper bounds of fields that have one."""
 AIRCRAFT_TYPES = ("multirotor", "fixedWing", "vtol")
 
 
-def numeric(kind: type, value: float, reader: Reader, el: etree._Element, key: str) -> float:
+def numeric(kind: type, value: float, reader: Reader, el: etree._Element, key: str, field_name: str = "") -> float:
     if value < 0:
         raise reader.error(el, f"{key} must not be negative")
+    if field_name in LIMITS and value > LIMITS[field_name]:
+        raise reader.error(el, f"{key} must be at most {LIMITS[field_name]:g}, got {value:g}")
     if kind is int:
         if value != int(value):
             raise reader.error(el, f"{key} must be a whole number, got {value:g}")
@@ -79,7 +89,8 @@ def parse_type(reader: Reader, el: etree._Element, known: dict[str, UavType]) ->
             values["height_m"] = abs(y)
         else:
             field_name = KEYS[key.lower()]
-            values[field_name] = numeric(kinds[field_name], reader.number(item, f"<{key}>"), reader, item, key)
+            values[field_name] = numeric(kinds[field_name], reader.number(item, f"<{key}>"), reader, item, key,
+                                         field_name)
     result = base.overridden(values)  # type: ignore[arg-type]
     if result.mass_kg <= 0:
         raise reader.error(el, f"uavType {name!r}: mass must be positive")
@@ -128,7 +139,8 @@ def overrides(reader: Reader, data: etree._Element | None, base: UavType) -> Uav
         if field_name is None:
             known = ", ".join(sorted(set(SPELLING.values()) | {"aircraftType"}))
             raise reader.error(pair, f"unknown uavData key {key!r} (known: {known})")
-        value = numeric(kinds[field_name], reader.number(value_el, f"uavData {key}"), reader, value_el, f"uavData {key}")
+        value = numeric(kinds[field_name], reader.number(value_el, f"uavData {key}"), reader, value_el, f"uavData {key}",
+                        field_name)
         values[field_name] = value
     if values.get("mass_kg", 1.0) == 0:
         raise reader.error(data, "uavData mass must be positive")

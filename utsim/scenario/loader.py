@@ -15,17 +15,18 @@ and ``satelliteObjectState``. Scene-wide settings live in one ``<environment>``.
 from __future__ import annotations
 
 import os
+from dataclasses import replace
 from pathlib import Path
 
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario import catalogue
+from utsim.scenario import catalogue, radio
 from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
                                     Wait, parse_action)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
-from utsim.scenario.model import (Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station, Uav, UavType,
-                                  Vec, Weather)
+from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station,
+                                  Uav, UavType, Vec, Weather)
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")
@@ -53,6 +54,7 @@ class _Scene:
         self.objects: list[PassiveObject] = []
         self.stations: list[Station] = []
         self.sites: list[RadioSite] = []
+        self.site_elements: list[etree._Element] = []
         self.names: dict[str, int | None] = {}
 
     def add(self, el: etree._Element) -> None:
@@ -102,9 +104,11 @@ class _Scene:
         elif kind == "groundStationObjectState":
             self.sites.append(RadioSite(name, "groundStation", position, r.optional_number(el, "range", 0.0),
                                         r.source(el)))
+            self.site_elements.append(el)
         elif kind == "satelliteObjectState":
             self.sites.append(RadioSite(name, "satellite", position, r.optional_number(el, "footprint", 0.0),
                                         r.source(el)))
+            self.site_elements.append(el)
         else:  # the schema admits no other type; keep the reader honest if it grows
             raise r.error(el, f"objects of xsi:type {kind!r} are not supported")
 
@@ -132,8 +136,8 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
         raise reader.error(found[1], f"only one <environment> per scenario (the first is at line {found[0].sourceline})")
     env = found[0] if found else None
     if env is not None:
-        for name in ("origin", "area", "weather", "medium", "uavTypes", "periodicMessagePeriod", "physicsStep",
-                     "seed"):
+        for name in ("origin", "area", "weather", "medium", "messages", "uavTypes", "periodicMessagePeriod",
+                     "physicsStep", "seed", "avoidance", "planner"):
             repeated = children(env, name)
             if len(repeated) > 1:
                 raise reader.error(repeated[1], f"<{name}> given twice in <environment>")
@@ -184,6 +188,7 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
         out["weather"] = Weather(unity_to_world(reader.optional_vector(weather, "wind", ZERO)),
                                  reader.optional_number(weather, "gust", 0.0),
                                  reader.optional_number(weather, "rain", 0.0))
+    out["messages"] = radio.message_rules(reader, reader.child(env, "messages"))
     medium = reader.child(env, "medium")
     if medium is not None:
         d = Radio()
@@ -195,6 +200,29 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
             slot_capacity=int(reader.optional_number(medium, "slotCapacity", d.slot_capacity)),
             latency_s=reader.optional_number(medium, "latency", d.latency_s),
             latency_per_km_s=reader.optional_number(medium, "latencyPerKm", d.latency_per_km_s))
+    return out
+
+
+ALGORITHM_ATTRIBUTES = ("name", "file", "class", "rateHz")
+
+
+def _algorithms(reader: Reader, env: etree._Element | None) -> dict[str, AlgorithmRef]:
+    """<avoidance> and <planner>: a registered name, or a file and the class in it (resolved by the agents)."""
+    out: dict[str, AlgorithmRef] = {}
+    for key, tag in (("avoidance", "avoidance"), ("planner", "planner")):
+        el = reader.child(env, tag) if env is not None else None
+        if el is None:
+            continue
+        name, file, cls = (el.get(a, "").strip() for a in ("name", "file", "class"))
+        if bool(name) == bool(file):
+            raise reader.error(el, f"<{tag}> needs either name=\"...\" (a registered algorithm) or "
+                                   f"file=\"...\" class=\"...\" (one in a Python file), not "
+                                   f"{'both' if name else 'neither'}")
+        if file and not cls:
+            raise reader.error(el, f"<{tag} file={file!r}> needs class=\"...\": what to take from the file")
+        params = tuple((k, v) for k, v in el.attrib.items() if k not in ALGORITHM_ATTRIBUTES)
+        out[key] = AlgorithmRef(name=name, file=file, class_name=cls, rate_hz=float(el.get("rateHz", 0) or 0),
+                                params=params, source=reader.source(el))
     return out
 
 
@@ -227,6 +255,7 @@ def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenar
     env = _environment(reader, root)
     types = _catalogue(reader, env, base_dir)
     settings = _settings(reader, env)
+    settings.update(_algorithms(reader, env))
     area = settings.get("area")
     scene = _Scene(reader, types, area)  # type: ignore[arg-type]
     for el in children(root, "objectState"):
@@ -234,8 +263,12 @@ def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenar
     if not scene.uavs:
         raise reader.error(root, "the scenario has no UAV (objectState xsi:type=\"uavObjectState\")")
     _check(reader, scene, area)  # type: ignore[arg-type]
+    uav_ids = {u.name: u.id for u in scene.uavs}
+    sites = tuple(replace(site, id=len(scene.uavs) + 1 + i, script=radio.script(reader, el, uav_ids))
+                  for i, (site, el) in enumerate(zip(scene.sites, scene.site_elements, strict=True)))
     return Scenario(path=path, name=Path(path).stem, uavs=tuple(scene.uavs), objects=tuple(scene.objects),
-                    stations=tuple(scene.stations), radio_sites=tuple(scene.sites),
+                    stations=tuple(scene.stations), radio_sites=sites,
+                    malfunctions=radio.malfunctions(reader, env, uav_ids),
                     uav_types=tuple(types.values()), **settings)  # type: ignore[arg-type]
 
 

@@ -56,6 +56,14 @@ class UavType:
     """Radius within which the UAV processes received messages (0: no limit)."""
     processing_radius_per_mps: float = 0.0
     """Growth of the processing radius with speed, metres per (m/s): faster UAVs look farther."""
+    sensor_range_m: float = 0.0
+    """Range of the non-cooperative sensor an avoidance algorithm sees through (0: sensing_range_m)."""
+    sensor_fov_deg: float = 360.0
+    """Full field of view of that sensor, centred on the direction of flight (360: all around)."""
+    sensor_noise_m: float = 0.0
+    """Standard deviation of the sensor's position error, per axis, metres."""
+    sensor_p_detect: float = 1.0
+    """Probability that the sensor reports an object in range and view, per look."""
 
     @property
     def max_thrust_n(self) -> float:
@@ -137,8 +145,25 @@ class Station:
 
 
 @dataclass(frozen=True)
+class ScriptItem:
+    """One scripted transmission of a radio site."""
+
+    time_s: float
+    kind: str
+    """'request' (to one UAV, acknowledged) or 'broadcast' (an advisory to every UAV in range)."""
+    text: str
+    """The request's action (e.g. 'setAltitude 80') or the advisory's text."""
+    source: Source = field(compare=False)
+    target: int = 0
+    """Requests: the id of the UAV asked."""
+
+
+@dataclass(frozen=True)
 class RadioSite:
-    """A control ground station or a satellite: a fixed transmitter/receiver with a range."""
+    """A control ground station or a satellite: a fixed transmitter/receiver with a range.
+
+    Sites take part in the medium like UAVs, with ids after the UAVs' (N+1, N+2, ... in file order).
+    """
 
     name: str
     kind: str
@@ -147,6 +172,45 @@ class RadioSite:
     range_m: float
     """Radio range of a ground station; footprint radius (on the ground) of a satellite."""
     source: Source = field(compare=False)
+    id: int = 0
+    script: tuple[ScriptItem, ...] = ()
+
+    @property
+    def radio_position(self) -> Vec:
+        """Where the medium measures from: a satellite's footprint is centred on the ground below it."""
+        return (self.position[0], self.position[1], 0.0) if self.kind == "satellite" else self.position
+
+
+@dataclass(frozen=True)
+class MessageRules:
+    """When status-change messages go out and how requests are retried."""
+
+    status_check_s: float = 0.2
+    """How often each UAV compares its state with what it last reported."""
+    altitude_change_m: float = 2.0
+    direction_change_deg: float = 15.0
+    speed_change_mps: float = 1.0
+    status_min_interval_s: float = 1.0
+    """At most one status message per UAV per interval."""
+    request_timeout_s: float = 1.0
+    """A request not acknowledged within this time is sent again."""
+    request_retries: int = 3
+    """Transmissions after the first before a request is given up."""
+
+
+@dataclass(frozen=True)
+class Malfunction:
+    """An injected equipment malfunction: an emergency broadcast, then the response."""
+
+    what: str
+    response: str
+    """'land', 'returnToLaunch' or 'continue'."""
+    source: Source = field(compare=False)
+    uav: int = 0
+    """The UAV's id; 0: every UAV."""
+    time_s: float | None = None
+    """At this sim time; None: at random, `rate_per_h` per UAV per hour of sim time (seeded)."""
+    rate_per_h: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -186,6 +250,27 @@ class Area:
 
 
 @dataclass(frozen=True)
+class AlgorithmRef:
+    """A sense-and-avoid or path-planning algorithm a scenario picks (``<avoidance>`` / ``<planner>``).
+
+    Either `name` (registered under the entry-point group ``utsim.avoidance`` or ``utsim.planners``)
+    or `file` (a Python file, relative to the scenario's folder) and `class_name` (what to take from it).
+    """
+
+    name: str = ""
+    file: str = ""
+    class_name: str = ""
+    rate_hz: float = 0.0
+    """How often the algorithm is called (0: its default)."""
+    params: tuple[tuple[str, str], ...] = ()
+    """Further attributes of the element, passed to the algorithm's factory as keyword arguments."""
+    source: Source = field(default=Source("<default>", None), compare=False)
+
+    def describe(self) -> str:
+        return self.name or f"{self.file}:{self.class_name}"
+
+
+@dataclass(frozen=True)
 class Scenario:
     path: str = field(compare=False)
     name: str = field(compare=False)
@@ -197,6 +282,8 @@ class Scenario:
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     stations: tuple[Station, ...] = ()
     radio_sites: tuple[RadioSite, ...] = ()
+    messages: MessageRules = field(default_factory=MessageRules)
+    malfunctions: tuple[Malfunction, ...] = ()
     weather: Weather = field(default_factory=Weather)
     radio: Radio = field(default_factory=Radio)
     area: Area | None = None
@@ -204,9 +291,19 @@ class Scenario:
     uav_types: tuple[UavType, ...] = ()
     """The catalogue the scenario was read with (referenced or built in)."""
     extras: dict[str, str] = field(default_factory=dict)
+    avoidance: AlgorithmRef | None = None
+    """The sense-and-avoid algorithm of the agents (None: none)."""
+    planner: AlgorithmRef | None = None
+    """The path planner of moves that would cross an obstacle (None: fly straight)."""
 
     def station(self, name: str) -> Station | None:
         return next((s for s in self.stations if s.name == name), None)
 
     def uav(self, uav_id: int) -> Uav:
         return self.uavs[uav_id - 1]
+
+    def site(self, site_id: int) -> RadioSite:
+        return self.radio_sites[site_id - len(self.uavs) - 1]
+
+    def uav_named(self, name: str) -> Uav | None:
+        return next((u for u in self.uavs if u.name == name), None)

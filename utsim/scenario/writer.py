@@ -10,7 +10,8 @@ from __future__ import annotations
 from lxml import etree
 
 from utsim.scenario.catalogue import BUILTIN, SPELLING
-from utsim.scenario.model import GeoOrigin, PassiveObject, Radio, Scenario, UavType, Vec, Weather
+from utsim.scenario.model import (AlgorithmRef, GeoOrigin, MessageRules, PassiveObject, Radio, Scenario, UavType,
+                                  Vec, Weather)
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"
@@ -75,12 +76,43 @@ def _environment(root: etree._Element, s: Scenario) -> None:
                            ("slotCapacity", r.slot_capacity), ("latency", r.latency_s),
                            ("latencyPerKm", r.latency_per_km_s)):
             _sub(radio, tag, value if isinstance(value, str) else _num(value))
+    if s.messages != MessageRules():
+        rules = _sub(env, "messages")
+        m = s.messages
+        for tag, value in (("statusCheckPeriod", m.status_check_s), ("altitudeChange", m.altitude_change_m),
+                           ("directionChange", m.direction_change_deg), ("speedChange", m.speed_change_mps),
+                           ("statusMinInterval", m.status_min_interval_s), ("requestTimeout", m.request_timeout_s)):
+            _sub(rules, tag, _num(value))
+        _sub(rules, "requestRetries", str(m.request_retries))
+    for fault in s.malfunctions:
+        el = _sub(env, "malfunction", fault.what)
+        if fault.uav:
+            el.set("uav", s.uav(fault.uav).name)
+        if fault.time_s is not None:
+            el.set("time", _num(fault.time_s))
+        else:
+            el.set("ratePerHour", _num(fault.rate_per_h))
+        el.set("response", fault.response)
     for t in s.uav_types:
         if t != BUILTIN:
             _uav_type(env, t)
     _sub(env, "periodicMessagePeriod", _num(s.periodic_period_s))
     _sub(env, "physicsStep", _num(s.step_s))
     _sub(env, "seed", str(s.seed))
+    for tag, ref in (("avoidance", s.avoidance), ("planner", s.planner)):
+        if ref is not None:
+            _algorithm(env, tag, ref)
+
+
+def _algorithm(env: etree._Element, tag: str, ref: AlgorithmRef) -> None:
+    el = _sub(env, tag)
+    for attribute, value in (("name", ref.name), ("file", ref.file), ("class", ref.class_name)):
+        if value:
+            el.set(attribute, value)
+    if ref.rate_hz:
+        el.set("rateHz", _num(ref.rate_hz))
+    for key, value in ref.params:
+        el.set(key, value)
 
 
 def _object(root: etree._Element, kind: str, name: str, position: Vec, rotation: Vec | None = None,
@@ -135,6 +167,13 @@ def to_tree(s: Scenario) -> etree._Element:
     for site in s.radio_sites:
         el = _object(root, f"{site.kind}ObjectState", site.name, site.position)
         _sub(el, "range" if site.kind == "groundStation" else "footprint", _num(site.range_m))
+        if site.script:
+            script = _sub(el, "script")
+            for item in site.script:
+                entry = _sub(script, item.kind, item.text)
+                entry.set("time", _num(item.time_s))
+                if item.kind == "request":
+                    entry.set("to", s.uav(item.target).name)
     return root
 
 
