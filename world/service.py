@@ -179,6 +179,8 @@ class World:
             missing = [(role, n - self.registry.count_alive(role)) for role, n in self.config.expect
                        if self.registry.count_alive(role) < n]
             if not missing:
+                now = time.monotonic()  # silence counts from the start of the run, not from each join
+                self._heard = dict.fromkeys(self._heard, now)
                 return
             if time.monotonic() > deadline:
                 wanted = ", ".join(f"{n} more {role}" for role, n in missing)
