@@ -100,15 +100,16 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     bcast = np.flatnonzero(is_bcast & known)
     active_rows = np.flatnonzero(active)
     if bcast.size and active_rows.size:
-        tree = cKDTree(pos[active_rows])
-        hits = tree.query_ball_point(pos[sender[bcast]], r=tx_range_m[bcast] * reach_factor, return_sorted=True)
-        counts = np.fromiter((len(h) for h in hits), np.int64, bcast.size)
-        if counts.sum():
-            rows = active_rows[np.concatenate([np.asarray(h, np.int64) for h in hits])]
-            msgs = np.repeat(bcast, counts)
-            keep = rows != sender[msgs]
-            parts_msg.append(msgs[keep])
-            parts_rx.append(rows[keep])
+        # One pairwise query between the senders' and the receivers' trees, out to the longest reach,
+        # then each message's own reach (exactly, on the distances every link is judged by below).
+        reach_m = tx_range_m[bcast] * reach_factor
+        pairs = cKDTree(pos[sender[bcast]]).sparse_distance_matrix(
+            cKDTree(pos[active_rows]), float(reach_m.max()) * (1 + 1e-9) + 1e-9, output_type="ndarray")
+        msgs, rows = bcast[pairs["i"]], active_rows[pairs["j"]]
+        gap = pos[rows] - pos[sender[msgs]]
+        keep = (np.einsum("ij,ij->i", gap, gap) <= reach_m[pairs["i"]] ** 2) & (rows != sender[msgs])
+        parts_msg.append(msgs[keep])
+        parts_rx.append(rows[keep])
 
     uni = np.flatnonzero(unicast & known & uni_ok)
     if uni.size:
@@ -120,11 +121,15 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     if parts_msg:
         msg = np.concatenate(parts_msg)
         rx = np.concatenate(parts_rx)
-        order = np.lexsort((rx, msg))
+        order = np.argsort(msg * max(len(pos), 1) + rx, kind="stable")
         msg, rx = msg[order], rx[order]
     else:
         msg = rx = np.zeros(0, np.int64)
-    distance = np.linalg.norm(pos[rx] - pos[sender[msg]], axis=1) if msg.size else np.zeros(0)
+    if msg.size:
+        gap = pos[rx] - pos[sender[msg]]
+        distance = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+    else:
+        distance = np.zeros(0)
     if receiver_radius_m is not None and msg.size:
         heard = distance <= np.asarray(receiver_radius_m, float)[rx]
         msg, rx, distance = msg[heard], rx[heard], distance[heard]

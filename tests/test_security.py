@@ -91,10 +91,16 @@ def _by_hand_run(out: Path, run_id: str, secure: bool) -> Path:
     world_ep = f"{scheme}/127.0.0.1:{world_port}"
     cfg = _configs(out / "cfg", run_id, world_port) if secure else {}
 
+    peers = [world_ep]
+
     def service(name: str, *args: str) -> subprocess.Popen[bytes]:
+        """Each service connects to every one started before it: a full mesh, as `utsim run` builds."""
         config = ["--zenoh-config", str(cfg[name])] if secure else []
-        return start([*args, "--run-id", run_id, *config, "--connect", world_ep,
-                      "--listen", f"{scheme}/127.0.0.1:{free_port()}"], out / f"{name}.log")
+        own = f"{scheme}/127.0.0.1:{free_port()}"
+        connect = [arg for ep in peers for arg in ("--connect", ep)]
+        if args[0] != "agents":
+            peers.append(own)
+        return start([*args, "--run-id", run_id, *config, *connect, "--listen", own], out / f"{name}.log")
 
     config = ["--zenoh-config", str(cfg["world"])] if secure else []
     procs = {"world": start(["world", str(BASIC), "--run-id", run_id, "--seed", "1", *config, "--listen", world_ep,

@@ -104,21 +104,16 @@ def _varints(values: np.ndarray) -> bytes:
         return b""
     if int(v.max()) < 0x80:
         return v.astype(np.uint8).tobytes()
+    width = (int(v.max()).bit_length() + 6) // 7
     nbytes = np.ones(v.shape, dtype=np.int64)
-    for k in range(1, 10):
+    for k in range(1, width):
         nbytes += v >= np.uint64(1) << np.uint64(7 * k)
-    total = int(nbytes.sum())
-    out = np.zeros(total, dtype=np.uint8)
-    starts = np.concatenate(([0], np.cumsum(nbytes)[:-1]))
-    rest = v.copy()
-    for k in range(int(nbytes.max())):
-        live = nbytes > k
-        idx = starts[live] + k
-        byte = (rest[live] & np.uint64(0x7F)).astype(np.uint8)
-        more = nbytes[live] > k + 1
-        out[idx] = byte | (more.astype(np.uint8) << 7)
-        rest[live] >>= np.uint64(7)
-    return out.tobytes()
+    # An (N, width) matrix of 7-bit groups, the continuation bit on all but each value's last; rows cut to length.
+    shifts = np.arange(width, dtype=np.uint64) * np.uint64(7)
+    groups = ((v[:, None] >> shifts[None, :]) & np.uint64(0x7F)).astype(np.uint8)
+    column = np.arange(width)[None, :]
+    groups |= ((column < nbytes[:, None] - 1).astype(np.uint8) << 7)
+    return groups[column < nbytes[:, None]].tobytes()
 
 
 def packed_uint(field: int, values: np.ndarray) -> bytes:
