@@ -31,7 +31,7 @@ from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
 from agents.malfunction import Malfunctions
 from agents.received import ReceivedTable
-from agents.requests import Answers, Radio, ack_message
+from agents.requests import Answers, Radio, ack_message, message
 from agents.rows import Observation, lookup
 from agents.sites import RadioSites
 from agents.status import StatusChanges
@@ -71,6 +71,8 @@ class AgentRadio:
     """(N,) metres per row, for status-change detections (None: each UAV type's)."""
     sites: RadioSites | None = None
     names: Mapping[int, str] = field(default_factory=dict)
+    uav_count: int | None = None
+    """UAVs in the run (ids above are radio sites, not traffic); None: unknown."""
 
 
 @dataclass
@@ -112,6 +114,7 @@ class Autopilots:
         self.status = StatusChanges(fleet, radio.rules, sensing)
         self.malfunctions = Malfunctions(fleet.ids, radio.malfunctions, radio.seed)
         self.sites = radio.sites
+        self.received.uav_count = radio.uav_count
         """The ground stations and satellites this host runs (None: none)."""
         self.names = dict(radio.names)
         """Every UAV's and site's name by id, for events."""
@@ -140,7 +143,7 @@ class Autopilots:
             if wanted else None
         owned = owned_uavs(scenario, [int(i) for i in ids])
         radio = AgentRadio(scenario.messages, scenario.malfunctions, scenario.seed if seed is None else int(seed),
-                           np.array([u.type.sensing_range_m for u in owned]), sites, names)
+                           np.array([u.type.sensing_range_m for u in owned]), sites, names, len(scenario.uavs))
         return cls.for_uavs(owned, s_to_ns(scenario.periodic_period_s), gains, scenario.origin, scenario.stations,
                             radio)
 
@@ -290,12 +293,16 @@ class Autopilots:
     def _strike(self, now_ns: int) -> None:
         """Injected malfunctions whose time has come: an emergency, then the scenario's response."""
         nav = self.nav
+        waiting = []
         for strike in self.malfunctions.due(now_ns):
             row, fault = strike.row, strike.malfunction
-            if not nav.powered[row] or nav.collided[row]:
+            if nav.collided[row]:
+                continue
+            if not (nav.powered[row] and nav.armed[row] and nav.airborne[row]):
+                waiting.append(strike)  # strikes in flight
                 continue
             what = fault.what or "equipment malfunction"
-            if fault.response != "continue" and nav.armed[row] and nav.airborne[row]:
+            if fault.response != "continue":
                 nav.failsafe[row] = True
                 nav.driver[row] = Driver.OPERATOR
                 if fault.response == "returnToLaunch":
@@ -305,6 +312,8 @@ class Autopilots:
             reason = f"malfunction: {what}: {fault.response}"
             log.warning("uav %d: %s", self.fleet.ids[row], reason)
             self.emergencies.append((row, reason))
+        if waiting:
+            self.malfunctions.defer(waiting)
 
     def _status_messages(self, obs: Observation, charge: np.ndarray) -> list[messages.UavMessage]:
         rows, texts = self.status.check(obs)
@@ -369,17 +378,15 @@ class Autopilots:
     def _emergency_messages(self, obs: Observation) -> list[messages.UavMessage]:
         out = []
         for row, reason in self.emergencies:
-            uid_ = int(self.fleet.ids[row])
-            self.events.append(messages.Event(kind=messages.EventKind.EVENT_EMERGENCY, uav=uid_,
-                                              uav_name=self._name(uid_), detail=reason,
+            uid = int(self.fleet.ids[row])
+            self.events.append(messages.Event(kind=messages.EventKind.EVENT_EMERGENCY, uav=uid,
+                                              uav_name=self._name(uid), detail=reason,
                                               position=messages.vec3(obs.position[row])))
             self.broadcaster.sequence[row] += np.uint64(1)
-            uid = int(self.fleet.ids[row])
-            out.append(messages.UavMessage(
-                msg_id=(uid << 32) | int(self.broadcaster.sequence[row]), kind=MESSAGE_EMERGENCY, sender=uid,
-                receiver=0, tick=obs.tick, sim_time_ns=obs.sim_time_ns, position=messages.vec3(obs.position[row]),
-                direction=messages.vec3(np.zeros(3)), speed_mps=float(np.linalg.norm(obs.velocity[row])),
-                priority=int(self.fleet.priority[row]), battery=float(self.battery.charge[row]), text=reason))
+            radio = Radio(uid, obs.position[row], obs.velocity[row], int(self.fleet.priority[row]),
+                          float(self.battery.charge[row]))
+            out.append(message(MESSAGE_EMERGENCY, radio, (uid << 32) | int(self.broadcaster.sequence[row]), obs.tick,
+                               obs.sim_time_ns, text=reason))
         self.emergency_notes += self.emergencies
         del self.emergency_notes[:-100]
         self.emergencies = []

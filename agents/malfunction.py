@@ -4,7 +4,8 @@ A malfunction with a time strikes its UAV (or every UAV) at that sim time; one w
 rate strikes each UAV at an exponentially distributed time with that many failures per
 hour of sim time, drawn from a generator seeded by (run seed, UAV id, the malfunction's
 index), so the same seed gives the same failures however the fleet is split over hosts.
-Each UAV fails at most once per malfunction entry.
+Each UAV fails at most once per malfunction entry, in flight: a strike that comes while
+its UAV is on the ground waits until it flies.
 """
 
 from __future__ import annotations
@@ -46,8 +47,14 @@ class Malfunctions:
 
     def due(self, now_ns: int) -> list[Strike]:
         """The strikes whose time has come, removed."""
+        if not self.strikes or self.strikes[0].time_ns > now_ns:
+            return []
         count = 0
         while count < len(self.strikes) and self.strikes[count].time_ns <= now_ns:
             count += 1
         due, self.strikes = self.strikes[:count], self.strikes[count:]
         return due
+
+    def defer(self, strikes: list[Strike]) -> None:
+        """Put strikes back, due again at once (their times have passed): for UAVs not flying yet."""
+        self.strikes = strikes + self.strikes

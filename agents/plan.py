@@ -121,27 +121,31 @@ class Plan:
         driver = Driver(nav.driver[row])
         match action:
             case SetSpeed(speed_mps=speed):
-                return handler.handle(row, Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0), driver, note) == ACCEPTED
+                cmd = Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0)
+                return handler.handle(row, cmd, driver, note) == ACCEPTED
             case SetAltitude(altitude_m=altitude):
                 cmd = Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(altitude))
                 return handler.handle(row, cmd, driver, note) == ACCEPTED
             case GotoStation():
-                nav.driver[row] = Driver.PLAN
-                self.next_index[row] = self.length[row]
-                self.pending[row] = []
-                self.has_pending[row] = False
-                commands = self._commands(row, action) or []
+                commands = self._commands(row, action) or []  # (ARM,) DO_REPOSITION above it, NAV_LAND
                 if not commands:
                     return False
-                self.pending[row] = commands[1:]
+                if handler.handle(row, commands[0], Driver.PLAN, note) != ACCEPTED:
+                    return False
+                self.next_index[row] = self.length[row]  # the rest of the plan is given up
+                self.pending[row] = list(commands[1:])
                 self.has_pending[row] = bool(self.pending[row])
-                return self._issue(row, commands[0], action) or True
+                return True
             case SetHeading():
+                commands = self._commands(row, action) or []  # (ARM,) OFFBOARD, then the velocity setpoint
+                if not commands:
+                    return False
+                *switches, setpoint = commands
+                if any(handler.handle(row, cmd, Driver.OPERATOR, note) != ACCEPTED for cmd in switches):
+                    return False
+                ok = handler.set_velocity(row, np.array([setpoint.x, setpoint.y, setpoint.z]))
                 nav.driver[row] = Driver.OPERATOR
-                commands = self._commands(row, action) or []
-                ok = all(self._issue(row, cmd, None) or True for cmd in commands)
-                nav.driver[row] = Driver.OPERATOR
-                return ok and bool(commands)
+                return ok
         return False
 
     def _issue(self, row: int, cmd: Cmd, action: Action | None) -> bool:

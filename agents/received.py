@@ -85,6 +85,8 @@ class ReceivedTable:
         """(K,) ascending receiver_row << 32 | sender."""
         self.last = Heard.empty()
         """(K,) the last message of each key's sender heard by its receiver."""
+        self.uav_count: int | None = None
+        """Senders above this id are radio sites: counted, but not kept as traffic (None: keep all)."""
 
     def add(self, batch: messages.DeliveryBatch) -> int:
         """Merge a DeliveryBatch in; returns the number of deliveries kept."""
@@ -98,7 +100,13 @@ class ReceivedTable:
         if rows.size == 0:
             return 0
         np.add.at(self.counts, rows, np.uint64(1))
+        kept = int(rows.size)
         heard = Heard.of(batch.messages).take(index)
+        if self.uav_count is not None:
+            traffic = heard.sender <= self.uav_count
+            rows, heard = rows[traffic], heard.take(traffic)
+            if rows.size == 0:
+                return kept
         keys = (rows.astype(np.uint64) << _SHIFT) | heard.sender.astype(np.uint64)
         # Keep one delivery per key: the newest (latest send time, then the later in the batch).
         order = np.lexsort((np.arange(keys.size), heard.sim_time_ns, keys))
@@ -106,7 +114,7 @@ class ReceivedTable:
         last = np.r_[keys[1:] != keys[:-1], True]
         keys, heard = keys[last], heard.take(last)
         self._merge(keys, heard)
-        return int(rows.size)
+        return kept
 
     def _merge(self, keys: np.ndarray, heard: Heard) -> None:
         at = np.searchsorted(self.keys, keys)

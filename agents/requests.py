@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.broadcast import HOVER_SPEED_MPS
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.proto.utsim_pb2 import MESSAGE_ACK, MESSAGE_REQUEST
@@ -49,7 +50,7 @@ def message(kind: int, radio: Radio, msg_id: int, tick: int, now_ns: int, receiv
             request_id: int = 0, attempt: int = 0, accepted: bool = False) -> messages.UavMessage:
     """One message from `radio`, its state as in a periodic broadcast."""
     speed = float(np.linalg.norm(radio.velocity))
-    direction = radio.velocity / speed if speed > 0.1 else np.zeros(3)
+    direction = radio.velocity / speed if speed >= HOVER_SPEED_MPS else np.zeros(3)
     return messages.UavMessage(
         msg_id=msg_id, kind=kind, sender=radio.sender, receiver=receiver, tick=tick, sim_time_ns=now_ns,
         position=messages.vec3(radio.position), direction=messages.vec3(direction), speed_mps=speed,

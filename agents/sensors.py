@@ -9,8 +9,9 @@ scenario's moving objects) into what a real on-board sensor would report. Per lo
    sparse distance query up to the longest range, then each row's own range);
 2. field of view: the angle between the direction of flight and the line of sight is at most
    half the FOV (a UAV slower than ``HEADING_MIN_SPEED_MPS`` looks all around);
-3. detection: each candidate is reported with probability ``p_detect`` (a seeded numpy
-   Generator, so the same seed gives the same detections);
+3. detection: each candidate is reported with probability ``p_detect``, drawn from a
+   counter-based hash of (seed, looking UAV, target, look number): the same seed gives the
+   same detections however the fleet is split over hosts;
 4. noise: reported positions get Gaussian noise of ``noise_sigma_m`` per axis.
 
 Parameters come per UAV from its type (``sensorRange``, ``sensorFov``, ``sensorNoise``,
@@ -87,7 +88,9 @@ class SensorModel:
         self.all_around = np.asarray(fov_deg, dtype=np.float64) >= 360.0
         self.noise_sigma_m = np.asarray(noise_sigma_m, dtype=np.float64)
         self.p_detect = np.asarray(p_detect, dtype=np.float64)
-        self.rng = np.random.default_rng(seed)
+        self.seed = np.uint64(int(np.asarray(seed, dtype=np.int64).ravel()[0]) & 0xFFFFFFFFFFFFFFFF)
+        self.looks = 0
+        """Looks taken so far: every host looks on the same ticks, so the count keys the draws."""
 
     @classmethod
     def for_types(cls, ids: np.ndarray, types: Sequence[UavType], seed: int | Sequence[int] = 0) -> SensorModel:
@@ -130,11 +133,44 @@ class SensorModel:
             (cos_angle >= self.cos_half_fov[row] - 1e-12)
         keep &= in_view
         row, target = row[keep], target[keep]
-        detected = self.rng.random(row.size) < self.p_detect[row]
-        row, target = row[detected], target[detected]
-        measured = target_position[target] + self.rng.standard_normal((row.size, 3)) * self.noise_sigma_m[row, None]
+        self.looks += 1
+        key = _key(self.seed, self.ids[row], target_ids[target], self.looks)
+        detected = _uniform(key, 0) < self.p_detect[row]
+        row, target, key = row[detected], target[detected], key[detected]
+        measured = target_position[target] + _normal3(key) * self.noise_sigma_m[row, None]
         return Sensed(row=row, target=target_ids[target], is_uav=is_uav[target], position=measured,
                       velocity=target_velocity[target], distance_m=np.linalg.norm(measured - position[row], axis=1))
+
+
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+
+
+def _mix(x: np.ndarray) -> np.ndarray:
+    """SplitMix64's finaliser, element-wise on uint64 (wrapping arithmetic)."""
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+def _key(seed: np.uint64, looker: np.ndarray, target: np.ndarray, look: int) -> np.ndarray:
+    with np.errstate(over="ignore"):
+        h = _mix(np.asarray(looker, np.int64).astype(np.uint64) + seed * _GOLDEN)
+        h = _mix(h ^ (np.asarray(target, np.int64).astype(np.uint64) * _GOLDEN))
+        return _mix(h ^ np.uint64(look))
+
+
+def _uniform(key: np.ndarray, stream: int) -> np.ndarray:
+    """(K,) uniform draws in (0, 1), one per key, independent across streams."""
+    with np.errstate(over="ignore"):
+        bits = _mix(key + np.uint64(stream + 1) * _GOLDEN) >> np.uint64(11)
+    return (bits.astype(np.float64) + 0.5) * 2.0 ** -53
+
+
+def _normal3(key: np.ndarray) -> np.ndarray:
+    """(K, 3) standard normal draws (Box-Muller over four uniform streams)."""
+    r1, r2 = np.sqrt(-2.0 * np.log(_uniform(key, 1))), np.sqrt(-2.0 * np.log(_uniform(key, 3)))
+    a1, a2 = 2.0 * np.pi * _uniform(key, 2), 2.0 * np.pi * _uniform(key, 4)
+    return np.stack([r1 * np.cos(a1), r1 * np.sin(a1), r2 * np.cos(a2)], axis=1)
 
 
 class MovingObjects:

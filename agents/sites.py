@@ -59,7 +59,10 @@ class RadioSites:
         """Take the deliveries of `batch` addressed to these sites: emergencies first, then in batch order."""
         if self.ids.size == 0 or batch.receivers.size == 0:
             return
-        mine = np.flatnonzero(np.isin(batch.receivers, self.ids))
+        acted_on = [j for j, m in enumerate(batch.messages) if m.kind in (MESSAGE_EMERGENCY, MESSAGE_ACK)]
+        if not acted_on:
+            return  # what else sites hear is in the recording (the medium's deliveries to them)
+        mine = np.flatnonzero(np.isin(batch.receivers, self.ids) & np.isin(batch.message_index, acted_on))
         entries = [(int(batch.receivers[i]), batch.messages[int(batch.message_index[i])]) for i in mine]
         entries.sort(key=lambda e: e[1].kind != MESSAGE_EMERGENCY)
         for site, msg in entries:

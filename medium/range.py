@@ -100,16 +100,20 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     bcast = np.flatnonzero(is_bcast & known)
     active_rows = np.flatnonzero(active)
     if bcast.size and active_rows.size:
-        # One pairwise query between the senders' and the receivers' trees, out to the longest reach,
-        # then each message's own reach (exactly, on the distances every link is judged by below).
+        # One pairwise query between the senders' and the receivers' trees per distinct reach (one per
+        # UAV type, so a few long-range senders do not make every sender search as far), then the exact
+        # test on the distances every link is judged by below.
         reach_m = tx_range_m[bcast] * reach_factor
-        pairs = cKDTree(pos[sender[bcast]]).sparse_distance_matrix(
-            cKDTree(pos[active_rows]), float(reach_m.max()) * (1 + 1e-9) + 1e-9, output_type="ndarray")
-        msgs, rows = bcast[pairs["i"]], active_rows[pairs["j"]]
-        gap = pos[rows] - pos[sender[msgs]]
-        keep = (np.einsum("ij,ij->i", gap, gap) <= reach_m[pairs["i"]] ** 2) & (rows != sender[msgs])
-        parts_msg.append(msgs[keep])
-        parts_rx.append(rows[keep])
+        receivers = cKDTree(pos[active_rows])
+        for r in np.unique(reach_m):
+            group = bcast[reach_m == r]
+            pairs = cKDTree(pos[sender[group]]).sparse_distance_matrix(
+                receivers, float(r) * (1 + 1e-9) + 1e-9, output_type="ndarray")
+            msgs, rows = group[pairs["i"]], active_rows[pairs["j"]]
+            gap = pos[rows] - pos[sender[msgs]]
+            keep = (np.einsum("ij,ij->i", gap, gap) <= r * r) & (rows != sender[msgs])
+            parts_msg.append(msgs[keep])
+            parts_rx.append(rows[keep])
 
     uni = np.flatnonzero(unicast & known & uni_ok)
     if uni.size:

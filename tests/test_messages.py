@@ -73,6 +73,24 @@ def test_a_retried_request_gets_the_same_answer_and_is_done_once() -> None:
     assert pilots.nav.target[0, 2] == pytest.approx(40.0)
 
 
+def test_a_heading_request_hands_the_uav_to_its_operator_on_that_heading() -> None:
+    scenario = load(STATIONS)
+    pilots = Autopilots.for_scenario(scenario, [3])
+    world = PointMassWorld([scenario.uav(3)])
+    acks = []
+    for tick in range(400):
+        obs = world.observe()
+        obs.status |= POWERED
+        if tick == 200:
+            pilots.receive(_request(1, "setHeading 90"))
+        command = pilots.step(obs)
+        acks += [m for m in command.transmissions if m.kind == MessageKind.MESSAGE_ACK]
+        world.apply(command.force)
+    assert [a.accepted for a in acks] == [True]
+    east, north = world.velocity[0, 0], world.velocity[0, 1]
+    assert east > 4.0 and abs(north) < 0.5  # compass 90: due east at cruise speed
+
+
 @pytest.mark.parametrize("text, reason", [
     ("setAltitude 500", "outside 0..120 m"),
     ("setSpeed 40", "above its maximum speed"),
@@ -200,6 +218,8 @@ def test_the_message_settings_round_trip_and_bad_ones_name_their_line(tmp_path: 
         (text.replace('to="drone 3"', 'to="drone 9"'), "'drone 9'"),
         (text.replace(">setAltitude 40<", ">land<"), "can be asked only to"),
         (text.replace('uav="drone 4"', 'uav="nobody"'), "'nobody'"),
+        (text.replace('time="12" response', 'time="INF" response'), "finite"),
+        (text.replace('time="8" to=', 'time="NaN" to='), "finite"),
     ]:
         with pytest.raises(ScenarioError) as err:
             loads(bad.encode(), "bad.xml")

@@ -68,6 +68,9 @@ def test_an_unanswered_request_is_retried_then_given_up(run: Path) -> None:
     assert [round(m.sim_time_ns / 1e9, 2) for m in sent] == [10.0, 11.0, 12.0]  # requestTimeout = 1 s
     rows = [r["detail"] for r in table(run, "ground_stations") if r["event"] == "request" and r["other"] == "drone 5"]
     assert rows[-1] == "setSpeed 3: unanswered after 3 attempt(s), given up"
+    ids = {str(m.msg_id) for m in sent}
+    outcomes = [(r["receiver"], r["outcome"]) for r in table(run, "communication") if r["msg_id"] in ids]
+    assert outcomes == [("drone 5", "out_of_range")] * 3  # a unicast is missed by its addressee only
 
 
 def test_a_malfunction_raises_an_emergency_the_satellite_relays_and_the_uav_lands(run: Path) -> None:

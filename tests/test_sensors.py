@@ -113,3 +113,24 @@ def test_a_detection_probability_above_one_names_the_line() -> None:
 
     with pytest.raises(ScenarioError, match=r"s\.xml:5"):
         loads(SCENARIO.format(p="1.5").encode(), "s.xml")
+
+
+def test_detections_and_noise_do_not_depend_on_how_the_fleet_is_split() -> None:
+    rng = np.random.default_rng(2)
+    own = rng.uniform(0, 60, (10, 3))
+    targets = rng.uniform(0, 60, (40, 3))
+    target_ids = np.arange(101, 141)
+
+    def looks(ids: np.ndarray) -> dict[tuple[int, int], tuple[float, ...]]:
+        n = ids.size
+        sensor = SensorModel(ids, np.full(n, 50.0), np.full(n, 360.0), np.full(n, 2.0), np.full(n, 0.5), 9)
+        out = {}
+        for _ in range(3):
+            sensed = sensor.look(own[ids - 1], np.zeros((n, 3)), target_ids, targets, np.zeros_like(targets))
+            for r, t, p in zip(sensed.row, sensed.target, sensed.position):
+                out[(int(ids[r]), int(t), sensor.looks)] = tuple(np.round(p, 9))
+        return out
+
+    whole = looks(np.arange(1, 11))
+    split = looks(np.arange(1, 6)) | looks(np.arange(6, 11))
+    assert whole == split and 0.3 < len(whole) / (3 * 10 * 40) < 0.7  # about half detected, within range

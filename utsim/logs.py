@@ -148,6 +148,8 @@ class _Sent:
     priority: int
     delivered: int = 0
     dropped: int = 0
+    receiver: int = 0
+    """The addressee of a unicast (request, ack, relay); 0 for a broadcast."""
 
 
 def derive(path: str | os.PathLike[str]) -> Logs:
@@ -199,7 +201,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
             for tx in msg.transmissions:  # type: ignore[union-attr]
                 kind = KIND_NAMES.get(tx.kind, "unknown")
                 when = seconds(tx.sim_time_ns) if tx.sim_time_ns else t
-                sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority)
+                sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority, receiver=tx.receiver)
                 to = name(tx.receiver) if tx.receiver else "broadcast"
                 rows_of(tx.sender).append((when, "sent", to, _detail(kind, tx)))
         elif record.type_name == "MediumStep":
@@ -218,7 +220,9 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 what = "emergency" if receiver in sites and kind == "emergency" else "received"
                 rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
 
-    communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name)
+    origin = {i: np.array(s.radio_position) for i, s in sites.items()}
+    tx_range.update({i: s.range_m for i, s in sites.items()})
+    communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name, origin)
     communication.sort(key=lambda r: (r[0], r[1], r[4]))
     logs = Logs(uav_names={i: name(i) for i in (names or {})})
     logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered,
@@ -248,8 +252,13 @@ def _detail(kind: str, m: Any) -> str:
 
 
 def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
-            got: dict[int, set[int]], tx_range: dict[int, float], name: Any) -> list[Row]:
-    """Receivers a message did not reach, classified from the frame the medium used (vectorized per message)."""
+            got: dict[int, set[int]], tx_range: dict[int, float], name: Any,
+            site_position: dict[int, np.ndarray] | None = None) -> list[Row]:
+    """UAVs a message did not reach, classified from the frame the medium used (vectorized per message).
+
+    `site_position`: where the medium measures a radio site's messages from, by site id.
+    """
+    site_position = site_position or {}
     out: list[Row] = []
     for log_ns, tick, step in medium_ticks:
         msg_ids = step.msg_ids
@@ -265,10 +274,13 @@ def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFra
             if entry is None:
                 continue
             rows = np.flatnonzero(ids == entry.sender)
-            if not rows.size:
+            origin = frame.position[rows[0]] if rows.size else site_position.get(entry.sender)
+            if origin is None:
                 continue
-            distance = np.linalg.norm(frame.position - frame.position[rows[0]], axis=1)
+            distance = np.linalg.norm(frame.position - origin, axis=1)
             missed = live & (ids != entry.sender) & ~np.isin(ids, list(got.get(msg_id, ())))
+            if entry.receiver:
+                missed &= ids == entry.receiver
             reach = tx_range.get(entry.sender, float("inf"))
             for row in np.flatnonzero(missed):
                 outcome = named.get((msg_id, int(ids[row])), "out_of_range" if distance[row] > reach else "lost")

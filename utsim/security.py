@@ -30,6 +30,7 @@ import datetime
 import ipaddress
 import json
 import logging
+import os
 import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -290,5 +291,8 @@ def _host(address: str) -> str:
 
 
 def _write_secret(path: Path, data: bytes) -> None:
-    path.write_bytes(data)
-    path.chmod(0o600)
+    """Write a file only its owner can read, from the start (not chmod after the fact)."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as stream:
+        os.fchmod(stream.fileno(), 0o600)  # an existing file keeps its mode through O_CREAT
+        stream.write(data)

@@ -24,6 +24,7 @@ import json
 import logging
 import os
 import secrets
+import signal
 import subprocess
 import sys
 import time
@@ -107,8 +108,20 @@ def _run_one(spec: RunSpec, options: SweepOptions, tag: str) -> dict[str, Any]:
         command += ["--until", str(options.until_s)]
     started = time.monotonic()
     with open(spec.folder / "run.log", "wb") as stream:
-        code = subprocess.run(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
-                              timeout=RUN_TIMEOUT_S).returncode
+        # its own process group, so a run that overstays is stopped with every service it started
+        proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
+                                start_new_session=True)
+        try:
+            code = proc.wait(RUN_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGTERM)
+            try:
+                proc.wait(30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+            raise RunError(f"run n={spec.uavs} avoid={spec.avoid} seed={spec.seed} took more than "
+                           f"{RUN_TIMEOUT_S:.0f} s; stopped (see {spec.folder / 'run.log'})") from None
     wall_s = time.monotonic() - started
     summary_path = spec.folder / "summary.json"
     if not summary_path.is_file():
@@ -154,9 +167,18 @@ def sweep(options: SweepOptions) -> list[dict[str, Any]]:
     jobs = options.jobs or max(1, (os.cpu_count() or 2) // 2)
     tag = secrets.token_hex(3)
     log.info("sweep: %d runs, %d at once, into %s", len(specs), jobs, options.out_dir)
+    rows, failed = [], []
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        rows = list(pool.map(lambda s: _run_one(s, options, tag), specs))
-    write_csv(Path(options.out_dir) / "sweep.csv", rows)
+        futures = [pool.submit(_run_one, s, options, tag) for s in specs]
+        for future in futures:
+            try:
+                rows.append(future.result())
+            except RunError as exc:
+                log.error("sweep: %s", exc)
+                failed.append(str(exc))
+    write_csv(Path(options.out_dir) / "sweep.csv", rows)  # the runs that finished are kept either way
+    if failed:
+        raise RunError(f"{len(failed)} of {len(specs)} sweep runs failed (the others are in sweep.csv): {failed[0]}")
     return rows
 
 

@@ -47,7 +47,7 @@ class AvoidanceRunner:
         self.priority = np.array([u.type.priority for u in ordered], dtype=np.uint32)
         self.max_speed_mps = np.array([u.type.max_speed_mps for u in ordered], dtype=np.float64)
         self.sensors = sensors or SensorModel.for_types(self.ids, [u.type for u in ordered],
-                                                        seed=[int(seed), int(self.ids[0]) if self.ids.size else 0])
+                                                        seed=int(seed))
         self.movers = MovingObjects(objects)
         known = {int(u.id): u.type.radius_m for u in (all_uavs or ordered)}
         known.update({int(OBJECT_ID_BASE + i): float(max(objects[int(i)].half_extents)) for i in self.movers.indexes})
@@ -58,6 +58,8 @@ class AvoidanceRunner:
         """(N, 3) m/s: the last correction, held until the next call."""
         self.next_call_ns: int | None = None
         self.calls = 0
+        self.failures = 0
+        """Calls that raised or returned the wrong shape (logged once)."""
         self.events: list[messages.Event] = []
         self.truth: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         """(ids, positions, velocities) of every UAV in the last frame seen."""
@@ -95,15 +97,22 @@ class AvoidanceRunner:
                        sim_time_ns)
         situation = Situation(own, self._look(position, velocity, active, sim_time_ns), received, nav.target.copy(),
                               desired.copy(), self.known_ids, self.known_radius_m)
-        result = self.algorithm(situation)
-        advisories: list[Advisory] = []
-        if isinstance(result, Correction):
-            advisories = result.advisories
-            result = result.velocity
-        value = np.asarray(result, dtype=np.float64)
-        if value.shape != (self.ids.size, 3):
-            raise AgentError(f"avoidance {self.name} returned an array of shape {value.shape}; "
-                             f"expected ({self.ids.size}, 3) m/s (one row per UAV of the host)")
+        try:
+            result = self.algorithm(situation)
+            advisories: list[Advisory] = []
+            if isinstance(result, Correction):
+                advisories = result.advisories
+                result = result.velocity
+            value = np.asarray(result, dtype=np.float64)
+            if value.shape != (self.ids.size, 3):
+                raise AgentError(f"avoidance {self.name} returned an array of shape {value.shape}; "
+                                 f"expected ({self.ids.size}, 3) m/s (one row per UAV of the host)")
+        except Exception as exc:  # a plug-in's failure must not stop the host: no correction this time
+            self.failures += 1
+            if self.failures == 1:
+                log.exception("avoidance %s failed (%s); its UAVs fly uncorrected while it fails", self.name, exc)
+            self.correction = np.zeros((self.ids.size, 3))
+            return
         if not np.isfinite(value).all():
             log.warning("avoidance %s returned non-finite corrections: those rows get none", self.name)
             value = np.where(np.isfinite(value), value, 0.0)

@@ -16,7 +16,6 @@ from collections.abc import Sequence
 import numpy as np
 
 from agents.avoidance.protocol import Planner
-from agents.errors import AgentError
 from agents.nav import Mode, Nav
 from agents.planning.grid import inflate, segment_blocked
 from utsim import messages
@@ -43,6 +42,8 @@ class Routes:
         n = self.clearance_m.size
         self.pending: list[list[np.ndarray]] = [[] for _ in range(n)]
         self.last_target = np.full((n, 3), np.nan)
+        self.has_route = np.zeros(n, dtype=bool)
+        """(N,) rows with waypoints still to fly (kept in step with `pending`)."""
         self.events: list[messages.Event] = []
         self.planned = 0
         """Routes planned so far."""
@@ -53,13 +54,15 @@ class Routes:
         changed = moving & np.any(nav.target != self.last_target, axis=1)
         for row in np.flatnonzero(changed):
             self._plan(int(row), nav)
-        routed = np.array([bool(p) for p in self.pending]) & moving
+        routed = self.has_route & moving
         if routed.any():
             near = np.linalg.norm(nav.target - nav.position, axis=1) < PASS_M
             for row in np.flatnonzero(routed & near):
                 nav.target[row] = self.pending[int(row)].pop(0)
-        for row in np.flatnonzero(~moving):
+                self.has_route[row] = bool(self.pending[int(row)])
+        for row in np.flatnonzero(self.has_route & ~moving):
             self.pending[int(row)] = []
+        self.has_route &= moving
         self.last_target = nav.target.copy()
 
     def drain_events(self) -> list[messages.Event]:
@@ -68,13 +71,14 @@ class Routes:
 
     def _plan(self, row: int, nav: Nav) -> None:
         self.pending[row] = []
+        self.has_route[row] = False
         start, goal = nav.position[row].astype(float), nav.target[row].astype(float)
         clearance = float(self.clearance_m[row])
         if not segment_blocked(inflate(self.obstacles, clearance), start, goal, max(clearance / 2, 0.1)):
             return
         try:
             waypoints = np.asarray(self.planner(start, goal, self.obstacles, clearance), dtype=float).reshape(-1, 3)
-        except AgentError as exc:
+        except Exception as exc:  # a planner's failure must not stop the host: fly straight
             log.warning("uav %d: %s: %s; flying straight", nav.fleet.ids[row], self.name, exc)
             return
         if waypoints.shape[0] == 0:
@@ -82,6 +86,7 @@ class Routes:
         waypoints[-1] = goal
         nav.target[row] = waypoints[0]
         self.pending[row] = [w for w in waypoints[1:]]
+        self.has_route[row] = bool(self.pending[row])
         self.planned += 1
         log.info("uav %d: %s routes around obstacles with %d waypoints", nav.fleet.ids[row], self.name,
                  waypoints.shape[0])
