@@ -125,6 +125,7 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
         "JoinRequest": JoinRequest(role="agents", name="a", share_index=1, share_count=2),
         "JoinReply": JoinReply(accepted=True, owned_ids=[1, 2], scenario_xml=b"<a/>"),
         "MavlinkFrames": pb.MavlinkFrames(frames=[b"\xfd\x09"], sim_time_ns=7),
+        "ReplayControl": pb.ReplayControl(paused=True, speed=2.0, sim_time_ns=9),
     }
     out: dict[str, tuple[Callable[[bytes], object], bytes]] = {
         "StateFrame": (StateFrame.decode, frame(3).encode()),

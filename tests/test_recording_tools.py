@@ -314,3 +314,21 @@ def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None
     assert done.returncode == 0, done.stderr
     assert f"replay {rid('tools-timing')}: t=" in done.stderr  # the progress line
     assert 0.5 < elapsed < 8.0                       # 3 s of sim time at x5 is 0.6 s, plus start-up
+
+
+def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
+    from utsim.replay import ReplayClock
+
+    clock = ReplayClock(2.0)
+    clock.start(10 * 10**9)
+    t0 = time.monotonic()
+    assert clock.due(12 * 10**9) == pytest.approx(t0 + 1.0, abs=0.05)  # 2 sim s at x2
+    clock.sent(11 * 10**9)
+    assert clock.control(paused=True, speed=0) and clock.due(12 * 10**9) is None
+    assert not clock.control(paused=True, speed=0)  # no change, nothing to tell
+    assert clock.control(paused=False, speed=4.0)
+    t1 = time.monotonic()
+    assert clock.due(13 * 10**9) == pytest.approx(t1 + 0.5, abs=0.05)  # on from 11 s, 2 sim s at x4
+    state = clock.state()
+    assert (state.paused, state.speed, state.sim_time_ns) == (False, 4.0, 11 * 10**9)
+    assert clock.control(paused=False, speed=float("nan")) is False  # a NaN speed leaves it as it is

@@ -363,6 +363,7 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
                     "--listen", loopback_endpoint(zport)], tmp_path / "replay.log")
     viewer = start(["view", "--run-id", replay_id, "--port", str(vport), "--connect", loopback_endpoint(zport)],
                    tmp_path / "view.log")
+    driver = None
     try:
         _until("the replay's page", lambda: _page_up(vport), 60, viewer)
         with connect(f"ws://127.0.0.1:{vport}/ws") as ws:
@@ -375,13 +376,65 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
                     scene = json.loads(message)
                 elif isinstance(message, bytes):
                     frames.append(decode_frame(message))
-        assert scene is not None and scene["uavs"]["names"] == [u.name for u in scenario.uavs]
-        assert len(frames) == 3 and all(f.n == len(scenario.uavs) for f in frames)
-        assert frames[-1].sim_time_ns != frames[0].sim_time_ns
+            assert scene is not None and scene["uavs"]["names"] == [u.name for u in scenario.uavs]
+            assert len(frames) == 3 and all(f.n == len(scenario.uavs) for f in frames)
+            assert frames[-1].sim_time_ns != frames[0].sim_time_ns
+
+            # The page steers the replay: pause stops its frames, resume at 8x plays them on.
+            ws.send(json.dumps({"op": "control", "paused": True, "speed": 0}))
+            _replay_state(ws, lambda s: s["paused"])
+            _frames_for(ws, 0.3)  # what was on its way
+            held = _frames_for(ws, 1.0)
+            assert len({f.sim_time_ns for f in held}) <= 1, "frames advanced while the replay was paused"
+            ws.send(json.dumps({"op": "control", "paused": False, "speed": 8}))
+            _replay_state(ws, lambda s: not s["paused"] and s["speed"] == 8)
+            moving = _frames_for(ws, 1.0)
+            assert len({f.sim_time_ns for f in moving}) >= 3
+
+        # The same from the page's Pause button, in the browser.
+        from selenium.webdriver.common.by import By
+
+        driver = _chrome()
+        driver.get(f"http://127.0.0.1:{vport}/")
+        view = "window.utsimView"
+        _until("the replay's state on the page", lambda: driver.execute_script(f"return {view}.replay()"), 30, viewer)
+        driver.find_element(By.ID, "pause").click()
+        _until("the replay paused", lambda: driver.execute_script(f"const r = {view}.replay(); return r && r.paused"),
+               15, viewer)
+        assert driver.find_element(By.ID, "status").text.startswith("replay paused")
+        assert driver.find_element(By.ID, "pause").text == "Resume"
+        errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not errors, errors
     finally:
+        if driver is not None:
+            driver.quit()
         _stop(viewer)
         _stop(replay)
     assert viewer.returncode == 0, (tmp_path / "view.log").read_text()[-2000:]
+
+
+def _replay_state(ws, wanted, timeout_s: float = 15.0) -> dict:  # type: ignore[no-untyped-def]
+    """The first replay state message from the page server for which `wanted(state)` holds."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        message = ws.recv(timeout=timeout_s)
+        if isinstance(message, str):
+            state = json.loads(message)
+            if state["type"] == "replay" and wanted(state):
+                return state
+    raise AssertionError("the replay never reported the state asked for")
+
+
+def _frames_for(ws, seconds: float) -> list:  # type: ignore[no-untyped-def]
+    frames, deadline = [], time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            message = ws.recv(timeout=left)
+        except TimeoutError:
+            break
+        if isinstance(message, bytes):
+            frames.append(decode_frame(message))
+    return frames
 
 
 def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:

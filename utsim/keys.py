@@ -17,6 +17,8 @@ utsim/<run>/recorder/<name>/step                RecorderStep           recorder
 utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
 utsim/<run>/mavlink/<sysid>/out                 MavlinkFrames          agent host (frames it sent)
 utsim/<run>/mavlink/<sysid>/in                  MavlinkFrames          agent host (frames received)
+utsim/<run>/replay/control                      ReplayControl          anyone steering a replay
+utsim/<run>/replay/state                        ReplayControl          utsim replay
 ==============================================  =====================  =========
 """
 
@@ -112,6 +114,14 @@ class Keys:
     def any_mavlink(self, direction: str = "*") -> str:
         return f"{self.prefix}/mavlink/*/{direction}"
 
+    @property
+    def replay_control(self) -> str:
+        return f"{self.prefix}/replay/control"
+
+    @property
+    def replay_state(self) -> str:
+        return f"{self.prefix}/replay/state"
+
     def relative(self, key: str) -> list[str]:
         """The chunks of `key` after the run prefix; raises if `key` is not of this run."""
         head = self.prefix + "/"
@@ -158,6 +168,8 @@ def _type_of(parts: list[str]) -> str | None:
             return "RecorderStep"
         case ["mavlink", sysid, "out" | "in"] if sysid.isdigit():
             return "MavlinkFrames"
+        case ["replay", "control" | "state"]:
+            return "ReplayControl"
     return None
 
 

@@ -26,6 +26,7 @@ RecorderStep = pb.RecorderStep
 RunEnd = pb.RunEnd
 JoinRequest = pb.JoinRequest
 JoinReply = pb.JoinReply
+ReplayControl = pb.ReplayControl
 
 MessageKind = pb.MessageKind
 EventKind = pb.EventKind

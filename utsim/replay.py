@@ -7,6 +7,10 @@ recorded sim-time spacing divided by `speed`. `start_s`/`end_s` cut a window of 
 time, `topics` (globs on the key, with or without the ``utsim/<run>/`` prefix, e.g.
 ``world/*``) select keys, `loop` starts again at the end.
 
+A replay can be steered while it plays: a ReplayControl on ``utsim/<run>/replay/control``
+pauses or resumes it and changes its speed (``utsim view`` does this from its page), and
+the replay publishes its pacing and position on ``utsim/<run>/replay/state``.
+
 So that a recorder can record a replay, the replay answers the world's join
 queryable (``utsim/<run>/world/join``) for role ``recorder`` with the scenario
 attached to the recording, and refuses other roles (nothing can be simulated
@@ -29,13 +33,15 @@ import zenoh
 
 from utsim.errors import UtsimError, WireError
 from utsim.keys import ROOT, Keys
-from utsim.messages import JoinReply, JoinRequest, parse
+from utsim.messages import JoinReply, JoinRequest, ReplayControl, parse
 from utsim.recording import iter_raw, read_attachments, read_metadata
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 
 log = logging.getLogger(__name__)
 
 PROGRESS_INTERVAL_S = 0.25
+STATE_INTERVAL_S = 0.5
+MAX_SPEED = 1000.0
 NS = 1_000_000_000
 
 
@@ -73,6 +79,54 @@ class Recorded:
     """The recorded run's pacing: a recorder of the replay believes frames of that pacing only."""
 
 
+class ReplayClock:
+    """Sim time against wall time at a speed that may change, with pauses. Thread-safe.
+
+    `due(sim_ns)` is the wall time (monotonic) at which a sample of that sim time goes out:
+    the clock is anchored at the last (sim, wall) pair where the pacing changed.
+    """
+
+    def __init__(self, speed: float) -> None:
+        self.speed = speed
+        self.paused = False
+        self.changed = threading.Condition()
+        self._anchor: tuple[int, float] | None = None
+        self.sim_ns = 0
+        """The sim time of the last sample out."""
+
+    def start(self, sim_ns: int) -> None:
+        with self.changed:
+            self._anchor = (sim_ns, time.monotonic())
+            self.sim_ns = sim_ns
+
+    def due(self, sim_ns: int) -> float | None:
+        """Wall time to publish a sample of `sim_ns`; None while paused."""
+        with self.changed:
+            if self.paused or self._anchor is None:
+                return None
+            anchor_sim, anchor_wall = self._anchor
+            return anchor_wall + (sim_ns - anchor_sim) / NS / self.speed
+
+    def sent(self, sim_ns: int) -> None:
+        with self.changed:
+            self.sim_ns = sim_ns
+
+    def control(self, paused: bool, speed: float) -> bool:
+        """Apply a control (speed 0: unchanged); True if the pacing changed."""
+        with self.changed:
+            speed = self.speed if speed <= 0 or speed != speed else min(speed, MAX_SPEED)
+            if paused == self.paused and speed == self.speed:
+                return False
+            self.paused, self.speed = paused, speed
+            self._anchor = (self.sim_ns, time.monotonic())  # go on from where it is, at the new pace
+            self.changed.notify_all()
+            return True
+
+    def state(self) -> ReplayControl:
+        with self.changed:
+            return ReplayControl(paused=self.paused, speed=self.speed, sim_time_ns=self.sim_ns)
+
+
 @dataclass
 class ReplayStats:
     published: int = 0
@@ -100,8 +154,8 @@ def describe(path: str | os.PathLike[str]) -> Recorded:
 
 def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
     """Whether `topic` is a UTSim key of the run matching one of `globs` (every key when none)."""
-    if keys.message_type(topic) is None:
-        return False
+    if keys.message_type(topic) is None or topic.startswith(f"{keys.prefix}/replay/"):
+        return False  # a recorded replay's own pacing is not replayed
     if not globs:
         return True
     relative = topic.removeprefix(keys.prefix + "/")
@@ -125,17 +179,41 @@ def samples(path: str | os.PathLike[str], recorded: Recorded, config: ReplayConf
 class Replay:
     """The zenoh side of a replay: the join queryable, the recorders' tokens, one publisher per key."""
 
-    def __init__(self, session: zenoh.Session, keys: Keys, recorded: Recorded) -> None:
+    def __init__(self, session: zenoh.Session, keys: Keys, recorded: Recorded,
+                 clock: ReplayClock | None = None) -> None:
         self._session = session
         self._keys = keys
         self._recorded = recorded
+        self.clock = clock or ReplayClock(1.0)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._recorders: set[str] = set()
         self._changed = threading.Condition()
+        self._state = publisher(session, keys.replay_state, keys.message_type(keys.replay_state))
+        self._state_sent = 0.0
         self._decls = [
             session.declare_queryable(keys.join, self._on_join),
             session.liveliness().declare_subscriber(keys.any_alive, self._on_alive, history=True),
+            session.declare_subscriber(keys.replay_control, self._on_control),
         ]
+
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        try:
+            control = parse(ReplayControl, sample.payload.to_bytes())
+        except WireError as exc:
+            log.warning("ignoring a replay control: %s", exc)
+            return
+        if self.clock.control(control.paused, control.speed):
+            state = self.clock.state()
+            log.info("replay %s at x%g", "paused" if state.paused else "playing", state.speed)
+            self.publish_state()
+
+    def publish_state(self, every_s: float = 0.0) -> None:
+        """Publish the replay's pacing (at most every `every_s` seconds)."""
+        now = time.monotonic()
+        if every_s and now - self._state_sent < every_s:
+            return
+        self._state_sent = now
+        self._state.put(self.clock.state().SerializeToString())
 
     def _on_join(self, query: zenoh.Query) -> None:
         try:
@@ -184,6 +262,7 @@ class Replay:
         pub.put(payload, attachment=sim_time_attachment(sim_ns))
 
     def close(self) -> None:
+        self._state.undeclare()
         for pub in self._publishers.values():
             pub.undeclare()
         for decl in self._decls:
@@ -201,7 +280,7 @@ def replay(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading
     stats = ReplayStats()
     session = open_session(zenoh_options)
     try:
-        zreplay = Replay(session, keys, recorded)
+        zreplay = Replay(session, keys, recorded, ReplayClock(config.speed))
         try:
             if config.expect_recorders:
                 zreplay.wait_for_recorders(config.expect_recorders, config.start_timeout_s)
@@ -223,29 +302,44 @@ def replay(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading
 def _one_pass(config: ReplayConfig, recorded: Recorded, zreplay: Replay, stats: ReplayStats,
               stop: threading.Event, progress: TextIO | None) -> None:
     first_ns: int | None = None
-    started = time.monotonic()
+    clock = zreplay.clock
     shown = 0.0
     end_label = f"{config.end_s:.1f}" if config.end_s is not None else "end"
     for relative, sim_ns, payload in samples(config.path, recorded, config):
         if first_ns is None:
             first_ns = sim_ns
-        due = started + (sim_ns - first_ns) / NS / config.speed
-        delay = due - time.monotonic()
-        if delay > 0 and stop.wait(delay):
-            return
-        if stop.is_set():
+            clock.start(sim_ns)
+        if not _wait_until_due(clock, sim_ns, stop, zreplay):
             return
         zreplay.put(relative, sim_ns, payload)
+        clock.sent(sim_ns)
+        zreplay.publish_state(STATE_INTERVAL_S)
         stats.published += 1
         stats.last_sim_ns = sim_ns
         now = time.monotonic()
         if progress is not None and now - shown >= PROGRESS_INTERVAL_S:
             shown = now
+            state = clock.state()
             progress.write(f"\rreplay {zreplay.run_id}: t={sim_ns / NS:8.2f} s of {end_label}  "
-                           f"x{config.speed:g}  {stats.published} samples  loop {stats.loops + 1}")
+                           f"x{state.speed:g}{' paused' if state.paused else ''}  {stats.published} samples  "
+                           f"loop {stats.loops + 1}")
             progress.flush()
     if first_ns is None:
         raise ReplayError(f"nothing to replay in {config.path} with these --start/--end/--topics")
+
+
+def _wait_until_due(clock: ReplayClock, sim_ns: int, stop: threading.Event, zreplay: Replay) -> bool:
+    """Block until the sample of `sim_ns` is due (through pauses and speed changes); False on stop."""
+    while not stop.is_set():
+        due = clock.due(sim_ns)
+        wait_s = PROGRESS_INTERVAL_S if due is None else due - time.monotonic()
+        if wait_s <= 0:
+            return True
+        with clock.changed:  # woken early by a control
+            clock.changed.wait(min(wait_s, PROGRESS_INTERVAL_S))
+        if due is None:
+            zreplay.publish_state(STATE_INTERVAL_S)
+    return False
 
 
 def main(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,

@@ -21,13 +21,14 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from utsim.errors import UtsimError
+from utsim.errors import UtsimError, WireError
 from utsim.foxglove import STATE_NAMES, states
 from utsim.keys import ROOT, Keys
-from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, StateFrame
+from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame,
+                            parse)
 from utsim.participant import WORLD, join
 from utsim.scenario import Scenario, load, loads
-from utsim.zconfig import ZenohOptions, open_session
+from utsim.zconfig import ZenohOptions, open_session, publisher
 from viewer.errors import ViewerError
 from viewer.feed import RunFeed, Update
 from viewer.frames import Counters, Headings, Throttle, encode_frame, scene_json
@@ -131,6 +132,23 @@ class Viewer:
         self._next_detail_s = 0.0
         self.frames_sent = 0
         self.world_gone = threading.Event()
+        self._control = publisher(session, keys.replay_control, keys.message_type(keys.replay_control))
+
+    def control(self, paused: bool, speed: float) -> None:
+        """Steer the replay being watched (a run that is not a replay ignores it)."""
+        self._control.put(ReplayControl(paused=paused, speed=speed).SerializeToString())
+
+    def on_replay_state(self, sample: zenoh.Sample) -> None:
+        try:
+            state = parse(ReplayControl, sample.payload.to_bytes())
+        except WireError as exc:
+            log.debug("ignoring a replay state: %s", exc)
+            return
+        self._page.send_text({"type": "replay", "paused": state.paused, "speed": round(float(state.speed), 4),
+                              "t": state.sim_time_ns / 1e9})
+
+    def close(self) -> None:
+        self._control.undeclare()
 
     def on_world_token(self, sample: zenoh.Sample) -> None:
         """The world's liveliness token went away: the run is over (or its link is), nothing more will come."""
@@ -256,6 +274,8 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             declarations += viewer.feed.subscribe(session)
             declarations.append(session.liveliness().declare_subscriber(keys.alive(*WORLD), viewer.on_world_token,
                                                                         history=True))
+            declarations.append(session.declare_subscriber(keys.replay_state, viewer.on_replay_state))
+            page.on_control = viewer.control
             if scenario is not None:
                 viewer.set_scenario(scenario, None)
             else:
@@ -264,7 +284,10 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
                 threading.Thread(target=viewer.fetch_scenario, args=(name, config.join_timeout_s),
                                  name="viewer-join", daemon=True).start()
             log.info("watching run %s", run_id)
-            return _serve(viewer, config, signals, stop)
+            try:
+                return _serve(viewer, config, signals, stop)
+            finally:
+                viewer.close()
         except (UtsimError, OSError) as exc:
             log.error("view: %s", exc)
             return 1

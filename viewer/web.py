@@ -12,8 +12,10 @@ import asyncio
 import collections
 import json
 import logging
+import math
 import mimetypes
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from http import HTTPStatus
 from importlib import resources
@@ -76,6 +78,8 @@ class PageServer:
         self._ready = threading.Event()
         self._failure: BaseException | None = None
         self._closed: asyncio.Event | None = None
+        self.on_control: Callable[[bool, float], None] | None = None
+        """Called with (paused, speed) when a page steers the replay it watches (speed 0: unchanged)."""
 
     # --- lifecycle ------------------------------------------------------------------------------
 
@@ -176,7 +180,12 @@ class PageServer:
                 uav = message.get("id")
                 with self._lock:
                     self._select(client, int(uav) if uav is not None else None)
-        except (ValueError, TypeError, AttributeError) as exc:
+            elif message.get("op") == "control" and self.on_control is not None:
+                speed = float(message.get("speed", 0.0))
+                if not math.isfinite(speed) or speed < 0:
+                    raise ValueError(f"replay speed must be a positive number, got {speed}")
+                self.on_control(bool(message.get("paused", False)), speed)
+        except (ValueError, TypeError, AttributeError, OverflowError) as exc:
             log.warning("ignoring a bad message from the page: %s", exc)
 
     def _select(self, client: Client, uav: int | None) -> None:

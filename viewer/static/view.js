@@ -29,6 +29,7 @@
   let shown = null;               // the frame on screen
   let paused = false, live = true, speed = 1, headWall = 0, lastTick = 0;
   let selected = null, detail = null;
+  let replay = null;              // {paused, speed, t} while watching a `utsim replay`: the controls steer it
   let drawn = 0, ended = null;
   let rowOf = new Map(), rowIds = null;
   const trails = new Map();       // id -> {pts: Float32Array(2*TRAIL_POINTS), len, lastT}
@@ -72,6 +73,22 @@
     else if (msg.type === "detail") { if (msg.id === selected) { detail = msg; renderPanel(); } }
     else if (msg.type === "events") addEvents(msg.events);
     else if (msg.type === "end") { ended = msg; $("status").textContent = `run ended (${msg.reason}) at t = ${msg.t.toFixed(1)} s`; }
+    else if (msg.type === "replay") onReplay(msg);
+  }
+
+  // --- steering a replay -------------------------------------------------------------------------
+  function onReplay(msg) {
+    const first = replay === null;
+    replay = msg;
+    if (first) { paused = false; live = true; }   // the page shows the replay as it comes
+    $("pause").textContent = msg.paused ? "Resume" : "Pause";
+    const choice = $("speed").querySelector(`option[value="${msg.speed}"]`);
+    if (choice) $("speed").value = String(msg.speed);
+    $("status").textContent = `replay ${msg.paused ? "paused" : "playing"} ×${msg.speed} at t = ${msg.t.toFixed(1)} s`;
+  }
+  function steer(pausedWanted, speedWanted) {
+    if (api.socket && api.socket.readyState === WebSocket.OPEN)
+      api.socket.send(JSON.stringify({ op: "control", paused: pausedWanted, speed: speedWanted }));
   }
 
   function setScene(s) {
@@ -371,6 +388,7 @@
     $("active").textContent = f.active;
     $("collisions").textContent = f.collided;
     $("rate").textContent = f.rate.toFixed(0);
+    if (replay) return;  // the replay's own state is on the status line
     if (!paused && !ended) $("status").textContent = live ? "live" : `playing ${speed}× (behind live)`;
     else if (paused) $("status").textContent = "paused";
   }
@@ -458,13 +476,16 @@
   canvas.addEventListener("dblclick", () => { view.zoom = 1; view.panX = 0; view.panY = 0; invalidate(); });
   $("trails").addEventListener("change", invalidate);
   $("arcs").addEventListener("change", invalidate);
-  $("pause").addEventListener("click", () => setPaused(!paused));
+  $("pause").addEventListener("click", () => (replay ? steer(!replay.paused, 0) : setPaused(!paused)));
   $("live").addEventListener("click", () => { paused = false; live = true; $("pause").textContent = "Pause"; });
   $("speed").addEventListener("change", (ev) => {
+    if (replay) return steer(replay.paused, parseFloat(ev.target.value));
     speed = parseFloat(ev.target.value);
     if (speed < 1 && live) { live = false; headWall = performance.now(); pick.prev = performance.now(); }
   });
-  window.addEventListener("keydown", (ev) => { if (ev.key === " " && ev.target === document.body) { ev.preventDefault(); setPaused(!paused); } });
+  window.addEventListener("keydown", (ev) => {
+    if (ev.key === " " && ev.target === document.body) { ev.preventDefault(); replay ? steer(!replay.paused, 0) : setPaused(!paused); }
+  });
 
   // --- what tests and users can ask the page -----------------------------------------------------
   const api = {
@@ -480,6 +501,8 @@
     scene: () => scene,
     pause: () => setPaused(true),
     resume: () => setPaused(false),
+    replay: () => replay,
+    steer: (p, s) => steer(p, s || 0),
   };
   window.utsimView = api;
   setInterval(() => { if (selected !== null && !detail) renderPanel(); }, 500);
