@@ -43,6 +43,8 @@ class StatusChanges:
         self.seen = np.zeros(0, np.uint64)
         """Sorted keys row << 32 | other id of the UAVs in sensing range at the last check."""
         self._next_check_ns = 0
+        self._frame_ids: np.ndarray | None = None
+        self._rows_in_frame = np.zeros(0, np.int64)
 
     def check(self, obs: Observation) -> tuple[np.ndarray, list[str]]:
         """Rows (ascending) that send a status message now, and each one's reasons."""
@@ -105,12 +107,31 @@ class StatusChanges:
             self.seen = np.zeros(0, np.uint64)
             return self.seen
         reach = float(self.sensing_range_m[own].max())
-        pairs = cKDTree(obs.position[own]).sparse_distance_matrix(
-            cKDTree(np.asarray(frame.position, float)[other_rows]), reach, output_type="ndarray")
-        row = own[pairs["i"]]
-        other_id = frame.ids[other_rows[pairs["j"]]].astype(np.uint64)
-        near = (pairs["v"] <= self.sensing_range_m[row]) & (other_id != self.fleet.ids[row].astype(np.uint64))
-        keys = np.unique((row[near].astype(np.uint64) << _SHIFT) | other_id[near])
-        new = keys[~np.isin(keys, self.seen)]
+        # One tree of every active UAV of the frame; each close pair once, then both ways round.
+        where = np.asarray(frame.position, float)[other_rows]
+        pairs = cKDTree(where).query_pairs(reach, output_type="ndarray")
+        a, b = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
+        gap = where[a] - where[b]
+        distance = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+        # frame rows of the looking UAVs -> this host's rows (-1: another host's UAV)
+        own_of = np.full(int(frame.ids.size), -1, np.int64)
+        frame_row = self._frame_rows(frame.ids)
+        own_of[frame_row[own]] = own
+        row = own_of[other_rows[a]]
+        mine = row >= 0
+        row, other, distance = row[mine], other_rows[b[mine]], distance[mine]
+        near = distance <= self.sensing_range_m[row]
+        keys = np.sort((row[near].astype(np.uint64) << _SHIFT) | frame.ids[other[near]].astype(np.uint64))
+        at = np.searchsorted(self.seen, keys)
+        known = at < self.seen.size
+        known[known] = self.seen[at[known]] == keys[known]
         self.seen = keys
-        return new
+        return keys[~known]
+
+    def _frame_rows(self, frame_ids: np.ndarray) -> np.ndarray:
+        """(N,) the frame row of each of this host's UAVs (the frame holds them all)."""
+        if self._frame_ids is None or not np.array_equal(self._frame_ids, frame_ids):
+            order = np.argsort(frame_ids, kind="stable")
+            self._rows_in_frame = order[np.searchsorted(frame_ids[order], self.fleet.ids)]
+            self._frame_ids = frame_ids.copy()
+        return self._rows_in_frame
