@@ -62,11 +62,11 @@ class PeriodicBroadcaster:
         speed = np.linalg.norm(velocity[rows], axis=1)
         direction = np.divide(velocity[rows], speed[:, None], out=np.zeros((rows.size, 3)),
                               where=speed[:, None] >= HOVER_SPEED_MPS)
-        out = []
-        for i, row in enumerate(rows):
-            out.append(messages.UavMessage(
-                msg_id=int(msg_ids[i]), kind=kind, sender=int(ids[i]), receiver=0,
-                tick=tick, sim_time_ns=sim_time_ns, position=messages.vec3(position[row]),
-                direction=messages.vec3(direction[i]), speed_mps=float(speed[i]),
-                priority=int(self.fleet.priority[row]), battery=float(battery[row])))
-        return out
+        # Python scalars once per column (tolist), then one protobuf record per message.
+        vec3, make = messages.Vec3, messages.UavMessage
+        return [make(msg_id=m, kind=kind, sender=s, tick=tick, sim_time_ns=sim_time_ns,
+                     position=vec3(x=p[0], y=p[1], z=p[2]), direction=vec3(x=d[0], y=d[1], z=d[2]), speed_mps=v,
+                     priority=q, battery=b)
+                for m, s, p, d, v, q, b in zip(msg_ids.tolist(), ids.tolist(), position[rows].tolist(),
+                                               direction.tolist(), speed.tolist(),
+                                               self.fleet.priority[rows].tolist(), battery[rows].tolist())]

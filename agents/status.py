@@ -82,12 +82,13 @@ class StatusChanges:
             self.seen = self.seen[~np.isin(self.seen, detected[unsent])]
         if rows.size == 0:
             return rows, []
-        texts = []
-        for row in rows:
-            parts = [name for name, mask in reasons.items() if mask[row]]
-            lo, hi = np.searchsorted(detected, [np.uint64(row) << _SHIFT, np.uint64(row + 1) << _SHIFT])
-            parts += [f"detected:{int(k & np.uint64(0xFFFFFFFF))}" for k in detected[lo:hi]]
-            texts.append(",".join(parts))
+        # The reasons as text, one string per sender (the new neighbours of each row in one slice).
+        names = list(reasons)
+        flags = np.stack([reasons[name][rows] for name in names], axis=1).tolist()
+        bounds = np.searchsorted(detected, np.stack([rows, rows + 1]).astype(np.uint64) << _SHIFT).T.tolist()
+        others = (detected & np.uint64(0xFFFFFFFF)).tolist()
+        texts = [",".join([n for n, on in zip(names, f) if on] + [f"detected:{o}" for o in others[lo:hi]])
+                 for f, (lo, hi) in zip(flags, bounds)]
         self.altitude_m[rows] = obs.position[rows, 2]
         self.direction[rows] = direction[rows]
         self.speed_mps[rows] = speed[rows]

@@ -187,3 +187,15 @@ def test_every_command_reaching_an_autopilot_is_recorded(basic_run: Path) -> Non
     scenario = load(BASIC)
     for uav in scenario.uavs:
         assert commands[uav.name] == [("plan", f"{a.text}: ACCEPTED") for a in uav.actions]
+
+
+def test_drone_1_senses_in_the_order_of_the_papers_first_scenario(basic_run: Path) -> None:
+    """Figure 8: the building sensed then lost, drone 2 then drone 3 sensed, drone 2 lost, the house
+    sensed, drone 3 lost, the house lost (by distance to the object's surface, from the recording)."""
+    seen = [(e.kind, e.other, t) for t, batch in decoded(basic_run / "run.mcap", "EventBatch") for e in batch.events
+            if e.uav == 1 and e.kind in (EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE)]
+    D, L = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
+    assert [(k, o) for k, o, _ in seen] == [
+        (D, "Passive Object 1"), (L, "Passive Object 1"), (D, "drone 2"), (D, "drone 3"), (L, "drone 2"),
+        (D, "Passive Object 2"), (L, "drone 3"), (L, "Passive Object 2")]
+    assert seen[0][2] < 1e9 and 4e9 < seen[1][2] < 9e9  # the building at once, lost a few seconds later
