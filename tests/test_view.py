@@ -305,11 +305,12 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
         driver = _chrome()
         driver.get(f"http://127.0.0.1:{port}/")
         view = "window.utsimView"
-        _until("a frame with airborne UAVs", lambda: driver.execute_script(
-            f"const f = {view}.lastFrame(); return f && f.active > 0 && {view}.scene().uavs.ids.length > 0"), 60, run)
+        _until("a frame with every UAV in the air", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.active === f.n && {view}.scene().uavs.ids.length > 0"), 60,
+            run)
         frame = driver.execute_script(f"return {view}.lastFrame()")
         assert frame["n"] == len(scenario.uavs)
-        assert driver.execute_script(f"return {view}.drawnMarkers()") == frame["n"]
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == frame["active"] == frame["n"]
         active_states = sum(s in ("flying", "emergency") for s in frame["states"])
         assert frame["active"] == active_states
 
