@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from utsim.spatial import FAST_TREE
+
 from utsim.scenario.model import PassiveObject, UavType
 
 HEADING_MIN_SPEED_MPS = 0.1
@@ -120,7 +122,7 @@ class SensorModel:
         reach = float(ranges.max())
         if reach <= 0:
             return Sensed.empty()
-        pairs = cKDTree(position).sparse_distance_matrix(cKDTree(target_position), reach, output_type="ndarray")
+        pairs = cKDTree(position, **FAST_TREE).sparse_distance_matrix(cKDTree(target_position, **FAST_TREE), reach, output_type="ndarray")
         row, target = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
         order = np.lexsort((target, row))
         row, target = row[order], target[order]

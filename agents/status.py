@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from utsim.spatial import FAST_TREE
+
 from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
 from agents.fleet import Fleet
 from agents.rows import Observation
@@ -110,7 +112,7 @@ class StatusChanges:
         reach = float(self.sensing_range_m[own].max())
         # One tree of every active UAV of the frame; each close pair once, then both ways round.
         where = np.asarray(frame.position, float)[other_rows]
-        pairs = cKDTree(where).query_pairs(reach, output_type="ndarray")
+        pairs = cKDTree(where, **FAST_TREE).query_pairs(reach, output_type="ndarray")
         a, b = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
         gap = where[a] - where[b]
         distance = np.sqrt(np.einsum("ij,ij->i", gap, gap))

@@ -21,6 +21,8 @@ from typing import Protocol
 import numpy as np
 from scipy.spatial import cKDTree
 
+from utsim.spatial import FAST_TREE
+
 BROADCAST = -1
 """Receiver row of a broadcast message."""
 NOWHERE = -2
@@ -104,10 +106,10 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
         # UAV type, so a few long-range senders do not make every sender search as far), then the exact
         # test on the distances every link is judged by below.
         reach_m = tx_range_m[bcast] * reach_factor
-        receivers = cKDTree(pos[active_rows])
+        receivers = cKDTree(pos[active_rows], **FAST_TREE)
         for r in np.unique(reach_m):
             group = bcast[reach_m == r]
-            pairs = cKDTree(pos[sender[group]]).sparse_distance_matrix(
+            pairs = cKDTree(pos[sender[group]], **FAST_TREE).sparse_distance_matrix(
                 receivers, float(r) * (1 + 1e-9) + 1e-9, output_type="ndarray")
             msgs, rows = group[pairs["i"]], active_rows[pairs["j"]]
             gap = pos[rows] - pos[sender[msgs]]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from utsim.spatial import FAST_TREE
+
 
 class Neighbours:
     """All pairs of `rows` closer than `radius_m` at `position`, from one k-d tree query.
@@ -16,7 +18,7 @@ class Neighbours:
     def __init__(self, position: np.ndarray, rows: np.ndarray, radius_m: float) -> None:
         self.radius_m = radius_m
         if rows.size > 1 and radius_m > 0:
-            pairs = cKDTree(position[rows]).query_pairs(radius_m, output_type="ndarray")
+            pairs = cKDTree(position[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")
         else:
             pairs = np.zeros((0, 2), dtype=np.int64)
         self.a = rows[pairs[:, 0]] if pairs.size else np.zeros(0, np.int64)
