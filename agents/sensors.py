@@ -29,6 +29,7 @@ from scipy.spatial import cKDTree
 from utsim.spatial import FAST_TREE
 
 from utsim.scenario.model import PassiveObject, UavType
+from utsim.scenario.moving import WaypointLoops
 
 HEADING_MIN_SPEED_MPS = 0.1
 """Below this speed a UAV has no direction of flight and its sensor sees all around."""
@@ -179,30 +180,13 @@ class MovingObjects:
     """Where the scenario's moving objects are (the world's rule: each centre loops its waypoints at its speed)."""
 
     def __init__(self, objects: Sequence[PassiveObject]) -> None:
-        self.indexes = np.array([i for i, o in enumerate(objects) if o.moving], dtype=np.int64)
+        self._loops = WaypointLoops(objects)
+        self.indexes = self._loops.indexes
         self.ids = OBJECT_ID_BASE + self.indexes
-        self._loops = []
-        for i in self.indexes:
-            obj = objects[int(i)]
-            closed = np.array((obj.position, *obj.waypoints, obj.position), dtype=np.float64)
-            cumulative = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))))
-            self._loops.append((closed, cumulative, obj.speed_mps))
 
     def __len__(self) -> int:
-        return int(self.indexes.size)
+        return len(self._loops)
 
     def state(self, sim_time_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(K, 3) centres (metres) and (K, 3) velocities (m/s) at `sim_time_s`."""
-        position, velocity = np.zeros((len(self), 3)), np.zeros((len(self), 3))
-        for k, (closed, cumulative, speed) in enumerate(self._loops):
-            total = cumulative[-1]
-            if total <= 0:
-                position[k] = closed[0]
-                continue
-            s = (speed * sim_time_s) % total
-            seg = min(int(np.searchsorted(cumulative, s, side="right") - 1), len(closed) - 2)
-            span = cumulative[seg + 1] - cumulative[seg]
-            direction = (closed[seg + 1] - closed[seg]) / span if span > 0 else np.zeros(3)
-            position[k] = closed[seg] + (s - cumulative[seg]) * direction
-            velocity[k] = speed * direction
-        return position, velocity
+        return self._loops.state(sim_time_s)

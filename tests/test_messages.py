@@ -48,25 +48,34 @@ def test_only_the_targets_ack_to_the_sender_answers_a_request() -> None:
     assert box.answered(UavMessage(kind=MessageKind.MESSAGE_ACK, sender=3, receiver=9, request_id=77)) is None
 
 
-def _request(attempt: int, text: str = "setAltitude 40") -> messages.DeliveryBatch:
+def _request(attempt: int, text: str) -> messages.DeliveryBatch:
     msg = UavMessage(msg_id=(6 << 32) | attempt, kind=MessageKind.MESSAGE_REQUEST, sender=6, receiver=3, text=text,
                      request_id=(6 << 32) | 1, attempt=attempt)
     return messages.DeliveryBatch(0, "agents", np.array([3], np.uint32), np.array([0], np.uint32), [msg])
 
 
-def test_a_retried_request_gets_the_same_answer_and_is_done_once() -> None:
+def _fly_drone_3(ticks: int, requests: dict[int, tuple[int, str]]) -> tuple[Autopilots, PointMassWorld, list]:
+    """drone 3 of stations.xml flown in a point-mass world; `requests` {tick: (attempt, text)} reach it then.
+
+    Returns its autopilots, the world and the acknowledgements it sent.
+    """
     scenario = load(STATIONS)
     pilots = Autopilots.for_scenario(scenario, [3])
     world = PointMassWorld([scenario.uav(3)])
     acks = []
-    for tick in range(int(6.0 / DT_S)):  # take off to 20 m
+    for tick in range(ticks):
         obs = world.observe()
         obs.status |= POWERED
-        if tick in (200, 260):
-            pilots.receive(_request(1 if tick == 200 else 2))
+        if tick in requests:
+            pilots.receive(_request(*requests[tick]))
         command = pilots.step(obs)
         acks += [m for m in command.transmissions if m.kind == MessageKind.MESSAGE_ACK]
         world.apply(command.force)
+    return pilots, world, acks
+
+
+def test_a_retried_request_gets_the_same_answer_and_is_done_once() -> None:
+    pilots, _, acks = _fly_drone_3(int(6.0 / DT_S), {200: (1, "setAltitude 40"), 260: (2, "setAltitude 40")})
     assert [(a.accepted, a.request_id, a.receiver) for a in acks] == [(True, (6 << 32) | 1, 6)] * 2
     done = [e for e in pilots.command_events() if "request from control" in e.detail]
     assert len(done) == 1
@@ -74,18 +83,7 @@ def test_a_retried_request_gets_the_same_answer_and_is_done_once() -> None:
 
 
 def test_a_heading_request_hands_the_uav_to_its_operator_on_that_heading() -> None:
-    scenario = load(STATIONS)
-    pilots = Autopilots.for_scenario(scenario, [3])
-    world = PointMassWorld([scenario.uav(3)])
-    acks = []
-    for tick in range(400):
-        obs = world.observe()
-        obs.status |= POWERED
-        if tick == 200:
-            pilots.receive(_request(1, "setHeading 90"))
-        command = pilots.step(obs)
-        acks += [m for m in command.transmissions if m.kind == MessageKind.MESSAGE_ACK]
-        world.apply(command.force)
+    _, world, acks = _fly_drone_3(400, {200: (1, "setHeading 90")})
     assert [a.accepted for a in acks] == [True]
     east, north = world.velocity[0, 0], world.velocity[0, 1]
     assert east > 4.0 and abs(north) < 0.5  # compass 90: due east at cruise speed
@@ -98,18 +96,7 @@ def test_a_heading_request_hands_the_uav_to_its_operator_on_that_heading() -> No
     ("land", "not understood"),
 ])
 def test_requests_a_uav_cannot_obey_are_refused_with_the_reason(text: str, reason: str) -> None:
-    scenario = load(STATIONS)
-    pilots = Autopilots.for_scenario(scenario, [3])
-    world = PointMassWorld([scenario.uav(3)])
-    acks = []
-    for tick in range(150):
-        obs = world.observe()
-        obs.status |= POWERED
-        if tick == 120:
-            pilots.receive(_request(1, text))
-        command = pilots.step(obs)
-        acks += [m for m in command.transmissions if m.kind == MessageKind.MESSAGE_ACK]
-        world.apply(command.force)
+    _, _, acks = _fly_drone_3(150, {120: (1, text)})
     assert len(acks) == 1 and not acks[0].accepted and reason in acks[0].text
 
 
