@@ -50,12 +50,16 @@ def static_files() -> dict[str, tuple[bytes, str]]:
     return out
 
 
+CLIENT_TEXTS = 500
+"""Text messages held for one page at most."""
+
 @dataclass(eq=False)
 class Client:
     connection: ServerConnection
     selected: int | None = None
     frame: bytes | None = None
-    texts: list[str] = field(default_factory=list)
+    texts: collections.deque[str] = field(default_factory=lambda: collections.deque(maxlen=CLIENT_TEXTS))
+    """Text messages not sent yet; a page that falls behind loses the oldest."""
     wake: asyncio.Event = field(default_factory=asyncio.Event)
 
 
@@ -164,7 +168,7 @@ class PageServer:
             while True:
                 await client.wake.wait()
                 client.wake.clear()
-                texts, client.texts = client.texts, []
+                texts, client.texts = list(client.texts), collections.deque(maxlen=CLIENT_TEXTS)
                 frame, client.frame = client.frame, None
                 for text in texts:
                     await client.connection.send(text)

@@ -107,7 +107,7 @@ def load(ref: AlgorithmRef, group: str, scenario_dir: str | Path | None = None) 
     if inspect.isclass(target):
         try:
             algorithm = target(**params)
-        except TypeError as exc:
+        except (TypeError, ValueError) as exc:
             raise ScenarioError(ref.source.path, ref.source.line, f"{what}: bad parameters {params}: {exc}") from exc
     elif callable(target):
         if params:
