@@ -1,9 +1,11 @@
 """What each UAV has heard: message counts and the last message from every sender.
 
 A compact, sorted struct-of-arrays table keyed by ``receiver_row << 32 | sender``,
-one entry per (receiver, sender) pair ever heard; a receiver's entries are
-contiguous, so a sense-and-avoid plug-in reads its neighbours as array slices.
-Batches merge in with numpy (searchsorted), with no per-delivery Python.
+one entry per (receiver, sender) pair heard in the last ``KEEP_S`` seconds (older
+entries are dropped once a second of sim time, so the table does not grow with the
+run); a receiver's entries are contiguous, so a sense-and-avoid plug-in reads its
+neighbours as array slices. Batches merge in with numpy (searchsorted), with no
+per-delivery Python.
 """
 
 from __future__ import annotations
@@ -17,6 +19,10 @@ from agents.rows import lookup
 from utsim import messages
 
 log = logging.getLogger(__name__)
+
+KEEP_S = 30.0
+"""How long a sender's last message is kept after it was sent, seconds of sim time."""
+PRUNE_EVERY_NS = 1_000_000_000
 
 _SHIFT = np.uint64(32)
 
@@ -87,6 +93,9 @@ class ReceivedTable:
         """(K,) the last message of each key's sender heard by its receiver."""
         self.uav_count: int | None = None
         """Senders above this id are radio sites: counted, but not kept as traffic (None: keep all)."""
+        self.keep_ns = int(KEEP_S * 1e9)
+        self._newest_ns = 0
+        self._pruned_ns = 0
 
     def add(self, batch: messages.DeliveryBatch) -> int:
         """Merge a DeliveryBatch in; returns the number of deliveries kept."""
@@ -114,7 +123,17 @@ class ReceivedTable:
         last = np.r_[keys[1:] != keys[:-1], True]
         keys, heard = keys[last], heard.take(last)
         self._merge(keys, heard)
+        self._newest_ns = max(self._newest_ns, int(heard.sim_time_ns.max()))
+        if self._newest_ns - self._pruned_ns >= PRUNE_EVERY_NS:
+            self._prune()
         return kept
+
+    def _prune(self) -> None:
+        """Drop the pairs whose last message is older than `keep_ns` (the table stays sorted)."""
+        self._pruned_ns = self._newest_ns
+        fresh = self.last.sim_time_ns.astype(np.int64) >= self._newest_ns - self.keep_ns
+        if not fresh.all():
+            self.keys, self.last = self.keys[fresh], self.last.take(fresh)
 
     def _merge(self, keys: np.ndarray, heard: Heard) -> None:
         at = np.searchsorted(self.keys, keys)

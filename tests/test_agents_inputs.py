@@ -111,3 +111,13 @@ def test_the_agents_package_imports_only_the_contract() -> None:
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else []
             for name in names:
                 assert name.split(".")[0] not in {"world", "medium", "recorder"}, f"{path.name} imports {name}"
+
+
+def test_senders_not_heard_for_longer_than_the_keep_time_are_dropped() -> None:
+    table = ReceivedTable(np.array([1], dtype=np.uint32))
+    table.add(batch(50, [(1, 0)], [message(7, 1, 1.0)]))
+    table.add(batch(1500, [(1, 0)], [message(8, 1, 30.0)]))  # 29 s later: both kept
+    assert table.heard_by(1).sender.tolist() == [7, 8]
+    table.add(batch(2000, [(1, 0)], [message(8, 2, 40.0)]))  # sender 7 last heard 39 s ago
+    assert table.heard_by(1).sender.tolist() == [8]
+    assert table.count(1) == 3  # what was received is still counted
