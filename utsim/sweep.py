@@ -9,7 +9,7 @@ run's summary.json and recording give one row of ``DIR/sweep.csv``:
 ``uavs, avoid, seed``        what was run
 ``collided``                 UAVs that collided; ``percent_collided`` = 100 * collided / uavs
 ``periodic_messages``        periodic messages transmitted; ``total_messages``: of every type
-``flight_time_overhead``     mean over the UAVs that finished (plan done, not collided) of
+``flight_time_overhead``     mean over the UAVs that finished (plan done, no collision, no emergency) of
                              flight time / straight-line time (distance / cruise speed); 1 = ideal
 ``finished``                 UAVs that finished
 ``advisories``               EVENT_AVOIDANCE events recorded
@@ -137,7 +137,10 @@ def _run_one(spec: RunSpec, options: SweepOptions, tag: str) -> dict[str, Any]:
 
 
 def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[str, Any]:
-    """finished, flight_time_overhead and advisories of a run of a generated scenario, from its recording."""
+    """finished, flight_time_overhead and advisories of a run of a generated scenario, from its recording.
+
+    UAVs that collided or landed in an emergency are not counted as finished.
+    """
     ideal = {}
     for uav in scenario.uavs:
         speed = next((a.speed_mps for a in uav.actions if isinstance(a, SetSpeed)), 5.0)
@@ -145,18 +148,18 @@ def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[
         if target is not None and speed > 0:
             ideal[uav.id] = float(np.linalg.norm(np.subtract(target, uav.position))) / speed
     done_s: dict[int, float] = {}
-    collided: set[int] = set()
+    not_flown: set[int] = set()
     advisories = 0
     for record in records(mcap_path, ["EventBatch"]):
         batch = record.decode()
         for event in batch.events:
             if event.kind == EventKind.EVENT_PLAN_DONE:
                 done_s.setdefault(int(event.uav), batch.sim_time_ns * 1e-9)
-            elif event.kind == EventKind.EVENT_COLLIDED:
-                collided.add(int(event.uav))
+            elif event.kind in (EventKind.EVENT_COLLIDED, EventKind.EVENT_EMERGENCY):
+                not_flown.add(int(event.uav))  # a crash or an emergency landing did not fly the plan
             elif event.kind == EventKind.EVENT_AVOIDANCE:
                 advisories += 1
-    ratios = [t / ideal[u] for u, t in done_s.items() if u not in collided and ideal.get(u, 0) > 0]
+    ratios = [t / ideal[u] for u, t in done_s.items() if u not in not_flown and ideal.get(u, 0) > 0]
     return {"finished": len(ratios), "flight_time_overhead": round(float(np.mean(ratios)), 4) if ratios else 0.0,
             "advisories": advisories}
 
