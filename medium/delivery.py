@@ -35,7 +35,11 @@ class TickOutput:
 
 
 class HostMap:
-    """Which agent host flies each UAV id, learnt from the ids of the AgentSteps seen."""
+    """Which agent host flies each UAV id (or runs each radio site), learnt from the AgentSteps seen.
+
+    The first host to name an id keeps it: ownership is fixed for a run (a host restarted
+    under its name is the same host), so a later claim by another host is refused.
+    """
 
     def __init__(self) -> None:
         self._codes = np.full(1, -1, np.int32)   # (max id + 1,) host code per UAV id, -1 unknown
@@ -48,14 +52,19 @@ class HostMap:
             self._names.append(host)
         return self._index[host]
 
-    def update(self, step: AgentStep) -> None:
+    def update(self, step: AgentStep) -> int:
+        """Learn the ids `step` names; returns how many of them another host already holds (refused)."""
         ids = np.concatenate([step.ids, step.sites]).astype(np.int64)
         if ids.size == 0:
-            return
+            return 0
         top = int(ids.max())
         if top >= self._codes.size:
             self._codes = np.concatenate([self._codes, np.full(top + 1 - self._codes.size, -1, np.int32)])
-        self._codes[ids] = self.code(step.host)
+        code = self.code(step.host)
+        held = self._codes[ids]
+        taken = (held >= 0) & (held != code)
+        self._codes[ids[~taken]] = code
+        return int(taken.sum())
 
     def codes_of(self, ids: np.ndarray) -> np.ndarray:
         """(K,) host code of each UAV id, -1 where no host is known."""

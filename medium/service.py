@@ -197,8 +197,15 @@ class Medium:
         else:
             steps = self._arrivals.realtime(frame.tick)
             hosts = sorted(set(answered) | self._seen_hosts | {s.host for s in steps})
-        for step in steps:
-            self._hosts.update(step)
+        for i, step in enumerate(steps):
+            refused = self._hosts.update(step)
+            if refused:  # its transmissions for what it does not run are not passed on
+                self._drops.drop(self._keys.step("agents", step.host),
+                                 f"{step.host} names {refused} UAVs or sites another host runs")
+                own = self._hosts.code(step.host)
+                senders = np.array([m.sender for m in step.transmissions], np.int64)
+                mine = self._hosts.codes_of(senders) == own
+                steps[i] = replace(step, transmissions=[m for m, ok in zip(step.transmissions, mine) if ok])
             self._seen_hosts.add(step.host)
         self.timer.tick()
         with self.timer.stage("deliveries"):

@@ -160,3 +160,15 @@ def test_delivery_order_does_not_depend_on_how_the_fleet_is_split() -> None:
     b = AgentStep(0, "b", np.array([2], np.uint32), np.zeros((1, 3), np.float32), np.zeros(1, np.uint32),
                   np.ones(1, np.float32), [msgs[2]])
     assert [m.sender for m in gather([a, b])] == [m.sender for m in gather([b, a])] == [1, 2, 3]
+
+
+def test_a_host_cannot_take_over_another_hosts_uavs() -> None:
+    hosts = HostMap()
+    mine = AgentStep(0, "a", np.array([1, 2], np.uint32), np.zeros((2, 3), np.float32), np.zeros(2, np.uint32),
+                     np.ones(2, np.float32))
+    rogue = AgentStep(0, "rogue", np.array([2, 3], np.uint32), np.zeros((2, 3), np.float32),
+                      np.zeros(2, np.uint32), np.ones(2, np.float32))
+    assert hosts.update(mine) == 0
+    assert hosts.update(rogue) == 1  # UAV 2 stays with host a; UAV 3 was nobody's
+    assert hosts.codes_of(np.array([1, 2, 3])).tolist() == [hosts.code("a"), hosts.code("a"), hosts.code("rogue")]
+    assert hosts.update(mine) == 0  # the same host again (a restart under its name) keeps its UAVs
