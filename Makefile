@@ -22,13 +22,13 @@ demo: $(STAMP)
 
 # Network tests build their own hosts in network namespaces: they need iproute2 (installed when missing, as root).
 netns-tools:
-	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq iproute2); } || \
+	@command -v ip >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq iproute2); } || \
 		echo "note: iproute2 is missing; the network-namespace tests will fail"
 
 # The live-view test drives headless Chromium through chromedriver (installed when missing, as root).
 browser-tools:
 	@{ command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; } || \
-		{ [ "$$(id -u)" = 0 ] && (apt-get update -qq && apt-get install -y -qq chromium chromium-driver); } || \
+		{ [ "$$(id -u)" = 0 ] && (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver); } || \
 		echo "note: chromium or chromium-driver is missing; tests/test_view.py will fail"
 
 test: $(STAMP) netns-tools browser-tools
