@@ -30,7 +30,7 @@ from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
 from agents.malfunction import Malfunctions
-from agents.received import ReceivedTable
+from agents.received import Heard, ReceivedTable
 from agents.requests import Answers, Radio, ack_message, message
 from agents.rows import Observation, lookup
 from agents.sites import RadioSites
@@ -101,7 +101,7 @@ class Autopilots:
         self.missions = Missions(self.handler)
         self.controller = VelocityController(fleet, gains.control)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
-        self.received = ReceivedTable(fleet.ids)
+        self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count)
         self.never_done = np.zeros(fleet.size, dtype=bool)
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.emergencies: list[tuple[int, str]] = []
@@ -114,7 +114,6 @@ class Autopilots:
         self.status = StatusChanges(fleet, radio.rules, sensing)
         self.malfunctions = Malfunctions(fleet.ids, radio.malfunctions, radio.seed)
         self.sites = radio.sites
-        self.received.uav_count = radio.uav_count
         """The ground stations and satellites this host runs (None: none)."""
         self.names = dict(radio.names)
         """Every UAV's and site's name by id, for events."""
@@ -189,17 +188,21 @@ class Autopilots:
 
     def receive(self, batch: messages.DeliveryBatch) -> None:
         """Take in messages the medium delivered to this host's UAVs (and sites)."""
-        self.received.add(batch)
-        if self.sites is not None:
-            self.sites.receive(batch)
-        asked = [j for j, m in enumerate(batch.messages) if m.kind == MESSAGE_REQUEST]
-        if not asked:
+        if batch.receivers.size == 0:
             return
-        for i in np.flatnonzero(np.isin(batch.message_index, asked)):
+        columns = Heard.of(batch.messages)  # the one per-message pass over the batch
+        self.received.add(batch, columns)
+        kind = columns.kind[batch.message_index]  # (D,) per delivery
+        if self.sites is not None:
+            self.sites.receive(batch, kind)
+        asked = np.flatnonzero(kind == MESSAGE_REQUEST)
+        if not asked.size:
+            return
+        rows, found = lookup(self.fleet.ids, batch.receivers[asked].astype(np.uint32))
+        for i, row in zip(asked[found].tolist(), rows[found].tolist()):
             msg = batch.messages[int(batch.message_index[i])]
-            rows, found = lookup(self.fleet.ids, np.array([batch.receivers[i]], np.uint32))
-            if found[0] and msg.receiver == batch.receivers[i]:
-                self._requests.append((int(rows[0]), msg))
+            if msg.receiver == batch.receivers[i]:
+                self._requests.append((row, msg))
 
     def observe(self, obs: Observation) -> None:
         """Take in where the UAVs are; on the first call, start every plan."""

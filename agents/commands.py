@@ -255,10 +255,7 @@ class CommandHandler:
         if cmd.p1 == 0.0:
             if nav.airborne[row] and cmd.p2 != FORCE_DISARM_MAGIC:
                 return DENIED
-            nav.armed[row] = False
-            nav.mode[row] = Mode.IDLE
-            nav.until[row] = Until.NOTHING
-            nav.phase[row] = Phase.NONE
+            self._disarm(row)
             return ACCEPTED
         return DENIED
 
@@ -408,12 +405,17 @@ class CommandHandler:
             return ACCEPTED
         if cmd.p1 == 0.0:
             nav.powered[row] = False
-            nav.armed[row] = False
-            nav.mode[row] = Mode.IDLE
-            nav.until[row] = Until.NOTHING
-            nav.phase[row] = Phase.NONE
+            self._disarm(row)
             return ACCEPTED
         return DENIED
+
+    def _disarm(self, row: int) -> None:
+        """Motors stopped: nothing running, no leg of any command left."""
+        nav = self.nav
+        nav.armed[row] = False
+        nav.mode[row] = Mode.IDLE
+        nav.until[row] = Until.NOTHING
+        nav.phase[row] = Phase.NONE
 
     def _station_here(self, row: int) -> Station | None:
         nav = self.nav

@@ -82,7 +82,7 @@ class Heard:
 class ReceivedTable:
     """Per-UAV receive counters and last message per (receiver, sender), for N receivers."""
 
-    def __init__(self, ids: np.ndarray) -> None:
+    def __init__(self, ids: np.ndarray, uav_count: int | None = None) -> None:
         self.ids = ids
         """(N,) uint32 receiver ids, ascending (the host's UAVs)."""
         self.counts = np.zeros(ids.size, dtype=np.uint64)
@@ -91,14 +91,17 @@ class ReceivedTable:
         """(K,) ascending receiver_row << 32 | sender."""
         self.last = Heard.empty()
         """(K,) the last message of each key's sender heard by its receiver."""
-        self.uav_count: int | None = None
+        self.uav_count = uav_count
         """Senders above this id are radio sites: counted, but not kept as traffic (None: keep all)."""
         self.keep_ns = int(KEEP_S * 1e9)
         self._newest_ns = 0
         self._pruned_ns = 0
 
-    def add(self, batch: messages.DeliveryBatch) -> int:
-        """Merge a DeliveryBatch in; returns the number of deliveries kept."""
+    def add(self, batch: messages.DeliveryBatch, columns: Heard | None = None) -> int:
+        """Merge a DeliveryBatch in; returns the number of deliveries kept.
+
+        `columns`: ``Heard.of(batch.messages)`` when the caller has it already (one pass per batch).
+        """
         if batch.receivers.size == 0:
             return 0
         rows, found = lookup(self.ids, batch.receivers.astype(np.uint32))
@@ -110,7 +113,7 @@ class ReceivedTable:
             return 0
         np.add.at(self.counts, rows, np.uint64(1))
         kept = int(rows.size)
-        heard = Heard.of(batch.messages).take(index)
+        heard = (columns if columns is not None else Heard.of(batch.messages)).take(index)
         if self.uav_count is not None:
             traffic = heard.sender <= self.uav_count
             rows, heard = rows[traffic], heard.take(traffic)

@@ -55,14 +55,16 @@ class RadioSites:
                                           other=self.names.get(other, str(other)) if other else "", detail=detail,
                                           position=messages.vec3(np.asarray(self._by_id[site].position))))
 
-    def receive(self, batch: messages.DeliveryBatch) -> None:
-        """Take the deliveries of `batch` addressed to these sites: emergencies first, then in batch order."""
-        if self.ids.size == 0 or batch.receivers.size == 0:
+    def receive(self, batch: messages.DeliveryBatch, kind: np.ndarray) -> None:
+        """Take the deliveries of `batch` addressed to these sites: emergencies first, then in batch order.
+
+        `kind`: (D,) the MessageKind of each delivery. What else sites hear is in the recording
+        (the medium's deliveries to them).
+        """
+        if self.ids.size == 0:
             return
-        acted_on = [j for j, m in enumerate(batch.messages) if m.kind in (MESSAGE_EMERGENCY, MESSAGE_ACK)]
-        if not acted_on:
-            return  # what else sites hear is in the recording (the medium's deliveries to them)
-        mine = np.flatnonzero(np.isin(batch.receivers, self.ids) & np.isin(batch.message_index, acted_on))
+        acted_on = (kind == MESSAGE_EMERGENCY) | (kind == MESSAGE_ACK)
+        mine = np.flatnonzero(acted_on & np.isin(batch.receivers, self.ids))
         entries = [(int(batch.receivers[i]), batch.messages[int(batch.message_index[i])]) for i in mine]
         entries.sort(key=lambda e: e[1].kind != MESSAGE_EMERGENCY)
         for site, msg in entries:

@@ -23,6 +23,35 @@ from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_sessi
 
 
 
+class ByHand:
+    """A run's services started by hand on loopback, each logging to `out/<name>.log`."""
+
+    def __init__(self, out: Path, run_id: str) -> None:
+        self.out, self.run_id = out, run_id
+        self.world_ep = loopback_endpoint(free_port())
+        self.world_log = out / "world.log"
+
+    def world(self, *args: str, expect_hosts: int = 1) -> subprocess.Popen[bytes]:
+        expect = ["--expect", f"agents:{expect_hosts}", "--expect", "medium", "--expect", "recorder"]
+        return start(["world", str(BASIC), "--run-id", self.run_id, "--listen", self.world_ep, *args, *expect],
+                     self.world_log)
+
+    def service(self, role: str, log: str, *args: str) -> subprocess.Popen[bytes]:
+        return start([role, "--run-id", self.run_id, *args, "--connect", self.world_ep], self.out / f"{log}.log")
+
+    def host(self, index: int, count: int, log: str | None = None) -> subprocess.Popen[bytes]:
+        """Agent host `agents-<a, b, ...>` flying share index/count (one host: `agents`, all UAVs)."""
+        if count == 1:
+            return self.service("agents", log or "agents")
+        name = f"agents-{'abcdefgh'[index]}"
+        return self.service("agents", log or name, "--name", name, "--share", f"{index}/{count}")
+
+    def others(self, hosts: int = 1) -> list[subprocess.Popen[bytes]]:
+        """The medium, the agent hosts and the recorder, in that order."""
+        return [self.service("medium", "medium"), *(self.host(i, hosts) for i in range(hosts)),
+                self.service("recorder", "recorder", "--out", str(self.out / "run.mcap"))]
+
+
 def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists() or path.read_text(errors="replace").count(text) < count:
@@ -34,15 +63,10 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
                                                                          no_orphans: list[str]) -> None:
     run_id = rid("medium-restart")
     no_orphans.append(run_id)
-    world_ep = loopback_endpoint(free_port())
-    world_log = tmp_path / "world.log"
-    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "4",
-                   "--expect", "agents", "--expect", "medium", "--expect", "recorder"], world_log)
-    medium_args = ["medium", "--run-id", run_id, "--connect", world_ep]
-    others = [start(medium_args, tmp_path / "medium-1.log"),
-              start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
-              start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
-                    tmp_path / "recorder.log")]
+    run = ByHand(tmp_path, run_id)
+    world_log = run.world_log
+    world = run.world("--timeout", "1", "--speed", "4")
+    others = run.others()
     try:
         wait_for(world_log, "joined", 3)
         time.sleep(1.5)  # let the run go a few simulated seconds past the first periodic broadcast
@@ -50,7 +74,7 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
         others[0].wait()
         wait_for(world_log, "medium/medium lost")
         time.sleep(2.0)  # messages sent while no medium runs
-        others.append(start(medium_args, tmp_path / "medium-2.log"))
+        others.append(run.service("medium", "medium-2"))
         assert world.wait(120) == 0
         assert all(p.wait(30) == 0 for p in others[1:])
     finally:
@@ -106,14 +130,10 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
     no_orphans.append(run_id)
     reference = utsim(["run", str(BASIC), "--out", str(tmp_path / "ref"), "--run-id", rid("garbage-ref")])
     assert reference.returncode == 0, reference.stderr
-    world_ep = loopback_endpoint(free_port())
-    world_log = tmp_path / "world.log"
-    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--expect", "agents",
-                   "--expect", "medium", "--expect", "recorder", "--timeout", "10"], world_log)
-    others = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
-              start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
-              start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
-                    tmp_path / "recorder.log")]
+    run = ByHand(tmp_path, run_id)
+    world_ep, world_log = run.world_ep, run.world_log
+    world = run.world("--timeout", "10")
+    others = run.others()
     keys = Keys(run_id)
     targets = [keys.state, keys.events, keys.end, keys.step("agents", "agents"), keys.step("medium", "medium"),
                keys.step("recorder", "recorder"), keys.deliveries("medium", "agents"), keys.step("agents", "rogue")]
@@ -146,24 +166,17 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
 def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("agents-restart")
     no_orphans.append(run_id)
-    world_ep = loopback_endpoint(free_port())
-    world_log = tmp_path / "world.log"
-    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "2",
-                   "--expect", "agents:2", "--expect", "medium", "--expect", "recorder"], world_log)
-    host_b = ["agents", "--run-id", run_id, "--name", "agents-b", "--share", "1/2", "--connect", world_ep]
-    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
-             start(["agents", "--run-id", run_id, "--name", "agents-a", "--share", "0/2", "--connect", world_ep],
-                   tmp_path / "agents-a.log"),
-             start(host_b, tmp_path / "agents-b1.log"),
-             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
-                   tmp_path / "recorder.log")]
+    run = ByHand(tmp_path, run_id)
+    world_log = run.world_log
+    world = run.world("--timeout", "1", "--speed", "2", expect_hosts=2)
+    procs = run.others(hosts=2)  # medium, agents-a, agents-b, recorder
     try:
         wait_for(world_log, "joined", 4)
         time.sleep(2.0)  # agents-b flies UAV 2 for a few simulated seconds
         procs[2].send_signal(signal.SIGKILL)
         procs[2].wait()
         wait_for(world_log, "agents/agents-b lost")
-        procs.append(start(host_b, tmp_path / "agents-b2.log"))
+        procs.append(run.host(1, 2, log="agents-b2"))
         wait_for(world_log, "re-attached")
         assert world.wait(120) == 0
         assert all(p.wait(30) == 0 for i, p in enumerate(procs) if i != 2)
@@ -184,17 +197,10 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
 def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("realtime-silent")
     no_orphans.append(run_id)
-    world_ep = loopback_endpoint(free_port())
-    world_log = tmp_path / "world.log"
-    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1", "--speed", "2",
-                   "--until", "12", "--expect", "agents:2", "--expect", "medium", "--expect", "recorder"], world_log)
-    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
-             start(["agents", "--run-id", run_id, "--name", "agents-a", "--share", "0/2", "--connect", world_ep],
-                   tmp_path / "agents-a.log"),
-             start(["agents", "--run-id", run_id, "--name", "agents-b", "--share", "1/2", "--connect", world_ep],
-                   tmp_path / "agents-b.log"),
-             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
-                   tmp_path / "recorder.log")]
+    run = ByHand(tmp_path, run_id)
+    world_log = run.world_log
+    world = run.world("--timeout", "1", "--speed", "2", "--until", "12", expect_hosts=2)
+    procs = run.others(hosts=2)  # medium, agents-a, agents-b, recorder
     try:
         wait_for(world_log, "joined", 4)
         procs[2].send_signal(signal.SIGSTOP)  # hung, not dead: its liveliness token outlives the timeout
@@ -216,14 +222,10 @@ def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finishe
                                                                                  no_orphans: list[str]) -> None:
     run_id = rid("world-killed")
     no_orphans.append(run_id)
-    world_ep = loopback_endpoint(free_port())
-    world_log = tmp_path / "world.log"
-    world = start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--speed", "1",
-                   "--expect", "agents", "--expect", "medium", "--expect", "recorder"], world_log)
-    procs = [start(["medium", "--run-id", run_id, "--connect", world_ep], tmp_path / "medium.log"),
-             start(["agents", "--run-id", run_id, "--connect", world_ep], tmp_path / "agents.log"),
-             start(["recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"), "--connect", world_ep],
-                   tmp_path / "recorder.log")]
+    run = ByHand(tmp_path, run_id)
+    world_log = run.world_log
+    world = run.world("--speed", "1")
+    procs = run.others()
     try:
         wait_for(world_log, "joined", 3)
         time.sleep(2.0)  # a couple of simulated seconds

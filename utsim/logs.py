@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from utsim.errors import UtsimError
-from utsim.messages import COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, StateFrame
+from utsim.messages import COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, MessageKind, StateFrame
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 
@@ -244,9 +244,9 @@ def derive(path: str | os.PathLike[str]) -> Logs:
 def _detail(kind: str, m: Any) -> str:
     """A message's type, id and, when it has one, its text (request, reason, advisory)."""
     text = f"{kind} msg_id={m.msg_id}"
-    if m.kind in (3, 4):  # request, ack
+    if m.kind in (MessageKind.MESSAGE_REQUEST, MessageKind.MESSAGE_ACK):
         text += f" request_id={m.request_id}"
-    if m.kind == 4:
+    if m.kind == MessageKind.MESSAGE_ACK:
         text += " accepted" if m.accepted else " refused"
     return f"{text}: {m.text}" if m.text else text
 

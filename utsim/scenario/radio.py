@@ -8,7 +8,6 @@ what its type cannot do), so a scenario may script a request that will be refuse
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 from lxml import etree
@@ -45,15 +44,6 @@ def message_rules(reader: Reader, el: etree._Element | None) -> MessageRules:
         request_retries=int(reader.optional_number(el, "requestRetries", d.request_retries)))
 
 
-def _number(reader: Reader, el: etree._Element, attribute: str) -> float:
-    """A finite number from an attribute the schema has typed already (it admits INF and NaN)."""
-    raw = el.get(attribute, "0")
-    value = float(raw)
-    if not math.isfinite(value):
-        raise reader.error(el, f"<{local(el)} {attribute}=...>: expected a finite number, got {raw!r}")
-    return value
-
-
 def _uav_id(reader: Reader, el: etree._Element, name: str, uav_ids: Mapping[str, int]) -> int:
     uav = uav_ids.get(name)
     if uav is None:
@@ -69,7 +59,7 @@ def script(reader: Reader, el: etree._Element, uav_ids: Mapping[str, int]) -> tu
     items = []
     for item in children(node):
         text = (item.text or "").strip()
-        time_s = _number(reader, item, "time")
+        time_s = reader.attribute_number(item, "time")
         if local(item) == "request":
             request_action(text, reader.path, item.sourceline)
             target = _uav_id(reader, item, (item.get("to") or "").strip(), uav_ids)
@@ -91,6 +81,6 @@ def malfunctions(reader: Reader, env: etree._Element | None, uav_ids: Mapping[st
         name = el.get("uav")
         uav = _uav_id(reader, el, name.strip(), uav_ids) if name is not None else 0
         out.append(Malfunction((el.text or "").strip(), el.get("response", "land"), reader.source(el), uav,
-                               _number(reader, el, "time") if at is not None else None,
-                               _number(reader, el, "ratePerHour") if rate is not None else 0.0))
+                               reader.attribute_number(el, "time") if at is not None else None,
+                               reader.attribute_number(el, "ratePerHour") if rate is not None else 0.0))
     return tuple(out)

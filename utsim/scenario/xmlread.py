@@ -70,7 +70,13 @@ class Reader:
         return (node.text or "").strip()
 
     def number(self, el: etree._Element, what: str) -> float:
-        raw = (el.text or "").strip()
+        return self._finite((el.text or "").strip(), el, what)
+
+    def attribute_number(self, el: etree._Element, name: str) -> float:
+        """A finite number from attribute `name` (the schema's double types admit INF and NaN)."""
+        return self._finite((el.get(name) or "").strip(), el, f"<{local(el)} {name}=...>")
+
+    def _finite(self, raw: str, el: etree._Element, what: str) -> float:
         try:
             value = float(raw)
         except ValueError:
