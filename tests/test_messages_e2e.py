@@ -94,8 +94,9 @@ def test_status_messages_report_changes_and_not_a_steady_hover(run: Path) -> Non
     status = [m for m in transmissions(run) if m.kind == MessageKind.MESSAGE_STATUS and m.sender == 1]
     reasons = {r for m in status for r in m.text.split(",")}
     assert {"altitude", "direction"} <= reasons
-    waiting = [m for m in status if 20.0 < m.sim_time_ns / 1e9 < 27.0]  # drone 1 holds during `wait 10`
-    assert waiting == []
+    hover = [f.velocity[0] for t, f in decoded(run / "run.mcap", "StateFrame") if 20e9 < t < 27e9]
+    assert np.abs(np.array(hover)).max() < 0.5  # drone 1 holds here, during its `wait 10`
+    assert [m for m in status if 20.0 < m.sim_time_ns / 1e9 < 27.0] == []
 
 
 def test_the_second_scenarios_periodic_messages_rise_hold_at_ten_and_fall(tmp_path: Path) -> None:

@@ -123,9 +123,11 @@ def per_uav(algorithm: PerUavAvoidance) -> Avoidance:
     def run(situation: Situation) -> np.ndarray:
         own = situation.own
         out = np.zeros((own.size, 3))
-        traffic = heard_traffic(situation.received, own.sim_time_ns)
-        for row in np.flatnonzero(own.active):
-            mine = traffic.row == row
+        traffic = heard_traffic(situation.received, own.sim_time_ns)  # rows ascending: each row's one slice
+        rows = np.flatnonzero(own.active)
+        bounds = np.searchsorted(traffic.row, np.stack([rows, rows + 1])).T.tolist()
+        for row, (lo, hi) in zip(rows.tolist(), bounds):
+            mine = slice(lo, hi)
             out[row] = np.asarray(algorithm(UavSituation(
                 int(own.ids[row]), own.position[row], own.velocity[row], float(own.radius_m[row]),
                 situation.goal[row], situation.desired_velocity[row], situation.sensed.of_row(int(row)),
