@@ -123,7 +123,8 @@ class SensorModel:
         reach = float(ranges.max())
         if reach <= 0:
             return Sensed.empty()
-        pairs = cKDTree(position, **FAST_TREE).sparse_distance_matrix(cKDTree(target_position, **FAST_TREE), reach, output_type="ndarray")
+        pairs = cKDTree(position, **FAST_TREE).sparse_distance_matrix(
+            cKDTree(target_position, **FAST_TREE), reach, output_type="ndarray")
         row, target = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
         order = np.lexsort((target, row))
         row, target = row[order], target[order]
