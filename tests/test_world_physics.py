@@ -9,6 +9,7 @@ from utsim.scenario.model import GRAVITY_MPS2, Weather
 from world import collisions, dynamics
 from world.fleet import Fleet
 from world.moving import Movers
+from world.neighbours import NeighbourList
 from world.scene import Scene
 from world.sensing import Sensing
 from world.weather import Wind
@@ -243,3 +244,25 @@ def test_commanded_thrust_is_cut_to_what_the_type_can_give() -> None:
                      np.full(2, POWERED, np.uint32), np.ones(2, np.float32))
     np.testing.assert_allclose(f.force[0], (0, 0, 30.0))
     np.testing.assert_allclose(f.force[1], (0, 10.0, 20.0))
+
+
+def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> None:
+    """Kept candidates, measured each tick, equal an N x N search while UAVs wander, land and take off."""
+    rng = np.random.default_rng(7)
+    n, radius, skin = 60, 12.0, 3.0
+    position = rng.uniform(0, 80, (n, 3))
+    velocity = rng.normal(0, 4, (n, 3))
+    near = NeighbourList(radius, skin)
+    for tick in range(300):
+        position += velocity * 0.02
+        velocity += rng.normal(0, 0.5, (n, 3))
+        if tick == 150:
+            position[3] = position[40] + 1.0  # a jump far beyond the skin
+        rows = np.flatnonzero(rng.random(n) < 0.9)
+        got = near.pairs(position, rows)
+        d = np.linalg.norm(position[:, None] - position[None], axis=2)
+        a, b = np.nonzero(np.triu(d <= radius, 1))
+        keep = np.isin(a, rows) & np.isin(b, rows)
+        assert list(zip(got.a.tolist(), got.b.tolist())) == list(zip(a[keep].tolist(), b[keep].tolist()))
+        np.testing.assert_allclose(got.distance_m, d[a[keep], b[keep]])
+    assert 1 < near.queries < 150  # candidates were reused, and renewed as UAVs moved

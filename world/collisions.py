@@ -43,7 +43,7 @@ def detect(scene: Scene, names: tuple[str, ...], radius_m: np.ndarray, start: np
         found.append(Collision(int(row), "ground"))
     if rows.size > 1:
         reach = 2.0 * float(radius_m[rows].max())
-        a, b, d = (neighbours or Neighbours(end, rows, reach)).within(reach)
+        a, b, d = (neighbours or Neighbours.query(end, rows, reach)).within(reach)
         close = d < radius_m[a] + radius_m[b]
         for i, j in zip(a[close], b[close]):
             found.append(Collision(int(i), names[int(j)]))

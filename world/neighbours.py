@@ -1,4 +1,11 @@
-"""Pairs of UAVs near each other, found once per tick and shared by collisions and sensing."""
+"""Pairs of UAVs near each other, found once per tick and shared by collisions and sensing.
+
+The pairs come from a neighbour list (a Verlet list, as molecular dynamics keeps one):
+one k-d tree query finds every pair within the radius plus a skin, and later ticks only
+measure those candidates, until some UAV has moved more than half the skin since the
+query. No pair can close the skin in between, so the pairs of every tick are exactly
+those a fresh query would find.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +14,20 @@ from scipy.spatial import cKDTree
 
 from utsim.spatial import FAST_TREE
 
+_NO_PAIRS = np.zeros(0, np.int64)
+
 
 class Neighbours:
-    """All pairs of `rows` closer than `radius_m` at `position`, from one k-d tree query.
+    """The pairs (a, b), a < b, of a tick's rows closer than `radius_m`, and their distances."""
 
-    Callers that need a smaller radius filter these pairs (`within`), so a tick builds one
-    tree and runs one query whatever asks.
-    """
+    def __init__(self, a: np.ndarray, b: np.ndarray, distance_m: np.ndarray, radius_m: float) -> None:
+        self.a, self.b, self.distance_m, self.radius_m = a, b, distance_m, radius_m
 
-    def __init__(self, position: np.ndarray, rows: np.ndarray, radius_m: float) -> None:
-        self.radius_m = radius_m
-        if rows.size > 1 and radius_m > 0:
-            pairs = cKDTree(position[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")
-        else:
-            pairs = np.zeros((0, 2), dtype=np.int64)
-        self.a = rows[pairs[:, 0]] if pairs.size else np.zeros(0, np.int64)
-        self.b = rows[pairs[:, 1]] if pairs.size else np.zeros(0, np.int64)
-        self.distance_m = np.linalg.norm(position[self.a] - position[self.b], axis=1) if pairs.size else np.zeros(0)
+    @classmethod
+    def query(cls, position: np.ndarray, rows: np.ndarray, radius_m: float) -> Neighbours:
+        """All pairs of `rows` closer than `radius_m` at `position` ((N, 3) metres), from one k-d tree query."""
+        a, b = _pairs(position, rows, radius_m)
+        return cls(a, b, _distance(position, a, b), radius_m)
 
     def within(self, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a rows, b rows, distances) of the pairs closer than `radius_m` (at most the query radius)."""
@@ -31,3 +35,64 @@ class Neighbours:
             raise ValueError(f"asked for pairs within {radius_m} m of a {self.radius_m} m query")
         close = self.distance_m <= radius_m
         return self.a[close], self.b[close], self.distance_m[close]
+
+
+class NeighbourList:
+    """The tick's `Neighbours` within `radius_m`, from candidates kept across ticks.
+
+    `skin_m`: how much farther than the radius the candidates reach. A wider skin means
+    fewer queries and more candidates to measure each tick.
+    """
+
+    def __init__(self, radius_m: float, skin_m: float) -> None:
+        if skin_m <= 0:
+            raise ValueError(f"neighbour list skin must be positive, got {skin_m} m")
+        self.radius_m = radius_m
+        self.skin_m = skin_m
+        self.queries = 0
+        """k-d tree queries made so far."""
+        self._at: np.ndarray | None = None
+        """(N, 3) positions when the candidates were found."""
+        self._a = self._b = _NO_PAIRS
+
+    def pairs(self, position: np.ndarray, rows: np.ndarray) -> Neighbours:
+        """The pairs of `rows` closer than `radius_m` at `position` ((N, 3) metres)."""
+        if rows.size < 2 or self.radius_m <= 0:
+            return Neighbours(_NO_PAIRS, _NO_PAIRS, np.zeros(0), self.radius_m)
+        if self._stale(position):
+            self._at = position.copy()
+            self._a, self._b = _pairs(position, np.arange(len(position)), self.radius_m + self.skin_m)
+            self.queries += 1
+        member = np.zeros(len(position), bool)
+        member[rows] = True
+        both = member[self._a] & member[self._b]
+        a, b = self._a[both], self._b[both]
+        d = _distance(position, a, b)
+        close = d <= self.radius_m
+        return Neighbours(a[close], b[close], d[close], self.radius_m)
+
+    def _stale(self, position: np.ndarray) -> bool:
+        if self._at is None or self._at.shape != position.shape:
+            return True
+        moved_sq = np.einsum("ij,ij->i", position - self._at, position - self._at)
+        return bool(moved_sq.max() > (0.5 * self.skin_m) ** 2)
+
+
+def _pairs(position: np.ndarray, rows: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (a, b), a < b, of the pairs of `rows` within `radius_m`, ordered by (a, b)."""
+    if rows.size < 2 or radius_m <= 0:
+        return _NO_PAIRS, _NO_PAIRS
+    pairs = cKDTree(position[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")
+    if not pairs.size:
+        return _NO_PAIRS, _NO_PAIRS
+    a, b = rows[pairs[:, 0]], rows[pairs[:, 1]]
+    a, b = np.minimum(a, b), np.maximum(a, b)
+    order = np.lexsort((b, a))
+    return a[order], b[order]
+
+
+def _distance(position: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    if not a.size:
+        return np.zeros(0)
+    diff = position[a] - position[b]
+    return np.sqrt(np.einsum("ij,ij->i", diff, diff))

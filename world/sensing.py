@@ -56,7 +56,7 @@ class Sensing:
         dists: list[np.ndarray] = []
         if rows.size > 1 and self.range_m.size:
             reach = float(self.range_m[rows].max())
-            a, b, d = (neighbours or Neighbours(position, rows, reach)).within(reach)
+            a, b, d = (neighbours or Neighbours.query(position, rows, reach)).within(reach)
             if a.size:
                 for obs, tgt in ((a, b), (b, a)):
                     seen = d <= self.range_m[obs]
@@ -71,12 +71,11 @@ class Sensing:
         distance = np.concatenate(dists) if dists else np.zeros(0)
         order = np.argsort(now, kind="stable")
         now, distance = now[order], distance[order]
-        entered = np.setdiff1d(now, self.sensed, assume_unique=True)
-        left = np.setdiff1d(self.sensed, now, assume_unique=True)
-        changes = [Change(int(c // self._width), self._target_name(int(c % self._width)),
-                          float(distance[np.searchsorted(now, c)]), True) for c in entered]
-        changes += [Change(int(c // self._width), self._target_name(int(c % self._width)), 0.0, False)
-                    for c in left]
+        new = ~_member(now, self.sensed)
+        left = self.sensed[~_member(self.sensed, now)]
+        changes = [Change(c // self._width, self._target_name(c % self._width), d, True)
+                   for c, d in zip(now[new].tolist(), distance[new].tolist())]
+        changes += [Change(c // self._width, self._target_name(c % self._width), 0.0, False) for c in left.tolist()]
         self.sensed = now
         return sorted(changes, key=lambda c: (c.row, not c.entered, c.other))
 
@@ -84,3 +83,11 @@ class Sensing:
         """Names of what UAV `row` senses now."""
         lo, hi = np.searchsorted(self.sensed, [row * self._width, (row + 1) * self._width])
         return [self._target_name(int(c % self._width)) for c in self.sensed[lo:hi]]
+
+
+def _member(values: np.ndarray, sorted_set: np.ndarray) -> np.ndarray:
+    """(len(values),) bool: whether each value is in `sorted_set` (ascending)."""
+    if not sorted_set.size:
+        return np.zeros(values.size, bool)
+    at = np.minimum(np.searchsorted(sorted_set, values), sorted_set.size - 1)
+    return sorted_set[at] == values

@@ -30,13 +30,16 @@ from world import collisions, dynamics
 from world.events import status_events
 from world.fleet import Fleet
 from world.moving import Movers
-from world.neighbours import Neighbours
+from world.neighbours import NeighbourList
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
 from world.sensing import Sensing
 
 log = logging.getLogger(__name__)
+
+NEIGHBOUR_SKIN_S = 0.2
+"""The neighbour list's skin, in seconds of flight at the fastest UAV type's top speed."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,11 @@ class World:
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
                                self.scene)
+        f = self.fleet
+        reach = max(self.sensing.reach_m, 2.0 * float(f.radius_m.max()) if f.size else 0.0)
+        top_speed = max((u.type.max_speed_mps for u in self.scenario.uavs), default=0.0)
+        self.neighbours = NeighbourList(reach, max(NEIGHBOUR_SKIN_S * top_speed, 1.0))
+        """Pairs for collisions and sensing; the skin is what the fastest type flies in NEIGHBOUR_SKIN_S."""
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -259,8 +267,7 @@ class World:
         with self.timer.stage("physics"):
             impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
         with self.timer.stage("neighbours"):
-            reach = max(self.sensing.reach_m, 2.0 * float(f.radius_m.max()) if f.size else 0.0)
-            near = Neighbours(f.position, np.flatnonzero(moving), reach)
+            near = self.neighbours.pairs(f.position, np.flatnonzero(moving))
         with self.timer.stage("collisions"):
             hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, near)
         for hit in hits:
@@ -274,7 +281,8 @@ class World:
         with self.timer.stage("sensing"):
             flying = f.flying
             same = np.array_equal(flying, moving)  # nobody collided this tick: the pairs still hold
-            changes = self.sensing.update(f.position, flying, near if same else None)
+            changes = self.sensing.update(f.position, flying,
+                                          near if same else self.neighbours.pairs(f.position, np.flatnonzero(flying)))
         for change in changes:
             if change.entered:
                 self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
