@@ -101,7 +101,8 @@ class Autopilots:
         self.missions = Missions(self.handler)
         self.controller = VelocityController(fleet, gains.control)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
-        self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count)
+        self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count, keeps_traffic=False)
+        """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (attach_avoidance)."""
         self.never_done = np.zeros(fleet.size, dtype=bool)
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.emergencies: list[tuple[int, str]] = []
@@ -186,13 +187,22 @@ class Autopilots:
                 out += source.drain_events()
         return out
 
+    def attach_avoidance(self, runner: AvoidanceRunner) -> None:
+        """Correct the desired velocities with `runner`, which reads the traffic each UAV heard."""
+        self.avoidance = runner
+        self.received.keeps_traffic = True
+
     def receive(self, batch: messages.DeliveryBatch) -> None:
         """Take in messages the medium delivered to this host's UAVs (and sites)."""
         if batch.receivers.size == 0:
             return
-        columns = Heard.of(batch.messages)  # the one per-message pass over the batch
+        if self.received.keeps_traffic:
+            columns = Heard.of(batch.messages)  # the one per-message pass over the batch
+            kinds = columns.kind
+        else:
+            columns, kinds = None, np.array([m.kind for m in batch.messages], dtype=np.uint32)
         self.received.add(batch, columns)
-        kind = columns.kind[batch.message_index]  # (D,) per delivery
+        kind = kinds[batch.message_index]  # (D,) per delivery
         if self.sites is not None:
             self.sites.receive(batch, kind)
         asked = np.flatnonzero(kind == MESSAGE_REQUEST)

@@ -7,11 +7,13 @@ import threading
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from agents.deliveries import Deliveries, media_of
 from agents.received import ReceivedTable
 from agents.rows import FrameRows
 from utsim import messages
+from utsim.errors import UtsimError
 
 AGENTS_DIR = Path(__file__).resolve().parents[1] / "agents"
 
@@ -121,3 +123,29 @@ def test_senders_not_heard_for_longer_than_the_keep_time_are_dropped() -> None:
     table.add(batch(2000, [(1, 0)], [message(8, 2, 40.0)]))  # sender 7 last heard 39 s ago
     assert table.heard_by(1).sender.tolist() == [8]
     assert table.count(1) == 3  # what was received is still counted
+
+
+def test_a_table_read_only_at_the_end_holds_what_one_read_after_every_batch_holds() -> None:
+    """Batches wait unmerged until a read; merging them late must equal merging each as it came."""
+    rng = np.random.default_rng(3)
+    ids = np.arange(1, 21, dtype=np.uint32)
+    eager, lazy = ReceivedTable(ids), ReceivedTable(ids)
+    for tick in range(1, 200):
+        msgs = [message(int(s), tick * 10 + k, float(rng.integers(max(tick - 5, 0), tick + 1)) * 0.1, x=float(k))
+                for k, s in enumerate(rng.integers(1, 30, 6))]  # send times out of order, across batches
+        b = batch(tick, [(int(r), int(i)) for r, i in zip(rng.integers(1, 22, 15), rng.integers(0, 6, 15))], msgs)
+        eager.add(b)
+        lazy.add(b)
+        _ = eager.keys  # a read merges the waiting batches at once
+    assert eager.keys.tolist() == lazy.keys.tolist()
+    for name in eager.last.__dataclass_fields__:
+        assert getattr(eager.last, name).tolist() == getattr(lazy.last, name).tolist(), name
+    assert eager.counts.tolist() == lazy.counts.tolist()
+
+
+def test_a_counting_table_counts_and_refuses_to_be_read_as_traffic() -> None:
+    table = ReceivedTable(np.array([1, 2], dtype=np.uint32), keeps_traffic=False)
+    table.add(batch(5, [(1, 0), (2, 0), (2, 0)], [message(7, 1, 0.1)]))
+    assert table.counts.tolist() == [1, 2]
+    with pytest.raises(UtsimError, match="keeps no traffic"):
+        table.heard_by(2)

@@ -26,7 +26,7 @@ from test_agents_autopilot import PointMassWorld, uav
 from test_wire import frame
 from utsim.errors import UtsimError
 from utsim.messages import (AgentStep, DeliveryBatch, Event, EventBatch, JoinReply, JoinRequest, MediumStep,
-                            RecorderStep, RunEnd, StateFrame, UavMessage, Vec3, parse)
+                            RecorderStep, RunEnd, StateFrame, Transmissions, UavMessage, Vec3, parse)
 from utsim.proto import utsim_pb2 as pb
 from utsim.scenario import loads
 
@@ -133,6 +133,7 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
         "AgentStep-no-transmissions": (lambda b: AgentStep.decode(b, transmissions=False), step.encode()),
         "MediumStep": (MediumStep.decode, medium.encode()),
         "DeliveryBatch": (DeliveryBatch.decode, batch.encode()),
+        "Transmissions": (Transmissions.decode, Transmissions.of([msg, UavMessage(sender=4, text="status")]).encode()),
     }
     for name, message in small.items():
         out[name] = ((lambda b, t=type(message): parse(t, b)), message.SerializeToString())

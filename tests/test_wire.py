@@ -5,7 +5,7 @@ import pytest
 
 from utsim import wire
 from utsim.errors import WireError
-from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage, Vec3
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions, UavMessage, Vec3
 from utsim.proto import utsim_pb2 as pb
 
 
@@ -55,10 +55,50 @@ def test_agent_step_with_transmissions() -> None:
                      battery=np.array([0.5, 1.0], np.float32), transmissions=[msg])
     parsed = pb.AgentStep()
     parsed.ParseFromString(step.encode())
-    assert parsed.host == "h" and parsed.transmissions[0] == msg
+    assert parsed.host == "h" and list(parsed.sent.msg_id) == [msg.msg_id] and list(parsed.sent.position) == [1, 2, 3]
     back = AgentStep.decode(step.encode())
     assert back.transmissions == [msg] and back.flags.tolist() == [1, 17]
     np.testing.assert_array_equal(back.force, step.force)
+
+
+def test_transmissions_are_columns_that_the_generated_class_reads_message_by_message() -> None:
+    msgs = [UavMessage(msg_id=(2 << 32) | 7, kind=pb.MESSAGE_STATUS, sender=2, tick=4, sim_time_ns=80_000_000,
+                       position=Vec3(x=1.5, y=-2, z=30), direction=Vec3(x=0, y=1, z=0), speed_mps=5, priority=3,
+                       battery=0.75, text="altitude"),
+            UavMessage(msg_id=(9 << 32) | 1, kind=pb.MESSAGE_ACK, sender=9, receiver=2, request_id=(2 << 32) | 5,
+                       accepted=True),
+            UavMessage(msg_id=(2 << 32) | 8, kind=pb.MESSAGE_REQUEST, sender=2, receiver=9, attempt=2,
+                       text="setAltitude 40")]
+    columns = Transmissions.of(msgs)
+    assert columns.sender.tolist() == [2, 9, 2] and columns.position.shape == (3, 3) and len(columns) == 3
+    parsed = pb.Transmissions()
+    parsed.ParseFromString(columns.encode())
+    assert list(parsed.text) == ["altitude", "setAltitude 40"] and list(parsed.text_of) == [0, 2]
+    assert list(parsed.accepted) == [False, True, False] and list(parsed.attempt) == [0, 0, 2]
+    assert Transmissions.decode(columns.encode()) == msgs
+    assert list(columns.take(np.array([2, 0]))) == [msgs[2], msgs[0]]
+
+
+def test_steps_and_batches_of_older_recordings_still_read() -> None:
+    """Before field 9 (AgentStep) and field 6 (DeliveryBatch), messages travelled as UavMessage records."""
+    msg = UavMessage(msg_id=(4 << 32) | 1, kind=pb.MESSAGE_PERIODIC, sender=4, text="old")
+    old_step = pb.AgentStep(tick=3, host="h", ids=[4], force=[0, 0, 1], flags=[1], battery=[1.0], transmissions=[msg])
+    assert AgentStep.decode(old_step.SerializeToString()).transmissions == [msg]
+    old_batch = pb.DeliveryBatch(tick=3, host="h", receivers=[5], message_index=[0], messages=[msg])
+    assert DeliveryBatch.decode(old_batch.SerializeToString()).messages == [msg]
+
+
+@pytest.mark.parametrize("garbage", [
+    pb.Transmissions(msg_id=[1, 2], sender=[1]),                       # a column shorter than the messages
+    pb.Transmissions(msg_id=[1], position=[0, 0]),                      # a vector column of the wrong size
+    pb.Transmissions(msg_id=[1], battery=[float("nan")]),               # not a number
+    pb.Transmissions(msg_id=[1, 2], text=["a"], text_of=[5]),           # a text for a message that is not there
+    pb.Transmissions(msg_id=[1, 2], text=["a", "b"], text_of=[1, 1]),   # two texts for one message
+    pb.Transmissions(msg_id=[1], text=["a", "b"], text_of=[0]),         # more texts than indexes
+])
+def test_malformed_transmissions_raise_wire_error(garbage: pb.Transmissions) -> None:
+    with pytest.raises(WireError):
+        Transmissions.decode(garbage.SerializeToString())
 
 
 def test_medium_step_and_delivery_batch_round_trip() -> None:

@@ -8,6 +8,7 @@ the protobuf wire format of ``proto/utsim.proto``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -81,6 +82,168 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
     return values
 
 
+_U64, _U32, _F32 = np.uint64, np.uint32, np.float32
+_TX_COLUMNS = {  # name: (field number, dtype, values per message)
+    "msg_id": (1, _U64, 1), "kind": (2, _U32, 1), "sender": (3, _U32, 1), "receiver": (4, _U32, 1),
+    "tick": (5, _U64, 1), "sim_time_ns": (6, _U64, 1), "position": (7, _F32, 3), "direction": (8, _F32, 3),
+    "speed_mps": (9, _F32, 1), "priority": (10, _U32, 1), "battery": (11, _F32, 1),
+    "request_id": (13, _U64, 1), "attempt": (14, _U32, 1), "accepted": (15, _U32, 1),
+}
+_TX_TEXT, _TX_TEXT_OF = 12, 16
+
+
+@dataclass(eq=False)
+class Transmissions:
+    """Messages as columns, row k of every column being message k: UavMessage in struct-of-arrays form.
+
+    This is what AgentStep and DeliveryBatch carry, so a tick's messages are built, routed
+    and read with numpy, not one protobuf record each. Iterating (or indexing by an int)
+    gives UavMessage records, for the few places that handle messages one by one.
+    """
+
+    msg_id: np.ndarray       # (K,) uint64 sender << 32 | sequence
+    kind: np.ndarray         # (K,) uint32 MessageKind
+    sender: np.ndarray       # (K,) uint32
+    receiver: np.ndarray     # (K,) uint32, 0: broadcast
+    tick: np.ndarray         # (K,) uint64 tick sent in
+    sim_time_ns: np.ndarray  # (K,) uint64
+    position: np.ndarray     # (K, 3) float32 metres, the sender's, world frame
+    direction: np.ndarray    # (K, 3) float32 unit vector, zero when hovering
+    speed_mps: np.ndarray    # (K,) float32
+    priority: np.ndarray     # (K,) uint32
+    battery: np.ndarray      # (K,) float32 charge 0..1
+    request_id: np.ndarray   # (K,) uint64 (requests and acks)
+    attempt: np.ndarray      # (K,) uint32 (requests)
+    accepted: np.ndarray     # (K,) uint32 0/1 (acks)
+    text: np.ndarray         # (K,) object: str, "" for none
+
+    @classmethod
+    def empty(cls) -> Transmissions:
+        return cls.columns(0)
+
+    @classmethod
+    def columns(cls, k: int, **given: np.ndarray) -> Transmissions:
+        """K messages from the `given` columns; the others are zero (text: empty)."""
+        cols = {}
+        for name, (_, dtype, width) in _TX_COLUMNS.items():
+            value = given.pop(name, None)
+            shape = (k, 3) if width == 3 else (k,)
+            cols[name] = np.zeros(shape, dtype) if value is None else np.asarray(value, dtype).reshape(shape)
+        text = given.pop("text", None)
+        if given:
+            raise TypeError(f"Transmissions has no column {sorted(given)[0]!r}")
+        cols["text"] = np.full(k, "", dtype=object) if text is None else np.asarray(text, dtype=object).reshape(k)
+        return cls(**cols)
+
+    @classmethod
+    def of(cls, msgs: Iterable[pb.UavMessage]) -> Transmissions:
+        """Columns of UavMessage records, in their order."""
+        msgs = list(msgs)
+        cols: dict[str, object] = {name: [getattr(m, name) for m in msgs] for name in _TX_COLUMNS
+                                   if name not in ("position", "direction")}
+        for name in ("position", "direction"):
+            cols[name] = [(getattr(m, name).x, getattr(m, name).y, getattr(m, name).z) for m in msgs]
+        cols["text"] = [m.text for m in msgs]
+        return cls.columns(len(msgs), **cols)  # type: ignore[arg-type]
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[Transmissions]) -> Transmissions:
+        parts = [p for p in parts if len(p)]
+        if len(parts) == 1:
+            return parts[0]
+        if not parts:
+            return cls.empty()
+        return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
+
+    def __len__(self) -> int:
+        return int(self.msg_id.size)
+
+    def take(self, index: np.ndarray) -> Transmissions:
+        """The messages at `index` (int positions or a (K,) bool mask), in that order."""
+        return Transmissions(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
+
+    def __getitem__(self, k: int) -> pb.UavMessage:
+        p, d = self.position[k], self.direction[k]
+        return pb.UavMessage(msg_id=int(self.msg_id[k]), kind=int(self.kind[k]), sender=int(self.sender[k]),  # type: ignore[arg-type]
+                             receiver=int(self.receiver[k]), tick=int(self.tick[k]),
+                             sim_time_ns=int(self.sim_time_ns[k]),
+                             position=pb.Vec3(x=float(p[0]), y=float(p[1]), z=float(p[2])) if p.any() else None,
+                             direction=pb.Vec3(x=float(d[0]), y=float(d[1]), z=float(d[2])) if d.any() else None,
+                             speed_mps=float(self.speed_mps[k]), priority=int(self.priority[k]),
+                             battery=float(self.battery[k]), text=str(self.text[k]),
+                             request_id=int(self.request_id[k]), attempt=int(self.attempt[k]),
+                             accepted=bool(self.accepted[k]))
+
+    def __iter__(self) -> Iterator[pb.UavMessage]:
+        return (self[k] for k in range(len(self)))
+
+    def __eq__(self, other: object) -> bool:
+        """Equal to columns, or to a list of UavMessage records, holding the same messages in the same order."""
+        if isinstance(other, list | tuple):
+            other = Transmissions.of(other)
+        if not isinstance(other, Transmissions):
+            return NotImplemented
+        return len(self) == len(other) and all(np.array_equal(getattr(self, name), getattr(other, name))
+                                               for name in self.__dataclass_fields__)
+
+    def encode(self) -> bytes:
+        """The Transmissions protobuf message; all-zero columns are left out (they read back as zeros)."""
+        out = []
+        for name, (num, _, width) in _TX_COLUMNS.items():
+            col = getattr(self, name)
+            if not col.any():
+                continue
+            out.append(wire.packed_float(num, col) if col.dtype == _F32 else wire.packed_uint(num, col))
+        if len(self):
+            has_text = np.flatnonzero(self.text != "")
+            if has_text.size:
+                out.append(wire.repeated_strings(_TX_TEXT, self.text[has_text].tolist()))
+                out.append(wire.packed_uint(_TX_TEXT_OF, has_text))
+        return b"".join(out)
+
+    @classmethod
+    def decode(cls, data: bytes | memoryview) -> Transmissions:
+        numbers = {num: (name, dtype) for name, (num, dtype, _) in _TX_COLUMNS.items()}
+        raw: dict[str, np.ndarray] = {}
+        texts: list[str] = []
+        text_of = np.zeros(0, np.uint64)
+        for num, _, value in wire.fields(data):
+            if num in numbers:
+                name, dtype = numbers[num]
+                raw[name] = wire.as_floats(value) if dtype == _F32 else wire.as_uints(value)
+            elif num == _TX_TEXT:
+                texts.append(wire.as_str(value))
+            elif num == _TX_TEXT_OF:
+                text_of = wire.as_uints(value)
+        k = raw["msg_id"].size if "msg_id" in raw else 0
+        cols: dict[str, np.ndarray] = {}
+        for name, (_, dtype, width) in _TX_COLUMNS.items():
+            value = raw.get(name)
+            if value is None:
+                continue
+            if value.size != width * k:
+                raise WireError(f"Transmissions column {name} has {value.size} values for {k} messages")
+            if dtype == _F32:
+                _finite(value, f"Transmissions column {name}")
+            elif dtype == _U32 and value.size and int(value.max()) > 0xFFFFFFFF:
+                raise WireError(f"Transmissions column {name} holds a value beyond 32 bits")
+            cols[name] = value
+        if len(texts) != text_of.size:
+            raise WireError(f"Transmissions has {len(texts)} texts for {text_of.size} text indexes")
+        if text_of.size and (int(text_of.max()) >= k or (np.diff(text_of.astype(np.int64)) <= 0).any()):
+            raise WireError("Transmissions text indexes are not ascending message indexes")
+        text = None
+        if texts:
+            text = np.full(k, "", dtype=object)
+            text[text_of.astype(np.int64)] = texts
+        return cls.columns(k, text=text, **cols)  # type: ignore[arg-type]
+
+
+def _transmissions(value: object) -> Transmissions:
+    """A field given as UavMessage records (a list) or as columns, as columns."""
+    return value if isinstance(value, Transmissions) else Transmissions.of(value)  # type: ignore[arg-type]
+
+
 @dataclass
 class StateFrame:
     """The world after `tick` physics steps: one row per UAV."""
@@ -146,9 +309,13 @@ class AgentStep:
     force: np.ndarray        # (N, 3) float32 newtons, world frame
     flags: np.ndarray        # (N,) uint32, bits of AGENT_FLAGS
     battery: np.ndarray      # (N,) float32
-    transmissions: list[pb.UavMessage] = field(default_factory=list)
+    transmissions: Transmissions = field(default_factory=Transmissions.empty)
+    """What the host's UAVs and sites transmit this tick (UavMessage records are accepted and made columns)."""
     sites: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
     """(S,) uint32 ids of the radio sites (ground stations, satellites) the host runs."""
+
+    def __post_init__(self) -> None:
+        self.transmissions = _transmissions(self.transmissions)
 
     def encode(self) -> bytes:
         return b"".join((
@@ -158,8 +325,8 @@ class AgentStep:
             wire.packed_float(4, self.force),
             wire.packed_uint(5, self.flags),
             wire.packed_float(6, self.battery),
-            wire.repeated_messages(7, (m.SerializeToString() for m in self.transmissions)),
             wire.packed_uint(8, self.sites),
+            wire.bytes_field(9, self.transmissions.encode()),
         ))
 
     @classmethod
@@ -169,7 +336,8 @@ class AgentStep:
         host = ""
         ids = flags = np.zeros(0, np.uint64)
         force = battery = np.zeros(0, np.float32)
-        tx: list[pb.UavMessage] = []
+        records: list[pb.UavMessage] = []  # field 7, as recordings made before field 9 hold them
+        columns = Transmissions.empty()
         sites = np.zeros(0, np.uint64)
         for num, _, value in wire.fields(data):
             match num:
@@ -181,13 +349,18 @@ class AgentStep:
                 case 6: battery = wire.as_floats(value)
                 case 7:
                     if transmissions:
-                        tx.append(parse(pb.UavMessage, wire.as_bytes(value)))
+                        records.append(parse(pb.UavMessage, wire.as_bytes(value)))
                 case 8: sites = wire.as_uints(value)
+                case 9:
+                    if transmissions:
+                        columns = Transmissions.decode(value)
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
                    _column(flags, n, "flags", np.uint32),
-                   _finite(_column(battery, n, "battery", np.float32), "battery"), tx, sites.astype(np.uint32))
+                   _finite(_column(battery, n, "battery", np.float32), "battery"),
+                   Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns,
+                   sites.astype(np.uint32))
 
 
 @dataclass
@@ -275,7 +448,11 @@ class DeliveryBatch:
     host: str
     receivers: np.ndarray       # (D,) uint32 receiving UAV ids
     message_index: np.ndarray   # (D,) uint32 index into messages
-    messages: list[pb.UavMessage] = field(default_factory=list)
+    messages: Transmissions = field(default_factory=Transmissions.empty)
+    """The messages delivered, each once (UavMessage records are accepted and made columns)."""
+
+    def __post_init__(self) -> None:
+        self.messages = _transmissions(self.messages)
 
     def encode(self) -> bytes:
         return b"".join((
@@ -283,7 +460,7 @@ class DeliveryBatch:
             wire.string_field(2, self.host),
             wire.packed_uint(3, self.receivers),
             wire.packed_uint(4, self.message_index),
-            wire.repeated_messages(5, (m.SerializeToString() for m in self.messages)),
+            wire.bytes_field(6, self.messages.encode()),
         ))
 
     @classmethod
@@ -291,14 +468,17 @@ class DeliveryBatch:
         tick = 0
         host = ""
         receivers = index = np.zeros(0, np.uint64)
-        messages: list[pb.UavMessage] = []
+        records: list[pb.UavMessage] = []  # field 5, as recordings made before field 6 hold them
+        columns = Transmissions.empty()
         for num, _, value in wire.fields(data):
             match num:
                 case 1: tick = wire.as_int(value)
                 case 2: host = wire.as_str(value)
                 case 3: receivers = wire.as_uints(value)
                 case 4: index = wire.as_uints(value)
-                case 5: messages.append(parse(pb.UavMessage, wire.as_bytes(value)))
+                case 5: records.append(parse(pb.UavMessage, wire.as_bytes(value)))
+                case 6: columns = Transmissions.decode(value)
+        messages = Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns
         if receivers.size != index.size:
             raise WireError(f"DeliveryBatch has {receivers.size} receivers but {index.size} message indexes")
         if index.size and int(index.max()) >= len(messages):
