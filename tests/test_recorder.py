@@ -125,7 +125,7 @@ def test_mcap_messages_decode_with_the_schema_stored_in_the_file() -> None:
         if schema.name == "utsim.v1.StateFrame":
             assert list(decoded.ids) == [1, 2, 3] and len(decoded.position) == 9
         if schema.name == "utsim.v1.AgentStep":
-            assert decoded.transmissions[0].text == "hello"
+            assert list(decoded.sent.text) == ["hello"] and list(decoded.sent.text_of) == [0]
     # mcap's own protobuf decoder, as Foxglove-style tools read the file.
     out.seek(0)
     decoded = [(c.topic, m) for _, c, _, m in make_reader(out, decoder_factories=[DecoderFactory()])

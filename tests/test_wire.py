@@ -160,3 +160,10 @@ def test_a_message_field_sent_as_a_huge_varint_is_refused(decoder: object) -> No
 def test_varints_beyond_64_bits_are_wire_errors() -> None:
     with pytest.raises(WireError, match="64 bits"):
         AgentStep.decode(b"\x18" + b"\xff" * 9 + b"\x03")  # field 3 (ids), one unpacked varint of 65 bits
+
+
+def test_a_step_whose_messages_field_is_not_a_message_raises_wire_error() -> None:
+    with pytest.raises(WireError):
+        AgentStep.decode(wire.uint_field(1, 3) + wire.uint_field(9, 5))
+    with pytest.raises(WireError):
+        DeliveryBatch.decode(wire.uint_field(6, 5))

@@ -353,7 +353,7 @@ class AgentStep:
                 case 8: sites = wire.as_uints(value)
                 case 9:
                     if transmissions:
-                        columns = Transmissions.decode(value)
+                        columns = Transmissions.decode(wire.as_view(value))
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
@@ -477,7 +477,7 @@ class DeliveryBatch:
                 case 3: receivers = wire.as_uints(value)
                 case 4: index = wire.as_uints(value)
                 case 5: records.append(parse(pb.UavMessage, wire.as_bytes(value)))
-                case 6: columns = Transmissions.decode(value)
+                case 6: columns = Transmissions.decode(wire.as_view(value))
         messages = Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns
         if receivers.size != index.size:
             raise WireError(f"DeliveryBatch has {receivers.size} receivers but {index.size} message indexes")

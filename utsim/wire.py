@@ -201,6 +201,13 @@ def as_bytes(value: int | memoryview) -> bytes:
     return bytes(value)
 
 
+def as_view(value: int | memoryview) -> memoryview:
+    """A length-delimited field's value without a copy (an embedded message to decode at once)."""
+    if not isinstance(value, memoryview):
+        raise WireError("expected a length-delimited field")
+    return value
+
+
 def as_str(value: int | memoryview) -> str:
     if not isinstance(value, memoryview):
         raise WireError("expected a string field")
