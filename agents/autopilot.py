@@ -30,7 +30,7 @@ from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
 from agents.malfunction import Malfunctions
-from agents.received import Heard, ReceivedTable
+from agents.received import ReceivedTable
 from agents.requests import Answers, Radio, ack_message, message
 from agents.rows import Observation, lookup
 from agents.sites import RadioSites
@@ -82,7 +82,7 @@ class Command:
     force: np.ndarray   # (N, 3) float32 newtons, world frame
     flags: np.ndarray   # (N,) uint32 bits of messages.AGENT_FLAGS
     battery: np.ndarray  # (N,) float32 charge 0..1
-    transmissions: list[messages.UavMessage]
+    transmissions: messages.Transmissions
 
 
 class Autopilots:
@@ -196,13 +196,8 @@ class Autopilots:
         """Take in messages the medium delivered to this host's UAVs (and sites)."""
         if batch.receivers.size == 0:
             return
-        if self.received.keeps_traffic:
-            columns = Heard.of(batch.messages)  # the one per-message pass over the batch
-            kinds = columns.kind
-        else:
-            columns, kinds = None, np.array([m.kind for m in batch.messages], dtype=np.uint32)
-        self.received.add(batch, columns)
-        kind = kinds[batch.message_index]  # (D,) per delivery
+        self.received.add(batch)
+        kind = batch.messages.kind[batch.message_index]  # (D,) per delivery
         if self.sites is not None:
             self.sites.receive(batch, kind)
         asked = np.flatnonzero(kind == MESSAGE_REQUEST)
@@ -264,18 +259,19 @@ class Autopilots:
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
                  | np.where(nav.failsafe, messages.EMERGENCY, 0))
-        transmissions: list[messages.UavMessage] = []
+        sent = [messages.Transmissions.empty()]
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
             senders = nav.powered & ~nav.collided
-            transmissions = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position,
-                                                      obs.velocity, charge)
-        transmissions += self._status_messages(obs, charge)
-        transmissions += self._emergency_messages(obs)
-        transmissions += self._answers(obs)
+            sent.append(self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity,
+                                                  charge))
+        sent.append(self._status_messages(obs, charge))
+        one_by_one = self._emergency_messages(obs) + self._answers(obs)
         if self.sites is not None:
-            transmissions += self.sites.step(obs.tick, obs.sim_time_ns)
+            one_by_one += self.sites.step(obs.tick, obs.sim_time_ns)
+        if one_by_one:
+            sent.append(messages.Transmissions.of(one_by_one))
         return Command(force.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
-                       transmissions)
+                       messages.Transmissions.concatenate(sent))
 
     def _failsafe(self) -> None:
         """Critical battery: return (or land) per COM_LOW_BAT_ACT, once; emergency charge: land."""
@@ -328,16 +324,15 @@ class Autopilots:
         if waiting:
             self.malfunctions.defer(waiting)
 
-    def _status_messages(self, obs: Observation, charge: np.ndarray) -> list[messages.UavMessage]:
+    def _status_messages(self, obs: Observation, charge: np.ndarray) -> messages.Transmissions:
         rows, texts = self.status.check(obs)
         if rows.size == 0:
-            return []
+            return messages.Transmissions.empty()
         senders = np.zeros(self.fleet.size, bool)
         senders[rows] = True
         out = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity, charge,
                                         MESSAGE_STATUS)
-        for msg, text in zip(out, texts, strict=True):
-            msg.text = text
+        out.text[:] = texts  # rows come ascending, as the messages do
         return out
 
     def _answers(self, obs: Observation) -> list[messages.UavMessage]:

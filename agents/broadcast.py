@@ -48,25 +48,21 @@ class PeriodicBroadcaster:
         return True
 
     def messages(self, senders: np.ndarray, tick: int, sim_time_ns: int, position: np.ndarray,
-                 velocity: np.ndarray, battery: np.ndarray, kind: int = MESSAGE_PERIODIC) -> list[messages.UavMessage]:
+                 velocity: np.ndarray, battery: np.ndarray, kind: int = MESSAGE_PERIODIC) -> messages.Transmissions:
         """One message of `kind` (periodic by default) per row in the (N,) bool mask `senders`, in id order.
 
         position: (N, 3) metres; velocity: (N, 3) m/s; battery: (N,) charge 0..1.
         """
         rows = np.flatnonzero(senders)
         if rows.size == 0:
-            return []
+            return messages.Transmissions.empty()
         self.sequence[rows] += np.uint64(1)
         ids = self.fleet.ids[rows].astype(np.uint64)
-        msg_ids = (ids << np.uint64(32)) | self.sequence[rows]
         speed = np.linalg.norm(velocity[rows], axis=1)
         direction = np.divide(velocity[rows], speed[:, None], out=np.zeros((rows.size, 3)),
                               where=speed[:, None] >= HOVER_SPEED_MPS)
-        # Python scalars once per column (tolist), then one protobuf record per message.
-        vec3, make = messages.Vec3, messages.UavMessage
-        return [make(msg_id=m, kind=kind, sender=s, tick=tick, sim_time_ns=sim_time_ns,
-                     position=vec3(x=p[0], y=p[1], z=p[2]), direction=vec3(x=d[0], y=d[1], z=d[2]), speed_mps=v,
-                     priority=q, battery=b)
-                for m, s, p, d, v, q, b in zip(msg_ids.tolist(), ids.tolist(), position[rows].tolist(),
-                                               direction.tolist(), speed.tolist(),
-                                               self.fleet.priority[rows].tolist(), battery[rows].tolist())]
+        k = rows.size
+        return messages.Transmissions.columns(
+            k, msg_id=(ids << np.uint64(32)) | self.sequence[rows], kind=np.full(k, kind), sender=ids,
+            tick=np.full(k, tick), sim_time_ns=np.full(k, sim_time_ns), position=position[rows], direction=direction,
+            speed_mps=speed, priority=self.fleet.priority[rows], battery=battery[rows])

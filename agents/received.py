@@ -46,26 +46,14 @@ class Heard:
 
     @classmethod
     def empty(cls) -> Heard:
-        return cls.of([])
+        return cls.of(messages.Transmissions.empty())
 
     @classmethod
-    def of(cls, msgs: list[messages.UavMessage]) -> Heard:
-        """Columns of `msgs`, in their order (the one per-message Python pass over a batch)."""
-        def vecs(get: str) -> np.ndarray:
-            return np.array([(getattr(m, get).x, getattr(m, get).y, getattr(m, get).z) for m in msgs],
-                            dtype=np.float32).reshape(len(msgs), 3)
-
-        return cls(
-            sender=np.array([m.sender for m in msgs], dtype=np.uint32),
-            msg_id=np.array([m.msg_id for m in msgs], dtype=np.uint64),
-            kind=np.array([m.kind for m in msgs], dtype=np.uint32),
-            tick=np.array([m.tick for m in msgs], dtype=np.uint64),
-            sim_time_ns=np.array([m.sim_time_ns for m in msgs], dtype=np.uint64),
-            position=vecs("position"), direction=vecs("direction"),
-            speed_mps=np.array([m.speed_mps for m in msgs], dtype=np.float32),
-            priority=np.array([m.priority for m in msgs], dtype=np.uint32),
-            battery=np.array([m.battery for m in msgs], dtype=np.float32),
-        )
+    def of(cls, sent: messages.Transmissions) -> Heard:
+        """The columns of `sent` a receiver keeps, in their order."""
+        return cls(sender=sent.sender, msg_id=sent.msg_id, kind=sent.kind, tick=sent.tick,
+                   sim_time_ns=sent.sim_time_ns, position=sent.position, direction=sent.direction,
+                   speed_mps=sent.speed_mps, priority=sent.priority, battery=sent.battery)
 
     @classmethod
     def concatenate(cls, parts: list[Heard]) -> Heard:
@@ -105,11 +93,8 @@ class ReceivedTable:
         self._newest_ns = 0
         self._pruned_ns = 0
 
-    def add(self, batch: messages.DeliveryBatch, columns: Heard | None = None) -> int:
-        """Merge a DeliveryBatch in; returns the number of deliveries kept.
-
-        `columns`: ``Heard.of(batch.messages)`` when the caller has it already (one pass per batch).
-        """
+    def add(self, batch: messages.DeliveryBatch) -> int:
+        """Merge a DeliveryBatch in; returns the number of deliveries kept."""
         if batch.receivers.size == 0:
             return 0
         rows, found = lookup(self.ids, batch.receivers.astype(np.uint32))
@@ -123,7 +108,7 @@ class ReceivedTable:
         kept = int(rows.size)
         if not self.keeps_traffic:
             return kept
-        heard = (columns if columns is not None else Heard.of(batch.messages)).take(index)
+        heard = Heard.of(batch.messages).take(index)
         if self.uav_count is not None:
             traffic = heard.sender <= self.uav_count
             rows, heard = rows[traffic], heard.take(traffic)

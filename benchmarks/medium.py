@@ -47,7 +47,7 @@ from medium.channel import Channel  # noqa: E402
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id  # noqa: E402
 from medium.latency import Held  # noqa: E402
 from utsim.bench import machine  # noqa: E402
-from utsim.messages import AIRBORNE, POWERED, AgentStep, StateFrame, UavMessage  # noqa: E402
+from utsim.messages import AIRBORNE, POWERED, AgentStep, StateFrame, Transmissions  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
 from utsim.scenario.generate import density_area_m, random_scenario  # noqa: E402
 
@@ -136,7 +136,7 @@ def measure(work: Workload, repeat: int, idle_repeat: int) -> dict[str, Any]:
     host_map = HostMap()
     for step in work.steps:
         host_map.update(step)
-    messages: list[UavMessage] = gather(work.steps)
+    messages: Transmissions = gather(work.steps)
 
     deliver_s, encode_s = [], []
     out: TickOutput | None = None

@@ -15,7 +15,7 @@ import numpy as np
 from medium.channel import Channel, Links
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
-from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, UavMessage
+from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions
 from utsim.scenario import Scenario
 
 
@@ -120,29 +120,25 @@ def rows_of(frame_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return np.where(found, order[at], NOWHERE).astype(np.int64)
 
 
-def gather(steps: Iterable[AgentStep]) -> list[UavMessage]:
+def gather(steps: Iterable[AgentStep]) -> Transmissions:
     """Transmissions of the steps, by sender then message id: the same order however the fleet is split."""
-    return sorted((m for step in steps for m in step.transmissions), key=lambda m: (m.sender, m.msg_id))
+    sent = Transmissions.concatenate([step.transmissions for step in steps])
+    return sent.take(np.lexsort((sent.msg_id, sent.sender))) if len(sent) > 1 else sent
 
 
-def _outcome(tick: int, name: str, messages: Sequence[UavMessage], delivered: np.ndarray,
+def _outcome(tick: int, name: str, messages: Transmissions, delivered: np.ndarray,
              dropped: np.ndarray, links: Links, frame_ids: np.ndarray) -> MediumStep:
-    m = len(messages)
     return MediumStep(
-        tick=tick, name=name,
-        msg_ids=np.fromiter((x.msg_id for x in messages), np.uint64, m),
-        kinds=np.fromiter((x.kind for x in messages), np.uint32, m),
-        senders=np.fromiter((x.sender for x in messages), np.uint32, m),
-        priorities=np.fromiter((x.priority for x in messages), np.uint32, m),
-        delivered=delivered.astype(np.uint32), dropped=dropped.astype(np.uint32),
-        sent_ticks=np.fromiter((x.tick for x in messages), np.uint64, m),
+        tick=tick, name=name, msg_ids=messages.msg_id, kinds=messages.kind, senders=messages.sender,
+        priorities=messages.priority, delivered=delivered.astype(np.uint32), dropped=dropped.astype(np.uint32),
+        sent_ticks=messages.tick,
         faded=links.faded, congested=links.congested,
         missed_message=links.missed_message.astype(np.uint32),
         missed_receiver=frame_ids[links.missed_receiver].astype(np.uint32),
         missed_outcome=links.missed_outcome)
 
 
-def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts: Sequence[str],
+def deliver(frame: StateFrame, name: str, messages: Transmissions | Sequence[UavMessage], hosts: Sequence[str],
             tx_range_by_id: np.ndarray, host_map: HostMap, channel: Channel | None = None,
             held: Held | None = None, sites: Sites | None = None) -> TickOutput:
     """Deliver `messages` among the UAVs of `frame`, batched for each of `hosts`.
@@ -160,6 +156,8 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     """
     channel = channel or Channel()
     held = held if held is not None else Held()
+    if not isinstance(messages, Transmissions):
+        messages = Transmissions.of(messages)
     m = len(messages)
     targets = sorted(set(hosts))
     target_codes = np.array([host_map.code(h) for h in targets], np.int32)
@@ -172,14 +170,14 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     position = np.concatenate([np.asarray(frame.position, np.float64).reshape(-1, 3), sites.position])
     velocity = np.concatenate([np.asarray(frame.velocity, np.float64).reshape(-1, 3), np.zeros_like(sites.position)])
     active = np.concatenate([active_mask(frame.status), host_map.codes_of(sites.ids) >= 0])
-    sender_ids = np.fromiter((x.sender for x in messages), np.int64, m)
-    receiver_ids = np.fromiter((x.receiver for x in messages), np.int64, m)
+    sender_ids = messages.sender.astype(np.int64)
+    receiver_ids = messages.receiver.astype(np.int64)
     sender = rows_of(ids, sender_ids)
     receiver = np.where(receiver_ids == 0, BROADCAST, rows_of(ids, receiver_ids))
     known_sender = (sender_ids >= 0) & (sender_ids < tx_range_by_id.size)
     tx = np.where(known_sender, tx_range_by_id[np.clip(sender_ids, 0, tx_range_by_id.size - 1)], 0.0)
-    kinds = np.fromiter((x.kind for x in messages), np.int64, m)
-    priority = np.fromiter((x.priority for x in messages), np.int64, m)
+    kinds = messages.kind.astype(np.int64)
+    priority = messages.priority.astype(np.int64)
     links = channel.links(frame.tick, position, velocity, ids, active, sender, receiver, tx, kinds, priority,
                           sites.range_m if sites.ids.size else None)
 
@@ -193,32 +191,35 @@ def deliver(frame: StateFrame, name: str, messages: Sequence[UavMessage], hosts:
     dropped = links.out_of_range + links.faded + links.congested + (links.delivered - delivered)
     for wait in np.unique(extra[extra > 0]):
         later = extra == wait
-        held.hold(frame.tick + int(wait), list(messages), msg[later], np.stack([rx_ids[later], link_host[later]]))
+        held.hold(frame.tick + int(wait), messages, msg[later], np.stack([rx_ids[later], link_host[later]]))
     now = extra == 0
-    due.append((list(messages), msg[now], np.stack([rx_ids[now], link_host[now]])))
+    due.append((messages, msg[now], np.stack([rx_ids[now], link_host[now]])))
     return TickOutput(_batches(frame.tick, targets, target_codes, due),
                       _outcome(frame.tick, name, messages, delivered, dropped, links, ids),
                       unroutable=int((~routable).sum()), faded=links.faded, congested=links.congested)
 
 
 def _batches(tick: int, targets: list[str], target_codes: np.ndarray,
-             entries: list[tuple[list[object], np.ndarray, np.ndarray]]) -> dict[str, DeliveryBatch]:
+             entries: list[tuple[Transmissions, np.ndarray, np.ndarray]]) -> dict[str, DeliveryBatch]:
     """One DeliveryBatch per target host from (messages, message index, [receiver ids; host codes]) entries."""
     empty = np.zeros(0, np.uint32)
-    batches = {h: DeliveryBatch(tick, h, empty, empty, []) for h in targets}
+    batches = {h: DeliveryBatch(tick, h, empty, empty, Transmissions.empty()) for h in targets}
     for host, code in zip(targets, target_codes, strict=True):
         receivers: list[np.ndarray] = []
         indexes: list[np.ndarray] = []
-        messages: list[UavMessage] = []
+        carried: list[Transmissions] = []
+        count = 0
         for pool, msg, rx in entries:
             mine = rx[1] == code
             if not mine.any():
                 continue
             used = np.unique(msg[mine])
-            indexes.append(np.searchsorted(used, msg[mine]) + len(messages))
+            indexes.append(np.searchsorted(used, msg[mine]) + count)
             receivers.append(rx[0][mine])
-            messages.extend(pool[int(i)] for i in used)  # type: ignore[misc]
-        if messages:
+            carried.append(pool.take(used))
+            count += used.size
+        if carried:
             batches[host] = DeliveryBatch(tick, host, np.concatenate(receivers).astype(np.uint32),
-                                          np.concatenate(indexes).astype(np.uint32), messages)
+                                          np.concatenate(indexes).astype(np.uint32),
+                                          Transmissions.concatenate(carried))
     return batches

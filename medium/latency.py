@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from utsim.messages import Transmissions
+
 
 @dataclass(frozen=True)
 class Latency:
@@ -29,12 +31,12 @@ class Latency:
 class Held:
     """Deliveries waiting for their tick: due tick -> list of (message, receiver id) arrays."""
 
-    due: dict[int, list[tuple[list[object], np.ndarray, np.ndarray]]] = field(default_factory=lambda: defaultdict(list))
+    due: dict[int, list[tuple[Transmissions, np.ndarray, np.ndarray]]] = field(default_factory=lambda: defaultdict(list))
 
-    def hold(self, tick: int, messages: list[object], message_index: np.ndarray, receiver_ids: np.ndarray) -> None:
+    def hold(self, tick: int, messages: Transmissions, message_index: np.ndarray, receiver_ids: np.ndarray) -> None:
         self.due[tick].append((messages, message_index, receiver_ids))
 
-    def release(self, tick: int) -> list[tuple[list[object], np.ndarray, np.ndarray]]:
+    def release(self, tick: int) -> list[tuple[Transmissions, np.ndarray, np.ndarray]]:
         return self.due.pop(tick, [])
 
     def __len__(self) -> int:

@@ -111,8 +111,7 @@ class Medium:
                 raise WireError(f"AgentStep of {host} names UAVs outside 1..{self._uav_count}")
             if step.sites.size and not np.isin(step.sites, self._sites.ids).all():
                 raise WireError(f"AgentStep of {host} runs radio sites the scenario does not have")
-            own = set(step.ids.tolist()) | set(step.sites.tolist())
-            if any(m.sender not in own for m in step.transmissions):
+            if not np.isin(step.transmissions.sender, np.concatenate([step.ids, step.sites])).all():
                 raise WireError(f"AgentStep of {host} transmits for UAVs or sites it does not run")
         except (WireError, UtsimError, IndexError) as exc:
             self._drops.drop(key, exc)
@@ -203,9 +202,8 @@ class Medium:
                 self._drops.drop(self._keys.step("agents", step.host),
                                  f"{step.host} names {refused} UAVs or sites another host runs")
                 own = self._hosts.code(step.host)
-                senders = np.array([m.sender for m in step.transmissions], np.int64)
-                mine = self._hosts.codes_of(senders) == own
-                steps[i] = replace(step, transmissions=[m for m, ok in zip(step.transmissions, mine) if ok])
+                mine = self._hosts.codes_of(step.transmissions.sender) == own
+                steps[i] = replace(step, transmissions=step.transmissions.take(mine))
             self._seen_hosts.add(step.host)
         self.timer.tick()
         with self.timer.stage("deliveries"):

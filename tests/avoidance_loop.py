@@ -79,7 +79,7 @@ class Loop:
     def collided(self) -> bool:
         return self.min_gap_m < 0.0
 
-    def _deliver(self, sent: list[messages.UavMessage]) -> None:
+    def _deliver(self, sent: messages.Transmissions) -> None:
         if not sent:
             return
         receivers, index = [], []
@@ -92,4 +92,4 @@ class Loop:
                     receivers.append(int(rid))
                     index.append(k)
         self.pilots.receive(messages.DeliveryBatch(self.tick, "agents", np.array(receivers, dtype=np.uint32),
-                                                   np.array(index, dtype=np.uint32), list(sent)))
+                                                   np.array(index, dtype=np.uint32), sent))

@@ -212,8 +212,9 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                     entry.dropped += int(msg.dropped[i])  # type: ignore[union-attr]
             medium_ticks.append((record.log_time_ns, msg.tick, msg))  # type: ignore[union-attr]
         elif record.type_name == "DeliveryBatch":
+            carried = list(msg.messages)  # type: ignore[union-attr]
             for receiver, index in zip(msg.receivers.tolist(), msg.message_index.tolist()):  # type: ignore[union-attr]
-                m = msg.messages[index]  # type: ignore[union-attr]
+                m = carried[index]
                 kind = KIND_NAMES.get(m.kind, "unknown")
                 delivered.append((t, m.msg_id, kind, name(m.sender), name(receiver), "delivered"))
                 got[m.msg_id].add(int(receiver))

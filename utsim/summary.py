@@ -7,6 +7,8 @@ from pathlib import Path
 from typing import Any
 
 
+import numpy as np
+
 from utsim.messages import COLLIDED, KIND_NAMES, LOST, EventKind
 from utsim.recording import records
 
@@ -30,9 +32,10 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
                 elif event.kind == EventKind.EVENT_PARTICIPANT_LOST:
                     lost_participants.append(event.other)
         elif record.type_name == "AgentStep":
-            for tx in record.decode().transmissions:
-                sent[KIND_NAMES.get(tx.kind, "unknown")] += 1
-                transmitted.add(tx.msg_id)
+            tx = record.decode().transmissions
+            for kind, count in zip(*np.unique(tx.kind, return_counts=True)):
+                sent[KIND_NAMES.get(int(kind), "unknown")] += int(count)
+            transmitted.update(tx.msg_id.tolist())
         elif record.type_name == "MediumStep":
             step = record.decode()
             delivered += int(step.delivered.sum())

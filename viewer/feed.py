@@ -192,13 +192,13 @@ class RunFeed:
             batch = DeliveryBatch.decode(raw.data)
             if not batch.receivers.size:
                 return
-            senders = np.fromiter((m.sender for m in batch.messages), np.uint32, len(batch.messages))
-            pairs = np.column_stack([senders[batch.message_index], batch.receivers]).astype(np.uint32)
+            sent = batch.messages
+            pairs = np.column_stack([sent.sender[batch.message_index], batch.receivers]).astype(np.uint32)
             self._arcs.append((sim_ns, pairs))
             for receiver, index in zip(batch.receivers[-200:].tolist(), batch.message_index[-200:].tolist()):
-                m = batch.messages[index]
-                self.messages.append((sim_ns, int(m.sender), receiver, KIND_NAMES.get(m.kind, str(m.kind)),
-                                      int(m.msg_id)))
+                kind = int(sent.kind[index])
+                self.messages.append((sim_ns, int(sent.sender[index]), receiver, KIND_NAMES.get(kind, str(kind)),
+                                      int(sent.msg_id[index])))
 
     def _recent_arcs(self, now_ns: int) -> np.ndarray:
         while self._arcs and self._arcs[0][0] < now_ns - ARC_WINDOW_NS:
