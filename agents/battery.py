@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.fleet import Fleet
+from utsim.spatial import row_norm
 
 
 class Battery:
@@ -29,7 +30,7 @@ class Battery:
         force_n: (N, 3) thrust, newtons; powered: (N,) bool; dt_s: seconds.
         """
         fleet = self.fleet
-        power_w = fleet.hover_power_w * np.linalg.norm(force_n, axis=1) / fleet.weight_n
+        power_w = fleet.hover_power_w * row_norm(force_n) / fleet.weight_n
         used = np.divide(power_w * dt_s / 3600.0, fleet.battery_wh, out=np.zeros_like(power_w),
                          where=fleet.battery_wh > 0)
         self.charge = np.where(powered, np.maximum(self.charge - used, 0.0), self.charge)

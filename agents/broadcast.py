@@ -14,6 +14,7 @@ from agents.errors import AgentError
 from agents.fleet import Fleet
 from utsim import messages
 from utsim.proto.utsim_pb2 import MESSAGE_PERIODIC
+from utsim.spatial import row_norm
 
 HOVER_SPEED_MPS = 0.1
 """Below this speed a UAV reports no direction (a zero vector)."""
@@ -58,7 +59,7 @@ class PeriodicBroadcaster:
             return messages.Transmissions.empty()
         self.sequence[rows] += np.uint64(1)
         ids = self.fleet.ids[rows].astype(np.uint64)
-        speed = np.linalg.norm(velocity[rows], axis=1)
+        speed = row_norm(velocity[rows])
         direction = np.divide(velocity[rows], speed[:, None], out=np.zeros((rows.size, 3)),
                               where=speed[:, None] >= HOVER_SPEED_MPS)
         k = rows.size

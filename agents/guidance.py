@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from utsim.spatial import row_norm
+
 
 @dataclass(frozen=True)
 class GuidanceGains:
@@ -35,7 +37,7 @@ def toward(position: np.ndarray, target: np.ndarray, speed_cap_mps: np.ndarray,
     position, target: (N, 3) metres; speed_cap_mps: (N,) m/s.
     """
     offset = target - position
-    distance = np.linalg.norm(offset, axis=1)
+    distance = row_norm(offset)
     speed = np.minimum(speed_cap_mps, gain_per_s * distance)
     scale = np.divide(speed, distance, out=np.zeros_like(distance), where=distance > 1e-9)
     velocity: np.ndarray = offset * scale[:, None]

@@ -12,6 +12,7 @@ import numpy as np
 
 from agents.fleet import Fleet
 from utsim import messages
+from utsim.spatial import row_norm
 
 ARRIVE_DISTANCE_M = 0.3
 ARRIVE_SPEED_MPS = 0.3
@@ -130,8 +131,8 @@ class Nav:
 
     def ended(self) -> np.ndarray:
         """(N,) bool: rows whose running command is over at the observed tick."""
-        near = np.linalg.norm(self.target - self.position, axis=1) < ARRIVE_DISTANCE_M
-        slow = np.linalg.norm(self.velocity, axis=1) < ARRIVE_SPEED_MPS
+        near = row_norm(self.target - self.position) < ARRIVE_DISTANCE_M
+        slow = row_norm(self.velocity) < ARRIVE_SPEED_MPS
         arrived = (self.until == Until.ARRIVED) & near & slow
         grounded = (self.until == Until.GROUNDED) & ~self.airborne
         timed = (self.until == Until.TIME) & (self.wait_until_ns <= self.now_ns)

@@ -23,6 +23,7 @@ from agents.rows import Observation
 from utsim.clock import s_to_ns
 from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED
 from utsim.scenario.model import MessageRules
+from utsim.spatial import row_norm
 
 _SHIFT = np.uint64(32)
 
@@ -56,7 +57,7 @@ class StatusChanges:
         self._next_check_ns = obs.sim_time_ns + period_in_ticks(s_to_ns(self.rules.status_check_s), step_ns) * step_ns
         rules = self.rules
         live = ((obs.status & POWERED) != 0) & ((obs.status & AIRBORNE) != 0) & ((obs.status & (COLLIDED | LOST)) == 0)
-        speed = np.linalg.norm(obs.velocity, axis=1)
+        speed = row_norm(obs.velocity)
         moving = speed >= HOVER_SPEED_MPS
         direction = np.divide(obs.velocity, speed[:, None], out=np.zeros_like(obs.velocity), where=moving[:, None])
         first = np.isnan(self.altitude_m)
@@ -64,7 +65,7 @@ class StatusChanges:
             self.altitude_m[first] = obs.position[first, 2]
             self.direction[first] = direction[first]
             self.speed_mps[first] = speed[first]
-        was_moving = np.linalg.norm(self.direction, axis=1) > 0
+        was_moving = row_norm(self.direction) > 0
         cos_turn = np.einsum("ij,ij->i", direction, self.direction)
         reasons = {
             "altitude": np.abs(obs.position[:, 2] - self.altitude_m) > rules.altitude_change_m,

@@ -17,6 +17,7 @@ from medium.latency import Latency
 from medium.range import BROADCAST, NOWHERE, ReachModel, reach
 from utsim.messages import LinkOutcome, MessageKind
 from utsim.scenario import Scenario
+from utsim.spatial import row_norm
 
 _RNG_TAG = 0x4D454449  # "MEDI": the medium's own random stream
 
@@ -85,7 +86,7 @@ class Channel:
         m = sender.size
         site_range_m = np.zeros(0) if site_range_m is None else np.asarray(site_range_m, float)
         n = len(ids) - site_range_m.size
-        speed = np.linalg.norm(velocity, axis=1) if velocity.size else np.zeros(len(ids))
+        speed = row_norm(velocity) if velocity.size else np.zeros(len(ids))
         uav_active = active.copy()
         uav_active[n:] = False
         from_site = sender >= n

@@ -15,7 +15,8 @@ import numpy as np
 from medium.channel import Channel, Links
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
-from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions
+from utsim.messages import (COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions,
+                            UavMessage)
 from utsim.scenario import Scenario
 
 

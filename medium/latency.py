@@ -31,7 +31,8 @@ class Latency:
 class Held:
     """Deliveries waiting for their tick: due tick -> list of (message, receiver id) arrays."""
 
-    due: dict[int, list[tuple[Transmissions, np.ndarray, np.ndarray]]] = field(default_factory=lambda: defaultdict(list))
+    due: dict[int, list[tuple[Transmissions, np.ndarray, np.ndarray]]] = field(
+        default_factory=lambda: defaultdict(list))
 
     def hold(self, tick: int, messages: Transmissions, message_index: np.ndarray, receiver_ids: np.ndarray) -> None:
         self.due[tick].append((messages, message_index, receiver_ids))

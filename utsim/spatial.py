@@ -1,9 +1,16 @@
-"""How the services build their k-d trees (scipy's cKDTree), rebuilt every tick.
+"""Geometry the services share per tick: how they build k-d trees, and row lengths.
 
 A tree lives for one query, so building it fast matters more than a perfectly balanced
 one: sliding-midpoint splits without node compaction build about twice as fast and answer
 the same queries (the same pairs; only their order differs, and callers sort).
 """
 
+import numpy as np
+
 FAST_TREE = {"balanced_tree": False, "compact_nodes": False}
 """Keyword arguments for cKDTree built for a single tick's queries."""
+
+
+def row_norm(v: np.ndarray) -> np.ndarray:
+    """(K,) Euclidean length of each row of a (K, D) array (a quarter of np.linalg.norm's cost)."""
+    return np.sqrt(np.einsum("ij,ij->i", v, v))

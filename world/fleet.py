@@ -8,6 +8,7 @@ import numpy as np
 
 from utsim.messages import AGENT_FLAGS, AIRBORNE, COLLIDED, LOST, PLAN_DONE, POWERED
 from utsim.scenario import Scenario
+from utsim.spatial import row_norm
 
 
 @dataclass
@@ -68,7 +69,7 @@ class Fleet:
         """
         force = np.asarray(force, dtype=np.float64)
         if self.max_thrust_n.size:
-            norm = np.linalg.norm(force, axis=1)
+            norm = row_norm(force)
             limit = self.max_thrust_n[rows]
             over = norm > limit
             if over.any():
