@@ -199,7 +199,7 @@ class Pipeline:
         if type_name == STATE_FRAME:
             self.timer.tick()
             with self.timer.stage("visual"):
-                self._write_visual(item, log_time)
+                self._write_visual(item, log_time, cast(StateFrame, decoded))
             if self._frame_tick is None or tick >= self._frame_tick:
                 self._frame_tick, self._frame_sim_ns = tick, log_time
         else:
@@ -207,17 +207,12 @@ class Pipeline:
             if who is not None:
                 self._answers[who] = max(self._answers.get(who, -1), tick)
 
-    def _write_visual(self, item: Received, log_time: int) -> None:
+    def _write_visual(self, item: Received, log_time: int, frame: StateFrame) -> None:
         if self._visual is None or not self._visual.due(log_time):
             return
         if self._backlog > self._behind_samples:
             self._visual.skip(log_time)
             self.visual_skipped += 1
-            return
-        try:
-            frame = StateFrame.decode(item.payload)
-        except WireError as exc:
-            log.debug("no visual update for a frame that does not decode: %s", exc)
             return
         for msg in self._visual.on_frame(log_time, frame):
             self._recording.write(msg.topic, msg.type_name, log_time, item.wall_ns, msg.data,

@@ -167,3 +167,12 @@ def test_a_step_whose_messages_field_is_not_a_message_raises_wire_error() -> Non
         AgentStep.decode(wire.uint_field(1, 3) + wire.uint_field(9, 5))
     with pytest.raises(WireError):
         DeliveryBatch.decode(wire.uint_field(6, 5))
+
+
+def test_a_large_array_encodes_the_same_when_repeated_and_anew_when_changed() -> None:
+    ids = np.arange(1, 5001, dtype=np.uint32)
+    first = wire.packed_uint(6, ids)
+    assert wire.packed_uint(6, ids) == first
+    ids[7] = 70_000  # the same array object, other content
+    (_, _, value), = list(wire.fields(wire.packed_uint(6, ids)))
+    assert wire.as_uints(value).tolist() == ids.tolist()

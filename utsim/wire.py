@@ -116,9 +116,24 @@ def _varints(values: np.ndarray) -> bytes:
     return groups[column < nbytes[:, None]].tobytes()
 
 
+_REPEATS: dict[bytes, bytes] = {}
+"""Varint encodings of large arrays by content: ids repeat tick after tick, unchanged."""
+_REPEAT_MIN, _REPEAT_KEEP = 1024, 16
+
+
 def packed_uint(field: int, values: np.ndarray) -> bytes:
     """A packed repeated uint32/uint64 field."""
-    return bytes_field(field, _varints(values))
+    values = np.asarray(values)
+    if values.size < _REPEAT_MIN or int(values.max()) < 0x80:  # small, or one byte a value: fast anyway
+        return bytes_field(field, _varints(values))
+    key = values.astype(np.uint64, copy=False).tobytes()
+    data = _REPEATS.get(key)
+    if data is None:
+        data = _varints(values)
+        if len(_REPEATS) >= _REPEAT_KEEP:
+            del _REPEATS[next(iter(_REPEATS))]
+        _REPEATS[key] = data
+    return bytes_field(field, data)
 
 
 def _decode_varints(data: memoryview) -> np.ndarray:

@@ -90,6 +90,8 @@ class World:
         self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
         self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
         self._pending: list[Event] = []
+        self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
         """Wall time (monotonic) each participant last answered, or joined."""
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
@@ -248,13 +250,22 @@ class World:
             except WireError as exc:
                 self.garbage.drop(self.keys.step("agents", who.split("/", 1)[1]), exc)
                 continue
-            owned = self.registry.owned_rows(who)
             rows = step.ids.astype(np.int64) - 1
-            mine = np.isin(rows, owned)
+            mine = self._owned_mask(who, rows)
             if not mine.all():
                 self.foreign_commands += int((~mine).sum())
                 log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
             self.fleet.apply_commands(rows[mine], step.force[mine], step.flags[mine], step.battery[mine])
+
+    def _owned_mask(self, who: str, rows: np.ndarray) -> np.ndarray:
+        """(K,) bool: which of `rows` the participant `who` flies (the last answer's, while its rows stay the same)."""
+        owned = self.registry.owned_rows(who)
+        last = self._owned_checks.get(who)
+        if last is not None and np.array_equal(last[0], owned) and np.array_equal(last[1], rows):
+            return last[2]
+        mine = np.isin(rows, owned)
+        self._owned_checks[who] = (owned, rows, mine)
+        return mine
 
     def physics(self, next_tick: int) -> None:
         """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions."""
