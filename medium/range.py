@@ -127,7 +127,7 @@ def reach(positions_m: np.ndarray, active: np.ndarray, sender: np.ndarray, recei
     if parts_msg:
         msg = np.concatenate(parts_msg)
         rx = np.concatenate(parts_rx)
-        order = np.argsort(msg * max(len(pos), 1) + rx, kind="stable")
+        order = np.argsort(msg * max(len(pos), 1) + rx)  # equal keys are equal links: any sort will do
         msg, rx = msg[order], rx[order]
     else:
         msg = rx = np.zeros(0, np.int64)

@@ -237,6 +237,30 @@ def test_sensing_enters_and_leaves_at_the_exact_range() -> None:
         scene.close()
 
 
+def test_sensing_changes_are_the_difference_of_what_is_sensed_tick_after_tick() -> None:
+    """Entered and left, over a random walk, equal the set difference of brute-force sensed pairs."""
+    rng = np.random.default_rng(11)
+    n = 40
+    ranges = rng.uniform(5, 15, n)
+    scene = Scene((), inflate_m=0.0)
+    try:
+        sensing = Sensing(tuple(f"u{i}" for i in range(n)), ranges, scene)
+        near = NeighbourList(float(ranges.max()), 2.0)
+        position = rng.uniform(0, 60, (n, 3))
+        before: set[tuple[int, str]] = set()
+        for _ in range(120):
+            position += rng.normal(0, 0.4, (n, 3))
+            active = rng.random(n) < 0.95
+            got = sensing.update(position, active, near.pairs(position, np.flatnonzero(active)))
+            d = np.linalg.norm(position[:, None] - position[None], axis=2)
+            seen = (d <= ranges[:, None]) & active[:, None] & active[None] & ~np.eye(n, dtype=bool)
+            now = {(int(i), f"u{j}") for i, j in zip(*np.nonzero(seen))}
+            assert {(c.row, c.other) for c in got if c.entered} == now - before
+            assert {(c.row, c.other) for c in got if not c.entered} == before - now
+            before = now
+    finally:
+        scene.close()
+
 def test_commanded_thrust_is_cut_to_what_the_type_can_give() -> None:
     f = fleet([(0, 0, 10), (5, 0, 10)])
     f.max_thrust_n = np.array([30.0, 30.0])

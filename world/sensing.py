@@ -69,10 +69,10 @@ class Sensing:
             dists.append(surface[obs, obj])
         now = np.concatenate(codes) if codes else np.zeros(0, dtype=np.int64)
         distance = np.concatenate(dists) if dists else np.zeros(0)
-        order = np.argsort(now, kind="stable")
+        order = np.argsort(now)  # codes are unique: any sort gives the one order
         now, distance = now[order], distance[order]
-        new = ~_member(now, self.sensed)
-        left = self.sensed[~_member(self.sensed, now)]
+        new, kept = _compare(now, self.sensed)
+        left = self.sensed[~kept]
         changes = [Change(c // self._width, self._target_name(c % self._width), d, True)
                    for c, d in zip(now[new].tolist(), distance[new].tolist())]
         changes += [Change(c // self._width, self._target_name(c % self._width), 0.0, False) for c in left.tolist()]
@@ -85,9 +85,12 @@ class Sensing:
         return [self._target_name(int(c % self._width)) for c in self.sensed[lo:hi]]
 
 
-def _member(values: np.ndarray, sorted_set: np.ndarray) -> np.ndarray:
-    """(len(values),) bool: whether each value is in `sorted_set` (ascending)."""
-    if not sorted_set.size:
-        return np.zeros(values.size, bool)
-    at = np.minimum(np.searchsorted(sorted_set, values), sorted_set.size - 1)
-    return sorted_set[at] == values
+def _compare(now: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For two ascending arrays of unique codes: (which of `now` are new, which of `before` are still there)."""
+    kept = np.zeros(before.size, bool)
+    if not before.size:
+        return np.ones(now.size, bool), kept
+    at = np.minimum(np.searchsorted(before, now), before.size - 1)
+    old = before[at] == now
+    kept[at[old]] = True
+    return ~old, kept
