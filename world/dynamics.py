@@ -34,12 +34,13 @@ def step(fleet: Fleet, dt_s: float, wind_mps: np.ndarray | None = None) -> np.nd
     below = moving & (position[:, 2] <= GROUND_Z_M)
     touched = below & ((fleet.status & AIRBORNE) != 0)
     impact_mps = np.where(touched, np.maximum(-velocity[:, 2], 0.0), 0.0)
-    position[below, 2] = GROUND_Z_M
-    velocity[below] = np.where(velocity[below, 2:3] < 0.0, 0.0, velocity[below])
-    fleet.position[moving] = position[moving]
-    fleet.velocity[moving] = velocity[moving]
+    if below.any():
+        position[below, 2] = GROUND_Z_M
+        velocity[below] = np.where(velocity[below, 2:3] < 0.0, 0.0, velocity[below])
+    np.copyto(fleet.position, position, where=moving[:, None])
+    np.copyto(fleet.velocity, velocity, where=moving[:, None])
 
-    on_ground = fleet.position[:, 2] <= GROUND_Z_M
-    fleet.status[moving & on_ground] &= ~np.uint32(AIRBORNE)
-    fleet.status[moving & ~on_ground] |= AIRBORNE
+    airborne = fleet.position[:, 2] > GROUND_Z_M
+    fleet.status[:] = np.where(moving, np.where(airborne, fleet.status | AIRBORNE, fleet.status & ~np.uint32(AIRBORNE)),
+                               fleet.status)
     return impact_mps

@@ -291,9 +291,9 @@ class World:
             self.emit(kind, row)
         with self.timer.stage("sensing"):
             flying = f.flying
-            same = np.array_equal(flying, moving)  # nobody collided this tick: the pairs still hold
+            # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
             changes = self.sensing.update(f.position, flying,
-                                          near if same else self.neighbours.pairs(f.position, np.flatnonzero(flying)))
+                                          near if np.array_equal(flying, moving) else near.among(flying))
         for change in changes:
             if change.entered:
                 self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
