@@ -12,5 +12,8 @@ FAST_TREE = {"balanced_tree": False, "compact_nodes": False}
 
 
 def row_norm(v: np.ndarray) -> np.ndarray:
-    """(K,) Euclidean length of each row of a (K, D) array (a quarter of np.linalg.norm's cost)."""
+    """(K,) Euclidean length of each row of a (K, D) array, at a fraction of np.linalg.norm's cost."""
+    if v.ndim == 2 and v.shape[1] == 3:
+        x, y, z = v[:, 0], v[:, 1], v[:, 2]
+        return np.sqrt(x * x + y * y + z * z)
     return np.sqrt(np.einsum("ij,ij->i", v, v))
