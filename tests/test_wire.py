@@ -176,3 +176,13 @@ def test_a_large_array_encodes_the_same_when_repeated_and_anew_when_changed() ->
     ids[7] = 70_000  # the same array object, other content
     (_, _, value), = list(wire.fields(wire.packed_uint(6, ids)))
     assert wire.as_uints(value).tolist() == ids.tolist()
+
+
+def test_a_large_array_decodes_alike_when_repeated_and_a_change_to_one_copy_stays_there() -> None:
+    ids = np.arange(1, 5001, dtype=np.uint32)
+    (_, _, value), = list(wire.fields(wire.packed_uint(6, ids)))
+    first = wire.as_uints(value)
+    first[0] = 99
+    assert wire.as_uints(value).tolist() == ids.tolist()
+    with pytest.raises(WireError):
+        wire.as_uints(value[:-1])  # truncated: refused, not remembered

@@ -9,6 +9,7 @@ per-UAV Python work. The output is ordinary protobuf: the classes generated from
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -116,24 +117,48 @@ def _varints(values: np.ndarray) -> bytes:
     return groups[column < nbytes[:, None]].tobytes()
 
 
-_REPEATS: dict[bytes, bytes] = {}
-"""Varint encodings of large arrays by content: ids repeat tick after tick, unchanged."""
-_REPEAT_MIN, _REPEAT_KEEP = 1024, 16
+class _Repeats:
+    """The last few large varint arrays coded, by content: a fleet's ids repeat tick after tick.
+
+    Looking an array up costs a copy and a hash of its bytes, a tenth of coding it again.
+    """
+
+    MIN_VALUES, KEEP = 1024, 16
+
+    def __init__(self) -> None:
+        self._coded: dict[bytes, bytes] = {}
+        self._decoded: dict[bytes, np.ndarray] = {}
+
+    def encode(self, values: np.ndarray) -> bytes:
+        key = values.astype(np.uint64, copy=False).tobytes()
+        data = self._coded.get(key)
+        if data is None:
+            data = self._keep(self._coded, key, _varints(values))
+        return data
+
+    def decode(self, data: memoryview) -> np.ndarray:
+        key = bytes(data)
+        values = self._decoded.get(key)
+        if values is None:
+            values = self._keep(self._decoded, key, _decode_varints(data))
+        return values.copy()  # callers may change what they get
+
+    def _keep(self, table: dict, key: bytes, value: Any) -> Any:
+        if len(table) >= self.KEEP:
+            del table[next(iter(table))]
+        table[key] = value
+        return value
+
+
+_REPEATS = _Repeats()
 
 
 def packed_uint(field: int, values: np.ndarray) -> bytes:
     """A packed repeated uint32/uint64 field."""
     values = np.asarray(values)
-    if values.size < _REPEAT_MIN or int(values.max()) < 0x80:  # small, or one byte a value: fast anyway
+    if values.size < _Repeats.MIN_VALUES or int(values.max()) < 0x80:  # small, or a byte a value: fast anyway
         return bytes_field(field, _varints(values))
-    key = values.astype(np.uint64, copy=False).tobytes()
-    data = _REPEATS.get(key)
-    if data is None:
-        data = _varints(values)
-        if len(_REPEATS) >= _REPEAT_KEEP:
-            del _REPEATS[next(iter(_REPEATS))]
-        _REPEATS[key] = data
-    return bytes_field(field, data)
+    return bytes_field(field, _REPEATS.encode(values))
 
 
 def _decode_varints(data: memoryview) -> np.ndarray:
@@ -206,6 +231,8 @@ def as_uints(value: int | memoryview) -> np.ndarray:
     """A packed varint field's value as a uint64 array (a lone unpacked value is accepted)."""
     if isinstance(value, int):
         return np.array([value], dtype=np.uint64)
+    if len(value) >= 2 * _Repeats.MIN_VALUES:  # large and of several bytes a value, like a fleet's ids
+        return _REPEATS.decode(value)
     return _decode_varints(value)
 
 
