@@ -74,7 +74,8 @@ class World:
     fleet: Fleet
     scene: Scene
     registry: Registry
-    answers: Inbox[bytes] = field(default_factory=Inbox)
+    answers: Inbox[AgentStep | bytes] = field(default_factory=Inbox)
+    """Each participant's answer per tick: an agent host's AgentStep (decoded once, in the callback), else the payload."""
     garbage: DropCounter = field(default_factory=lambda: DropCounter(log))
     foreign_commands: int = 0
     """Commands refused because the sender does not fly that UAV."""
@@ -134,6 +135,7 @@ class World:
             who = self.keys.participant_of(str(sample.key_expr))
             payload = sample.payload.to_bytes()
             tick = wire.first_tick(payload)
+            step: AgentStep | bytes = payload
             if who and who.startswith("recorder/"):
                 ack = parse(RecorderStep, payload)
                 if ack.final:
@@ -148,7 +150,7 @@ class World:
         if who is None:
             self.garbage.drop(str(sample.key_expr), "not a participant's step key")
             return
-        self.answers.put(who, tick, payload)
+        self.answers.put(who, tick, step)
         self._heard[who] = time.monotonic()
 
     # --- the tick loop -------------------------------------------------------------------
@@ -218,7 +220,7 @@ class World:
         if rows.size:
             self.fleet.mark_lost(rows)
 
-    def collect(self, tick: int) -> dict[str, bytes]:
+    def collect(self, tick: int) -> dict[str, AgentStep | bytes]:
         """The answers to `tick` of every live participant; silent ones are declared lost."""
         members = self.registry.alive()
         prompt = [m.key for m in members if m.role not in LAGGED_ROLES]
@@ -241,14 +243,9 @@ class World:
         self.answers.forget_through(tick - 1)  # lagged roles are tracked by their newest tick alone
         return have
 
-    def apply_answers(self, answers: dict[str, bytes]) -> None:
-        for who, payload in sorted(answers.items()):
-            if not who.startswith("agents/"):
-                continue
-            try:
-                step = AgentStep.decode(payload, transmissions=False)
-            except WireError as exc:
-                self.garbage.drop(self.keys.step("agents", who.split("/", 1)[1]), exc)
+    def apply_answers(self, answers: dict[str, AgentStep | bytes]) -> None:
+        for who, step in sorted(answers.items()):
+            if not isinstance(step, AgentStep):
                 continue
             rows = step.ids.astype(np.int64) - 1
             mine = self._owned_mask(who, rows)
