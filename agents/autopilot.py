@@ -259,7 +259,7 @@ class Autopilots:
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
                  | np.where(nav.failsafe, messages.EMERGENCY, 0))
-        sent = [messages.Transmissions.empty()]
+        sent: list[messages.Transmissions] = []
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
             senders = nav.powered & ~nav.collided
             sent.append(self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity,
@@ -413,12 +413,15 @@ class Autopilots:
         velocity = nav.mode == Mode.VELOCITY
         if velocity.any():
             desired[velocity] = nav.velocity_target[velocity]
-        desired[~np.isin(nav.mode, POSITION_MODES) & ~land & ~velocity] = 0.0
+        desired[~_STEERED[nav.mode] & ~land & ~velocity] = 0.0
         if self.avoidance is not None:
             desired = self.avoidance.correct(desired, obs.position, obs.velocity, nav, self.received,
                                              obs.sim_time_ns)
         return desired
 
+
+_STEERED = np.isin(np.arange(len(Mode)), POSITION_MODES)
+"""By mode value: whether guidance steers toward the target (POSITION_MODES)."""
 
 def _enum_name(enum: dict[int, object], value: int, prefix: str) -> str:
     entry = enum.get(value)

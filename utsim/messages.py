@@ -119,7 +119,7 @@ class Transmissions:
 
     @classmethod
     def empty(cls) -> Transmissions:
-        return cls.columns(0)
+        return cls(**_NO_MESSAGES)
 
     @classmethod
     def columns(cls, k: int, **given: np.ndarray) -> Transmissions:
@@ -237,6 +237,11 @@ class Transmissions:
             text = np.full(k, "", dtype=object)
             text[text_of.astype(np.int64)] = texts
         return cls.columns(k, text=text, **cols)  # type: ignore[arg-type]
+
+
+_NO_MESSAGES = {name: np.zeros((0, 3) if width == 3 else 0, dtype) for name, (_, dtype, width) in _TX_COLUMNS.items()}
+_NO_MESSAGES["text"] = np.zeros(0, dtype=object)
+"""Zero-length columns, shared by every empty Transmissions (nothing can be written into them)."""
 
 
 def _transmissions(value: object) -> Transmissions:
