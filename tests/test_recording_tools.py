@@ -20,7 +20,8 @@ from recorder.mcap_file import McapRecording
 from recorder.service import RecorderConfig, main as recorder_main
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
 from utsim.keys import Keys
-from utsim.messages import AIRBORNE, COLLIDED, StateFrame
+from utsim import logs
+from utsim.messages import AIRBORNE, COLLIDED, POWERED, LinkOutcome, MediumStep, StateFrame
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
 from utsim.replay import ReplayConfig, replay
 from utsim.report import SWEEP_COLUMNS, report
@@ -180,7 +181,9 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
     for m in messages:
         outcomes = by_msg[m["msg_id"]]
         assert outcomes.count("delivered") == int(m["delivered"])
-        assert len(outcomes) - outcomes.count("delivered") == int(m["dropped"])
+        # misses within range get a row each; the broadcast's receivers beyond range get none
+        assert len(outcomes) - outcomes.count("delivered") <= int(m["dropped"])
+        assert "out_of_range" not in outcomes
     assert set(r["outcome"] for r in communication) <= {"delivered", "out_of_range", "lost"}
 
     active = read_csv(logs_dir / "active_uavs.csv")
@@ -332,3 +335,19 @@ def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
     state = clock.state()
     assert (state.paused, state.speed, state.sim_time_ns) == (False, 4.0, 11 * 10**9)
     assert clock.control(paused=False, speed=float("nan")) is False  # a NaN speed leaves it as it is
+
+
+def test_the_communication_log_names_misses_within_range_and_skips_the_fleet_beyond_it() -> None:
+    """A broadcast from UAV 1 (tx range 50 m): 2 got it, 3 was faded, 4 missed it in range, 5 is 200 m away."""
+    position = np.array([[0, 0, 10], [10, 0, 10], [20, 0, 10], [30, 0, 10], [200, 0, 10]], np.float32)
+    frame = StateFrame(5, 100_000_000, 20_000_000, True, (), np.arange(1, 6, dtype=np.uint32), position,
+                       np.zeros_like(position), np.full(5, POWERED | AIRBORNE, np.uint32), np.ones(5, np.float32))
+    msg_id = (1 << 32) | 1
+    step = MediumStep(5, "medium", np.array([msg_id], np.uint64), np.array([1], np.uint32), np.array([1], np.uint32),
+                      np.array([0], np.uint32), np.array([1], np.uint32), np.array([3], np.uint32),
+                      np.array([5], np.uint64), missed_message=np.array([0], np.uint32),
+                      missed_receiver=np.array([3], np.uint32),
+                      missed_outcome=np.array([LinkOutcome.LINK_FADED], np.uint32))
+    sent = {msg_id: logs._Sent(0.1, msg_id, "periodic", 1, 0)}
+    rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {msg_id: {2}}, {1: 50.0}, lambda i: f"uav {i}")
+    assert [(r[4], r[5]) for r in rows] == [("uav 3", "faded"), ("uav 4", "lost")]

@@ -25,10 +25,12 @@ ground_stations        time_s, station, event, other, detail                    
 
 Communication outcomes: ``delivered`` rows come from the DeliveryBatches; ``faded``
 and ``congested`` from the receivers the MediumStep names as missed in range. Every
-other receiver that was active (powered, not collided or lost) in the frame the medium
-used and did not get the message is ``out_of_range`` when it was farther from the
-sender than the sender type's tx range, otherwise ``lost`` (beyond the receiver's
-processing radius, its host did not answer, or its delivery was still pending).
+other receiver within the sender type's tx range that was active (powered, not collided
+or lost) in the frame the medium used and did not get a broadcast is ``lost`` (beyond
+the receiver's processing radius, its host did not answer, or its delivery was still
+pending); UAVs beyond the range of a broadcast get no row, so the log grows with the
+deliveries, not with messages times fleet. A unicast missed by its addressee is
+``out_of_range`` when the addressee was beyond the range, otherwise ``lost``.
 
 UAV events: ``detected``, ``out_of_range``, ``collided``, ``landed``, ``took_off``,
 ``powered_on``, ``powered_off``, ``plan_done`` (world events), ``command`` (a command
@@ -280,9 +282,11 @@ def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFra
                 continue
             distance = np.linalg.norm(frame.position - origin, axis=1)
             missed = live & (ids != entry.sender) & ~np.isin(ids, list(got.get(msg_id, ())))
+            reach = tx_range.get(entry.sender, float("inf"))
             if entry.receiver:
                 missed &= ids == entry.receiver
-            reach = tx_range.get(entry.sender, float("inf"))
+            else:  # a broadcast is missed only within its range: the fleet beyond it was never in reach
+                missed &= distance <= reach
             for row in np.flatnonzero(missed):
                 outcome = named.get((msg_id, int(ids[row])), "out_of_range" if distance[row] > reach else "lost")
                 out.append((seconds(log_ns), msg_id, entry.kind, name(entry.sender), name(int(ids[row])), outcome))
