@@ -102,7 +102,7 @@ class Autopilots:
         self.controller = VelocityController(fleet, gains.control)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
         self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count, keeps_traffic=False)
-        """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (attach_avoidance)."""
+        """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (`avoidance` is set)."""
         self.never_done = np.zeros(fleet.size, dtype=bool)
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.emergencies: list[tuple[int, str]] = []
@@ -125,8 +125,7 @@ class Autopilots:
         """Emergencies raised and requests answered since the host last drained them."""
         self.last_force = np.zeros((fleet.size, 3))
         """(N, 3) newtons: the thrust commanded at the last tick (what the reported attitude follows)."""
-        self.avoidance: AvoidanceRunner | None = None
-        """Sense-and-avoid (agents.avoidance): corrects the desired velocity; None: none."""
+        self._avoidance: AvoidanceRunner | None = None
         self.routes: Routes | None = None
         """Path planning (agents.planning): moves that would cross an obstacle fly waypoints; None: straight."""
 
@@ -187,10 +186,16 @@ class Autopilots:
                 out += source.drain_events()
         return out
 
-    def attach_avoidance(self, runner: AvoidanceRunner) -> None:
-        """Correct the desired velocities with `runner`, which reads the traffic each UAV heard."""
-        self.avoidance = runner
-        self.received.keeps_traffic = True
+    @property
+    def avoidance(self) -> AvoidanceRunner | None:
+        """Sense-and-avoid (agents.avoidance): corrects the desired velocity; None: none."""
+        return self._avoidance
+
+    @avoidance.setter
+    def avoidance(self, runner: AvoidanceRunner | None) -> None:
+        self._avoidance = runner
+        if runner is not None:  # it reads the traffic each UAV heard: keep it from now on
+            self.received.keeps_traffic = True
 
     def receive(self, batch: messages.DeliveryBatch) -> None:
         """Take in messages the medium delivered to this host's UAVs (and sites)."""
@@ -332,6 +337,8 @@ class Autopilots:
         senders[rows] = True
         out = self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity, charge,
                                         MESSAGE_STATUS)
+        if len(texts) != len(out):
+            raise AgentError(f"{len(texts)} status texts for {len(out)} status messages")
         out.text[:] = texts  # rows come ascending, as the messages do
         return out
 

@@ -30,7 +30,7 @@ def with_avoidance(uavs: Sequence[Uav], name: str, objects: Sequence[PassiveObje
     pilots = Autopilots.for_uavs(uavs, int(1e9))
     if name:
         algorithm = load(AlgorithmRef(name=name, params=tuple(params.items())), AVOIDANCE_GROUP)
-        pilots.attach_avoidance(AvoidanceRunner(algorithm, uavs, name, objects=objects, seed=seed))
+        pilots.avoidance = AvoidanceRunner(algorithm, uavs, name, objects=objects, seed=seed)
     return pilots
 
 

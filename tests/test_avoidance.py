@@ -80,7 +80,7 @@ def test_a_per_uav_algorithm_runs_through_the_adapter(tmp_path: Path) -> None:
     pilots = with_avoidance(uavs, "")
     from agents.avoidance.runner import AvoidanceRunner
 
-    pilots.attach_avoidance(AvoidanceRunner(per_uav(sidestep), uavs, "sidestep", 10.0))
+    pilots.avoidance = AvoidanceRunner(per_uav(sidestep), uavs, "sidestep", 10.0)
     loop = Loop(pilots, uavs).run(22.0)
     assert not loop.collided and set(seen) == {1, 2}
 

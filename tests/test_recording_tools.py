@@ -351,3 +351,19 @@ def test_the_communication_log_names_misses_within_range_and_skips_the_fleet_bey
     sent = {msg_id: logs._Sent(0.1, msg_id, "periodic", 1, 0)}
     rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {msg_id: {2}}, {1: 50.0}, lambda i: f"uav {i}")
     assert [(r[4], r[5]) for r in rows] == [("uav 3", "faded"), ("uav 4", "lost")]
+
+
+def test_a_miss_the_medium_names_beyond_the_range_is_logged() -> None:
+    """With fading, a link beyond the nominal range can get through and then be congested: the log keeps it."""
+    position = np.array([[0, 0, 10], [120, 0, 10]], np.float32)
+    frame = StateFrame(5, 100_000_000, 20_000_000, True, (), np.arange(1, 3, dtype=np.uint32), position,
+                       np.zeros_like(position), np.full(2, POWERED | AIRBORNE, np.uint32), np.ones(2, np.float32))
+    msg_id = (1 << 32) | 1
+    step = MediumStep(5, "medium", np.array([msg_id], np.uint64), np.array([1], np.uint32), np.array([1], np.uint32),
+                      np.array([0], np.uint32), np.array([0], np.uint32), np.array([1], np.uint32),
+                      np.array([5], np.uint64), missed_message=np.array([0], np.uint32),
+                      missed_receiver=np.array([2], np.uint32),
+                      missed_outcome=np.array([LinkOutcome.LINK_CONGESTED], np.uint32))
+    sent = {msg_id: logs._Sent(0.1, msg_id, "periodic", 1, 0)}
+    rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {}, {1: 100.0}, lambda i: f"uav {i}")
+    assert [(r[4], r[5]) for r in rows] == [("uav 2", "congested")]

@@ -186,3 +186,13 @@ def test_a_large_array_decodes_alike_when_repeated_and_a_change_to_one_copy_stay
     assert wire.as_uints(value).tolist() == ids.tolist()
     with pytest.raises(WireError):
         wire.as_uints(value[:-1])  # truncated: refused, not remembered
+
+
+def test_messages_whose_columns_are_all_zero_still_count() -> None:
+    """The count of messages is the length of msg_id, which is written even when every id is 0."""
+    assert len(Transmissions.decode(Transmissions.columns(3).encode())) == 3
+    step = AgentStep(tick=1, host="h", ids=np.array([1], np.uint32), force=np.zeros((1, 3), np.float32),
+                     flags=np.ones(1, np.uint32), battery=np.ones(1, np.float32),
+                     transmissions=[UavMessage(kind=pb.MESSAGE_PERIODIC, sender=1)] * 2)
+    assert AgentStep.decode(step.encode()).transmissions.kind.tolist() == [pb.MESSAGE_PERIODIC] * 2
+

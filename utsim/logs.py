@@ -272,7 +272,7 @@ def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFra
                  for k, r, o in zip(step.missed_message, step.missed_receiver, step.missed_outcome)}
         ids = frame.ids.astype(np.int64)
         live = ((frame.status & POWERED) != 0) & ((frame.status & (COLLIDED | LOST)) == 0)
-        for msg_id in msg_ids.tolist():
+        for k, msg_id in enumerate(msg_ids.tolist()):
             entry = sent.get(msg_id)
             if entry is None:
                 continue
@@ -285,8 +285,8 @@ def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFra
             reach = tx_range.get(entry.sender, float("inf"))
             if entry.receiver:
                 missed &= ids == entry.receiver
-            else:  # a broadcast is missed only within its range: the fleet beyond it was never in reach
-                missed &= distance <= reach
+            else:  # a broadcast is missed within its range (or where the medium names a miss, fading may reach beyond)
+                missed &= (distance <= reach) | np.isin(ids, step.missed_receiver[step.missed_message == k])
             for row in np.flatnonzero(missed):
                 outcome = named.get((msg_id, int(ids[row])), "out_of_range" if distance[row] > reach else "lost")
                 out.append((seconds(log_ns), msg_id, entry.kind, name(entry.sender), name(int(ids[row])), outcome))

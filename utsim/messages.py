@@ -187,11 +187,11 @@ class Transmissions:
                                                for name in self.__dataclass_fields__)
 
     def encode(self) -> bytes:
-        """The Transmissions protobuf message; all-zero columns are left out (they read back as zeros)."""
+        """The Transmissions protobuf message; all-zero columns but msg_id are left out (they read back as zeros)."""
         out = []
         for name, (num, _, width) in _TX_COLUMNS.items():
             col = getattr(self, name)
-            if not col.any():
+            if not col.any() and (name != "msg_id" or not col.size):  # msg_id always: it counts the messages
                 continue
             out.append(wire.packed_float(num, col) if col.dtype == _F32 else wire.packed_uint(num, col))
         if len(self):

@@ -8,6 +8,7 @@ per-UAV Python work. The output is ordinary protobuf: the classes generated from
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Iterable, Iterator
 from typing import Any
 
@@ -128,25 +129,35 @@ class _Repeats:
     def __init__(self) -> None:
         self._coded: dict[bytes, bytes] = {}
         self._decoded: dict[bytes, np.ndarray] = {}
+        self._lock = threading.Lock()  # zenoh callbacks code on their own threads
 
     def encode(self, values: np.ndarray) -> bytes:
         key = values.astype(np.uint64, copy=False).tobytes()
-        data = self._coded.get(key)
+        data = self._recall(self._coded, key)
         if data is None:
             data = self._keep(self._coded, key, _varints(values))
         return data
 
     def decode(self, data: memoryview) -> np.ndarray:
         key = bytes(data)
-        values = self._decoded.get(key)
+        values = self._recall(self._decoded, key)
         if values is None:
             values = self._keep(self._decoded, key, _decode_varints(data))
         return values.copy()  # callers may change what they get
 
+    def _recall(self, table: dict, key: bytes) -> Any:
+        """The entry of `key`, made the newest (what repeats every tick is never the one dropped)."""
+        with self._lock:
+            value = table.pop(key, None)
+            if value is not None:
+                table[key] = value
+            return value
+
     def _keep(self, table: dict, key: bytes, value: Any) -> Any:
-        if len(table) >= self.KEEP:
-            del table[next(iter(table))]
-        table[key] = value
+        with self._lock:
+            while len(table) >= self.KEEP:
+                del table[next(iter(table))]
+            table[key] = value
         return value
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from utsim.spatial import FAST_TREE
+from utsim.spatial import FAST_TREE, row_norm
 
 _NO_PAIRS = np.zeros(0, np.int64)
 
@@ -99,5 +99,4 @@ def _pairs(position: np.ndarray, rows: np.ndarray, radius_m: float) -> tuple[np.
 def _distance(position: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if not a.size:
         return np.zeros(0)
-    diff = position[a] - position[b]
-    return np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    return row_norm(position[a] - position[b])

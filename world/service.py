@@ -75,7 +75,7 @@ class World:
     scene: Scene
     registry: Registry
     answers: Inbox[AgentStep | bytes] = field(default_factory=Inbox)
-    """Each participant's answer per tick: an agent host's AgentStep (decoded once, in the callback), else the payload."""
+    """Each participant's answer per tick: an agent host's AgentStep (decoded in the callback), else the payload."""
     garbage: DropCounter = field(default_factory=lambda: DropCounter(log))
     foreign_commands: int = 0
     """Commands refused because the sender does not fly that UAV."""

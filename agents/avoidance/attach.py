@@ -32,8 +32,8 @@ def attach(autopilots: Autopilots, scenario: Scenario, scenario_dir: str | Path 
     uavs = sorted(owned_uavs(scenario, [int(i) for i in autopilots.ids]), key=lambda u: u.id)
     if ref is not None and ref.name != "none":
         algorithm = load(ref, AVOIDANCE_GROUP, scenario_dir)
-        autopilots.attach_avoidance(AvoidanceRunner(algorithm, uavs, ref.describe(), ref.rate_hz, scenario.objects,
-                                                    scenario.uavs, seed))
+        autopilots.avoidance = AvoidanceRunner(algorithm, uavs, ref.describe(), ref.rate_hz, scenario.objects,
+                                               scenario.uavs, seed)
         log.info("sense-and-avoid: %s at %.3g Hz", ref.describe(), 1e9 / autopilots.avoidance.period_ns)
     if scenario.planner is not None:
         planner = load(scenario.planner, PLANNER_GROUP, scenario_dir)
