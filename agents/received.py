@@ -30,7 +30,7 @@ _SHIFT = np.uint64(32)
 
 
 @dataclass
-class Heard:
+class Heard(messages.Columns):
     """Columns of last-heard messages, K entries (one per pair or per message)."""
 
     sender: np.ndarray       # (K,) uint32 sender UAV id
@@ -54,23 +54,6 @@ class Heard:
         return cls(sender=sent.sender, msg_id=sent.msg_id, kind=sent.kind, tick=sent.tick,
                    sim_time_ns=sent.sim_time_ns, position=sent.position, direction=sent.direction,
                    speed_mps=sent.speed_mps, priority=sent.priority, battery=sent.battery)
-
-    @classmethod
-    def concatenate(cls, parts: list[Heard]) -> Heard:
-        return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
-
-    def take(self, index: np.ndarray) -> Heard:
-        return Heard(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
-
-    def put(self, index: np.ndarray, other: Heard) -> None:
-        """Overwrite entries `index` with `other`'s entries, in order."""
-        for name in self.__dataclass_fields__:
-            getattr(self, name)[index] = getattr(other, name)
-
-    def insert(self, index: np.ndarray, other: Heard) -> Heard:
-        """A new table with `other`'s entries inserted before positions `index` (np.insert)."""
-        return Heard(**{name: np.insert(getattr(self, name), index, getattr(other, name), axis=0)
-                        for name in self.__dataclass_fields__})
 
 
 class ReceivedTable:

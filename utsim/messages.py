@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from google.protobuf.message import DecodeError, Message
@@ -82,6 +83,33 @@ def _finite(values: np.ndarray, what: str) -> np.ndarray:
     return values
 
 
+C = TypeVar("C", bound="Columns")
+
+
+class Columns:
+    """Row operations for a dataclass of equal-length arrays, row k of every field being item k."""
+
+    __dataclass_fields__: ClassVar[dict[str, Any]]
+
+    def take(self: C, index: np.ndarray) -> C:
+        """The rows at `index` (int positions or a bool mask), in that order."""
+        return type(self)(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
+
+    @classmethod
+    def concatenate(cls: type[C], parts: Sequence[C]) -> C:
+        return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
+
+    def put(self: C, index: np.ndarray, other: C) -> None:
+        """Overwrite rows `index` with `other`'s rows, in order."""
+        for name in self.__dataclass_fields__:
+            getattr(self, name)[index] = getattr(other, name)
+
+    def insert(self: C, index: np.ndarray, other: C) -> C:
+        """New columns with `other`'s rows inserted before positions `index` (np.insert)."""
+        return type(self)(**{name: np.insert(getattr(self, name), index, getattr(other, name), axis=0)
+                             for name in self.__dataclass_fields__})
+
+
 _U64, _U32, _F32 = np.uint64, np.uint32, np.float32
 _TX_COLUMNS = {  # name: (field number, dtype, values per message)
     "msg_id": (1, _U64, 1), "kind": (2, _U32, 1), "sender": (3, _U32, 1), "receiver": (4, _U32, 1),
@@ -93,7 +121,7 @@ _TX_TEXT, _TX_TEXT_OF = 12, 16
 
 
 @dataclass(eq=False)
-class Transmissions:
+class Transmissions(Columns):
     """Messages as columns, row k of every column being message k: UavMessage in struct-of-arrays form.
 
     This is what AgentStep and DeliveryBatch carry, so a tick's messages are built, routed
@@ -149,18 +177,12 @@ class Transmissions:
     @classmethod
     def concatenate(cls, parts: Sequence[Transmissions]) -> Transmissions:
         parts = [p for p in parts if len(p)]
-        if len(parts) == 1:
-            return parts[0]
-        if not parts:
-            return cls.empty()
-        return cls(**{name: np.concatenate([getattr(p, name) for p in parts]) for name in cls.__dataclass_fields__})
+        if len(parts) <= 1:
+            return parts[0] if parts else cls.empty()
+        return super().concatenate(parts)
 
     def __len__(self) -> int:
         return int(self.msg_id.size)
-
-    def take(self, index: np.ndarray) -> Transmissions:
-        """The messages at `index` (int positions or a (K,) bool mask), in that order."""
-        return Transmissions(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
 
     def __getitem__(self, k: int) -> pb.UavMessage:
         p, d = self.position[k], self.direction[k]
