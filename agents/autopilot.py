@@ -430,6 +430,7 @@ class Autopilots:
 _STEERED = np.isin(np.arange(len(Mode)), POSITION_MODES)
 """By mode value: whether guidance steers toward the target (POSITION_MODES)."""
 
+
 def _enum_name(enum: dict[int, object], value: int, prefix: str) -> str:
     entry = enum.get(value)
     name = getattr(entry, "name", None)

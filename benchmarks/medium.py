@@ -152,8 +152,8 @@ def measure(work: Workload, repeat: int, idle_repeat: int) -> dict[str, Any]:
     idle = dataclasses.replace(frame, tick=frame.tick + 1, sim_time_ns=frame.sim_time_ns + STEP_NS)
     idle_s = []
     for _ in range(idle_repeat):
-        _, took = _timed(lambda: _encode(deliver(idle, MEDIUM_NAME, [], work.hosts, tx_range_by_id, host_map,
-                                                 channel, Held())))
+        _, took = _timed(lambda: _encode(deliver(idle, MEDIUM_NAME, Transmissions.empty(), work.hosts,
+                                                 tx_range_by_id, host_map, channel, Held())))
         idle_s.append(took)
 
     tx = float(scenario.uavs[0].type.tx_range_m)

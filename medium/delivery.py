@@ -15,8 +15,7 @@ import numpy as np
 from medium.channel import Channel, Links
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
-from utsim.messages import (COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions,
-                            UavMessage)
+from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions
 from utsim.scenario import Scenario
 
 
@@ -139,7 +138,7 @@ def _outcome(tick: int, name: str, messages: Transmissions, delivered: np.ndarra
         missed_outcome=links.missed_outcome)
 
 
-def deliver(frame: StateFrame, name: str, messages: Transmissions | Sequence[UavMessage], hosts: Sequence[str],
+def deliver(frame: StateFrame, name: str, messages: Transmissions, hosts: Sequence[str],
             tx_range_by_id: np.ndarray, host_map: HostMap, channel: Channel | None = None,
             held: Held | None = None, sites: Sites | None = None) -> TickOutput:
     """Deliver `messages` among the UAVs of `frame`, batched for each of `hosts`.
@@ -157,8 +156,6 @@ def deliver(frame: StateFrame, name: str, messages: Transmissions | Sequence[Uav
     """
     channel = channel or Channel()
     held = held if held is not None else Held()
-    if not isinstance(messages, Transmissions):
-        messages = Transmissions.of(messages)
     m = len(messages)
     targets = sorted(set(hosts))
     target_codes = np.array([host_map.code(h) for h in targets], np.int32)

@@ -20,7 +20,7 @@ from medium.range import BROADCAST, NOWHERE, reach
 from medium.service import MediumConfig, main
 from utsim.keys import Keys
 from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, JoinReply, JoinRequest,
-                            MediumStep, RunEnd, StateFrame, UavMessage, parse)
+                            MediumStep, RunEnd, StateFrame, Transmissions, UavMessage, parse)
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
@@ -138,7 +138,7 @@ def test_deliver_batches_per_host_and_reports_outcomes() -> None:
         hosts.update(step)
     tx = np.array([0.0, 50.0, 50.0, 50.0])
     msgs = [m for s in steps for m in s.transmissions]
-    out = deliver(frame(1), "m", msgs, ["h2", "h1", "h3"], tx, hosts)
+    out = deliver(frame(1), "m", Transmissions.of(msgs), ["h2", "h1", "h3"], tx, hosts)
 
     assert sorted(out.batches) == ["h1", "h2", "h3"]
     h1, h2, h3 = out.batches["h1"], out.batches["h2"], out.batches["h3"]
@@ -159,13 +159,13 @@ def test_deliver_counts_receivers_of_unanswered_hosts_as_dropped() -> None:
     hosts = HostMap()
     hosts.update(agent_step(0, "h1", [1], []))
     hosts.update(agent_step(0, "h2", [2, 3], []))
-    out = deliver(frame(1), "m", [message(1, 1)], ["h1"], np.array([0.0, 500.0, 500.0, 500.0]), hosts)
+    out = deliver(frame(1), "m", Transmissions.of([message(1, 1)]), ["h1"], np.array([0.0, 500.0, 500.0, 500.0]), hosts)
     assert list(out.batches) == ["h1"] and out.batches["h1"].receivers.size == 0
     assert (out.step.delivered.tolist(), out.step.dropped.tolist(), out.unroutable) == ([0], [2], 2)
 
 
 def test_deliver_without_messages_still_answers_every_host() -> None:
-    out = deliver(frame(4), "m", [], ["a", "b"], np.zeros(4), HostMap())
+    out = deliver(frame(4), "m", Transmissions.empty(), ["a", "b"], np.zeros(4), HostMap())
     assert [(b.host, b.tick, b.receivers.size) for b in out.batches.values()] == [("a", 4, 0), ("b", 4, 0)]
     assert out.step.tick == 4 and out.step.msg_ids.size == 0
 

@@ -12,7 +12,7 @@ from medium.delivery import HostMap, deliver
 from medium.fading import Fading
 from medium.latency import Held, Latency
 from medium.range import BROADCAST, reach
-from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, UavMessage
+from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, Transmissions, UavMessage
 
 
 @pytest.mark.parametrize("model, distance, expected", [
@@ -96,7 +96,7 @@ def test_same_seed_same_drops_and_outcomes_add_up() -> None:
     outputs = []
     for seed in (3, 3, 4):
         channel = Channel(Fading("logDistance", 2.7, 6.0), slot_capacity=5, seed=seed)
-        outputs.append(deliver(frame(10, positions), "m", msgs, ["h"], tx, hosts_for(200), channel))
+        outputs.append(deliver(frame(10, positions), "m", Transmissions.of(msgs), ["h"], tx, hosts_for(200), channel))
     a, b, c = outputs
     assert a.batches["h"].encode() == b.batches["h"].encode() and a.step.encode() == b.step.encode()
     assert a.batches["h"].encode() != c.batches["h"].encode()
@@ -111,7 +111,8 @@ def test_emergency_gets_through_congestion_before_periodic_traffic() -> None:
     msgs = [UavMessage(msg_id=(i << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=i, priority=9)
             for i in range(2, 11)]
     msgs.append(UavMessage(msg_id=(11 << 32) | 1, kind=MessageKind.MESSAGE_EMERGENCY, sender=11, priority=0))
-    out = deliver(frame(3, positions), "m", msgs, ["h"], np.full(12, 100.0), hosts_for(11), Channel(slot_capacity=1))
+    out = deliver(frame(3, positions), "m", Transmissions.of(msgs), ["h"], np.full(12, 100.0), hosts_for(11),
+                  Channel(slot_capacity=1))
     batch = out.batches["h"]
     to_first = [batch.messages[int(k)] for r, k in zip(batch.receivers, batch.message_index) if r == 1]
     assert [m.kind for m in to_first] == [MessageKind.MESSAGE_EMERGENCY]
@@ -123,12 +124,12 @@ def test_latency_delivers_in_the_right_tick() -> None:
     channel = Channel(latency=Latency(0.0, 0.1))  # 0.1 s per km: 100 m -> 0.01 s, 1 km -> 0.1 s
     msg = UavMessage(msg_id=(1 << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=1)
     tx = np.full(4, 2000.0)
-    now = deliver(frame(5, positions), "m", [msg], ["h"], tx, hosts_for(3), channel, held)
+    now = deliver(frame(5, positions), "m", Transmissions.of([msg]), ["h"], tx, hosts_for(3), channel, held)
     assert now.batches["h"].receivers.tolist() == [2] and now.step.delivered.tolist() == [2]
     for tick in (6, 7, 8):
-        assert deliver(frame(tick, positions), "m", [], ["h"], tx, hosts_for(3), channel, held).batches[
-            "h"].receivers.size == 0
-    later = deliver(frame(9, positions), "m", [], ["h"], tx, hosts_for(3), channel, held)
+        idle = deliver(frame(tick, positions), "m", Transmissions.empty(), ["h"], tx, hosts_for(3), channel, held)
+        assert idle.batches["h"].receivers.size == 0
+    later = deliver(frame(9, positions), "m", Transmissions.empty(), ["h"], tx, hosts_for(3), channel, held)
     assert later.batches["h"].receivers.tolist() == [3] and later.batches["h"].messages == [msg]
     assert len(held) == 0
 
@@ -138,7 +139,7 @@ def test_missed_receivers_in_range_are_named_with_their_outcome() -> None:
     positions = [tuple(p) for p in rng.uniform(-100, 100, size=(60, 3))]
     msgs = [UavMessage(msg_id=(i << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=i) for i in range(1, 61)]
     channel = Channel(Fading("logDistance", 2.7, 6.0), slot_capacity=3, seed=1)
-    out = deliver(frame(2, positions), "m", msgs, ["h"], np.full(61, 120.0), hosts_for(60), channel)
+    out = deliver(frame(2, positions), "m", Transmissions.of(msgs), ["h"], np.full(61, 120.0), hosts_for(60), channel)
     step = out.step
     faded = np.bincount(step.missed_message[step.missed_outcome == 1], minlength=60)
     congested = np.bincount(step.missed_message[step.missed_outcome == 2], minlength=60)

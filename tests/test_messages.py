@@ -17,7 +17,7 @@ from medium.delivery import HostMap, Sites, deliver
 from test_agents_autopilot import DT_S, PointMassWorld
 from utsim import messages
 from utsim.errors import ScenarioError
-from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, UavMessage
+from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, Transmissions, UavMessage
 from utsim.scenario import load, loads
 from utsim.scenario.model import Malfunction, MessageRules, Source, Uav, UavType
 from utsim.scenario.writer import dumps
@@ -168,7 +168,7 @@ def test_a_ground_station_hears_within_its_own_range_and_reaches_past_processing
     channel = Channel(processing_radius_m=np.array([0.0, 30.0, 30.0, 30.0, 0.0]), processing_per_mps=np.zeros(5))
     msgs = [UavMessage(msg_id=(i << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=i) for i in (1, 2)]
     msgs.append(UavMessage(msg_id=(4 << 32) | 1, kind=MessageKind.MESSAGE_ADVISORY, sender=4))
-    out = deliver(_frame(positions), "m", msgs, ["h"], tx, hosts, channel, sites=sites)
+    out = deliver(_frame(positions), "m", Transmissions.of(msgs), ["h"], tx, hosts, channel, sites=sites)
     batch = out.batches["h"]
     got = sorted((int(batch.messages[int(k)].sender), int(r)) for r, k in zip(batch.receivers, batch.message_index))
     # uav 1 reaches the station (200 m: its range, not the UAV's 50 m) and uav 3; uav 2 is 400 m out;
@@ -186,8 +186,8 @@ def test_a_satellite_reaches_every_uav_in_its_footprint() -> None:
     hosts.update(AgentStep(0, "h", np.arange(1, 4, dtype=np.uint32), np.zeros((3, 3), np.float32),
                            np.zeros(3, np.uint32), np.ones(3, np.float32), sites=sites.ids))
     msg = UavMessage(msg_id=(5 << 32) | 1, kind=MessageKind.MESSAGE_ADVISORY, sender=5)
-    out = deliver(_frame(positions), "m", [msg], ["h"], np.array([0.0, 50, 50, 50, 300, 5000]), hosts, Channel(),
-                  sites=sites)
+    out = deliver(_frame(positions), "m", Transmissions.of([msg]), ["h"], np.array([0.0, 50, 50, 50, 300, 5000]), hosts,
+                  Channel(), sites=sites)
     assert sorted(out.batches["h"].receivers.tolist()) == [1, 2, 4]  # the UAVs inside and the ground station
     assert out.step.dropped.tolist() == [1]
 

@@ -266,6 +266,11 @@ _NO_MESSAGES["text"] = np.zeros(0, dtype=object)
 """Zero-length columns, shared by every empty Transmissions (nothing can be written into them)."""
 
 
+def _with_records(records: list[pb.UavMessage], columns: Transmissions) -> Transmissions:
+    """A step's or batch's messages: records of an older recording (if any), then the columns."""
+    return Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns
+
+
 def _transmissions(value: object) -> Transmissions:
     """A field given as UavMessage records (a list) or as columns, as columns."""
     return value if isinstance(value, Transmissions) else Transmissions.of(value)  # type: ignore[arg-type]
@@ -386,8 +391,7 @@ class AgentStep:
                    _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
                    _column(flags, n, "flags", np.uint32),
                    _finite(_column(battery, n, "battery", np.float32), "battery"),
-                   Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns,
-                   sites.astype(np.uint32))
+                   _with_records(records, columns), sites.astype(np.uint32))
 
 
 @dataclass
@@ -505,7 +509,7 @@ class DeliveryBatch:
                 case 4: index = wire.as_uints(value)
                 case 5: records.append(parse(pb.UavMessage, wire.as_bytes(value)))
                 case 6: columns = Transmissions.decode(wire.as_view(value))
-        messages = Transmissions.concatenate([Transmissions.of(records), columns]) if records else columns
+        messages = _with_records(records, columns)
         if receivers.size != index.size:
             raise WireError(f"DeliveryBatch has {receivers.size} receivers but {index.size} message indexes")
         if index.size and int(index.max()) >= len(messages):

@@ -6,7 +6,6 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
-
 import numpy as np
 
 from utsim.messages import COLLIDED, KIND_NAMES, LOST, EventKind

@@ -289,8 +289,7 @@ class World:
         with self.timer.stage("sensing"):
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
-            changes = self.sensing.update(f.position, flying,
-                                          near if np.array_equal(flying, moving) else near.among(flying))
+            changes = self.sensing.update(f.position, flying, near.among(flying))
         for change in changes:
             if change.entered:
                 self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
