@@ -337,33 +337,35 @@ def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
     assert clock.control(paused=False, speed=float("nan")) is False  # a NaN speed leaves it as it is
 
 
-def test_the_communication_log_names_misses_within_range_and_skips_the_fleet_beyond_it() -> None:
-    """A broadcast from UAV 1 (tx range 50 m): 2 got it, 3 was faded, 4 missed it in range, 5 is 200 m away."""
-    position = np.array([[0, 0, 10], [10, 0, 10], [20, 0, 10], [30, 0, 10], [200, 0, 10]], np.float32)
-    frame = StateFrame(5, 100_000_000, 20_000_000, True, (), np.arange(1, 6, dtype=np.uint32), position,
-                       np.zeros_like(position), np.full(5, POWERED | AIRBORNE, np.uint32), np.ones(5, np.float32))
+def _misses_of_one_broadcast(x_m: list[float], got: set[int], named: dict[int, int], tx_range_m: float) -> list:
+    """The communication log's rows for a broadcast from UAV 1 among UAVs at `x_m` along a line, 10 m up.
+
+    `got`: the ids it reached; `named`: the misses the MediumStep names, receiver id -> LinkOutcome.
+    """
+    n = len(x_m)
+    position = np.array([[x, 0, 10] for x in x_m], np.float32)
+    frame = StateFrame(5, 100_000_000, 20_000_000, True, (), np.arange(1, n + 1, dtype=np.uint32), position,
+                       np.zeros_like(position), np.full(n, POWERED | AIRBORNE, np.uint32), np.ones(n, np.float32))
     msg_id = (1 << 32) | 1
     step = MediumStep(5, "medium", np.array([msg_id], np.uint64), np.array([1], np.uint32), np.array([1], np.uint32),
-                      np.array([0], np.uint32), np.array([1], np.uint32), np.array([3], np.uint32),
-                      np.array([5], np.uint64), missed_message=np.array([0], np.uint32),
-                      missed_receiver=np.array([3], np.uint32),
-                      missed_outcome=np.array([LinkOutcome.LINK_FADED], np.uint32))
+                      np.array([0], np.uint32), np.array([len(got)], np.uint32),
+                      np.array([n - 1 - len(got)], np.uint32), np.array([5], np.uint64),
+                      missed_message=np.zeros(len(named), np.uint32),
+                      missed_receiver=np.array(list(named), np.uint32),
+                      missed_outcome=np.array(list(named.values()), np.uint32))
     sent = {msg_id: logs._Sent(0.1, msg_id, "periodic", 1, 0)}
-    rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {msg_id: {2}}, {1: 50.0}, lambda i: f"uav {i}")
-    assert [(r[4], r[5]) for r in rows] == [("uav 3", "faded"), ("uav 4", "lost")]
+    rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {msg_id: got}, {1: tx_range_m},
+                        lambda i: f"uav {i}")
+    return [(r[4], r[5]) for r in rows]
+
+
+def test_the_communication_log_names_misses_within_range_and_skips_the_fleet_beyond_it() -> None:
+    """Tx range 50 m: 2 got it, 3 was faded, 4 missed it in range, 5 is 200 m away."""
+    rows = _misses_of_one_broadcast([0, 10, 20, 30, 200], {2}, {3: LinkOutcome.LINK_FADED}, 50.0)
+    assert rows == [("uav 3", "faded"), ("uav 4", "lost")]
 
 
 def test_a_miss_the_medium_names_beyond_the_range_is_logged() -> None:
     """With fading, a link beyond the nominal range can get through and then be congested: the log keeps it."""
-    position = np.array([[0, 0, 10], [120, 0, 10]], np.float32)
-    frame = StateFrame(5, 100_000_000, 20_000_000, True, (), np.arange(1, 3, dtype=np.uint32), position,
-                       np.zeros_like(position), np.full(2, POWERED | AIRBORNE, np.uint32), np.ones(2, np.float32))
-    msg_id = (1 << 32) | 1
-    step = MediumStep(5, "medium", np.array([msg_id], np.uint64), np.array([1], np.uint32), np.array([1], np.uint32),
-                      np.array([0], np.uint32), np.array([0], np.uint32), np.array([1], np.uint32),
-                      np.array([5], np.uint64), missed_message=np.array([0], np.uint32),
-                      missed_receiver=np.array([2], np.uint32),
-                      missed_outcome=np.array([LinkOutcome.LINK_CONGESTED], np.uint32))
-    sent = {msg_id: logs._Sent(0.1, msg_id, "periodic", 1, 0)}
-    rows = logs._missed([(100_000_000, 5, step)], {5: frame}, sent, {}, {1: 100.0}, lambda i: f"uav {i}")
-    assert [(r[4], r[5]) for r in rows] == [("uav 2", "congested")]
+    rows = _misses_of_one_broadcast([0, 120], set(), {2: LinkOutcome.LINK_CONGESTED}, 100.0)
+    assert rows == [("uav 2", "congested")]
