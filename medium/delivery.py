@@ -15,7 +15,8 @@ import numpy as np
 from medium.channel import Channel, Links
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
-from utsim.messages import COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions
+from utsim.messages import (COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions,
+                            frame_rows)
 from utsim.scenario import Scenario
 
 
@@ -109,15 +110,7 @@ def active_mask(status: np.ndarray) -> np.ndarray:
 
 def rows_of(frame_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """(K,) int64 frame row of each id, NOWHERE for ids not in the frame."""
-    ids = np.asarray(ids, np.int64)
-    frame_ids = np.asarray(frame_ids, np.int64)
-    if frame_ids.size == 0:
-        return np.full(ids.size, NOWHERE, np.int64)
-    order = np.argsort(frame_ids, kind="stable")
-    sorted_ids = frame_ids[order]
-    at = np.minimum(np.searchsorted(sorted_ids, ids), sorted_ids.size - 1)
-    found = sorted_ids[at] == ids
-    return np.where(found, order[at], NOWHERE).astype(np.int64)
+    return frame_rows(frame_ids, ids, missing=NOWHERE)
 
 
 def gather(steps: Iterable[AgentStep]) -> Transmissions:

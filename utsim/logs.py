@@ -56,11 +56,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from utsim.errors import UtsimError
-from utsim.messages import COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, MessageKind, StateFrame
+from utsim.messages import (COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, MessageKind, StateFrame,
+                            frame_rows)
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
+from utsim.spatial import FAST_TREE, row_norm
 
 log = logging.getLogger(__name__)
 
@@ -257,40 +260,83 @@ def _detail(kind: str, m: Any) -> str:
 def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
             got: dict[int, set[int]], tx_range: dict[int, float], name: Any,
             site_position: dict[int, np.ndarray] | None = None) -> list[Row]:
-    """UAVs a message did not reach, classified from the frame the medium used (vectorized per message).
+    """UAVs a message did not reach, classified from the frame the medium used.
 
-    `site_position`: where the medium measures a radio site's messages from, by site id.
+    The candidates of a tick come at once: each broadcast's UAVs within its sender's range
+    (one k-d tree query per distinct range), each unicast's addressee, and every miss the
+    MediumStep names. `site_position`: where the medium measures a radio site's messages
+    from, by site id.
     """
     site_position = site_position or {}
     out: list[Row] = []
     for log_ns, tick, step in medium_ticks:
-        msg_ids = step.msg_ids
         frame = frames.get(tick)
-        if frame is None or not msg_ids.size:
+        if frame is None or not step.msg_ids.size:
             continue
-        named = {(int(msg_ids[k]), int(r)): _LINK_OUTCOMES.get(int(o), "lost")
-                 for k, r, o in zip(step.missed_message, step.missed_receiver, step.missed_outcome)}
+        known = [(k, sent[m]) for k, m in enumerate(step.msg_ids.tolist()) if m in sent]
+        if not known:
+            continue
         ids = frame.ids.astype(np.int64)
+        position = np.asarray(frame.position, np.float64)
+        k = np.array([i for i, _ in known], np.int64)
+        sender_row = frame_rows(ids, np.array([e.sender for _, e in known], np.int64))
+        origin = np.full((k.size, 3), np.nan)
+        origin[sender_row >= 0] = position[sender_row[sender_row >= 0]]
+        for i, (_, e) in enumerate(known):
+            if sender_row[i] < 0 and e.sender in site_position:
+                origin[i] = site_position[e.sender]
+        placed = ~np.isnan(origin[:, 0])
+        reach = np.array([tx_range.get(e.sender, np.inf) for _, e in known])
+        receiver = np.array([e.receiver for _, e in known], np.int64)
+        # candidate (message, frame row) pairs
+        parts = [_within_reach(position, origin, reach, placed & (receiver == 0))]
+        addressed = placed & (receiver != 0)
+        parts.append((np.flatnonzero(addressed), frame_rows(ids, receiver[addressed])))
+        slot = np.full(step.msg_ids.size, -1, np.int64)
+        slot[k] = np.arange(k.size)
+        named_msg = slot[step.missed_message.astype(np.int64)]
+        parts.append((named_msg, frame_rows(ids, step.missed_receiver.astype(np.int64))))
+        msg = np.concatenate([p[0] for p in parts])
+        row = np.concatenate([p[1] for p in parts])
+        keep = (msg >= 0) & (row >= 0)
+        pair = np.unique(msg[keep] * ids.size + row[keep])
+        msg, row = pair // ids.size, pair % ids.size
+        reached = [np.zeros(0, np.int64)]
+        for i, (_, e) in enumerate(known):
+            r = frame_rows(ids, np.fromiter(got.get(e.msg_id, ()), np.int64))
+            reached.append(i * ids.size + r[r >= 0])  # receivers outside the frame (sites) are not candidates
         live = ((frame.status & POWERED) != 0) & ((frame.status & (COLLIDED | LOST)) == 0)
-        for k, msg_id in enumerate(msg_ids.tolist()):
-            entry = sent.get(msg_id)
-            if entry is None:
-                continue
-            rows = np.flatnonzero(ids == entry.sender)
-            origin = frame.position[rows[0]] if rows.size else site_position.get(entry.sender)
-            if origin is None:
-                continue
-            distance = np.linalg.norm(frame.position - origin, axis=1)
-            missed = live & (ids != entry.sender) & ~np.isin(ids, list(got.get(msg_id, ())))
-            reach = tx_range.get(entry.sender, float("inf"))
-            if entry.receiver:
-                missed &= ids == entry.receiver
-            else:  # a broadcast is missed within its range (or where the medium names a miss, fading may reach beyond)
-                missed &= (distance <= reach) | np.isin(ids, step.missed_receiver[step.missed_message == k])
-            for row in np.flatnonzero(missed):
-                outcome = named.get((msg_id, int(ids[row])), "out_of_range" if distance[row] > reach else "lost")
-                out.append((seconds(log_ns), msg_id, entry.kind, name(entry.sender), name(int(ids[row])), outcome))
+        missed = live[row] & placed[msg] & (row != sender_row[msg]) & ~np.isin(pair, np.concatenate(reached))
+        msg, row = msg[missed], row[missed]
+        distance = row_norm(position[row] - origin[msg])
+        named = {(int(step.msg_ids[j]), int(r)): _LINK_OUTCOMES.get(int(o), "lost")
+                 for j, r, o in zip(step.missed_message, step.missed_receiver, step.missed_outcome)}
+        when = seconds(log_ns)
+        for i, r, d in zip(msg.tolist(), row.tolist(), distance.tolist()):
+            entry, rx = known[i][1], int(ids[r])
+            outcome = named.get((entry.msg_id, rx), "out_of_range" if d > reach[i] else "lost")
+            out.append((when, entry.msg_id, entry.kind, name(entry.sender), name(rx), outcome))
     return out
+
+
+def _within_reach(position: np.ndarray, origin: np.ndarray, reach: np.ndarray,
+                  chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(message, frame row) of every row within `reach` of the chosen messages' origins, one query per range."""
+    msgs: list[np.ndarray] = [np.zeros(0, np.int64)]
+    rows: list[np.ndarray] = [np.zeros(0, np.int64)]
+    if not position.size:
+        return msgs[0], rows[0]
+    tree = cKDTree(position, **FAST_TREE)
+    for r in np.unique(reach[chosen]):
+        which = np.flatnonzero(chosen & (reach == r))
+        if not np.isfinite(r):  # no range known: every UAV is a candidate
+            msgs.append(np.repeat(which, len(position)))
+            rows.append(np.tile(np.arange(len(position)), which.size))
+            continue
+        close = cKDTree(origin[which], **FAST_TREE).sparse_distance_matrix(tree, r, output_type="ndarray")
+        msgs.append(which[close["i"]])
+        rows.append(close["j"].astype(np.int64))
+    return np.concatenate(msgs), np.concatenate(rows)
 
 
 _LINK_OUTCOMES = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}

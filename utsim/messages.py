@@ -331,6 +331,18 @@ class StateFrame:
                    _column(status, n, "status", np.uint32), _column(battery, n, "battery", np.float32))
 
 
+def frame_rows(frame_ids: np.ndarray, ids: np.ndarray, missing: int = -1) -> np.ndarray:
+    """(K,) int64 row of each of `ids` among `frame_ids` (a frame's ids, in any order), `missing` where absent."""
+    ids = np.asarray(ids, np.int64)
+    frame_ids = np.asarray(frame_ids, np.int64)
+    if frame_ids.size == 0:
+        return np.full(ids.size, missing, np.int64)
+    order = np.argsort(frame_ids, kind="stable")
+    sorted_ids = frame_ids[order]
+    at = np.minimum(np.searchsorted(sorted_ids, ids), sorted_ids.size - 1)
+    return np.where(sorted_ids[at] == ids, order[at], missing).astype(np.int64)
+
+
 @dataclass
 class AgentStep:
     """An agent host's answer to one tick."""
