@@ -67,10 +67,21 @@ def machine() -> str:
 
 def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agent_hosts: int = 1,
           seed: int = 1, out_dir: str | None = None) -> dict[str, Any]:
-    """Run the benchmark and return its figures (see the module docstring)."""
+    """Run the benchmark and return its figures (see the module docstring).
+
+    The run (scenario, recording, logs) is kept in `out_dir`; without one it goes in a
+    temporary folder that is removed afterwards.
+    """
+    if out_dir:
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        return _measure(uavs, duration_s, area_m, agent_hosts, seed, Path(out_dir), keep=True)
+    with tempfile.TemporaryDirectory(prefix=f"utsim-bench-{uavs}-") as folder:
+        return _measure(uavs, duration_s, area_m, agent_hosts, seed, Path(folder), keep=False)
+
+
+def _measure(uavs: int, duration_s: float, area_m: float | None, agent_hosts: int, seed: int, workdir: Path,
+             keep: bool) -> dict[str, Any]:
     area = area_m if area_m is not None else max(density_area_m(uavs), 100.0)
-    workdir = Path(out_dir) if out_dir else Path(tempfile.mkdtemp(prefix=f"utsim-bench-{uavs}-"))
-    workdir.mkdir(parents=True, exist_ok=True)
     scenario_path = workdir / "scenario.xml"
     scenario_path.write_bytes(dumps(random_scenario(uavs, area, 50.0, seed, period_s=1.0)))
     sampler = _Sampler()
@@ -79,7 +90,8 @@ def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agen
                           log_level="WARNING", run_id=f"bench-{uavs}-{os.getpid()}"), watch=sampler)
     total_wall = time.monotonic() - started
     if code != 0:
-        raise RunError(f"the benchmark run failed (exit {code}); logs in {workdir / 'logs'}")
+        where = f"logs in {workdir / 'logs'}" if keep else "run it again with --out DIR to keep its logs"
+        raise RunError(f"the benchmark run failed (exit {code}); {where}")
     summary = json.loads((workdir / "summary.json").read_text())
     stages: dict[str, float] = {}
     ticking = total_wall
@@ -111,7 +123,7 @@ def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agen
         "mcap_bytes_per_sim_s": round(mcap.stat().st_size / sim_s) if sim_s else None,
         "collided": summary["collided"],
         "machine": machine(),
-        "out_dir": str(workdir),
+        "out_dir": str(workdir) if keep else None,
     }
 
 

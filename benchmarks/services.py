@@ -1,0 +1,355 @@
+"""Each service's own work per tick, without zenoh: a recording's inputs replayed into it in-process.
+
+    .venv/bin/python benchmarks/services.py RUN.mcap [--skip TICKS] [--repeat R] [--json]
+
+`utsim bench` times the whole pipeline, where every service also pays for zenoh (a
+sample in or out costs tens of microseconds of CPU), for the thread hand-overs between
+zenoh's threads and Python's, and for sharing two cores with the others. This replays
+what each service received in a recorded run (`utsim bench --out DIR` keeps one) into
+that service's own code, one process, no network, and times it per tick:
+
+* world: the tick's AgentStep applied, one physics step (dynamics, neighbours,
+  collisions, sensing, events), the StateFrame encoded;
+* agents: the StateFrame decoded, the deliveries of the tick before taken in, one
+  autopilot step, the AgentStep encoded;
+* medium: the AgentSteps of the tick before checked and gathered, delivered with this
+  tick's frame, the DeliveryBatches and the MediumStep encoded;
+* recorder: every sample checked and written to an MCAP file (chunked, compressed),
+  with the visual layer.
+
+The world steps its own physics from the recorded commands, so its trajectories follow
+the recording only while nothing differs; the agents see the recorded frames. Times are
+the best of the repetitions, after the first `--skip` ticks (imports and caches warm).
+The difference between these and `utsim bench`'s CPU per tick is what the transport and
+the scheduling cost.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# Run as a script, this file's folder comes first on sys.path and its name would hide the
+# `medium` package it measures.
+HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import logging  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections import defaultdict  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import Any  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from agents.autopilot import Autopilots  # noqa: E402
+from agents.rows import FrameRows  # noqa: E402
+from medium.channel import Channel  # noqa: E402
+from medium.delivery import HostMap, Sites, deliver, gather, tx_ranges_by_id  # noqa: E402
+from medium.latency import Held  # noqa: E402
+from recorder.mcap_file import McapRecording  # noqa: E402
+from recorder.pipeline import Pipeline, Received  # noqa: E402
+from utsim.bench import machine  # noqa: E402
+from utsim.errors import UtsimError  # noqa: E402
+from utsim.foxglove import VisualLayer  # noqa: E402
+from utsim.garbage import DropCounter  # noqa: E402
+from utsim.keys import Keys  # noqa: E402
+from utsim.logs import scenario_of  # noqa: E402
+from utsim.messages import AgentStep, DeliveryBatch, EventBatch, EventKind, StateFrame, parse  # noqa: E402
+from utsim.recording import iter_raw  # noqa: E402
+from utsim.scenario import Scenario  # noqa: E402
+from utsim.wire import first_tick  # noqa: E402
+from utsim.zconfig import ZenohOptions, open_session  # noqa: E402
+
+log = logging.getLogger("benchmarks.services")
+MEDIUM_NAME = "medium"
+
+
+@dataclass
+class Inputs:
+    """What the services received in a recorded run, in order."""
+
+    scenario: Scenario
+    run_id: str
+    samples: list[Received] = field(default_factory=list)
+    frames: list[bytes] = field(default_factory=list)
+    """StateFrame payloads by tick."""
+    steps: dict[int, list[bytes]] = field(default_factory=lambda: defaultdict(list))
+    """AgentStep payloads per tick."""
+    deliveries: dict[int, list[bytes]] = field(default_factory=lambda: defaultdict(list))
+    """DeliveryBatch payloads per tick."""
+    medium: dict[int, bytes] = field(default_factory=dict)
+    """MediumStep payload per tick (of the one medium)."""
+    seed: int | None = None
+    """The run's seed (the world's JoinReply gives it to every participant)."""
+
+
+def _run_seed(events: bytes, default: int | None) -> int | None:
+    """The seed the world's RUN_STARTED event names ("seed=N"), else `default`."""
+    for event in parse(EventBatch, events).events:
+        if event.kind == EventKind.EVENT_RUN_STARTED and event.detail.startswith("seed="):
+            return int(event.detail.removeprefix("seed="))
+    return default
+
+
+def load(path: str) -> Inputs:
+    scenario = scenario_of(path)
+    if scenario is None:
+        raise UtsimError(f"{path}: the recording holds no scenario")
+    inputs: Inputs | None = None
+    for schema, channel, message in iter_raw(path):
+        parts = channel.topic.split("/")
+        if parts[0] != "utsim" or len(parts) < 4:
+            continue
+        if inputs is None:
+            inputs = Inputs(scenario, parts[1])
+        data = bytes(message.data)
+        name = schema.name.rsplit(".", 1)[-1] if schema else ""
+        if parts[2] != "recorder" and name != "RunEnd":
+            inputs.samples.append(Received(channel.topic, data, message.log_time, message.publish_time))
+        if name == "StateFrame":
+            inputs.frames.append(data)
+        elif name == "AgentStep":
+            inputs.steps[first_tick(data)].append(data)
+        elif name == "DeliveryBatch":
+            inputs.deliveries[first_tick(data)].append(data)
+        elif name == "MediumStep":
+            inputs.medium[first_tick(data)] = data
+        elif name == "EventBatch" and parts[2] == "world" and inputs.seed is None:
+            inputs.seed = _run_seed(data, None)
+    if inputs is None or not inputs.frames:
+        raise UtsimError(f"{path}: no state frames recorded")
+    if inputs.seed is None:
+        inputs.seed = scenario.seed
+    return inputs
+
+
+@dataclass
+class Replay:
+    """One service fed a recording: `setup` starts it afresh, `work(tick)` handles one tick and
+    returns what it would publish (comparable with `recorded(tick)`, None when there is nothing to compare)."""
+
+    ticks: range
+    setup: Callable[[], None]
+    work: Callable[[int], bytes | None]
+    recorded: Callable[[int], bytes | None]
+    close: Callable[[], None] = lambda: None
+
+
+def measure(replay: Replay, skip: int, repeat: int) -> tuple[float, int | None]:
+    """Best over `repeat` replays of the mean ms per tick after `skip` warm-up ticks, and the
+    first tick whose output differs from the recording (None: all the same)."""
+    ticks = replay.ticks
+    best = float("inf")
+    differs: int | None = None
+    try:
+        for attempt in range(repeat):
+            replay.setup()
+            for tick in ticks[:skip]:
+                replay.work(tick)
+            start = time.perf_counter()
+            for tick in ticks[skip:]:
+                replay.work(tick)
+            best = min(best, (time.perf_counter() - start) / max(len(ticks) - skip, 1) * 1e3)
+        replay.setup()  # once more, untimed, checking each tick's output against the recording
+        for tick in ticks:
+            out = replay.work(tick)
+            want = replay.recorded(tick)
+            if out is not None and want is not None and out != want:
+                differs = tick
+                break
+    finally:
+        replay.close()
+    return best, differs
+
+
+def _only(payloads: list[bytes]) -> bytes | None:
+    return payloads[0] if len(payloads) == 1 else None
+
+
+def agents(inputs: Inputs) -> Replay:
+    scenario = inputs.scenario
+    ids = [i + 1 for i in range(len(scenario.uavs))]
+    hosts = {AgentStep.decode(d, transmissions=False).host for steps in inputs.steps.values() for d in steps}
+    single = len(hosts) == 1
+    host = hosts.pop() if single else "agents"
+    state: dict[str, Any] = {}
+
+    def setup() -> None:
+        pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed)
+        state.update(pilots=pilots, rows=FrameRows(pilots.ids))
+
+    def work(tick: int) -> bytes:
+        pilots, rows = state["pilots"], state["rows"]
+        frame = StateFrame.decode(inputs.frames[tick])
+        for data in inputs.deliveries.get(frame.tick - 1, ()):
+            pilots.receive(DeliveryBatch.decode(data))
+        command = pilots.step(rows.observe(frame, frame.step_ns))
+        return AgentStep(frame.tick, host, pilots.ids, command.force, command.flags, command.battery,
+                         command.transmissions, pilots.site_ids).encode()
+
+    # one host flew the whole fleet: its AgentSteps are what this replay must produce
+    recorded = (lambda tick: _only(inputs.steps.get(tick, []))) if single else (lambda tick: None)
+    return Replay(range(len(inputs.frames)), setup, work, recorded)
+
+
+def medium(inputs: Inputs) -> Replay:
+    scenario = inputs.scenario
+    tx_range_by_id = tx_ranges_by_id(scenario)
+    sites = Sites.of(scenario)
+    state: dict[str, Any] = {}
+
+    def setup() -> None:
+        state.update(channel=Channel.for_scenario(scenario), held=Held(), hosts=HostMap())
+
+    def work(tick: int) -> bytes:
+        frame = StateFrame.decode(inputs.frames[tick])
+        steps = [AgentStep.decode(data) for data in inputs.steps.get(frame.tick - 1, ())]
+        for step in steps:
+            state["hosts"].update(step)
+        hosts = sorted({step.host for step in steps})
+        out = deliver(frame, MEDIUM_NAME, gather(steps), hosts, tx_range_by_id, state["hosts"], state["channel"],
+                      state["held"], sites)
+        for batch in out.batches.values():
+            batch.encode()
+        return out.step.encode()
+
+    return Replay(range(len(inputs.frames)), setup, work, lambda tick: inputs.medium.get(tick))
+
+
+def recorder(inputs: Inputs) -> Replay:
+    keys = Keys(inputs.run_id)
+    by_tick: list[list[Received]] = [[] for _ in inputs.frames]
+    tick = 0
+    for sample in inputs.samples:  # each frame with the samples that follow it
+        if sample.key == keys.state:
+            tick = first_tick(sample.payload)
+        if 0 <= tick < len(by_tick):
+            by_tick[tick].append(sample)
+    state: dict[str, Any] = {}
+    folder = tempfile.TemporaryDirectory(prefix="utsim-services-")
+
+    def finish() -> None:
+        if "recording" in state:
+            state.pop("recording").finish()
+
+    def setup() -> None:
+        finish()
+        recording = McapRecording.create(Path(folder.name) / "replay.mcap")
+        state.update(recording=recording, pipeline=Pipeline(
+            recording, keys, "recorder", lambda *_: None, 1.0, DropCounter(log), visual=VisualLayer(inputs.scenario)))
+
+    def work(tick: int) -> None:
+        pipeline = state["pipeline"]
+        for sample in by_tick[tick]:
+            pipeline.handle(sample)
+
+    def close() -> None:
+        finish()
+        folder.cleanup()
+
+    return Replay(range(len(inputs.frames)), setup, work, lambda tick: None, close)
+
+
+def world(inputs: Inputs) -> Replay:
+    from utsim.scenario import dumps
+    from world.fleet import Fleet
+    from world.participants import Registry
+    from world.scene import Scene
+    from world.service import World, WorldConfig
+
+    scenario = inputs.scenario
+    session = open_session(ZenohOptions())  # no endpoints: its frames go nowhere
+    hosts = sorted({AgentStep.decode(d, transmissions=False).host for steps in inputs.steps.values() for d in steps})
+    state: dict[str, Any] = {}
+
+    def close_scene() -> None:
+        if "scene" in state:
+            state.pop("scene").close()
+
+    def setup() -> None:
+        close_scene()
+        fleet = Fleet.from_scenario(scenario)
+        scene = Scene(scenario.objects, inflate_m=float(fleet.radius_m.max()) if fleet.size else 0.0)
+        registry = Registry(fleet.size, len(scenario.radio_sites))
+        for i, host in enumerate(hosts):
+            registry.admit("agents", host, i, len(hosts))
+        config = WorldConfig(scenario_path="", run_id=inputs.run_id, seed=inputs.seed)
+        state.update(scene=scene, world=World(config, scenario, dumps(scenario), Keys(inputs.run_id), session,
+                                              fleet, scene, registry))
+
+    def work(tick: int) -> bytes:
+        w = state["world"]
+        answers = {f"agents/{step.host}": step for step in (AgentStep.decode(d, transmissions=False)
+                                                             for d in inputs.steps.get(tick, ()))}
+        w.apply_answers(answers)
+        w.physics(tick + 1)
+        w.publish_frame(tick + 1, sorted(answers))
+        return _state_of(w.fleet.position, w.fleet.status)
+
+    def recorded(tick: int) -> bytes | None:
+        if tick + 1 >= len(inputs.frames):
+            return None
+        frame = StateFrame.decode(inputs.frames[tick + 1])
+        return _state_of(frame.position, frame.status)
+
+    def close() -> None:
+        close_scene()
+        session.close()
+
+    return Replay(range(len(inputs.frames) - 1), setup, work, recorded, close)
+
+
+def _state_of(position: np.ndarray, status: np.ndarray) -> bytes:
+    """A frame's positions (as sent, float32) and status, to compare with the recording."""
+    return np.asarray(position, np.float32).tobytes() + np.asarray(status, np.uint32).tobytes()
+
+
+SERVICES: dict[str, Callable[[Inputs], Replay]] = {
+    "world": world, "agents": agents, "medium": medium, "recorder": recorder}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
+    parser.add_argument("recording", help="an MCAP recorded by utsim (utsim bench --out DIR keeps DIR/run.mcap)")
+    parser.add_argument("--skip", type=int, default=50, metavar="TICKS", help="warm-up ticks not timed (default 50)")
+    parser.add_argument("--repeat", type=int, default=3, metavar="R", help="best of R replays (default 3)")
+    parser.add_argument("--services", default=",".join(SERVICES), help="which, comma-separated (default: all)")
+    parser.add_argument("--json", action="store_true", help="one JSON object on the last line")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.ERROR)
+    wanted = [s.strip() for s in args.services.split(",") if s.strip()]
+    unknown = [s for s in wanted if s not in SERVICES]
+    if unknown:
+        parser.error(f"unknown service {unknown[0]!r} (known: {', '.join(SERVICES)})")
+    try:
+        inputs = load(args.recording)
+    except (OSError, UtsimError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    skip = min(args.skip, len(inputs.frames) // 2)
+    result: dict[str, Any] = {"uavs": len(inputs.scenario.uavs), "ticks": len(inputs.frames) - skip,
+                              "machine": machine(), "ms_per_tick": {}}
+    result["as_recorded"] = {}
+    for name in wanted:
+        ms, differs = measure(SERVICES[name](inputs), skip, max(args.repeat, 1))
+        result["ms_per_tick"][name] = round(ms, 4)
+        result["as_recorded"][name] = differs is None
+        said = "" if name == "recorder" else (
+            ", output as recorded" if differs is None else f", output differs from the recording at tick {differs}")
+        print(f"{name:9s} {ms:7.3f} ms per tick{said}")
+    total = sum(result["ms_per_tick"].values())
+    result["total_ms_per_tick"] = round(total, 4)
+    print(f"{'total':9s} {total:7.3f} ms per tick ({len(inputs.scenario.uavs)} UAVs, {result['ticks']} ticks, "
+          f"{result['machine']})")
+    if args.json:
+        print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
