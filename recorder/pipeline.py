@@ -4,8 +4,10 @@ The zenoh callback only queues :class:`Received` items; :class:`Pipeline` (one t
 checks each sample, writes it, tracks the latest frame and every participant's latest
 step answer, and ends the file when the run ends:
 
-* after writing StateFrame k it announces tick k (at most once per tick, the latest
-  tick written when several are pending);
+* after writing StateFrame k it announces tick k: the first frame, then whenever the
+  latest frame written is `announce_every` ticks past the last announced one (the world
+  lets a recorder lag a window of ticks, 100 by default, so it needs no more; one sample
+  a tick fewer for the world and the recorder), and the latest one when it finishes;
 * on RunEnd it keeps recording until the step answers of tick RunEnd.tick of every
   participant RunEnd lists are written (or `end_timeout_s` passes), then writes the
   RunEnd itself and finishes the file;
@@ -45,6 +47,8 @@ POLL_S = 0.1
 BEHIND_SAMPLES = 2000
 """Inbox backlog above which the writer skips visual updates and says it is behind."""
 BEHIND_LOG_S = 10.0
+ANNOUNCE_EVERY_TICKS = 10
+"""Ticks between RecorderSteps while recording (well inside the world's lag window)."""
 STATS_METADATA = "utsim.recorder"
 STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
 RUN_END = f"{PROTO_PACKAGE}.RunEnd"
@@ -96,8 +100,9 @@ class Pipeline:
     def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
                  end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
                  overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES,
-                 guard: TickGuard | None = None) -> None:
+                 guard: TickGuard | None = None, announce_every: int = ANNOUNCE_EVERY_TICKS) -> None:
         self._recording = recording
+        self._announce_every = max(int(announce_every), 1)
         self._visual = visual
         self._overflow = overflow
         self._behind_samples = behind_samples
@@ -227,8 +232,12 @@ class Pipeline:
                 return
             self.handle(item)
 
-    def _announce(self) -> None:
-        if self._frame_tick is not None and (self._announced is None or self._frame_tick > self._announced):
+    def _announce(self, latest: bool = False) -> None:
+        """RecorderStep of the latest frame written, if it is `announce_every` past the last (`latest`: if newer)."""
+        if self._frame_tick is None:
+            return
+        due = self._announced is None or self._frame_tick >= self._announced + (1 if latest else self._announce_every)
+        if due:
             self._announced = self._frame_tick
             self._publish_step(self._frame_tick, self._frame_sim_ns, self.utsim_written, False)
 
@@ -241,7 +250,7 @@ class Pipeline:
         return not self._waiting_for()
 
     def _close(self) -> Outcome:
-        self._announce()
+        self._announce(latest=True)
         complete = True
         run_end: RunEnd | None = None
         if self._end is not None:

@@ -30,7 +30,7 @@ import zenoh
 from utsim.clock import TickGuard
 from utsim.garbage import DropCounter
 from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
-from recorder.pipeline import Outcome, Pipeline, Received
+from recorder.pipeline import ANNOUNCE_EVERY_TICKS, Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
@@ -66,6 +66,8 @@ class RecorderConfig:
     """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
+    announce_every: int = ANNOUNCE_EVERY_TICKS
+    """Ticks between RecorderSteps while recording (the first frame and the end are always announced)."""
 
 
 def _version(package: str) -> str:
@@ -150,7 +152,7 @@ class Recorder:
         self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
                             self._config.end_timeout_s, self._drops, visual=self._visual,
-                            overflow=self._overflow, guard=self._guard)
+                            overflow=self._overflow, guard=self._guard, announce_every=self._config.announce_every)
         halt = threading.Event()
         done = threading.Event()
         writer = threading.Thread(target=self._write, args=(pipeline, halt, done), name="recorder-writer",

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import io
+import logging
 import queue
 import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -19,6 +21,8 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 from recorder.mcap_file import McapRecording, RecordingError
+from recorder.pipeline import Pipeline, Received
+from utsim.garbage import DropCounter
 from utsim.recording import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
 from utsim.schemas import message_names
 from recorder.service import RecorderConfig, main
@@ -268,12 +272,39 @@ def next_step(steps: queue.Queue[zenoh.Sample]) -> tuple[RecorderStep, int | Non
     return parse(RecorderStep, sample.payload.to_bytes()), read_sim_time(sample)  # type: ignore[return-value]
 
 
+def test_the_writer_announces_every_nth_frame_and_the_last_one_when_it_finishes(tmp_path: Path) -> None:
+    announced: list[tuple[int, int, bool]] = []
+    recording = McapRecording.create(tmp_path / "run.mcap")
+    pipeline = Pipeline(recording, KEYS, "r", lambda tick, sim, written, final: announced.append((tick, sim, final)),
+                        1.0, DropCounter(logging.getLogger("test")), announce_every=10)
+
+    class OneAtATime(queue.Queue[Received]):
+        """Hands the writer one sample per wake-up, as a live run does when it keeps up."""
+
+        def get_nowait(self) -> Received:
+            raise queue.Empty
+
+    inbox = OneAtATime()
+    for tick in range(26):
+        inbox.put(Received(KEYS.state, frame(tick).encode(), tick * STEP_NS, 0))
+    stop = threading.Event()
+    writer = threading.Thread(target=pipeline.run, args=(inbox, stop))
+    writer.start()
+    while not inbox.empty():
+        time.sleep(0.01)
+    stop.set()  # the last frame taken is handled, then the writer finishes the file
+    writer.join(TIMEOUT_S)
+    assert [tick for tick, _, _ in announced] == [0, 10, 20, 25]
+    assert all(sim == tick * STEP_NS and not final for tick, sim, final in announced)
+    assert [m.tick for _, _, m in iter_messages(tmp_path / "run.mcap", topics=[KEYS.state])] == list(range(26))
+
+
 def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, tmp_path: Path) -> None:
     keys = world.keys
     out = tmp_path / "runs" / "run.mcap"
     steps = recorder_steps(world)
     service = Service(RecorderConfig(run_id=keys.run_id, out_path=str(out), end_timeout_s=TIMEOUT_S,
-                                     command_line=("utsim", "run", "basic.xml")),
+                                     command_line=("utsim", "run", "basic.xml"), announce_every=1),
                       ZenohOptions(connect=(world.endpoint,)))
     try:
         world.wait_alive("recorder/recorder")
