@@ -1,6 +1,7 @@
 """Each service's own work per tick, without zenoh: a recording's inputs replayed into it in-process.
 
-    .venv/bin/python benchmarks/services.py RUN.mcap [--skip TICKS] [--repeat R] [--json]
+    .venv/bin/python benchmarks/services.py RUN.mcap [--services world,agents,medium,recorder]
+        [--skip TICKS] [--repeat R] [--profile] [--json]
 
 `utsim bench` times the whole pipeline, where every service also pays for zenoh (a
 sample in or out costs tens of microseconds of CPU), for the thread hand-overs between
@@ -35,8 +36,10 @@ HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
 
 import argparse  # noqa: E402
+import cProfile  # noqa: E402
 import json  # noqa: E402
 import logging  # noqa: E402
+import pstats  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections import defaultdict  # noqa: E402
@@ -319,6 +322,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip", type=int, default=50, metavar="TICKS", help="warm-up ticks not timed (default 50)")
     parser.add_argument("--repeat", type=int, default=3, metavar="R", help="best of R replays (default 3)")
     parser.add_argument("--services", default=",".join(SERVICES), help="which, comma-separated (default: all)")
+    parser.add_argument("--profile", action="store_true",
+                        help="print each service's 25 costliest functions (cProfile, own time) after its figure")
     parser.add_argument("--json", action="store_true", help="one JSON object on the last line")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.ERROR)
@@ -336,12 +341,19 @@ def main(argv: list[str] | None = None) -> int:
                               "machine": machine(), "ms_per_tick": {}}
     result["as_recorded"] = {}
     for name in wanted:
+        profiler = cProfile.Profile() if args.profile else None
+        if profiler:
+            profiler.enable()
         ms, differs = measure(SERVICES[name](inputs), skip, max(args.repeat, 1))
+        if profiler:
+            profiler.disable()
         result["ms_per_tick"][name] = round(ms, 4)
         result["as_recorded"][name] = differs is None
         said = "" if name == "recorder" else (
             ", output as recorded" if differs is None else f", output differs from the recording at tick {differs}")
         print(f"{name:9s} {ms:7.3f} ms per tick{said}")
+        if profiler:
+            pstats.Stats(profiler).sort_stats("tottime").print_stats(25)
     total = sum(result["ms_per_tick"].values())
     result["total_ms_per_tick"] = round(total, 4)
     print(f"{'total':9s} {total:7.3f} ms per tick ({len(inputs.scenario.uavs)} UAVs, {result['ticks']} ticks, "

@@ -35,7 +35,6 @@ from utsim.clock import TickGuard
 from utsim.stats import StageTimer
 from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
-from utsim import wire
 from utsim.errors import WireError
 from utsim.foxglove import VisualLayer
 from utsim.keys import PROTO_PACKAGE, Keys
@@ -81,17 +80,6 @@ class Outcome:
     """Whether every step answer RunEnd asked for was recorded."""
     stats: dict[str, int]
     """What went into the ``utsim.recorder`` metadata record."""
-
-
-def _header(data: bytes) -> tuple[int, int]:
-    """Fields 1 and 2 of a message (tick and, for frames, sim time); checks the whole structure."""
-    first = second = 0
-    for num, wire_type, value in wire.fields(data):
-        if wire_type == wire.VARINT and num == 1:
-            first = wire.as_int(value)
-        elif wire_type == wire.VARINT and num == 2:
-            second = wire.as_int(value)
-    return first, second
 
 
 class Pipeline:
@@ -170,11 +158,11 @@ class Pipeline:
                 log.warning("not recording %s: UTSim defines no message type for this key", item.key)
             return
         try:
-            tick, second = _header(item.payload)
             run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
             if run_end is None:
                 with self.timer.stage("check"):
                     decoded = decode(type_name, item.payload)  # a sample that does not decode whole is not recorded
+                tick = int(getattr(decoded, "tick", 0))
                 if type_name == STATE_FRAME and self.guard is not None:
                     f = cast(StateFrame, decoded)
                     refused = self.guard.frame(f.tick, f.sim_time_ns, f.step_ns, f.lockstep, f.ids)
@@ -195,7 +183,7 @@ class Pipeline:
                          run_end.reason, ", ".join(run_end.answered) or "nobody")
             return
         if type_name == STATE_FRAME:
-            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else second
+            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else cast(StateFrame, decoded).sim_time_ns
             log_time = sim_ns
         else:
             log_time = item.sim_time_ns if item.sim_time_ns is not None else self._frame_sim_ns
