@@ -292,6 +292,8 @@ def world(inputs: Inputs) -> Replay:
         w.apply_answers(answers)
         w.physics(tick + 1)
         w.publish_frame(tick + 1, sorted(answers))
+        w.sense()
+        w.publish_events(tick + 1)
         return _state_of(w.fleet.position, w.fleet.status)
 
     def recorded(tick: int) -> bytes | None:

@@ -30,7 +30,7 @@ from world import collisions, dynamics
 from world.events import status_events
 from world.fleet import Fleet
 from world.moving import Movers
-from world.neighbours import NeighbourList
+from world.neighbours import NeighbourList, Neighbours
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
@@ -95,6 +95,8 @@ class World:
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
         """Wall time (monotonic) each participant last answered, or joined."""
+        self._near: Neighbours | None = None
+        """The pairs of the last physics step, until `sense` has used them."""
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
@@ -174,8 +176,7 @@ class World:
             self._pending = []
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
-        """The tick's events (if any), then its state frame."""
-        self.publish_events(tick)
+        """The tick's state frame (its events follow, once sensing has run: `publish_events`)."""
         sim_ns = self.sim_time_ns(tick)
         attachment = sim_time_attachment(sim_ns)
         f = self.fleet
@@ -265,7 +266,11 @@ class World:
         return mine
 
     def physics(self, next_tick: int) -> None:
-        """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions."""
+        """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions.
+
+        What each UAV senses at the new positions is left to `sense`: it changes no state
+        in the frame, so it runs once the frame is out, while the agents work on it.
+        """
         f = self.fleet
         if len(self.movers):
             self.scene.move_to(self.movers.indexes, self.movers.positions(ns_to_s(self.sim_time_ns(next_tick))))
@@ -286,6 +291,15 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
+        self._near = near
+
+    def sense(self) -> None:
+        """Detections and losses of sight at the positions of the last physics step (as events)."""
+        f = self.fleet
+        near = self._near
+        if near is None:
+            return
+        self._near = None
         with self.timer.stage("sensing"):
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
@@ -311,6 +325,7 @@ class World:
         tick = 0
         started = time.monotonic()
         self.publish_frame(tick, [])
+        self.publish_events(tick)
         while True:
             with self.timer.stage("wait"):
                 answers = self.collect(tick)
@@ -333,6 +348,8 @@ class World:
                     time.sleep(delay)
             with self.timer.stage("publish"):
                 self.publish_frame(tick, sorted(answers))
+            self.sense()
+            self.publish_events(tick)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
