@@ -21,7 +21,8 @@ from recorder.service import RecorderConfig, main as recorder_main
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
 from utsim.keys import Keys
 from utsim import logs
-from utsim.messages import AIRBORNE, COLLIDED, POWERED, LinkOutcome, MediumStep, StateFrame
+from utsim.messages import (AIRBORNE, COLLIDED, POWERED, Event, EventBatch, EventKind, LinkOutcome, MediumStep,
+                            StateFrame)
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
 from utsim.replay import ReplayConfig, replay
 from utsim.report import SWEEP_COLUMNS, report
@@ -369,3 +370,23 @@ def test_a_miss_the_medium_names_beyond_the_range_is_logged() -> None:
     """With fading, a link beyond the nominal range can get through and then be congested: the log keeps it."""
     rows = _misses_of_one_broadcast([0, 120], set(), {2: LinkOutcome.LINK_CONGESTED}, 100.0)
     assert rows == [("uav 2", "congested")]
+
+
+def test_a_collision_is_logged_with_the_speed_of_the_frame_before(tmp_path: Path) -> None:
+    keys = Keys("crash")
+    path = tmp_path / "run.mcap"
+    recording = McapRecording.create(path)
+    recording.add_attachment("basic.xml", "application/xml", BASIC.read_bytes())
+    flying, crashed = frame(3, 0), frame(3, 1)
+    flying.status[:], crashed.status[:] = AIRBORNE | POWERED, AIRBORNE | POWERED
+    flying.velocity[1] = (3.0, 4.0, 0.0)
+    crashed.status[1] |= COLLIDED  # the world stops a collided UAV in the frame of its tick
+    events = EventBatch(tick=1, sim_time_ns=STEP_NS,
+                        events=[Event(kind=EventKind.EVENT_COLLIDED, uav=2, other="tree", detail="")])
+    recording.write(keys.state, "utsim.v1.StateFrame", 0, 0, flying.encode())
+    recording.write(keys.state, "utsim.v1.StateFrame", STEP_NS, 1, crashed.encode())  # the frame, then its events
+    recording.write(keys.events, "utsim.v1.EventBatch", STEP_NS, 2, events.SerializeToString())
+    recording.finish()
+    logs.write_logs(path, tmp_path / "logs")
+    [row] = read_csv(tmp_path / "logs" / "collisions.csv")
+    assert (row["other"], float(row["time_s"]), float(row["speed_mps"])) == ("tree", 0.02, 5.0)

@@ -180,14 +180,12 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     got: dict[int, set[int]] = defaultdict(set)
     medium_ticks: list[tuple[int, int, Any]] = []   # (log time, tick, MediumStep)
     frames: dict[int, StateFrame] = {}
-    previous: StateFrame | None = None
     for record in records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]):
         t = seconds(record.log_time_ns)
         msg = record.decode()
         if record.type_name == "StateFrame":
             assert isinstance(msg, StateFrame)
             active.append((t, int(((msg.status & (COLLIDED | LOST)) == 0).sum())))
-            previous = msg
             frames[msg.tick] = msg
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
@@ -197,10 +195,12 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 rows_of(event.uav).append((t, kind, event.other, event.detail))
                 if event.kind == EventKind.EVENT_COLLIDED:
                     speed = 0.0
-                    if previous is not None:
-                        rows = np.flatnonzero(previous.ids == event.uav)
+                    # the frame of the tick before: in the collision's own frame the UAV has stopped
+                    before = frames.get(int(msg.tick) - 1)  # type: ignore[union-attr]
+                    if before is not None:
+                        rows = np.flatnonzero(before.ids == event.uav)
                         if rows.size:
-                            speed = round(float(np.linalg.norm(previous.velocity[rows[0]])), 3)
+                            speed = round(float(np.linalg.norm(before.velocity[rows[0]])), 3)
                     collisions.append((t, name(event.uav), event.other, speed))
         elif record.type_name == "AgentStep":
             for tx in msg.transmissions:  # type: ignore[union-attr]
