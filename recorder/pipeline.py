@@ -4,10 +4,11 @@ The zenoh callback only queues :class:`Received` items; :class:`Pipeline` (one t
 checks each sample, writes it, tracks the latest frame and every participant's latest
 step answer, and ends the file when the run ends:
 
-* after writing StateFrame k it announces tick k: the first frame, then whenever the
-  latest frame written is `announce_every` ticks past the last announced one (the world
-  lets a recorder lag a window of ticks, 100 by default, so it needs no more; one sample
-  a tick fewer for the world and the recorder), and the latest one when it finishes;
+* after writing StateFrame k it announces tick k: the first frame, then in lockstep
+  whenever the latest frame written is `announce_every` ticks past the last announced one
+  (the world lets a recorder lag a window of ticks, 100 by default, so it needs no more;
+  one sample a tick fewer for the world and the recorder), in real time every frame (the
+  world counts a silent participant as lost), and the latest one when it finishes;
 * on RunEnd it keeps recording until the step answers of tick RunEnd.tick of every
   participant RunEnd lists are written (or `end_timeout_s` passes), then writes the
   RunEnd itself and finishes the file;
@@ -31,7 +32,7 @@ from dataclasses import dataclass
 from typing import cast
 
 from utsim.recording import decode
-from utsim.clock import TickGuard
+from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.stats import StageTimer
 from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
@@ -46,8 +47,8 @@ POLL_S = 0.1
 BEHIND_SAMPLES = 2000
 """Inbox backlog above which the writer skips visual updates and says it is behind."""
 BEHIND_LOG_S = 10.0
-ANNOUNCE_EVERY_TICKS = 10
-"""Ticks between RecorderSteps while recording (well inside the world's lag window)."""
+ANNOUNCE_EVERY_TICKS = RECORDER_STEP_EVERY_TICKS
+"""Ticks between RecorderSteps while recording in lockstep (well inside the world's lag window)."""
 STATS_METADATA = "utsim.recorder"
 STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
 RUN_END = f"{PROTO_PACKAGE}.RunEnd"
@@ -89,8 +90,12 @@ class Pipeline:
                  end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
                  overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES,
                  guard: TickGuard | None = None, announce_every: int = ANNOUNCE_EVERY_TICKS) -> None:
+        if announce_every < 1:
+            raise ValueError(f"announce_every must be at least 1 tick, not {announce_every}")
         self._recording = recording
-        self._announce_every = max(int(announce_every), 1)
+        self._announce_every = int(announce_every)
+        self._lockstep = True
+        """Whether the last frame written was a lockstep one (real time: every frame is announced)."""
         self._visual = visual
         self._overflow = overflow
         self._behind_samples = behind_samples
@@ -195,6 +200,7 @@ class Pipeline:
                 self._write_visual(item, log_time, cast(StateFrame, decoded))
             if self._frame_tick is None or tick >= self._frame_tick:
                 self._frame_tick, self._frame_sim_ns = tick, log_time
+                self._lockstep = cast(StateFrame, decoded).lockstep
         else:
             who = self._keys.participant_of(item.key)
             if who is not None:
@@ -224,7 +230,8 @@ class Pipeline:
         """RecorderStep of the latest frame written, if it is `announce_every` past the last (`latest`: if newer)."""
         if self._frame_tick is None:
             return
-        due = self._announced is None or self._frame_tick >= self._announced + (1 if latest else self._announce_every)
+        every = self._announce_every if self._lockstep and not latest else 1
+        due = self._announced is None or self._frame_tick >= self._announced + every
         if due:
             self._announced = self._frame_tick
             self._publish_step(self._frame_tick, self._frame_sim_ns, self.utsim_written, False)

@@ -2,9 +2,10 @@
 
 Joins the run (to get the scenario and seed), writes the run's metadata and the
 scenario file, subscribes to ``utsim/<run>/**`` and hands every sample to one writer
-thread (:mod:`recorder.pipeline`). It answers each tick with a RecorderStep once it
-has written that tick's frame, and on RunEnd closes the file and publishes a final
-RecorderStep. See docs/protocol.md.
+thread (:mod:`recorder.pipeline`). It reports its progress with a RecorderStep once it
+has written a tick's frame (in lockstep at most every `announce_every` ticks, in real
+time every tick), and on RunEnd closes the file and publishes a final RecorderStep.
+See docs/protocol.md.
 
 Besides the run's own messages it writes a down-sampled visual layer in Foxglove's
 schemas (:mod:`utsim.foxglove`). Samples are never dropped silently: when more than
@@ -67,7 +68,7 @@ class RecorderConfig:
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
     announce_every: int = ANNOUNCE_EVERY_TICKS
-    """Ticks between RecorderSteps while recording (the first frame and the end are always announced)."""
+    """Lockstep: ticks between RecorderSteps (the first frame and the last are always announced; real time: each)."""
 
 
 def _version(package: str) -> str:

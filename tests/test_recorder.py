@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import logging
 import queue
@@ -9,7 +10,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -272,31 +272,53 @@ def next_step(steps: queue.Queue[zenoh.Sample]) -> tuple[RecorderStep, int | Non
     return parse(RecorderStep, sample.payload.to_bytes()), read_sim_time(sample)  # type: ignore[return-value]
 
 
-def test_the_writer_announces_every_nth_frame_and_the_last_one_when_it_finishes(tmp_path: Path) -> None:
-    announced: list[tuple[int, int, bool]] = []
+def announced(tmp_path: Path, frames: list[StateFrame], every: int) -> list[int]:
+    """Ticks the writer announces for `frames` arriving one at a time, then finishing."""
+    ticks: list[int] = []
     recording = McapRecording.create(tmp_path / "run.mcap")
-    pipeline = Pipeline(recording, KEYS, "r", lambda tick, sim, written, final: announced.append((tick, sim, final)),
-                        1.0, DropCounter(logging.getLogger("test")), announce_every=10)
+    pipeline = Pipeline(recording, KEYS, "r", lambda tick, sim, written, final: ticks.append(tick), 1.0,
+                        DropCounter(logging.getLogger("test")), announce_every=every)
+    taken_all = threading.Event()
 
     class OneAtATime(queue.Queue[Received]):
         """Hands the writer one sample per wake-up, as a live run does when it keeps up."""
+
+        def get(self, block: bool = True, timeout: float | None = None) -> Received:
+            item = super().get(block, timeout)
+            if self.empty():
+                taken_all.set()
+            return item
 
         def get_nowait(self) -> Received:
             raise queue.Empty
 
     inbox = OneAtATime()
-    for tick in range(26):
-        inbox.put(Received(KEYS.state, frame(tick).encode(), tick * STEP_NS, 0))
+    for f in frames:
+        inbox.put(Received(KEYS.state, f.encode(), f.sim_time_ns, 0))
     stop = threading.Event()
     writer = threading.Thread(target=pipeline.run, args=(inbox, stop))
     writer.start()
-    while not inbox.empty():
-        time.sleep(0.01)
+    assert taken_all.wait(TIMEOUT_S)
     stop.set()  # the last frame taken is handled, then the writer finishes the file
     writer.join(TIMEOUT_S)
-    assert [tick for tick, _, _ in announced] == [0, 10, 20, 25]
-    assert all(sim == tick * STEP_NS and not final for tick, sim, final in announced)
-    assert [m.tick for _, _, m in iter_messages(tmp_path / "run.mcap", topics=[KEYS.state])] == list(range(26))
+    assert not writer.is_alive()
+    assert [m.tick for _, _, m in iter_messages(tmp_path / "run.mcap", topics=[KEYS.state])] == [f.tick for f in frames]
+    return ticks
+
+
+def test_in_lockstep_the_writer_announces_every_nth_frame_and_the_last_one_when_it_finishes(tmp_path: Path) -> None:
+    assert announced(tmp_path, [frame(tick) for tick in range(26)], every=10) == [0, 10, 20, 25]
+
+
+def test_in_real_time_the_writer_announces_every_frame(tmp_path: Path) -> None:
+    frames = [dataclasses.replace(frame(tick), lockstep=False) for tick in range(5)]
+    assert announced(tmp_path, frames, every=10) == [0, 1, 2, 3, 4]
+
+
+def test_the_writer_refuses_an_announcement_interval_below_one_tick(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="at least 1 tick"):
+        Pipeline(McapRecording(io.BytesIO()), KEYS, "r", lambda *_: None, 1.0, DropCounter(logging.getLogger("t")),
+                 announce_every=0)
 
 
 def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, tmp_path: Path) -> None:

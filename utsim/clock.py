@@ -24,6 +24,12 @@ T = TypeVar("T")
 DEFAULT_STEP_NS = 20_000_000
 """Physics step: 0.02 s, Unity's FixedUpdate default."""
 
+RECORDER_LAG_TICKS = 100
+"""How far (ticks) a recorder may fall behind the world in lockstep before the world waits for it."""
+RECORDER_STEP_EVERY_TICKS = 10
+"""In lockstep a recorder reports its progress (RecorderStep) at most this often; well inside the lag window."""
+assert RECORDER_STEP_EVERY_TICKS < RECORDER_LAG_TICKS
+
 
 def ns_to_s(ns: int) -> float:
     return ns / 1e9

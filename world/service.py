@@ -15,7 +15,7 @@ import numpy as np
 import zenoh
 
 from utsim import wire
-from utsim.clock import Inbox, ns_to_s, s_to_ns
+from utsim.clock import RECORDER_LAG_TICKS, Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
 from utsim.signals import sigterm_as_interrupt
@@ -56,7 +56,7 @@ class WorldConfig:
     """(role, count) that must have joined before the first tick."""
     start_timeout_s: float = 60.0
     answer_timeout_s: float = 5.0
-    recorder_lag_ticks: int = 100
+    recorder_lag_ticks: int = RECORDER_LAG_TICKS
     end_timeout_s: float = 15.0
     stats_path: str | None = None
     """Where to write the per-stage timing of the tick loop (JSON) at the end."""
@@ -349,7 +349,8 @@ class World:
             with self.timer.stage("publish"):
                 self.publish_frame(tick, sorted(answers))
             self.sense()
-            self.publish_events(tick)
+            with self.timer.stage("publish"):  # the frame and the tick's events
+                self.publish_events(tick)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
