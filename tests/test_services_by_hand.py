@@ -20,6 +20,11 @@ from utsim.zconfig import free_port, loopback_endpoint
 
 
 
+def thread_names(pid: int) -> list[str]:
+    """The names of a process's threads (zenoh names its runtime threads rx-0, tx-0, app-0, ...)."""
+    return sorted((task / "comm").read_text().strip() for task in Path(f"/proc/{pid}/task").iterdir())
+
+
 def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("by-hand-lost")
     no_orphans.append(run_id)
@@ -45,6 +50,10 @@ def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orph
             assert time.monotonic() < deadline and procs["world"].poll() is None
             time.sleep(0.1)
         time.sleep(1.0)  # a few simulated seconds with both hosts
+        for role, proc in procs.items():  # each service runs all of zenoh on one thread
+            threads = thread_names(proc.pid)
+            assert "app-0" in threads and not [t for t in threads if t.split("-")[0] in ("rx", "tx", "net", "acc")], \
+                (role, threads)
         procs["agents-b"].send_signal(signal.SIGKILL)
         assert procs["world"].wait(120) == 0
         for role in ("medium", "agents-a", "recorder"):

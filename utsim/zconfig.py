@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -99,13 +98,12 @@ ONE_THREAD_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (hand
 A service's tick is a few samples in and out; by default zenoh spreads them over five
 threads, and every hand-over between them is a wake-up. On one thread the 1,500-UAV
 pipeline does about 30% fewer context switches and runs about 9% faster (2 cores).
-A ZENOH_RUNTIME set in the environment is kept.
+The `utsim` command sets it for its process (zenoh reads it once, when it starts its
+runtimes), unless ZENOH_RUNTIME is set in the environment already.
 """
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
-    # read once, when zenoh first starts its runtimes: the services open their session first thing
-    os.environ.setdefault("ZENOH_RUNTIME", ONE_THREAD_RUNTIME)
     try:
         return zenoh.open(make_config(options))
     except zenoh.ZError as exc:
