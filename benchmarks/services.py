@@ -1,4 +1,4 @@
-"""Each service's own work per tick, without zenoh: a recording's inputs replayed into it in-process.
+"""Each service's own work per tick, with no network: a recording's inputs replayed into it in-process.
 
     .venv/bin/python benchmarks/services.py RUN.mcap [--services world,agents,medium,recorder]
         [--skip TICKS] [--repeat R] [--profile] [--json]
@@ -7,7 +7,8 @@
 sample in or out costs tens of microseconds of CPU), for the thread hand-overs between
 zenoh's threads and Python's, and for sharing two cores with the others. This replays
 what each service received in a recorded run (`utsim bench --out DIR` keeps one) into
-that service's own code, one process, no network, and times it per tick:
+that service's own code, one process, no network (the world's zenoh session has no
+endpoints: what it publishes goes nowhere), and times it per tick:
 
 * world: the tick's AgentStep applied, one physics step (dynamics, neighbours,
   collisions, sensing, events), the StateFrame encoded;
@@ -50,6 +51,7 @@ from typing import Any  # noqa: E402
 import numpy as np  # noqa: E402
 
 from agents.autopilot import Autopilots  # noqa: E402
+from agents.avoidance.attach import attach as attach_algorithms  # noqa: E402
 from agents.rows import FrameRows  # noqa: E402
 from medium.channel import Channel  # noqa: E402
 from medium.delivery import HostMap, Sites, deliver, gather, tx_ranges_by_id  # noqa: E402
@@ -62,7 +64,8 @@ from utsim.foxglove import VisualLayer  # noqa: E402
 from utsim.garbage import DropCounter  # noqa: E402
 from utsim.keys import Keys  # noqa: E402
 from utsim.logs import scenario_of  # noqa: E402
-from utsim.messages import AgentStep, DeliveryBatch, EventBatch, EventKind, StateFrame, parse  # noqa: E402
+from utsim.messages import (AgentStep, DeliveryBatch, EventBatch, EventKind, MediumStep, StateFrame,  # noqa: E402
+                            parse)
 from utsim.recording import iter_raw  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
 from utsim.wire import first_tick  # noqa: E402
@@ -121,11 +124,17 @@ def load(path: str) -> Inputs:
         elif name == "DeliveryBatch":
             inputs.deliveries[first_tick(data)].append(data)
         elif name == "MediumStep":
+            if first_tick(data) in inputs.medium:
+                raise UtsimError(f"{path}: more than one medium; replay a run with one")
             inputs.medium[first_tick(data)] = data
         elif name == "EventBatch" and parts[2] == "world" and inputs.seed is None:
             inputs.seed = _run_seed(data, None)
     if inputs is None or not inputs.frames:
         raise UtsimError(f"{path}: no state frames recorded")
+    ticks = [first_tick(data) for data in inputs.frames]
+    if ticks != list(range(len(ticks))) or not StateFrame.decode(inputs.frames[0]).lockstep:
+        raise UtsimError(f"{path}: not a lockstep run recorded from tick 0 with every frame "
+                         f"(ticks {ticks[0]}..{ticks[-1]}, {len(ticks)} frames)")
     if inputs.seed is None:
         inputs.seed = scenario.seed
     return inputs
@@ -143,12 +152,27 @@ class Replay:
     close: Callable[[], None] = lambda: None
 
 
-def measure(replay: Replay, skip: int, repeat: int) -> tuple[float, int | None]:
-    """Best over `repeat` replays of the mean ms per tick after `skip` warm-up ticks, and the
-    first tick whose output differs from the recording (None: all the same)."""
+@dataclass(frozen=True)
+class Measured:
+    ms_per_tick: float
+    """Best over the repetitions of the mean ms per tick after the warm-up ticks."""
+    compared: int
+    """Ticks whose output was compared with the recording."""
+    differs: int | None
+    """The first tick whose output differs from the recording (None: none of those compared)."""
+
+    @property
+    def as_recorded(self) -> bool | None:
+        """True: every tick compared came out as recorded; None: nothing could be compared."""
+        return None if not self.compared else self.differs is None
+
+
+def measure(replay: Replay, skip: int, repeat: int) -> Measured:
+    """Time `replay` (best of `repeat`, after `skip` warm-up ticks), then check its output against the recording."""
     ticks = replay.ticks
     best = float("inf")
     differs: int | None = None
+    compared = 0
     try:
         for attempt in range(repeat):
             replay.setup()
@@ -162,12 +186,15 @@ def measure(replay: Replay, skip: int, repeat: int) -> tuple[float, int | None]:
         for tick in ticks:
             out = replay.work(tick)
             want = replay.recorded(tick)
-            if out is not None and want is not None and out != want:
+            if out is None or want is None:
+                continue
+            compared += 1
+            if out != want:
                 differs = tick
                 break
     finally:
         replay.close()
-    return best, differs
+    return Measured(best, compared, differs)
 
 
 def _only(payloads: list[bytes]) -> bytes | None:
@@ -182,8 +209,11 @@ def agents(inputs: Inputs) -> Replay:
     host = hosts.pop() if single else "agents"
     state: dict[str, Any] = {}
 
+    sites = list(range(len(ids) + 1, len(ids) + 1 + len(scenario.radio_sites)))  # one host runs every site
+
     def setup() -> None:
-        pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed)
+        pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed, site_ids=sites)
+        attach_algorithms(pilots, scenario, None, inputs.seed, None)
         state.update(pilots=pilots, rows=FrameRows(pilots.ids))
 
     def work(tick: int) -> bytes:
@@ -191,7 +221,10 @@ def agents(inputs: Inputs) -> Replay:
         frame = StateFrame.decode(inputs.frames[tick])
         for data in inputs.deliveries.get(frame.tick - 1, ()):
             pilots.receive(DeliveryBatch.decode(data))
-        command = pilots.step(rows.observe(frame, frame.step_ns))
+        observation = rows.observe(frame, frame.step_ns)
+        if pilots.avoidance is not None:
+            pilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
+        command = pilots.step(observation)
         return AgentStep(frame.tick, host, pilots.ids, command.force, command.flags, command.battery,
                          command.transmissions, pilots.site_ids).encode()
 
@@ -206,16 +239,19 @@ def medium(inputs: Inputs) -> Replay:
     sites = Sites.of(scenario)
     state: dict[str, Any] = {}
 
+    name = next((MediumStep.decode(data).name for data in inputs.medium.values()), MEDIUM_NAME)
+
     def setup() -> None:
-        state.update(channel=Channel.for_scenario(scenario), held=Held(), hosts=HostMap())
+        state.update(channel=Channel.for_scenario(scenario, seed=inputs.seed), held=Held(), hosts=HostMap())
 
     def work(tick: int) -> bytes:
         frame = StateFrame.decode(inputs.frames[tick])
-        steps = [AgentStep.decode(data) for data in inputs.steps.get(frame.tick - 1, ())]
+        hosts = sorted({p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")})  # as the service
+        steps = [step for step in (AgentStep.decode(data) for data in inputs.steps.get(frame.tick - 1, ()))
+                 if step.host in hosts]
         for step in steps:
             state["hosts"].update(step)
-        hosts = sorted({step.host for step in steps})
-        out = deliver(frame, MEDIUM_NAME, gather(steps), hosts, tx_range_by_id, state["hosts"], state["channel"],
+        out = deliver(frame, name, gather(steps), hosts, tx_range_by_id, state["hosts"], state["channel"],
                       state["held"], sites)
         for batch in out.batches.values():
             batch.encode()
@@ -267,7 +303,13 @@ def world(inputs: Inputs) -> Replay:
 
     scenario = inputs.scenario
     session = open_session(ZenohOptions())  # no endpoints: its frames go nowhere
-    hosts = sorted({AgentStep.decode(d, transmissions=False).host for steps in inputs.steps.values() for d in steps})
+    first_id: dict[str, int] = {}  # share i of K went to the host flying the i-th block of ids
+    for steps in inputs.steps.values():
+        for data in steps:
+            step = AgentStep.decode(data, transmissions=False)
+            if step.host not in first_id and step.ids.size:
+                first_id[step.host] = int(step.ids.min())
+    hosts = sorted(first_id, key=first_id.__getitem__)
     state: dict[str, Any] = {}
 
     def close_scene() -> None:
@@ -318,11 +360,21 @@ SERVICES: dict[str, Callable[[Inputs], Replay]] = {
     "world": world, "agents": agents, "medium": medium, "recorder": recorder}
 
 
+def _at_least(low: int) -> Callable[[str], int]:
+    def parse_count(text: str) -> int:
+        value = int(text)
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, not {value}")
+        return value
+    return parse_count
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("recording", help="an MCAP recorded by utsim (utsim bench --out DIR keeps DIR/run.mcap)")
-    parser.add_argument("--skip", type=int, default=50, metavar="TICKS", help="warm-up ticks not timed (default 50)")
-    parser.add_argument("--repeat", type=int, default=3, metavar="R", help="best of R replays (default 3)")
+    parser.add_argument("--skip", type=_at_least(0), default=50, metavar="TICKS",
+                        help="warm-up ticks not timed (default 50)")
+    parser.add_argument("--repeat", type=_at_least(1), default=3, metavar="R", help="best of R replays (default 3)")
     parser.add_argument("--services", default=",".join(SERVICES), help="which, comma-separated (default: all)")
     parser.add_argument("--profile", action="store_true",
                         help="print each service's 25 costliest functions (cProfile, own time) after its figure")
@@ -346,14 +398,14 @@ def main(argv: list[str] | None = None) -> int:
         profiler = cProfile.Profile() if args.profile else None
         if profiler:
             profiler.enable()
-        ms, differs = measure(SERVICES[name](inputs), skip, max(args.repeat, 1))
+        got = measure(SERVICES[name](inputs), skip, max(args.repeat, 1))
         if profiler:
             profiler.disable()
-        result["ms_per_tick"][name] = round(ms, 4)
-        result["as_recorded"][name] = differs is None
-        said = "" if name == "recorder" else (
-            ", output as recorded" if differs is None else f", output differs from the recording at tick {differs}")
-        print(f"{name:9s} {ms:7.3f} ms per tick{said}")
+        result["ms_per_tick"][name] = round(got.ms_per_tick, 4)
+        result["as_recorded"][name] = got.as_recorded
+        said = {None: ", output not compared", True: f", output as recorded ({got.compared} ticks compared)",
+                False: f", output differs from the recording at tick {got.differs}"}[got.as_recorded]
+        print(f"{name:9s} {got.ms_per_tick:7.3f} ms per tick{said}")
         if profiler:
             pstats.Stats(profiler).sort_stats("tottime").print_stats(25)
     total = sum(result["ms_per_tick"].values())
