@@ -331,11 +331,8 @@ def world(inputs: Inputs) -> Replay:
         w = state["world"]
         answers = {f"agents/{step.host}": step for step in (AgentStep.decode(d, transmissions=False)
                                                              for d in inputs.steps.get(tick, ()))}
-        w.apply_answers(answers)
-        w.physics(tick + 1)
-        w.publish_frame(tick + 1, sorted(answers))
-        w.sense()
-        w.publish_events(tick + 1)
+        w.take_answers(answers)
+        w.publish_tick(tick + 1, sorted(answers), w.physics(tick + 1))
         return _state_of(w.fleet.position, w.fleet.status)
 
     def recorded(tick: int) -> bytes | None:

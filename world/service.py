@@ -95,8 +95,6 @@ class World:
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
         """Wall time (monotonic) each participant last answered, or joined."""
-        self._near: Neighbours | None = None
-        """The pairs of the last physics step, until `sense` has used them."""
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
@@ -176,7 +174,7 @@ class World:
             self._pending = []
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
-        """The tick's state frame (its events follow, once sensing has run: `publish_events`)."""
+        """The tick's state frame (`publish_tick` publishes its events after it)."""
         sim_ns = self.sim_time_ns(tick)
         attachment = sim_time_attachment(sim_ns)
         f = self.fleet
@@ -265,11 +263,20 @@ class World:
         self._owned_checks[who] = (owned, rows, mine)
         return mine
 
-    def physics(self, next_tick: int) -> None:
+    def take_answers(self, answers: dict[str, AgentStep | bytes]) -> None:
+        """The tick's commands applied, and the status changes they make as events."""
+        before = self.fleet.status.copy()
+        with self.timer.stage("commands"):
+            self.apply_answers(answers)
+        for kind, row in status_events(before, self.fleet.status):
+            self.emit(kind, row)
+
+    def physics(self, next_tick: int) -> Neighbours:
         """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions.
 
-        What each UAV senses at the new positions is left to `sense`: it changes no state
-        in the frame, so it runs once the frame is out, while the agents work on it.
+        Returns the pairs within reach at the new positions. What each UAV senses there is
+        left to `publish_tick`: it changes nothing in the frame, so it runs once the frame
+        is out, while the agents work on it.
         """
         f = self.fleet
         if len(self.movers):
@@ -291,15 +298,20 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
-        self._near = near
+        return near
 
-    def sense(self) -> None:
-        """Detections and losses of sight at the positions of the last physics step (as events)."""
+    def publish_tick(self, tick: int, answered: list[str], near: Neighbours | None) -> None:
+        """StateFrame `tick`, then what the UAVs sense among the pairs `near` (None: no step yet), then the events."""
+        with self.timer.stage("publish"):
+            self.publish_frame(tick, answered)
+        if near is not None:
+            self.sense(near)
+        with self.timer.stage("publish"):
+            self.publish_events(tick)
+
+    def sense(self, near: Neighbours) -> None:
+        """Detections and losses of sight among the pairs `near` of the last physics step (as events)."""
         f = self.fleet
-        near = self._near
-        if near is None:
-            return
-        self._near = None
         with self.timer.stage("sensing"):
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
@@ -324,33 +336,24 @@ class World:
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = time.monotonic()
-        self.publish_frame(tick, [])
-        self.publish_events(tick)
+        self.publish_tick(tick, [], None)
         while True:
             with self.timer.stage("wait"):
                 answers = self.collect(tick)
             self.timer.tick()
-            before = self.fleet.status.copy()
-            with self.timer.stage("commands"):
-                self.apply_answers(answers)
-            for kind, row in status_events(before, self.fleet.status):
-                self.emit(kind, row)
+            self.take_answers(answers)
             reason = self.end_reason(tick)
             if reason:
                 break
             self.apply_membership()
-            self.physics(tick + 1)
+            near = self.physics(tick + 1)
             tick += 1
             if self.config.realtime:
                 due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            with self.timer.stage("publish"):
-                self.publish_frame(tick, sorted(answers))
-            self.sense()
-            with self.timer.stage("publish"):  # the frame and the tick's events
-                self.publish_events(tick)
+            self.publish_tick(tick, sorted(answers), near)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
