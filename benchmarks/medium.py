@@ -46,7 +46,7 @@ from agents.fleet import Fleet  # noqa: E402
 from medium.channel import Channel  # noqa: E402
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id  # noqa: E402
 from medium.latency import Held  # noqa: E402
-from utsim.bench import machine  # noqa: E402
+from utsim.bench import at_least, machine  # noqa: E402
 from utsim.messages import AIRBORNE, POWERED, AgentStep, StateFrame, Transmissions  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
 from utsim.scenario.generate import density_area_m, random_scenario  # noqa: E402
@@ -190,18 +190,6 @@ def _ranges(text: str) -> list[float]:
     return values
 
 
-def _at_least(low: int) -> Callable[[str], int]:
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError as exc:
-            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from exc
-        if value < low:
-            raise argparse.ArgumentTypeError(f"{value} is below {low}")
-        return value
-    return parse
-
-
 def table(results: list[dict[str, Any]]) -> str:
     head = ("tx range | neighbours/UAV | deliveries/tick | deliver ms | encode ms | idle tick ms | deliveries/s "
             "| real-time margin")
@@ -213,15 +201,15 @@ def table(results: list[dict[str, Any]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--uavs", type=_at_least(2), default=10_000, metavar="N")
+    parser.add_argument("--uavs", type=at_least(2), default=10_000, metavar="N")
     parser.add_argument("--tx-range", type=_ranges, default=[50.0, 100.0, 200.0], metavar="M[,M...]")
     parser.add_argument("--fading", choices=("disk", "logDistance"), default="disk")
-    parser.add_argument("--slot-capacity", type=_at_least(0), default=0, metavar="K",
+    parser.add_argument("--slot-capacity", type=at_least(0), default=0, metavar="K",
                         help="messages a receiver decodes per tick (0: no limit)")
-    parser.add_argument("--hosts", type=_at_least(1), default=1, metavar="H", help="agent hosts flying the fleet")
-    parser.add_argument("--repeat", type=_at_least(1), default=5, metavar="R", help="timed broadcast ticks per range")
-    parser.add_argument("--idle-repeat", type=_at_least(1), default=50, metavar="R", help="timed idle ticks per range")
-    parser.add_argument("--seed", type=_at_least(0), default=1)
+    parser.add_argument("--hosts", type=at_least(1), default=1, metavar="H", help="agent hosts flying the fleet")
+    parser.add_argument("--repeat", type=at_least(1), default=5, metavar="R", help="timed broadcast ticks per range")
+    parser.add_argument("--idle-repeat", type=at_least(1), default=50, metavar="R", help="timed idle ticks per range")
+    parser.add_argument("--seed", type=at_least(0), default=1)
     parser.add_argument("--save-positions", default=None, metavar="PATH",
                         help="also write the (N, 3) frame positions, metres, as .npy")
     parser.add_argument("--json", action="store_true", help="end with one JSON object of the figures")

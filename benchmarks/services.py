@@ -58,15 +58,14 @@ from medium.delivery import HostMap, Sites, deliver, gather, tx_ranges_by_id  # 
 from medium.latency import Held  # noqa: E402
 from recorder.mcap_file import McapRecording  # noqa: E402
 from recorder.pipeline import Pipeline, Received  # noqa: E402
-from utsim.bench import machine  # noqa: E402
+from utsim.bench import at_least, machine  # noqa: E402
 from utsim.errors import UtsimError  # noqa: E402
 from utsim.foxglove import VisualLayer  # noqa: E402
 from utsim.garbage import DropCounter  # noqa: E402
 from utsim.keys import Keys  # noqa: E402
 from utsim.logs import scenario_of  # noqa: E402
-from utsim.messages import (AgentStep, DeliveryBatch, EventBatch, EventKind, MediumStep, StateFrame,  # noqa: E402
-                            parse)
-from utsim.recording import iter_raw  # noqa: E402
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame  # noqa: E402
+from utsim.recording import iter_raw, read_metadata  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
 from utsim.wire import first_tick  # noqa: E402
 from utsim.zconfig import ZenohOptions, open_session  # noqa: E402
@@ -90,16 +89,10 @@ class Inputs:
     """DeliveryBatch payloads per tick."""
     medium: dict[int, bytes] = field(default_factory=dict)
     """MediumStep payload per tick (of the one medium)."""
-    seed: int | None = None
+    seed: int = 0
     """The run's seed (the world's JoinReply gives it to every participant)."""
-
-
-def _run_seed(events: bytes, default: int | None) -> int | None:
-    """The seed the world's RUN_STARTED event names ("seed=N"), else `default`."""
-    for event in parse(EventBatch, events).events:
-        if event.kind == EventKind.EVENT_RUN_STARTED and event.detail.startswith("seed="):
-            return int(event.detail.removeprefix("seed="))
-    return default
+    hosts: dict[str, int] = field(default_factory=dict)
+    """Agent host -> the smallest UAV id it flew, in that order (share i of K is the i-th block of ids)."""
 
 
 def load(path: str) -> Inputs:
@@ -121,22 +114,24 @@ def load(path: str) -> Inputs:
             inputs.frames.append(data)
         elif name == "AgentStep":
             inputs.steps[first_tick(data)].append(data)
+            step = AgentStep.decode(data, transmissions=False)
+            if step.host not in inputs.hosts and step.ids.size:
+                inputs.hosts[step.host] = int(step.ids.min())
         elif name == "DeliveryBatch":
             inputs.deliveries[first_tick(data)].append(data)
         elif name == "MediumStep":
             if first_tick(data) in inputs.medium:
                 raise UtsimError(f"{path}: more than one medium; replay a run with one")
             inputs.medium[first_tick(data)] = data
-        elif name == "EventBatch" and parts[2] == "world" and inputs.seed is None:
-            inputs.seed = _run_seed(data, None)
     if inputs is None or not inputs.frames:
         raise UtsimError(f"{path}: no state frames recorded")
     ticks = [first_tick(data) for data in inputs.frames]
     if ticks != list(range(len(ticks))) or not StateFrame.decode(inputs.frames[0]).lockstep:
         raise UtsimError(f"{path}: not a lockstep run recorded from tick 0 with every frame "
                          f"(ticks {ticks[0]}..{ticks[-1]}, {len(ticks)} frames)")
-    if inputs.seed is None:
-        inputs.seed = scenario.seed
+    seed = read_metadata(path).get("utsim", {}).get("seed")  # the recorder writes the run's
+    inputs.seed = int(seed) if seed is not None else scenario.seed
+    inputs.hosts = dict(sorted(inputs.hosts.items(), key=lambda item: item[1]))
     return inputs
 
 
@@ -203,13 +198,11 @@ def _only(payloads: list[bytes]) -> bytes | None:
 
 def agents(inputs: Inputs) -> Replay:
     scenario = inputs.scenario
-    ids = [i + 1 for i in range(len(scenario.uavs))]
-    hosts = {AgentStep.decode(d, transmissions=False).host for steps in inputs.steps.values() for d in steps}
-    single = len(hosts) == 1
-    host = hosts.pop() if single else "agents"
+    ids = [uav.id for uav in scenario.uavs]
+    sites = [site.id for site in scenario.radio_sites]  # one host runs every site
+    single = len(inputs.hosts) == 1
+    host = next(iter(inputs.hosts)) if single else "agents"
     state: dict[str, Any] = {}
-
-    sites = list(range(len(ids) + 1, len(ids) + 1 + len(scenario.radio_sites)))  # one host runs every site
 
     def setup() -> None:
         pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed, site_ids=sites)
@@ -303,13 +296,7 @@ def world(inputs: Inputs) -> Replay:
 
     scenario = inputs.scenario
     session = open_session(ZenohOptions())  # no endpoints: its frames go nowhere
-    first_id: dict[str, int] = {}  # share i of K went to the host flying the i-th block of ids
-    for steps in inputs.steps.values():
-        for data in steps:
-            step = AgentStep.decode(data, transmissions=False)
-            if step.host not in first_id and step.ids.size:
-                first_id[step.host] = int(step.ids.min())
-    hosts = sorted(first_id, key=first_id.__getitem__)
+    hosts = list(inputs.hosts)
     state: dict[str, Any] = {}
 
     def close_scene() -> None:
@@ -357,21 +344,12 @@ SERVICES: dict[str, Callable[[Inputs], Replay]] = {
     "world": world, "agents": agents, "medium": medium, "recorder": recorder}
 
 
-def _at_least(low: int) -> Callable[[str], int]:
-    def parse_count(text: str) -> int:
-        value = int(text)
-        if value < low:
-            raise argparse.ArgumentTypeError(f"must be at least {low}, not {value}")
-        return value
-    return parse_count
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("recording", help="an MCAP recorded by utsim (utsim bench --out DIR keeps DIR/run.mcap)")
-    parser.add_argument("--skip", type=_at_least(0), default=50, metavar="TICKS",
+    parser.add_argument("--skip", type=at_least(0), default=50, metavar="TICKS",
                         help="warm-up ticks not timed (default 50)")
-    parser.add_argument("--repeat", type=_at_least(1), default=3, metavar="R", help="best of R replays (default 3)")
+    parser.add_argument("--repeat", type=at_least(1), default=3, metavar="R", help="best of R replays (default 3)")
     parser.add_argument("--services", default=",".join(SERVICES), help="which, comma-separated (default: all)")
     parser.add_argument("--profile", action="store_true",
                         help="print each service's 25 costliest functions (cProfile, own time) after its figure")
@@ -389,13 +367,12 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     skip = min(args.skip, len(inputs.frames) // 2)
     result: dict[str, Any] = {"uavs": len(inputs.scenario.uavs), "ticks": len(inputs.frames) - skip,
-                              "machine": machine(), "ms_per_tick": {}}
-    result["as_recorded"] = {}
+                              "machine": machine(), "ms_per_tick": {}, "as_recorded": {}}
     for name in wanted:
         profiler = cProfile.Profile() if args.profile else None
         if profiler:
             profiler.enable()
-        got = measure(SERVICES[name](inputs), skip, max(args.repeat, 1))
+        got = measure(SERVICES[name](inputs), skip, args.repeat)
         if profiler:
             profiler.disable()
         result["ms_per_tick"][name] = round(got.ms_per_tick, 4)

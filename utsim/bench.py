@@ -9,12 +9,14 @@ rates, and recording size.
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import platform
 import tempfile
 import time
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import psutil
@@ -51,6 +53,19 @@ class _Sampler:
                 continue
             self.peak_rss[child.role] = max(self.peak_rss.get(child.role, 0), rss)
             self.cpu_s[child.role] = times.user + times.system
+
+
+def at_least(low: int) -> Callable[[str], int]:
+    """An argparse type: a whole number no smaller than `low` (the benchmark scripts' counts)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from exc
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} is below {low}")
+        return value
+    return parse
 
 
 def machine() -> str:
