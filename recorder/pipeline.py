@@ -47,8 +47,6 @@ POLL_S = 0.1
 BEHIND_SAMPLES = 2000
 """Inbox backlog above which the writer skips visual updates and says it is behind."""
 BEHIND_LOG_S = 10.0
-ANNOUNCE_EVERY_TICKS = RECORDER_STEP_EVERY_TICKS
-"""Ticks between RecorderSteps while recording in lockstep (well inside the world's lag window)."""
 STATS_METADATA = "utsim.recorder"
 STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
 RUN_END = f"{PROTO_PACKAGE}.RunEnd"
@@ -89,7 +87,7 @@ class Pipeline:
     def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
                  end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
                  overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES,
-                 guard: TickGuard | None = None, announce_every: int = ANNOUNCE_EVERY_TICKS) -> None:
+                 guard: TickGuard | None = None, announce_every: int = RECORDER_STEP_EVERY_TICKS) -> None:
         if announce_every < 1:
             raise ValueError(f"announce_every must be at least 1 tick, not {announce_every}")
         self._recording = recording

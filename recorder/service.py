@@ -28,10 +28,10 @@ from importlib.metadata import PackageNotFoundError, version
 
 import zenoh
 
-from utsim.clock import TickGuard
+from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.garbage import DropCounter
 from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
-from recorder.pipeline import ANNOUNCE_EVERY_TICKS, Outcome, Pipeline, Received
+from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
@@ -67,7 +67,7 @@ class RecorderConfig:
     """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
-    announce_every: int = ANNOUNCE_EVERY_TICKS
+    announce_every: int = RECORDER_STEP_EVERY_TICKS
     """Lockstep: ticks between RecorderSteps (the first frame and the last are always announced; real time: each)."""
 
 
