@@ -101,12 +101,13 @@ class CommandHandler:
         """(row, MAV_CMD, MAV_RESULT, driver, note) of every command handled since the host last drained it."""
         self.counts: dict[int, int] = {}
         """Commands handled, by MAV_RESULT."""
+        self._methods = self._table()
 
     # -- entry points ------------------------------------------------------------------------
 
     def handle(self, row: int, cmd: Cmd, driver: Driver = Driver.OPERATOR, note: str = "") -> int:
         """Apply `cmd` to UAV `row`; returns the MAV_RESULT. `driver` says who sent it, `note` what for."""
-        method = self._table().get(cmd.command)
+        method = self._methods.get(cmd.command)
         self.driver = driver
         if method is None:
             result = UNSUPPORTED
@@ -118,7 +119,7 @@ class CommandHandler:
                 result = DENIED
         nav = self.nav
         if result == ACCEPTED and cmd.command in NAV_COMMANDS and driver != Driver.MISSION:
-            started = nav.driver[row] == Driver.MISSION and nav.flight_mode[row] == MISSION_MODE and \
+            started = int(nav.driver[row]) == Driver.MISSION and nav.flight_mode[row] == MISSION_MODE and \
                 cmd.command in (mav.MAV_CMD_MISSION_START, mav.MAV_CMD_DO_SET_MODE)
             if not started:
                 nav.driver[row] = driver
@@ -197,7 +198,7 @@ class CommandHandler:
     def world_point(self, row: int, cmd: Cmd) -> np.ndarray:
         """(3,) world-frame metres of cmd's x, y, z; NaN lat/lon keep the current target, NaN alt too."""
         nav = self.nav
-        here = nav.target[row] if nav.mode[row] in (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF) else nav.position[row]
+        here = nav.target[row] if int(nav.mode[row]) in (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF) else nav.position[row]
         point = here.copy()
         if finite(cmd.z):
             point[2] = self.altitude_z(row, cmd.z, cmd.frame)

@@ -86,7 +86,7 @@ class Plan:
     def advance(self, row: int) -> None:
         """Issue row's next commands until one lasts or the list is done."""
         nav = self.nav
-        while nav.driver[row] == Driver.PLAN and not nav.collided[row]:
+        while int(nav.driver[row]) == Driver.PLAN and not nav.collided[row]:  # ints: numpy against IntEnum is slow
             if self.pending[row]:
                 cmd = self.pending[row].pop(0)
                 lasting = self._issue(row, cmd, None)
@@ -164,7 +164,7 @@ class Plan:
                 return False
             self.pending[row] = []  # arming failed: the flight it was for is skipped too
             return False
-        return bool(nav.until[row] != Until.NOTHING or nav.phase[row] != Phase.NONE)
+        return int(nav.until[row]) != Until.NOTHING or int(nav.phase[row]) != Phase.NONE
 
     def _commands(self, row: int, action: Action) -> list[Cmd] | None:
         """The MAV_CMD commands of one action, None (logged) if the agents cannot run it."""

@@ -40,3 +40,21 @@ def test_local_offsets_match_the_flat_earth_near_the_origin() -> None:
 def test_enu_ned_swap() -> None:
     assert geo.enu_to_ned(np.array([1.0, 2.0, 3.0])) == pytest.approx((2.0, 1.0, -3.0))
     assert geo.ned_to_enu(geo.enu_to_ned(np.array([[1.0, 2.0, 3.0]]))) .tolist() == [[1.0, 2.0, 3.0]]
+
+
+def test_one_point_gives_what_the_arrays_give() -> None:
+    rng = np.random.default_rng(2)
+    enu = rng.uniform(-50_000, 50_000, size=(200, 3))
+    enu[:, 2] = rng.uniform(-100, 5000, size=200)
+    enu[0] = 0.0
+    lat, lon, alt = geo.enu_to_geodetic(ORIGIN, enu)
+    for i in range(len(enu)):
+        one = geo.enu_to_geodetic(ORIGIN, enu[i])
+        assert [float(one[0]), float(one[1])] == pytest.approx([lat[i], lon[i]], abs=1e-10)  # ~10 micrometres
+        assert float(one[2]) == pytest.approx(alt[i], abs=1e-6)
+        back = geo.geodetic_to_enu(ORIGIN, one[0], one[1], one[2])
+        assert back.shape == (3,)
+        assert np.abs(back - enu[i]).max() < 1e-3
+    assert np.abs(geo.geodetic_to_enu(ORIGIN, lat, lon, alt) - enu).max() < 1e-3
+    pole = geo.enu_to_geodetic(GeoOrigin(lat_deg=90.0, lon_deg=0.0, alt_m=0.0), np.array([0.0, 0.0, 10.0]))
+    assert float(pole[0]) == pytest.approx(90.0) and float(pole[2]) == pytest.approx(10.0, abs=1e-6)

@@ -10,10 +10,16 @@ near the origin:
 
 Altitudes are treated as WGS-84 ellipsoid heights; the geoid separation is taken as
 zero (MAVLink's "AMSL" is then the same number), which is what SITL simulators do.
-All functions take and return float64 numpy arrays: positions (N, 3), or (3,).
+All functions take and return float64 numpy arrays: positions (N, 3), or (3,). One point
+(a (3,) position, or scalar latitude, longitude and altitude) takes a plain-float path of
+the same formulas, a few microseconds instead of a few dozen numpy calls: commands and
+mission items are converted one at a time.
 """
 
 from __future__ import annotations
+
+import functools
+import math
 
 import numpy as np
 
@@ -25,6 +31,8 @@ F = 1.0 / 298.257223563
 E2 = F * (2.0 - F)
 """First eccentricity squared."""
 B_M = A_M * (1.0 - F)
+EP2 = (A_M**2 - B_M**2) / B_M**2
+"""Second eccentricity squared."""
 
 
 def geodetic_to_ecef(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray) -> np.ndarray:
@@ -48,9 +56,8 @@ def ecef_to_geodetic(ecef: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
     x, y, z = ecef[..., 0], ecef[..., 1], ecef[..., 2]
     p = np.hypot(x, y)
     lon = np.arctan2(y, x)
-    ep2 = (A_M**2 - B_M**2) / B_M**2
     theta = np.arctan2(z * A_M, p * B_M)
-    lat = np.arctan2(z + ep2 * B_M * np.sin(theta) ** 3, p - E2 * A_M * np.cos(theta) ** 3)
+    lat = np.arctan2(z + EP2 * B_M * np.sin(theta) ** 3, p - E2 * A_M * np.cos(theta) ** 3)
     for _ in range(3):
         n = A_M / np.sqrt(1.0 - E2 * np.sin(lat) ** 2)
         h = np.where(np.abs(np.cos(lat)) > 1e-9, p / np.maximum(np.cos(lat), 1e-12) - n, np.abs(z) - B_M)
@@ -70,21 +77,82 @@ def _rotation(origin: GeoOrigin) -> np.ndarray:
                      [cl * co, cl * so, sl]])
 
 
+@functools.lru_cache(maxsize=64)
+def _frame(origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray]:
+    """`origin` in ECEF and its east, north, up rows (read-only), worked out once per origin."""
+    base = geodetic_to_ecef(np.float64(origin.lat_deg), np.float64(origin.lon_deg), np.float64(origin.alt_m))
+    rotation = _rotation(origin)
+    base.flags.writeable = rotation.flags.writeable = False
+    return base, rotation
+
+
+@functools.lru_cache(maxsize=64)
+def _frame_floats(origin: GeoOrigin) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
+    base, rotation = _frame(origin)
+    return tuple(base.tolist()), tuple(tuple(row) for row in rotation.tolist())
+
+
 def enu_to_geodetic(origin: GeoOrigin, enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Latitude, longitude (degrees), altitude (metres AMSL) of (..., 3) world-frame points."""
     enu = np.asarray(enu_m, dtype=float)
-    base = geodetic_to_ecef(np.float64(origin.lat_deg), np.float64(origin.lon_deg), np.float64(origin.alt_m))
-    ecef = base + enu @ _rotation(origin)
-    return ecef_to_geodetic(ecef)
+    if enu.shape == (3,):
+        lat, lon, alt = _enu_to_geodetic_point(origin, *enu.tolist())
+        return np.float64(lat), np.float64(lon), np.float64(alt)
+    base, rotation = _frame(origin)
+    return ecef_to_geodetic(base + enu @ rotation)
 
 
 def geodetic_to_enu(origin: GeoOrigin, lat_deg: np.ndarray, lon_deg: np.ndarray,
                     alt_m: np.ndarray) -> np.ndarray:
     """(..., 3) world-frame metres of latitude, longitude (degrees) and altitude (metres AMSL)."""
-    base = geodetic_to_ecef(np.float64(origin.lat_deg), np.float64(origin.lon_deg), np.float64(origin.alt_m))
+    if np.ndim(lat_deg) == np.ndim(lon_deg) == np.ndim(alt_m) == 0:
+        return np.array(_geodetic_to_enu_point(origin, float(lat_deg), float(lon_deg), float(alt_m)))
+    base, rotation = _frame(origin)
     offset = geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float)) - base
-    enu: np.ndarray = offset @ _rotation(origin).T
+    enu: np.ndarray = offset @ rotation.T
     return enu
+
+
+# -- one point, in plain floats: the formulas above, term for term -------------------------------
+
+def _geodetic_to_ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
+    n = A_M / math.sqrt(1.0 - E2 * sin_lat**2)
+    return (n + alt_m) * cos_lat * math.cos(lon), (n + alt_m) * cos_lat * math.sin(lon), \
+        (n * (1.0 - E2) + alt_m) * sin_lat
+
+
+def _ecef_to_geodetic_point(x: float, y: float, z: float) -> tuple[float, float, float]:
+    p = math.hypot(x, y)
+    lon = math.atan2(y, x)
+    theta = math.atan2(z * A_M, p * B_M)
+    lat = math.atan2(z + EP2 * B_M * math.sin(theta) ** 3, p - E2 * A_M * math.cos(theta) ** 3)
+    for _ in range(3):
+        n = A_M / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+        cos_lat = math.cos(lat)
+        h = p / max(cos_lat, 1e-12) - n if abs(cos_lat) > 1e-9 else abs(z) - B_M
+        lat = math.atan2(z, p * (1.0 - E2 * n / (n + h)))
+    n = A_M / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
+    cos_lat = math.cos(lat)
+    h = p / max(abs(cos_lat), 1e-12) - n if abs(cos_lat) > 1e-9 else abs(z) - B_M
+    return math.degrees(lat), math.degrees(lon), h
+
+
+def _enu_to_geodetic_point(origin: GeoOrigin, e: float, n: float, u: float) -> tuple[float, float, float]:
+    (bx, by, bz), (east, north, up) = _frame_floats(origin)
+    return _ecef_to_geodetic_point(bx + e * east[0] + n * north[0] + u * up[0],
+                                   by + e * east[1] + n * north[1] + u * up[1],
+                                   bz + e * east[2] + n * north[2] + u * up[2])
+
+
+def _geodetic_to_enu_point(origin: GeoOrigin, lat_deg: float, lon_deg: float,
+                           alt_m: float) -> tuple[float, float, float]:
+    (bx, by, bz), rows = _frame_floats(origin)
+    x, y, z = _geodetic_to_ecef_point(lat_deg, lon_deg, alt_m)
+    dx, dy, dz = x - bx, y - by, z - bz
+    e, n, u = (r[0] * dx + r[1] * dy + r[2] * dz for r in rows)
+    return e, n, u
 
 
 def enu_to_ned(enu: np.ndarray) -> np.ndarray:
