@@ -1,6 +1,7 @@
 """The MCAP file of a run, written with mcap's low-level writer.
 
-Chunked (about 1 MB a chunk), ZSTD-compressed, with every index and the summary.
+Chunked (about 1 MB a chunk), ZSTD-compressed (level `ZSTD_LEVEL` unless told), with
+every index and the summary.
 One channel per zenoh key, registered the first time the key is seen, with the
 protobuf schema of its message type (one schema per type); a key that later claims
 another type is refused. Written chunks reach the OS at once (:class:`WriteThroughFile`),
@@ -13,9 +14,12 @@ from __future__ import annotations
 
 import os
 import time
+from contextvars import ContextVar
 from pathlib import Path
 from typing import IO, Any, cast
 
+import mcap.writer
+import zstandard
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set, generated_class
@@ -25,6 +29,36 @@ CHUNK_SIZE_BYTES = 1024 * 1024
 FLUSH_INTERVAL_S = 1.0
 """Longest wall time a written message may wait in an open chunk."""
 SCENARIO_MEDIA_TYPE = "application/xml"
+ZSTD_LEVEL = 1
+"""Chunk compression level: zstd's fastest standard level. At 10,000 UAVs it compresses
+2.5 times faster than level 3 (zstd's and mcap's default) for files about a fifth bigger."""
+ZSTD_LEVELS = range(1, 23)
+
+_level: ContextVar[int | None] = ContextVar("utsim_zstd_level", default=None)
+
+
+class _LeveledZstandard:
+    """Stands in for the zstandard module inside mcap's writer.
+
+    mcap's writer compresses each chunk with ``zstandard.compress`` at zstd's default
+    level and has no setting for it. This compresses at the level of the McapRecording
+    that is writing (set around each of its calls into the writer), and as before for
+    any other writer in the process.
+    """
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(zstandard, name)
+
+    @staticmethod
+    def compress(data: bytes) -> bytes:
+        level = _level.get()
+        return zstandard.compress(data) if level is None else zstandard.ZstdCompressor(level=level).compress(data)
+
+
+LEVEL_SETTABLE = getattr(mcap.writer, "zstandard", None) is zstandard
+"""Whether this mcap version compresses through its module's `zstandard` (else chunks get zstd's default level)."""
+if LEVEL_SETTABLE:
+    mcap.writer.zstandard = _LeveledZstandard()  # type: ignore[attr-defined]
 
 
 class RecordingError(UtsimError):
@@ -65,12 +99,15 @@ class McapRecording:
     """One MCAP file being written; not thread-safe (the recorder writes from one thread)."""
 
     def __init__(self, output: IO[bytes] | WriteThroughFile, *, chunk_size: int = CHUNK_SIZE_BYTES,
-                 library: str = "", close_output: bool = False) -> None:
+                 library: str = "", close_output: bool = False, zstd_level: int = ZSTD_LEVEL) -> None:
         """Start an MCAP file on `output` (a binary stream with write and tell).
 
         `library` names the writing program in the header; `close_output` closes
-        `output` in :meth:`finish`.
+        `output` in :meth:`finish`; `zstd_level` (1-22) trades speed for size.
         """
+        if zstd_level not in ZSTD_LEVELS:
+            raise RecordingError(f"zstd level {zstd_level} is not one of {ZSTD_LEVELS.start}..{ZSTD_LEVELS.stop - 1}")
+        self.zstd_level = zstd_level
         self._output = output
         self._close_output = close_output
         self._writer = Writer(cast(IO[Any], output), chunk_size=chunk_size, compression=CompressionType.ZSTD,
@@ -86,10 +123,11 @@ class McapRecording:
 
     @classmethod
     def create(cls, path: str | os.PathLike[str], *, chunk_size: int = CHUNK_SIZE_BYTES,
-               library: str = "") -> McapRecording:
+               library: str = "", zstd_level: int = ZSTD_LEVEL) -> McapRecording:
         """A recording into a new file at `path` (parent folders are made)."""
         Path(path).parent.mkdir(parents=True, exist_ok=True)
-        return cls(WriteThroughFile(path), chunk_size=chunk_size, library=library, close_output=True)
+        return cls(WriteThroughFile(path), chunk_size=chunk_size, library=library, close_output=True,
+                   zstd_level=zstd_level)
 
     @property
     def finished(self) -> bool:
@@ -102,13 +140,21 @@ class McapRecording:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._check_open()
-        self._writer.add_metadata(name, data)
+        token = _level.set(self.zstd_level)
+        try:
+            self._writer.add_metadata(name, data)
+        finally:
+            _level.reset(token)
 
     def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time_ns: int = 0,
                        create_time_ns: int = 0) -> None:
         self._check_open()
-        self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,
-                                    media_type=media_type, data=data)
+        token = _level.set(self.zstd_level)
+        try:
+            self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,
+                                        media_type=media_type, data=data)
+        finally:
+            _level.reset(token)
 
     def write(self, topic: str, type_name: str, log_time_ns: int, publish_time_ns: int, data: bytes, *,
               schema_data: bytes | None = None) -> None:
@@ -118,22 +164,30 @@ class McapRecording:
         (Foxglove's schemas, or a schema copied from another recording).
         """
         self._check_open()
-        channel_id = self._channel(topic, type_name, schema_data)
-        sequence = self._sequence[channel_id] = (self._sequence[channel_id] + 1) & 0xFFFFFFFF
-        self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=publish_time_ns, sequence=sequence)
-        self.messages_written += 1
-        now = time.monotonic()
-        if now - self._flushed_at >= FLUSH_INTERVAL_S:
-            self._writer.flush()
-            self._flushed_at = now
+        token = _level.set(self.zstd_level)
+        try:
+            channel_id = self._channel(topic, type_name, schema_data)
+            sequence = self._sequence[channel_id] = (self._sequence[channel_id] + 1) & 0xFFFFFFFF
+            self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
+                                     publish_time=publish_time_ns, sequence=sequence)
+            self.messages_written += 1
+            now = time.monotonic()
+            if now - self._flushed_at >= FLUSH_INTERVAL_S:
+                self._writer.flush()
+                self._flushed_at = now
+        finally:
+            _level.reset(token)
 
     def finish(self) -> None:
         """Write the last chunk, the indexes and the summary; close the file if owned."""
         if self._finished:
             return
         self._finished = True
-        self._writer.finish()
+        token = _level.set(self.zstd_level)
+        try:
+            self._writer.finish()
+        finally:
+            _level.reset(token)
         if self._close_output:
             self._output.close()
         else:

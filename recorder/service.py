@@ -30,7 +30,7 @@ import zenoh
 
 from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.garbage import DropCounter
-from recorder.mcap_file import SCENARIO_MEDIA_TYPE, McapRecording
+from recorder.mcap_file import SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
@@ -67,6 +67,8 @@ class RecorderConfig:
     """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
+    zstd_level: int = ZSTD_LEVEL
+    """Chunk compression level (1-22): higher is smaller and slower."""
     announce_every: int = RECORDER_STEP_EVERY_TICKS
     """Lockstep: ticks between RecorderSteps (the first frame and the last are always announced; real time: each)."""
 
@@ -92,6 +94,7 @@ def run_metadata(config: RecorderConfig, reply: JoinReply) -> dict[str, str]:
         "mcap_version": _version("mcap"),
         "protobuf_version": _version("protobuf"),
         "command_line": shlex.join(config.command_line or tuple(sys.argv)),
+        "zstd_level": str(config.zstd_level),
     }
 
 
@@ -238,7 +241,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
         serving = False
         try:
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
-            recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}")
+            recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}",
+                                             zstd_level=config.zstd_level)
             recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())

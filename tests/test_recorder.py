@@ -17,7 +17,11 @@ import numpy as np
 import pytest
 import zenoh
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+import zstandard
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
 from recorder.mcap_file import McapRecording, RecordingError
@@ -146,6 +150,39 @@ def test_a_topic_cannot_change_type() -> None:
     recording.write(KEYS.state, "utsim.v1.StateFrame", 0, 0, frame(0).encode())
     with pytest.raises(RecordingError, match="StateFrame"):
         recording.write(KEYS.state, "utsim.v1.RunEnd", 0, 0, b"")
+
+
+def test_the_zstd_level_is_the_recordings_own(tmp_path: Path) -> None:
+    """mcap's writer has no level setting: ours reaches its chunks, and leaves other writers at zstd's default."""
+    rng = np.random.default_rng(3)
+    words = [b"alpha", b"beta", b"gamma", b"delta", b"uav", b"move", b"x12", b"y50"]
+    data = [b" ".join(rng.choice(words, 800)) for _ in range(40)]  # level 19 packs it tighter than level 1
+    sizes = {}
+    for level in (1, 19):
+        path = tmp_path / f"level{level}.mcap"
+        recording = McapRecording.create(path, chunk_size=64 * 1024, zstd_level=level)
+        for i, payload in enumerate(data):
+            recording.write(KEYS.state, "utsim.v1.StateFrame", i, 0, payload)
+        recording.finish()
+        with open(path, "rb") as stream:
+            reader = make_reader(stream)
+            assert [m.data for _, _, m in reader.iter_messages()] == data
+            assert {c.compression for c in reader.get_summary().chunk_indexes} == {"zstd"}
+        sizes[level] = path.stat().st_size
+    assert sizes[19] < 0.8 * sizes[1]
+
+    out = io.BytesIO()  # a plain mcap writer in the same process: zstd's default level, as before
+    writer = Writer(out, chunk_size=64 * 1024)
+    writer.start()
+    channel = writer.register_channel("t", "raw", writer.register_schema("s", "", b""))
+    for i, payload in enumerate(data):
+        writer.add_message(channel, i, payload, i)
+    writer.finish()
+    chunks = [r for r in StreamReader(io.BytesIO(out.getvalue()), emit_chunks=True).records if isinstance(r, Chunk)]
+    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
+    assert chunks and [c.data for c in chunks] == [zstandard.compress(r) for r in raw]
+    with pytest.raises(RecordingError, match="zstd level 0"):
+        McapRecording(io.BytesIO(), zstd_level=0)
 
 
 def test_reading_helpers_decode_typed_records(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 
 from conftest import BASIC, ROOT, processes_mentioning, rid, utsim
 from utsim.messages import COLLIDED, EventKind, MessageKind
-from utsim.recording import decoded, records
+from utsim.recording import decoded, read_metadata, records
 from utsim.scenario import Move, load
 
 
@@ -98,13 +98,17 @@ def _payloads(path: Path) -> dict[str, list[bytes]]:
 
 
 def test_same_seed_gives_identical_payloads(basic_run: Path, tmp_path: Path, no_orphans: list[str]) -> None:
+    """Also at another compression level: the level changes the chunks, never what they hold."""
     no_orphans.append(rid("e2e-basic-b"))
-    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", rid("e2e-basic-b")])
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", rid("e2e-basic-b"),
+                    "--zstd-level", "9"])
     assert result.returncode == 0, result.stderr
     first, second = _payloads(basic_run / "run.mcap"), _payloads(tmp_path / "run.mcap")
     assert sorted(first) == sorted(second)
     for topic in first:
         assert first[topic] == second[topic], topic
+    assert read_metadata(basic_run / "run.mcap")["utsim"]["zstd_level"] == "1"
+    assert read_metadata(tmp_path / "run.mcap")["utsim"]["zstd_level"] == "9"
 
 
 def test_bad_scenario_fails_before_any_process(tmp_path: Path) -> None:

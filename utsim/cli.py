@@ -92,7 +92,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
                           mavlink_args=tuple(_mavlink_args(args)),
-                          view_port=args.view, view_foxglove_port=args.foxglove_port))
+                          view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level))
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -195,7 +195,8 @@ def _cmd_recorder(args: argparse.Namespace) -> int:
     from recorder.service import RecorderConfig, main as recorder_main
 
     config = RecorderConfig(run_id=args.run_id, out_path=args.out, name=args.name,
-                            join_timeout_s=args.join_timeout, command_line=tuple(sys.argv), stats_path=args.stats)
+                            join_timeout_s=args.join_timeout, command_line=tuple(sys.argv), stats_path=args.stats,
+                            **({"zstd_level": args.zstd_level} if args.zstd_level is not None else {}))
     return recorder_main(config, zconfig.options_from_args(args))
 
 
@@ -325,6 +326,19 @@ def _avoid_option(parser: argparse.ArgumentParser) -> None:
                              "instead of the scenario's <avoidance>")
 
 
+def _zstd_level(text: str) -> int:
+    level = int(text)
+    if not 1 <= level <= 22:
+        raise argparse.ArgumentTypeError(f"zstd level must be 1..22, got {level}")
+    return level
+
+
+def _zstd_level_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--zstd-level", type=_zstd_level, default=None, metavar="L",
+                        help="the recording's zstd compression level, 1-22 (default 1, the fastest; "
+                             "3 makes files about a fifth smaller and compresses 1.5-2.5 times slower)")
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from utsim.sweep import SweepOptions, sweep
 
@@ -425,6 +439,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
                      help="also serve Foxglove live on ws://127.0.0.1:PORT (starts the view)")
     _mavlink_options(run)
+    _zstd_level_option(run)
     run.set_defaults(handler=_cmd_run)
     _view_parser(sub)
 
@@ -456,6 +471,7 @@ def parser() -> argparse.ArgumentParser:
             _avoid_option(p)
         if name == "recorder":
             p.add_argument("--out", required=True, metavar="FILE", help="the .mcap file to write")
+            _zstd_level_option(p)
         zconfig.add_arguments(p)
         p.set_defaults(handler=handler)
     _tools(sub)

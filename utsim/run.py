@@ -56,6 +56,8 @@ class RunOptions:
     """Also start the live view (`utsim view`) with its page on this port."""
     view_foxglove_port: int | None = None
     """And Foxglove live on this port (starts the view too)."""
+    zstd_level: int | None = None
+    """The recording's zstd level (None: the recorder's default)."""
 
 
 MAVLINK_PORTS_WAIT_S = 60.0
@@ -153,7 +155,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
                    "--expect", f"agents:{hosts}", "--expect", "medium:1", "--expect", "recorder:1", *pacing]),
         ("medium", ["medium", "--run-id", run_id]),
         *agents,
-        ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path)]),
+        ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path),
+                      *(["--zstd-level", str(options.zstd_level)] if options.zstd_level is not None else [])]),
     ]
     specs = [(role, [*args, "--stats", str(out / "logs" / f"{role}.stats.json")]) for role, args in specs]
     if options.view_port is not None or options.view_foxglove_port is not None:
