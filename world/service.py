@@ -23,7 +23,7 @@ from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.participant import WORLD, declare_alive
 from utsim.messages import (COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
-                            RecorderStep, RunEnd, StateFrame, parse, vec3)
+                            RecorderStep, RunEnd, StateFrame, Vec3, parse, vec3)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 from world import collisions, dynamics
@@ -37,6 +37,9 @@ from world.scene import Scene
 from world.sensing import Sensing
 
 log = logging.getLogger(__name__)
+
+DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
+"""Plain ints: a protobuf enum's attributes are looked up through Python code, and sensing emits hundreds a tick."""
 
 NEIGHBOUR_SKIN_S = 0.2
 """The neighbour list's skin, in seconds of flight at the fastest UAV type's top speed."""
@@ -316,12 +319,13 @@ class World:
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
             changes = self.sensing.update(f.position, flying, near.among(flying))
-        for change in changes:
-            if change.entered:
-                self.emit(EventKind.EVENT_DETECTED, change.row, other=change.other,
-                          detail=f"{change.distance_m:.2f} m")
-            else:
-                self.emit(EventKind.EVENT_OUT_OF_RANGE, change.row, other=change.other)
+        if not changes:
+            return
+        rows = [change.row for change in changes]  # what `emit` writes, with the fleet's columns read once
+        for change, uav, (x, y, z) in zip(changes, f.ids[rows].tolist(), f.position[rows].tolist()):
+            kind, detail = (DETECTED, f"{change.distance_m:.2f} m") if change.entered else (OUT_OF_RANGE, "")
+            self._pending.append(Event(kind=kind, uav=uav, uav_name=f.names[change.row], other=change.other,
+                                       detail=detail, position=Vec3(x=x, y=y, z=z)))
 
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
