@@ -64,14 +64,19 @@ def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orph
                 proc.kill()
                 proc.wait()
 
-    events = [e for _, batch in decoded(tmp_path / "run.mcap", "EventBatch") for e in batch.events]
-    lost = [e for e in events if e.kind == EventKind.EVENT_PARTICIPANT_LOST]
-    assert [e.other for e in lost] == ["agents/agents-b"]
-    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
+    batches = [batch for _, batch in decoded(tmp_path / "run.mcap", "EventBatch")]
+    events = [e for batch in batches for e in batch.events]
+    lost = [(batch.tick, e) for batch in batches for e in batch.events if e.kind == EventKind.EVENT_PARTICIPANT_LOST]
+    assert [e.other for _, e in lost] == ["agents/agents-b"]
+    frames = [frame for _, frame in decoded(tmp_path / "run.mcap", "StateFrame")]
+    last = frames[-1]
     # agents-b flew share 1 of 2: UAV 2; UAVs 1 and 3 flew on and finished
     lost_ids = last.ids[(last.status & LOST) != 0].tolist()
     assert lost_ids == [2]
-    assert "agents/agents-b" not in last.answered and "agents/agents-a" in last.answered
+    after = [frame for frame in frames if frame.tick > lost[0][0]]
+    assert after and not [f.tick for f in after if "agents/agents-b" in f.answered]
+    # in real time a frame lists the hosts that answered one of its last three ticks: one held up a moment is left out
+    assert sum("agents/agents-a" in f.answered for f in after) > len(after) // 2
     done = [e.uav for e in events if e.kind == EventKind.EVENT_PLAN_DONE]
     assert sorted(done) == [1, 3]
     assert np.isfinite(last.position).all()
