@@ -12,6 +12,7 @@ second behind.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from contextvars import ContextVar
@@ -24,6 +25,8 @@ from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set, generated_class
 from utsim.errors import UtsimError
+
+log = logging.getLogger(__name__)
 
 CHUNK_SIZE_BYTES = 1024 * 1024
 FLUSH_INTERVAL_S = 1.0
@@ -107,6 +110,8 @@ class McapRecording:
         """
         if zstd_level not in ZSTD_LEVELS:
             raise RecordingError(f"zstd level {zstd_level} is not one of {ZSTD_LEVELS.start}..{ZSTD_LEVELS.stop - 1}")
+        if not LEVEL_SETTABLE:
+            log.warning("this mcap version compresses chunks at zstd's default level, not %d", zstd_level)
         self.zstd_level = zstd_level
         self._output = output
         self._close_output = close_output
