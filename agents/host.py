@@ -6,7 +6,7 @@
    tick k-1 from every medium listed in frame k's ``answered`` (only when the host
    was itself listed in frame k-1, i.e. the media delivered to it); in real time take
    whatever has arrived;
-2. take the host's UAV rows from the frame by id and step the autopilots;
+2. take the host's UAV rows from the frame by id and step the autopilots (:meth:`AgentHost.step`);
 3. publish AgentStep k (forces, flags, battery, transmissions).
 
 It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
@@ -133,6 +133,22 @@ class AgentHost:
         self.timer.tick()
         with self.timer.stage("wait"):
             batches = self._deliveries(frame)
+        step = self.step(frame, batches)
+        if self.endpoints:
+            self.endpoints.stream(frame.sim_time_ns)
+            for sysid, frames_in, frames_out in self.endpoints.frames():
+                if frames_in:
+                    self.link.publish_mavlink(sysid, "in", frames_in, frame.sim_time_ns)
+                if frames_out:
+                    self.link.publish_mavlink(sysid, "out", frames_out, frame.sim_time_ns)
+        with self.timer.stage("publish"):
+            self.link.publish(step, frame.sim_time_ns, self.autopilots.command_events())
+        self.was_answered = self.me in frame.answered
+        self.last_tick = frame.tick
+        self.ticks_served += 1
+
+    def step(self, frame: messages.StateFrame, batches: list[messages.DeliveryBatch]) -> messages.AgentStep:
+        """The tick's work once its inputs are in: `batches` taken in, the autopilots stepped on `frame`."""
         for batch in batches:
             self.autopilots.receive(batch)
         observation = self.rows.observe(frame, self.step_ns)
@@ -143,21 +159,8 @@ class AgentHost:
             if self.autopilots.avoidance is not None:
                 self.autopilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
             command = self.autopilots.step(observation)
-        if self.endpoints:
-            self.endpoints.stream(frame.sim_time_ns)
-            for sysid, frames_in, frames_out in self.endpoints.frames():
-                if frames_in:
-                    self.link.publish_mavlink(sysid, "in", frames_in, frame.sim_time_ns)
-                if frames_out:
-                    self.link.publish_mavlink(sysid, "out", frames_out, frame.sim_time_ns)
-        with self.timer.stage("publish"):
-            self.link.publish(messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force,
-                                                 command.flags, command.battery, command.transmissions,
-                                                 self.autopilots.site_ids),
-                              frame.sim_time_ns, self.autopilots.command_events())
-        self.was_answered = self.me in frame.answered
-        self.last_tick = frame.tick
-        self.ticks_served += 1
+        return messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force, command.flags,
+                                  command.battery, command.transmissions, self.autopilots.site_ids)
 
     def _deliveries(self, frame: messages.StateFrame) -> list[messages.DeliveryBatch]:
         if frame.tick == 0:

@@ -7,15 +7,17 @@
 sample in or out costs tens of microseconds of CPU), for the thread hand-overs between
 zenoh's threads and Python's, and for sharing two cores with the others. This replays
 what each service received in a recorded run (`utsim bench --out DIR` keeps one) into
-that service's own code, one process, no network (the world's zenoh session has no
-endpoints: what it publishes goes nowhere), and times it per tick:
+that service's own code, one process, no network (the services' zenoh sessions have no
+endpoints: what they publish goes nowhere), and times it per tick:
 
 * world: the tick's AgentStep applied, one physics step (dynamics, neighbours,
   collisions, sensing, events), the StateFrame encoded;
-* agents: the StateFrame decoded, the deliveries of the tick before taken in, one
-  autopilot step, the AgentStep encoded;
-* medium: the AgentSteps of the tick before checked and gathered, delivered with this
-  tick's frame, the DeliveryBatches and the MediumStep encoded;
+* agents: the StateFrame decoded, then the host's own `AgentHost.step` with the
+  deliveries of the tick before (the deliveries taken in, one autopilot step), the
+  AgentStep encoded;
+* medium: the AgentSteps of the tick before decoded, then the medium's own
+  `Medium.deliver_tick` with this tick's frame, the DeliveryBatches and the MediumStep
+  encoded;
 * recorder: every sample checked and written to an MCAP file (chunked, compressed),
   with the visual layer.
 
@@ -52,13 +54,15 @@ import numpy as np  # noqa: E402
 
 from agents.autopilot import Autopilots  # noqa: E402
 from agents.avoidance.attach import attach as attach_algorithms  # noqa: E402
-from agents.rows import FrameRows  # noqa: E402
+from agents.deliveries import Deliveries  # noqa: E402
+from agents.host import AgentHost, AgentHostConfig  # noqa: E402
+from agents.link import HostLink  # noqa: E402
 from medium.channel import Channel  # noqa: E402
-from medium.delivery import HostMap, Sites, deliver, gather, tx_ranges_by_id  # noqa: E402
-from medium.latency import Held  # noqa: E402
+from medium.service import Medium, MediumConfig  # noqa: E402
 from recorder.mcap_file import McapRecording  # noqa: E402
 from recorder.pipeline import Pipeline, Received  # noqa: E402
 from utsim.bench import at_least, machine  # noqa: E402
+from utsim.clock import s_to_ns  # noqa: E402
 from utsim.errors import UtsimError  # noqa: E402
 from utsim.foxglove import VisualLayer  # noqa: E402
 from utsim.garbage import DropCounter  # noqa: E402
@@ -201,56 +205,59 @@ def agents(inputs: Inputs) -> Replay:
     ids = [uav.id for uav in scenario.uavs]
     sites = [site.id for site in scenario.radio_sites]  # one host runs every site
     single = len(inputs.hosts) == 1
-    host = next(iter(inputs.hosts)) if single else "agents"
+    name = next(iter(inputs.hosts)) if single else "agents"
+    keys = Keys(inputs.run_id)
+    session = open_session(ZenohOptions())  # no endpoints: its steps go nowhere
     state: dict[str, Any] = {}
 
     def setup() -> None:
+        if "host" in state:
+            state.pop("host").link.close()
         pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed, site_ids=sites)
         attach_algorithms(pilots, scenario, None, inputs.seed, None)
-        state.update(pilots=pilots, rows=FrameRows(pilots.ids))
+        deliveries = Deliveries()
+        link = HostLink(session, keys, name, deliveries)
+        state["host"] = AgentHost(AgentHostConfig(inputs.run_id, name), pilots, link, deliveries,
+                                  s_to_ns(scenario.step_s))
 
     def work(tick: int) -> bytes:
-        pilots, rows = state["pilots"], state["rows"]
         frame = StateFrame.decode(inputs.frames[tick])
-        for data in inputs.deliveries.get(frame.tick - 1, ()):
-            pilots.receive(DeliveryBatch.decode(data))
-        observation = rows.observe(frame, frame.step_ns)
-        if pilots.avoidance is not None:
-            pilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
-        command = pilots.step(observation)
-        return AgentStep(frame.tick, host, pilots.ids, command.force, command.flags, command.battery,
-                         command.transmissions, pilots.site_ids).encode()
+        batches = [DeliveryBatch.decode(data) for data in inputs.deliveries.get(frame.tick - 1, ())]
+        return state["host"].step(frame, batches).encode()  # what the host publishes, once it has its inputs
+
+    def close() -> None:
+        if "host" in state:
+            state.pop("host").link.close()
+        session.close()
 
     # one host flew the whole fleet: its AgentSteps are what this replay must produce
     recorded = (lambda tick: _only(inputs.steps.get(tick, []))) if single else (lambda tick: None)
-    return Replay(range(len(inputs.frames)), setup, work, recorded)
+    return Replay(range(len(inputs.frames)), setup, work, recorded, close)
 
 
 def medium(inputs: Inputs) -> Replay:
     scenario = inputs.scenario
-    tx_range_by_id = tx_ranges_by_id(scenario)
-    sites = Sites.of(scenario)
+    keys = Keys(inputs.run_id)
+    session = open_session(ZenohOptions())  # no endpoints (the medium publishes only when it serves)
     state: dict[str, Any] = {}
 
     name = next((MediumStep.decode(data).name for data in inputs.medium.values()), MEDIUM_NAME)
 
     def setup() -> None:
-        state.update(channel=Channel.for_scenario(scenario, seed=inputs.seed), held=Held(), hosts=HostMap())
+        channel = Channel.for_scenario(scenario, seed=inputs.seed)
+        state["medium"] = Medium(session, keys, MediumConfig(inputs.run_id, name), scenario, channel)
 
     def work(tick: int) -> bytes:
         frame = StateFrame.decode(inputs.frames[tick])
         hosts = sorted({p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")})  # as the service
         steps = [step for step in (AgentStep.decode(data) for data in inputs.steps.get(frame.tick - 1, ()))
                  if step.host in hosts]
-        for step in steps:
-            state["hosts"].update(step)
-        out = deliver(frame, name, gather(steps), hosts, tx_range_by_id, state["hosts"], state["channel"],
-                      state["held"], sites)
+        out = state["medium"].deliver_tick(frame, steps, hosts)
         for batch in out.batches.values():
             batch.encode()
         return out.step.encode()
 
-    return Replay(range(len(inputs.frames)), setup, work, lambda tick: inputs.medium.get(tick))
+    return Replay(range(len(inputs.frames)), setup, work, lambda tick: inputs.medium.get(tick), session.close)
 
 
 def recorder(inputs: Inputs) -> Replay:

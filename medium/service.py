@@ -196,19 +196,8 @@ class Medium:
         else:
             steps = self._arrivals.realtime(frame.tick)
             hosts = sorted(set(answered) | self._seen_hosts | {s.host for s in steps})
-        for i, step in enumerate(steps):
-            refused = self._hosts.update(step)
-            if refused:  # its transmissions for what it does not run are not passed on
-                self._drops.drop(self._keys.step("agents", step.host),
-                                 f"{step.host} names {refused} UAVs or sites another host runs")
-                own = self._hosts.code(step.host)
-                mine = self._hosts.codes_of(step.transmissions.sender) == own
-                steps[i] = replace(step, transmissions=step.transmissions.take(mine))
-            self._seen_hosts.add(step.host)
         self.timer.tick()
-        with self.timer.stage("deliveries"):
-            out = deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
-                          self._channel, self._held, self._sites)
+        out = self.deliver_tick(frame, steps, hosts)
         if out.unroutable:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
         attachment = sim_time_attachment(frame.sim_time_ns)
@@ -223,6 +212,22 @@ class Medium:
             log.debug("tick %d: %d messages, %d deliveries", frame.tick, out.step.msg_ids.size,
                       int(np.sum(out.step.delivered)))
         return out
+
+    def deliver_tick(self, frame: StateFrame, steps: list[AgentStep], hosts: list[str]) -> TickOutput:
+        """The tick's work once its inputs are in: the transmissions of `steps` delivered on `frame`, to `hosts`."""
+        steps = list(steps)
+        for i, step in enumerate(steps):
+            refused = self._hosts.update(step)
+            if refused:  # its transmissions for what it does not run are not passed on
+                self._drops.drop(self._keys.step("agents", step.host),
+                                 f"{step.host} names {refused} UAVs or sites another host runs")
+                own = self._hosts.code(step.host)
+                mine = self._hosts.codes_of(step.transmissions.sender) == own
+                steps[i] = replace(step, transmissions=step.transmissions.take(mine))
+            self._seen_hosts.add(step.host)
+        with self.timer.stage("deliveries"):
+            return deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
+                           self._channel, self._held, self._sites)
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         pub = self._publishers.get(key)
