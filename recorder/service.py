@@ -208,15 +208,6 @@ class Recorder:
             self._step_pub.undeclare()
 
 
-def _visual_layer(config: RecorderConfig, reply: JoinReply) -> VisualLayer | None:
-    if not config.visual:
-        return None
-    try:
-        scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")
-    except UtsimError as exc:
-        log.warning("visual layer without the scenario's objects: %s", exc)
-        scenario = None
-    return VisualLayer(scenario)
 
 
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
@@ -246,9 +237,10 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
-            guard = TickGuard(reply.step_ns, len(loads(bytes(reply.scenario_xml), "scenario.xml").uavs),
-                              reply.lockstep)
-            recorder = Recorder(session, keys, config, recording, _visual_layer(config, reply), guard)
+            scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")  # parsed once
+            guard = TickGuard(reply.step_ns, len(scenario.uavs), reply.lockstep)
+            recorder = Recorder(session, keys, config, recording, VisualLayer(scenario) if config.visual else None,
+                                guard)
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
         except KeyboardInterrupt:
