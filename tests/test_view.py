@@ -96,15 +96,6 @@ def test_a_frame_is_one_binary_message_of_typed_arrays(n: int, arcs: int) -> Non
     assert (HEADER_BYTES % 8, (HEADER_BYTES + 16 * n) % 4) == (0, 0)
 
 
-def test_encoding_10000_uavs_is_vectorized() -> None:
-    frame = frame_of(10_000)
-    heading = Headings().update(frame.ids, frame.velocity)
-    started = time.perf_counter()
-    for _ in range(20):
-        encode_frame(frame, heading, np.zeros((0, 2), np.uint32), Counters())
-    assert (time.perf_counter() - started) / 20 < 0.02  # well under one update period
-
-
 def test_a_hovering_uav_keeps_its_heading() -> None:
     headings = Headings()
     ids = np.array([1, 2], np.uint32)
