@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import zenoh
 
 from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
 from utsim.keys import Keys
@@ -124,6 +125,25 @@ def _garbage(rng: random.Random) -> list[bytes]:
         bytes(200_000), b"\x08" + b"\xff" * 11]
 
 
+GARBAGE_AFTER_TICK = 10
+
+
+def _wait_for_tick(session: zenoh.Session, keys: Keys, tick: int, timeout_s: float = 60.0) -> None:
+    """Until the world's frames reach `tick`."""
+    frames = session.declare_subscriber(keys.state, zenoh.handlers.FifoChannel(1024))
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline:
+            sample = frames.try_recv()
+            if sample is None:
+                time.sleep(0.01)
+            elif StateFrame.decode(sample.payload.to_bytes()).tick >= tick:
+                return
+        raise AssertionError(f"no frame of tick {tick} within {timeout_s:.0f} s")
+    finally:
+        frames.undeclare()
+
+
 def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path: Path,
                                                                        no_orphans: list[str]) -> None:
     run_id = rid("garbage-run")
@@ -141,6 +161,8 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
     session = open_session(ZenohOptions(connect=(world_ep,)))
     try:
         wait_for(world_log, "joined", 3)
+        # Half a frame of tick 3 decodes as a frame: sent earlier, it could be a participant's first frame.
+        _wait_for_tick(session, keys, GARBAGE_AFTER_TICK)
         for _ in range(5):
             for key in targets:
                 for payload in _garbage(rng):
