@@ -32,10 +32,14 @@ CHUNK_SIZE_BYTES = 1024 * 1024
 FLUSH_INTERVAL_S = 1.0
 """Longest wall time a written message may wait in an open chunk."""
 SCENARIO_MEDIA_TYPE = "application/xml"
+RUN_METADATA = "utsim"
+"""The metadata record of what ran: run id, seed, scenario, versions, command line, zstd level."""
 ZSTD_LEVEL = 1
 """Chunk compression level: zstd's fastest standard level. At 10,000 UAVs it compresses
 2.5 times faster than level 3 (zstd's and mcap's default) for files about a fifth bigger."""
 ZSTD_LEVELS = range(1, 23)
+ZSTD_DEFAULT_LEVEL = 3
+"""zstd's own default, what mcap's writer uses when the level cannot be set."""
 
 _level: ContextVar[int | None] = ContextVar("utsim_zstd_level", default=None)
 
@@ -53,9 +57,11 @@ class _LeveledZstandard:
         return getattr(zstandard, name)
 
     @staticmethod
-    def compress(data: bytes) -> bytes:
+    def compress(data: bytes, *args: Any, **kwargs: Any) -> bytes:
         level = _level.get()
-        return zstandard.compress(data) if level is None else zstandard.ZstdCompressor(level=level).compress(data)
+        if level is None:
+            return zstandard.compress(data, *args, **kwargs)
+        return zstandard.ZstdCompressor(level=level).compress(data)
 
 
 LEVEL_SETTABLE = getattr(mcap.writer, "zstandard", None) is zstandard
@@ -66,6 +72,11 @@ if LEVEL_SETTABLE:
 
 class RecordingError(UtsimError):
     """The recording cannot take what it was given (a key changing type, a closed file)."""
+
+
+def check_zstd_level(level: int) -> None:
+    if level not in ZSTD_LEVELS:
+        raise RecordingError(f"zstd level {level} is not one of {ZSTD_LEVELS.start}..{ZSTD_LEVELS.stop - 1}")
 
 
 class WriteThroughFile:
@@ -108,11 +119,11 @@ class McapRecording:
         `library` names the writing program in the header; `close_output` closes
         `output` in :meth:`finish`; `zstd_level` (1-22) trades speed for size.
         """
-        if zstd_level not in ZSTD_LEVELS:
-            raise RecordingError(f"zstd level {zstd_level} is not one of {ZSTD_LEVELS.start}..{ZSTD_LEVELS.stop - 1}")
-        if not LEVEL_SETTABLE:
+        check_zstd_level(zstd_level)
+        if not LEVEL_SETTABLE and zstd_level != ZSTD_DEFAULT_LEVEL:
             log.warning("this mcap version compresses chunks at zstd's default level, not %d", zstd_level)
-        self.zstd_level = zstd_level
+        self.zstd_level = zstd_level if LEVEL_SETTABLE else ZSTD_DEFAULT_LEVEL
+        """The level chunks are compressed at from here on."""
         self._output = output
         self._close_output = close_output
         self._writer = Writer(cast(IO[Any], output), chunk_size=chunk_size, compression=CompressionType.ZSTD,
@@ -130,6 +141,7 @@ class McapRecording:
     def create(cls, path: str | os.PathLike[str], *, chunk_size: int = CHUNK_SIZE_BYTES,
                library: str = "", zstd_level: int = ZSTD_LEVEL) -> McapRecording:
         """A recording into a new file at `path` (parent folders are made)."""
+        check_zstd_level(zstd_level)  # before the file exists
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         return cls(WriteThroughFile(path), chunk_size=chunk_size, library=library, close_output=True,
                    zstd_level=zstd_level)

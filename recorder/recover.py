@@ -20,7 +20,7 @@ from pathlib import Path
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
-from recorder.mcap_file import McapRecording
+from recorder.mcap_file import LEVEL_SETTABLE, RUN_METADATA, McapRecording, check_zstd_level
 from utsim.errors import UtsimError
 from utsim.recording import RecordingReadError, is_complete, salvage
 
@@ -76,6 +76,7 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
                 if record.name != RECOVER_METADATA:
                     recording.add_metadata(record.name, dict(record.metadata))
                     metadata += 1
+                    _keep_level(recording, record)
             elif isinstance(record, Attachment):
                 recording.add_attachment(record.name, record.media_type, bytes(record.data),
                                          log_time_ns=record.log_time, create_time_ns=record.create_time)
@@ -89,3 +90,16 @@ def recover(source: str | os.PathLike[str], out: str | os.PathLike[str]) -> Reco
     if schemaless:
         log.warning("%d messages without a channel or schema could not be kept", schemaless)
     return result
+
+
+def _keep_level(recording: McapRecording, record: Metadata) -> None:
+    """The recovered file goes on at the level the recorder wrote (its ``utsim`` metadata says which)."""
+    if record.name != RUN_METADATA:
+        return
+    try:
+        level = int(record.metadata.get("zstd_level", ""))
+        check_zstd_level(level)
+    except (ValueError, UtsimError):
+        return
+    if LEVEL_SETTABLE:
+        recording.zstd_level = level

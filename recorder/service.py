@@ -30,7 +30,7 @@ import zenoh
 
 from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.garbage import DropCounter
-from recorder.mcap_file import SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
+from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import UtsimError
@@ -46,7 +46,6 @@ log = logging.getLogger(__name__)
 ROLE = "recorder"
 POLL_S = 0.2
 EXIT_INTERRUPTED = 130
-METADATA_NAME = "utsim"
 
 
 @dataclass(frozen=True)
@@ -80,8 +79,8 @@ def _version(package: str) -> str:
         return "unknown"
 
 
-def run_metadata(config: RecorderConfig, reply: JoinReply) -> dict[str, str]:
-    """The ``utsim`` metadata record: what ran, with which software."""
+def run_metadata(config: RecorderConfig, reply: JoinReply, zstd_level: int) -> dict[str, str]:
+    """The ``utsim`` metadata record: what ran, with which software (`zstd_level`: the level chunks get)."""
     return {
         "run_id": config.run_id,
         "seed": str(reply.seed),
@@ -94,7 +93,7 @@ def run_metadata(config: RecorderConfig, reply: JoinReply) -> dict[str, str]:
         "mcap_version": _version("mcap"),
         "protobuf_version": _version("protobuf"),
         "command_line": shlex.join(config.command_line or tuple(sys.argv)),
-        "zstd_level": str(config.zstd_level),
+        "zstd_level": str(zstd_level),
     }
 
 
@@ -208,8 +207,6 @@ class Recorder:
             self._step_pub.undeclare()
 
 
-
-
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
     """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
 
@@ -234,7 +231,7 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
             recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}",
                                              zstd_level=config.zstd_level)
-            recording.add_metadata(METADATA_NAME, run_metadata(config, reply))
+            recording.add_metadata(RUN_METADATA, run_metadata(config, reply, recording.zstd_level))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
             scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")  # parsed once

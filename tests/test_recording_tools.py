@@ -12,11 +12,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
+import zstandard
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
 from conftest import BASIC, rid, utsim
-from recorder.mcap_file import McapRecording
+from recorder.mcap_file import McapRecording, RecordingError
 from recorder.service import RecorderConfig, main as recorder_main
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
 from utsim.keys import Keys
@@ -24,7 +27,9 @@ from utsim import logs
 from utsim.messages import (AIRBORNE, COLLIDED, POWERED, Event, EventBatch, EventKind, LinkOutcome, MediumStep,
                             StateFrame)
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
+from utsim.errors import RunError
 from utsim.replay import ReplayConfig, replay
+from utsim.run import RunOptions, run
 from utsim.report import SWEEP_COLUMNS, report
 from utsim.scenario import GeoOrigin
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
@@ -107,11 +112,20 @@ def test_the_visual_layer_at_10000_uavs_is_one_cloud_down_sampled() -> None:
 
 # --- recover -----------------------------------------------------------------------------
 
+def _chunks_at_level(path: Path, level: int) -> bool:
+    """Whether every chunk of `path` is exactly what zstd makes of its contents at `level`."""
+    with open(path, "rb") as stream:
+        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
+    return bool(chunks) and [c.data for c in chunks] == [zstandard.ZstdCompressor(level=level).compress(r) for r in raw]
+
+
 def test_recover_rewrites_a_cut_recording_into_a_complete_one(tmp_path: Path) -> None:
+    """At the level the recorder wrote, which its metadata says."""
     broken = tmp_path / "broken.mcap"
     keys = Keys("cut")
-    recording = McapRecording.create(broken, chunk_size=2048)
-    recording.add_metadata("utsim", {"run_id": "cut"})
+    recording = McapRecording.create(broken, chunk_size=2048, zstd_level=9)
+    recording.add_metadata("utsim", {"run_id": "cut", "zstd_level": "9"})
     recording.add_attachment("basic.xml", "application/xml", BASIC.read_bytes())
     for tick in range(300):
         recording.write(keys.state, "utsim.v1.StateFrame", tick * STEP_NS, 7 + tick, frame(3, tick).encode())
@@ -131,9 +145,20 @@ def test_recover_rewrites_a_cut_recording_into_a_complete_one(tmp_path: Path) ->
         assert summary.chunk_indexes
     assert [(m.log_time, m.publish_time, bytes(m.data)) for _, _, m in iter_raw(fixed)] == readable
     meta = read_metadata(fixed)
-    assert meta["utsim"] == {"run_id": "cut"} and meta["utsim.recover"]["messages"] == str(len(readable))
+    assert meta["utsim"] == {"run_id": "cut", "zstd_level": "9"}
+    assert meta["utsim.recover"]["messages"] == str(len(readable))
     assert [a.name for a in read_attachments(fixed)] == ["basic.xml"]
+    assert _chunks_at_level(fixed, 9) and not _chunks_at_level(fixed, 1)
     recording.finish()
+
+
+def test_a_recording_at_a_level_zstd_has_not_is_refused_before_its_file_exists(tmp_path: Path) -> None:
+    with pytest.raises(RecordingError, match="zstd level 23"):
+        McapRecording.create(tmp_path / "never.mcap", zstd_level=23)
+    assert not (tmp_path / "never.mcap").exists()
+    with pytest.raises(RunError, match="zstd level 0"):
+        run(RunOptions(scenario=str(BASIC), out_dir=str(tmp_path / "out"), zstd_level=0))
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("command", [["recover", "{bad}", "--out", "{out}"], ["logs", "{bad}", "--out", "{out}"],

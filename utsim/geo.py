@@ -13,7 +13,8 @@ zero (MAVLink's "AMSL" is then the same number), which is what SITL simulators d
 All functions take and return float64 numpy arrays: positions (N, 3), or (3,). One point
 (a (3,) position, or scalar latitude, longitude and altitude) takes a plain-float path of
 the same formulas, a few microseconds instead of a few dozen numpy calls: commands and
-mission items are converted one at a time.
+mission items are converted one at a time. The two paths agree to about 1e-14 degrees and
+1e-10 m, not bit for bit (the sums are grouped differently, and math's sine is not numpy's).
 """
 
 from __future__ import annotations
@@ -113,7 +114,7 @@ def geodetic_to_enu(origin: GeoOrigin, lat_deg: np.ndarray, lon_deg: np.ndarray,
     return enu
 
 
-# -- one point, in plain floats: the formulas above, term for term -------------------------------
+# -- one point, in plain floats: the formulas above (to rounding) -----------------------------------
 
 def _geodetic_to_ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
     lat, lon = math.radians(lat_deg), math.radians(lon_deg)

@@ -126,6 +126,8 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
 
 def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
     """Run one scenario; returns the process exit code."""
+    if options.zstd_level is not None and not 1 <= options.zstd_level <= 22:
+        raise RunError(f"zstd level {options.zstd_level} is not one of 1..22")
     scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
     _check_algorithms(scenario, options)
     out = Path(options.out_dir)
