@@ -32,7 +32,7 @@ from utsim.replay import ReplayConfig, replay
 from utsim.run import RunOptions, run
 from utsim.report import SWEEP_COLUMNS, report
 from utsim.scenario import GeoOrigin
-from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 
 PERIOD_S = 5.0
 STEP_NS = 20_000_000
@@ -332,14 +332,25 @@ def test_a_replayed_run_recorded_again_has_the_same_payloads(run_dir: Path, tmp_
 
 
 def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None:
+    """Judged on the frames as they arrive (sim time against wall time), so start-up does not count."""
     endpoint = loopback_endpoint(free_port())
-    started = time.monotonic()
-    done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "5", "--start", "1", "--end", "4",
-                  "--topics", "world/*", "--run-id", rid("tools-timing"), "--listen", endpoint], timeout_s=60)
-    elapsed = time.monotonic() - started
+    run_id = rid("tools-timing")
+    arrivals: list[tuple[float, int]] = []
+    session = open_session(ZenohOptions(listen=(endpoint,)))
+    frames = session.declare_subscriber(Keys(run_id).state,
+                                        lambda sample: arrivals.append((time.monotonic(), read_sim_time(sample) or 0)))
+    try:
+        done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "5", "--start", "1", "--end", "4",
+                      "--topics", "world/*", "--run-id", run_id, "--connect", endpoint], timeout_s=60)
+    finally:
+        frames.undeclare()
+        session.close()
     assert done.returncode == 0, done.stderr
-    assert f"replay {rid('tools-timing')}: t=" in done.stderr  # the progress line
-    assert 0.5 < elapsed < 30.0                      # 3 s of sim time at x5 is 0.6 s, plus start-up
+    assert f"replay {run_id}: t=" in done.stderr  # the progress line
+    assert len(arrivals) > 50
+    (wall0, sim0), (wall1, sim1) = arrivals[0], arrivals[-1]
+    speed = (sim1 - sim0) / 1e9 / (wall1 - wall0)
+    assert 2.0 < speed < 8.0  # x5; x1 would be 1
 
 
 def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
