@@ -15,6 +15,8 @@ from __future__ import annotations
 import logging
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from contextvars import ContextVar
 from pathlib import Path
 from typing import IO, Any, cast
@@ -23,6 +25,7 @@ import mcap.writer
 import zstandard
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
+from utsim.recording import zstd_level_problem
 from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set, generated_class
 from utsim.errors import UtsimError
 
@@ -37,7 +40,6 @@ RUN_METADATA = "utsim"
 ZSTD_LEVEL = 1
 """Chunk compression level: zstd's fastest standard level. At 10,000 UAVs it compresses
 2.5 times faster than level 3 (zstd's and mcap's default) for files about a fifth bigger."""
-ZSTD_LEVELS = range(1, 23)
 ZSTD_DEFAULT_LEVEL = 3
 """zstd's own default, what mcap's writer uses when the level cannot be set."""
 
@@ -75,8 +77,9 @@ class RecordingError(UtsimError):
 
 
 def check_zstd_level(level: int) -> None:
-    if level not in ZSTD_LEVELS:
-        raise RecordingError(f"zstd level {level} is not one of {ZSTD_LEVELS.start}..{ZSTD_LEVELS.stop - 1}")
+    problem = zstd_level_problem(level)
+    if problem:
+        raise RecordingError(problem)
 
 
 class WriteThroughFile:
@@ -119,11 +122,9 @@ class McapRecording:
         `library` names the writing program in the header; `close_output` closes
         `output` in :meth:`finish`; `zstd_level` (1-22) trades speed for size.
         """
-        check_zstd_level(zstd_level)
-        if not LEVEL_SETTABLE and zstd_level != ZSTD_DEFAULT_LEVEL:
-            log.warning("this mcap version compresses chunks at zstd's default level, not %d", zstd_level)
-        self.zstd_level = zstd_level if LEVEL_SETTABLE else ZSTD_DEFAULT_LEVEL
-        """The level chunks are compressed at from here on."""
+        self.zstd_level = ZSTD_DEFAULT_LEVEL
+        """The level chunks are compressed at from here on (see :meth:`use_level`)."""
+        self.use_level(zstd_level)
         self._output = output
         self._close_output = close_output
         self._writer = Writer(cast(IO[Any], output), chunk_size=chunk_size, compression=CompressionType.ZSTD,
@@ -136,6 +137,23 @@ class McapRecording:
         self._finished = False
         self.messages_written = 0
         self._flushed_at = time.monotonic()
+
+    def use_level(self, level: int) -> None:
+        """Compress the chunks from here on at zstd `level` (1-22), if this mcap version lets it be set."""
+        check_zstd_level(level)
+        if LEVEL_SETTABLE:
+            self.zstd_level = level
+        elif level != ZSTD_DEFAULT_LEVEL:
+            log.warning("this mcap version compresses chunks at zstd's default level, not %d", level)
+
+    @contextmanager
+    def _at_level(self) -> Iterator[None]:
+        """Around a call into the writer that may close a chunk: it is compressed at this recording's level."""
+        token = _level.set(self.zstd_level)
+        try:
+            yield
+        finally:
+            _level.reset(token)
 
     @classmethod
     def create(cls, path: str | os.PathLike[str], *, chunk_size: int = CHUNK_SIZE_BYTES,
@@ -157,21 +175,13 @@ class McapRecording:
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         self._check_open()
-        token = _level.set(self.zstd_level)
-        try:
-            self._writer.add_metadata(name, data)
-        finally:
-            _level.reset(token)
+        self._writer.add_metadata(name, data)  # outside chunks: never compressed
 
     def add_attachment(self, name: str, media_type: str, data: bytes, *, log_time_ns: int = 0,
                        create_time_ns: int = 0) -> None:
         self._check_open()
-        token = _level.set(self.zstd_level)
-        try:
-            self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,
-                                        media_type=media_type, data=data)
-        finally:
-            _level.reset(token)
+        self._writer.add_attachment(create_time=create_time_ns, log_time=log_time_ns, name=name,  # never compressed
+                                    media_type=media_type, data=data)
 
     def write(self, topic: str, type_name: str, log_time_ns: int, publish_time_ns: int, data: bytes, *,
               schema_data: bytes | None = None) -> None:
@@ -181,8 +191,7 @@ class McapRecording:
         (Foxglove's schemas, or a schema copied from another recording).
         """
         self._check_open()
-        token = _level.set(self.zstd_level)
-        try:
+        with self._at_level():
             channel_id = self._channel(topic, type_name, schema_data)
             sequence = self._sequence[channel_id] = (self._sequence[channel_id] + 1) & 0xFFFFFFFF
             self._writer.add_message(channel_id=channel_id, log_time=log_time_ns, data=data,
@@ -192,19 +201,14 @@ class McapRecording:
             if now - self._flushed_at >= FLUSH_INTERVAL_S:
                 self._writer.flush()
                 self._flushed_at = now
-        finally:
-            _level.reset(token)
 
     def finish(self) -> None:
         """Write the last chunk, the indexes and the summary; close the file if owned."""
         if self._finished:
             return
         self._finished = True
-        token = _level.set(self.zstd_level)
-        try:
+        with self._at_level():
             self._writer.finish()
-        finally:
-            _level.reset(token)
         if self._close_output:
             self._output.close()
         else:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
-from recorder.mcap_file import LEVEL_SETTABLE, RUN_METADATA, McapRecording, check_zstd_level
+from recorder.mcap_file import RUN_METADATA, McapRecording
 from utsim.errors import UtsimError
 from utsim.recording import RecordingReadError, is_complete, salvage
 
@@ -97,9 +97,6 @@ def _keep_level(recording: McapRecording, record: Metadata) -> None:
     if record.name != RUN_METADATA:
         return
     try:
-        level = int(record.metadata.get("zstd_level", ""))
-        check_zstd_level(level)
+        recording.use_level(int(record.metadata.get("zstd_level", "")))
     except (ValueError, UtsimError):
         return
-    if LEVEL_SETTABLE:
-        recording.zstd_level = level

@@ -327,9 +327,12 @@ def _avoid_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _zstd_level(text: str) -> int:
+    from utsim.recording import zstd_level_problem
+
     level = int(text)
-    if not 1 <= level <= 22:
-        raise argparse.ArgumentTypeError(f"zstd level must be 1..22, got {level}")
+    problem = zstd_level_problem(level)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
     return level
 
 

@@ -52,6 +52,15 @@ TYPED: dict[str, Callable[[bytes], Decoded]] = {
 _TRUNCATED = (McapError, struct.error, EOFError, ValueError)
 
 
+ZSTD_LEVELS = range(1, 23)
+"""The zstd levels a recording's chunks may be written at."""
+
+
+def zstd_level_problem(level: int) -> str | None:
+    """Why `level` cannot be a recording's zstd level (None: it can)."""
+    return None if level in ZSTD_LEVELS else f"zstd level {level} is not one of {ZSTD_LEVELS[0]}..{ZSTD_LEVELS[-1]}"
+
+
 class RecordingReadError(UtsimError):
     """A recording that cannot be read, or a message in it without a usable schema."""
 

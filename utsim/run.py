@@ -24,6 +24,7 @@ from pathlib import Path
 from types import FrameType
 
 from utsim.errors import RunError, UtsimError
+from utsim.recording import zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.model import AlgorithmRef, Source
 from utsim.summary import summarize
@@ -126,8 +127,9 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
 
 def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
     """Run one scenario; returns the process exit code."""
-    if options.zstd_level is not None and not 1 <= options.zstd_level <= 22:
-        raise RunError(f"zstd level {options.zstd_level} is not one of 1..22")
+    problem = zstd_level_problem(options.zstd_level) if options.zstd_level is not None else None
+    if problem:
+        raise RunError(problem)
     scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
     _check_algorithms(scenario, options)
     out = Path(options.out_dir)
