@@ -23,7 +23,7 @@ from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.participant import WORLD, declare_alive
 from utsim.messages import (COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
-                            RecorderStep, RunEnd, StateFrame, Vec3, parse, vec3)
+                            RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 from world import collisions, dynamics
@@ -159,12 +159,18 @@ class World:
     # --- the tick loop -------------------------------------------------------------------
 
     def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "") -> None:
-        event = Event(kind=kind, other=other, detail=detail)
-        if uav_row is not None:
-            event.uav = int(self.fleet.ids[uav_row])
-            event.uav_name = self.fleet.names[uav_row]
-            event.position.CopyFrom(vec3(self.fleet.position[uav_row]))
-        self._pending.append(event)
+        if uav_row is None:
+            self._pending.append(Event(kind=kind, other=other, detail=detail))
+        else:
+            self.emit_rows([kind], [uav_row], [other], [detail])
+
+    def emit_rows(self, kinds: list[int], rows: list[int], others: list[str], details: list[str]) -> None:
+        """One event per row, about that UAV where it is now (the fleet's columns read once for all)."""
+        f = self.fleet
+        for kind, row, uav, (x, y, z), other, detail in zip(kinds, rows, f.ids[rows].tolist(),
+                                                             f.position[rows].tolist(), others, details):
+            self._pending.append(Event(kind=kind, uav=uav, uav_name=f.names[row], other=other, detail=detail,
+                                       position=Vec3(x=x, y=y, z=z)))
 
     def sim_time_ns(self, tick: int) -> int:
         return tick * self.step_ns
@@ -319,13 +325,8 @@ class World:
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
             changes = self.sensing.update(f.position, flying, near.among(flying))
-        if not changes:
-            return
-        rows = [change.row for change in changes]  # what `emit` writes, with the fleet's columns read once
-        for change, uav, (x, y, z) in zip(changes, f.ids[rows].tolist(), f.position[rows].tolist()):
-            kind, detail = (DETECTED, f"{change.distance_m:.2f} m") if change.entered else (OUT_OF_RANGE, "")
-            self._pending.append(Event(kind=kind, uav=uav, uav_name=f.names[change.row], other=change.other,
-                                       detail=detail, position=Vec3(x=x, y=y, z=z)))
+        self.emit_rows([DETECTED if c.entered else OUT_OF_RANGE for c in changes], [c.row for c in changes],
+                       [c.other for c in changes], [f"{c.distance_m:.2f} m" if c.entered else "" for c in changes])
 
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
