@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import os
 import subprocess
 import sys
@@ -10,9 +11,19 @@ from pathlib import Path
 
 import psutil
 import pytest
+import zstandard
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 
 ROOT = Path(__file__).resolve().parents[1]
 SESSION = os.getpid()
+
+
+def chunks_at_level(data: bytes, level: int) -> bool:
+    """Whether every chunk of the MCAP `data` is exactly what zstd makes of its contents at `level`."""
+    chunks = [r for r in StreamReader(io.BytesIO(data), emit_chunks=True).records if isinstance(r, Chunk)]
+    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
+    return bool(chunks) and [c.data for c in chunks] == [zstandard.ZstdCompressor(level=level).compress(r) for r in raw]
 
 
 def rid(name: str) -> str:

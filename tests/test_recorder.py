@@ -17,13 +17,11 @@ import numpy as np
 import pytest
 import zenoh
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-import zstandard
 from mcap.reader import make_reader
-from mcap.records import Chunk
-from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
+from conftest import chunks_at_level
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.pipeline import Pipeline, Received
 from utsim.garbage import DropCounter
@@ -178,9 +176,7 @@ def test_the_zstd_level_is_the_recordings_own(tmp_path: Path) -> None:
     for i, payload in enumerate(data):
         writer.add_message(channel, i, payload, i)
     writer.finish()
-    chunks = [r for r in StreamReader(io.BytesIO(out.getvalue()), emit_chunks=True).records if isinstance(r, Chunk)]
-    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
-    assert chunks and [c.data for c in chunks] == [zstandard.compress(r) for r in raw]
+    assert chunks_at_level(out.getvalue(), 3)  # zstandard.compress's level
     with pytest.raises(RecordingError, match="zstd level 0"):
         McapRecording(io.BytesIO(), zstd_level=0)
 

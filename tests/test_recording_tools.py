@@ -12,13 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
-import zstandard
 from mcap.reader import make_reader
-from mcap.records import Chunk
-from mcap.stream_reader import StreamReader
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import BASIC, rid, utsim
+from conftest import BASIC, chunks_at_level, rid, utsim
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.service import RecorderConfig, main as recorder_main
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
@@ -112,14 +109,6 @@ def test_the_visual_layer_at_10000_uavs_is_one_cloud_down_sampled() -> None:
 
 # --- recover -----------------------------------------------------------------------------
 
-def _chunks_at_level(path: Path, level: int) -> bool:
-    """Whether every chunk of `path` is exactly what zstd makes of its contents at `level`."""
-    with open(path, "rb") as stream:
-        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
-    raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
-    return bool(chunks) and [c.data for c in chunks] == [zstandard.ZstdCompressor(level=level).compress(r) for r in raw]
-
-
 def test_recover_rewrites_a_cut_recording_into_a_complete_one(tmp_path: Path) -> None:
     """At the level the recorder wrote, which its metadata says."""
     broken = tmp_path / "broken.mcap"
@@ -148,7 +137,7 @@ def test_recover_rewrites_a_cut_recording_into_a_complete_one(tmp_path: Path) ->
     assert meta["utsim"] == {"run_id": "cut", "zstd_level": "9"}
     assert meta["utsim.recover"]["messages"] == str(len(readable))
     assert [a.name for a in read_attachments(fixed)] == ["basic.xml"]
-    assert _chunks_at_level(fixed, 9) and not _chunks_at_level(fixed, 1)
+    assert chunks_at_level(fixed.read_bytes(), 9) and not chunks_at_level(fixed.read_bytes(), 1)
     recording.finish()
 
 
