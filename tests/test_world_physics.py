@@ -273,10 +273,10 @@ def test_commanded_thrust_is_cut_to_what_the_type_can_give() -> None:
 def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> None:
     """Kept candidates, measured each tick, equal an N x N search while UAVs wander, land and take off."""
     rng = np.random.default_rng(7)
-    n, radius, skin = 60, 12.0, 3.0
+    n, radius, skin, contact = 60, 12.0, 3.0, 6.0
     position = rng.uniform(0, 80, (n, 3))
     velocity = rng.normal(0, 4, (n, 3))
-    near = NeighbourList(radius, skin)
+    near = NeighbourList(radius, skin, contact)
     for tick in range(300):
         position += velocity * 0.02
         velocity += rng.normal(0, 0.5, (n, 3))
@@ -289,4 +289,9 @@ def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> 
         keep = np.isin(a, rows) & np.isin(b, rows)
         assert list(zip(got.a.tolist(), got.b.tolist())) == list(zip(a[keep].tolist(), b[keep].tolist()))
         np.testing.assert_allclose(got.distance_m, d[a[keep], b[keep]])
+        touching = near.contacts(position, rows)  # measured from the candidates that were within contact + skin
+        c, e = np.nonzero(np.triu(d <= contact, 1))
+        keep = np.isin(c, rows) & np.isin(e, rows)
+        assert list(zip(touching.a.tolist(), touching.b.tolist())) == list(zip(c[keep].tolist(), e[keep].tolist()))
+        assert touching.radius_m == contact
     assert 1 < near.queries < 150  # candidates were reused, and renewed as UAVs moved

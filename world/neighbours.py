@@ -5,6 +5,11 @@ one k-d tree query finds every pair within the radius plus a skin, and later tic
 measure those candidates, until some UAV has moved more than half the skin since the
 query. No pair can close the skin in between, so the pairs of every tick are exactly
 those a fresh query would find.
+
+The world needs two radii a tick: contact (collisions, before the frame goes out) and
+sensing (after, while the agents work on the frame). The candidates that were within
+contact plus skin at the query are kept apart, so the contacts of a tick measure only
+those few pairs and the sensing pairs can wait.
 """
 
 from __future__ import annotations
@@ -43,44 +48,69 @@ class Neighbours:
 
 
 class NeighbourList:
-    """The tick's `Neighbours` within `radius_m`, from candidates kept across ticks.
+    """The tick's `Neighbours` within `radius_m` (and within `contact_m`), from candidates kept across ticks.
 
     `skin_m`: how much farther than the radius the candidates reach. A wider skin means
     fewer queries and more candidates to measure each tick.
     """
 
-    def __init__(self, radius_m: float, skin_m: float) -> None:
+    def __init__(self, radius_m: float, skin_m: float, contact_m: float = 0.0) -> None:
         if skin_m <= 0:
             raise ValueError(f"neighbour list skin must be positive, got {skin_m} m")
+        if contact_m > radius_m:
+            raise ValueError(f"contact distance {contact_m} m is beyond the list's radius {radius_m} m")
         self.radius_m = radius_m
         self.skin_m = skin_m
+        self.contact_m = contact_m
         self.queries = 0
         """k-d tree queries made so far."""
         self._at: np.ndarray | None = None
         """(N, 3) positions when the candidates were found."""
         self._a = self._b = _NO_PAIRS
+        self._contact_a = self._contact_b = _NO_PAIRS
+        """The candidates within contact_m plus the skin when they were found: the only ones that can touch."""
 
     def pairs(self, position: np.ndarray, rows: np.ndarray) -> Neighbours:
         """The pairs of `rows` closer than `radius_m` at `position` ((N, 3) metres)."""
         if rows.size < 2 or self.radius_m <= 0:
             return Neighbours(_NO_PAIRS, _NO_PAIRS, np.zeros(0), self.radius_m)
-        if self._stale(position):
-            self._at = position.copy()
-            self._a, self._b = _pairs(position, np.arange(len(position)), self.radius_m + self.skin_m)
-            self.queries += 1
-        member = np.zeros(len(position), bool)
-        member[rows] = True
-        both = member[self._a] & member[self._b]
-        a, b = self._a[both], self._b[both]
-        d = _distance(position, a, b)
-        close = d <= self.radius_m
-        return Neighbours(a[close], b[close], d[close], self.radius_m)
+        self._refresh(position)
+        return _measured(position, rows, self._a, self._b, self.radius_m)
+
+    def contacts(self, position: np.ndarray, rows: np.ndarray) -> Neighbours:
+        """The pairs of `rows` closer than `contact_m` at `position` (the same as `pairs` cut to contact_m)."""
+        if rows.size < 2 or self.contact_m <= 0:
+            return Neighbours(_NO_PAIRS, _NO_PAIRS, np.zeros(0), self.contact_m)
+        self._refresh(position)
+        return _measured(position, rows, self._contact_a, self._contact_b, self.contact_m)
+
+    def _refresh(self, position: np.ndarray) -> None:
+        if not self._stale(position):
+            return
+        self._at = position.copy()
+        self._a, self._b = _pairs(position, np.arange(len(position)), self.radius_m + self.skin_m)
+        self.queries += 1
+        # neither end moves more than half the skin before the next query: a pair in contact
+        # then was within contact + skin now (with a margin for rounding)
+        near = _distance(position, self._a, self._b) <= self.contact_m + self.skin_m + 1e-6
+        self._contact_a, self._contact_b = self._a[near], self._b[near]
 
     def _stale(self, position: np.ndarray) -> bool:
         if self._at is None or self._at.shape != position.shape:
             return True
         moved_sq = np.einsum("ij,ij->i", position - self._at, position - self._at)
         return bool(moved_sq.max() > (0.5 * self.skin_m) ** 2)
+
+
+def _measured(position: np.ndarray, rows: np.ndarray, a: np.ndarray, b: np.ndarray, radius_m: float) -> Neighbours:
+    """The candidate pairs (a, b) with both ends in `rows` and closer than `radius_m` at `position`."""
+    member = np.zeros(len(position), bool)
+    member[rows] = True
+    both = member[a] & member[b]
+    a, b = a[both], b[both]
+    d = _distance(position, a, b)
+    close = d <= radius_m
+    return Neighbours(a[close], b[close], d[close], radius_m)
 
 
 def _pairs(position: np.ndarray, rows: np.ndarray, radius_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -30,7 +30,7 @@ from world import collisions, dynamics
 from world.events import status_events
 from world.fleet import Fleet
 from world.moving import Movers
-from world.neighbours import NeighbourList, Neighbours
+from world.neighbours import NeighbourList
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
@@ -103,10 +103,12 @@ class World:
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
                                self.scene)
         f = self.fleet
-        reach = max(self.sensing.reach_m, 2.0 * float(f.radius_m.max()) if f.size else 0.0)
+        contact = 2.0 * float(f.radius_m.max()) if f.size else 0.0
         top_speed = max((u.type.max_speed_mps for u in self.scenario.uavs), default=0.0)
-        self.neighbours = NeighbourList(reach, max(NEIGHBOUR_SKIN_S * top_speed, 1.0))
-        """Pairs for collisions and sensing; the skin is what the fastest type flies in NEIGHBOUR_SKIN_S."""
+        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(NEIGHBOUR_SKIN_S * top_speed, 1.0),
+                                        contact)
+        """Pairs for collisions (contacts, before the frame) and sensing (after it); the skin is what the
+        fastest type flies in NEIGHBOUR_SKIN_S."""
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -280,12 +282,12 @@ class World:
         for kind, row in status_events(before, self.fleet.status):
             self.emit(kind, row)
 
-    def physics(self, next_tick: int) -> Neighbours:
+    def physics(self, next_tick: int) -> np.ndarray:
         """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions.
 
-        Returns the pairs within reach at the new positions. What each UAV senses there is
-        left to `publish_tick`: it changes nothing in the frame, so it runs once the frame
-        is out, while the agents work on it.
+        Returns the rows that moved. What each UAV senses at the new positions is left to
+        `publish_tick`: it changes nothing in the frame, so it runs once the frame is out,
+        while the agents work on it.
         """
         f = self.fleet
         if len(self.movers):
@@ -295,10 +297,11 @@ class World:
         before = f.status.copy()
         with self.timer.stage("physics"):
             impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
+        rows = np.flatnonzero(moving)
         with self.timer.stage("neighbours"):
-            near = self.neighbours.pairs(f.position, np.flatnonzero(moving))
+            contacts = self.neighbours.contacts(f.position, rows)
         with self.timer.stage("collisions"):
-            hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, near)
+            hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, contacts)
         for hit in hits:
             if not f.status[hit.row] & COLLIDED:
                 f.status[hit.row] |= COLLIDED
@@ -307,24 +310,25 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
-        return near
+        return rows
 
-    def publish_tick(self, tick: int, answered: list[str], near: Neighbours | None) -> None:
-        """StateFrame `tick`, then what the UAVs sense among the pairs `near` (None: no step yet), then the events."""
+    def publish_tick(self, tick: int, answered: list[str], moved: np.ndarray | None) -> None:
+        """StateFrame `tick`, then what the UAVs that `moved` (None: no step yet) sense, then the events."""
         with self.timer.stage("publish"):
             self.publish_frame(tick, answered)
-        if near is not None:
-            self.sense(near)
+        if moved is not None:
+            self.sense(moved)
         with self.timer.stage("publish"):
             self.publish_events(tick)
 
-    def sense(self, near: Neighbours) -> None:
-        """Detections and losses of sight among the pairs `near` of the last physics step (as events)."""
+    def sense(self, moved: np.ndarray) -> None:
+        """Detections and losses of sight among the UAVs that `moved` in the last step and still fly (as events)."""
         f = self.fleet
         with self.timer.stage("sensing"):
             flying = f.flying
             # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
-            changes = self.sensing.update(f.position, flying, near.among(flying))
+            near = self.neighbours.pairs(f.position, moved).among(flying)
+            changes = self.sensing.update(f.position, flying, near)
         self.emit_rows([DETECTED if c.entered else OUT_OF_RANGE for c in changes], [c.row for c in changes],
                        [c.other for c in changes], [f"{c.distance_m:.2f} m" if c.entered else "" for c in changes])
 
@@ -351,14 +355,14 @@ class World:
             if reason:
                 break
             self.apply_membership()
-            near = self.physics(tick + 1)
+            moved = self.physics(tick + 1)
             tick += 1
             if self.config.realtime:
                 due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            self.publish_tick(tick, sorted(answers), near)
+            self.publish_tick(tick, sorted(answers), moved)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
