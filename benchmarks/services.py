@@ -326,7 +326,8 @@ def world(inputs: Inputs) -> Replay:
         answers = {f"agents/{step.host}": step for step in (AgentStep.decode(d, transmissions=False)
                                                              for d in inputs.steps.get(tick, ()))}
         w.take_answers(answers)
-        w.publish_tick(tick + 1, sorted(answers), w.physics(tick + 1))
+        w.physics(tick + 1)
+        w.publish_tick(tick + 1, sorted(answers))
         return _state_of(w.fleet.position, w.fleet.status)
 
     def recorded(tick: int) -> bytes | None:

@@ -282,12 +282,11 @@ class World:
         for kind, row in status_events(before, self.fleet.status):
             self.emit(kind, row)
 
-    def physics(self, next_tick: int) -> np.ndarray:
+    def physics(self, next_tick: int) -> None:
         """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions.
 
-        Returns the rows that moved. What each UAV senses at the new positions is left to
-        `publish_tick`: it changes nothing in the frame, so it runs once the frame is out,
-        while the agents work on it.
+        What each UAV senses at the new positions is left to `publish_tick`: it changes
+        nothing in the frame, so it runs once the frame is out, while the agents work on it.
         """
         f = self.fleet
         if len(self.movers):
@@ -297,9 +296,8 @@ class World:
         before = f.status.copy()
         with self.timer.stage("physics"):
             impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
-        rows = np.flatnonzero(moving)
         with self.timer.stage("neighbours"):
-            contacts = self.neighbours.contacts(f.position, rows)
+            contacts = self.neighbours.contacts(f.position, np.flatnonzero(moving))
         with self.timer.stage("collisions"):
             hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, contacts)
         for hit in hits:
@@ -310,24 +308,23 @@ class World:
                 self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
-        return rows
 
-    def publish_tick(self, tick: int, answered: list[str], moved: np.ndarray | None) -> None:
-        """StateFrame `tick`, then what the UAVs that `moved` (None: no step yet) sense, then the events."""
+    def publish_tick(self, tick: int, answered: list[str], sense: bool = True) -> None:
+        """StateFrame `tick`, then (`sense`: after a physics step) what the UAVs sense, then the events."""
         with self.timer.stage("publish"):
             self.publish_frame(tick, answered)
-        if moved is not None:
-            self.sense(moved)
+        if sense:
+            self.sense()
         with self.timer.stage("publish"):
             self.publish_events(tick)
 
-    def sense(self, moved: np.ndarray) -> None:
-        """Detections and losses of sight among the UAVs that `moved` in the last step and still fly (as events)."""
+    def sense(self) -> None:
+        """Detections and losses of sight among the UAVs flying now (as events)."""
         f = self.fleet
         with self.timer.stage("sensing"):
             flying = f.flying
-            # the UAVs that collided this tick left the sky: their pairs go (those flying are a subset of those moving)
-            near = self.neighbours.pairs(f.position, moved).among(flying)
+            # the UAVs that collided this tick have left the sky: only those still flying sense or are sensed
+            near = self.neighbours.pairs(f.position, np.flatnonzero(flying))
             changes = self.sensing.update(f.position, flying, near)
         self.emit_rows([DETECTED if c.entered else OUT_OF_RANGE for c in changes], [c.row for c in changes],
                        [c.other for c in changes], [f"{c.distance_m:.2f} m" if c.entered else "" for c in changes])
@@ -345,7 +342,7 @@ class World:
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = time.monotonic()
-        self.publish_tick(tick, [], None)
+        self.publish_tick(tick, [], sense=False)
         while True:
             with self.timer.stage("wait"):
                 answers = self.collect(tick)
@@ -355,14 +352,14 @@ class World:
             if reason:
                 break
             self.apply_membership()
-            moved = self.physics(tick + 1)
+            self.physics(tick + 1)
             tick += 1
             if self.config.realtime:
                 due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
-            self.publish_tick(tick, sorted(answers), moved)
+            self.publish_tick(tick, sorted(answers))
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
