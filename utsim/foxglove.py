@@ -41,6 +41,7 @@ from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import Message
 
+from utsim.geo import enu_to_geodetic
 from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, StateFrame
 from utsim.scenario import GeoOrigin, Scenario
 from utsim.schemas import descriptor_set_of
@@ -99,36 +100,12 @@ def colours(status: np.ndarray) -> np.ndarray:
     return _PALETTE[states(status)]
 
 
-# --- local tangent plane -----------------------------------------------------------------
-
-try:
-    from utsim.geo import enu_to_geodetic as _enu_to_geodetic
-except ImportError:  # pragma: no cover - utsim.geo arrived with the MAVLink work
-    _enu_to_geodetic = None
-
-_WGS84_A = 6378137.0
-_WGS84_E2 = 6.69437999014e-3
-
+# --- geodetic coordinates ------------------------------------------------------------------
 
 def to_geodetic(origin: GeoOrigin, position: np.ndarray) -> np.ndarray:
-    """(N, 3) latitude deg, longitude deg, altitude m (MSL) of (N, 3) world-frame metres (x east, y north, z up).
-
-    Uses :mod:`utsim.geo` (exact, through ECEF) when present, else a local tangent plane.
-    """
-    p = np.asarray(position, np.float64).reshape(-1, 3)
-    if _enu_to_geodetic is not None:
-        lat, lon, alt = _enu_to_geodetic(origin, p)
-        return np.column_stack([lat, lon, alt]).reshape(-1, 3)
-    lat0 = math.radians(origin.lat_deg)
-    s = math.sin(lat0)
-    w = 1.0 - _WGS84_E2 * s * s
-    r_north = _WGS84_A * (1.0 - _WGS84_E2) / w ** 1.5   # meridian radius of curvature
-    r_east = _WGS84_A / math.sqrt(w) * math.cos(lat0)      # parallel radius
-    out = np.empty_like(p)
-    out[:, 0] = origin.lat_deg + np.degrees(p[:, 1] / r_north)
-    out[:, 1] = origin.lon_deg + np.degrees(p[:, 0] / r_east)
-    out[:, 2] = origin.alt_m + p[:, 2]
-    return out
+    """(N, 3) latitude deg, longitude deg, altitude m (MSL) of (N, 3) world-frame metres (x east, y north, z up)."""
+    lat, lon, alt = enu_to_geodetic(origin, np.asarray(position, np.float64).reshape(-1, 3))
+    return np.column_stack([lat, lon, alt]).reshape(-1, 3)
 
 
 # --- output ------------------------------------------------------------------------------
