@@ -136,6 +136,11 @@ def _rgba(values: tuple[float, ...] | np.ndarray) -> Color:
     return Color(r=r, g=g, b=b, a=a)
 
 
+_STATE_COLOURS = tuple(_rgba(c) for c in _PALETTE)
+"""The Color of each state (index into STATE_NAMES), copied into each UAV's primitives."""
+_TRAIL_COLOURS = tuple(_rgba((*c[:3], 0.6)) for c in _PALETTE)
+
+
 def _stamp(msg: Message, sim_ns: int) -> None:
     msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(sim_ns), 1_000_000_000)  # type: ignore[attr-defined]
 
@@ -161,6 +166,7 @@ class VisualLayer:
         self._max_per_uav = max_per_uav
         self._origin = scenario.origin if scenario else GeoOrigin()
         self._names = {u.id: u.name for u in scenario.uavs} if scenario else {}
+        self._fix_topics: dict[int, str] = {}
         self._next_ns: int | None = None
         self._next_static_ns: int | None = None
         self._next_geojson_ns: int | None = None
@@ -221,7 +227,7 @@ class VisualLayer:
             hx, hy, hz = obj.half_extents
             cube.size.x, cube.size.y, cube.size.z = 2 * hx, 2 * hy, 2 * hz
             cube.color.CopyFrom(_rgba(BUILDING))
-            self._label(entity, obj.name, (px, py, pz + hz + 2.0), (0.1, 0.1, 0.1, 1.0))
+            self._label(entity, obj.name, (px, py, pz + hz + 2.0), _rgba((0.1, 0.1, 0.1, 1.0)))
         for station in self._scenario.stations:
             entity = update.entities.add(frame_id=FRAME_ID, id=f"station/{station.name}", frame_locked=True)
             _stamp(entity, sim_ns)
@@ -232,7 +238,7 @@ class VisualLayer:
             cyl.size.x = cyl.size.y = 4.0
             cyl.size.z = 0.2
             cyl.color.CopyFrom(_rgba(STATION))
-            self._label(entity, station.name, (sx, sy, sz + 2.0), STATION)
+            self._label(entity, station.name, (sx, sy, sz + 2.0), _rgba(STATION))
         out = [_message(SCENE_STATIC, update)] if update.entities else []
         if self._scenario.objects:
             out.append(_message(MAP_OBJECTS, self.objects_geojson()))
@@ -250,12 +256,11 @@ class VisualLayer:
         return GeoJSON(geojson=json.dumps({"type": "FeatureCollection", "features": features}))
 
     @staticmethod
-    def _label(entity: SceneEntity, text: str, at: tuple[float, float, float],
-               rgba: tuple[float, ...]) -> None:
+    def _label(entity: SceneEntity, text: str, at: tuple[float, float, float], colour: Color) -> None:
         label = entity.texts.add(billboard=True, font_size=14.0, scale_invariant=True, text=text)
         label.pose.position.x, label.pose.position.y, label.pose.position.z = at
         label.pose.orientation.w = 1.0
-        label.color.CopyFrom(_rgba(rgba))
+        label.color.CopyFrom(colour)
 
     # --- UAVs, N <= max_per_uav ------------------------------------------------------------
 
@@ -281,43 +286,44 @@ class VisualLayer:
 
     def uav_scene(self, sim_ns: int, frame: StateFrame) -> SceneUpdate:
         update = SceneUpdate()
-        rgba = colours(frame.status)
-        names = states(frame.status)
-        for row, uav_id in enumerate(frame.ids):
+        for row, (uav_id, state, (x, y, z)) in enumerate(zip(frame.ids.tolist(), states(frame.status).tolist(),
+                                                             frame.position.tolist())):
             name = self.name(uav_id)
             entity = update.entities.add(frame_id=FRAME_ID, id=f"uav/{name}", frame_locked=True)
             _stamp(entity, sim_ns)
-            entity.metadata.add(key="state", value=STATE_NAMES[int(names[row])])
-            colour = _rgba(rgba[row])
-            x, y, z = (float(v) for v in frame.position[row])
+            entity.metadata.add(key="state", value=STATE_NAMES[state])
+            colour = _STATE_COLOURS[state]
             sphere = entity.spheres.add()
             sphere.pose.position.x, sphere.pose.position.y, sphere.pose.position.z = x, y, z
             sphere.pose.orientation.w = 1.0
             sphere.size.x = sphere.size.y = sphere.size.z = UAV_DIAMETER_M
             sphere.color.CopyFrom(colour)
-            self._label(entity, name, (x, y, z + 2.0), tuple(rgba[row]))
+            self._label(entity, name, (x, y, z + 2.0), colour)
             if self._trail_len >= 2 and frame.ids.size <= MAX_TRAILS:
                 line = entity.lines.add(type=LinePrimitive.LINE_STRIP, thickness=2.0, scale_invariant=True)
                 line.pose.orientation.w = 1.0
                 trail = self._trail[row, :self._trail_len]
                 for px, py, pz in trail.tolist():
                     line.points.add(x=px, y=py, z=pz)
-                line.color.CopyFrom(_rgba((*rgba[row][:3], 0.6)))
+                line.color.CopyFrom(_TRAIL_COLOURS[state])
         return update
 
     def fixes(self, sim_ns: int, frame: StateFrame) -> list[VisualMessage]:
-        geo = to_geodetic(self._origin, frame.position)
-        rgba = colours(frame.status)
         out = []
-        for row, uav_id in enumerate(frame.ids):
-            name = self.name(uav_id)
-            fix = LocationFix(frame_id=FRAME_ID, latitude=float(geo[row, 0]), longitude=float(geo[row, 1]),
-                              altitude=float(geo[row, 2]),
+        for uav_id, state, (lat, lon, alt) in zip(frame.ids.tolist(), states(frame.status).tolist(),
+                                                  to_geodetic(self._origin, frame.position).tolist()):
+            fix = LocationFix(frame_id=FRAME_ID, latitude=lat, longitude=lon, altitude=alt,
                               position_covariance_type=LocationFix.PositionCovarianceType.UNKNOWN)
             _stamp(fix, sim_ns)
-            fix.color.CopyFrom(_rgba(rgba[row]))
-            out.append(_message(fix_topic(name), fix))
+            fix.color.CopyFrom(_STATE_COLOURS[state])
+            out.append(_message(self._fix_topic(uav_id), fix))
         return out
+
+    def _fix_topic(self, uav_id: int) -> str:
+        topic = self._fix_topics.get(uav_id)
+        if topic is None:
+            topic = self._fix_topics[uav_id] = fix_topic(self.name(uav_id))
+        return topic
 
     # --- UAVs, N > max_per_uav: vectorized ------------------------------------------------
 
