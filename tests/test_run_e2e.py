@@ -127,6 +127,30 @@ def test_missing_scenario_file(tmp_path: Path) -> None:
     assert result.returncode == 2 and "nope.xml: no such file" in result.stderr
 
 
+@pytest.mark.parametrize(("args", "says"), [
+    (["--agent-hosts", "0"], "--agent-hosts: must be at least 1, got 0"),
+    (["--until", "abc"], "--until: expected a number, got 'abc'"),
+    (["--until", "nan"], "--until: must be a positive number, got nan"),
+    (["--mavlink", "7"], "--mavlink: no vehicle 7 (vehicles: 0..2)"),
+    (["--mavlink", "foo"], "--mavlink 'foo': not a vehicle index"),
+])
+def test_run_options_that_cannot_be_obeyed_fail_before_any_process(tmp_path: Path, args: list[str],
+                                                                   says: str) -> None:
+    out = tmp_path / "out"
+    result = utsim(["run", str(BASIC), "--out", str(out), *args], timeout_s=60)
+    assert result.returncode == 2
+    assert says in result.stderr.strip().splitlines()[-1]
+    assert not out.exists()
+
+
+def test_an_output_folder_that_cannot_be_made_is_named(tmp_path: Path) -> None:
+    taken = tmp_path / "file"
+    taken.write_text("")
+    result = utsim(["run", str(BASIC), "--out", str(taken)], timeout_s=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [f"utsim run: cannot write the run to {taken}: Not a directory"]
+
+
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, signum: int,
                                                              no_orphans: list[str]) -> None:

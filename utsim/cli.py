@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -48,9 +49,22 @@ def _seed(text: str) -> int:
 
 
 def _positive(text: str) -> float:
-    value = float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {text}")
     return value
 
 
@@ -375,8 +389,9 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
     p.add_argument("--uavs", type=_int_list, required=True, metavar="N1,N2,...")
     p.add_argument("--avoid", type=_name_list, default=["none"], metavar="A1,A2,...",
                    help="sense-and-avoid algorithms (default none)")
-    p.add_argument("--seeds", type=int, default=1, metavar="K", help="seeds 1..K per fleet size (default 1)")
-    p.add_argument("--jobs", type=int, default=None, metavar="J", help="runs at once (default: cores / 2, at least 1)")
+    p.add_argument("--seeds", type=_count, default=1, metavar="K", help="seeds 1..K per fleet size (default 1)")
+    p.add_argument("--jobs", type=_count, default=None, metavar="J",
+                   help="runs at once (default: cores / 2, at least 1)")
     p.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
     p.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
     p.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
@@ -402,11 +417,11 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="measure the full pipeline on a generated fleet (JSON on the last line)")
-    bench.add_argument("--uavs", type=int, required=True, metavar="N")
+    bench.add_argument("--uavs", type=_count, required=True, metavar="N")
     bench.add_argument("--duration", type=_positive, default=20.0, metavar="SIM_SECONDS")
     bench.add_argument("--area", type=_positive, default=None, metavar="M",
                        help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
-    bench.add_argument("--agent-hosts", type=int, default=1, metavar="K")
+    bench.add_argument("--agent-hosts", type=_count, default=1, metavar="K")
     bench.add_argument("--seed", type=_seed, default=1)
     bench.add_argument("--out", default=None, metavar="DIR", help="keep the run here (default: a temporary folder)")
     bench.set_defaults(handler=_cmd_bench)
@@ -419,7 +434,7 @@ def parser() -> argparse.ArgumentParser:
     kinds = generate.add_subparsers(dest="kind", required=True)
     rand = kinds.add_parser("random", help="the paper's third scenario: N UAVs, random start and target, "
                                            "one altitude, no avoidance")
-    rand.add_argument("--uavs", type=int, required=True, metavar="N")
+    rand.add_argument("--uavs", type=_count, required=True, metavar="N")
     rand.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
     rand.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
     rand.add_argument("--seed", type=_seed, default=0)
@@ -433,7 +448,7 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", help="UTSim scenario XML file")
     run.add_argument("--out", required=True, metavar="DIR", help="directory for run.mcap, summary.json, logs/")
     run.add_argument("--run-id", default=None, help="zenoh run id (default: derived from the scenario name)")
-    run.add_argument("--agent-hosts", type=int, default=1, metavar="K",
+    run.add_argument("--agent-hosts", type=_count, default=1, metavar="K",
                      help="agent host processes sharing the fleet (default 1)")
     _pacing(run)
     _avoid_option(run)

@@ -130,10 +130,16 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     problem = zstd_level_problem(options.zstd_level) if options.zstd_level is not None else None
     if problem:
         raise RunError(problem)
+    if options.agent_hosts < 1:
+        raise RunError(f"a run needs at least one agent host, not {options.agent_hosts}")
     scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
     _check_algorithms(scenario, options)
+    _check_mavlink(scenario, options)
     out = Path(options.out_dir)
-    (out / "logs").mkdir(parents=True, exist_ok=True)
+    try:
+        (out / "logs").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunError(f"cannot write the run to {out}: {exc.strerror or exc}") from None
     mcap_path = out / "run.mcap"
     if mcap_path.exists():
         mcap_path.unlink()
@@ -254,6 +260,15 @@ def _check_algorithms(scenario: Scenario, options: RunOptions) -> None:
     for ref, group in ((avoidance, AVOIDANCE_GROUP), (scenario.planner, PLANNER_GROUP)):
         if ref is not None:
             load_algorithm(ref, group, folder)
+
+
+def _check_mavlink(scenario: Scenario, options: RunOptions) -> None:
+    """The vehicles `--mavlink` names must be the scenario's (AgentError), checked before any process starts."""
+    from agents.mavlink.config import selected
+
+    args = list(options.mavlink_args)
+    if "--mavlink" in args[:-1]:
+        selected(args[args.index("--mavlink") + 1], [uav.name for uav in scenario.uavs])
 
 
 def _mavlink_agent_args(options: RunOptions, out: Path, host: str) -> list[str]:
