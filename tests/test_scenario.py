@@ -96,6 +96,7 @@ def test_actions(text: str, expected: object) -> None:
     ("move x1 y2", "missing z"),
     ("move x1 y2 z3 x4", "x given twice"),
     ("move x1 y2 znan", "finite"),
+    ("move 1 2 -3e9", r"-3e\+09 is beyond the largest coordinate, 1e\+07 m"),
     ("land now", "takes no arguments"),
     ("", "empty command"),
 ])
@@ -147,6 +148,9 @@ MALFORMED = [
     (_replace(b"<Value>4</Value>", b"<Value>-4</Value>"), b"<Value>-4", "must not be negative"),
     (_replace(b"<Key>mass</Key>\n        <Value>4</Value>", b"<Key>priority</Key><Value>1.5</Value>"), b"1.5", "whole number"),
     (_replace(b"<x>-5</x>", b"<x>west</x>"), b"west", "not a valid value of the atomic type 'xs:double'"),
+    (_replace(b"<x>-5</x>", b"<x>1e308</x>"), b"1e308", "<position> x: 1e+308 is beyond the largest coordinate"),
+    (_replace(b"<string>move x88 y50 z-76.4</string>", b"<string>move x88e30 y50 z-76.4</string>"), b"x88e30",
+     "x: 8.8e+31 is beyond the largest coordinate"),
     (_replace(b"<x>-5</x> <y>50</y> <z>16.6</z>", b"<x>-5</x> <y>50</y>"), b"<position>", "Expected is ( z )"),
     (_replace(b"<name>drone 1</name>", b""), b'xsi:type="uavObjectState"', "Expected is ( name )"),
     (_replace(b"<name>drone 1</name>", b"<name>   </name>"), b"<name>   </name>", "name"),

@@ -27,7 +27,7 @@ import re
 from dataclasses import dataclass, field
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import Source, Vec
+from utsim.scenario.model import MAX_COORDINATE_M, Source, Vec
 from utsim.scenario.frames import unity_to_world
 
 
@@ -127,9 +127,17 @@ def _no_args(args: list[str], text: str, source: Source) -> None:
         raise ScenarioError(source.path, source.line, f"{text!r}: takes no arguments")
 
 
+def _coordinate(text: str, source: Source, what: str) -> float:
+    value = _number(text, source, what)
+    if abs(value) > MAX_COORDINATE_M:
+        raise ScenarioError(source.path, source.line,
+                            f"{what}: {value:g} is beyond the largest coordinate, {MAX_COORDINATE_M:g} m")
+    return value
+
+
 def _move(args: list[str], text: str, source: Source) -> Move:
     if len(args) == 3 and not any(_AXIS.match(a) for a in args):
-        x, y, z = (_number(a, source, text) for a in args)
+        x, y, z = (_coordinate(a, source, text) for a in args)
         return Move(text, source, unity_to_world((x, y, z)))
     coords: dict[str, float] = {}
     for arg in args:
@@ -139,7 +147,7 @@ def _move(args: list[str], text: str, source: Source) -> Move:
         axis = match.group(1).lower()
         if axis in coords:
             raise ScenarioError(source.path, source.line, f"{text!r}: {axis} given twice")
-        coords[axis] = _number(match.group(2), source, f"{text!r} {axis}")
+        coords[axis] = _coordinate(match.group(2), source, f"{text!r} {axis}")
     missing = [a for a in "xyz" if a not in coords]
     if missing:
         raise ScenarioError(source.path, source.line, f"{text!r}: missing {', '.join(missing)}")

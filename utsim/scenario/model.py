@@ -10,6 +10,10 @@ if TYPE_CHECKING:
     from utsim.scenario.actions import Action
 
 Vec = tuple[float, float, float]
+
+MAX_COORDINATE_M = 1.0e7
+"""The largest magnitude of a scenario coordinate: the world frame is a local plane in metres (float32 on the wire)."""
+
 Quat = tuple[float, float, float, float]
 """Quaternion (x, y, z, w), as pybullet takes it."""
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import Source, Vec
+from utsim.scenario.model import MAX_COORDINATE_M, Source, Vec
 
 XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
@@ -90,8 +90,14 @@ class Reader:
         return default if node is None else self.number(node, f"<{name}>")
 
     def vector(self, el: etree._Element, what: str) -> Vec:
-        x, y, z = (self.number(self.child(el, axis), f"{what} {axis}") for axis in "xyz")  # type: ignore[arg-type]
+        x, y, z = (self.coordinate(self.child(el, axis), f"{what} {axis}") for axis in "xyz")  # type: ignore[arg-type]
         return (x, y, z)
+
+    def coordinate(self, el: etree._Element, what: str) -> float:
+        value = self.number(el, what)
+        if abs(value) > MAX_COORDINATE_M:
+            raise self.error(el, f"{what}: {value:g} is beyond the largest coordinate, {MAX_COORDINATE_M:g} m")
+        return value
 
     def optional_vector(self, el: etree._Element, name: str, default: Vec) -> Vec:
         node = self.child(el, name)
