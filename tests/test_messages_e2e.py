@@ -7,6 +7,7 @@ the first, drone 2 flies on the second), then read back through `utsim logs`.
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
@@ -117,3 +118,12 @@ def test_the_second_scenarios_periodic_messages_rise_hold_at_ten_and_fall(tmp_pa
     assert rising == sorted(rising) and rising[1] == 1 and 120 <= 10 * top <= 140  # one UAV more every ~13 s
     assert set(per_10_s[top:last_ten + 1]) == {10} and 10 * last_ten >= 540  # all ten flying
     assert falling == sorted(falling, reverse=True) and falling[-1] == 1 and 1080 <= 10 * len(per_10_s) <= 1110
+
+
+def test_a_healthy_run_loses_no_message_and_counts_those_sent_in_its_last_tick(run: Path) -> None:
+    messages = json.loads((run / "summary.json").read_text())["messages"]
+    steps = [step for _, step in decoded(run / "run.mcap", "AgentStep")]
+    last = max(step.tick for step in steps)
+    at_end = sum(int((step.transmissions.tick == last).sum()) for step in steps)
+    assert at_end > 0  # the stations' scenario ends on a periodic broadcast
+    assert messages["lost"] == 0 and messages["sent_at_end"] == at_end

@@ -17,10 +17,12 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     collided: set[int] = set()
     lost_participants: list[str] = []
     sent: Counter[str] = Counter()
-    transmitted: set[int] = set()
+    transmitted: dict[int, int] = {}
+    """msg_id -> the tick it was sent in."""
     handled: set[int] = set()
     delivered = dropped = faded = congested = 0
     end_reason = ""
+    end_tick: int | None = None
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
         if record.type_name == "StateFrame":
             last_frame = record
@@ -34,7 +36,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             tx = record.decode().transmissions
             for kind, count in zip(*np.unique(tx.kind, return_counts=True)):
                 sent[KIND_NAMES.get(int(kind), "unknown")] += int(count)
-            transmitted.update(tx.msg_id.tolist())
+            transmitted.update(zip(tx.msg_id.tolist(), tx.tick.tolist()))
         elif record.type_name == "MediumStep":
             step = record.decode()
             delivered += int(step.delivered.sum())
@@ -43,11 +45,15 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             congested += int(step.congested.sum())
             handled.update(step.msg_ids.tolist())
         elif record.type_name == "RunEnd":
-            end_reason = record.decode().reason
+            run_end = record.decode()
+            end_reason, end_tick = run_end.reason, run_end.tick
     frame = last_frame.decode() if last_frame else None
     uavs = int(frame.ids.size) if frame else 0
     active = int(((frame.status & (COLLIDED | LOST)) == 0).sum()) if frame else 0
     sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0
+    last_tick = end_tick if end_tick is not None else (frame.tick if frame else 0)
+    unhandled = [tick for msg_id, tick in transmitted.items() if msg_id not in handled]
+    at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
     return {
         "uavs": uavs,
         "collided": len(collided),
@@ -63,7 +69,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             "dropped": dropped,
             "faded": faded,
             "congested": congested,
-            "lost": len(transmitted - handled),
+            "lost": len(unhandled) - at_end,
+            "sent_at_end": at_end,
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
         "final_positions": {int(i): [round(float(v), 3) for v in p]
