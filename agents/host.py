@@ -88,7 +88,15 @@ class AgentHost:
         self.timer = StageTimer()
 
     def serve(self) -> int:
-        """Handle frames until RunEnd; returns the exit code."""
+        """Handle frames until RunEnd; returns the exit code. The stats are written however it ends."""
+        try:
+            return self._serve()
+        finally:
+            if self.endpoints:
+                log.info("mavlink: %s", self.endpoints.counters())
+            self.timer.write(self.config.stats_path)
+
+    def _serve(self) -> int:
         while True:
             incoming = self.link.next(IDLE_POLL_S if self.endpoints else POLL_S)
             if incoming is None:
@@ -100,18 +108,13 @@ class AgentHost:
                 log.info("run ended at tick %d (%s); served %d ticks, UAVs received %d messages", end.tick,
                          end.reason or "no reason given", self.ticks_served,
                          int(self.autopilots.received.counts.sum()))
-                if self.endpoints:
-                    log.info("mavlink: %s", self.endpoints.counters())
-                self.timer.write(self.config.stats_path)
                 return EXIT_OK
             if isinstance(incoming, WorldGone):
                 late = self.link.next(WORLD_GONE_GRACE_S)  # a RunEnd may trail the world's goodbye
                 if isinstance(late, RunEnded):
-                    self.timer.write(self.config.stats_path)
                     return EXIT_OK
                 log.error("the world is gone; agent host %s stops after %d ticks", self.config.name,
                           self.ticks_served)
-                self.timer.write(self.config.stats_path)
                 return EXIT_WORLD_GONE
             assert isinstance(incoming, FrameArrived)
             self.handle(incoming.payload)

@@ -153,10 +153,8 @@ class Medium:
                     except queue.Empty:
                         late = None
                     if isinstance(late, _End):
-                        self.timer.write(self._config.stats_path)
                         return 0
                     log.error("medium %s: the world is gone after %d ticks", self._config.name, self.ticks_handled)
-                    self.timer.write(self._config.stats_path)
                     return 1
                 if isinstance(item, _End):
                     end = item.run_end
@@ -167,10 +165,10 @@ class Medium:
                     log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
                              self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,
                              self._drops.total)
-                    self.timer.write(self._config.stats_path)
                     return 0
                 self.handle(item)
         finally:
+            self.timer.write(self._config.stats_path)
             for sub in subs:
                 sub.undeclare()
             token.undeclare()

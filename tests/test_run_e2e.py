@@ -173,6 +173,9 @@ def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, sig
     assert len(frames) > 10
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] in ("SIGINT", "SIGTERM")
+    for role in ("world", "medium", "agents"):  # every service's stage times, however it ended
+        stats = json.loads((tmp_path / "logs" / f"{role}.stats.json").read_text())
+        assert stats["ticks"] > 10, role
 
 
 def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: list[str]) -> None:

@@ -398,9 +398,11 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
                  config.run_id)
         with sigterm_as_interrupt():
-            world.run()
-            world.wait_for_recorders()
-        world.timer.write(config.stats_path)
+            try:
+                world.run()
+                world.wait_for_recorders()
+            finally:
+                world.timer.write(config.stats_path)
         for handle in handles:
             handle.undeclare()
         return 0
