@@ -27,7 +27,7 @@ from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
 from utsim.clock import TickGuard, s_to_ns
 from utsim.stats import StageTimer
-from utsim.errors import UtsimError, WireError
+from utsim.errors import JoinError, UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
 from utsim.participant import declare_alive, join, watch_world
@@ -237,7 +237,9 @@ class Medium:
 
 def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
          model: ReachModel | None = None) -> int:
-    """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure to join (1).
+    """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure (1).
+
+    Raises JoinError when no world admits it within join_timeout_s.
 
     `stop` lets an embedding program (or a test) end the service from another thread;
     `model` replaces the range stage of the scenario's channel.
@@ -266,6 +268,8 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
         except KeyboardInterrupt:
             log.info("medium %s interrupted", config.name)
             return EXIT_INTERRUPTED
+        except JoinError:
+            raise  # one line and exit code 2 at the command line, as for an agent host
         except UtsimError as exc:
             log.error("medium %s: %s", config.name, exc)
             return 1

@@ -33,7 +33,7 @@ from utsim.garbage import DropCounter
 from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
-from utsim.errors import UtsimError
+from utsim.errors import JoinError, UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
@@ -210,6 +210,8 @@ class Recorder:
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
     """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
 
+    Raises JoinError when no world admits it within join_timeout_s (no file is made).
+
     `stop` lets an embedding program (or a test) end the recorder from another thread;
     the file is finished in every case.
     """
@@ -243,6 +245,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
         except KeyboardInterrupt:
             log.info("recorder %s interrupted", config.name)
             return EXIT_INTERRUPTED
+        except JoinError:
+            raise  # one line and exit code 2 at the command line, as for an agent host
         except (UtsimError, OSError) as exc:
             log.error("recorder %s: %s", config.name, exc)
             return 1

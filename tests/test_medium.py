@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import zenoh
 
+from conftest import rid, utsim
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, active_mask, deliver, rows_of
 from medium.range import BROADCAST, NOWHERE, reach
@@ -377,3 +378,12 @@ def test_medium_service_in_real_time_delivers_what_arrived_once() -> None:
     finally:
         service.close()
         world.close()
+
+
+def test_a_medium_that_no_world_admits_says_so_in_one_line_and_exits_2() -> None:
+    run_id = rid("medium-no-world")
+    result = utsim(["medium", "--run-id", run_id, "--join-timeout", "1", "--listen", loopback_endpoint(free_port())],
+                   timeout_s=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"utsim medium: no world answered on utsim/{run_id}/world/join within 1 s"]

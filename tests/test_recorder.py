@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import chunks_at_level
+from conftest import chunks_at_level, rid, utsim
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.pipeline import Pipeline, Received
 from utsim.garbage import DropCounter
@@ -466,3 +466,14 @@ def test_recorder_process_finishes_the_file_on_sigterm(world: FakeWorld, tmp_pat
     with open(out, "rb") as stream:
         assert is_complete(stream)
     assert [m.tick for _, _, m in iter_messages(out, topics=[world.keys.state])] == [0]  # type: ignore[union-attr]
+
+
+def test_a_recorder_that_no_world_admits_says_so_in_one_line_exits_2_and_makes_no_file(tmp_path: Path) -> None:
+    run_id = rid("recorder-no-world")
+    out = tmp_path / "run.mcap"
+    result = utsim(["recorder", "--run-id", run_id, "--out", str(out), "--join-timeout", "1",
+                    "--listen", loopback_endpoint(free_port())], timeout_s=60)
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"utsim recorder: no world answered on utsim/{run_id}/world/join within 1 s"]
+    assert not out.exists()
