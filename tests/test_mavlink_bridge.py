@@ -11,15 +11,17 @@ import time
 
 from pathlib import Path
 
+import pytest
 import zenoh
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from agents.mavlink.bridge import Bridge, BridgeConfig
+from agents.mavlink.bridge import Bridge, BridgeConfig, wanted_sysids
 from conftest import BASIC, ROOT, rid
 from mavsim import Bench, free_udp_port, until, wait_for
 from test_agents_autopilot import uav
 from utsim import zconfig
+from utsim.errors import UtsimError
 from utsim.keys import Keys
 from utsim.proto.utsim_pb2 import MavlinkFrames
 
@@ -130,3 +132,13 @@ def test_mavlink_bridge_command_line_relays_a_vehicle_of_a_run(tmp_path: Path, n
                 proc.wait(20)
         gcs.close()
     assert "forwarded" in (tmp_path / "bridge.log").read_text()
+
+
+def test_the_bridge_takes_system_ids_and_names_the_one_that_is_not() -> None:
+    assert wanted_sysids("all") is None
+    assert wanted_sysids("1,3-4") == {1, 3, 4}
+    for bad, says in (("0", "no system id 0 (system ids are 1..250: a vehicle's index + 1)"),
+                      ("249-251", "no system id 251"), ("one", "'one': expected system ids or ranges A-B")):
+        with pytest.raises(UtsimError) as info:
+            wanted_sysids(bad)
+        assert says in str(info.value)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import zenoh
 
-from agents.mavlink.config import GCS_PORT, OFFBOARD_BASE_PORT
+from agents.mavlink.config import GCS_PORT, MAX_SYSID, OFFBOARD_BASE_PORT
 from utsim import zconfig
 from utsim.errors import UtsimError
 from utsim.keys import Keys
@@ -53,6 +53,10 @@ def wanted_sysids(select: str) -> set[int] | None:
             ids.update(range(int(lo), int(hi or lo) + 1))
         except ValueError:
             raise UtsimError(f"--mavlink {part!r}: expected system ids or ranges A-B") from None
+    outside = sorted(i for i in ids if not 1 <= i <= MAX_SYSID)
+    if outside:
+        raise UtsimError(f"--mavlink: no system id {outside[0]} (system ids are 1..{MAX_SYSID}: "
+                         "a vehicle's index + 1)")
     return ids
 
 
