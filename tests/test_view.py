@@ -8,6 +8,7 @@ the recording and watches the replay with `utsim view`.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import signal
 import struct
@@ -427,6 +428,24 @@ def _frames_for(ws, seconds: float) -> list:  # type: ignore[no-untyped-def]
         if isinstance(message, bytes):
             frames.append(decode_frame(message))
     return frames
+
+
+def test_utsim_run_names_the_endpoint_a_view_finds_its_run_on(tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = rid("view-endpoint")
+    no_orphans.append(run_id)
+    run_log, view_log = tmp_path / "run.log", tmp_path / "view.log"
+    run = start(["run", str(BASIC), "--out", str(tmp_path / "out"), "--run-id", run_id, "--speed", "1"], run_log)
+    viewer = None
+    try:
+        said = _until("the run's endpoint", lambda: re.search(r"world on (tcp/\S+) \(watch it: utsim view --connect",
+                                                            run_log.read_text()), 60, run)
+        viewer = start(["view", "--connect", said.group(1), "--port", str(free_port()), "--join-timeout", "30"],
+                       view_log)  # no --run-id: the one run it finds there
+        _until("the view to find the run", lambda: f"watching run {run_id}" in view_log.read_text(), 40, viewer)
+    finally:
+        if viewer is not None:
+            _stop(viewer)
+        _stop(run)
 
 
 def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:

@@ -183,6 +183,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     try:
         for index, (role, args) in enumerate(specs):
             children.append(_start(role, args + zenoh_args(index), out, options.log_level))
+        print(f"utsim run: run {run_id}, world on {endpoints[0]} (watch it: utsim view --connect {endpoints[0]})",
+              file=sys.stderr)
         world = children[0]
         mavlink_pending = bool(options.mavlink_args)
         mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
