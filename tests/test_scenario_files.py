@@ -93,6 +93,8 @@ def test_utsim_check_describes_a_scenario() -> None:
     assert result.returncode == 0, result.stderr
     line = result.stdout.strip()
     assert "\n" not in line and "4 UAVs" in line and "3 stations" in line and "Estimated duration" in line
+    one_each = utsim(["check", "scenarios/messages/stations.xml"], timeout_s=60).stdout
+    assert "0 objects, 0 stations, 1 ground station, 1 satellite;" in one_each
 
 
 def test_utsim_check_rejects_a_bad_scenario(tmp_path: Path) -> None:

@@ -131,7 +131,7 @@ def _every_record(stream: IO[bytes]) -> Iterator[Any]:
         except _TRUNCATED as exc:
             if not started:
                 raise RecordingReadError(f"not an MCAP recording: {exc}") from exc
-            log.warning("recording ends early (%s); read up to its last whole chunk", exc)
+            log.warning("recording ends early (%s); read up to its last whole chunk", exc or type(exc).__name__)
             return
         started = True
         yield record

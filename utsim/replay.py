@@ -226,7 +226,7 @@ class Replay:
                 reply = JoinReply(accepted=True, run_id=self._keys.run_id, scenario_name=r.scenario_name,
                                   scenario_xml=r.scenario_xml, seed=r.seed, step_ns=r.step_ns,
                                   lockstep=r.lockstep)
-                log.info("recorder %s joined the replay", request.name)
+                log.info("%s joined the replay", request.name)
             else:
                 reply = JoinReply(accepted=False, error=f"a replay admits recorders only, not {request.role!r}")
         query.reply(self._keys.join, reply.SerializeToString())

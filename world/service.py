@@ -121,7 +121,7 @@ class World:
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
                               scenario_dir=str(Path(self.scenario.path).resolve().parent))
-            log.info("admitted %s (%d UAVs)", member.key, member.owned.size)
+            log.info("admitted %s (%d UAV%s)", member.key, member.owned.size, "" if member.owned.size == 1 else "s")
         except (WireError, JoinError, UtsimError) as exc:
             log.warning("refused a join: %s", exc)
             reply = JoinReply(accepted=False, error=str(exc))

@@ -40,6 +40,11 @@ def plan_duration_s(uav: Uav, scenario: Scenario) -> float:
     return total
 
 
+def counted(n: int, noun: str) -> str:
+    """'1 UAV', '3 UAVs', '0 satellites'."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def describe(scenario: Scenario) -> str:
     """One paragraph: what is in the scenario and how long it should run."""
     types = Counter(u.type.name for u in scenario.uavs)
@@ -48,12 +53,12 @@ def describe(scenario: Scenario) -> str:
     durations = [(plan_duration_s(u, scenario), u.name) for u in scenario.uavs]
     longest, who = max(durations)
     parts = [
-        f"{scenario.name}: {len(scenario.uavs)} UAVs ({', '.join(f'{n} {t}' for t, n in types.items())})",
-        f"{len(scenario.objects)} objects" + (f" ({', '.join(f'{n} {s}' for s, n in shapes.items())})"
-                                              if shapes else ""),
-        f"{len(scenario.stations)} stations",
-        f"{sites.get('groundStation', 0)} ground stations",
-        f"{sites.get('satellite', 0)} satellites",
+        f"{scenario.name}: {counted(len(scenario.uavs), 'UAV')} ({', '.join(f'{n} {t}' for t, n in types.items())})",
+        counted(len(scenario.objects), "object") + (f" ({', '.join(f'{n} {s}' for s, n in shapes.items())})"
+                                                     if shapes else ""),
+        counted(len(scenario.stations), "station"),
+        counted(sites.get("groundStation", 0), "ground station"),
+        counted(sites.get("satellite", 0), "satellite"),
     ]
     weather = scenario.weather
     wind = math.hypot(*weather.wind_mps)
