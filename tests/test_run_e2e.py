@@ -29,7 +29,8 @@ def basic_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_run_leaves_recording_and_summary(basic_run: Path) -> None:
     summary = json.loads((basic_run / "summary.json").read_text())
-    for key in ("uavs", "collided", "active_at_end", "sim_time_s", "wall_time_s", "realtime_factor", "messages"):
+    for key in ("uavs", "collided", "active_at_end", "sim_time_s", "wall_time_s", "ticking_wall_s", "realtime_factor",
+                "messages"):
         assert key in summary
     assert summary["uavs"] == 3 and summary["collided"] == 0 and summary["active_at_end"] == 3
     assert summary["end_reason"] == "all UAVs done"
@@ -189,6 +190,9 @@ def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: lis
     assert not any(f.lockstep for f in frames)
     # 6 simulated seconds at 4x take at least 1.5 s of wall time (an upper bound belongs to benchmarks)
     assert summary["wall_time_s"] >= 1.5
+    # the speed is the ticking's own: from the first frame to the last, start-up left out
+    assert 1.4 <= summary["ticking_wall_s"] < summary["wall_time_s"]
+    assert summary["realtime_factor"] == pytest.approx(6.0 / summary["ticking_wall_s"], rel=0.01)
 
 
 def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: list[str]) -> None:

@@ -238,6 +238,8 @@ class Record:
     type_name: str
     """Short message name, e.g. 'StateFrame'."""
     data: bytes
+    publish_time_ns: int = 0
+    """Wall clock when the recorder received it, ns since the Unix epoch."""
 
     def decode(self) -> Decoded:
         return decode(f"{PROTO_PACKAGE}.{self.type_name}", self.data)
@@ -250,7 +252,7 @@ def records(path: str | os.PathLike[str], types: Iterable[str] | None = None) ->
         name = schema.name.removeprefix(PROTO_PACKAGE + ".") if schema else ""
         if generated_class(f"{PROTO_PACKAGE}.{name}") is None or (wanted is not None and name not in wanted):
             continue
-        yield Record(channel.topic, message.log_time, name, bytes(message.data))
+        yield Record(channel.topic, message.log_time, name, bytes(message.data), message.publish_time)
 
 
 def decoded(path: str | os.PathLike[str], type_name: str) -> Iterator[tuple[int, Any]]:

@@ -23,8 +23,10 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     delivered = dropped = faded = congested = 0
     end_reason = ""
     end_tick: int | None = None
+    first_frame = None
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
         if record.type_name == "StateFrame":
+            first_frame = first_frame or record
             last_frame = record
         elif record.type_name == "EventBatch":
             for event in record.decode().events:
@@ -51,6 +53,9 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     uavs = int(frame.ids.size) if frame else 0
     active = int(((frame.status & (COLLIDED | LOST)) == 0).sum()) if frame else 0
     sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0
+    ticking_wall_s = (last_frame.publish_time_ns - first_frame.publish_time_ns) / 1e9 \
+        if first_frame and last_frame else 0.0
+    ticked_s = (last_frame.log_time_ns - first_frame.log_time_ns) / 1e9 if first_frame and last_frame else 0.0
     last_tick = end_tick if end_tick is not None else (frame.tick if frame else 0)
     unhandled = [tick for msg_id, tick in transmitted.items() if msg_id not in handled]
     at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
@@ -60,7 +65,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
         "active_at_end": active,
         "sim_time_s": sim_time_s,
         "wall_time_s": round(wall_time_s, 3),
-        "realtime_factor": round(sim_time_s / wall_time_s, 3) if wall_time_s > 0 else None,
+        "ticking_wall_s": round(ticking_wall_s, 3),
+        "realtime_factor": round(ticked_s / ticking_wall_s, 3) if ticking_wall_s > 0 else None,
         "end_reason": end_reason,
         "participants_lost": lost_participants,
         "messages": {
