@@ -18,6 +18,7 @@ module              holds
 ``guidance``        desired velocity toward the current target
 ``control``         the velocity PID that turns desired velocity into force
 ``battery``         state of charge
+``offboard``        the offboard loss failsafe (COM_OF_LOSS_T, COM_OBL_RC_ACT)
 ``broadcast``       periodic status messages
 ``received``        what each UAV has heard (counts, last message per sender)
 ``rows``            picking the host's UAV rows out of a StateFrame by id

@@ -5,19 +5,22 @@ runs only for the rows whose command just ended (the command handler goes on wit
 the command's next leg, then the plan or the mission issues the next command);
 guidance turns each UAV's mode and target into a desired velocity, the velocity PID
 turns that into thrust, the battery drains (or charges at a station), the battery
-failsafe fires where the charge is critical, and the periodic broadcast goes out
-when due.
+failsafe fires where the charge is critical, the offboard loss failsafe where a
+ground station's setpoints stopped (agents.offboard), and the periodic broadcast
+goes out when due.
 """
 
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from agents import offboard
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
@@ -109,6 +112,8 @@ class Autopilots:
         """(row, reason) of emergencies not yet transmitted."""
         self.emergency_notes: list[tuple[int, str]] = []
         """(row, reason) of emergencies transmitted, for the MAVLink side (which empties it)."""
+        self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
+        """(row, MAV_SEVERITY, text) for the MAVLink side's STATUSTEXT (which empties it), the last 100."""
         self.started = False
         radio = radio or AgentRadio()
         sensing = radio.sensing_range_m if radio.sensing_range_m is not None else np.full(fleet.size, 20.0)
@@ -250,6 +255,7 @@ class Autopilots:
         nav = self.nav
         dt_s = obs.step_ns * 1e-9
         self._failsafe()
+        self._offboard_loss()
         self._strike(obs.sim_time_ns)
         desired = self._desired_velocity(obs)
         flying = nav.flying()
@@ -303,6 +309,11 @@ class Autopilots:
         for row in np.flatnonzero(emergency):
             self.handler.land(int(row))
             self.emergencies.append((int(row), f"battery emergency ({charge[row]:.0%}): land"))
+
+    def _offboard_loss(self) -> None:
+        """OFFBOARD without a ground station's setpoint for COM_OF_LOSS_T: the COM_OBL_RC_ACT mode, and a notice."""
+        for row in offboard.lost(self.handler).tolist():
+            self.notices.append((row, *offboard.leave(self.handler, row)))
 
     def _strike(self, now_ns: int) -> None:
         """Injected malfunctions whose time has come: an emergency, then the scenario's response."""

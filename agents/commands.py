@@ -30,6 +30,7 @@ from agents.nav import (HOLD_MODE, KNOWN_MODES, LAND_MODE, MISSION_MODE, OFFBOAR
                         TAKEOFF_MODE, Driver, Mode, Nav, Phase, Until)
 from agents.params import Params
 from utsim import geo
+from utsim.clock import s_to_ns
 from utsim.scenario.model import GeoOrigin, Station
 
 log = logging.getLogger(__name__)
@@ -53,6 +54,8 @@ NAV_COMMANDS = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_R
                 mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_NAV_LOITER_TIME,
                 mav.MAV_CMD_MISSION_START)
 NAN = float("nan")
+NEVER_NS = -(1 << 62)
+"""A sim time long before any run: of a setpoint never received."""
 
 
 @dataclass(frozen=True)
@@ -94,6 +97,11 @@ class CommandHandler:
         self.missions: MissionControl | None = None
         self.setpoint = np.full((nav.size, 3), np.nan)
         """(N, 3) the last offboard velocity setpoint, m/s world frame (NaN: none)."""
+        self.setpoint_ns = np.full(nav.size, NEVER_NS, dtype=np.int64)
+        """(N,) sim time of the last offboard setpoint, velocity or position (NEVER_NS: none)."""
+        self.planned = np.zeros(nav.size, dtype=bool)
+        """(N,) the last setpoint is the plan's setHeading, flown until the next command; False: a ground
+        station's (or none), of a stream that must go on (COM_OF_LOSS_T)."""
         self.on_emergency: Callable[[int, str], None] | None = None
         self.driver = Driver.OPERATOR
         """Who sent the command being handled."""
@@ -129,13 +137,18 @@ class CommandHandler:
             log.info("uav %d: command %d -> result %d", self.uid(row), cmd.command, result)
         return result
 
-    def set_mode(self, row: int, custom_mode: int, driver: Driver = Driver.OPERATOR) -> int:
+    def set_mode(self, row: int, custom_mode: int, driver: Driver = Driver.OPERATOR, note: str = "") -> int:
         """SET_MODE / DO_SET_MODE to a PX4 custom mode."""
         return self.handle(row, Cmd(mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
-                                    float((custom_mode >> 16) & 0xFF), float((custom_mode >> 24) & 0xFF)), driver)
+                                    float((custom_mode >> 16) & 0xFF), float((custom_mode >> 24) & 0xFF)), driver,
+                           note)
 
-    def set_velocity(self, row: int, velocity_enu: np.ndarray) -> bool:
-        """An offboard velocity setpoint (world frame, m/s), flown while in OFFBOARD mode; False if not finite."""
+    def set_velocity(self, row: int, velocity_enu: np.ndarray, planned: bool = False) -> bool:
+        """An offboard velocity setpoint (world frame, m/s), flown while in OFFBOARD mode; False if not finite.
+
+        A ground station's (SET_POSITION_TARGET_*) must be followed by the next within COM_OF_LOSS_T;
+        `planned`: the plan's setHeading, which is never lost.
+        """
         nav = self.nav
         v = np.asarray(velocity_enu, dtype=float)
         if not np.isfinite(v).all():
@@ -145,23 +158,28 @@ class CommandHandler:
         if speed > cap:
             v = v * (cap / speed)
         self.setpoint[row] = v
+        self._received(row, planned)
         if nav.flight_mode[row] == OFFBOARD_MODE and nav.armed[row]:
-            nav.mode[row] = Mode.VELOCITY
-            nav.velocity_target[row] = v
-            nav.until[row] = Until.NOTHING
+            self._fly_velocity(row, v)
         return True
 
     def set_position(self, row: int, position: np.ndarray) -> bool:
-        """An offboard position setpoint (world frame); False when it cannot be flown."""
+        """A ground station's offboard position setpoint (world frame); False when it cannot be flown."""
         nav = self.nav
         if not np.isfinite(position).all() or not (0.0 <= position[2] <= nav.fleet.max_elevation_m[row]):
             return False
         self.setpoint[row] = np.nan
+        self._received(row, False)
         if nav.flight_mode[row] == OFFBOARD_MODE and nav.armed[row]:
             nav.target[row] = position
             nav.mode[row] = Mode.MOVE
             nav.until[row] = Until.NOTHING
         return True
+
+    def setpoint_recent(self, row: int) -> bool:
+        """Whether row's last offboard setpoint came less than COM_OF_LOSS_T ago (PX4's offboard signal)."""
+        age_ns = self.nav.now_ns - int(self.setpoint_ns[row])
+        return age_ns < s_to_ns(self.params.get(row, "COM_OF_LOSS_T"))
 
     def finish(self, row: int) -> bool:
         """Row's lasting command ended; go on with its next leg. True when nothing more is to do."""
@@ -329,6 +347,9 @@ class CommandHandler:
             return self._mission_start(row, Cmd(mav.MAV_CMD_MISSION_START))
         if not nav.powered[row]:
             return DENIED
+        if custom == OFFBOARD_MODE and nav.armed[row] and not self.setpoint_recent(row):
+            # As PX4: armed, OFFBOARD needs a setpoint stream already going (disarmed, any mode may be chosen).
+            return TEMPORARILY_REJECTED
         nav.flight_mode[row] = custom
         nav.phase[row] = Phase.NONE
         if custom in (HOLD_MODE, POSCTL_MODE):
@@ -336,9 +357,9 @@ class CommandHandler:
                 self._hold(row)
         elif custom == OFFBOARD_MODE and nav.armed[row]:
             if np.isfinite(self.setpoint[row]).all():
-                self.set_velocity(row, self.setpoint[row])
+                self._fly_velocity(row, self.setpoint[row])
             else:
-                self._hold(row)
+                self._hold(row)  # the last setpoint was a position: held until the next one
         return ACCEPTED
 
     def _reposition(self, row: int, cmd: Cmd) -> int:
@@ -452,6 +473,16 @@ class CommandHandler:
         return ACCEPTED
 
     # -- helpers -----------------------------------------------------------------------------
+
+    def _received(self, row: int, planned: bool) -> None:
+        self.setpoint_ns[row] = self.nav.now_ns
+        self.planned[row] = planned
+
+    def _fly_velocity(self, row: int, v: np.ndarray) -> None:
+        nav = self.nav
+        nav.mode[row] = Mode.VELOCITY
+        nav.velocity_target[row] = v
+        nav.until[row] = Until.NOTHING
 
     def _show(self, row: int, custom_mode: int) -> None:
         """Report `custom_mode`, unless the command is part of a mission (which reports MISSION)."""

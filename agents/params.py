@@ -3,7 +3,8 @@
 Values are float64 in a (N, P) table; INT32 parameters hold whole numbers. The ones
 that change behaviour are read where they act (MIS_TAKEOFF_ALT by takeoff,
 MPC_XY_CRUISE by the cruise speed, RTL_RETURN_ALT by RTL, BAT_* by the battery
-failsafe and the reported voltage).
+failsafe and the reported voltage, COM_OF_LOSS_T and COM_OBL_RC_ACT by the offboard
+loss failsafe and the switch to OFFBOARD).
 """
 
 from __future__ import annotations
@@ -43,6 +44,11 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("BAT_EMERGEN_THR", 0.05, REAL32, 0.0, 0.5),
     ParamSpec("COM_LOW_BAT_ACT", 3, INT32, 0, 3),
     # 0 warning only, 1 return at critical, 2 land at critical, 3 return at critical and land at emergency.
+    ParamSpec("COM_OF_LOSS_T", 1.0, REAL32, 0.0, 60.0),
+    # Seconds without an offboard setpoint after which OFFBOARD is lost (and may not be entered in flight).
+    ParamSpec("COM_OBL_RC_ACT", 0, INT32, 0, 7),
+    # The mode OFFBOARD is left for (agents.offboard): 0 position, 1 altitude, 2 manual (all three hold
+    # here, without RC), 3 return, 4 land, 5 hold, 6 terminate, 7 disarm.
 )
 INDEX = {spec.name: i for i, spec in enumerate(SPECS)}
 

@@ -14,7 +14,7 @@ wait S         NAV_LOITER_TIME S seconds: keeps doing what it does (hold, or fly
 powerOn/Off    MAV_CMD_USER_1 1/0 (UTSim's power switch; instant)
 gotoStation N  DO_REPOSITION above the station, then NAV_LAND on it
 setAltitude A  DO_REPOSITION keeping the current leg's horizontal target, at A metres
-setHeading D   OFFBOARD mode and a velocity setpoint along compass heading D at cruise speed
+setHeading D   a velocity setpoint along compass heading D at cruise speed, then OFFBOARD mode
 recharge       MAV_CMD_USER_2: at a station, battery back to full over its charge time
 refuel         MAV_CMD_USER_3: at a station, full at once
 =============  =====================================================================
@@ -137,22 +137,24 @@ class Plan:
                 self.has_pending[row] = bool(self.pending[row])
                 return True
             case SetHeading():
-                commands = self._commands(row, action) or []  # (ARM,) OFFBOARD, then the velocity setpoint
+                commands = self._commands(row, action) or []  # (ARM,) the velocity setpoint, then OFFBOARD
                 if not commands:
                     return False
-                *switches, setpoint = commands
-                if any(handler.handle(row, cmd, Driver.OPERATOR, note) != ACCEPTED for cmd in switches):
-                    return False
-                ok = handler.set_velocity(row, np.array([setpoint.x, setpoint.y, setpoint.z]))
+                for cmd in commands:
+                    if cmd.command == SETPOINT_VELOCITY:
+                        if not handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True):
+                            return False
+                    elif handler.handle(row, cmd, Driver.OPERATOR, note) != ACCEPTED:
+                        return False
                 nav.driver[row] = Driver.OPERATOR
-                return ok
+                return True
         return False
 
     def _issue(self, row: int, cmd: Cmd, action: Action | None) -> bool:
         """Send one command; True if it lasts (the row then waits for its end)."""
         nav = self.nav
-        if cmd.command == SETPOINT_VELOCITY:  # setHeading, after the switch to OFFBOARD
-            self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]))
+        if cmd.command == SETPOINT_VELOCITY:  # setHeading, before the switch to OFFBOARD (which needs it)
+            self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True)
             return False
         result = self.handler.handle(row, cmd, Driver.PLAN, action.text if action else "")
         if result != ACCEPTED:
@@ -206,7 +208,7 @@ class Plan:
                 v = (speed * np.sin(rad), speed * np.cos(rad), 0.0)
                 offboard = Cmd(mav.MAV_CMD_DO_SET_MODE, float(mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
                                float((OFFBOARD_MODE >> 16) & 0xFF), 0.0)
-                return arm + [offboard, Cmd(SETPOINT_VELOCITY, x=v[0], y=v[1], z=v[2])]
+                return arm + [Cmd(SETPOINT_VELOCITY, x=v[0], y=v[1], z=v[2]), offboard]
             case Recharge():
                 return [Cmd(CMD_RECHARGE)]
             case Refuel():

@@ -1,7 +1,9 @@
 """A MAVLink test bench without zenoh: autopilots + endpoints + a point-mass world, stepped in a thread.
 
 The simulation thread owns every autopilot and socket; the test thread plays the
-ground station with pymavlink over loopback UDP and waits with deadlines.
+ground station with pymavlink over loopback UDP and waits with deadlines. A bench
+made with threaded=False is stepped by the test, tick by tick in sim time: what it
+`send`s goes in as frames from the zenoh bridge do, and `sent` is what came out.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots
 from agents.mavlink.config import MavlinkConfig
@@ -33,7 +36,7 @@ def free_udp_port() -> int:
 
 class Bench:
     def __init__(self, uavs: Sequence[Uav], select: str = "all", key: bytes | None = None,
-                 stations: Sequence[Station] = (), server: bool = False) -> None:
+                 stations: Sequence[Station] = (), server: bool = False, threaded: bool = True) -> None:
         self.pilots = Autopilots.for_uavs(uavs, 5_000_000_000, stations=stations)
         self.world = PointMassWorld(sorted(uavs, key=lambda u: u.id))
         self.gcs_port = free_udp_port()
@@ -44,18 +47,22 @@ class Bench:
         self.endpoints = MavlinkEndpoints(self.pilots, config, self.names)
         self.lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread = threading.Thread(target=self._run, daemon=True) if threaded else None
+        self._codec = mav.MAVLink(None, srcSystem=255, srcComponent=190)
+        self._parser = mav.MAVLink(None)
         self.error: BaseException | None = None
         self.last_flags = np.zeros(len(uavs), dtype=np.uint32)
         """(N,) the agent flags of the last tick."""
 
     def __enter__(self) -> Bench:
-        self._thread.start()
+        if self._thread is not None:
+            self._thread.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
         self._stop.set()
-        self._thread.join(10)
+        if self._thread is not None:
+            self._thread.join(10)
         self.endpoints.close()
         if self.error is not None:
             raise self.error
@@ -64,15 +71,28 @@ class Bench:
         try:
             while not self._stop.is_set():
                 with self.lock:
-                    obs = self.world.observe()
-                    self.endpoints.poll()
-                    cmd = self.pilots.step(obs)
-                    self.last_flags = cmd.flags.copy()
-                    self.endpoints.stream(obs.sim_time_ns)
-                    self.world.apply(cmd.force.astype(float))
+                    self.step()
                 time.sleep(TICK_WALL_S)
         except BaseException as exc:  # noqa: BLE001 - reported by __exit__
             self.error = exc
+
+    def step(self) -> int:
+        """One tick, as the agent host runs it; returns the sim time it observed, ns."""
+        obs = self.world.observe()
+        self.endpoints.poll()
+        cmd = self.pilots.step(obs)
+        self.last_flags = cmd.flags.copy()
+        self.endpoints.stream(obs.sim_time_ns)
+        self.world.apply(cmd.force.astype(float))
+        return obs.sim_time_ns
+
+    def send(self, msg: mav.MAVLink_message, sysid: int = 1) -> None:
+        """A ground station's message to vehicle `sysid`, handled at the next step."""
+        self.endpoints.inject(sysid, [bytes(msg.pack(self._codec))])
+
+    def sent(self) -> list[mav.MAVLink_message]:
+        """Every message the vehicles sent since the last call, in order."""
+        return [self._parser.decode(bytearray(frame)) for _, _, out in self.endpoints.frames() for frame in out]
 
     def position(self, row: int = 0) -> np.ndarray:
         with self.lock:

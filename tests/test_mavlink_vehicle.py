@@ -7,6 +7,7 @@ the test thread is the ground station.
 from __future__ import annotations
 
 import socket
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import CMD_RECHARGE
 from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
+from agents.params import INT32, REAL32, encode_value
 from mavsim import Bench, command, until, wait_for
 from test_agents_autopilot import uav
 from utsim import geo, messages
@@ -116,7 +118,7 @@ def test_params_list_read_and_set_change_behaviour() -> None:
             m = wait_for(gcs, "PARAM_VALUE")
             values[m.param_id] = m
         assert {"MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "RTL_RETURN_ALT", "CAL_ACC0_ID", "CAL_GYRO0_ID", "CAL_MAG0_ID",
-                "SYS_HITL", "MAV_SYS_ID", "BAT_CRIT_THR"} <= set(values)
+                "SYS_HITL", "MAV_SYS_ID", "BAT_CRIT_THR", "COM_OF_LOSS_T", "COM_OBL_RC_ACT"} <= set(values)
         sys_id = values["MAV_SYS_ID"]
         assert sys_id.param_type == mav.MAV_PARAM_TYPE_INT32
         assert mavutil.mavlink.MAVLink_param_value_message  # bytewise INT32, as PX4
@@ -285,23 +287,219 @@ def test_recharge_is_refused_away_from_a_station_and_restores_the_battery_on_one
         until(lambda: bench.pilots.battery.charge[0] == 1.0, 10)
 
 
+VELOCITY_ONLY = 0b110111000111
+POSITION_ONLY = 0b110111111000
+TICK_S = 0.02
+
+
+def north(speed_mps: float = 2.0, sysid: int = 1) -> mav.MAVLink_message:
+    """SET_POSITION_TARGET_LOCAL_NED: fly north at `speed_mps`."""
+    return mav.MAVLink_set_position_target_local_ned_message(0, sysid, 1, mav.MAV_FRAME_LOCAL_NED, VELOCITY_ONLY,
+                                                             0, 0, 0, speed_mps, 0, 0, 0, 0, 0, 0, 0)
+
+
+def streaming(send: Callable[[], None], predicate: Callable[[], bool]) -> Callable[[], bool]:
+    """`predicate` for `until`, sending a setpoint at every look (20 ms wall: at most 0.2 s of sim time)."""
+    def check() -> bool:
+        send()
+        return predicate()
+    return check
+
+
 def test_offboard_velocity_and_global_position_targets_and_hold() -> None:
     with Bench([uav(1, (0, 0, 10))]) as bench:
         gcs = bench.gcs()
         wait_for(gcs, "HEARTBEAT", where=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)  # starts airborne
-        velocity_only = 0b110111000111
-        gcs.mav.set_position_target_local_ned_send(0, 1, 1, mav.MAV_FRAME_LOCAL_NED, velocity_only, 0, 0, 0,
-                                                   2.0, 0, 0, 0, 0, 0, 0, 0)  # 2 m/s north
+
+        def northward() -> None:
+            gcs.mav.send(north(2.0))
+        northward()
         gcs.mav.set_mode_send(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, OFFBOARD_MODE)
-        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == OFFBOARD_MODE)
-        until(lambda: bench.position()[1] > 5)
+        until(streaming(northward, lambda: bench.pilots.nav.flight_mode[0] == OFFBOARD_MODE))
+        until(streaming(northward, lambda: bench.position()[1] > 5))
         assert abs(bench.position()[0]) < 0.2
         lat, lon, alt = geodetic(-5, 0, 12)
-        position_only = 0b110111111000
-        gcs.mav.set_position_target_global_int_send(0, 1, 1, mav.MAV_FRAME_GLOBAL_INT, position_only,
-                                                    round(lat * 1e7), round(lon * 1e7), alt, 0, 0, 0, 0, 0, 0, 0, 0)
-        until(lambda: np.linalg.norm(bench.position() - (-5, 0, 12)) < 0.3)
+
+        def there() -> None:
+            gcs.mav.set_position_target_global_int_send(0, 1, 1, mav.MAV_FRAME_GLOBAL_INT, POSITION_ONLY,
+                                                        round(lat * 1e7), round(lon * 1e7), alt, 0, 0, 0, 0, 0, 0,
+                                                        0, 0)
+        until(streaming(there, lambda: np.linalg.norm(bench.position() - (-5, 0, 12)) < 0.3))
+        assert bench.pilots.nav.flight_mode[0] == OFFBOARD_MODE
         gcs.mav.command_long_send(1, 1, mav.MAV_CMD_DO_SET_MODE, 0, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3,
                                   0, 0, 0, 0)  # AUTO.LOITER: hold
         assert wait_for(gcs, "COMMAND_ACK").result == 0
         wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == HOLD_MODE)
+
+
+# -- offboard setpoint loss, stepped tick by tick in sim time ----------------------------------------
+
+def to_offboard(sysid: int = 1) -> mav.MAVLink_message:
+    return mav.MAVLink_command_long_message(sysid, 1, mav.MAV_CMD_DO_SET_MODE, 0,
+                                            mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0, 0, 0, 0, 0)
+
+
+def param_set(name: str, value: float, kind: int) -> mav.MAVLink_message:
+    return mav.MAVLink_param_set_message(1, 1, name.encode(), encode_value(value, kind), kind)
+
+
+def of(kind: str, msgs: list[mav.MAVLink_message]) -> list[mav.MAVLink_message]:
+    return [m for m in msgs if m.get_type() == kind]
+
+
+def fly_offboard(bench: Bench, seconds: float = 2.0) -> int:
+    """Switch the airborne vehicle to OFFBOARD with setpoints at 10 Hz, for `seconds`; the sim time of the last one."""
+    bench.step()  # the first frame: a UAV in the air starts armed, holding
+    bench.send(north())
+    bench.send(to_offboard())
+    for tick in range(round(seconds / TICK_S)):
+        if tick % 5 == 0:
+            bench.send(north())
+            last_ns = bench.step()
+        else:
+            bench.step()
+    assert bench.pilots.nav.flight_mode[0] == OFFBOARD_MODE
+    assert bench.pilots.nav.velocity[0, 1] == pytest.approx(2.0, abs=0.1)
+    return last_ns
+
+
+def fly_silent(bench: Bench, seconds: float) -> int | None:
+    """Step `seconds` of sim time sending nothing; the sim time the vehicle left OFFBOARD (None: it did not)."""
+    left_ns = None
+    for _ in range(round(seconds / TICK_S)):
+        now_ns = bench.step()
+        if left_ns is None and bench.pilots.nav.flight_mode[0] != OFFBOARD_MODE:
+            left_ns = now_ns
+    return left_ns
+
+
+def test_offboard_setpoints_stopping_for_com_of_loss_t_hold_the_uav_where_it_was() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        last_ns = fly_offboard(bench)
+        bench.sent()
+        left_ns = fly_silent(bench, 1.5)
+        assert left_ns is not None and (left_ns - last_ns) * 1e-9 == pytest.approx(1.0, abs=1.5 * TICK_S)
+        there = bench.pilots.nav.target[0].copy()  # where it was when the setpoints stopped counting
+        texts = of("STATUSTEXT", bench.sent())
+        assert [(t.severity, t.text) for t in texts] == [(mav.MAV_SEVERITY_WARNING, "offboard lost after 1 s: hold")]
+        fly_silent(bench, 4.0)
+        assert of("HEARTBEAT", bench.sent())[-1].custom_mode == HOLD_MODE
+        assert bench.pilots.nav.armed[0]
+        assert np.linalg.norm(bench.position() - there) < 0.3
+        assert np.linalg.norm(bench.world.velocity[0]) < 0.1
+
+
+@pytest.mark.parametrize("every_s, timeout_s, kept", [
+    (0.5, 1.0, True),   # the default timeout, setpoints at 2 Hz
+    (0.9, 1.0, True),
+    (0.5, 0.4, False),  # COM_OF_LOSS_T shorter than the gaps
+    (1.0, 1.0, False),  # PX4: a setpoint exactly COM_OF_LOSS_T old is no longer recent
+])
+def test_offboard_is_kept_while_setpoints_come_within_com_of_loss_t(every_s: float, timeout_s: float,
+                                                                     kept: bool) -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.step()
+        bench.send(param_set("COM_OF_LOSS_T", timeout_s, REAL32))
+        bench.step()
+        echo = of("PARAM_VALUE", bench.sent())
+        assert [(m.param_id, round(m.param_value, 6)) for m in echo] == [("COM_OF_LOSS_T", timeout_s)]
+        fly_offboard(bench, 1.0)
+        start_y = bench.position()[1]
+        modes = []
+        for tick in range(round(5.0 / TICK_S)):
+            if tick % round(every_s / TICK_S) == 0:
+                bench.send(north())
+            bench.step()
+            modes.append(int(bench.pilots.nav.flight_mode[0]))
+        assert (set(modes) == {OFFBOARD_MODE}) == kept
+        if kept:
+            assert bench.position()[1] - start_y == pytest.approx(10.0, abs=0.3)
+            assert of("STATUSTEXT", bench.sent()) == []
+        else:
+            assert modes[-1] == HOLD_MODE
+
+
+@pytest.mark.parametrize("action, mode, armed, severity", [
+    (0, HOLD_MODE, True, mav.MAV_SEVERITY_WARNING),   # Position: no RC, so hold
+    (1, HOLD_MODE, True, mav.MAV_SEVERITY_WARNING),   # Altitude
+    (2, HOLD_MODE, True, mav.MAV_SEVERITY_WARNING),   # Manual / Stabilized
+    (3, RTL_MODE, True, mav.MAV_SEVERITY_WARNING),
+    (4, LAND_MODE, True, mav.MAV_SEVERITY_WARNING),
+    (5, HOLD_MODE, True, mav.MAV_SEVERITY_WARNING),
+    (6, HOLD_MODE, False, mav.MAV_SEVERITY_CRITICAL),  # Terminate: motors stopped
+    (7, HOLD_MODE, False, mav.MAV_SEVERITY_CRITICAL),  # Disarm
+], ids=["position", "altitude", "manual", "return", "land", "hold", "terminate", "disarm"])
+def test_com_obl_rc_act_selects_the_mode_offboard_is_left_for(action: int, mode: int, armed: bool,
+                                                               severity: int) -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.step()
+        bench.send(param_set("COM_OBL_RC_ACT", action, INT32))
+        bench.send(mav.MAVLink_param_request_read_message(1, 1, b"COM_OBL_RC_ACT", -1))
+        bench.step()
+        echo, answer = of("PARAM_VALUE", bench.sent())
+        assert echo.param_type == answer.param_type == mav.MAV_PARAM_TYPE_INT32
+        assert echo.param_value == answer.param_value == encode_value(action, INT32)
+        fly_offboard(bench)
+        assert fly_silent(bench, 1.5) is not None
+        assert [t.severity for t in of("STATUSTEXT", bench.sent())] == [severity]
+        fly_silent(bench, 1.0)
+        assert of("HEARTBEAT", bench.sent())[-1].custom_mode == mode
+        assert bool(bench.pilots.nav.armed[0]) == armed
+
+
+def test_com_obl_rc_act_land_lands_under_where_the_setpoints_stopped() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.pilots.params.set(0, "COM_OBL_RC_ACT", 4)
+        fly_offboard(bench)
+        fly_silent(bench, 1.5)
+        below = bench.pilots.nav.target[0, :2].copy()
+        assert bench.pilots.nav.flight_mode[0] == LAND_MODE
+        for _ in range(round(20 / TICK_S)):
+            bench.step()
+            if not bench.pilots.nav.armed[0]:
+                break
+        assert not bench.pilots.nav.armed[0]  # PX4 disarms on landing
+        assert bench.position()[2] == 0.0
+        assert np.linalg.norm(bench.position()[:2] - below) < 0.3
+
+
+def test_offboard_is_refused_in_flight_without_a_recent_setpoint_and_taken_with_one() -> None:
+    with Bench([uav(1, (0, 0, 10)), uav(2, (5, 0, 0))], threaded=False) as bench:
+        nav = bench.pilots.nav
+
+        def switch(sysid: int = 1, setpoint: bool = False) -> int:
+            if setpoint:
+                bench.send(north(sysid=sysid), sysid)
+            bench.send(to_offboard(sysid), sysid)
+            bench.step()
+            acks = of("COMMAND_ACK", bench.sent())
+            assert len(acks) == 1 and acks[0].command == mav.MAV_CMD_DO_SET_MODE
+            return int(acks[0].result)
+
+        bench.step()
+        assert switch() == mav.MAV_RESULT_TEMPORARILY_REJECTED  # never a setpoint
+        assert nav.flight_mode[0] == HOLD_MODE
+        bench.send(north())
+        for _ in range(round(1.0 / TICK_S)):
+            bench.step()
+        assert switch() == mav.MAV_RESULT_TEMPORARILY_REJECTED  # the last one 1 s old: no stream
+        assert nav.flight_mode[0] == HOLD_MODE
+        assert switch(setpoint=True) == mav.MAV_RESULT_ACCEPTED
+        assert nav.flight_mode[0] == OFFBOARD_MODE
+        # Disarmed, as PX4, any mode may be chosen; armed without a stream, OFFBOARD is left at once.
+        assert not nav.armed[1]
+        assert switch(2) == mav.MAV_RESULT_ACCEPTED
+        assert nav.flight_mode[1] == OFFBOARD_MODE
+        bench.send(mav.MAVLink_command_long_message(2, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0), 2)
+        bench.step()
+        bench.step()
+        assert nav.armed[1] and nav.flight_mode[1] == HOLD_MODE
+
+
+def test_the_plans_set_heading_is_no_stream_and_flies_on_without_setpoints() -> None:
+    with Bench([uav(1, (0, 0, 10), ["setHeading 90", "wait 4"])], threaded=False) as bench:
+        for _ in range(round(4.0 / TICK_S)):
+            bench.step()
+        assert bench.pilots.nav.flight_mode[0] == OFFBOARD_MODE
+        assert bench.world.velocity[0, 0] == pytest.approx(5.0, abs=0.1)
+        assert of("STATUSTEXT", bench.sent()) == []

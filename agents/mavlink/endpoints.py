@@ -63,19 +63,26 @@ class MavlinkEndpoints:
             vehicle.poll()
 
     def stream(self, now_ns: int) -> None:
-        """Send what is due; report emergencies; then forget the mission progress reported."""
+        """Send what is due; report emergencies and notices; then forget the mission progress reported."""
         for row, reason in self.pilots.emergency_notes:
             self.emergency(row, reason)
         self.pilots.emergency_notes.clear()
+        notices = self.pilots.notices
+        while notices:
+            self.statustext(*notices.popleft())
         for vehicle in self.vehicles:
             vehicle.stream(now_ns)
         self.pilots.missions.reached.clear()
         self.pilots.missions.changed.clear()
 
     def emergency(self, row: int, reason: str) -> None:
+        self.statustext(row, mav.MAV_SEVERITY_CRITICAL, reason)
+
+    def statustext(self, row: int, severity: int, text: str) -> None:
+        """STATUSTEXT from row's vehicle, if it has an endpoint."""
         for vehicle in self.vehicles:
             if vehicle.row == row:
-                vehicle.statustext(mav.MAV_SEVERITY_CRITICAL, reason)
+                vehicle.statustext(severity, text)
 
     def inject(self, sysid: int, frames: list[bytes]) -> None:
         """Frames for vehicle `sysid` that came over zenoh (from any thread)."""
