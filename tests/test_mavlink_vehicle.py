@@ -51,6 +51,8 @@ def test_heartbeat_identifies_a_px4_quadrotor_standing_by() -> None:
         assert gps.fix_type == 3 and gps.satellites_visible >= 8
         status = wait_for(gcs, "SYS_STATUS")
         assert status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK
+        fence = mav.MAV_SYS_STATUS_GEOFENCE  # no fence, so none breached (MAVProxy reads a clear bit as a breach)
+        assert not status.onboard_control_sensors_present & fence and status.onboard_control_sensors_health & fence
         assert status.battery_remaining == 100 and status.voltage_battery == 16200
         landed = wait_for(gcs, "EXTENDED_SYS_STATE")
         assert landed.landed_state == mav.MAV_LANDED_STATE_ON_GROUND

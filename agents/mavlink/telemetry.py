@@ -34,6 +34,9 @@ SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCE
            | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
            | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
            | mav.MAV_SYS_STATUS_SENSOR_BATTERY | mav.MAV_SYS_STATUS_PREARM_CHECK)
+HEALTHY = SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
+"""No fence is present (only an empty one is accepted), so none is breached: a clear health bit reads as a
+breach to MAVProxy."""
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -136,7 +139,7 @@ class Telemetry:
         return int(round(float(self.pilots.battery.charge[self.row]) * 100))
 
     def sys_status(self) -> mav.MAVLink_message:
-        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 100, int(self._voltage_v() * 1000), -1,
+        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, HEALTHY, 100, int(self._voltage_v() * 1000), -1,
                                               self._remaining(), 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self) -> mav.MAVLink_message:
