@@ -8,13 +8,16 @@ import random
 import signal
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import zenoh
 
 from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
+from utsim.clock import Inbox
 from utsim.keys import Keys
 from utsim.messages import LOST, EventKind, StateFrame
 from utsim.recording import decoded, is_complete
@@ -214,6 +217,32 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
     *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
     assert not (last.status & LOST).any()  # no UAV is left marked lost
     assert np.linalg.norm(last.position[1] - np.array([71.5, 44.4, 55.0])) < 1.0  # UAV 2 reached its target
+
+
+def test_the_wait_for_answers_stops_waiting_for_a_participant_whose_token_goes() -> None:
+    answers: Inbox[str] = Inbox()
+    answers.put("medium/medium", 7, "step 7")
+    gone: set[str] = set()
+    waiting = threading.Event()
+
+    def token_gone() -> set[str]:
+        now = set(gone)
+        waiting.set()  # asked under the inbox's lock: the waiter is about to sleep on it
+        return now
+
+    def collect() -> tuple[dict[str, str], float]:
+        start = time.monotonic()
+        have = answers.wait(7, ["agents/agents", "medium/medium"], 30.0, token_gone)
+        return have, time.monotonic() - start
+
+    with ThreadPoolExecutor(1) as pool:
+        result = pool.submit(collect)
+        assert waiting.wait(10)
+        gone.add("agents/agents")
+        answers.wake()
+        have, waited_s = result.result(timeout=10)
+    assert have == {"medium/medium": "step 7"} and waited_s < 10.0  # not the 30 s timeout
+    assert not answers.wait_progress("recorder/recorder", 3, 30.0, lambda: {"recorder/recorder"})
 
 
 def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:

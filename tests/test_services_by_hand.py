@@ -1,7 +1,7 @@
 """Each service started on its own, as on separate machines: explicit endpoints, a shared run id.
 
-Two agent hosts split the fleet; one is killed mid-run. The world declares it lost after the
-answer timeout, records the loss, and the run goes on to its end with the other host.
+Two agent hosts split the fleet; one is killed mid-run. The world declares it lost when its
+liveliness token goes, records the loss, and the run goes on to its end with the other host.
 """
 
 from __future__ import annotations

@@ -1,22 +1,23 @@
 """The lockstep clock protocol.
 
 The world publishes StateFrame k, then waits until every registered participant has
-published its step answer for tick k (the recorder may lag by a window of ticks) (keys ``<role>/<name>/step``, tick in field 1),
-then steps physics and publishes frame k+1. Frame k+1 lists in ``answered`` the
-participants whose answer to tick k it used; a consumer that needs another
-participant's tick-k output (the medium needs the agents' transmissions, agents
-need the medium's deliveries) waits, on frame k+1, for exactly those, so every run
-with the same seed sees the same inputs in the same ticks.
+published its step answer for tick k (keys ``<role>/<name>/step``, tick in field 1; the
+recorder may lag by a window of ticks), then steps physics and publishes frame k+1.
+Frame k+1 lists in ``answered`` the participants whose answer to tick k it used; a
+consumer that needs another participant's tick-k output (the medium needs the agents'
+transmissions, agents need the medium's deliveries) waits, on frame k+1, for exactly
+those, so every run with the same seed sees the same inputs in the same ticks.
 
-A participant that stays silent past the timeout is declared lost by the world and
-dropped from the barrier; the run goes on without it.
+A participant that stays silent past the timeout, or whose liveliness token goes while
+the world waits for it, is declared lost by the world and dropped from the barrier; the
+run goes on without it.
 """
 
 from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Collection, Iterable
 from typing import Any, Generic, TypeVar
 
 T = TypeVar("T")
@@ -55,13 +56,17 @@ class Inbox(Generic[T]):
             self._newest[who] = max(tick, self._newest.get(who, tick))
             self._cond.notify_all()
 
-    def wait_progress(self, who: str, tick: int, timeout_s: float) -> bool:
-        """Wait until `who` has answered `tick` or a later tick (for participants allowed to lag)."""
+    def wait_progress(self, who: str, tick: int, timeout_s: float,
+                      gone: Callable[[], Collection[str]] = frozenset) -> bool:
+        """Wait until `who` has answered `tick` or a later tick (for participants allowed to lag).
+
+        Gives up at once when `who` is in `gone()` (asked again at every `wake`).
+        """
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while self._newest.get(who, -1) < tick:
                 left = deadline - time.monotonic()
-                if left <= 0 or self._closed:
+                if left <= 0 or self._closed or who in gone():
                     return False
                 self._cond.wait(left)
             return True
@@ -72,14 +77,23 @@ class Inbox(Generic[T]):
             self._closed = True
             self._cond.notify_all()
 
-    def wait(self, tick: int, who: Iterable[str], timeout_s: float | None) -> dict[str, T]:
-        """Items of tick `tick` from each of `who`, waiting up to `timeout_s` (None: no wait)."""
+    def wake(self) -> None:
+        """Wake every waiter to look again (what `gone` answers has changed)."""
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait(self, tick: int, who: Iterable[str], timeout_s: float | None,
+             gone: Callable[[], Collection[str]] = frozenset) -> dict[str, T]:
+        """Items of tick `tick` from each of `who`, waiting up to `timeout_s` (None: no wait).
+
+        Stops waiting for those of `who` in `gone()` (asked again at every `wake`): they will not answer.
+        """
         wanted = set(who)
         deadline = time.monotonic() + (timeout_s or 0.0)
         with self._cond:
             while True:
                 have = {w: self._items[(w, tick)] for w in wanted if (w, tick) in self._items}
-                if len(have) == len(wanted) or self._closed or timeout_s is None:
+                if len(have) == len(wanted) or self._closed or timeout_s is None or wanted <= have.keys() | gone():
                     return have
                 left = deadline - time.monotonic()
                 if left <= 0:
@@ -125,7 +139,8 @@ class TickGuard:
 
     def frame(self, tick: int, sim_time_ns: int, step_ns: int, lockstep: bool, ids: Any) -> str | None:
         if step_ns != self.step_ns or sim_time_ns != tick * self.step_ns:
-            return f"frame {tick}: step {step_ns} ns and sim time {sim_time_ns} ns do not fit the run's {self.step_ns} ns"
+            return (f"frame {tick}: step {step_ns} ns and sim time {sim_time_ns} ns "
+                    f"do not fit the run's {self.step_ns} ns")
         if len(ids) != self.uavs or (self.uavs and (int(ids[0]) != 1 or int(ids[-1]) != self.uavs)):
             return f"frame {tick}: {len(ids)} UAV rows, the run has {self.uavs}"
         if self.last_tick is not None:

@@ -1,8 +1,9 @@
 """Who takes part in a run: join requests, liveliness, UAV ownership, losses.
 
 Zenoh callbacks (join queries, liveliness changes) only record what happened; the
-world's tick loop applies it between ticks (`changes`), so the barrier of a tick
-never changes while that tick is in flight.
+world's tick loop applies it between ticks (`changes`), so nobody joins the barrier of a
+tick while that tick is in flight. A participant whose token goes (`token_gone`) while
+the world waits for its answer is dropped from the barrier at once.
 """
 
 from __future__ import annotations
@@ -100,8 +101,15 @@ class Registry:
             self._vanished.clear()
             return appeared, vanished
 
-    def lose(self, key: str) -> Member | None:
+    def token_gone(self) -> set[str]:
+        """Live participants whose liveliness token has gone since the last `changes` (not lost yet)."""
         with self._lock:
+            return {k for k in self._vanished if self._members[k].alive}
+
+    def lose(self, key: str) -> Member | None:
+        """Take a participant out of the run; its token's disappearance, if pending, is used up with it."""
+        with self._lock:
+            self._vanished = [k for k in self._vanished if k != key]
             member = self._members.get(key)
             if member is None or not member.alive:
                 return None

@@ -44,6 +44,9 @@ DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
 NEIGHBOUR_SKIN_S = 0.2
 """The neighbour list's skin, in seconds of flight at the fastest UAV type's top speed."""
 
+TOKEN_GONE = "its liveliness token disappeared"
+"""Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
+
 
 @dataclass(frozen=True)
 class WorldConfig:
@@ -133,7 +136,10 @@ class World:
         except UtsimError:
             return
         if who:
-            self.registry.liveliness(who, sample.kind == zenoh.SampleKind.PUT)
+            alive = sample.kind == zenoh.SampleKind.PUT
+            self.registry.liveliness(who, alive)
+            if not alive:
+                self.answers.wake()  # the tick loop may be waiting for its answer
 
     def on_step(self, sample: zenoh.Sample) -> None:
         try:
@@ -220,7 +226,7 @@ class World:
                 self.fleet.status[rows] &= ~np.uint32(LOST)  # re-attached: they fly on from where they are
                 log.info("%s re-attached %d UAVs", member.key, rows.size)
         for member in vanished:
-            self.lose(member, "its liveliness token disappeared")
+            self.lose(member, TOKEN_GONE)
 
     def lose(self, member: Member, why: str) -> None:
         self.registry.lose(member.key)
@@ -231,7 +237,7 @@ class World:
             self.fleet.mark_lost(rows)
 
     def collect(self, tick: int) -> dict[str, AgentStep | bytes]:
-        """The answers to `tick` of every live participant; silent ones are declared lost."""
+        """The answers to `tick` of every live participant; silent ones and those whose token went are lost."""
         members = self.registry.alive()
         prompt = [m.key for m in members if m.role not in LAGGED_ROLES]
         if self.config.realtime:
@@ -242,14 +248,17 @@ class World:
             latest = {k: self.answers.latest(k) for k in prompt if k in self._heard}
             self.answers.forget_through(tick - 2)
             return {k: v for k, v in latest.items() if v is not None}
-        have = self.answers.wait(tick, prompt, self.config.answer_timeout_s)
+        timeout_s, gone = self.config.answer_timeout_s, self.registry.token_gone
+        have = self.answers.wait(tick, prompt, timeout_s, gone)
         for member in members:
             if member.role in LAGGED_ROLES:
-                lagged = tick - self.config.recorder_lag_ticks
-                if lagged >= 0 and not self.answers.wait_progress(member.key, lagged, self.config.answer_timeout_s):
-                    self.lose(member, f"no answer to tick {lagged} within {self.config.answer_timeout_s} s")
-            elif member.key not in have:
-                self.lose(member, f"no answer to tick {tick} within {self.config.answer_timeout_s} s")
+                wanted = tick - self.config.recorder_lag_ticks
+                missing = wanted >= 0 and not self.answers.wait_progress(member.key, wanted, timeout_s, gone)
+            else:
+                wanted, missing = tick, member.key not in have
+            if missing:
+                self.lose(member, TOKEN_GONE if member.key in gone() else
+                          f"no answer to tick {wanted} within {timeout_s} s")
         self.answers.forget_through(tick - 1)  # lagged roles are tracked by their newest tick alone
         return have
 
