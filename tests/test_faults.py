@@ -245,6 +245,41 @@ def test_the_wait_for_answers_stops_waiting_for_a_participant_whose_token_goes()
     assert not answers.wait_progress("recorder/recorder", 3, 30.0, lambda: {"recorder/recorder"})
 
 
+def test_a_killed_agent_host_is_lost_when_its_token_goes_and_the_last_frame_shows_its_uavs_lost(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    run_id = rid("agents-killed")
+    no_orphans.append(run_id)
+    run = ByHand(tmp_path, run_id)
+    world_log = run.world_log
+    world = run.world("--timeout", "20")
+    procs = run.others()  # medium, agents (all three UAVs), recorder
+    session = open_session(ZenohOptions(connect=(run.world_ep,)))
+    try:
+        wait_for(world_log, "joined", 3)
+        _wait_for_tick(session, Keys(run_id), 50)  # a second of flight, long before the plans end
+        procs[1].send_signal(signal.SIGKILL)
+        procs[1].wait()
+        wait_for(world_log, "agents/agents lost: its liveliness token disappeared", timeout_s=10)  # not the 20 s
+        assert world.wait(60) == 0
+        assert procs[0].wait(30) == 0 and procs[2].wait(30) == 0
+    finally:
+        session.close()
+        for p in [world, *procs]:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    assert "no answer" not in world_log.read_text()
+    lost = [(b.tick, e.detail) for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events
+            if e.kind == EventKind.EVENT_PARTICIPANT_LOST]
+    frames = [f for _, f in decoded(tmp_path / "run.mcap", "StateFrame")]
+    [(_, end)] = decoded(tmp_path / "run.mcap", "RunEnd")
+    last = frames[-1]
+    assert lost == [(last.tick, "its liveliness token disappeared")]  # recorded with the frame after the loss
+    assert (last.status & LOST).tolist() == [LOST, LOST, LOST]
+    assert [f.tick for f in frames if (f.status & LOST).any()] == [last.tick]
+    assert (end.tick, end.reason) == (last.tick, "all UAVs done")
+
+
 def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("realtime-silent")
     no_orphans.append(run_id)

@@ -101,6 +101,8 @@ class World:
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
         """Wall time (monotonic) each participant last answered, or joined."""
+        self._lost_unshown = False
+        """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
         self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
@@ -199,6 +201,7 @@ class World:
                            answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
                            status=f.status, battery=f.battery)
         self._state.put(frame.encode(), attachment=attachment)
+        self._lost_unshown = False
 
     def wait_for_start(self) -> None:
         deadline = time.monotonic() + self.config.start_timeout_s
@@ -235,6 +238,7 @@ class World:
         rows = self.registry.owned_rows(member.key)
         if rows.size:
             self.fleet.mark_lost(rows)
+            self._lost_unshown = True
 
     def collect(self, tick: int) -> dict[str, AgentStep | bytes]:
         """The answers to `tick` of every live participant; silent ones and those whose token went are lost."""
@@ -341,7 +345,7 @@ class World:
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
             return "until"
-        if self.fleet.done.all():
+        if self.fleet.done.all() and not self._lost_unshown:  # a host lost now: its UAVs' next frame shows them LOST
             return "all UAVs done"
         return None
 
