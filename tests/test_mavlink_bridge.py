@@ -125,6 +125,8 @@ def test_mavlink_bridge_command_line_relays_a_vehicle_of_a_run(tmp_path: Path, n
         assert procs[0].wait(60) == 0
         assert procs[1].wait(30) == 0
         assert procs[2].wait(30) == 0
+        # the world stayed until the agent host had its RunEnd and left, rather than vanishing first
+        assert "is gone" not in (tmp_path / "agents.log").read_text()
     finally:
         for proc in procs:
             if proc.poll() is None:

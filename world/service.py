@@ -44,6 +44,9 @@ DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
 NEIGHBOUR_SKIN_S = 0.2
 """The neighbour list's skin, in seconds of flight at the fastest UAV type's top speed."""
 
+LEAVE_WAIT_S = 2.0
+"""After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
+
 TOKEN_GONE = "its liveliness token disappeared"
 """Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
 
@@ -379,6 +382,13 @@ class World:
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
 
+    def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
+        """Stay until every participant's token has gone (bounded): closing at once could drop the RunEnd."""
+        deadline = time.monotonic() + timeout_s
+        staying = {m.key for m in self.registry.alive()}
+        while staying - self.registry.token_gone() and time.monotonic() < deadline:
+            time.sleep(0.02)
+
     def wait_for_recorders(self) -> None:
         recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
         deadline = time.monotonic() + self.config.end_timeout_s
@@ -414,6 +424,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
             try:
                 world.run()
                 world.wait_for_recorders()
+                world.wait_for_leaving()
             finally:
                 world.timer.write(config.stats_path)
         for handle in handles:
