@@ -174,6 +174,7 @@ def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, sig
     assert len(frames) > 10
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["interrupted"] in ("SIGINT", "SIGTERM")
+    assert summary["end_reason"] == f"interrupted ({summary['interrupted']})"
     for role in ("world", "medium", "agents"):  # every service's stage times, however it ended
         stats = json.loads((tmp_path / "logs" / f"{role}.stats.json").read_text())
         assert stats["ticks"] > 10, role

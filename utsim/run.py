@@ -223,6 +223,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     summary["exit_codes"] = codes
     if interrupted:
         summary["interrupted"] = interrupted
+        summary["end_reason"] = summary["end_reason"] or f"interrupted ({interrupted})"
     if options.mavlink_args:
         summary["mavlink"] = _mavlink_ports(out, 0) or []
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
