@@ -25,7 +25,7 @@ from utsim.messages import (AIRBORNE, COLLIDED, POWERED, Event, EventBatch, Even
                             StateFrame)
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
 from utsim.errors import RunError
-from utsim.replay import ReplayConfig, replay
+from utsim.replay import ReplayConfig, describe, replay
 from utsim.run import RunOptions, run
 from utsim.report import SWEEP_COLUMNS, report
 from utsim.scenario import GeoOrigin
@@ -340,6 +340,19 @@ def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None
     (wall0, sim0), (wall1, sim1) = arrivals[0], arrivals[-1]
     speed = (sim1 - sim0) / 1e9 / (wall1 - wall0)
     assert 2.0 < speed < 8.0  # x5; x1 would be 1
+
+
+def test_a_replay_knows_where_the_recording_ends_and_says_so_in_its_progress(run_dir: Path, tmp_path: Path) -> None:
+    last = max(message.log_time for _, _, message in iter_raw(run_dir / "run.mcap"))
+    assert describe(run_dir / "run.mcap").end_ns == last
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes((run_dir / "run.mcap").read_bytes()[:-100])  # no summary: the end is not known
+    assert describe(cut).end_ns is None
+    endpoint = loopback_endpoint(free_port())
+    done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "50", "--run-id", rid("replay-end"),
+                  "--listen", endpoint], timeout_s=60)
+    assert done.returncode == 0, done.stderr
+    assert f"s of {last / 1e9:.2f} s" in done.stderr
 
 
 def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:

@@ -118,6 +118,16 @@ def is_complete(stream: IO[bytes]) -> bool:
     return True
 
 
+def end_time_ns(path: str | os.PathLike[str]) -> int | None:
+    """Log time of the recording's last message, from its summary (None: a file without one)."""
+    with _open(path) as stream:
+        if not is_complete(stream):
+            return None
+        stream.seek(0)
+        summary = SeekingReader(stream).get_summary()
+    return int(summary.statistics.message_end_time) if summary and summary.statistics else None
+
+
 def _every_record(stream: IO[bytes]) -> Iterator[Any]:
     """Every MCAP record in file order (chunks opened), stopping quietly where the file was cut."""
     stream.seek(0)

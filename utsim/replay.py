@@ -34,7 +34,7 @@ import zenoh
 from utsim.errors import UtsimError, WireError
 from utsim.keys import ROOT, Keys
 from utsim.messages import JoinReply, JoinRequest, ReplayControl, parse
-from utsim.recording import iter_raw, read_attachments, read_metadata
+from utsim.recording import end_time_ns, iter_raw, read_attachments, read_metadata
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 
 log = logging.getLogger(__name__)
@@ -77,6 +77,8 @@ class Recorded:
     step_ns: int
     lockstep: bool = True
     """The recorded run's pacing: a recorder of the replay believes frames of that pacing only."""
+    end_ns: int | None = None
+    """Log time of the recording's last message (None: a file without a summary)."""
 
 
 class ReplayClock:
@@ -149,7 +151,8 @@ def describe(path: str | os.PathLike[str]) -> Recorded:
     scenario = next((a for a in read_attachments(path) if a.media_type == "application/xml"), None)
     return Recorded(run_id=run_id, scenario_name=scenario.name if scenario else meta.get("scenario", ""),
                     scenario_xml=bytes(scenario.data) if scenario else b"", seed=int(meta.get("seed", "0") or 0),
-                    step_ns=int(meta.get("step_ns", "0") or 0), lockstep=meta.get("lockstep", "true") == "true")
+                    step_ns=int(meta.get("step_ns", "0") or 0), lockstep=meta.get("lockstep", "true") == "true",
+                    end_ns=end_time_ns(path))
 
 
 def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
@@ -304,7 +307,8 @@ def _one_pass(config: ReplayConfig, recorded: Recorded, zreplay: Replay, stats: 
     first_ns: int | None = None
     clock = zreplay.clock
     shown = 0.0
-    end_label = f"{config.end_s:.1f}" if config.end_s is not None else "end"
+    end_s = config.end_s if config.end_s is not None else (recorded.end_ns / NS if recorded.end_ns else None)
+    end_label = f"{end_s:.2f} s" if end_s is not None else "the end"
     for relative, sim_ns, payload in samples(config.path, recorded, config):
         if first_ns is None:
             first_ns = sim_ns
