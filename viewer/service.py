@@ -171,7 +171,8 @@ class Viewer:
             reply = join(self._session, self.keys, "recorder", name, timeout_s=timeout_s)
             scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")
         except UtsimError as exc:
-            log.error("view of %s without a scene: %s", self.keys.run_id, exc)
+            log.warning("view of %s without its scene (buildings, stations, names; it shows the frames that come): %s",
+                        self.keys.run_id, exc)
             return
         log.info("scene of %s: %s, %d UAVs", self.keys.run_id, scenario.name, len(scenario.uavs))
         self.set_scenario(scenario, int(reply.step_ns))
