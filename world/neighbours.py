@@ -34,11 +34,6 @@ class Neighbours:
         a, b = _pairs(position, rows, radius_m)
         return cls(a, b, _distance(position, a, b), radius_m)
 
-    def among(self, member: np.ndarray) -> Neighbours:
-        """The pairs whose two rows are both in the (N,) bool mask `member`."""
-        both = member[self.a] & member[self.b]
-        return Neighbours(self.a[both], self.b[both], self.distance_m[both], self.radius_m)
-
     def within(self, radius_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a rows, b rows, distances) of the pairs closer than `radius_m` (at most the query radius)."""
         if radius_m > self.radius_m + 1e-9:
