@@ -30,7 +30,6 @@ from agents.nav import (HOLD_MODE, KNOWN_MODES, LAND_MODE, MISSION_MODE, OFFBOAR
                         TAKEOFF_MODE, Driver, Mode, Nav, Phase, Until)
 from agents.params import Params
 from utsim import geo
-from utsim.clock import s_to_ns
 from utsim.scenario.model import GeoOrigin, Station
 
 log = logging.getLogger(__name__)
@@ -176,10 +175,10 @@ class CommandHandler:
             nav.until[row] = Until.NOTHING
         return True
 
-    def setpoint_recent(self, row: int) -> bool:
-        """Whether row's last offboard setpoint came less than COM_OF_LOSS_T ago (PX4's offboard signal)."""
-        age_ns = self.nav.now_ns - int(self.setpoint_ns[row])
-        return age_ns < s_to_ns(self.params.get(row, "COM_OF_LOSS_T"))
+    def setpoint_stale(self, rows: np.ndarray | int) -> np.ndarray:
+        """Whether each of `rows`' last offboard setpoint is COM_OF_LOSS_T old or older (no stream, for PX4)."""
+        timeout_ns = np.round(self.params.column("COM_OF_LOSS_T")[rows] * 1e9).astype(np.int64)
+        return np.asarray(self.nav.now_ns - self.setpoint_ns[rows] >= timeout_ns)
 
     def finish(self, row: int) -> bool:
         """Row's lasting command ended; go on with its next leg. True when nothing more is to do."""
@@ -347,7 +346,7 @@ class CommandHandler:
             return self._mission_start(row, Cmd(mav.MAV_CMD_MISSION_START))
         if not nav.powered[row]:
             return DENIED
-        if custom == OFFBOARD_MODE and nav.armed[row] and not self.setpoint_recent(row):
+        if custom == OFFBOARD_MODE and nav.armed[row] and self.setpoint_stale(row):
             # As PX4: armed, OFFBOARD needs a setpoint stream already going (disarmed, any mode may be chosen).
             return TEMPORARILY_REJECTED
         nav.flight_mode[row] = custom

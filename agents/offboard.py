@@ -46,12 +46,8 @@ RETURN, LAND, TERMINATE, DISARM = 3, 4, 6, 7
 def lost(handler: CommandHandler) -> np.ndarray:
     """Rows (ascending) armed in OFFBOARD whose ground station's last setpoint is COM_OF_LOSS_T old or older."""
     nav = handler.nav
-    watched = (nav.flight_mode == OFFBOARD_MODE) & nav.armed & ~handler.planned
-    if not watched.any():
-        return np.zeros(0, np.int64)
-    timeout_ns = np.round(handler.params.column("COM_OF_LOSS_T") * 1e9).astype(np.int64)
-    rows: np.ndarray = np.flatnonzero(watched & (nav.now_ns - handler.setpoint_ns >= timeout_ns))
-    return rows
+    watched = np.flatnonzero((nav.flight_mode == OFFBOARD_MODE) & nav.armed & ~handler.planned)
+    return watched[handler.setpoint_stale(watched)] if watched.size else watched
 
 
 def leave(handler: CommandHandler, row: int) -> tuple[int, str]:
