@@ -27,7 +27,7 @@ import re
 from dataclasses import dataclass, field
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import MAX_COORDINATE_M, Source, Vec
+from utsim.scenario.model import Source, Vec, coordinate_problem
 from utsim.scenario.frames import unity_to_world
 
 
@@ -129,9 +129,9 @@ def _no_args(args: list[str], text: str, source: Source) -> None:
 
 def _coordinate(text: str, source: Source, what: str) -> float:
     value = _number(text, source, what)
-    if abs(value) > MAX_COORDINATE_M:
-        raise ScenarioError(source.path, source.line,
-                            f"{what}: {value:g} is beyond the largest coordinate, {MAX_COORDINATE_M:g} m")
+    problem = coordinate_problem(value, what)
+    if problem:
+        raise ScenarioError(source.path, source.line, problem)
     return value
 
 

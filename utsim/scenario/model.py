@@ -14,6 +14,13 @@ Vec = tuple[float, float, float]
 MAX_COORDINATE_M = 1.0e7
 """The largest magnitude of a scenario coordinate: the world frame is a local plane in metres (float32 on the wire)."""
 
+
+def coordinate_problem(value: float, what: str) -> str | None:
+    """Why `value` cannot be a scenario coordinate (None: it can)."""
+    if abs(value) > MAX_COORDINATE_M:
+        return f"{what}: {value:g} is beyond the largest coordinate, {MAX_COORDINATE_M:g} m"
+    return None
+
 Quat = tuple[float, float, float, float]
 """Quaternion (x, y, z, w), as pybullet takes it."""
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import MAX_COORDINATE_M, Source, Vec
+from utsim.scenario.model import Source, Vec, coordinate_problem
 
 XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"
@@ -95,8 +95,9 @@ class Reader:
 
     def coordinate(self, el: etree._Element, what: str) -> float:
         value = self.number(el, what)
-        if abs(value) > MAX_COORDINATE_M:
-            raise self.error(el, f"{what}: {value:g} is beyond the largest coordinate, {MAX_COORDINATE_M:g} m")
+        problem = coordinate_problem(value, what)
+        if problem:
+            raise self.error(el, problem)
         return value
 
     def optional_vector(self, el: etree._Element, name: str, default: Vec) -> Vec:
