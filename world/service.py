@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -384,19 +385,23 @@ class World:
 
     def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
         """Stay until every participant's token has gone (bounded): closing at once could drop the RunEnd."""
-        deadline = time.monotonic() + timeout_s
         staying = {m.key for m in self.registry.alive()}
-        while staying - self.registry.token_gone() and time.monotonic() < deadline:
-            time.sleep(0.02)
+        _within(timeout_s, lambda: staying <= self.registry.token_gone())
 
     def wait_for_recorders(self) -> None:
         recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
-        deadline = time.monotonic() + self.config.end_timeout_s
-        while any(not self.recorder_final.get(r) for r in recorders):
-            if time.monotonic() > deadline:
-                log.warning("recorder did not confirm the end within %.0f s", self.config.end_timeout_s)
-                return
-            time.sleep(0.02)
+        if not _within(self.config.end_timeout_s, lambda: all(self.recorder_final.get(r) for r in recorders)):
+            log.warning("recorder did not confirm the end within %.0f s", self.config.end_timeout_s)
+
+
+def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
+    """Look at `done` every 20 ms until it holds (True) or `timeout_s` has passed (False)."""
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
 
 
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
