@@ -56,6 +56,15 @@ class ByHand:
                 self.service("recorder", "recorder", "--out", str(self.out / "run.mcap"))]
 
 
+def kill_leftovers(procs: list[subprocess.Popen[bytes]]) -> None:
+    """Kill the processes still running (continued first, should one be stopped) and reap them all."""
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGCONT)
+            p.kill()
+        p.wait()
+
+
 def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists() or path.read_text(errors="replace").count(text) < count:
@@ -82,10 +91,7 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
         assert world.wait(120) == 0
         assert all(p.wait(30) == 0 for p in others[1:])
     finally:
-        for p in [world, *others]:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        kill_leftovers([world, *others])
     events = [e for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events]
     medium_events = [(e.kind, e.other) for e in events if e.other == "medium/medium"]
     assert medium_events == [(EventKind.EVENT_PARTICIPANT_JOINED, "medium/medium"),
@@ -175,10 +181,7 @@ def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path
         assert world.wait(120) == 0 and all(p.wait(30) == 0 for p in others)
     finally:
         session.close()
-        for p in [world, *others]:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        kill_leftovers([world, *others])
     logs = "".join((tmp_path / f).read_text() for f in ("world.log", "medium.log", "agents.log", "recorder.log"))
     assert "dropped" in logs and "Traceback" not in logs
     *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
@@ -206,10 +209,7 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
         assert world.wait(120) == 0
         assert all(p.wait(30) == 0 for i, p in enumerate(procs) if i != 2)
     finally:
-        for p in [world, *procs]:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        kill_leftovers([world, *procs])
     events = [e for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events]
     assert [(e.kind, e.other) for e in events if e.other == "agents/agents-b"] == [
         (EventKind.EVENT_PARTICIPANT_JOINED, "agents/agents-b"), (EventKind.EVENT_PARTICIPANT_LOST, "agents/agents-b"),
@@ -264,10 +264,7 @@ def test_a_killed_agent_host_is_lost_when_its_token_goes_and_the_last_frame_show
         assert procs[0].wait(30) == 0 and procs[2].wait(30) == 0
     finally:
         session.close()
-        for p in [world, *procs]:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        kill_leftovers([world, *procs])
     assert "no answer" not in world_log.read_text()
     lost = [(b.tick, e.detail) for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events
             if e.kind == EventKind.EVENT_PARTICIPANT_LOST]
@@ -295,11 +292,7 @@ def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: P
         procs[2].kill()
         assert world.wait(120) == 0
     finally:
-        for p in [world, *procs]:
-            if p.poll() is None:
-                p.send_signal(signal.SIGCONT)
-                p.kill()
-            p.wait()
+        kill_leftovers([world, *procs])
     *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
     assert (last.status & LOST).tolist() == [0, LOST, 0]
 
@@ -319,10 +312,7 @@ def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finishe
         world.wait()
         codes = [p.wait(30) for p in procs]
     finally:
-        for p in [world, *procs]:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
+        kill_leftovers([world, *procs])
     assert codes == [1, 1, 1]
     with open(tmp_path / "run.mcap", "rb") as stream:
         assert is_complete(stream)
