@@ -53,9 +53,10 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     uavs = int(frame.ids.size) if frame else 0
     active = int(((frame.status & (COLLIDED | LOST)) == 0).sum()) if frame else 0
     sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0
-    ticking_wall_s = (last_frame.publish_time_ns - first_frame.publish_time_ns) / 1e9 \
-        if first_frame and last_frame else 0.0
-    ticked_s = (last_frame.log_time_ns - first_frame.log_time_ns) / 1e9 if first_frame and last_frame else 0.0
+    ticking_wall_s = ticked_s = 0.0
+    if first_frame and last_frame:  # from the first frame to the last, as the recorder received them
+        ticking_wall_s = (last_frame.publish_time_ns - first_frame.publish_time_ns) / 1e9
+        ticked_s = (last_frame.log_time_ns - first_frame.log_time_ns) / 1e9
     last_tick = end_tick if end_tick is not None else (frame.tick if frame else 0)
     unhandled = [tick for msg_id, tick in transmitted.items() if msg_id not in handled]
     at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
