@@ -110,10 +110,9 @@ class Autopilots:
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.emergencies: list[tuple[int, str]] = []
         """(row, reason) of emergencies not yet transmitted."""
-        self.emergency_notes: list[tuple[int, str]] = []
-        """(row, reason) of emergencies transmitted, for the MAVLink side (which empties it)."""
         self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
-        """(row, MAV_SEVERITY, text) for the MAVLink side's STATUSTEXT (which empties it), the last 100."""
+        """(row, MAV_SEVERITY, text) for the MAVLink side's STATUSTEXT (which empties it), the last 100:
+        emergencies once transmitted, and the offboard loss failsafe's switches."""
         self.started = False
         radio = radio or AgentRadio()
         sensing = radio.sensing_range_m if radio.sensing_range_m is not None else np.full(fleet.size, 20.0)
@@ -413,8 +412,7 @@ class Autopilots:
                           float(self.battery.charge[row]))
             out.append(message(MESSAGE_EMERGENCY, radio, (uid << 32) | int(self.broadcaster.sequence[row]), obs.tick,
                                obs.sim_time_ns, text=reason))
-        self.emergency_notes += self.emergencies
-        del self.emergency_notes[:-100]
+        self.notices.extend((row, mav.MAV_SEVERITY_CRITICAL, reason) for row, reason in self.emergencies)
         self.emergencies = []
         return out
 

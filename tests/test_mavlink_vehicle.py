@@ -505,3 +505,17 @@ def test_the_plans_set_heading_is_no_stream_and_flies_on_without_setpoints() -> 
         assert bench.pilots.nav.flight_mode[0] == OFFBOARD_MODE
         assert bench.world.velocity[0, 0] == pytest.approx(5.0, abs=0.1)
         assert of("STATUSTEXT", bench.sent()) == []
+
+
+def test_a_battery_emergency_reaches_the_ground_station_as_a_critical_statustext() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.step()
+        bench.sent()
+        bench.pilots.battery.charge[0] = 0.03  # below BAT_CRIT_THR and BAT_EMERGEN_THR: return, then land
+        bench.step()
+        texts = of("STATUSTEXT", bench.sent())
+        assert [t.text for t in texts] == ["battery critical (3%): return to launch", "battery emergency (3%): land"]
+        assert {t.severity for t in texts} == {mav.MAV_SEVERITY_CRITICAL}
+        bench.step()
+        assert of("STATUSTEXT", bench.sent()) == []  # once
+        assert bench.pilots.nav.flight_mode[0] == LAND_MODE

@@ -12,8 +12,6 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-from pymavlink.dialects.v20 import common as mav
-
 from agents.autopilot import Autopilots
 from agents.mavlink.config import MavlinkConfig, selected
 from agents.mavlink.udp import UdpLink
@@ -63,10 +61,7 @@ class MavlinkEndpoints:
             vehicle.poll()
 
     def stream(self, now_ns: int) -> None:
-        """Send what is due; report emergencies and notices; then forget the mission progress reported."""
-        for row, reason in self.pilots.emergency_notes:
-            self.emergency(row, reason)
-        self.pilots.emergency_notes.clear()
+        """Send what is due; report the notices (emergencies, failsafes); then forget the mission progress reported."""
         notices = self.pilots.notices
         while notices:
             self.statustext(*notices.popleft())
@@ -74,9 +69,6 @@ class MavlinkEndpoints:
             vehicle.stream(now_ns)
         self.pilots.missions.reached.clear()
         self.pilots.missions.changed.clear()
-
-    def emergency(self, row: int, reason: str) -> None:
-        self.statustext(row, mav.MAV_SEVERITY_CRITICAL, reason)
 
     def statustext(self, row: int, severity: int, text: str) -> None:
         """STATUSTEXT from row's vehicle, if it has an endpoint."""
