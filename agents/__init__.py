@@ -1,7 +1,9 @@
 """UTSim agents service: an agent host flying any number of simulated autopilots.
 
+The autopilots are each vehicle's navigator and commander; the inner loop that flies
+their velocity setpoints (the velocity controller) is part of the vehicle, in the world.
 The host keeps its fleet as struct-of-arrays (one numpy row per UAV) and runs the
-per-tick loop vectorized; per-UAV Python runs only when a UAV's command starts or
+per-tick loop (one tick: one control period) vectorized; per-UAV Python runs only when a UAV's command starts or
 ends, or a MAVLink message arrives. Scenario command lists, missions and ground
 stations all steer through the same ``commands.CommandHandler``.
 
@@ -15,9 +17,8 @@ module              holds
 ``plan``            the UTSim command lists, issued as MAV_CMD commands
 ``mission``         uploaded MAVLink missions, flown through the command handler
 ``mavlink``         MAVLink 2 endpoints (UDP, signing, telemetry, protocol, bridge)
-``guidance``        desired velocity toward the current target
-``control``         the velocity PID that turns desired velocity into force
-``battery``         state of charge
+``guidance``        the velocity and heading setpoints toward the current target
+``battery``         state of charge, drained by the thrust the world reports
 ``offboard``        the offboard loss failsafe (COM_OF_LOSS_T, COM_OBL_RC_ACT)
 ``broadcast``       periodic status messages
 ``received``        what each UAV has heard (counts, last message per sender)

@@ -1,13 +1,17 @@
-"""The autopilots of one host: one vectorized step per tick, no zenoh in sight.
+"""The autopilots of one host: one vectorized step per control tick, no zenoh in sight.
+
+These are the navigator and commander of each vehicle (as PX4's): the velocity
+controller that turns their setpoints into thrust is the vehicle's inner loop, in the
+world (world.control), which runs it at every physics step.
 
 Per tick: the end of every UAV's running command is checked at once; per-UAV Python
 runs only for the rows whose command just ended (the command handler goes on with
 the command's next leg, then the plan or the mission issues the next command);
-guidance turns each UAV's mode and target into a desired velocity, the velocity PID
-turns that into thrust, the battery drains (or charges at a station), the battery
-failsafe fires where the charge is critical, the offboard loss failsafe where a
-ground station's setpoints stopped (agents.offboard), and the periodic broadcast
-goes out when due.
+guidance turns each UAV's mode and target into a velocity and heading setpoint, the
+battery drains by the thrust the world reports for the last period (or charges at a
+station), the battery failsafe fires where the charge is critical, the offboard loss
+failsafe where a ground station's setpoints stopped (agents.offboard), and the
+periodic broadcast goes out when due.
 """
 
 from __future__ import annotations
@@ -24,9 +28,8 @@ from agents import offboard
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
-from agents.control import ControlGains, VelocityController
 from agents.fleet import Fleet, owned_uavs
-from agents.guidance import GuidanceGains, landing, toward
+from agents.guidance import GuidanceGains, heading, landing, toward
 from agents.mission import Missions
 from agents.nav import POSITION_MODES, Driver, Mode, Nav, Until
 from agents.params import Params
@@ -60,7 +63,6 @@ class Gains:
     """Every tunable of the autopilots."""
 
     guidance: GuidanceGains = field(default_factory=GuidanceGains)
-    control: ControlGains = field(default_factory=ControlGains)
 
 
 @dataclass(frozen=True)
@@ -82,10 +84,12 @@ class AgentRadio:
 class Command:
     """What the host answers for one tick, rows in id order."""
 
-    force: np.ndarray   # (N, 3) float32 newtons, world frame
-    flags: np.ndarray   # (N,) uint32 bits of messages.AGENT_FLAGS
-    battery: np.ndarray  # (N,) float32 charge 0..1
+    velocity: np.ndarray  # (N, 3) float32 m/s, world frame: the setpoint of the world's inner loop
+    flags: np.ndarray     # (N,) uint32 bits of messages.AGENT_FLAGS (MOTORS: the inner loop flies it)
+    battery: np.ndarray   # (N,) float32 charge 0..1
     transmissions: messages.Transmissions
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    """(N,) float32 radians: the heading setpoint, counterclockwise from east."""
 
 
 class Autopilots:
@@ -102,7 +106,6 @@ class Autopilots:
         self.handler = CommandHandler(self.nav, self.params, self.battery, origin, stations)
         self.plan = Plan(self.handler, actions)  # type: ignore[arg-type]
         self.missions = Missions(self.handler)
-        self.controller = VelocityController(fleet, gains.control)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
         self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count, keeps_traffic=False)
         """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (`avoidance` is set)."""
@@ -127,8 +130,6 @@ class Autopilots:
         """(row, request) heard since the last tick, answered at the next."""
         self.events: list[messages.Event] = []
         """Emergencies raised and requests answered since the host last drained them."""
-        self.last_force = np.zeros((fleet.size, 3))
-        """(N, 3) newtons: the thrust commanded at the last tick (what the reported attitude follows)."""
         self._avoidance: AvoidanceRunner | None = None
         self.routes: Routes | None = None
         """Path planning (agents.planning): moves that would cross an obstacle fly waypoints; None: straight."""
@@ -228,7 +229,7 @@ class Autopilots:
         nav.mode[hit] = Mode.IDLE
         nav.until[hit] = Until.NOTHING
         nav.armed[hit] = False
-        nav.observe(obs.position, obs.velocity, obs.status, obs.sim_time_ns)
+        nav.observe(obs.position, obs.velocity, obs.status, obs.sim_time_ns, obs.yaw, obs.thrust)
         if not self.started:
             self.started = True
             nav.target[:] = obs.position
@@ -249,26 +250,26 @@ class Autopilots:
                 self.missions.advance(row)
 
     def step(self, obs: Observation) -> Command:
-        """The answer to one tick: forces, flags, battery and transmissions."""
+        """The answer to one tick: setpoints, flags, battery and transmissions."""
         self.observe(obs)
         nav = self.nav
         dt_s = obs.step_ns * 1e-9
+        charging = nav.charge_rate_per_s > 0
+        if charging.any():
+            self.battery.charge[charging] = np.minimum(self.battery.charge[charging]
+                                                       + nav.charge_rate_per_s[charging] * dt_s, 1.0)
+        charge = self.battery.drain(obs.thrust, nav.powered & ~charging, dt_s)  # what the last period used
         self._failsafe()
         self._offboard_loss()
         self._strike(obs.sim_time_ns)
         desired = self._desired_velocity(obs)
         flying = nav.flying()
-        force = self.controller.force(desired, obs.velocity, flying, dt_s)
-        self.last_force = force
-        charging = nav.charge_rate_per_s > 0
-        if charging.any():
-            self.battery.charge[charging] = np.minimum(self.battery.charge[charging]
-                                                       + nav.charge_rate_per_s[charging] * dt_s, 1.0)
-        charge = self.battery.drain(force, nav.powered & ~charging, dt_s)
+        desired[~flying] = 0.0
+        yaw = heading(desired, nav.yaw_target, obs.yaw)
         landed_in_emergency = nav.failsafe & (nav.mode == Mode.IDLE) & ~nav.airborne
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
-                 | np.where(nav.failsafe, messages.EMERGENCY, 0))
+                 | np.where(nav.failsafe, messages.EMERGENCY, 0) | np.where(flying, messages.MOTORS, 0))
         sent: list[messages.Transmissions] = []
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
             senders = nav.powered & ~nav.collided
@@ -280,8 +281,8 @@ class Autopilots:
             one_by_one += self.sites.step(obs.tick, obs.sim_time_ns)
         if one_by_one:
             sent.append(messages.Transmissions.of(one_by_one))
-        return Command(force.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
-                       messages.Transmissions.concatenate(sent))
+        return Command(desired.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
+                       messages.Transmissions.concatenate(sent), yaw.astype(np.float32))
 
     def _failsafe(self) -> None:
         """Critical battery: return (or land) per COM_LOW_BAT_ACT, once; emergency charge: land."""
@@ -422,10 +423,13 @@ class Autopilots:
         g = self.gains.guidance
         if self.routes is not None:
             self.routes.update(nav)
-        desired = toward(obs.position, nav.target, nav.cruise_mps, g.approach_gain_per_s)
+        # The setpoint is held for the whole control period: steer from where the UAV will be half-way through
+        # it (beyond the one physics step every setpoint is held), so a longer period neither lags nor hurries.
+        ahead = obs.position + obs.velocity * obs.hold_lead_s
+        desired = toward(ahead, nav.target, nav.cruise_mps, g.approach_gain_per_s)
         land = nav.mode == Mode.LAND
         if land.any():
-            desired[land] = landing(obs.position[land], nav.target[land], self.fleet.max_speed_mps[land], g)
+            desired[land] = landing(ahead[land], nav.target[land], self.fleet.max_speed_mps[land], g)
         velocity = nav.mode == Mode.VELOCITY
         if velocity.any():
             desired[velocity] = nav.velocity_target[velocity]

@@ -4,7 +4,8 @@ A powered UAV draws its type's hover power scaled by how hard it pushes::
 
     power_w = hover_power_w * |thrust| / (m g)
 
-so one tick of dt seconds removes ``power_w * dt / 3600 / battery_wh`` of charge.
+so a control period of dt seconds removes ``power_w * dt / 3600 / battery_wh`` of charge,
+|thrust| being the mean thrust the world reports for that period.
 Nothing happens at zero charge yet beyond reporting it.
 """
 

@@ -60,3 +60,20 @@ def landing(position: np.ndarray, target: np.ndarray, speed_cap_mps: np.ndarray,
     sink = np.clip(gains.land_slowdown_per_s * height, gains.touchdown_speed_mps, gains.land_speed_mps)
     velocity[:, 2] = -sink
     return velocity
+
+
+FACE_TRAVEL_MPS = 0.5
+"""Above this horizontal speed setpoint, a UAV without a heading of its own faces where it flies."""
+
+
+def heading(desired_mps: np.ndarray, target_rad: np.ndarray, yaw_rad: np.ndarray) -> np.ndarray:
+    """(N,) radians: the heading setpoint, counterclockwise from east.
+
+    `target_rad` (N,): a heading commanded (by a ground station or the plan), NaN where none is:
+    those UAVs face the direction of their horizontal velocity setpoint `desired_mps` (N, 3), as
+    PX4 multicopters do toward a waypoint, and keep their heading `yaw_rad` (N,) when slower.
+    """
+    speed = np.hypot(desired_mps[:, 0], desired_mps[:, 1])
+    travel = np.where(speed > FACE_TRAVEL_MPS, np.arctan2(desired_mps[:, 1], desired_mps[:, 0]), yaw_rad)
+    out: np.ndarray = np.where(np.isnan(target_rad), travel, target_rad)
+    return out

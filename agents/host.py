@@ -7,7 +7,7 @@
    was itself listed in frame k-1, i.e. the media delivered to it); in real time take
    whatever has arrived;
 2. take the host's UAV rows from the frame by id and step the autopilots (:meth:`AgentHost.step`);
-3. publish AgentStep k (forces, flags, battery, transmissions).
+3. publish AgentStep k (velocity and heading setpoints, flags, battery, transmissions).
 
 It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
 """
@@ -162,8 +162,8 @@ class AgentHost:
             if self.autopilots.avoidance is not None:
                 self.autopilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
             command = self.autopilots.step(observation)
-        return messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.force, command.flags,
-                                  command.battery, command.transmissions, self.autopilots.site_ids)
+        return messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.velocity, command.flags,
+                                  command.battery, command.transmissions, self.autopilots.site_ids, command.yaw)
 
     def _deliveries(self, frame: messages.StateFrame) -> list[messages.DeliveryBatch]:
         if frame.tick == 0:

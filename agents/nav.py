@@ -96,6 +96,8 @@ class Nav:
         """(N, 3) metres, world frame: the point held, flown to, or landed under."""
         self.velocity_target = np.zeros((n, 3))
         """(N, 3) m/s, world frame, in Mode.VELOCITY."""
+        self.yaw_target = np.full(n, np.nan)
+        """(N,) radians counterclockwise from east: a commanded heading; NaN: face the direction of flight."""
         self.cruise_mps = np.minimum(cruise_mps, fleet.max_speed_mps)
         """(N,) m/s, speed cap of moves and holds."""
         self.wait_until_ns = np.zeros(n, dtype=np.int64)
@@ -116,6 +118,10 @@ class Nav:
         # The latest observation, so commands arriving between ticks see where the UAV is.
         self.position = np.zeros((n, 3))
         self.velocity = np.zeros((n, 3))
+        self.yaw = np.zeros(n)
+        """(N,) radians: the heading the world reports."""
+        self.thrust = np.zeros((n, 3))
+        """(N, 3) newtons: the mean thrust of the last period, as the world reports it."""
         self.airborne = np.zeros(n, dtype=bool)
         self.now_ns = 0
 
@@ -123,9 +129,14 @@ class Nav:
     def size(self) -> int:
         return int(self.fleet.size)
 
-    def observe(self, position: np.ndarray, velocity: np.ndarray, status: np.ndarray, now_ns: int) -> None:
+    def observe(self, position: np.ndarray, velocity: np.ndarray, status: np.ndarray, now_ns: int,
+                yaw: np.ndarray | None = None, thrust: np.ndarray | None = None) -> None:
         self.position = position
         self.velocity = velocity
+        if yaw is not None:
+            self.yaw = yaw
+        if thrust is not None:
+            self.thrust = thrust
         self.airborne = (status & messages.AIRBORNE) != 0
         self.now_ns = now_ns
 

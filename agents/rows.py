@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +36,24 @@ class Observation:
     status: np.ndarray    # (N,) uint32 StatusBit flags from the world
     frame: messages.StateFrame | None = None
     """The whole frame (every UAV of the run), for what a UAV can see of the others."""
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """(N,) float64 radians, heading counterclockwise from east (zeros when not given)."""
+    thrust: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    """(N, 3) float64 newtons: the mean thrust of the period that ended (zeros when not given)."""
+    physics_step_ns: int = 0
+    """The world's physics step (0: equal to step_ns)."""
+
+    @property
+    def hold_lead_s(self) -> float:
+        """Seconds: half of what a setpoint is held beyond one physics step (0 when they are equal)."""
+        return 0.5 * max(self.step_ns - (self.physics_step_ns or self.step_ns), 0) * 1e-9
+
+    def __post_init__(self) -> None:
+        n = len(self.position)
+        if len(self.yaw) != n:
+            self.yaw = np.zeros(n)
+        if len(self.thrust) != n:
+            self.thrust = np.zeros((n, 3))
 
 
 class FrameRows:
@@ -63,15 +81,19 @@ class FrameRows:
             position = frame.position[rows].astype(np.float64)
             velocity = frame.velocity[rows].astype(np.float64)
             status = frame.status[rows].astype(np.uint32)
+            yaw = frame.yaw[rows].astype(np.float64)
+            thrust = frame.thrust[rows].astype(np.float64)
         else:
             position, velocity = np.zeros((rows.size, 3)), np.zeros((rows.size, 3))
             status = np.zeros(rows.size, dtype=np.uint32)
+            yaw, thrust = np.zeros(rows.size), np.zeros((rows.size, 3))
         if not found.all():
             position[~found] = 0.0
             velocity[~found] = 0.0
+            thrust[~found] = 0.0
             status[~found] = messages.COLLIDED | messages.LOST
         return Observation(frame.tick, frame.sim_time_ns, frame.step_ns or fallback_step_ns,
-                           position, velocity, status, frame)
+                           position, velocity, status, frame, yaw, thrust, frame.physics_step_ns)
 
     def _remap(self, frame_ids: np.ndarray) -> None:
         self._frame_ids = frame_ids.copy()

@@ -80,8 +80,8 @@ def workload(uavs: int, hosts: int, tx_range_m: float, fading: str, slot_capacit
     uav_type = dataclasses.replace(base.uav_types[0], tx_range_m=float(tx_range_m))
     scenario = dataclasses.replace(
         base, uavs=tuple(dataclasses.replace(u, type=uav_type) for u in base.uavs), uav_types=(uav_type,),
-        radio=dataclasses.replace(base.radio, fading=fading, slot_capacity=slot_capacity),
-        step_s=STEP_NS / 1e9)
+        radio=dataclasses.replace(base.radio, fading=fading, decode_rate_per_s=slot_capacity / (STEP_NS / 1e9)),
+        step_s=STEP_NS / 1e9, control_period_s=STEP_NS / 1e9)
 
     rng = np.random.default_rng(seed)
     n = len(scenario.uavs)

@@ -50,7 +50,8 @@ class Channel:
     """(max id + 1,) base processing radius per UAV id (0: no limit)."""
     processing_per_mps: np.ndarray = field(default_factory=lambda: np.zeros(1))
     seed: int = 0
-    step_s: float = 0.02
+    step_s: float = 0.1
+    """The control period: the medium's tick, seconds."""
     reach_model: ReachModel = reach
 
     @classmethod
@@ -63,8 +64,8 @@ class Channel:
             per[uav.id] = uav.type.processing_radius_per_mps
         return cls(Fading(radio.fading, radio.path_loss_exponent, radio.shadowing_db,
                           radio.rain_db_per_km_per_mm_h, scenario.weather.rain_mm_per_h),
-                   radio.slot_capacity, Latency(radio.latency_s, radio.latency_per_km_s), base, per,
-                   scenario.seed if seed is None else seed, scenario.step_s)
+                   radio.slot_capacity(scenario.control_period_s), Latency(radio.latency_s, radio.latency_per_km_s),
+                   base, per, scenario.seed if seed is None else seed, scenario.control_period_s)
 
     def receiver_radius(self, ids: np.ndarray, speed_mps: np.ndarray) -> np.ndarray | None:
         """(N,) processing radius of each frame row, inf where unlimited; None when nobody has a limit."""

@@ -87,7 +87,7 @@ class Medium:
         self._last_tick: int | None = None
         self.ticks_handled = 0
         self.timer = StageTimer()
-        self._guard = TickGuard(s_to_ns(scenario.step_s), len(scenario.uavs), lockstep)
+        self._guard = TickGuard(s_to_ns(scenario.control_period_s), len(scenario.uavs), lockstep)
         self._uav_count = len(scenario.uavs)
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
@@ -259,6 +259,8 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
         try:
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
             scenario = loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
+            if reply.step_ns:  # the run's tick, as the world says (it may override the file's control period)
+                scenario = replace(scenario, control_period_s=reply.step_ns / 1e9)
             log.info("medium %s joined run %s: scenario %s, %d UAVs", config.name, config.run_id,
                      scenario.name, len(scenario.uavs))
             channel = Channel.for_scenario(scenario, seed=int(reply.seed))

@@ -1,4 +1,4 @@
-"""A closed loop for avoidance tests: autopilots, point-mass flight dynamics, a disk-range medium."""
+"""A closed loop for avoidance tests: autopilots, the world's vehicles (world.flight), a disk-range medium."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from agents.avoidance.runner import AvoidanceRunner
 from agents.rows import Observation
 from utsim import messages
 from utsim.scenario import Uav, UavType, parse_action
-from utsim.scenario.model import GRAVITY_MPS2, AlgorithmRef, PassiveObject, Source
+from utsim.scenario.model import AlgorithmRef, PassiveObject, Source
+from test_agents_autopilot import PointMassWorld
 
 STEP_NS = 20_000_000
 DT_S = STEP_NS * 1e-9
@@ -40,10 +41,8 @@ class Loop:
     def __init__(self, pilots: Autopilots, uavs: Sequence[Uav]) -> None:
         self.pilots = pilots
         ordered = sorted(uavs, key=lambda u: u.id)
-        self.position = np.array([u.position for u in ordered], dtype=float)
-        self.velocity = np.zeros_like(self.position)
-        self.mass = np.array([u.type.mass_kg for u in ordered])
-        self.drag = np.array([u.type.drag_n_per_mps for u in ordered])
+        self.vehicles = PointMassWorld(ordered)
+        self.position, self.velocity = self.vehicles.position, self.vehicles.velocity
         self.radius = np.array([u.type.radius_m for u in ordered])
         self.tx_range = np.array([u.type.tx_range_m for u in ordered])
         self.ids = np.array([u.id for u in ordered], dtype=np.uint32)
@@ -58,15 +57,13 @@ class Loop:
         return self
 
     def step(self) -> None:
+        f = self.vehicles.fleet
         status = np.where(self.position[:, 2] > 0, messages.AIRBORNE, 0).astype(np.uint32)
-        obs = Observation(self.tick, self.tick * STEP_NS, STEP_NS, self.position.copy(), self.velocity.copy(), status)
+        obs = Observation(self.tick, self.tick * STEP_NS, STEP_NS, self.position.copy(), self.velocity.copy(), status,
+                          None, f.yaw_rad.copy(), f.thrust_mean_n.copy())
         command = self.pilots.step(obs)
         self._deliver(command.transmissions)
-        accel = command.force / self.mass[:, None] - (self.drag / self.mass)[:, None] * self.velocity
-        accel[:, 2] -= GRAVITY_MPS2
-        self.velocity += accel * DT_S
-        self.position += self.velocity * DT_S
-        self.position[:, 2] = np.maximum(self.position[:, 2], 0.0)
+        self.vehicles.apply(command)
         self.tick += 1
         self.track.append(self.position.copy())
         if self.ids.size > 1:

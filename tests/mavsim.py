@@ -83,7 +83,7 @@ class Bench:
         cmd = self.pilots.step(obs)
         self.last_flags = cmd.flags.copy()
         self.endpoints.stream(obs.sim_time_ns)
-        self.world.apply(cmd.force.astype(float))
+        self.world.apply(cmd)
         return obs.sim_time_ns
 
     def send(self, msg: mav.MAVLink_message, sysid: int = 1) -> None:

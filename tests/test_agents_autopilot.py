@@ -1,6 +1,8 @@
-"""The autopilots against a point-mass world with the world's own equations.
+"""The autopilots against the world's own vehicles (world.flight: the inner loop and the point mass).
 
     a = F/m + (0, 0, -g) - (drag/m) v,  semi-implicit Euler, dt = 0.02 s, ground at z = 0
+
+One tick here is one physics step (a control period equal to the step), unless a test says otherwise.
 """
 
 from __future__ import annotations
@@ -11,12 +13,14 @@ import numpy as np
 import pytest
 
 from agents.autopilot import Autopilots, Command, Gains
-from agents.control import ControlGains, clip_thrust
 from agents.plan import Mode
 from agents.rows import Observation
 from utsim import messages
 from utsim.scenario import Uav, UavType, parse_action
 from utsim.scenario.model import GRAVITY_MPS2, Source
+from world.control import ControlGains, clip_thrust
+from world.fleet import Fleet as WorldFleet
+from world.flight import Flight
 
 STEP_NS = 20_000_000
 DT_S = STEP_NS * 1e-9
@@ -28,7 +32,8 @@ def uav(uav_id: int, position: Sequence[float] | np.ndarray, commands: Sequence[
         kind: UavType | None = None, powered: bool = True) -> Uav:
     actions = tuple(parse_action(c, SOURCE) for c in commands)
     x, y, z = (float(p) for p in position)
-    return Uav(uav_id, f"uav {uav_id}", kind or UavType(), (x, y, z), 0.0, actions, SOURCE, powered=powered)
+    return Uav(uav_id, f"uav {uav_id}", kind or UavType(), (x, y, z), (0.0, 0.0, 0.0), actions, SOURCE,
+               powered=powered)
 
 
 def autopilots(uavs: Sequence[Uav], period_s: float = 5.0) -> Autopilots:
@@ -36,33 +41,54 @@ def autopilots(uavs: Sequence[Uav], period_s: float = 5.0) -> Autopilots:
 
 
 class PointMassWorld:
-    """The world's flight dynamics for N point masses, and the frames it would publish."""
+    """The world's vehicles for N UAVs (rows in id order), stepped as the world steps them, and their frames.
 
-    def __init__(self, uavs: Sequence[Uav], mass_factor: float = 1.0) -> None:
-        self.position = np.array([u.position for u in uavs], dtype=float)
-        self.velocity = np.zeros_like(self.position)
-        self.mass_kg = np.array([u.type.mass_kg for u in uavs]) * mass_factor
-        self.drag = np.array([u.type.drag_n_per_mps for u in uavs])
+    `mass_factor` makes every UAV that much heavier than its inner loop believes; `substeps` physics
+    steps of DT_S make one tick.
+    """
+
+    def __init__(self, uavs: Sequence[Uav], mass_factor: float = 1.0, substeps: int = 1) -> None:
+        self.fleet = WorldFleet.of(uavs)
+        self.flight = Flight(self.fleet, DT_S)
+        self.fleet.mass_kg = self.fleet.mass_kg * mass_factor  # the controller keeps the modelled masses
+        self.flight.controller.fleet = WorldFleet.of(uavs)
+        self.substeps = substeps
         self.collided = np.zeros(len(uavs), dtype=bool)
         self.tick = 0
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.fleet.position
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return self.fleet.velocity
+
+    @property
+    def step_ns(self) -> int:
+        return STEP_NS * self.substeps
 
     def airborne(self) -> np.ndarray:
         return self.position[:, 2] > 0.0
 
     def observe(self, sim_time_offset_ns: int = 0) -> Observation:
-        status = np.where(self.airborne(), messages.AIRBORNE, 0) | np.where(self.collided, messages.COLLIDED, 0)
-        return Observation(self.tick, self.tick * STEP_NS + sim_time_offset_ns, STEP_NS,
-                           self.position.astype(np.float32).astype(float),
-                           self.velocity.astype(np.float32).astype(float), status.astype(np.uint32))
+        self.fleet.status[self.collided] |= messages.COLLIDED
+        status = self.fleet.status & (messages.AIRBORNE | messages.COLLIDED)
+        f = self.fleet
+        return Observation(self.tick, self.tick * self.step_ns + sim_time_offset_ns, self.step_ns,
+                           f.position.astype(np.float32).astype(float), f.velocity.astype(np.float32).astype(float),
+                           status.astype(np.uint32), None, f.yaw_rad.astype(np.float32).astype(float),
+                           f.thrust_mean_n.astype(np.float32).astype(float))
 
-    def apply(self, force_n: np.ndarray) -> None:
-        accel = force_n / self.mass_kg[:, None] - (self.drag / self.mass_kg)[:, None] * self.velocity
-        accel[:, 2] -= GRAVITY_MPS2
-        self.velocity += accel * DT_S
-        self.position += self.velocity * DT_S
-        grounded = self.position[:, 2] <= 0.0
-        self.position[grounded, 2] = 0.0
-        self.velocity[grounded] = 0.0
+    def apply(self, command: Command) -> None:
+        """One tick: the command's setpoints flown for `substeps` physics steps."""
+        self.fly(np.arange(self.fleet.size), command.velocity, command.yaw, command.flags, command.battery)
+
+    def fly(self, rows: np.ndarray, velocity: np.ndarray, yaw: np.ndarray, flags: np.ndarray,
+            battery: np.ndarray) -> None:
+        """One tick: the setpoints of `rows` (as an AgentStep gives them) flown for `substeps` physics steps."""
+        self.fleet.apply_commands(rows, velocity, yaw, flags, battery)
+        self.flight.fly(self.substeps)
         self.tick += 1
 
 
@@ -73,7 +99,7 @@ def fly(pilots: Autopilots, world: PointMassWorld, seconds: float) -> list[tuple
         obs = world.observe()
         command = pilots.step(obs)
         log.append((obs, command))
-        world.apply(command.force.astype(float))
+        world.apply(command)
     return log
 
 
@@ -109,8 +135,8 @@ def test_a_130_m_move_arrives_without_overshoot_and_stays(speed_mps: float, mass
 def test_a_derivative_term_does_not_spoil_convergence() -> None:
     craft = uav(1, (0, 0, 30), ["move x40 y30 z0"])
     world = PointMassWorld([craft])
-    pilots = Autopilots.for_uavs([craft], 5_000_000_000, Gains(control=ControlGains(kd=0.3)))
-    log = fly(pilots, world, 15)
+    world.flight.controller.gains = ControlGains(kd=0.3)
+    log = fly(autopilots([craft]), world, 15)
     assert max(obs.position[0, 0] for obs, _ in log) < 41.0
     assert np.linalg.norm(world.position[0] - (40, 0, 30)) < 0.3
 
@@ -133,15 +159,15 @@ def test_takeoff_then_land_reaches_the_ground_and_idles_powered() -> None:
     assert not world.airborne()[0]
     assert np.allclose(world.position[0, :2], (5, 5), atol=0.05)
     last = log[-1][1]
-    assert np.all(last.force == 0.0)
-    assert last.flags[0] == messages.POWERED | messages.PLAN_DONE
+    assert np.all(last.velocity == 0.0)
+    assert last.flags[0] == messages.POWERED | messages.PLAN_DONE  # the motors stopped (no MOTORS)
     descent = np.array([obs.velocity[0, 2] for obs, _ in log])
     assert descent.min() > -1.6  # about 1.5 m/s down, slowing near the ground
     touchdown = next(i for i, (obs, _) in enumerate(log) if i > 10 and obs.position[0, 2] == 0.0)
     assert -0.5 < log[touchdown - 1][0].velocity[0, 2] < 0.0
 
 
-def test_power_off_cuts_force_and_the_uav_falls() -> None:
+def test_power_off_stops_the_motors_and_the_uav_falls() -> None:
     craft = uav(1, (0, 0, 20), ["wait 1", "powerOff"])
     world = PointMassWorld([craft])
     log = fly(autopilots([craft]), world, 3)
@@ -149,21 +175,21 @@ def test_power_off_cuts_force_and_the_uav_falls() -> None:
     off = first_tick(log, messages.PLAN_DONE)
     assert off == TICKS_PER_S
     for _, cmd in log[off:]:
-        assert np.all(cmd.force == 0.0)
+        assert np.all(cmd.velocity == 0.0)
         assert cmd.flags[0] == messages.PLAN_DONE
     assert all(cmd.flags[0] & messages.POWERED for _, cmd in log[:off])
     fallen_m = log[off][0].position[0, 2] - log[off + TICKS_PER_S][0].position[0, 2]
     assert 0.9 * 0.5 * GRAVITY_MPS2 < fallen_m < 0.5 * GRAVITY_MPS2 + 0.2  # free fall (and a little drag)
 
 
-def test_a_collided_uav_gets_no_force_and_counts_as_done() -> None:
+def test_a_collided_uav_stops_its_motors_and_counts_as_done() -> None:
     craft = uav(1, (0, 0, 20), ["move x50 y20 z0"])
     world = PointMassWorld([craft])
     pilots = autopilots([craft], period_s=0.1)
     fly(pilots, world, 1)
     world.collided[0] = True
     command = pilots.step(world.observe())
-    assert np.all(command.force == 0.0)
+    assert np.all(command.velocity == 0.0) and not command.flags[0] & messages.MOTORS
     assert command.flags[0] & messages.PLAN_DONE
     assert not fly(pilots, world, 1)[-1][1].transmissions
 
@@ -184,8 +210,9 @@ def test_the_battery_drains_by_hover_power_times_thrust_over_weight() -> None:
     craft = uav(1, (0, 0, 10), [], kind=kind)
     world = PointMassWorld([craft])
     log = fly(autopilots([craft]), world, 10)
-    # Hovering pushes m g: 180 W for 10 s out of 10 Wh.
-    assert log[-1][1].battery[0] == pytest.approx(1.0 - 180.0 * 10 / 3600 / 10.0, rel=1e-4)
+    # Hovering pushes m g: 180 W out of 10 Wh, for the periods the world has reported (all but the last).
+    flown_s = (len(log) - 1) * DT_S
+    assert log[-1][1].battery[0] == pytest.approx(1.0 - 180.0 * flown_s / 3600 / 10.0, rel=1e-5)
 
 
 # -- plan sequencing ---------------------------------------------------------------------------
@@ -194,7 +221,7 @@ def test_a_uav_without_commands_is_done_from_the_start_and_hovers() -> None:
     craft = uav(1, (3, 4, 25))
     world = PointMassWorld([craft])
     log = fly(autopilots([craft]), world, 5)
-    assert all(cmd.flags[0] == messages.POWERED | messages.PLAN_DONE for _, cmd in log)
+    assert all(cmd.flags[0] == messages.POWERED | messages.PLAN_DONE | messages.MOTORS for _, cmd in log)
     assert np.linalg.norm(world.position[0] - (3, 4, 25)) < 0.01
 
 
@@ -217,7 +244,7 @@ def test_commands_run_in_order_setspeed_move_wait_land() -> None:
         mode = Mode(pilots.nav.mode[0])
         if not modes or modes[-1][1] != mode:
             modes.append((obs.tick, mode))
-        world.apply(cmd.force.astype(float))
+        world.apply(cmd)
 
     assert [m for _, m in modes] == [Mode.MOVE, Mode.HOLD, Mode.LAND, Mode.IDLE]
     (_, _), (arrived, _), (landing, _), (landed, _) = modes
@@ -283,5 +310,5 @@ def test_a_host_joining_late_broadcasts_at_the_next_multiple_of_the_period() -> 
         command = pilots.step(obs)
         if command.transmissions:
             ticks.append(obs.sim_time_ns)
-        world.apply(command.force.astype(float))
+        world.apply(command)
     assert ticks == [10_000_000_000]

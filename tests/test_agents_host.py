@@ -2,7 +2,7 @@
 
 The test session plays the world: it answers the join queryable with the paper's
 basic scenario, waits for the host's liveliness token, publishes StateFrames,
-integrates the forces of each AgentStep with the world's equations and relays the
+flies the setpoints of each AgentStep with the world's vehicles (world.flight) and relays the
 host's transmissions back as a medium would. It ends the run with RunEnd.
 """
 
@@ -23,7 +23,7 @@ from agents.host import AgentHostConfig, main
 from utsim import messages, scenario, zconfig
 from utsim.keys import Keys
 from utsim.scenario import Move
-from utsim.scenario.model import GRAVITY_MPS2
+from test_agents_autopilot import PointMassWorld
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
 STEP_NS = 20_000_000
@@ -57,10 +57,8 @@ class FakeWorld:
         self.end = zconfig.publisher(self.session, self.keys.end)
         uavs = self.scenario.uavs
         self.ids = np.array([u.id for u in uavs], dtype=np.uint32)
-        self.position = np.array([u.position for u in uavs], dtype=float)
-        self.velocity = np.zeros_like(self.position)
-        self.mass_kg = np.array([u.type.mass_kg for u in uavs])
-        self.drag = np.array([u.type.drag_n_per_mps for u in uavs])
+        self.vehicles = PointMassWorld(uavs)
+        self.position, self.velocity = self.vehicles.position, self.vehicles.velocity
         self.flags = np.zeros(len(uavs), dtype=np.uint32)
 
     def _on_join(self, query: zenoh.Query) -> None:
@@ -84,17 +82,13 @@ class FakeWorld:
         status = np.where(self.position[:, 2] > 0, messages.AIRBORNE, 0).astype(np.uint32) | self.flags
         frame = messages.StateFrame(tick, tick * STEP_NS, STEP_NS, self.lockstep, answered, self.ids,
                                     self.position.astype(np.float32), self.velocity.astype(np.float32),
-                                    status, np.ones(self.ids.size, dtype=np.float32))
+                                    status, np.ones(self.ids.size, dtype=np.float32), self.vehicles.fleet.yaw_rad,
+                                    self.vehicles.fleet.thrust_mean_n)
         self.state.put(frame.encode(), attachment=zconfig.sim_time_attachment(tick * STEP_NS))
 
     def apply(self, step: messages.AgentStep) -> None:
         order = np.searchsorted(self.ids, step.ids)
-        force = np.zeros_like(self.position)
-        force[order] = step.force
-        accel = force / self.mass_kg[:, None] - (self.drag / self.mass_kg)[:, None] * self.velocity
-        accel[:, 2] -= GRAVITY_MPS2
-        self.velocity += accel * DT_S
-        self.position += self.velocity * DT_S
+        self.vehicles.fly(order, step.velocity, step.yaw, step.flags, step.battery)
         self.flags[order] = step.flags
 
     def relay(self, tick: int, step: messages.AgentStep) -> None:
@@ -145,7 +139,7 @@ def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockste
             world.publish_frame(tick, answered)
             step, sim_time_ns = world.steps.get(timeout=10)
             assert (step.tick, step.host, sim_time_ns) == (tick, HOST, tick * STEP_NS)
-            assert step.ids.tolist() == [1, 2, 3] and step.force.shape == (3, 3)
+            assert step.ids.tolist() == [1, 2, 3] and step.velocity.shape == (3, 3)
             world.apply(step)
             world.relay(tick, step)
             sent += step.transmissions

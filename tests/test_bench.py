@@ -35,13 +35,13 @@ def test_bench_smoke_with_200_uavs(tmp_path: Path) -> None:
                             cwd=ROOT)
     assert replay.returncode == 0, replay.stderr
     services = json.loads(replay.stdout.strip().splitlines()[-1])
-    assert services["uavs"] == 200 and services["ticks"] == 101 - 5
+    assert services["uavs"] == 200 and services["ticks"] == 21 - 5
     assert set(services["ms_per_tick"]) == {"world", "agents", "medium", "recorder"}
     assert all(ms > 0 for ms in services["ms_per_tick"].values())
     assert services["as_recorded"] == {"world": True, "agents": True, "medium": True, "recorder": None}
     compared = {line.split()[0]: int(line.split("(")[1].split()[0]) for line in replay.stdout.splitlines()
                 if "ticks compared" in line}
-    assert compared == {"world": 100, "agents": 101, "medium": 101}  # every tick of the 2 s run
+    assert compared == {"world": 20, "agents": 21, "medium": 21}  # every 0.1 s tick of the 2 s run
 
 
 def test_bench_without_out_leaves_no_folder_behind(tmp_path: Path) -> None:

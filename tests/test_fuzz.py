@@ -111,7 +111,7 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
     msg = UavMessage(msg_id=(3 << 32) | 1, kind=pb.MESSAGE_PERIODIC, sender=3, position=Vec3(x=1, y=2, z=3),
                      speed_mps=5.0)
     step = AgentStep(tick=9, host="h", ids=np.array([1, 3], np.uint32),
-                     force=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
+                     velocity=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
                      battery=np.array([0.5, 1.0], np.float32), transmissions=[msg])
     medium = MediumStep(4, "medium", np.array([1 << 40, 5], np.uint64), np.array([1, 5], np.uint32),
                         np.array([256, 2], np.uint32), np.array([1, 3], np.uint32), np.array([2, 0], np.uint32),
@@ -238,6 +238,6 @@ def test_command_long_and_int_with_extreme_params_are_acked_or_ignored(
     assert sum(veh.acks.values()) + veh.ignored == acks + ignored + 1  # answered with an ack, or ignored (not ours)
     for _ in range(3):
         out = pilots.step(world.observe())
-        world.apply(np.nan_to_num(out.force.astype(float)))
-        assert np.isfinite(out.force).all()
+        assert np.isfinite(out.velocity).all() and np.isfinite(out.yaw).all()
+        world.apply(out)
         assert np.isfinite(pilots.nav.target).all()

@@ -58,9 +58,9 @@ def test_random_messages_of_every_handled_type_are_answered_or_dropped() -> None
                 vehicle.handle(wire, ("127.0.0.1", 9))
             for _ in range(5):
                 command = pilots.step(world.observe())
-                world.apply(np.nan_to_num(command.force.astype(float)))
+                assert np.isfinite(command.velocity).all() and np.isfinite(command.yaw).all()
+                world.apply(command)
                 vehicle.stream(world.tick * 20_000_000)
-                assert np.isfinite(command.force).all()
                 assert np.isfinite(pilots.nav.target).all()
     finally:
         link.close()

@@ -127,7 +127,7 @@ def message(seq: int, sender: int, receiver: int = 0, tick: int = 0) -> UavMessa
 
 def agent_step(tick: int, host: str, ids: list[int], tx: list[UavMessage]) -> AgentStep:
     n = len(ids)
-    return AgentStep(tick=tick, host=host, ids=np.array(ids, np.uint32), force=np.zeros((n, 3), np.float32),
+    return AgentStep(tick=tick, host=host, ids=np.array(ids, np.uint32), velocity=np.zeros((n, 3), np.float32),
                      flags=np.full(n, POWERED, np.uint32), battery=np.ones(n, np.float32), transmissions=tx)
 
 

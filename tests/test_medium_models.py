@@ -121,7 +121,7 @@ def test_emergency_gets_through_congestion_before_periodic_traffic() -> None:
 def test_latency_delivers_in_the_right_tick() -> None:
     positions = [(0.0, 0.0, 10.0), (100.0, 0.0, 10.0), (1000.0, 0.0, 10.0)]
     held = Held()
-    channel = Channel(latency=Latency(0.0, 0.1))  # 0.1 s per km: 100 m -> 0.01 s, 1 km -> 0.1 s
+    channel = Channel(latency=Latency(0.0, 0.1), step_s=0.02)  # 0.1 s per km: 100 m -> 0.01 s, 1 km -> 0.1 s
     msg = UavMessage(msg_id=(1 << 32) | 1, kind=MessageKind.MESSAGE_PERIODIC, sender=1)
     tx = np.full(4, 2000.0)
     now = deliver(frame(5, positions), "m", Transmissions.of([msg]), ["h"], tx, hosts_for(3), channel, held)

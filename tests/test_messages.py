@@ -70,7 +70,7 @@ def _fly_drone_3(ticks: int, requests: dict[int, tuple[int, str]]) -> tuple[Auto
             pilots.receive(_request(*requests[tick]))
         command = pilots.step(obs)
         acks += [m for m in command.transmissions if m.kind == MessageKind.MESSAGE_ACK]
-        world.apply(command.force)
+        world.apply(command)
     return pilots, world, acks
 
 

@@ -50,7 +50,7 @@ def test_an_accepted_request_is_acknowledged_once_and_done(run: Path) -> None:
                                            "setAltitude 40: accepted after 1 attempt(s)"]
     acks = [m for m in transmissions(run) if m.kind == MessageKind.MESSAGE_ACK and m.sender == 3]
     assert len(acks) == 1 and acks[0].accepted and acks[0].receiver == 6  # the ground station follows the 5 UAVs
-    assert altitude(run, 3, 0.0)[:300].max() < 21.0  # cruising at 20 m before the request at t = 8 s
+    assert altitude(run, 3, 0.0)[:60].max() < 21.0  # cruising at 20 m for 6 s, before the request at t = 8 s
     assert 39.0 < altitude(run, 3, 8.0).max() < 41.0
 
 
@@ -120,10 +120,13 @@ def test_the_second_scenarios_periodic_messages_rise_hold_at_ten_and_fall(tmp_pa
     assert falling == sorted(falling, reverse=True) and falling[-1] == 1 and 1080 <= 10 * len(per_10_s) <= 1110
 
 
-def test_a_healthy_run_loses_no_message_and_counts_those_sent_in_its_last_tick(run: Path) -> None:
-    messages = json.loads((run / "summary.json").read_text())["messages"]
-    steps = [step for _, step in decoded(run / "run.mcap", "AgentStep")]
+def test_a_healthy_run_loses_no_message_and_counts_those_sent_in_its_last_tick(tmp_path: Path) -> None:
+    # ended at 30 s, a whole second: on a periodic broadcast (every 1 s), which no medium tick follows
+    result = utsim(["run", str(STATIONS), "--out", str(tmp_path), "--until", "30", "--run-id", rid("at-end")])
+    assert result.returncode == 0, result.stderr
+    messages = json.loads((tmp_path / "summary.json").read_text())["messages"]
+    steps = [step for _, step in decoded(tmp_path / "run.mcap", "AgentStep")]
     last = max(step.tick for step in steps)
     at_end = sum(int((step.transmissions.tick == last).sum()) for step in steps)
-    assert at_end > 0  # the stations' scenario ends on a periodic broadcast
+    assert at_end > 0
     assert messages["lost"] == 0 and messages["sent_at_end"] == at_end

@@ -49,7 +49,7 @@ def frame(tick: int, answered: tuple[str, ...] = ()) -> StateFrame:
 
 
 def agent_step(tick: int, host: str = "h1") -> AgentStep:
-    return AgentStep(tick=tick, host=host, ids=np.array([1, 2, 3], np.uint32), force=np.ones((3, 3), np.float32),
+    return AgentStep(tick=tick, host=host, ids=np.array([1, 2, 3], np.uint32), velocity=np.ones((3, 3), np.float32),
                      flags=np.full(3, POWERED, np.uint32), battery=np.ones(3, np.float32),
                      transmissions=[UavMessage(msg_id=(1 << 32) | tick, sender=1, tick=tick, text="hello")])
 

@@ -201,7 +201,7 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
     active = read_csv(logs_dir / "active_uavs.csv")
     frames = sum(1 for _, c, _ in iter_raw(run_dir / "run.mcap") if c.topic.endswith("/world/state"))
     assert len(active) == frames and {r["active"] for r in active} == {"3"}
-    assert [float(r["time_s"]) for r in active[:3]] == [0.0, 0.02, 0.04]
+    assert [float(r["time_s"]) for r in active[:3]] == [0.0, 0.1, 0.2]  # one row per frame: the control period
     assert read_csv(logs_dir / "collisions.csv") == []
     assert (logs_dir / "collisions.csv").read_text().strip() == "time_s,uav,other,speed_mps"
     assert (logs_dir / "satellite.csv").read_text().strip() == "time_s,satellite,event,other,detail"
@@ -336,7 +336,7 @@ def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None
         session.close()
     assert done.returncode == 0, done.stderr
     assert f"replay {run_id}: t=" in done.stderr  # the progress line
-    assert len(arrivals) > 50
+    assert len(arrivals) > 20  # 3 s of frames at 0.1 s
     (wall0, sim0), (wall1, sim1) = arrivals[0], arrivals[-1]
     speed = (sim1 - sim0) / 1e9 / (wall1 - wall0)
     assert 2.0 < speed < 8.0  # x5; x1 would be 1

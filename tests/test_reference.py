@@ -1,10 +1,11 @@
-"""The vectorized flight loop flies as a plain per-UAV implementation of the same equations does.
+"""The world's vectorized vehicles fly as a plain per-UAV implementation of the same equations does.
 
-The agents' velocity controller and the world's dynamics and thrust limit work on whole
-fleets with numpy. Here they fly a small mixed fleet through changing velocity set points
-(climbs, turns, descents onto the ground), and a reference written one UAV at a time in
-plain Python floats, straight from the documented equations, flies the same; every tick,
-every UAV must be where the reference says.
+The world's inner loop (the velocity controller and its thrust limit, world.control), its
+dynamics and its heading turn work on whole fleets with numpy, several physics steps per
+control period (world.flight). Here they fly a small mixed fleet through changing velocity
+and heading setpoints (climbs, turns, descents onto the ground), and a reference written one
+UAV at a time in plain Python floats, straight from the documented equations, flies the
+same; after every control period, every UAV must be where the reference says.
 """
 
 from __future__ import annotations
@@ -14,27 +15,31 @@ from dataclasses import replace
 
 import numpy as np
 
-from agents.control import ControlGains, VelocityController
-from agents.fleet import Fleet as AgentFleet
-from utsim.messages import AIRBORNE, POWERED
+from utsim.messages import AIRBORNE, MOTORS, POWERED
 from utsim.scenario import Uav, UavType
 from utsim.scenario.generate import random_scenario
 from utsim.scenario.model import GRAVITY_MPS2, Source
-from world import dynamics
+from world.control import ControlGains
 from world.fleet import Fleet as WorldFleet
+from world.flight import Flight
 
 DT_S = 0.02
-TYPES = (UavType(), UavType(name="heavy", mass_kg=4.0, drag_n_per_mps=0.8, max_thrust_per_weight=1.6),
-         UavType(name="light", mass_kg=0.6, drag_n_per_mps=0.1, max_thrust_per_weight=3.0))
+SUBSTEPS = 5
+"""Physics steps per control period (0.1 s)."""
+TYPES = (UavType(), UavType(name="heavy", mass_kg=4.0, drag_n_per_mps=0.8, max_thrust_per_weight=1.6,
+                           max_yaw_rate_dps=30.0),
+         UavType(name="light", mass_kg=0.6, drag_n_per_mps=0.1, max_thrust_per_weight=3.0, max_yaw_rate_dps=200.0))
 
 
 class ReferenceUav:
-    """One UAV: the velocity PID of agents/control.py and the point mass of world/dynamics.py, in floats."""
+    """One UAV: the velocity PID of world/control.py and the point mass of world/dynamics.py, in floats."""
 
     def __init__(self, kind: UavType, position: tuple[float, float, float], gains: ControlGains) -> None:
         self.m, self.c, self.max_thrust = kind.mass_kg, kind.drag_n_per_mps, kind.max_thrust_n
+        self.yaw_rate = math.radians(kind.max_yaw_rate_dps)
         self.p = list(position)
         self.v = [0.0, 0.0, 0.0]
+        self.yaw = math.pi / 2  # Unity yaw 0: facing north
         self.integral = [0.0, 0.0, 0.0]
         self.g = gains
 
@@ -71,6 +76,12 @@ class ReferenceUav:
                 v = [0.0, 0.0, 0.0]
         self.p, self.v = p, v
 
+    def turn(self, target: float, period_s: float) -> None:
+        """Toward `target` the short way round, at most the type's yaw rate over the period."""
+        error = math.remainder(target - self.yaw, 2 * math.pi)
+        step = max(-self.yaw_rate * period_s, min(self.yaw_rate * period_s, error))
+        self.yaw = math.remainder(self.yaw + step, 2 * math.pi)
+
 
 def test_the_vectorized_flight_loop_matches_a_per_uav_reference() -> None:
     rng = np.random.default_rng(5)
@@ -78,27 +89,31 @@ def test_the_vectorized_flight_loop_matches_a_per_uav_reference() -> None:
     uavs = [Uav(i + 1, f"uav {i + 1}", TYPES[i % 3], (float(10 * i), 0.0, 0.0 if i % 2 else 20.0), (0.0, 0.0, 0.0),
                 (), Source("reference", None)) for i in range(n)]
     gains = ControlGains()
-    controller = VelocityController(AgentFleet.of(uavs), gains)
     world = WorldFleet.from_scenario(replace(random_scenario(n), uavs=tuple(uavs)))
-    world.status |= POWERED
+    flight = Flight(world, DT_S, gains=gains)
     reference = [ReferenceUav(u.type, u.position, gains) for u in uavs]
-    active = np.ones(n, bool)
     desired = np.zeros((n, 3))
+    heading = np.zeros(n)
     was_up = (world.status & AIRBORNE) != 0
     landings = takeoffs = 0
-    for tick in range(600):
-        if tick % 50 == 0:  # a new set point each second: climbs, turns and descents to the ground
+    for tick in range(120):
+        if tick % 10 == 0:  # new setpoints each second: climbs, turns and descents to the ground
             desired = rng.uniform(-6, 6, (n, 3))
             desired[:, 2] = rng.choice([-3.0, 0.0, 2.5], n)
-        force = controller.force(desired, world.velocity.copy(), active, DT_S)
-        world.apply_commands(np.arange(n), force, np.full(n, POWERED, np.uint32), np.ones(n, np.float32))
-        dynamics.step(world, DT_S)
+            heading = rng.uniform(-4, 4, n)  # also beyond -pi..pi: the vehicle takes it modulo a turn
+        world.apply_commands(np.arange(n), desired, heading, np.full(n, POWERED | MOTORS, np.uint32),
+                             np.ones(n, np.float32))
+        flight.fly(SUBSTEPS)
         for row, uav in enumerate(reference):
-            uav.fly(uav.thrust(desired[row].tolist()))
+            for _ in range(SUBSTEPS):
+                uav.fly(uav.thrust(desired[row].tolist()))
+            uav.turn(float(heading[row]), SUBSTEPS * DT_S)
         np.testing.assert_allclose(world.position, [u.p for u in reference], rtol=0, atol=1e-9,
                                    err_msg=f"tick {tick}")
         np.testing.assert_allclose(world.velocity, [u.v for u in reference], rtol=0, atol=1e-9,
                                    err_msg=f"tick {tick}")
+        turned = np.remainder(world.yaw_rad - [u.yaw for u in reference] + np.pi, 2 * np.pi) - np.pi  # -pi is pi
+        np.testing.assert_allclose(turned, 0.0, rtol=0, atol=1e-9, err_msg=f"tick {tick}")
         up = (world.status & AIRBORNE) != 0
         np.testing.assert_array_equal(up, [u.p[2] > 0.0 for u in reference])
         landings += int((was_up & ~up).sum())

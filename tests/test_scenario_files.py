@@ -54,7 +54,7 @@ def test_city_uses_the_catalogue_beside_it_and_everything_in_the_environment() -
     tower = next(o for o in city.objects if o.shape == "Cylinder")
     assert tower.half_extents == (10.0, 10.0, 55.0)  # Unity's cylinder is two units tall
     assert city.area is not None and city.area.high[2] == 150.0
-    assert city.radio.fading == "logDistance" and city.radio.slot_capacity == 20 and city.radio.latency_s == 0.002
+    assert city.radio.fading == "logDistance" and city.radio.decode_rate_per_s == 1000  # slotCapacity 20 per 0.02 s step and city.radio.latency_s == 0.002
     assert any(isinstance(a, GotoStation) for u in city.uavs for a in u.actions)
 
 

@@ -31,7 +31,7 @@ from test_distributed import _assert_same_payloads
 from utsim import geo, participant
 from utsim.errors import UtsimError
 from utsim.keys import Keys
-from utsim.messages import POWERED, AgentStep, JoinReply, StateFrame
+from utsim.messages import MOTORS, POWERED, AgentStep, JoinReply, StateFrame
 from utsim.recording import decoded
 from utsim.scenario import load
 from utsim.security import fleet_split, write_run_configs
@@ -308,7 +308,7 @@ def test_mavlink_signing_from_a_ground_station_on_another_host(tmp_path: Path, n
 
 def test_the_world_refuses_and_counts_commands_for_uavs_the_sender_does_not_fly(tmp_path: Path,
                                                                                  no_orphans: list[str]) -> None:
-    """A joined host (share 0/2: UAVs 1 and 3) pushes UAV 1 and UAV 2 up with the same thrust; only UAV 1 obeys."""
+    """A joined host (share 0/2: UAVs 1 and 3) sends UAV 1 and UAV 2 climbing at 10 m/s; only UAV 1 obeys."""
     run_id = rid("foreign-commands")
     no_orphans.append(run_id)
     keys = Keys(run_id)
@@ -325,9 +325,9 @@ def test_the_world_refuses_and_counts_commands_for_uavs_the_sender_does_not_fly(
             def answer(sample: zenoh.Sample) -> None:
                 frame = StateFrame.decode(sample.payload.to_bytes())
                 frames.append(frame)
-                up = np.array([[0.0, 0.0, 1e4], [0.0, 0.0, 1e4]], np.float32)
+                up = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]], np.float32)
                 step_pub.put(AgentStep(frame.tick, "agents-a", np.array([1, 2], np.uint32), up,
-                                       np.array([POWERED, POWERED], np.uint32),
+                                       np.array([POWERED | MOTORS, POWERED | MOTORS], np.uint32),
                                        np.ones(2, np.float32)).encode())
 
             handles = [session.declare_subscriber(keys.state, answer),
@@ -349,7 +349,7 @@ def test_the_world_refuses_and_counts_commands_for_uavs_the_sender_does_not_fly(
     def height(frame: StateFrame, uav_id: int) -> float:
         return float(frame.position[int(np.flatnonzero(frame.ids == uav_id)[0]), 2])
 
-    assert height(last, 1) - height(first, 1) > 5.0  # its own UAV climbs at full thrust
+    assert height(last, 1) - height(first, 1) > 5.0  # its own UAV climbs
     assert height(last, 2) - height(first, 2) < 0.5  # the other host's UAV does not
     refused = re.findall(r"agents/agents-a sent commands for (\d+) UAVs it does not fly", world_log.read_text())
     assert len(refused) >= len(frames) - 1 and set(refused) == {"1"}

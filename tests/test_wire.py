@@ -51,14 +51,14 @@ def test_agent_step_with_transmissions() -> None:
     msg = UavMessage(msg_id=(3 << 32) | 1, kind=pb.MESSAGE_PERIODIC, sender=3, position=Vec3(x=1, y=2, z=3),
                      speed_mps=5.0)
     step = AgentStep(tick=9, host="h", ids=np.array([1, 3], np.uint32),
-                     force=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
+                     velocity=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
                      battery=np.array([0.5, 1.0], np.float32), transmissions=[msg])
     parsed = pb.AgentStep()
     parsed.ParseFromString(step.encode())
     assert parsed.host == "h" and list(parsed.sent.msg_id) == [msg.msg_id] and list(parsed.sent.position) == [1, 2, 3]
     back = AgentStep.decode(step.encode())
     assert back.transmissions == [msg] and back.flags.tolist() == [1, 17]
-    np.testing.assert_array_equal(back.force, step.force)
+    np.testing.assert_array_equal(back.velocity, step.velocity)
 
 
 def test_transmissions_are_columns_that_the_generated_class_reads_message_by_message() -> None:
@@ -191,7 +191,7 @@ def test_a_large_array_decodes_alike_when_repeated_and_a_change_to_one_copy_stay
 def test_messages_whose_columns_are_all_zero_still_count() -> None:
     """The count of messages is the length of msg_id, which is written even when every id is 0."""
     assert len(Transmissions.decode(Transmissions.columns(3).encode())) == 3
-    step = AgentStep(tick=1, host="h", ids=np.array([1], np.uint32), force=np.zeros((1, 3), np.float32),
+    step = AgentStep(tick=1, host="h", ids=np.array([1], np.uint32), velocity=np.zeros((1, 3), np.float32),
                      flags=np.ones(1, np.uint32), battery=np.ones(1, np.float32),
                      transmissions=[UavMessage(kind=pb.MESSAGE_PERIODIC, sender=1)] * 2)
     assert AgentStep.decode(step.encode()).transmissions.kind.tolist() == [pb.MESSAGE_PERIODIC] * 2

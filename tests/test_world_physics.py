@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 
-from utsim.messages import AIRBORNE, POWERED
+from utsim.messages import AIRBORNE, MOTORS, POWERED
 from utsim.scenario import PassiveObject, Source
 from utsim.scenario.model import GRAVITY_MPS2, Weather
 from world import collisions, dynamics
 from world.fleet import Fleet
+from world.flight import Flight, Path
 from world.moving import Movers
 from world.neighbours import NeighbourList
 from world.scene import Scene
@@ -15,6 +16,11 @@ from world.sensing import Sensing
 from world.weather import Wind
 
 DT = 0.02
+
+
+def one_step(start: np.ndarray, end: np.ndarray) -> Path:
+    """A period of one physics step from `start` to `end` ((N, 3) metres), every row moving, no landing."""
+    return Path(np.stack([start, end]).astype(float), np.zeros((1, len(start))), np.ones(len(start), bool))
 
 
 def fleet(positions: list[tuple[float, float, float]], mass: float = 2.0, drag: float = 0.5) -> Fleet:
@@ -83,7 +89,7 @@ def test_fast_uav_cannot_tunnel_through_a_thin_wall() -> None:
     try:
         start = np.array([[-1.0, 0, 10], [-1.0, 30, 10]])
         end = np.array([[1.0, 0, 10], [1.0, 30, 10]])  # 100 m/s for one 0.02 s step, both sides of the wall
-        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), start, end, np.ones(2, bool), np.zeros(2))
+        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), one_step(start, end))
         assert [(c.row, c.other) for c in found] == [(0, "wall")]
     finally:
         scene.close()
@@ -95,7 +101,7 @@ def test_passing_within_radius_of_a_face_is_a_hit() -> None:
         # along the face, coming round the wall's end: 0.3 m off the face touches it, 0.5 m does not
         start = np.array([[-0.3, -25, 10.0], [-0.5, -25, 30.0]])
         end = np.array([[-0.3, -15, 10.0], [-0.5, -15, 30.0]])
-        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), start, end, np.ones(2, bool), np.zeros(2))
+        found = collisions.detect(scene, ("a", "b"), np.full(2, 0.3), one_step(start, end))
         assert [c.row for c in found] == [0]
     finally:
         scene.close()
@@ -106,7 +112,7 @@ def test_skimming_inside_the_radius_of_a_face_is_a_hit() -> None:
     try:
         start = np.array([[-0.3, -5, 10.0]])
         end = np.array([[-0.3, 5, 10.0]])
-        found = collisions.detect(scene, ("a",), np.full(1, 0.3), start, end, np.ones(1, bool), np.zeros(1))
+        found = collisions.detect(scene, ("a",), np.full(1, 0.3), one_step(start, end))
         assert [(c.row, c.other) for c in found] == [(0, "wall")]
     finally:
         scene.close()
@@ -117,7 +123,7 @@ def test_uav_pairs_collide_by_radii(gap: float, collide: bool) -> None:
     scene = Scene((), inflate_m=0.3)
     try:
         end = np.array([[0, 0, 10.0], [gap, 0, 10.0], [100, 0, 10.0]])
-        found = collisions.detect(scene, ("a", "b", "c"), np.full(3, 0.3), end, end, np.ones(3, bool), np.zeros(3))
+        found = collisions.detect(scene, ("a", "b", "c"), np.full(3, 0.3), one_step(end, end))
         assert sorted((c.row, c.other) for c in found) == ([(0, "b"), (1, "a")] if collide else [])
     finally:
         scene.close()
@@ -185,8 +191,8 @@ def test_a_bird_follows_its_loop_and_can_be_hit() -> None:
     scene = Scene((bird,), inflate_m=0.3)
     try:
         scene.move_to(movers.indexes, movers.positions(3.0))
-        found = collisions.detect(scene, ("u",), np.full(1, 0.3), np.array([[10.0, 8.0, 30.0]]),
-                                  np.array([[10.0, 2.0, 30.0]]), np.ones(1, bool), np.zeros(1))
+        found = collisions.detect(scene, ("u",), np.full(1, 0.3), one_step(np.array([[10.0, 8.0, 30.0]]),
+                                                                            np.array([[10.0, 2.0, 30.0]])))
         assert [(c.row, c.other) for c in found] == [(0, "bird")]
     finally:
         scene.close()
@@ -261,13 +267,14 @@ def test_sensing_changes_are_the_difference_of_what_is_sensed_tick_after_tick() 
     finally:
         scene.close()
 
-def test_commanded_thrust_is_cut_to_what_the_type_can_give() -> None:
+def test_the_inner_loop_gives_no_more_thrust_than_the_type_can() -> None:
     f = fleet([(0, 0, 10), (5, 0, 10)])
     f.max_thrust_n = np.array([30.0, 30.0])
-    f.apply_commands(np.array([0, 1]), np.array([[0.0, 0.0, 3e38], [0.0, 10.0, 20.0]]),
-                     np.full(2, POWERED, np.uint32), np.ones(2, np.float32))
-    np.testing.assert_allclose(f.force[0], (0, 0, 30.0))
-    np.testing.assert_allclose(f.force[1], (0, 10.0, 20.0))
+    f.apply_commands(np.array([0, 1]), np.array([[0.0, 0.0, 3e38], [0.0, 0.5, 0.0]]), np.zeros(2),
+                     np.full(2, POWERED | MOTORS, np.uint32), np.ones(2, np.float32))
+    Flight(f, DT).fly(1)
+    np.testing.assert_allclose(f.force[0], (0, 0, 30.0))  # a setpoint beyond reach: all the thrust, upward
+    assert 0 < f.force[1, 1] and np.linalg.norm(f.force[1]) < 30.0  # within reach: what the loop asks
 
 
 def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> None:
@@ -289,9 +296,11 @@ def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> 
         keep = np.isin(a, rows) & np.isin(b, rows)
         assert list(zip(got.a.tolist(), got.b.tolist())) == list(zip(a[keep].tolist(), b[keep].tolist()))
         np.testing.assert_allclose(got.distance_m, d[a[keep], b[keep]])
-        touching = near.contacts(position, rows)  # measured from the candidates that were within contact + skin
-        c, e = np.nonzero(np.triu(d <= contact, 1))
-        keep = np.isin(c, rows) & np.isin(e, rows)
-        assert list(zip(touching.a.tolist(), touching.b.tolist())) == list(zip(c[keep].tolist(), e[keep].tolist()))
-        assert touching.radius_m == contact
+        # the contact candidates of a period (here the last step) hold every pair that came within contact
+        path = np.stack([position - velocity * 0.02, position])
+        a, b = near.contact_candidates(path, rows)
+        gap = collisions.closest_approach_m(path, *np.nonzero(np.triu(np.ones((n, n), bool), 1)))[0]
+        c, e = np.nonzero(np.triu(np.ones((n, n), bool), 1))
+        keep = np.isin(c, rows) & np.isin(e, rows) & (gap <= contact)
+        assert set(zip(c[keep].tolist(), e[keep].tolist())) <= set(zip(a.tolist(), b.tolist()))
     assert 1 < near.queries < 150  # candidates were reused, and renewed as UAVs moved

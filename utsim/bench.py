@@ -1,8 +1,9 @@
-"""`utsim bench`: the full pipeline on a generated third-paper-scenario fleet, measured.
+"""`utsim bench`: the full pipeline on a generated third-paper-scenario fleet (or a given scenario), measured.
 
 World, medium, agent host(s) and recorder run as separate processes over zenoh, in
 lockstep, with recording on, exactly as `utsim run` runs them. The last line printed is
-one JSON object: throughput (sim seconds per wall second while ticking), per-process CPU
+one JSON object: throughput (sim seconds per wall second while ticking), the wall time of
+the whole run (start-up and summary included), per-process CPU
 and peak memory (sampled), each service's per-tick stage costs, message and delivery
 rates, and recording size.
 """
@@ -15,6 +16,7 @@ import os
 import platform
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from collections.abc import Callable
 from typing import Any
@@ -23,7 +25,7 @@ import psutil
 
 from utsim.errors import RunError
 from utsim.run import Child, RunOptions, run
-from utsim.scenario import dumps
+from utsim.scenario import dumps, load
 from utsim.scenario.generate import density_area_m, random_scenario
 
 SAMPLE_S = 0.25
@@ -80,8 +82,23 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {psutil.virtual_memory().total / 2**30:.0f} GiB"
 
 
-def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agent_hosts: int = 1,
-          seed: int = 1, out_dir: str | None = None) -> dict[str, Any]:
+@dataclass(frozen=True)
+class BenchCase:
+    """What to run: a generated fleet of `uavs` (at the paper's density unless `area_m`), or `scenario`."""
+
+    uavs: int = 0
+    duration_s: float | None = 20.0
+    """Sim seconds to run (None: the scenario's own end)."""
+    area_m: float | None = None
+    agent_hosts: int = 1
+    seed: int = 1
+    scenario: str | None = None
+    """A scenario file instead of a generated fleet."""
+    control_period_s: float | None = None
+    """Overrides the scenario's control period (None: its own, 0.1 s for a generated fleet)."""
+
+
+def bench(case: BenchCase, out_dir: str | None = None) -> dict[str, Any]:
     """Run the benchmark and return its figures (see the module docstring).
 
     The run (scenario, recording, logs) is kept in `out_dir`; without one it goes in a
@@ -89,20 +106,25 @@ def bench(uavs: int, duration_s: float = 20.0, area_m: float | None = None, agen
     """
     if out_dir:
         Path(out_dir).mkdir(parents=True, exist_ok=True)
-        return _measure(uavs, duration_s, area_m, agent_hosts, seed, Path(out_dir), keep=True)
-    with tempfile.TemporaryDirectory(prefix=f"utsim-bench-{uavs}-") as folder:
-        return _measure(uavs, duration_s, area_m, agent_hosts, seed, Path(folder), keep=False)
+        return _measure(case, Path(out_dir), keep=True)
+    with tempfile.TemporaryDirectory(prefix=f"utsim-bench-{case.uavs}-") as folder:
+        return _measure(case, Path(folder), keep=False)
 
 
-def _measure(uavs: int, duration_s: float, area_m: float | None, agent_hosts: int, seed: int, workdir: Path,
-             keep: bool) -> dict[str, Any]:
-    area = area_m if area_m is not None else max(density_area_m(uavs), 100.0)
-    scenario_path = workdir / "scenario.xml"
-    scenario_path.write_bytes(dumps(random_scenario(uavs, area, 50.0, seed, period_s=1.0)))
+def _measure(case: BenchCase, workdir: Path, keep: bool) -> dict[str, Any]:
+    if case.scenario is not None:
+        scenario_path = Path(case.scenario)
+        uavs, area = len(load(scenario_path).uavs), None
+    else:
+        uavs = case.uavs
+        area = case.area_m if case.area_m is not None else max(density_area_m(uavs), 100.0)
+        scenario_path = workdir / "scenario.xml"
+        scenario_path.write_bytes(dumps(random_scenario(uavs, area, 50.0, case.seed, period_s=1.0)))
     sampler = _Sampler()
     started = time.monotonic()
-    code = run(RunOptions(str(scenario_path), str(workdir), until_s=duration_s, agent_hosts=agent_hosts,
-                          log_level="WARNING", run_id=f"bench-{uavs}-{os.getpid()}"), watch=sampler)
+    code = run(RunOptions(str(scenario_path), str(workdir), until_s=case.duration_s, agent_hosts=case.agent_hosts,
+                          control_period_s=case.control_period_s, log_level="WARNING",
+                          run_id=f"bench-{uavs}-{os.getpid()}"), watch=sampler)
     total_wall = time.monotonic() - started
     if code != 0:
         where = f"logs in {workdir / 'logs'}" if keep else "run it again with --out DIR to keep its logs"
@@ -120,10 +142,14 @@ def _measure(uavs: int, duration_s: float, area_m: float | None, agent_hosts: in
     sim_s = summary["sim_time_s"]
     mcap = workdir / "run.mcap"
     messages = summary["messages"]
+    frames = json.loads((workdir / "logs" / "world.stats.json").read_text())["ticks"]
     return {
         "uavs": uavs,
-        "area_m": round(area, 1),
-        "agent_hosts": agent_hosts,
+        "scenario": Path(case.scenario).name if case.scenario else None,
+        "area_m": round(area, 1) if area is not None else None,
+        "agent_hosts": case.agent_hosts,
+        "control_period_s": summary.get("control_period_s"),
+        "ticks": frames,
         "sim_s": sim_s,
         "wall_s": round(ticking, 3),
         "wall_s_with_startup": round(total_wall, 3),
@@ -142,10 +168,8 @@ def _measure(uavs: int, duration_s: float, area_m: float | None, agent_hosts: in
     }
 
 
-def main(uavs: int, duration_s: float, area_m: float | None, agent_hosts: int, seed: int,
-         out_dir: str | None) -> int:
-    result = bench(uavs, duration_s, area_m, agent_hosts, seed, out_dir)
-    print(json.dumps(result))
+def main(case: BenchCase, out_dir: str | None) -> int:
+    print(json.dumps(bench(case, out_dir)))
     return 0
 
 

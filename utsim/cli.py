@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from utsim import zconfig
-from utsim.errors import UtsimError
+from utsim.errors import RunError, UtsimError
 
 log = logging.getLogger("utsim")
 
@@ -94,16 +94,20 @@ def _cmd_generate(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from utsim.bench import main as bench_main
+    from utsim.bench import BenchCase, main as bench_main
 
-    return bench_main(args.uavs, args.duration, args.area, args.agent_hosts, args.seed, args.out)
+    if (args.uavs is None) == (args.scenario is None):
+        raise RunError("utsim bench needs --uavs N (a generated fleet) or --scenario FILE, one of the two")
+    duration = args.duration if args.duration is not None else (20.0 if args.scenario is None else None)
+    return bench_main(BenchCase(args.uavs or 0, duration, args.area, args.agent_hosts, args.seed, args.scenario,
+                                args.control_period), args.out)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from utsim.run import RunOptions, run
 
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
-                          realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
+                          control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
                           mavlink_args=tuple(_mavlink_args(args)),
@@ -182,7 +186,7 @@ def _cmd_world(args: argparse.Namespace) -> int:
     from world.service import WorldConfig, main as world_main
 
     config = WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
-                         realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
+                         control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                          expect=tuple(args.expect), answer_timeout_s=args.timeout,
                          start_timeout_s=args.start_timeout, stats_path=args.stats)
     return world_main(config, zconfig.options_from_args(args))
@@ -403,6 +407,9 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
 
 def _pacing(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_seed, default=None, help="random seed (default: the scenario's)")
+    parser.add_argument("--control-period", type=float, default=None, metavar="SECONDS",
+                        help="sim time between two exchanges of the services: a whole number of physics steps "
+                             "(default: the scenario's <controlPeriod>, else 0.1 s)")
     parser.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
                         help="stop at this sim time (default: when every UAV is done)")
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
@@ -418,8 +425,12 @@ def parser() -> argparse.ArgumentParser:
     sub = top.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="measure the full pipeline on a generated fleet (JSON on the last line)")
-    bench.add_argument("--uavs", type=_count, required=True, metavar="N")
-    bench.add_argument("--duration", type=_positive, default=20.0, metavar="SIM_SECONDS")
+    bench.add_argument("--uavs", type=_count, default=None, metavar="N", help="a generated fleet of N UAVs")
+    bench.add_argument("--scenario", default=None, metavar="FILE", help="or this scenario, run to its end")
+    bench.add_argument("--duration", type=_positive, default=None, metavar="SIM_SECONDS",
+                       help="sim time to run (default: 20 s of a generated fleet, a scenario to its end)")
+    bench.add_argument("--control-period", type=float, default=None, metavar="SECONDS",
+                       help="the control period (default: the scenario's, 0.1 s)")
     bench.add_argument("--area", type=_positive, default=None, metavar="M",
                        help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
     bench.add_argument("--agent-hosts", type=_count, default=1, metavar="K")

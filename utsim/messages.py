@@ -40,7 +40,8 @@ COLLIDED = pb.STATUS_COLLIDED
 LOST = pb.STATUS_LOST
 PLAN_DONE = pb.STATUS_PLAN_DONE
 EMERGENCY = pb.STATUS_EMERGENCY
-AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY
+MOTORS = pb.STATUS_MOTORS
+AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS
 """The status bits an agent host owns and reports in AgentStep.flags."""
 
 KIND_NAMES = {
@@ -278,11 +279,12 @@ def _transmissions(value: object) -> Transmissions:
 
 @dataclass
 class StateFrame:
-    """The world after `tick` physics steps: one row per UAV."""
+    """The world at control tick `tick` (sim time tick * step_ns): one row per UAV."""
 
     tick: int
     sim_time_ns: int
     step_ns: int
+    """The control period: sim time between two frames, ns."""
     lockstep: bool
     answered: tuple[str, ...]
     ids: np.ndarray          # (N,) uint32
@@ -290,6 +292,24 @@ class StateFrame:
     velocity: np.ndarray     # (N, 3) float32 metres per second
     status: np.ndarray       # (N,) uint32 StatusBit flags
     battery: np.ndarray      # (N,) float32 state of charge 0..1
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    """(N,) float32 radians, heading counterclockwise from east (zeros when absent)."""
+    thrust: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.float32))
+    """(N, 3) float32 newtons, world frame: the mean thrust over the period that ended (zeros when absent)."""
+    physics_step_ns: int = 0
+    """The world's physics step, ns (0: equal to step_ns, as in recordings made before it)."""
+
+    def __post_init__(self) -> None:
+        n = len(self.ids)
+        if len(self.yaw) != n:
+            self.yaw = np.zeros(n, np.float32)
+        if len(self.thrust) != n:
+            self.thrust = np.zeros((n, 3), np.float32)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per frame."""
+        return max(self.step_ns // (self.physics_step_ns or self.step_ns or 1), 1) if self.step_ns else 1
 
     def encode(self) -> bytes:
         return b"".join((
@@ -303,15 +323,18 @@ class StateFrame:
             wire.packed_float(8, self.velocity),
             wire.packed_uint(9, self.status),
             wire.packed_float(10, self.battery),
+            wire.packed_float(11, self.yaw),
+            wire.packed_float(12, self.thrust),
+            wire.uint_field(13, self.physics_step_ns),
         ))
 
     @classmethod
     def decode(cls, data: bytes) -> StateFrame:
-        tick = sim = step = 0
+        tick = sim = step = physics = 0
         lockstep = False
         answered: list[str] = []
         ids = status = np.zeros(0, np.uint64)
-        pos = vel = battery = np.zeros(0, np.float32)
+        pos = vel = battery = yaw = thrust = np.zeros(0, np.float32)
         for num, _, value in wire.fields(data):
             match num:
                 case 1: tick = wire.as_int(value)
@@ -324,11 +347,19 @@ class StateFrame:
                 case 8: vel = wire.as_floats(value)
                 case 9: status = wire.as_uints(value)
                 case 10: battery = wire.as_floats(value)
+                case 11: yaw = wire.as_floats(value)
+                case 12: thrust = wire.as_floats(value)
+                case 13: physics = wire.as_int(value)
         n = ids.size
+        if physics and (physics > step or step % physics):
+            raise WireError(f"StateFrame step {step} ns is not a whole number of physics steps of {physics} ns")
         return cls(tick, sim, step, lockstep, tuple(answered), ids.astype(np.uint32),
                    _finite(_vectors(pos, n, "position"), "position"),
                    _finite(_vectors(vel, n, "velocity") if vel.size else np.zeros((n, 3), np.float32), "velocity"),
-                   _column(status, n, "status", np.uint32), _column(battery, n, "battery", np.float32))
+                   _column(status, n, "status", np.uint32), _column(battery, n, "battery", np.float32),
+                   _finite(_column(yaw, n, "yaw", np.float32), "yaw"),
+                   _finite(_vectors(thrust, n, "thrust") if thrust.size else np.zeros((n, 3), np.float32), "thrust"),
+                   physics)
 
 
 def frame_rows(frame_ids: np.ndarray, ids: np.ndarray, missing: int = -1) -> np.ndarray:
@@ -345,32 +376,37 @@ def frame_rows(frame_ids: np.ndarray, ids: np.ndarray, missing: int = -1) -> np.
 
 @dataclass
 class AgentStep:
-    """An agent host's answer to one tick."""
+    """An agent host's answer to one tick: the setpoints of the world's inner loop, and transmissions."""
 
     tick: int
     host: str
     ids: np.ndarray          # (N,) uint32
-    force: np.ndarray        # (N, 3) float32 newtons, world frame
-    flags: np.ndarray        # (N,) uint32, bits of AGENT_FLAGS
+    velocity: np.ndarray     # (N, 3) float32 m/s, world frame: the velocity setpoint
+    flags: np.ndarray        # (N,) uint32, bits of AGENT_FLAGS (MOTORS: the inner loop flies the setpoint)
     battery: np.ndarray      # (N,) float32
     transmissions: Transmissions = field(default_factory=Transmissions.empty)
     """What the host's UAVs and sites transmit this tick (UavMessage records are accepted and made columns)."""
     sites: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
     """(S,) uint32 ids of the radio sites (ground stations, satellites) the host runs."""
+    yaw: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
+    """(N,) float32 radians: the heading setpoint, counterclockwise from east (zeros when absent)."""
 
     def __post_init__(self) -> None:
         self.transmissions = _transmissions(self.transmissions)
+        if len(self.yaw) != len(self.ids):
+            self.yaw = np.zeros(len(self.ids), np.float32)
 
     def encode(self) -> bytes:
         return b"".join((
             wire.uint_field(1, self.tick),
             wire.string_field(2, self.host),
             wire.packed_uint(3, self.ids),
-            wire.packed_float(4, self.force),
             wire.packed_uint(5, self.flags),
             wire.packed_float(6, self.battery),
             wire.packed_uint(8, self.sites),
             wire.bytes_field(9, self.transmissions.encode()),
+            wire.packed_float(10, self.velocity),
+            wire.packed_float(11, self.yaw),
         ))
 
     @classmethod
@@ -379,7 +415,7 @@ class AgentStep:
         tick = 0
         host = ""
         ids = flags = np.zeros(0, np.uint64)
-        force = battery = np.zeros(0, np.float32)
+        velocity = battery = yaw = np.zeros(0, np.float32)
         records: list[pb.UavMessage] = []  # field 7, as recordings made before field 9 hold them
         columns = Transmissions.empty()
         sites = np.zeros(0, np.uint64)
@@ -388,7 +424,6 @@ class AgentStep:
                 case 1: tick = wire.as_int(value)
                 case 2: host = wire.as_str(value)
                 case 3: ids = wire.as_uints(value)
-                case 4: force = wire.as_floats(value)
                 case 5: flags = wire.as_uints(value)
                 case 6: battery = wire.as_floats(value)
                 case 7:
@@ -398,12 +433,16 @@ class AgentStep:
                 case 9:
                     if transmissions:
                         columns = Transmissions.decode(wire.as_view(value))
+                case 10: velocity = wire.as_floats(value)
+                case 11: yaw = wire.as_floats(value)
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
-                   _finite(_vectors(force, n, "force") if force.size else np.zeros((n, 3), np.float32), "force"),
+                   _finite(_vectors(velocity, n, "velocity") if velocity.size else np.zeros((n, 3), np.float32),
+                           "velocity"),
                    _column(flags, n, "flags", np.uint32),
                    _finite(_column(battery, n, "battery", np.float32), "battery"),
-                   _with_records(records, columns), sites.astype(np.uint32))
+                   _with_records(records, columns), sites.astype(np.uint32),
+                   _finite(_column(yaw, n, "yaw", np.float32), "yaw"))
 
 
 @dataclass

@@ -42,6 +42,8 @@ class RunOptions:
     out_dir: str
     seed: int | None = None
     until_s: float | None = None
+    control_period_s: float | None = None
+    """Overrides the scenario's control period."""
     realtime: bool = False
     speed: float = 1.0
     run_id: str | None = None
@@ -132,7 +134,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         raise RunError(problem)
     if options.agent_hosts < 1:
         raise RunError(f"a run needs at least one agent host, not {options.agent_hosts}")
-    scenario = load(options.scenario)  # a bad scenario fails here, before any process starts
+    # a bad scenario, or a control period it cannot have, fails here, before any process starts
+    scenario = load(options.scenario).with_control_period(options.control_period_s)
     _check_algorithms(scenario, options)
     _check_mavlink(scenario, options)
     out = Path(options.out_dir)
@@ -149,6 +152,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         pacing += ["--seed", str(options.seed)]
     if options.until_s is not None:
         pacing += ["--until", str(options.until_s)]
+    if options.control_period_s is not None:
+        pacing += ["--control-period", repr(options.control_period_s)]
     if options.realtime:
         pacing += ["--speed", str(options.speed)]
     pacing += ["--timeout", str(options.answer_timeout_s)]

@@ -65,6 +65,8 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
         "collided": len(collided),
         "active_at_end": active,
         "sim_time_s": sim_time_s,
+        "control_period_s": frame.step_ns / 1e9 if frame else None,
+        "physics_step_s": (frame.physics_step_ns or frame.step_ns) / 1e9 if frame else None,
         "wall_time_s": round(wall_time_s, 3),
         "ticking_wall_s": round(ticking_wall_s, 3),
         "realtime_factor": round(ticked_s / ticking_wall_s, 3) if ticking_wall_s > 0 else None,

@@ -6,10 +6,12 @@ measure those candidates, until some UAV has moved more than half the skin since
 query. No pair can close the skin in between, so the pairs of every tick are exactly
 those a fresh query would find.
 
-The world needs two radii a tick: contact (collisions, before the frame goes out) and
-sensing (after, while the agents work on the frame). The candidates that were within
-contact plus skin at the query are kept apart, so the contacts of a tick measure only
-those few pairs and the sensing pairs can wait.
+The world needs two radii a control period: contact (collisions along the period's path,
+before the frame goes out) and sensing (at the frame, after it is out, while the agents
+work on it). The candidates that were within contact plus skin at the query are kept
+apart, so the contacts of a period measure only those few pairs and the sensing pairs
+can wait. The list holds for a whole period when no UAV strays more than half the skin
+from where it was at the query at any step of the period's path.
 """
 
 from __future__ import annotations
@@ -72,15 +74,33 @@ class NeighbourList:
         self._refresh(position)
         return _measured(position, rows, self._a, self._b, self.radius_m)
 
-    def contacts(self, position: np.ndarray, rows: np.ndarray) -> Neighbours:
-        """The pairs of `rows` closer than `contact_m` at `position` (the same as `pairs` cut to contact_m)."""
-        if rows.size < 2 or self.contact_m <= 0:
-            return Neighbours(_NO_PAIRS, _NO_PAIRS, np.zeros(0), self.contact_m)
-        self._refresh(position)
-        return _measured(position, rows, self._contact_a, self._contact_b, self.contact_m)
+    def contact_candidates(self, path: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b): every pair of `rows` that can come within `contact_m` anywhere along `path`.
 
-    def _refresh(self, position: np.ndarray) -> None:
-        if not self._stale(position):
+        path: (M + 1, N, 3) metres, the positions at the start of a period and after each of its steps.
+        """
+        if rows.size < 2 or self.contact_m <= 0:
+            return _NO_PAIRS, _NO_PAIRS
+        if self._strays(path):
+            self._refresh(path[0], force=True)
+            if self._strays(path):  # faster than the skin allows: an exact query over the period's travel
+                moved = np.sqrt(np.einsum("mni,mni->mn", path - path[0], path - path[0])).max()
+                a, b = _pairs(path[0], rows, self.contact_m + 2.0 * float(moved))
+                return a, b
+        member = np.zeros(path.shape[1], bool)
+        member[rows] = True
+        both = member[self._contact_a] & member[self._contact_b]
+        return self._contact_a[both], self._contact_b[both]
+
+    def _strays(self, path: np.ndarray) -> bool:
+        """Whether some UAV is more than half the skin from where the list was built, at some point of `path`."""
+        if self._at is None or self._at.shape != path.shape[1:]:
+            return True
+        moved = path - self._at[None]
+        return bool(np.einsum("mni,mni->mn", moved, moved).max() > (0.5 * self.skin_m) ** 2)
+
+    def _refresh(self, position: np.ndarray, force: bool = False) -> None:
+        if not force and not self._stale(position):
             return
         self._at = position.copy()
         self._a, self._b = _pairs(position, np.arange(len(position)), self.radius_m + self.skin_m)

@@ -96,6 +96,12 @@ class Scene:
                                                      self.objects[index].orientation, physicsClientId=self._client)
             self._refresh_box(index)
 
+    def __enter__(self) -> Scene:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
         if self._client >= 0:
             pybullet.disconnect(physicsClientId=self._client)

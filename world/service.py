@@ -1,7 +1,9 @@
-"""The world service: sim time, the scene, UAV dynamics, collisions; the lockstep barrier.
+"""The world service: sim time, the scene, the vehicles and their inner loop, collisions; the lockstep barrier.
 
 ``main(config, zenoh_options)`` runs one scenario to its end and returns the exit code.
-See docs/protocol.md for the tick protocol.
+One tick is one control period: the answers to frame k are taken, the vehicles fly the
+period's physics steps on them (world.flight), collisions are tested along every step
+(world.collisions), and frame k+1 goes out. See docs/protocol.md for the tick protocol.
 """
 
 from __future__ import annotations
@@ -23,13 +25,14 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.participant import WORLD, declare_alive
-from utsim.messages import (COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
+from utsim.messages import (AIRBORNE, COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
-from world import collisions, dynamics
+from world import collisions
 from world.events import status_events
 from world.fleet import Fleet
+from world.flight import Flight
 from world.moving import Movers
 from world.neighbours import NeighbourList
 from world.weather import Wind
@@ -43,7 +46,10 @@ DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
 """Plain ints: a protobuf enum's attributes are looked up through Python code, and sensing emits hundreds a tick."""
 
 NEIGHBOUR_SKIN_S = 0.2
-"""The neighbour list's skin, in seconds of flight at the fastest UAV type's top speed."""
+"""The neighbour list's least skin, in seconds of flight at the fastest UAV type's top speed."""
+NEIGHBOUR_SKIN_PERIODS = 4
+"""The skin is at least this many control periods of flight at top speed: the list then holds over a
+whole period's path and lasts a few periods before it is built again."""
 
 LEAVE_WAIT_S = 2.0
 """After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
@@ -59,6 +65,8 @@ class WorldConfig:
     seed: int | None = None
     """Overrides the scenario's seed."""
     until_s: float | None = None
+    control_period_s: float | None = None
+    """Overrides the scenario's control period (a whole number of physics steps)."""
     realtime: bool = False
     speed: float = 1.0
     """Real-time pacing factor: sim seconds per wall second."""
@@ -91,11 +99,15 @@ class World:
     """Commands refused because the sender does not fly that UAV."""
     recorder_final: dict[str, bool] = field(default_factory=dict)
     step_ns: int = 0
+    """The control period: sim time between two frames (one tick), ns."""
+    physics_step_ns: int = 0
     seed: int = 0
     timer: StageTimer = field(default_factory=StageTimer)
 
     def __post_init__(self) -> None:
-        self.step_ns = s_to_ns(self.scenario.step_s)
+        self.physics_step_ns = s_to_ns(self.scenario.step_s)
+        self.substeps = self.scenario.substeps
+        self.step_ns = self.substeps * self.physics_step_ns
         self.seed = self.config.seed if self.config.seed is not None else self.scenario.seed
         self._state = publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
         self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
@@ -107,17 +119,18 @@ class World:
         """Wall time (monotonic) each participant last answered, or joined."""
         self._lost_unshown = False
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
-        self.wind = Wind(self.scenario.weather, self.seed, ns_to_s(self.step_ns))
+        self.wind = Wind(self.scenario.weather, self.seed, self.scenario.step_s)
+        self.flight = Flight(self.fleet, self.scenario.step_s, self.wind)
         self.movers = Movers(self.scenario.objects)
         self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
                                self.scene)
         f = self.fleet
         contact = 2.0 * float(f.radius_m.max()) if f.size else 0.0
         top_speed = max((u.type.max_speed_mps for u in self.scenario.uavs), default=0.0)
-        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(NEIGHBOUR_SKIN_S * top_speed, 1.0),
-                                        contact)
-        """Pairs for collisions (contacts, before the frame) and sensing (after it); the skin is what the
-        fastest type flies in NEIGHBOUR_SKIN_S."""
+        skin_s = max(NEIGHBOUR_SKIN_S, NEIGHBOUR_SKIN_PERIODS * self.scenario.control_period_s)
+        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(skin_s * top_speed, 1.0), contact)
+        """Pairs for collisions (contacts along the period, before the frame) and sensing (after it); the
+        skin is what the fastest type flies in `skin_s`."""
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -127,6 +140,7 @@ class World:
             member = self.registry.admit(request.role, request.name, request.share_index, request.share_count)
             reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
                               scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
+                              physics_step_ns=self.physics_step_ns,
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
                               scenario_dir=str(Path(self.scenario.path).resolve().parent))
@@ -172,11 +186,13 @@ class World:
 
     # --- the tick loop -------------------------------------------------------------------
 
-    def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "") -> None:
+    def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "", at_ns: int = 0) -> None:
+        """An event for the next batch; `at_ns`: when it happened, if before the batch's time."""
         if uav_row is None:
             self._pending.append(Event(kind=kind, other=other, detail=detail))
         else:
             self.emit_rows([kind], [uav_row], [other], [detail])
+            self._pending[-1].sim_time_ns = at_ns
 
     def emit_rows(self, kinds: list[int], rows: list[int], others: list[str], details: list[str]) -> None:
         """One event per row, about that UAV where it is now (the fleet's columns read once for all)."""
@@ -203,7 +219,8 @@ class World:
         f = self.fleet
         frame = StateFrame(tick=tick, sim_time_ns=sim_ns, step_ns=self.step_ns, lockstep=not self.config.realtime,
                            answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
-                           status=f.status, battery=f.battery)
+                           status=f.status, battery=f.battery, yaw=f.yaw_rad, thrust=f.thrust_mean_n,
+                           physics_step_ns=self.physics_step_ns)
         self._state.put(frame.encode(), attachment=attachment)
         self._lost_unshown = False
 
@@ -279,7 +296,8 @@ class World:
             if not mine.all():
                 self.foreign_commands += int((~mine).sum())
                 log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
-            self.fleet.apply_commands(rows[mine], step.force[mine], step.flags[mine], step.battery[mine])
+            self.fleet.apply_commands(rows[mine], step.velocity[mine], step.yaw[mine], step.flags[mine],
+                                      step.battery[mine])
 
     def _owned_mask(self, who: str, rows: np.ndarray) -> np.ndarray:
         """(K,) bool: which of `rows` the participant `who` flies (the last answer's, while its rows stay the same)."""
@@ -300,29 +318,42 @@ class World:
             self.emit(kind, row)
 
     def physics(self, next_tick: int) -> None:
-        """One physics step to `next_tick`: moving objects, UAV dynamics in the wind, collisions.
+        """One control period to `next_tick`: the vehicles fly its physics steps, collisions along all of them.
 
         What each UAV senses at the new positions is left to `publish_tick`: it changes
         nothing in the frame, so it runs once the frame is out, while the agents work on it.
         """
         f = self.fleet
-        if len(self.movers):
-            self.scene.move_to(self.movers.indexes, self.movers.positions(ns_to_s(self.sim_time_ns(next_tick))))
-        moving = f.flying.copy()
-        start = f.position.copy()
+        start_ns = self.sim_time_ns(next_tick - 1)
         before = f.status.copy()
         with self.timer.stage("physics"):
-            impact = dynamics.step(f, ns_to_s(self.step_ns), self.wind.step())
+            path = self.flight.fly(self.substeps)
         with self.timer.stage("neighbours"):
-            contacts = self.neighbours.contacts(f.position, np.flatnonzero(moving))
+            pairs = self.neighbours.contact_candidates(path.position, np.flatnonzero(path.moving))
         with self.timer.stage("collisions"):
-            hits = collisions.detect(self.scene, f.names, f.radius_m, start, f.position, moving, impact, contacts)
+            placed = [False]
+
+            def place(step: int) -> None:  # moving objects where they are at the end of `step`
+                when_s = ns_to_s(start_ns + (step + 1) * self.physics_step_ns)
+                self.scene.move_to(self.movers.indexes, self.movers.positions(when_s))
+                placed[0] = step == self.substeps - 1
+
+            hits = collisions.detect(self.scene, f.names, f.radius_m, path, pairs, place if len(self.movers) else None)
+            if len(self.movers) and not placed[0]:
+                place(self.substeps - 1)
         for hit in hits:
-            if not f.status[hit.row] & COLLIDED:
-                f.status[hit.row] |= COLLIDED
-                f.velocity[hit.row] = 0.0
-                f.force[hit.row] = 0.0
-                self.emit(EventKind.EVENT_COLLIDED, hit.row, other=hit.other)
+            row = hit.row
+            if f.status[row] & COLLIDED:
+                continue
+            f.status[row] |= COLLIDED
+            f.position[row] = path.position[hit.step + 1, row]  # it stops where the step that hit ended
+            f.stop(np.array([row]))
+            if f.position[row, 2] > 0.0:
+                f.status[row] |= AIRBORNE
+            else:
+                f.status[row] &= ~np.uint32(AIRBORNE)
+            self.emit(EventKind.EVENT_COLLIDED, row, other=hit.other,
+                      at_ns=start_ns + (hit.step + 1) * self.physics_step_ns)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
 
@@ -406,7 +437,7 @@ def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
 
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     """Run the world for one scenario; returns 0 when the run reached its end."""
-    scenario = load(config.scenario_path)
+    scenario = load(config.scenario_path).with_control_period(config.control_period_s)
     xml = dumps(scenario)  # self-contained: catalogue types inline, so other machines need no files
     keys = Keys(config.run_id)
     fleet = Fleet.from_scenario(scenario)

@@ -61,7 +61,12 @@ class Telemetry:
         lat, lon, alt = geo.enu_to_geodetic(self.pilots.handler.origin, point)
         return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt)
 
+    def _yaw_cdeg(self) -> int:
+        """The vehicle's heading, centidegrees clockwise from north (0..35999)."""
+        return int(round(math.degrees(math.pi / 2 - float(self.pilots.nav.yaw[self.row])) % 360.0 * 100)) % 36000
+
     def _heading_cdeg(self) -> int:
+        """The course over the ground, centidegrees clockwise from north (0 when hovering)."""
         v = self.pilots.nav.velocity[self.row]
         if math.hypot(v[0], v[1]) < 0.2:
             return 0
@@ -106,13 +111,14 @@ class Telemetry:
         rel = nav.position[row, 2] - nav.home[row, 2]
         return mav.MAVLink_global_position_int_message(
             self._ms, lat, lon, int(round(alt * 1000)), int(round(rel * 1000)),
-            *(int(np.clip(round(c * 100), -32767, 32767)) for c in ned), self._heading_cdeg())
+            *(int(np.clip(round(c * 100), -32767, 32767)) for c in ned), self._yaw_cdeg())
 
     def attitude(self) -> mav.MAVLink_message:
-        """Yaw along the ground track; roll and pitch tilt the body z axis onto the commanded thrust."""
-        heading = math.radians(self._heading_cdeg() / 100.0)
-        yaw = heading - 2 * math.pi if heading > math.pi else heading
-        east, north, up = (float(c) for c in self.pilots.last_force[self.row])
+        """The vehicle's heading as yaw (NED: clockwise from north); roll and pitch tilt the body z axis onto
+        the mean thrust of the last period."""
+        heading = math.pi / 2 - float(self.pilots.nav.yaw[self.row])
+        yaw = math.remainder(heading, 2 * math.pi)
+        east, north, up = (float(c) for c in self.pilots.nav.thrust[self.row])
         roll = pitch = 0.0
         if up > 1e-6:
             forward = north * math.cos(heading) + east * math.sin(heading)

@@ -29,6 +29,7 @@ KEYS: dict[str, str] = {
     "maxspeed": "max_speed_mps",
     "maxelevation": "max_elevation_m",
     "maxthrustperweight": "max_thrust_per_weight",
+    "maxyawrate": "max_yaw_rate_dps",
     "drag": "drag_n_per_mps",
     "battery": "battery_wh",
     "batterycapacity": "battery_wh",
@@ -47,7 +48,7 @@ KEYS: dict[str, str] = {
 }
 SPELLING = {"mass_kg": "mass", "sensing_range_m": "sensingRange", "tx_range_m": "txRange",
             "max_speed_mps": "maxSpeed", "max_elevation_m": "maxElevation",
-            "max_thrust_per_weight": "maxThrustPerWeight", "drag_n_per_mps": "drag", "battery_wh": "battery",
+            "max_thrust_per_weight": "maxThrustPerWeight", "max_yaw_rate_dps": "maxYawRate", "drag_n_per_mps": "drag", "battery_wh": "battery",
             "hover_power_w": "hoverPower", "fuel_kg": "fuel", "fuel_burn_kg_per_s": "fuelBurn",
             "priority": "priority", "radius_m": "radius", "height_m": "height",
             "processing_radius_m": "processingRadius", "processing_radius_per_mps": "processingRadiusPerSpeed",

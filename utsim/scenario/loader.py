@@ -25,8 +25,9 @@ from utsim.scenario import catalogue, radio
 from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
                                     Wait, parse_action)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
-from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station,
-                                  Uav, UavType, Vec, Weather)
+from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, MessageRules, PassiveObject, Radio, RadioSite,
+                                  Scenario, Station, Uav, UavType, Vec, Weather, control_period_problem,
+                                  default_control_period_s)
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")
@@ -137,7 +138,7 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
     env = found[0] if found else None
     if env is not None:
         for name in ("origin", "area", "weather", "medium", "messages", "uavTypes", "periodicMessagePeriod",
-                     "physicsStep", "seed", "avoidance", "planner"):
+                     "physicsStep", "controlPeriod", "seed", "avoidance", "planner"):
             repeated = children(env, name)
             if len(repeated) > 1:
                 raise reader.error(repeated[1], f"<{name}> given twice in <environment>")
@@ -192,12 +193,19 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
     medium = reader.child(env, "medium")
     if medium is not None:
         d = Radio()
+        decode_rate = reader.optional_number(medium, "decodeRate", d.decode_rate_per_s)
+        slots = reader.child(medium, "slotCapacity")
+        if slots is not None:
+            if reader.child(medium, "decodeRate") is not None:
+                raise reader.error(slots, "give <decodeRate> (messages per second) or <slotCapacity> (messages "
+                                          "per physics step), not both")
+            decode_rate = reader.number(slots, "<slotCapacity>") / float(out.get("step_s", Scenario.step_s))
         out["radio"] = Radio(
             fading=reader.text(medium, "fading", d.fading),
             path_loss_exponent=reader.optional_number(medium, "pathLossExponent", d.path_loss_exponent),
             shadowing_db=reader.optional_number(medium, "shadowing", d.shadowing_db),
             rain_db_per_km_per_mm_h=reader.optional_number(medium, "rainAttenuation", d.rain_db_per_km_per_mm_h),
-            slot_capacity=int(reader.optional_number(medium, "slotCapacity", d.slot_capacity)),
+            decode_rate_per_s=decode_rate,
             latency_s=reader.optional_number(medium, "latency", d.latency_s),
             latency_per_km_s=reader.optional_number(medium, "latencyPerKm", d.latency_per_km_s))
     return out
@@ -250,11 +258,29 @@ def _check(reader: Reader, scene: _Scene, area: Area | None) -> None:
             raise ScenarioError(obj.source.path, obj.source.line, f"{obj.name}: a moving object needs 2 waypoints")
 
 
+def _control_period(reader: Reader, env: etree._Element | None, settings: dict[str, object]) -> None:
+    """<controlPeriod>: a whole number of physics steps, no longer than the shortest message period."""
+    step_s = float(settings.get("step_s", Scenario.step_s))  # type: ignore[arg-type]
+    node = reader.child(env, "controlPeriod") if env is not None else None
+    if node is None:
+        settings["control_period_s"] = default_control_period_s(step_s)
+        return
+    period_s = reader.number(node, "<controlPeriod>")
+    rules = settings.get("messages", MessageRules())
+    shortest = min(float(settings.get("periodic_period_s", Scenario.periodic_period_s)),  # type: ignore[arg-type]
+                   rules.status_check_s)  # type: ignore[union-attr]
+    problem = control_period_problem(period_s, step_s, shortest)
+    if problem:
+        raise reader.error(node, f"<controlPeriod>: {problem}")
+    settings["control_period_s"] = round(period_s / step_s) * step_s
+
+
 def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenario:
     reader = Reader(path)
     env = _environment(reader, root)
     types = _catalogue(reader, env, base_dir)
     settings = _settings(reader, env)
+    _control_period(reader, env, settings)
     settings.update(_algorithms(reader, env))
     area = settings.get("area")
     scene = _Scene(reader, types, area)  # type: ignore[arg-type]

@@ -53,6 +53,8 @@ class UavType:
     max_speed_mps: float = 15.0
     max_elevation_m: float = 120.0
     max_thrust_per_weight: float = 2.5
+    max_yaw_rate_dps: float = 90.0
+    """How fast the vehicle turns its heading, degrees per second (the world's inner loop limits it)."""
     drag_n_per_mps: float = 0.3
     """Linear drag coefficient: drag force = -drag * velocity."""
     battery_wh: float = 100.0
@@ -104,8 +106,11 @@ class Uav:
 
     @property
     def yaw_rad(self) -> float:
-        """Heading about the world's up axis (counter-clockwise from east)."""
-        return -math.radians(self.rotation_deg[1])
+        """Heading about the world's up axis, counter-clockwise from east.
+
+        Unity's yaw (rotation about y) turns its forward axis, +z (north), clockwise toward +x (east).
+        """
+        return math.pi / 2 - math.radians(self.rotation_deg[1])
 
 
 @dataclass(frozen=True)
@@ -243,10 +248,18 @@ class Radio:
     path_loss_exponent: float = 2.7
     shadowing_db: float = 4.0
     rain_db_per_km_per_mm_h: float = 0.5
-    slot_capacity: int = 0
-    """Messages a receiver decodes per tick (0: no limit)."""
+    decode_rate_per_s: float = 0.0
+    """Messages a receiver decodes per second of sim time (0: no limit); each control tick is a slot of
+    round(rate * period) messages, at least one. A file's slotCapacity (messages per physics step, its
+    meaning when every physics step was a slot) is read as slotCapacity / physicsStep per second."""
     latency_s: float = 0.0
     latency_per_km_s: float = 0.0
+
+    def slot_capacity(self, period_s: float) -> int:
+        """Messages a receiver decodes in one control period of `period_s` (0: no limit)."""
+        if self.decode_rate_per_s <= 0:
+            return 0
+        return max(1, int(round(self.decode_rate_per_s * period_s)))
 
 
 @dataclass(frozen=True)
@@ -281,6 +294,30 @@ class AlgorithmRef:
         return self.name or f"{self.file}:{self.class_name}"
 
 
+DEFAULT_CONTROL_PERIOD_S = 0.1
+
+
+def default_control_period_s(step_s: float) -> float:
+    """The default control period for a physics step: the most whole steps within 0.1 s (at least one)."""
+    return max(1, int(DEFAULT_CONTROL_PERIOD_S / step_s + 1e-9)) * step_s
+
+
+def control_period_problem(period_s: float, step_s: float, shortest_period_s: float) -> str | None:
+    """Why `period_s` cannot be the control period of a run whose physics step is `step_s` (None: it can).
+
+    `shortest_period_s`: the scenario's shortest message period (periodic broadcasts, status checks).
+    """
+    if not period_s > 0:
+        return f"the control period must be positive, got {period_s:g} s"
+    steps = period_s / step_s
+    if abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
+        return f"the control period {period_s:g} s is not a whole number of physics steps of {step_s:g} s"
+    if period_s > shortest_period_s + 1e-9:
+        return (f"the control period {period_s:g} s is longer than the scenario's shortest message period, "
+                f"{shortest_period_s:g} s")
+    return None
+
+
 @dataclass(frozen=True)
 class Scenario:
     path: str = field(compare=False)
@@ -289,6 +326,10 @@ class Scenario:
     objects: tuple[PassiveObject, ...]
     periodic_period_s: float = 5.0
     step_s: float = 0.02
+    """The physics step: the world integrates the vehicles, the wind and the moving objects this often."""
+    control_period_s: float = 0.1
+    """The exchange: one state frame, one AgentStep per host, one medium delivery per period (a whole
+    number of physics steps; see `default_control_period_s`)."""
     seed: int = 0
     origin: GeoOrigin = field(default_factory=GeoOrigin)
     stations: tuple[Station, ...] = ()
@@ -306,6 +347,26 @@ class Scenario:
     """The sense-and-avoid algorithm of the agents (None: none)."""
     planner: AlgorithmRef | None = None
     """The path planner of moves that would cross an obstacle (None: fly straight)."""
+
+    def with_control_period(self, period_s: float | None, what: str = "--control-period") -> Scenario:
+        """This scenario with its control period set to `period_s` (None: as it is); ScenarioError if it cannot be."""
+        if period_s is None:
+            return self
+        problem = control_period_problem(period_s, self.step_s, self.shortest_message_period_s)
+        if problem:
+            from utsim.errors import ScenarioError
+            raise ScenarioError(self.path, None, f"{what} {period_s:g}: {problem}")
+        return replace(self, control_period_s=round(period_s / self.step_s) * self.step_s)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return max(1, int(round(self.control_period_s / self.step_s)))
+
+    @property
+    def shortest_message_period_s(self) -> float:
+        """The shortest period at which UAVs send or check what to send (periodic broadcasts, status checks)."""
+        return min(self.periodic_period_s, self.messages.status_check_s)
 
     def station(self, name: str) -> Station | None:
         return next((s for s in self.stations if s.name == name), None)

@@ -73,7 +73,7 @@ def _environment(root: etree._Element, s: Scenario) -> None:
         r = s.radio
         for tag, value in (("fading", r.fading), ("pathLossExponent", r.path_loss_exponent),
                            ("shadowing", r.shadowing_db), ("rainAttenuation", r.rain_db_per_km_per_mm_h),
-                           ("slotCapacity", r.slot_capacity), ("latency", r.latency_s),
+                           ("decodeRate", r.decode_rate_per_s), ("latency", r.latency_s),
                            ("latencyPerKm", r.latency_per_km_s)):
             _sub(radio, tag, value if isinstance(value, str) else _num(value))
     if s.messages != MessageRules():
@@ -98,6 +98,7 @@ def _environment(root: etree._Element, s: Scenario) -> None:
             _uav_type(env, t)
     _sub(env, "periodicMessagePeriod", _num(s.periodic_period_s))
     _sub(env, "physicsStep", _num(s.step_s))
+    _sub(env, "controlPeriod", _num(s.control_period_s))
     _sub(env, "seed", str(s.seed))
     for tag, ref in (("avoidance", s.avoidance), ("planner", s.planner)):
         if ref is not None:

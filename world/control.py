@@ -1,5 +1,8 @@
-"""The velocity controller: desired velocity in, thrust force out, for all UAVs at once.
+"""The vehicle's inner loop: the velocity setpoint in, thrust out, for all UAVs at once, every physics step.
 
+The autopilots in the agents (navigator and commander, as PX4's) send one velocity
+setpoint per UAV per control period; this controller (PX4's velocity controller, the
+part of a vehicle that runs fastest) turns it into thrust at every physics step.
 The world integrates each UAV as a point mass (semi-implicit Euler, step dt)::
 
     a = F / m + (0, 0, -g) - (drag / m) v
@@ -10,8 +13,8 @@ so the controller asks for the acceleration ``kp (v_des - v) + ki ∫(v_des - v)
     F = m (a_cmd + (0, 0, g)) + drag v
 
 then clips the thrust vector to the UAV's max_thrust_n, vertical support first.
-Rows that are not flying (unpowered, idle, collided) get zero force and their PID
-memory is cleared.
+Rows whose motors are off (unpowered, disarmed, idle, collided, lost) get zero force and
+their PID memory is cleared.
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.fleet import GRAVITY_MPS2, Fleet
+from utsim.scenario.model import GRAVITY_MPS2
+from world.fleet import Fleet
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ class VelocityController:
         self.integral = np.zeros((n, 3))
         """(N, 3) accumulated velocity error, m/s · s."""
         self.last_velocity = np.zeros((n, 3))
-        """(N, 3) velocity seen at the previous tick, m/s (for the derivative term)."""
+        """(N, 3) velocity at the previous physics step, m/s (for the derivative term)."""
         self.warm = np.zeros(n, dtype=bool)
         """(N,) whether last_velocity holds a real sample."""
 
@@ -80,6 +84,7 @@ class VelocityController:
         """(N, 3) float64 thrust, newtons, world frame; zero where `active` (N,) is False.
 
         desired_mps, velocity_mps: (N, 3) m/s; dt_s: the physics step, seconds.
+        Rows are those of the world's fleet (its mass, drag and thrust limit).
         """
         g = self.gains
         fleet = self.fleet

@@ -1,0 +1,94 @@
+"""The same scenario exchanged every physics step (0.02 s) and every control period (0.1 s) flies the same.
+
+Each scenario runs twice through `utsim run`, with `--control-period 0.02` and with the default 0.1 s;
+from the two recordings: the same UAVs finish their plans and the same collide, every UAV runs the same
+commands, each arrival (the time from one command to the next, and to the plan's end) comes within 0.2 s
+of the other run's, and every UAV ends within 0.5 m of where it ended in the other run.
+
+Arrivals are compared leg by leg: the autopilots see their UAVs once per control period, so each leg
+ends up to one period later than it would have been seen at the physics step (on average half of it),
+and a plan of many legs (the city's couriers land and take off again) adds those up.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, rid, utsim
+from utsim.messages import EventKind
+from utsim.recording import decoded
+from utsim.scenario import dumps
+from utsim.scenario.generate import random_scenario
+
+PERIODS = ("0.02", "0.1")
+
+
+Outcome = tuple[dict[int, list[tuple[str, float]]], set[int], dict[int, np.ndarray], int]
+
+
+def outcome(mcap: Path) -> Outcome:
+    """(each UAV's commands and plan end, with their times; collided UAVs; final positions; the frames' step ns)."""
+    legs: dict[int, list[tuple[str, float]]] = defaultdict(list)
+    collided: set[int] = set()
+    for t, batch in decoded(mcap, "EventBatch"):
+        for event in batch.events:
+            if event.kind == EventKind.EVENT_COMMAND and event.uav:
+                legs[event.uav].append((event.detail, t / 1e9))
+            elif event.kind == EventKind.EVENT_PLAN_DONE:
+                legs[event.uav].append(("plan done", t / 1e9))
+            elif event.kind == EventKind.EVENT_COLLIDED:
+                collided.add(event.uav)
+    last = None
+    for _, last in decoded(mcap, "StateFrame"):
+        pass
+    assert last is not None
+    return dict(legs), collided, {int(i): p.astype(float) for i, p in zip(last.ids, last.position)}, last.step_ns
+
+
+def fly_both(scenario: Path, out: Path, *extra: str) -> list[Outcome]:
+    results = []
+    for period in PERIODS:
+        folder = out / period
+        result = utsim(["run", str(scenario), "--out", str(folder), "--control-period", period,
+                        "--run-id", rid(f"period-{period}"), *extra])
+        assert result.returncode == 0, result.stderr
+        results.append(outcome(folder / "run.mcap"))
+    return results
+
+
+def same_flight(fine: Outcome, coarse: Outcome) -> None:
+    (legs_f, hit_f, end_f, step_f), (legs_c, hit_c, end_c, step_c) = fine, coarse
+    assert (step_f, step_c) == (20_000_000, 100_000_000)
+    assert hit_f == hit_c
+    assert {u: [what for what, _ in legs] for u, legs in legs_f.items()} == \
+        {u: [what for what, _ in legs] for u, legs in legs_c.items()}
+    late = {}
+    for uav, legs in legs_f.items():
+        took_f, took_c = np.diff([t for _, t in legs]), np.diff([t for _, t in legs_c[uav]])
+        for (what, _), a, b in zip(legs[1:], took_f, took_c):
+            if abs(a - b) > 0.2:
+                late[(uav, what)] = (round(float(a), 3), round(float(b), 3))
+    assert not late, f"arrivals more than 0.2 s apart (seconds from the command before): {late}"
+    off = {u: round(float(np.linalg.norm(end_c[u] - end_f[u])), 3) for u in end_f
+           if np.linalg.norm(end_c[u] - end_f[u]) > 0.5}
+    assert not off, f"final positions more than 0.5 m apart: {off}"
+
+
+@pytest.mark.parametrize("name", ["paper/basic.xml", "messages/stations.xml", "city/city.xml"])
+def test_a_shipped_scenario_flies_the_same_at_both_periods(name: str, tmp_path: Path) -> None:
+    fine, coarse = fly_both(ROOT / "scenarios" / name, tmp_path)
+    assert any(what == "plan done" for legs in fine[0].values() for what, _ in legs), "some plan finishes"
+    same_flight(fine, coarse)
+
+
+def test_a_generated_100_uav_fleet_flies_the_same_at_both_periods(tmp_path: Path) -> None:
+    path = tmp_path / "random-100.xml"
+    path.write_bytes(dumps(random_scenario(100, 500.0, 50.0, 3)))
+    fine, coarse = fly_both(path, tmp_path, "--until", "120")
+    done = [legs[-1][1] for legs in fine[0].values() if legs[-1][0] == "plan done"]
+    assert len(done) > 20 and len(set(done)) > 10  # many plans end within the two minutes, at many times
+    same_flight(fine, coarse)
