@@ -10,7 +10,7 @@ what each service received in a recorded run (`utsim bench --out DIR` keeps one)
 that service's own code, one process, no network (the services' zenoh sessions have no
 endpoints: what they publish goes nowhere), and times it per tick:
 
-* world: the tick's AgentStep applied, one physics step (dynamics, neighbours,
+* world: the tick's AgentStep applied, one control period (the vehicles' physics steps, neighbours,
   collisions, sensing, events), the StateFrame encoded;
 * agents: the StateFrame decoded, then the host's own `AgentHost.step` with the
   deliveries of the tick before (the deliveries taken in, one autopilot step), the

@@ -50,8 +50,7 @@ class PointMassWorld:
     def __init__(self, uavs: Sequence[Uav], mass_factor: float = 1.0, substeps: int = 1) -> None:
         self.fleet = WorldFleet.of(uavs)
         self.flight = Flight(self.fleet, DT_S)
-        self.fleet.mass_kg = self.fleet.mass_kg * mass_factor  # the controller keeps the modelled masses
-        self.flight.controller.fleet = WorldFleet.of(uavs)
+        self.fleet.mass_kg = self.fleet.mass_kg * mass_factor  # the inner loop keeps the modelled masses
         self.substeps = substeps
         self.collided = np.zeros(len(uavs), dtype=bool)
         self.tick = 0
@@ -135,7 +134,7 @@ def test_a_130_m_move_arrives_without_overshoot_and_stays(speed_mps: float, mass
 def test_a_derivative_term_does_not_spoil_convergence() -> None:
     craft = uav(1, (0, 0, 30), ["move x40 y30 z0"])
     world = PointMassWorld([craft])
-    world.flight.controller.gains = ControlGains(kd=0.3)
+    world.flight.gains = ControlGains(kd=0.3)
     log = fly(autopilots([craft]), world, 15)
     assert max(obs.position[0, 0] for obs, _ in log) < 41.0
     assert np.linalg.norm(world.position[0] - (40, 0, 30)) < 0.3
@@ -196,7 +195,8 @@ def test_a_collided_uav_stops_its_motors_and_counts_as_done() -> None:
 
 def test_thrust_is_clipped_keeping_vertical_support_first() -> None:
     force = np.array([[30.0, 40.0, 10.0], [0.0, 0.0, 80.0], [3.0, 4.0, 5.0], [1.0, 0.0, -5.0]])
-    clipped, hit = clip_thrust(force, np.full(4, 20.0))
+    cut = [clip_thrust(*f, 20.0) for f in force.tolist()]
+    clipped, hit = np.array([c[:3] for c in cut]), np.array([c[3] for c in cut])
     assert np.allclose(clipped[0], (6.0 * np.sqrt(3), 8.0 * np.sqrt(3), 10.0))
     assert np.allclose(clipped[1], (0.0, 0.0, 20.0))
     assert np.allclose(clipped[2], force[2])

@@ -1,7 +1,7 @@
 """The world's vectorized vehicles fly as a plain per-UAV implementation of the same equations does.
 
 The world's inner loop (the velocity controller and its thrust limit, world.control), its
-dynamics and its heading turn work on whole fleets with numpy, several physics steps per
+point mass and its heading turn work on whole fleets, compiled, several physics steps per
 control period (world.flight). Here they fly a small mixed fleet through changing velocity
 and heading setpoints (climbs, turns, descents onto the ground), and a reference written one
 UAV at a time in plain Python floats, straight from the documented equations, flies the
@@ -32,7 +32,7 @@ TYPES = (UavType(), UavType(name="heavy", mass_kg=4.0, drag_n_per_mps=0.8, max_t
 
 
 class ReferenceUav:
-    """One UAV: the velocity PID of world/control.py and the point mass of world/dynamics.py, in floats."""
+    """One UAV: the velocity PID of world/control.py and the point mass of world/flight.py, in floats."""
 
     def __init__(self, kind: UavType, position: tuple[float, float, float], gains: ControlGains) -> None:
         self.m, self.c, self.max_thrust = kind.mass_kg, kind.drag_n_per_mps, kind.max_thrust_n

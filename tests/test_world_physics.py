@@ -1,4 +1,4 @@
-"""World dynamics and collisions, without zenoh."""
+"""The world's vehicles (the inner loop and the point mass), collisions and sensing, without zenoh."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ import pytest
 from utsim.messages import AIRBORNE, MOTORS, POWERED
 from utsim.scenario import PassiveObject, Source
 from utsim.scenario.model import GRAVITY_MPS2, Weather
-from world import collisions, dynamics
+from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight, Path
 from world.moving import Movers
@@ -33,49 +33,54 @@ def fleet(positions: list[tuple[float, float, float]], mass: float = 2.0, drag: 
                  battery=np.ones(n, np.float32))
 
 
-def test_thrust_equal_to_weight_hovers() -> None:
+def command(f: Fleet, velocity: tuple[float, float, float], flags: int = POWERED | MOTORS) -> None:
+    """The agents' answer for every UAV of `f`: this velocity setpoint, these status bits."""
+    f.apply_commands(np.arange(f.size), np.tile(velocity, (f.size, 1)), np.zeros(f.size),
+                     np.full(f.size, flags, np.uint32), np.ones(f.size, np.float32))
+
+
+def test_a_zero_velocity_setpoint_hovers_on_thrust_equal_to_weight() -> None:
     f = fleet([(0, 0, 10)])
-    f.force[0] = (0, 0, 2.0 * GRAVITY_MPS2)
-    for _ in range(500):
-        dynamics.step(f, DT)
+    command(f, (0.0, 0.0, 0.0))
+    Flight(f, DT).fly(500)
     np.testing.assert_allclose(f.position[0], (0, 0, 10), atol=1e-9)
+    np.testing.assert_allclose(f.thrust_mean_n[0], (0, 0, 2.0 * GRAVITY_MPS2), atol=1e-9)
 
 
 def test_free_fall_matches_semi_implicit_euler_and_lands_hard() -> None:
     f = fleet([(0, 0, 20)], drag=0.0)
-    impacts = []
-    for k in range(1, 200):
-        impacts.append(dynamics.step(f, DT)[0])
-        if k == 50:
-            # v_k = -g dt k, z_k = z0 - g dt^2 k(k+1)/2
-            assert f.position[0, 2] == pytest.approx(20 - GRAVITY_MPS2 * DT**2 * 50 * 51 / 2)
+    command(f, (0.0, 0.0, 0.0), POWERED)  # motors off
+    flight = Flight(f, DT)
+    flight.fly(50)
+    # v_k = -g dt k, z_k = z0 - g dt^2 k(k+1)/2
+    assert f.position[0, 2] == pytest.approx(20 - GRAVITY_MPS2 * DT**2 * 50 * 51 / 2)
+    path = flight.fly(150)
     assert f.position[0, 2] == 0.0 and not f.status[0] & AIRBORNE
-    assert max(impacts) > collisions.CRASH_SPEED_MPS
+    assert path.impact_mps.max() > collisions.CRASH_SPEED_MPS
 
 
-def test_drag_gives_terminal_velocity() -> None:
-    f = fleet([(0, 0, 100)], mass=2.0, drag=0.5)
-    f.force[0] = (1.0, 0, 2.0 * GRAVITY_MPS2)
-    for _ in range(3000):
-        dynamics.step(f, DT)
-    assert f.velocity[0, 0] == pytest.approx(1.0 / 0.5, rel=1e-3)
+def test_drag_gives_a_falling_uav_its_terminal_velocity() -> None:
+    f = fleet([(0, 0, 5000)], mass=2.0, drag=0.5)
+    command(f, (0.0, 0.0, 0.0), POWERED)
+    Flight(f, DT).fly(3000)  # 60 s: 15 time constants of m / c
+    assert f.velocity[0, 2] == pytest.approx(-2.0 * GRAVITY_MPS2 / 0.5, rel=1e-3)
 
 
-def test_unpowered_uav_gets_no_thrust() -> None:
+def test_an_unpowered_uav_gets_no_thrust_whatever_its_setpoint() -> None:
     f = fleet([(0, 0, 10)])
-    f.force[0] = (0, 0, 100.0)
-    f.status[0] &= ~np.uint32(POWERED)
-    dynamics.step(f, DT)
-    assert f.velocity[0, 2] < 0
+    command(f, (0.0, 0.0, 10.0), MOTORS)  # motors on, but no power
+    Flight(f, DT).fly(1)
+    assert f.velocity[0, 2] < 0 and not f.force.any()
 
 
 def test_resting_on_ground_stays_until_thrust_lifts() -> None:
     f = fleet([(0, 0, 0)])
-    f.force[0] = (0, 0, 1.0)
-    dynamics.step(f, DT)
+    command(f, (0.0, 0.0, 0.0))
+    flight = Flight(f, DT)
+    flight.fly(10)
     assert f.position[0, 2] == 0 and not f.status[0] & AIRBORNE
-    f.force[0] = (0, 0, 40.0)
-    dynamics.step(f, DT)
+    command(f, (0.0, 0.0, 1.0))
+    flight.fly(1)
     assert f.position[0, 2] > 0 and f.status[0] & AIRBORNE
 
 
@@ -198,12 +203,11 @@ def test_a_bird_follows_its_loop_and_can_be_hit() -> None:
         scene.close()
 
 
-def test_an_unpowered_hovering_uav_drifts_with_the_wind() -> None:
-    f = fleet([(0, 0, 100)], mass=2.0, drag=0.5)
-    f.force[0] = (0, 0, 2.0 * GRAVITY_MPS2)
-    for _ in range(3000):
-        dynamics.step(f, DT, np.array([3.0, -1.0, 0.0]))
-    np.testing.assert_allclose(f.velocity[0], (3.0, -1.0, 0.0), atol=1e-3)
+def test_a_uav_without_thrust_drifts_with_the_wind() -> None:
+    f = fleet([(0, 0, 5000)], mass=2.0, drag=0.5)
+    command(f, (0.0, 0.0, 0.0), POWERED)
+    Flight(f, DT, Wind(Weather(wind_mps=(3.0, -1.0, 0.0)), 0, DT)).fly(3000)
+    np.testing.assert_allclose(f.velocity[0, :2], (3.0, -1.0), atol=1e-3)
 
 
 def test_gusts_are_seeded_and_have_the_configured_spread() -> None:

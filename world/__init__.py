@@ -5,8 +5,7 @@ module              holds
 ==================  ===========================================================
 ``fleet``           per-UAV state and setpoints, struct-of-arrays
 ``control``         the vehicles' inner loop: velocity setpoint in, thrust out
-``dynamics``        the point mass in the wind, the ground
-``flight``          one control period: inner loop and dynamics every physics step
+``flight``          one control period: the inner loop and the point mass every physics step
 ``collisions``      swept collision tests along every step of a period's path
 ``neighbours``      the pairs near each other (a Verlet list over a k-d tree)
 ``sensing``         what each UAV senses, as changes

@@ -1,10 +1,16 @@
 """The vehicles between two frames: the inner loop and the point mass at every physics step.
 
-One control period is `substeps` physics steps. At each the velocity controller turns the
-host's last setpoint into thrust (world.control), the point mass moves in the wind
-(world.dynamics), and the heading turns toward its setpoint at the type's yaw rate. The
-positions after every physics step are kept as the period's path, so collisions can be
-tested along every step of it at once (world.collisions) rather than once per step.
+One control period is `substeps` physics steps. At each, the velocity controller turns the
+host's last setpoint into thrust (world.control), and the point mass moves in the wind
+(semi-implicit Euler, velocity first, then position, in the wind: a = F / m + g - (c / m)(v - w);
+the ground at z = 0); at the end of the
+period each heading has turned toward its setpoint at the type's yaw rate. The positions
+after every physics step are kept as the period's path, so collisions can be tested along
+every step of it at once (world.collisions) rather than once per step.
+
+The steps run in one compiled loop over the rows (numba): with numpy, the same steps cost
+about 40 array operations each, 1.65 ms a control period at 1,500 UAVs against 0.1 ms
+compiled. `tests/test_reference.py` flies it against a per-UAV reference of the equations.
 No zenoh, no scene: a test steps this as the world does.
 """
 
@@ -13,11 +19,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from world import dynamics
-from world.control import ControlGains, VelocityController
+from utsim.messages import AIRBORNE
+from utsim.scenario.model import GRAVITY_MPS2
+from world.control import ControlGains, clip_thrust
 from world.fleet import Fleet, wrap_angle
 from world.weather import Wind
+
+
+GROUND_Z_M = 0.0
+"""A UAV that reaches it stops there, rests while its thrust does not lift it, and is not airborne."""
 
 
 @dataclass(frozen=True)
@@ -44,25 +56,40 @@ class Flight:
         self.fleet = fleet
         self.step_s = step_s
         self.wind = wind
-        self.controller = VelocityController(fleet, gains)
+        self.gains = gains
+        self.believed_mass_kg = fleet.mass_kg.copy()
+        """(N,) kg: the mass the inner loop's feed-forward assumes (the type's; the fleet's is the true one)."""
+        n = fleet.size
+        self.integral = np.zeros((n, 3))
+        """(N, 3) the PID's accumulated velocity error, m/s · s."""
+        self.last_velocity = np.zeros((n, 3))
+        """(N, 3) velocity at the previous physics step, m/s (for the derivative term)."""
+        self.warm = np.zeros(n, dtype=bool)
+        """(N,) whether last_velocity holds a real sample."""
+        _warm_up()
 
     def fly(self, substeps: int) -> Path:
         """Advance the fleet by `substeps` physics steps on its current setpoints."""
-        f = self.fleet
-        n = f.size
-        moving = f.flying.copy()
-        path = np.empty((substeps + 1, n, 3))
+        f, g = self.fleet, self.gains
+        moving = f.flying
+        pushing = f.pushing
+        airborne = (f.status & AIRBORNE) != 0
+        wind = np.zeros((substeps, 3))
+        if self.wind is not None:
+            for s in range(substeps):
+                wind[s] = self.wind.step()
+        path = np.empty((substeps + 1, f.size, 3))
         path[0] = f.position
-        impact = np.zeros((substeps, n))
-        thrust_sum = np.zeros((n, 3))
-        for s in range(substeps):
-            pushing = f.pushing
-            f.force = self.controller.force(f.setpoint_mps, f.velocity, pushing, self.step_s)
-            thrust_sum += f.force
-            impact[s] = dynamics.step(f, self.step_s, self.wind.step() if self.wind is not None else None)
-            path[s + 1] = f.position
-        f.thrust_mean_n = thrust_sum / substeps
-        self._turn(f.pushing, substeps * self.step_s)
+        impact = np.zeros((substeps, f.size))
+        thrust = np.zeros((f.size, 3))
+        _fly(f.position, f.velocity, f.force, thrust, f.setpoint_mps, self.integral, self.last_velocity, self.warm,
+             pushing, moving, airborne, f.mass_kg, self.believed_mass_kg, f.drag_n_per_mps, f.max_thrust_n, wind,
+             g.kp_per_s, g.ki_per_s2, g.kd, g.integral_band_mps, g.integral_limit_mps, GRAVITY_MPS2, self.step_s,
+             path, impact)
+        f.thrust_mean_n = thrust / substeps
+        f.status[:] = np.where(moving, np.where(airborne, f.status | AIRBORNE, f.status & ~np.uint32(AIRBORNE)),
+                               f.status)
+        self._turn(pushing, substeps * self.step_s)
         return Path(path, impact, moving)
 
     def _turn(self, turning: np.ndarray, period_s: float) -> None:
@@ -71,3 +98,78 @@ class Flight:
         error = wrap_angle(f.yaw_setpoint_rad - f.yaw_rad)
         limit = f.max_yaw_rate_rps * period_s
         f.yaw_rad = np.where(turning, wrap_angle(f.yaw_rad + np.clip(error, -limit, limit)), f.yaw_rad)
+
+
+def _warm_up() -> None:
+    """Compile (or load from numba's cache) the step loop now, not in the first tick: 0.3 to 0.7 s."""
+    none3, none, flags = np.zeros((0, 3)), np.zeros(0), np.zeros(0, bool)
+    _fly(none3, none3.copy(), none3.copy(), none3.copy(), none3.copy(), none3.copy(), none3.copy(), flags, flags,
+         flags, flags.copy(), none, none, none, none, np.zeros((1, 3)), 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.02,
+         np.zeros((2, 0, 3)), np.zeros((1, 0)))
+
+
+@njit(cache=True)
+def _fly(p: np.ndarray, v: np.ndarray, force: np.ndarray, thrust_sum: np.ndarray, setpoint: np.ndarray,
+         integral: np.ndarray, last_v: np.ndarray, warm: np.ndarray, pushing: np.ndarray, moving: np.ndarray,
+         airborne: np.ndarray, mass: np.ndarray, believed_mass: np.ndarray, drag: np.ndarray, max_thrust: np.ndarray,
+         wind: np.ndarray, kp: float, ki: float, kd: float, band: float, limit: float, g: float, dt: float,
+         path: np.ndarray, impact: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Every physics step of a period, row by row: the PID's thrust, then the point mass.
+
+    In place: p, v (N, 3) the state; force (N, 3) the last step's thrust; thrust_sum (N, 3) its sum over
+    the steps; integral, last_v, warm the PID's memory; airborne (N,) after each step. Out: path
+    (M + 1, N, 3) positions (row 0 given), impact (M, N) landing speeds.
+    """
+    steps, n = wind.shape[0], p.shape[0]
+    error = np.empty(3)
+    for s in range(steps):
+        for i in range(n):
+            if not moving[i]:
+                path[s + 1, i] = p[i]
+                continue
+            fx = fy = fz = 0.0
+            if pushing[i]:
+                ax = kp * (setpoint[i, 0] - v[i, 0]) + ki * integral[i, 0]
+                ay = kp * (setpoint[i, 1] - v[i, 1]) + ki * integral[i, 1]
+                az = kp * (setpoint[i, 2] - v[i, 2]) + ki * integral[i, 2]
+                for k in range(3):
+                    error[k] = setpoint[i, k] - v[i, k]
+                if kd != 0.0 and warm[i]:
+                    ax -= kd * ((v[i, 0] - last_v[i, 0]) / dt)
+                    ay -= kd * ((v[i, 1] - last_v[i, 1]) / dt)
+                    az -= kd * ((v[i, 2] - last_v[i, 2]) / dt)
+                az += g
+                m = believed_mass[i]
+                fx, fy, fz, clipped = clip_thrust(m * ax + drag[i] * v[i, 0], m * ay + drag[i] * v[i, 1],
+                                                  m * az + drag[i] * v[i, 2], max_thrust[i])
+                if not clipped:  # conditional integration: not saturated, near the setpoint
+                    for k in range(3):
+                        if abs(error[k]) < band:
+                            integral[i, k] = min(max(integral[i, k] + error[k] * dt, -limit), limit)
+                for k in range(3):
+                    last_v[i, k] = v[i, k]
+                warm[i] = True
+            else:
+                integral[i] = 0.0
+                last_v[i] = v[i]
+                warm[i] = False
+            force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+            thrust_sum[i, 0] += fx
+            thrust_sum[i, 1] += fy
+            thrust_sum[i, 2] += fz
+            # a = F / m - (c / m)(v - w) - g; semi-implicit Euler: velocity first, then position
+            c_m = drag[i] / mass[i]
+            vx = v[i, 0] + (fx / mass[i] - c_m * (v[i, 0] - wind[s, 0])) * dt
+            vy = v[i, 1] + (fy / mass[i] - c_m * (v[i, 1] - wind[s, 1])) * dt
+            vz = v[i, 2] + (fz / mass[i] - c_m * (v[i, 2] - wind[s, 2]) - g) * dt
+            px, py, pz = p[i, 0] + vx * dt, p[i, 1] + vy * dt, p[i, 2] + vz * dt
+            if pz <= GROUND_Z_M:  # it stops on the ground, and rests while its thrust does not lift it
+                if airborne[i]:
+                    impact[s, i] = max(-vz, 0.0)
+                pz = GROUND_Z_M
+                if vz < 0.0:
+                    vx = vy = vz = 0.0
+            p[i, 0], p[i, 1], p[i, 2] = px, py, pz
+            v[i, 0], v[i, 1], v[i, 2] = vx, vy, vz
+            airborne[i] = pz > GROUND_Z_M
+            path[s + 1, i] = p[i]
