@@ -371,6 +371,8 @@ class CommandHandler:
         if finite(cmd.p1) and cmd.p1 > 0:
             nav.cruise_mps[row] = min(cmd.p1, nav.fleet.max_speed_mps[row])
         self._go(row, point, Mode.MOVE)
+        if finite(cmd.p4):  # a heading, radians clockwise from north, as PX4 reads param 4 (NaN: face the way)
+            nav.yaw_target[row] = math.pi / 2 - cmd.p4
         nav.phase[row] = Phase.NONE
         if self.driver != Driver.MISSION:
             nav.flight_mode[row] = HOLD_MODE
@@ -493,6 +495,7 @@ class CommandHandler:
         nav.target[row] = point
         nav.mode[row] = mode
         nav.until[row] = Until.ARRIVED
+        nav.yaw_target[row] = np.nan  # facing the way it flies, unless the command gives a heading
 
     def _hold(self, row: int) -> None:
         nav = self.nav

@@ -195,6 +195,25 @@ def test_rtl_climbs_returns_home_and_lands() -> None:
         assert 11.5 < highest[0] < 12.5
 
 
+
+def test_a_reposition_with_a_heading_turns_the_vehicle_and_one_without_faces_the_way_it_flies() -> None:
+    """DO_REPOSITION's param 4 is the heading (radians clockwise from north, as PX4 reads it); NaN: face the way."""
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, *[float("nan")] * 6, geodetic(0, 0, 5)[2]) == 0
+        until(lambda: abs(bench.position()[2] - 5) < 0.3)
+        lat, lon, alt = geodetic(0, 40, 5)  # north, facing east
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, 0, 0, np.pi / 2, lat, lon, alt) == 0
+        wait_for(gcs, "ATTITUDE", where=lambda m: abs(m.yaw - np.pi / 2) < 0.02)
+        position = wait_for(gcs, "GLOBAL_POSITION_INT", where=lambda m: m.vx > 100)  # flying north at > 1 m/s
+        assert abs(position.hdg - 9000) < 150  # its heading, not its track
+        until(lambda: np.linalg.norm(bench.position() - (0, 40, 5)) < 0.3)
+        lat, lon, alt = geodetic(-40, 40, 5)  # west, no heading given
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, 0, 0, float("nan"), lat, lon, alt) == 0
+        wait_for(gcs, "ATTITUDE", where=lambda m: abs(m.yaw + np.pi / 2) < 0.02)  # faces west
+
 def upload(gcs: mavutil.mavfile, items: list[tuple[int, int, tuple[float, ...], tuple[float, float, float]]],
            drop_first_request: bool = False) -> None:
     gcs.mav.mission_count_send(1, 1, len(items), mav.MAV_MISSION_TYPE_MISSION)
