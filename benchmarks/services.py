@@ -166,8 +166,11 @@ class Measured:
         return None if not self.compared else self.differs is None
 
 
-def measure(replay: Replay, skip: int, repeat: int) -> Measured:
-    """Time `replay` (best of `repeat`, after `skip` warm-up ticks), then check its output against the recording."""
+def measure(replay: Replay, skip: int, repeat: int, profiler: cProfile.Profile | None = None) -> Measured:
+    """Time `replay` (best of `repeat`, after `skip` warm-up ticks), then check its output against the recording.
+
+    `profiler` profiles the timed ticks of the first attempt (not the set-up, nor the warm-up ticks).
+    """
     ticks = replay.ticks
     best = float("inf")
     differs: int | None = None
@@ -177,10 +180,14 @@ def measure(replay: Replay, skip: int, repeat: int) -> Measured:
             replay.setup()
             for tick in ticks[:skip]:
                 replay.work(tick)
+            if profiler is not None and attempt == 0:
+                profiler.enable()
             start = time.perf_counter()
             for tick in ticks[skip:]:
                 replay.work(tick)
             best = min(best, (time.perf_counter() - start) / max(len(ticks) - skip, 1) * 1e3)
+            if profiler is not None and attempt == 0:
+                profiler.disable()
         replay.setup()  # once more, untimed, checking each tick's output against the recording
         for tick in ticks:
             out = replay.work(tick)
@@ -378,11 +385,7 @@ def main(argv: list[str] | None = None) -> int:
                               "machine": machine(), "ms_per_tick": {}, "as_recorded": {}}
     for name in wanted:
         profiler = cProfile.Profile() if args.profile else None
-        if profiler:
-            profiler.enable()
-        got = measure(SERVICES[name](inputs), skip, args.repeat)
-        if profiler:
-            profiler.disable()
+        got = measure(SERVICES[name](inputs), skip, args.repeat, profiler)
         result["ms_per_tick"][name] = round(got.ms_per_tick, 4)
         result["as_recorded"][name] = got.as_recorded
         said = {None: ", output not compared", True: f", output as recorded ({got.compared} ticks compared)",
