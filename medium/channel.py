@@ -121,19 +121,34 @@ class Channel:
         faded = np.bincount(msg[lost], minlength=m)
         faded_msg, faded_rx = msg[lost], rx[lost]
         out_of_range = dropped + np.bincount(msg[~through & ~inside], minlength=m)
-        msg, rx, dist = msg[through], rx[through], dist[through]
-        keep = admit(rx, kinds[msg] == MessageKind.MESSAGE_EMERGENCY, priority[msg], dist, msg, self.slot_capacity)
+        msg, rx, dist = rows_where(through, msg, rx, dist)
+        if self.slot_capacity > 0:
+            keep = admit(rx, kinds[msg] == MessageKind.MESSAGE_EMERGENCY, priority[msg], dist, msg,
+                         self.slot_capacity)
+        else:  # unlimited: skips gathering each link's priorities (0.06 ms a broadcast tick at 1,500 UAVs)
+            keep = np.ones(msg.size, bool)
         congested = np.bincount(msg[~keep], minlength=m)
         missed_msg = np.concatenate([faded_msg, msg[~keep]])
         missed_rx = np.concatenate([faded_rx, rx[~keep]])
         outcome = np.concatenate([np.full(faded_msg.size, LinkOutcome.LINK_FADED, np.uint32),
                                   np.full(int((~keep).sum()), LinkOutcome.LINK_CONGESTED, np.uint32)])
         order = np.lexsort((missed_rx, missed_msg))
-        msg, rx, dist = msg[keep], rx[keep], dist[keep]
+        msg, rx, dist = rows_where(keep, msg, rx, dist)
         delivered = np.bincount(msg, minlength=m)
         return Links(msg, rx, self.latency.extra_ticks(dist, self.step_s), delivered.astype(np.uint32),
                      out_of_range.astype(np.uint32), faded.astype(np.uint32), congested.astype(np.uint32),
                      missed_msg[order], missed_rx[order], outcome[order])
+
+
+def rows_where(mask: np.ndarray, *columns: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The entries of each (L,) column where `mask` holds; the columns themselves when it holds for all.
+
+    Most ticks nothing fades, congests or goes unrouted: not copying the links (20,000 at 1,500 UAVs) saves
+    about 25 us per column each time.
+    """
+    if mask.all():
+        return columns
+    return tuple(column[mask] for column in columns)
 
 
 def site_links(position: np.ndarray, active: np.ndarray, sender: np.ndarray, receiver: np.ndarray,

@@ -65,14 +65,18 @@ def test_range_filter(case: str, positions: list[tuple[float, float, float]], st
     assert links.dropped.tolist() == [dropped]
 
 
-def test_range_filter_matches_all_pairs_on_a_crowd() -> None:
+@pytest.mark.parametrize("m, ranges", [
+    (60, None),     # a few senders, many ranges: one query between the senders' and the receivers' trees each
+    (1200, 2),      # most UAVs broadcast (the periodic tick), two ranges: one tree joined with itself each
+])
+def test_range_filter_matches_all_pairs_on_a_crowd(m: int, ranges: int | None) -> None:
     rng = np.random.default_rng(7)
-    n, m = 400, 60
+    n = 400
     pos = rng.uniform(0, 300, (n, 3)).astype(np.float32)
     active = rng.random(n) > 0.2
     sender = rng.integers(0, n, m)
-    receiver = np.where(rng.random(m) < 0.5, BROADCAST, rng.integers(0, n, m))
-    tx = rng.uniform(10, 80, m)
+    receiver = np.where(rng.random(m) < (0.5 if ranges is None else 0.9), BROADCAST, rng.integers(0, n, m))
+    tx = rng.uniform(10, 80, m) if ranges is None else rng.choice(rng.uniform(10, 80, ranges), m)
     links = reach(pos, active, sender, receiver, tx)
 
     dist = np.linalg.norm(pos[None, :, :].astype(np.float64) - pos[sender][:, None, :], axis=2)  # (m, n)
