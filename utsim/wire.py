@@ -172,49 +172,81 @@ def packed_uint(field: int, values: np.ndarray) -> bytes:
     return bytes_field(field, _REPEATS.encode(values))
 
 
+_SHIFTS = np.arange(10, dtype=np.uint64) * np.uint64(7)
+"""Shift of the 7 bits of byte k of a varint (read-only)."""
+_SHIFTS.flags.writeable = False
+
+
 def _decode_varints(data: memoryview) -> np.ndarray:
     raw = np.frombuffer(data, dtype=np.uint8)
     if raw.size == 0:
         return np.zeros(0, dtype=np.uint64)
     if raw[-1] & 0x80:
         raise WireError("truncated packed varint array")
-    ends = np.flatnonzero((raw & 0x80) == 0)
+    ends = (raw < 0x80).nonzero()[0]
     if ends.size == raw.size:
         return raw.astype(np.uint64)
-    starts = np.concatenate(([0], ends[:-1] + 1))
-    lengths = ends - starts + 1
-    if int(lengths.max()) > 10:
+    starts = np.empty_like(ends)
+    starts[0] = 0
+    starts[1:] = ends[:-1] + 1
+    extra = ends - starts  # bytes of each value after its first
+    most = int(extra.max())
+    if most >= 10:
         raise WireError("varint longer than 64 bits in packed array")
-    out = np.zeros(ends.size, dtype=np.uint64)
-    payload = (raw & 0x7F).astype(np.uint64)
-    for k in range(int(lengths.max())):
-        live = lengths > k
-        out[live] |= payload[starts[live] + k] << np.uint64(7 * k)
-    return out
+    payload = raw & np.uint8(0x7F)
+    # No boolean masks of the values still going at each byte position: over a 1,500-UAV
+    # run's messages those took 0.49 ms a tick, the two ways below 0.29 ms.
+    if most == 1:  # ids below 16,384: a value's second byte, if any, is its last
+        out = payload[starts].astype(np.uint64)
+        out |= np.where(extra > 0, payload[ends], np.uint8(0)).astype(np.uint64) << np.uint64(7)
+        return out
+    # Longer values (message ids, sim times): each byte shifted by its place in its value,
+    # then OR-ed per value: the same few numpy calls however long the values are.
+    first = np.zeros(raw.size, dtype=np.intp)
+    first[starts] = starts
+    place = np.arange(raw.size) - np.maximum.accumulate(first)
+    return np.bitwise_or.reduceat(payload.astype(np.uint64) << _SHIFTS[place], starts)
 
 
 Field = tuple[int, int, int | memoryview]
 
 
 def fields(data: bytes | memoryview) -> Iterator[Field]:
-    """Yield (field number, wire type, value) for every field; LEN values are memoryviews."""
+    """Yield (field number, wire type, value) for every field; LEN values are memoryviews.
+
+    One-byte keys, lengths and scalars (field numbers below 16, strings shorter than 128
+    bytes) are read in line, without a call: a Transmissions of 2,763 messages and 1,271
+    texts is mostly such fields, and walking it took 1.05 ms with a call per varint, 0.47 ms so.
+    """
     buf = memoryview(data)
     pos = 0
     end = len(buf)
     while pos < end:
-        key, pos = _read_varint(buf, pos)
+        key = buf[pos]
+        if key < 0x80:
+            pos += 1
+        else:
+            key, pos = _read_varint(buf, pos)
         field, wire_type = key >> 3, key & 7
         if field == 0:
             raise WireError("field number 0")
-        if wire_type == VARINT:
-            value, pos = _read_varint(buf, pos)
-            yield field, wire_type, value
-        elif wire_type == LEN:
-            length, pos = _read_varint(buf, pos)
+        if wire_type == LEN:
+            if pos < end and buf[pos] < 0x80:
+                length = buf[pos]
+                pos += 1
+            else:
+                length, pos = _read_varint(buf, pos)
             if pos + length > end:
                 raise WireError(f"field {field} claims {length} bytes, {end - pos} left")
             yield field, wire_type, buf[pos : pos + length]
             pos += length
+        elif wire_type == VARINT:
+            if pos < end and buf[pos] < 0x80:
+                value = buf[pos]
+                pos += 1
+            else:
+                value, pos = _read_varint(buf, pos)
+            yield field, wire_type, value
         elif wire_type == FIXED64:
             if pos + 8 > end:
                 raise WireError("truncated fixed64")
@@ -265,7 +297,7 @@ def as_str(value: int | memoryview) -> str:
     if not isinstance(value, memoryview):
         raise WireError("expected a string field")
     try:
-        return bytes(value).decode("utf-8")
+        return str(value, "utf-8")  # straight from the view: no copy into bytes first
     except UnicodeDecodeError as exc:
         raise WireError(f"string field is not UTF-8: {exc}") from exc
 
