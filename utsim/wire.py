@@ -104,18 +104,28 @@ def _varints(values: np.ndarray) -> bytes:
     v = np.ascontiguousarray(values, dtype=np.uint64).ravel()
     if v.size == 0:
         return b""
-    if int(v.max()) < 0x80:
+    top = int(v.max())
+    if top < 0x80:
         return v.astype(np.uint8).tobytes()
-    width = (int(v.max()).bit_length() + 6) // 7
-    nbytes = np.ones(v.shape, dtype=np.int64)
-    for k in range(1, width):
-        nbytes += v >= np.uint64(1) << np.uint64(7 * k)
-    # An (N, width) matrix of 7-bit groups, the continuation bit on all but each value's last; rows cut to length.
-    shifts = np.arange(width, dtype=np.uint64) * np.uint64(7)
-    groups = ((v[:, None] >> shifts[None, :]) & np.uint64(0x7F)).astype(np.uint8)
-    column = np.arange(width)[None, :]
-    groups |= ((column < nbytes[:, None] - 1).astype(np.uint8) << 7)
-    return groups[column < nbytes[:, None]].tobytes()
+    width = (top.bit_length() + 6) // 7
+    # An (N, width) matrix of 7-bit groups, the continuation bit on all but each value's last, filled one
+    # column at a time: numpy then loops over the N values (broadcasting (N, 1) against (width,) loops over
+    # the `width` bytes of one value at a time, 5 times slower at 18,000 two-byte values).
+    groups = np.empty((v.size, width), np.uint8)
+    more = np.zeros((v.size, width), bool)  # byte k of the value is not its last
+    for k in range(width):
+        groups[:, k] = v >> np.uint64(7 * k)  # the low 8 bits; bit 7 is the continuation bit, set below
+        if k + 1 < width:
+            np.greater_equal(v, np.uint64(1) << np.uint64(7 * (k + 1)), out=more[:, k])
+    flat = groups.reshape(-1)
+    flat &= 0x7F
+    flat |= more.reshape(-1).view(np.uint8) << 7
+    if more[:, width - 2].all():  # every value takes `width` bytes (a fleet's ids, message ids): nothing to cut
+        return flat.tobytes()
+    keep = np.empty((v.size, width), bool)
+    keep[:, 0] = True
+    keep[:, 1:] = more[:, :-1]
+    return flat[keep.reshape(-1)].tobytes()
 
 
 class _Repeats:
