@@ -11,7 +11,7 @@ topic                                   schema                what
 /foxglove/scene/uavs                    foxglove.SceneUpdate  N <= 200: a sphere, a label and a trajectory
                                                               line per UAV, coloured by state
 /foxglove/uavs/points                   foxglove.PointCloud   N > 200: every UAV as one coloured point
-/foxglove/uavs/<name>/fix               foxglove.LocationFix  N <= 200: each UAV on the Map panel
+/foxglove/uavs/<name>/fix               foxglove.LocationFix  N <= 200: each UAV on the Map panel, 1 Hz
 /foxglove/uavs/geojson                  foxglove.GeoJSON      N > 200: every UAV on the Map panel, 1 Hz
 /foxglove/map/objects                   foxglove.GeoJSON      the passive objects' footprints; every 1 s
 ======================================  ====================  =============================================
@@ -198,11 +198,14 @@ class VisualLayer:
         if n <= self._max_per_uav:
             self._remember(frame)
             out.append(_message(SCENE_UAVS, self.uav_scene(sim_ns, frame)))
-            out += self.fixes(sim_ns, frame)
         else:
             out.append(_message(UAV_POINTS, self.points(sim_ns, frame)))
-            if self._next_geojson_ns is None or sim_ns >= self._next_geojson_ns:
-                self._next_geojson_ns = sim_ns + GEOJSON_PERIOD_NS
+        if self._next_geojson_ns is None or sim_ns >= self._next_geojson_ns:  # the Map panel, 1 Hz
+            # one MCAP message per UAV at every update cost the recorder 4 ms a 0.1 s tick at 100 UAVs
+            self._next_geojson_ns = sim_ns + GEOJSON_PERIOD_NS
+            if n <= self._max_per_uav:
+                out += self.fixes(sim_ns, frame)
+            else:
                 out.append(_message(UAV_GEOJSON, self.uav_geojson(frame)))
         return out
 
