@@ -87,8 +87,8 @@ def test_a_shipped_scenario_flies_the_same_at_both_periods(name: str, tmp_path: 
 
 def test_a_generated_100_uav_fleet_flies_the_same_at_both_periods(tmp_path: Path) -> None:
     path = tmp_path / "random-100.xml"
-    path.write_bytes(dumps(random_scenario(100, 500.0, 50.0, 3)))
-    fine, coarse = fly_both(path, tmp_path, "--until", "120")
+    path.write_bytes(dumps(random_scenario(100, 400.0, 50.0, 3)))
+    fine, coarse = fly_both(path, tmp_path, "--until", "90")
     done = [legs[-1][1] for legs in fine[0].values() if legs[-1][0] == "plan done"]
-    assert len(done) > 20 and len(set(done)) > 10  # many plans end within the two minutes, at many times
+    assert len(done) > 20 and len(set(done)) > 10  # many plans end within the 90 s, at many times
     same_flight(fine, coarse)

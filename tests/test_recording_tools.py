@@ -407,7 +407,7 @@ def test_a_miss_the_medium_names_beyond_the_range_is_logged() -> None:
     assert rows == [("uav 2", "congested")]
 
 
-def test_a_collision_is_logged_with_the_speed_of_the_frame_before(tmp_path: Path) -> None:
+def test_a_collision_is_logged_at_its_physics_step_with_the_speed_of_the_frame_before(tmp_path: Path) -> None:
     keys = Keys("crash")
     path = tmp_path / "run.mcap"
     recording = McapRecording.create(path)
@@ -417,11 +417,14 @@ def test_a_collision_is_logged_with_the_speed_of_the_frame_before(tmp_path: Path
     flying.velocity[1] = (3.0, 4.0, 0.0)
     crashed.status[1] |= COLLIDED  # the world stops a collided UAV in the frame of its tick
     events = EventBatch(tick=1, sim_time_ns=STEP_NS,
-                        events=[Event(kind=EventKind.EVENT_COLLIDED, uav=2, other="tree", detail="")])
+                        events=[Event(kind=EventKind.EVENT_COLLIDED, uav=2, other="tree", detail="",
+                                      sim_time_ns=STEP_NS - 5_000_000)])  # between the two frames
     recording.write(keys.state, "utsim.v1.StateFrame", 0, 0, flying.encode())
     recording.write(keys.state, "utsim.v1.StateFrame", STEP_NS, 1, crashed.encode())  # the frame, then its events
     recording.write(keys.events, "utsim.v1.EventBatch", STEP_NS, 2, events.SerializeToString())
     recording.finish()
     logs.write_logs(path, tmp_path / "logs")
     [row] = read_csv(tmp_path / "logs" / "collisions.csv")
-    assert (row["other"], float(row["time_s"]), float(row["speed_mps"])) == ("tree", 0.02, 5.0)
+    assert (row["other"], float(row["time_s"]), float(row["speed_mps"])) == ("tree", 0.015, 5.0)
+    [crash] = [r for r in read_csv(tmp_path / "logs" / "uav" / "drone 2.csv") if r["event"] == "collided"]
+    assert float(crash["time_s"]) == 0.015

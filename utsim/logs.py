@@ -15,8 +15,8 @@ communication          time_s, msg_id, type, sender, receiver, outcome          
 uav/<name>             time_s, event, other, detail                                 that UAV's events, messages
                                                                                     sent and received
 active_uavs            time_s, active                                               every StateFrame
-collisions             time_s, uav, other, speed_mps                                EVENT_COLLIDED, speed from the
-                                                                                    frame before
+collisions             time_s, uav, other, speed_mps                                EVENT_COLLIDED at its physics
+                                                                                    step, speed from the frame before
 satellite              time_s, satellite, event, other, detail                      what each satellite received,
                                                                                     sent, relayed
 ground_stations        time_s, station, event, other, detail                        what each ground station
@@ -192,7 +192,8 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
                 if kind is None or not event.uav:
                     continue
-                rows_of(event.uav).append((t, kind, event.other, event.detail))
+                when = seconds(event.sim_time_ns) if event.sim_time_ns else t  # a collision: its physics step
+                rows_of(event.uav).append((when, kind, event.other, event.detail))
                 if event.kind == EventKind.EVENT_COLLIDED:
                     speed = 0.0
                     # the frame of the tick before: in the collision's own frame the UAV has stopped
@@ -201,7 +202,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                         rows = np.flatnonzero(before.ids == event.uav)
                         if rows.size:
                             speed = round(float(np.linalg.norm(before.velocity[rows[0]])), 3)
-                    collisions.append((t, name(event.uav), event.other, speed))
+                    collisions.append((when, name(event.uav), event.other, speed))
         elif record.type_name == "AgentStep":
             for tx in msg.transmissions:  # type: ignore[union-attr]
                 kind = KIND_NAMES.get(tx.kind, "unknown")
