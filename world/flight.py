@@ -121,55 +121,68 @@ def _fly(p: np.ndarray, v: np.ndarray, force: np.ndarray, thrust_sum: np.ndarray
     (M + 1, N, 3) positions (row 0 given), impact (M, N) landing speeds.
     """
     steps, n = wind.shape[0], p.shape[0]
-    error = np.empty(3)
-    for s in range(steps):
-        for i in range(n):
-            if not moving[i]:
-                path[s + 1, i] = p[i]
-                continue
-            fx = fy = fz = 0.0
+    for i in range(n):  # the rows are independent within a period: each row's steps in turn, in registers
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        if not moving[i]:
+            for s in range(steps):
+                path[s + 1, i, 0], path[s + 1, i, 1], path[s + 1, i, 2] = px, py, pz
+            continue
+        vx, vy, vz = v[i, 0], v[i, 1], v[i, 2]
+        ix, iy, iz = integral[i, 0], integral[i, 1], integral[i, 2]
+        lx, ly, lz = last_v[i, 0], last_v[i, 1], last_v[i, 2]
+        was_warm, up = warm[i], airborne[i]
+        m, c, true_m, top = believed_mass[i], drag[i], mass[i], max_thrust[i]
+        c_m = c / true_m
+        sx, sy, sz = setpoint[i, 0], setpoint[i, 1], setpoint[i, 2]
+        fx = fy = fz = 0.0
+        tx = ty = tz = 0.0
+        for s in range(steps):
             if pushing[i]:
-                ax = kp * (setpoint[i, 0] - v[i, 0]) + ki * integral[i, 0]
-                ay = kp * (setpoint[i, 1] - v[i, 1]) + ki * integral[i, 1]
-                az = kp * (setpoint[i, 2] - v[i, 2]) + ki * integral[i, 2]
-                for k in range(3):
-                    error[k] = setpoint[i, k] - v[i, k]
-                if kd != 0.0 and warm[i]:
-                    ax -= kd * ((v[i, 0] - last_v[i, 0]) / dt)
-                    ay -= kd * ((v[i, 1] - last_v[i, 1]) / dt)
-                    az -= kd * ((v[i, 2] - last_v[i, 2]) / dt)
+                ex, ey, ez = sx - vx, sy - vy, sz - vz
+                ax = kp * ex + ki * ix
+                ay = kp * ey + ki * iy
+                az = kp * ez + ki * iz
+                if kd != 0.0 and was_warm:
+                    ax -= kd * ((vx - lx) / dt)
+                    ay -= kd * ((vy - ly) / dt)
+                    az -= kd * ((vz - lz) / dt)
                 az += g
-                m = believed_mass[i]
-                fx, fy, fz, clipped = clip_thrust(m * ax + drag[i] * v[i, 0], m * ay + drag[i] * v[i, 1],
-                                                  m * az + drag[i] * v[i, 2], max_thrust[i])
+                fx, fy, fz, clipped = clip_thrust(m * ax + c * vx, m * ay + c * vy, m * az + c * vz, top)
                 if not clipped:  # conditional integration: not saturated, near the setpoint
-                    for k in range(3):
-                        if abs(error[k]) < band:
-                            integral[i, k] = min(max(integral[i, k] + error[k] * dt, -limit), limit)
-                for k in range(3):
-                    last_v[i, k] = v[i, k]
-                warm[i] = True
+                    if abs(ex) < band:
+                        ix = min(max(ix + ex * dt, -limit), limit)
+                    if abs(ey) < band:
+                        iy = min(max(iy + ey * dt, -limit), limit)
+                    if abs(ez) < band:
+                        iz = min(max(iz + ez * dt, -limit), limit)
+                lx, ly, lz = vx, vy, vz
+                was_warm = True
             else:
-                integral[i] = 0.0
-                last_v[i] = v[i]
-                warm[i] = False
-            force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
-            thrust_sum[i, 0] += fx
-            thrust_sum[i, 1] += fy
-            thrust_sum[i, 2] += fz
+                ix = iy = iz = 0.0
+                lx, ly, lz = vx, vy, vz
+                was_warm = False
+            tx += fx
+            ty += fy
+            tz += fz
             # a = F / m - (c / m)(v - w) - g; semi-implicit Euler: velocity first, then position
-            c_m = drag[i] / mass[i]
-            vx = v[i, 0] + (fx / mass[i] - c_m * (v[i, 0] - wind[s, 0])) * dt
-            vy = v[i, 1] + (fy / mass[i] - c_m * (v[i, 1] - wind[s, 1])) * dt
-            vz = v[i, 2] + (fz / mass[i] - c_m * (v[i, 2] - wind[s, 2]) - g) * dt
-            px, py, pz = p[i, 0] + vx * dt, p[i, 1] + vy * dt, p[i, 2] + vz * dt
+            vx = vx + (fx / true_m - c_m * (vx - wind[s, 0])) * dt
+            vy = vy + (fy / true_m - c_m * (vy - wind[s, 1])) * dt
+            vz = vz + (fz / true_m - c_m * (vz - wind[s, 2]) - g) * dt
+            px, py, pz = px + vx * dt, py + vy * dt, pz + vz * dt
             if pz <= GROUND_Z_M:  # it stops on the ground, and rests while its thrust does not lift it
-                if airborne[i]:
+                if up:
                     impact[s, i] = max(-vz, 0.0)
                 pz = GROUND_Z_M
                 if vz < 0.0:
                     vx = vy = vz = 0.0
-            p[i, 0], p[i, 1], p[i, 2] = px, py, pz
-            v[i, 0], v[i, 1], v[i, 2] = vx, vy, vz
-            airborne[i] = pz > GROUND_Z_M
-            path[s + 1, i] = p[i]
+            up = pz > GROUND_Z_M
+            path[s + 1, i, 0], path[s + 1, i, 1], path[s + 1, i, 2] = px, py, pz
+        p[i, 0], p[i, 1], p[i, 2] = px, py, pz
+        v[i, 0], v[i, 1], v[i, 2] = vx, vy, vz
+        integral[i, 0], integral[i, 1], integral[i, 2] = ix, iy, iz
+        last_v[i, 0], last_v[i, 1], last_v[i, 2] = lx, ly, lz
+        warm[i], airborne[i] = was_warm, up
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, fz
+        thrust_sum[i, 0] += tx
+        thrust_sum[i, 1] += ty
+        thrust_sum[i, 2] += tz
