@@ -13,15 +13,12 @@ The thresholds keep a controller's wobble from counting as a change.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
-from utsim.spatial import FAST_TREE
-
 from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
 from agents.fleet import Fleet
 from agents.rows import Observation
 from utsim.clock import s_to_ns
 from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED
+from utsim.neighbours import NeighbourList
 from utsim.scenario.model import MessageRules
 from utsim.spatial import row_norm
 
@@ -48,6 +45,12 @@ class StatusChanges:
         self._next_check_ns = 0
         self._frame_ids: np.ndarray | None = None
         self._rows_in_frame = np.zeros(0, np.int64)
+        reach = float(self.sensing_range_m.max()) if self.sensing_range_m.size else 0.0
+        top_speed = float(fleet.max_speed_mps.max()) if fleet.size else 0.0
+        self._near = NeighbourList(reach, max(2.0 * rules.status_check_s * top_speed, 1.0))
+        """The frame's pairs within the farthest sensing range, kept across checks: a k-d tree of every
+        UAV at every check took 6.7 ms at 10,000 UAVs; the list measures its candidates, and is built
+        again only when some UAV has moved half its skin (two checks' flight at the top speed)."""
 
     def check(self, obs: Observation) -> tuple[np.ndarray, list[str]]:
         """Rows (ascending) that send a status message now, and each one's reasons."""
@@ -110,20 +113,17 @@ class StatusChanges:
         if other_rows.size == 0:
             self.seen = np.zeros(0, np.uint64)
             return self.seen
-        reach = float(self.sensing_range_m[own].max())
-        # One tree of every active UAV of the frame; each close pair once, then both ways round.
-        where = np.asarray(frame.position, float)[other_rows]
-        pairs = cKDTree(where, **FAST_TREE).query_pairs(reach, output_type="ndarray")
-        a, b = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
-        gap = where[a] - where[b]
-        distance = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+        # Every close pair of the frame's active UAVs once, then both ways round (frame rows).
+        close = self._near.pairs(np.asarray(frame.position, float), other_rows)
+        a, b = np.concatenate([close.a, close.b]), np.concatenate([close.b, close.a])
+        distance = np.concatenate([close.distance_m, close.distance_m])
         # frame rows of the looking UAVs -> this host's rows (-1: another host's UAV)
         own_of = np.full(int(frame.ids.size), -1, np.int64)
         frame_row = self._frame_rows(frame.ids)
         own_of[frame_row[own]] = own
-        row = own_of[other_rows[a]]
+        row = own_of[a]
         mine = row >= 0
-        row, other, distance = row[mine], other_rows[b[mine]], distance[mine]
+        row, other, distance = row[mine], b[mine], distance[mine]
         near = distance <= self.sensing_range_m[row]
         keys = np.sort((row[near].astype(np.uint64) << _SHIFT) | frame.ids[other[near]].astype(np.uint64))
         at = np.searchsorted(self.seen, keys)

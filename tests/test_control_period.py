@@ -16,7 +16,7 @@ from utsim.scenario.model import Source
 from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight
-from world.neighbours import NeighbourList
+from utsim.neighbours import NeighbourList
 from world.scene import Scene
 
 DT_S = 0.02

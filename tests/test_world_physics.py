@@ -10,7 +10,7 @@ from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight, Path
 from world.moving import Movers
-from world.neighbours import NeighbourList
+from utsim.neighbours import NeighbourList
 from world.scene import Scene
 from world.sensing import Sensing
 from world.weather import Wind

@@ -7,7 +7,6 @@ module              holds
 ``control``         the vehicles' inner loop: velocity setpoint in, thrust out
 ``flight``          one control period: the inner loop and the point mass every physics step
 ``collisions``      swept collision tests along every step of a period's path
-``neighbours``      the pairs near each other (a Verlet list over a k-d tree)
 ``sensing``         what each UAV senses, as changes
 ``scene``           the pybullet scene: objects, batched ray tests
 ``moving``          moving objects along their loops

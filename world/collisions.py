@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from world.flight import Path
-from world.neighbours import Neighbours
+from utsim.neighbours import Neighbours
 from world.scene import Scene
 
 CRASH_SPEED_MPS = 3.0

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from world.neighbours import Neighbours
+from utsim.neighbours import Neighbours
 from world.scene import Scene
 
 

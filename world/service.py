@@ -34,7 +34,7 @@ from world.events import status_events
 from world.fleet import Fleet
 from world.flight import Flight
 from world.moving import Movers
-from world.neighbours import NeighbourList
+from utsim.neighbours import NeighbourList
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene

@@ -1,4 +1,4 @@
-"""Pairs of UAVs near each other, found once per tick and shared by collisions and sensing.
+"""Pairs of UAVs near each other, kept across ticks: the world's collisions and sensing, the agents' status checks.
 
 The pairs come from a neighbour list (a Verlet list, as molecular dynamics keeps one):
 one k-d tree query finds every pair within the radius plus a skin, and later ticks only
