@@ -23,6 +23,11 @@ from utsim.scenario.model import MessageRules
 from utsim.spatial import row_norm
 
 _SHIFT = np.uint64(32)
+_REASONS = ("altitude", "direction", "speed")
+"""What a status message can list besides detections, in the order its text lists them."""
+_REASON_TEXTS = np.array([",".join(name for bit, name in enumerate(_REASONS) if code >> bit & 1)
+                          for code in range(1 << len(_REASONS))], dtype=object)
+"""The text of each combination of reasons, by code (bit k: reason k)."""
 
 
 class StatusChanges:
@@ -88,13 +93,14 @@ class StatusChanges:
             self.seen = self.seen[~np.isin(self.seen, detected[unsent])]
         if rows.size == 0:
             return rows, []
-        # The reasons as text, one string per sender (the new neighbours of each row in one slice).
-        names = list(reasons)
-        flags = np.stack([reasons[name][rows] for name in names], axis=1).tolist()
-        bounds = np.searchsorted(detected, np.stack([rows, rows + 1]).astype(np.uint64) << _SHIFT).T.tolist()
+        # The reasons as text, one string per sender: the changes by a table of their 8 combinations, then
+        # the new neighbours of the rows that have some (one slice each).
+        code = sum(reasons[name][rows].astype(np.int64) << bit for bit, name in enumerate(_REASONS))
+        texts = _REASON_TEXTS[code].tolist()
+        lo, hi = np.searchsorted(detected, np.stack([rows, rows + 1]).astype(np.uint64) << _SHIFT)
         others = (detected & np.uint64(0xFFFFFFFF)).tolist()
-        texts = [",".join([n for n, on in zip(names, f) if on] + [f"detected:{o}" for o in others[lo:hi]])
-                 for f, (lo, hi) in zip(flags, bounds)]
+        for k, start, end in zip(np.flatnonzero(hi > lo).tolist(), lo[hi > lo].tolist(), hi[hi > lo].tolist()):
+            texts[k] = ",".join(([texts[k]] if texts[k] else []) + [f"detected:{o}" for o in others[start:end]])
         self.altitude_m[rows] = obs.position[rows, 2]
         self.direction[rows] = direction[rows]
         self.speed_mps[rows] = speed[rows]
