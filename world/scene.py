@@ -64,6 +64,8 @@ class Scene:
         """Object index of each pybullet body id (the ground and other bodies: -1)."""
         for body, index in self._body_to_object.items():
             self._object_of_body[body] = index
+        self._rotations = [_quat_matrix(o.orientation) for o in objects]
+        """Each object's rotation (3, 3): objects move but never turn, so it is worked out once."""
         self._boxes = np.zeros((len(objects), 2, 3))
         """(M, 2, 3) world-axis bounding box (low, high) of each inflated object, for culling rays."""
         for index in range(len(objects)):
@@ -131,8 +133,7 @@ class Scene:
         """(K,) index of an object containing each point (within `inflate_m`), -1 for none."""
         found = np.full(points.shape[0], -1, dtype=np.int64)
         for index, obj in enumerate(self.objects):
-            rot = _quat_matrix(obj.orientation)
-            local = (points - self.positions[index]) @ rot
+            local = (points - self.positions[index]) @ self._rotations[index]
             hx, hy, hz = obj.half_extents
             if obj.shape == "Sphere":
                 inside = np.linalg.norm(local, axis=1) <= max(hx, hy, hz) + inflate_m
@@ -148,7 +149,7 @@ class Scene:
         """(K, M) metres from each point to the surface of each object (0 inside), for sensing."""
         out = np.zeros((points.shape[0], len(self.objects)))
         for index, obj in enumerate(self.objects):
-            local = (points - self.positions[index]) @ _quat_matrix(obj.orientation)
+            local = (points - self.positions[index]) @ self._rotations[index]
             hx, hy, hz = obj.half_extents
             if obj.shape == "Sphere":
                 out[:, index] = np.maximum(np.linalg.norm(local, axis=1) - max(hx, hy, hz), 0.0)
