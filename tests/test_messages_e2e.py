@@ -101,7 +101,8 @@ def test_status_messages_report_changes_and_not_a_steady_hover(run: Path) -> Non
 
 
 def test_the_second_scenarios_periodic_messages_rise_hold_at_ten_and_fall(tmp_path: Path) -> None:
-    """The paper's Figure 10, from a run of scenarios/paper/periodic.xml (at a 0.1 s physics step, to be quick)."""
+    """The paper's Figure 10, from a run of scenarios/paper/periodic.xml (at a 0.1 s physics step, to be quick;
+    the control period, which the messages follow, is the shipped 0.1 s)."""
     source = (ROOT / "scenarios" / "paper" / "periodic.xml").read_text()
     assert "<physicsStep>0.02</physicsStep>" in source
     scenario = tmp_path / "periodic.xml"

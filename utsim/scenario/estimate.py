@@ -64,7 +64,7 @@ def describe(scenario: Scenario) -> str:
     wind = math.hypot(*weather.wind_mps)
     text = ", ".join(parts) + (
         f"; periodic messages every {scenario.periodic_period_s:g} s, physics step {scenario.step_s:g} s, "
-        f"seed {scenario.seed}")
+        f"control period {scenario.control_period_s:g} s, seed {scenario.seed}")
     if wind or weather.gust_mps or weather.rain_mm_per_h:
         text += f"; wind {wind:.1f} m/s, gusts {weather.gust_mps:g} m/s, rain {weather.rain_mm_per_h:g} mm/h"
     text += f". Estimated duration about {longest:.0f} s of sim time (longest plan: {who})."
