@@ -46,10 +46,13 @@ def detect(scene: Scene, names: tuple[str, ...], radius_m: np.ndarray, path: Pat
 
     `pairs`: (a, b) candidate rows for UAV-UAV contact over the period (every pair that
     comes within the sum of its radii must be among them); None: found here.
-    `place(s)`: puts the moving objects where they are at the end of step s (None: nothing moves).
+    `place(s)`: puts the moving objects where they are at the end of step s (None: nothing moves); they
+    are left where they are at the end of the period.
     """
     rows = np.flatnonzero(path.moving)
     if rows.size == 0:
+        if place is not None:
+            place(path.steps - 1)
         return []
     found: list[tuple[int, int, int, int]] = []
     """(step, order, row, other): other an object index, -1 for the ground, or a UAV row."""

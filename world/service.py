@@ -12,6 +12,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -331,16 +332,8 @@ class World:
         with self.timer.stage("neighbours"):
             pairs = self.neighbours.contact_candidates(path.position, np.flatnonzero(path.moving))
         with self.timer.stage("collisions"):
-            placed = [False]
-
-            def place(step: int) -> None:  # moving objects where they are at the end of `step`
-                when_s = ns_to_s(start_ns + (step + 1) * self.physics_step_ns)
-                self.scene.move_to(self.movers.indexes, self.movers.positions(when_s))
-                placed[0] = step == self.substeps - 1
-
-            hits = collisions.detect(self.scene, f.names, f.radius_m, path, pairs, place if len(self.movers) else None)
-            if len(self.movers) and not placed[0]:
-                place(self.substeps - 1)
+            place = partial(self._place_movers, start_ns) if len(self.movers) else None
+            hits = collisions.detect(self.scene, f.names, f.radius_m, path, pairs, place)
         for hit in hits:
             row = hit.row
             if f.status[row] & COLLIDED:
@@ -356,6 +349,11 @@ class World:
                       at_ns=start_ns + (hit.step + 1) * self.physics_step_ns)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
+
+    def _place_movers(self, start_ns: int, step: int) -> None:
+        """The moving objects where they are at the end of physics step `step` of the period from `start_ns`."""
+        when_s = ns_to_s(start_ns + (step + 1) * self.physics_step_ns)
+        self.scene.move_to(self.movers.indexes, self.movers.positions(when_s))
 
     def publish_tick(self, tick: int, answered: list[str], sense: bool = True) -> None:
         """StateFrame `tick`, then (`sense`: after a physics step) what the UAVs sense, then the events."""
