@@ -1,8 +1,9 @@
 """The lockstep clock protocol.
 
-The world publishes StateFrame k, then waits until every registered participant has
-published its step answer for tick k (keys ``<role>/<name>/step``, tick in field 1; the
-recorder may lag by a window of ticks), then steps physics and publishes frame k+1.
+A tick is one control period. The world publishes StateFrame k, then waits until every
+registered participant has published its step answer for tick k (keys ``<role>/<name>/step``,
+tick in field 1; the recorder may lag by a window of ticks), then flies the period's physics
+steps and publishes frame k+1.
 Frame k+1 lists in ``answered`` the participants whose answer to tick k it used; a
 consumer that needs another participant's tick-k output (the medium needs the agents'
 transmissions, agents need the medium's deliveries) waits, on frame k+1, for exactly
@@ -23,7 +24,8 @@ from typing import Any, Generic, TypeVar
 T = TypeVar("T")
 
 DEFAULT_STEP_NS = 20_000_000
-"""Physics step: 0.02 s, Unity's FixedUpdate default."""
+"""The tick when a join reply or frame gives none: 0.02 s, Unity's FixedUpdate default (a run's tick is its
+control period, which the world always gives)."""
 
 RECORDER_LAG_TICKS = 100
 """How far (ticks) a recorder may fall behind the world in lockstep before the world waits for it."""

@@ -306,11 +306,6 @@ class StateFrame:
         if len(self.thrust) != n:
             self.thrust = np.zeros((n, 3), np.float32)
 
-    @property
-    def substeps(self) -> int:
-        """Physics steps per frame."""
-        return max(self.step_ns // (self.physics_step_ns or self.step_ns or 1), 1) if self.step_ns else 1
-
     def encode(self) -> bytes:
         return b"".join((
             wire.uint_field(1, self.tick),
