@@ -6,17 +6,20 @@ world runs them between two frames, and the scenario's <controlPeriod> as the lo
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
+from conftest import ROOT, utsim
 from utsim.errors import ScenarioError
 from utsim.messages import MOTORS, POWERED
 from utsim.scenario import Uav, UavType, loads
+from utsim.neighbours import NeighbourList
 from utsim.scenario.model import Source
 from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight
-from utsim.neighbours import NeighbourList
 from world.scene import Scene
 
 DT_S = 0.02
@@ -125,3 +128,19 @@ def test_an_override_of_the_control_period_is_checked_as_the_file_is() -> None:
     assert s.with_control_period(0.04).control_period_s == pytest.approx(0.04)
     with pytest.raises(ScenarioError, match="--control-period 0.03: the control period 0.03 s is not a whole number"):
         s.with_control_period(0.03)
+
+
+@pytest.mark.parametrize("period, why", [
+    ("0.03", "is not a whole number of physics steps of 0.02 s"),
+    ("-1", "must be positive"),
+    ("10", "longer than the scenario's shortest message period"),
+])
+def test_utsim_run_refuses_a_bad_control_period_in_one_line_before_starting_anything(
+        period: str, why: str, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    result = utsim(["run", str(ROOT / "scenarios" / "paper" / "basic.xml"), "--out", str(out),
+                    "--control-period", period])
+    assert result.returncode == 2
+    line, = result.stderr.strip().splitlines()
+    assert f"--control-period {float(period):g}" in line and why in line
+    assert not out.exists()  # no process started, nothing written
