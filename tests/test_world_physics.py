@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 from utsim.messages import AIRBORNE, MOTORS, POWERED
+from utsim.neighbours import NeighbourList
 from utsim.scenario import PassiveObject, Source
 from utsim.scenario.model import GRAVITY_MPS2, Weather
 from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight, Path
 from world.moving import Movers
-from utsim.neighbours import NeighbourList
 from world.scene import Scene
 from world.sensing import Sensing
 from world.weather import Wind

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from world.flight import Path
 from utsim.neighbours import Neighbours
+from world.flight import Path
 from world.scene import Scene
 
 CRASH_SPEED_MPS = 3.0

@@ -22,6 +22,7 @@ from utsim import wire
 from utsim.clock import RECORDER_LAG_TICKS, Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
+from utsim.neighbours import NeighbourList
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
@@ -35,7 +36,6 @@ from world.events import status_events
 from world.fleet import Fleet
 from world.flight import Flight
 from world.moving import Movers
-from utsim.neighbours import NeighbourList
 from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
