@@ -92,3 +92,42 @@ def test_a_generated_100_uav_fleet_flies_the_same_at_both_periods(tmp_path: Path
     done = [legs[-1][1] for legs in fine[0].values() if legs[-1][0] == "plan done"]
     assert len(done) > 20 and len(set(done)) > 10  # many plans end within the 90 s, at many times
     same_flight(fine, coarse)
+
+
+HEAD_ON = """<?xml version="1.0" encoding="utf-8"?>
+<ArrayOfObjectState xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance">
+  <objectState xsi:type="uavObjectState">
+    <position><x>-40</x><y>20</y><z>0</z></position>
+    <scale><x>1</x><y>1</y><z>1</z></scale>
+    <rotation><x>0</x><y>0</y><z>0</z></rotation>
+    <name>west</name>
+    <prefabName>basicDrone</prefabName>
+    <cmdList><string>setSpeed 15</string><string>move x40 y20 z0</string></cmdList>
+  </objectState>
+  <objectState xsi:type="uavObjectState">
+    <position><x>40</x><y>20</y><z>0</z></position>
+    <scale><x>1</x><y>1</y><z>1</z></scale>
+    <rotation><x>0</x><y>0</y><z>0</z></rotation>
+    <name>east</name>
+    <prefabName>basicDrone</prefabName>
+    <cmdList><string>setSpeed 15</string><string>move x-40 y20 z0</string></cmdList>
+  </objectState>
+</ArrayOfObjectState>
+"""
+
+
+def test_a_head_on_collision_between_two_frames_is_recorded_at_its_physics_step(tmp_path: Path) -> None:
+    """Closing at 30 m/s, two UAVs cover 3 m between two frames: the world finds the touch in the step it came."""
+    scenario = tmp_path / "head-on.xml"
+    scenario.write_text(HEAD_ON)
+    result = utsim(["run", str(scenario), "--out", str(tmp_path / "run"), "--until", "10", "--run-id", rid("head-on")])
+    assert result.returncode == 0, result.stderr
+    hits = [(t, e) for t, batch in decoded(tmp_path / "run" / "run.mcap", "EventBatch") for e in batch.events
+            if e.kind == EventKind.EVENT_COLLIDED]
+    assert sorted((e.uav_name, e.other) for _, e in hits) == [("east", "west"), ("west", "east")]
+    (frame_ns, first), (_, second) = hits
+    assert first.sim_time_ns == second.sim_time_ns  # one moment, one physics step
+    assert frame_ns - 100_000_000 < first.sim_time_ns < frame_ns  # inside the period the frame ends, not at it
+    assert first.sim_time_ns % 20_000_000 == 0  # at the end of a physics step
+    gap = abs(first.position.x - second.position.x)
+    assert gap < 0.6 + 15 * 0.02 * 2  # where they stopped: in touch, give or take a step of closing
