@@ -25,9 +25,8 @@ from utsim.scenario import catalogue, radio
 from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
                                     Wait, parse_action)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
-from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, MessageRules, PassiveObject, Radio, RadioSite,
-                                  Scenario, Station, Uav, UavType, Vec, Weather, control_period_problem,
-                                  default_control_period_s)
+from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station,
+                                  Uav, UavType, Vec, Weather, default_control_period_s)
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")
@@ -258,29 +257,12 @@ def _check(reader: Reader, scene: _Scene, area: Area | None) -> None:
             raise ScenarioError(obj.source.path, obj.source.line, f"{obj.name}: a moving object needs 2 waypoints")
 
 
-def _control_period(reader: Reader, env: etree._Element | None, settings: dict[str, object]) -> None:
-    """<controlPeriod>: a whole number of physics steps, no longer than the shortest message period."""
-    step_s = float(settings.get("step_s", Scenario.step_s))  # type: ignore[arg-type]
-    node = reader.child(env, "controlPeriod") if env is not None else None
-    if node is None:
-        settings["control_period_s"] = default_control_period_s(step_s)
-        return
-    period_s = reader.number(node, "<controlPeriod>")
-    rules = settings.get("messages", MessageRules())
-    shortest = min(float(settings.get("periodic_period_s", Scenario.periodic_period_s)),  # type: ignore[arg-type]
-                   rules.status_check_s)  # type: ignore[union-attr]
-    problem = control_period_problem(period_s, step_s, shortest)
-    if problem:
-        raise reader.error(node, f"<controlPeriod>: {problem}")
-    settings["control_period_s"] = round(period_s / step_s) * step_s
-
-
 def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenario:
     reader = Reader(path)
     env = _environment(reader, root)
     types = _catalogue(reader, env, base_dir)
     settings = _settings(reader, env)
-    _control_period(reader, env, settings)
+    settings["control_period_s"] = default_control_period_s(float(settings.get("step_s", Scenario.step_s)))  # type: ignore[arg-type]
     settings.update(_algorithms(reader, env))
     area = settings.get("area")
     scene = _Scene(reader, types, area)  # type: ignore[arg-type]
@@ -292,10 +274,15 @@ def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenar
     uav_ids = {u.name: u.id for u in scene.uavs}
     sites = tuple(replace(site, id=len(scene.uavs) + 1 + i, script=radio.script(reader, el, uav_ids))
                   for i, (site, el) in enumerate(zip(scene.sites, scene.site_elements, strict=True)))
-    return Scenario(path=path, name=Path(path).stem, uavs=tuple(scene.uavs), objects=tuple(scene.objects),
-                    stations=tuple(scene.stations), radio_sites=sites,
-                    malfunctions=radio.malfunctions(reader, env, uav_ids),
-                    uav_types=tuple(types.values()), **settings)  # type: ignore[arg-type]
+    scenario = Scenario(path=path, name=Path(path).stem, uavs=tuple(scene.uavs), objects=tuple(scene.objects),
+                        stations=tuple(scene.stations), radio_sites=sites,
+                        malfunctions=radio.malfunctions(reader, env, uav_ids),
+                        uav_types=tuple(types.values()), **settings)  # type: ignore[arg-type]
+    period = reader.child(env, "controlPeriod") if env is not None else None
+    if period is None:
+        return scenario
+    return scenario.with_control_period(reader.number(period, "<controlPeriod>"), "<controlPeriod>",
+                                        period.sourceline)
 
 
 def loads(text: bytes, path: str = "<scenario>", base_dir: str | os.PathLike[str] | None = None) -> Scenario:

@@ -348,14 +348,18 @@ class Scenario:
     planner: AlgorithmRef | None = None
     """The path planner of moves that would cross an obstacle (None: fly straight)."""
 
-    def with_control_period(self, period_s: float | None, what: str = "--control-period") -> Scenario:
-        """This scenario with its control period set to `period_s` (None: as it is); ScenarioError if it cannot be."""
+    def with_control_period(self, period_s: float | None, what: str = "--control-period",
+                            line: int | None = None) -> Scenario:
+        """This scenario with its control period set to `period_s` (None: as it is); ScenarioError if it cannot be.
+
+        `what` and `line` say where the period was given (a flag, or an element of the file).
+        """
         if period_s is None:
             return self
         problem = control_period_problem(period_s, self.step_s, self.shortest_message_period_s)
         if problem:
             from utsim.errors import ScenarioError
-            raise ScenarioError(self.path, None, f"{what} {period_s:g}: {problem}")
+            raise ScenarioError(self.path, line, f"{what} {period_s:g}: {problem}")
         return replace(self, control_period_s=round(period_s / self.step_s) * self.step_s)
 
     @property
