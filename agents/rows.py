@@ -49,10 +49,10 @@ class Observation:
         return 0.5 * max(self.step_ns - (self.physics_step_ns or self.step_ns), 0) * 1e-9
 
     def __post_init__(self) -> None:
-        n = len(self.position)
-        if len(self.yaw) != n:
+        n = len(self.position)  # left out: zeros
+        if len(self.yaw) == 0:
             self.yaw = np.zeros(n)
-        if len(self.thrust) != n:
+        if len(self.thrust) == 0:
             self.thrust = np.zeros((n, 3))
 
 

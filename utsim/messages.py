@@ -300,10 +300,10 @@ class StateFrame:
     """The world's physics step, ns (0: equal to step_ns, as in recordings made before it)."""
 
     def __post_init__(self) -> None:
-        n = len(self.ids)
-        if len(self.yaw) != n:
+        n = len(self.ids)  # left out: zeros (a column of another length stays, and its decode is refused)
+        if len(self.yaw) == 0:
             self.yaw = np.zeros(n, np.float32)
-        if len(self.thrust) != n:
+        if len(self.thrust) == 0:
             self.thrust = np.zeros((n, 3), np.float32)
 
     def encode(self) -> bytes:
@@ -388,7 +388,7 @@ class AgentStep:
 
     def __post_init__(self) -> None:
         self.transmissions = _transmissions(self.transmissions)
-        if len(self.yaw) != len(self.ids):
+        if len(self.yaw) == 0:  # left out: zeros
             self.yaw = np.zeros(len(self.ids), np.float32)
 
     def encode(self) -> bytes:
