@@ -27,7 +27,7 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.participant import WORLD, declare_alive
-from utsim.messages import (AIRBORNE, COLLIDED, LOST, AgentStep, Event, EventBatch, EventKind, JoinReply, JoinRequest,
+from utsim.messages import (AIRBORNE, COLLIDED, LOST, AgentStep, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
@@ -113,7 +113,8 @@ class World:
         self._state = publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
         self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
         self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
-        self._pending: list[Event] = []
+        self._pending = EventBatch()
+        """The events of the next batch, built in place (a list of Events copied in costs twice as much)."""
         self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
@@ -190,28 +191,29 @@ class World:
     def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "", at_ns: int = 0) -> None:
         """An event for the next batch; `at_ns`: when it happened, if before the batch's time."""
         if uav_row is None:
-            self._pending.append(Event(kind=kind, other=other, detail=detail))
+            self._pending.events.add(kind=kind, other=other, detail=detail)
         else:
             self.emit_rows([kind], [uav_row], [other], [detail])
-            self._pending[-1].sim_time_ns = at_ns
+            self._pending.events[-1].sim_time_ns = at_ns
 
     def emit_rows(self, kinds: list[int], rows: list[int], others: list[str], details: list[str]) -> None:
         """One event per row, about that UAV where it is now (the fleet's columns read once for all)."""
         f = self.fleet
+        add = self._pending.events.add
         for kind, row, uav, (x, y, z), other, detail in zip(kinds, rows, f.ids[rows].tolist(),
                                                              f.position[rows].tolist(), others, details):
-            self._pending.append(Event(kind=kind, uav=uav, uav_name=f.names[row], other=other, detail=detail,
-                                       position=Vec3(x=x, y=y, z=z)))
+            add(kind=kind, uav=uav, uav_name=f.names[row], other=other, detail=detail, position=Vec3(x=x, y=y, z=z))
 
     def sim_time_ns(self, tick: int) -> int:
         return tick * self.step_ns
 
     def publish_events(self, tick: int) -> None:
-        if self._pending:
-            sim_ns = self.sim_time_ns(tick)
-            batch = EventBatch(tick=tick, sim_time_ns=sim_ns, events=self._pending)
+        batch = self._pending
+        if batch.events:
+            batch.tick = tick
+            batch.sim_time_ns = sim_ns = self.sim_time_ns(tick)
             self._events.put(batch.SerializeToString(), attachment=sim_time_attachment(sim_ns))
-            self._pending = []
+            self._pending = EventBatch()
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
         """The tick's state frame (`publish_tick` publishes its events after it)."""
@@ -384,7 +386,7 @@ class World:
 
     def run(self) -> RunEnd:
         self.wait_for_start()
-        self._pending.sort(key=lambda e: (e.kind, e.other))  # joins arrive in any order; record them in one
+        self._pending.events.sort(key=lambda e: (e.kind, e.other))  # joins arrive in any order; record them in one
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = time.monotonic()
