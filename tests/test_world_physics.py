@@ -237,12 +237,36 @@ def test_sensing_enters_and_leaves_at_the_exact_range() -> None:
         pos[0, 0] = 12.0  # exactly 10 m from the face: sensed (the boundary counts)
         changes = sensing.update(pos, active)
         assert [(c.row, c.other, c.entered) for c in changes] == [(0, "building", True)]
-        assert changes[0].distance_m == pytest.approx(10.0)
+        assert changes.distance_m[0] == pytest.approx(10.0)
         assert sensing.of(0) == ["b", "building"]
         pos[0, 0] = 12.01
         assert [(c.row, c.other, c.entered) for c in sensing.update(pos, active)] == [(0, "building", False)]
         active[1] = False  # b collided: removed from the sky, a loses it
         assert [(c.row, c.other, c.entered) for c in sensing.update(pos, active)] == [(0, "b", False)]
+    finally:
+        scene.close()
+
+
+def test_sensing_changes_come_by_row_then_entering_first_then_name() -> None:
+    tower = PassiveObject("a-tower", "Cube", (0.0, 0.0, 50.0), (1.0, 1.0, 50.0), (0.0, 0.0, 0.0),
+                          (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+    scene = Scene((tower,), inflate_m=0.0)
+    try:
+        # names out of row order; the tower's name sorts before every UAV's
+        sensing = Sensing(("zulu", "mike", "alpha", "kilo"), np.full(4, 10.0), scene)
+        active = np.ones(4, bool)
+        pos = np.array([[20.0, 0.0, 50.0], [25.0, 0.0, 50.0], [200.0, 0.0, 50.0], [300.0, 0.0, 50.0]])
+        sensing.update(pos, active)  # zulu and mike sense each other
+        pos[0] = [5.0, 0.0, 50.0]  # zulu leaves mike, comes near the tower
+        pos[2] = [5.0, 5.0, 50.0]  # and alpha
+        pos[3] = [5.0, -5.0, 50.0]  # and kilo
+        changes = sensing.update(pos, active)
+        got = [(c.row, c.entered, c.other) for c in changes]
+        assert got == [(0, True, "a-tower"), (0, True, "alpha"), (0, True, "kilo"), (0, False, "mike"),
+                       (1, False, "zulu"), (2, True, "a-tower"), (2, True, "kilo"), (2, True, "zulu"),
+                       (3, True, "a-tower"), (3, True, "alpha"), (3, True, "zulu")]
+        assert len(changes) == len(got) and changes.rows.tolist() == [r for r, _, _ in got]
+        assert changes.distance_m[changes.entered].min() > 0 and not changes.distance_m[~changes.entered].any()
     finally:
         scene.close()
 

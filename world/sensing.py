@@ -10,6 +10,7 @@ only the pairs that changed reach Python.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,26 @@ class Change:
     entered: bool
 
 
+@dataclass(frozen=True)
+class Changes:
+    """What one update changed, as columns ordered by row, then entering before leaving, then name."""
+
+    rows: np.ndarray
+    """(K,) the sensing UAV's row."""
+    others: list[str]
+    """The sensed UAV's or object's name."""
+    distance_m: np.ndarray
+    """(K,) on entering: the distance at which it was sensed (0 for leaving)."""
+    entered: np.ndarray
+    """(K,) bool."""
+
+    def __len__(self) -> int:
+        return len(self.others)
+
+    def __iter__(self) -> Iterator[Change]:
+        return map(Change, self.rows.tolist(), self.others, self.distance_m.tolist(), self.entered.tolist())
+
+
 class Sensing:
     """The sensed set of every UAV, updated once per tick."""
 
@@ -38,15 +59,17 @@ class Sensing:
         self._width = self._n + len(scene.objects)
         """Pair code = observer * width + target; targets >= N are objects."""
         self.sensed = np.zeros(0, dtype=np.int64)
-
-    def _target_name(self, target: int) -> str:
-        return self.names[target] if target < self._n else self.scene.objects[target - self._n].name
+        self._targets = [*names, *(o.name for o in scene.objects)]
+        """Target code % width -> name."""
+        self._rank = np.empty(self._width, dtype=np.int64)
+        """Target code % width -> place of its name in name order (equal names by code)."""
+        self._rank[sorted(range(self._width), key=self._targets.__getitem__)] = np.arange(self._width)
 
     @property
     def reach_m(self) -> float:
         return float(self.range_m.max()) if self.range_m.size else 0.0
 
-    def update(self, position: np.ndarray, active: np.ndarray, neighbours: Neighbours | None = None) -> list[Change]:
+    def update(self, position: np.ndarray, active: np.ndarray, neighbours: Neighbours | None = None) -> Changes:
         """Sense from `position` ((N, 3) metres) among `active` ((N,) bool) UAVs; returns what changed.
 
         `neighbours`: the tick's pairs of active UAVs (a query of at least `reach_m`), if already found.
@@ -73,16 +96,18 @@ class Sensing:
         now, distance = now[order], distance[order]
         new, kept = _compare(now, self.sensed)
         left = self.sensed[~kept]
-        changes = [Change(c // self._width, self._target_name(c % self._width), d, True)
-                   for c, d in zip(now[new].tolist(), distance[new].tolist())]
-        changes += [Change(c // self._width, self._target_name(c % self._width), 0.0, False) for c in left.tolist()]
         self.sensed = now
-        return sorted(changes, key=lambda c: (c.row, not c.entered, c.other))
+        codes = np.concatenate((now[new], left))
+        entered = np.arange(codes.size) < codes.size - left.size
+        rows, targets = np.divmod(codes, self._width)
+        order = np.lexsort((self._rank[targets], ~entered, rows))
+        distance_m = np.concatenate((distance[new], np.zeros(left.size)))[order]
+        return Changes(rows[order], [self._targets[t] for t in targets[order].tolist()], distance_m, entered[order])
 
     def of(self, row: int) -> list[str]:
         """Names of what UAV `row` senses now."""
         lo, hi = np.searchsorted(self.sensed, [row * self._width, (row + 1) * self._width])
-        return [self._target_name(int(c % self._width)) for c in self.sensed[lo:hi]]
+        return [self._targets[c] for c in (self.sensed[lo:hi] % self._width).tolist()]
 
 
 def _compare(now: np.ndarray, before: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

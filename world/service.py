@@ -374,8 +374,9 @@ class World:
             # the UAVs that collided this tick have left the sky: only those still flying sense or are sensed
             near = self.neighbours.pairs(f.position, np.flatnonzero(flying))
             changes = self.sensing.update(f.position, flying, near)
-        self.emit_rows([DETECTED if c.entered else OUT_OF_RANGE for c in changes], [c.row for c in changes],
-                       [c.other for c in changes], [f"{c.distance_m:.2f} m" if c.entered else "" for c in changes])
+        entered = changes.entered.tolist()
+        self.emit_rows(np.where(changes.entered, DETECTED, OUT_OF_RANGE).tolist(), changes.rows.tolist(), changes.others,
+                       [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
 
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
