@@ -31,6 +31,10 @@ class StepArrivals:
         """Wake a waiting consumer (the run is over)."""
         self._inbox.close()
 
+    def reopen(self) -> None:
+        """Wait again (what closed it turned out not to end the run)."""
+        self._inbox.reopen()
+
     def lockstep(self, tick: int, hosts: list[str], timeout_s: float) -> list[AgentStep]:
         """AgentStep `tick` of each of `hosts`, sorted by host, waiting up to `timeout_s`.
 

@@ -124,6 +124,10 @@ class Medium:
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
+        refused = self._guard.end(run_end.tick, run_end.sim_time_ns, run_end.reason)
+        if refused:  # checked before the lockstep wait is woken for good: an empty sample parses as a RunEnd
+            self._drops.drop(str(sample.key_expr), refused)
+            return
         self._frames.put(_End(run_end))
         self._arrivals.close()
 
@@ -159,8 +163,9 @@ class Medium:
                 if isinstance(item, _End):
                     end = item.run_end
                     refused = self._guard.end(end.tick, end.sim_time_ns, end.reason)
-                    if refused:
+                    if refused:  # frames handled since it arrived overtook it: the run goes on, and so does the wait
                         self._drops.drop(self._keys.end, refused)
+                        self._arrivals.reopen()
                         continue
                     log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
                              self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,

@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -290,6 +291,11 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         assert [m.text for m in batches1["h1"].messages] == ["m2"] and batches1["h1"].receivers.tolist() == [1]
         assert [m.text for m in batches1["h2"].messages] == ["m1"] and batches1["h2"].receivers.tolist() == [2]
 
+        # An empty sample on world/end parses as a RunEnd without a reason, and a stale RunEnd names a tick
+        # already past: both are refused, and the medium still waits for the steps each frame lists.
+        world.put(keys.end, b"", 0)
+        world.put(keys.end, RunEnd(tick=0, sim_time_ns=0, reason="until").SerializeToString(), 0)
+        time.sleep(0.3)
         # Frame 2 comes before the AgentStep 1 it lists: the medium waits for it. UAV 2 has collided.
         world.put(keys.state, frame(2, ("agents/h1",), status=[ON, ON | COLLIDED, ON]).encode(), 40_000_000)
         world.put(keys.step("agents", "h1"), agent_step(1, "h1", [1], [message(4, 1, tick=1)]).encode(), 20_000_000)

@@ -79,6 +79,11 @@ class Inbox(Generic[T]):
             self._closed = True
             self._cond.notify_all()
 
+    def reopen(self) -> None:
+        """Undo `close`: waits wait again."""
+        with self._cond:
+            self._closed = False
+
     def wake(self) -> None:
         """Wake every waiter to look again (what `gone` answers has changed)."""
         with self._cond:
