@@ -428,3 +428,30 @@ def test_a_collision_is_logged_at_its_physics_step_with_the_speed_of_the_frame_b
     assert (row["other"], float(row["time_s"]), float(row["speed_mps"])) == ("tree", 0.015, 5.0)
     [crash] = [r for r in read_csv(tmp_path / "logs" / "uav" / "drone 2.csv") if r["event"] == "collided"]
     assert float(crash["time_s"]) == 0.015
+
+
+def test_logs_do_not_depend_on_the_order_samples_of_one_time_were_recorded_in(tmp_path: Path) -> None:
+    keys = Keys("order")
+    world_events = EventBatch(tick=1, sim_time_ns=STEP_NS, events=[
+        Event(kind=EventKind.EVENT_DETECTED, uav=1, other="drone 2", detail="9.00 m"),
+        Event(kind=EventKind.EVENT_COLLIDED, uav=2, other="tree", detail=""),
+        Event(kind=EventKind.EVENT_COLLIDED, uav=3, other="house", detail="")])
+    host_events = EventBatch(tick=1, sim_time_ns=STEP_NS, events=[
+        Event(kind=EventKind.EVENT_COMMAND, uav=1, other="", detail="goto"),
+        Event(kind=EventKind.EVENT_COLLIDED, uav=1, other="drone 3", detail="")])
+    samples = [(keys.events, world_events), (keys.agent_events("agents"), host_events)]
+    derived = []
+    for name, order in (("a", samples), ("b", samples[::-1])):
+        path = tmp_path / f"{name}.mcap"
+        recording = McapRecording.create(path)
+        recording.add_attachment("basic.xml", "application/xml", BASIC.read_bytes())
+        recording.write(keys.state, "utsim.v1.StateFrame", 0, 0, frame(3, 0).encode())
+        for key, batch in order:
+            recording.write(key, "utsim.v1.EventBatch", STEP_NS, 1, batch.SerializeToString())
+        recording.finish()
+        logs.write_logs(path, tmp_path / name)
+        derived.append({p.relative_to(tmp_path / name): p.read_bytes() for p in (tmp_path / name).rglob("*.csv")})
+    assert derived[0] == derived[1]
+    events = [r["event"] for r in read_csv(tmp_path / "a" / "uav" / "drone 1.csv")]
+    assert events == ["collided", "command", "detected"]
+    assert [r["uav"] for r in read_csv(tmp_path / "a" / "collisions.csv")] == ["drone 1", "drone 2", "drone 3"]

@@ -238,13 +238,14 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     ids = sorted((set(names) | set(uav_rows)) - set(sites))
     for uav_id in ids:
         logs.uav_names[uav_id] = name(uav_id)
-        logs.tables[f"uav/{name(uav_id)}"] = sorted(uav_rows.get(uav_id, []), key=lambda r: r[0])
+        # whole rows: samples of one time arrive (and are recorded) in any order, the log has one
+        logs.tables[f"uav/{name(uav_id)}"] = sorted(uav_rows.get(uav_id, []))
     logs.tables["active_uavs"] = active
-    logs.tables["collisions"] = collisions
+    logs.tables["collisions"] = sorted(collisions)
     for table, site_kind in (("satellite", "satellite"), ("ground_stations", "groundStation")):
         logs.tables[table] = sorted(((r[0], sites[i].name, *r[1:]) for i, rows in site_rows.items()
                                      if sites[i].kind == site_kind for r in rows),
-                                    key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1]))
+                                    key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:]))
     return logs
 
 
