@@ -16,7 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import CMD_RECHARGE
 from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
-from agents.params import INT32, REAL32, encode_value
+from agents.params import INT32, REAL32, SPECS, encode_value
 from mavsim import Bench, command, until, wait_for
 from test_agents_autopilot import uav
 from utsim import geo, messages
@@ -538,3 +538,22 @@ def test_a_battery_emergency_reaches_the_ground_station_as_a_critical_statustext
         bench.step()
         assert of("STATUSTEXT", bench.sent()) == []  # once
         assert bench.pilots.nav.flight_mode[0] == LAND_MODE
+
+
+def test_each_ground_station_counts_every_frame_in_sequence_also_when_another_is_answered_alone() -> None:
+    """pymavlink (and QGC's link quality) count a jump in a sender's sequence number as lost frames."""
+    with Bench([uav(1, (0, 0, 0))], server=True) as bench:
+        first, second = bench.gcs(), bench.gcs()
+        assert wait_for(first, "HEARTBEAT").get_srcSystem() == 1
+        assert wait_for(second, "HEARTBEAT").get_srcSystem() == 1
+        second.mav.param_request_list_send(1, 1)  # answered to the second station only
+        values = 0
+        while values < len(SPECS):
+            wait_for(second, "PARAM_VALUE")
+            values += 1
+        for station in (first, second):
+            received = 0
+            while received < 200:
+                if station.recv_match(blocking=True, timeout=5) is not None:
+                    received += 1
+            assert station.mav_count > 200 and station.mav_loss == 0

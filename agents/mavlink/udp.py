@@ -45,6 +45,8 @@ class UdpLink:
         self.peers: list[Address] = list(self.targets)
         self.out = mav.MAVLink(None, srcSystem=sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
         self._parsers: dict[Address, mav.MAVLink] = {}
+        self._seq: dict[Address, int] = {}
+        """The sequence number of the next frame to each peer (ZENOH_PEER: the mirror)."""
         self.key = key
         if key is not None:
             self.out.signing.secret_key = key
@@ -125,13 +127,29 @@ class UdpLink:
                 yield msg, addr
 
     def send(self, msg: mav.MAVLink_message, to: Address | None = None) -> None:
-        """Pack `msg` (signed if a key is set) and send it to `to`, or to every peer."""
-        frame = bytes(msg.pack(self.out))
-        self.frames_out.append(frame)
+        """Pack `msg` (signed if a key is set) and send it to `to`, or to every peer.
+
+        Each peer, and the zenoh mirror of `frames_out`, has its own sequence number, as each
+        of PX4's MAVLink instances has: a frame sent to one peer is no gap in another's count.
+        A frame is packed once per sequence number it goes out with (once, while the peers
+        have had the same frames).
+        """
+        packed: dict[int, bytes] = {}
+
+        def frame_for(dest: Address) -> bytes:
+            seq = self._seq.get(dest, 0)
+            self._seq[dest] = (seq + 1) % 256
+            frame = packed.get(seq)
+            if frame is None:
+                self.out.seq = seq
+                frame = packed[seq] = bytes(msg.pack(self.out))
+            return frame
+
+        self.frames_out.append(frame_for(ZENOH_PEER))
         for addr in ([to] if to is not None else self.peers):
             if addr == ZENOH_PEER:
                 continue  # the zenoh mirror of frames_out carries it
             try:
-                self.sock.sendto(frame, addr)
+                self.sock.sendto(frame_for(addr), addr)
             except OSError:
                 self.send_errors += 1
