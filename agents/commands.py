@@ -81,6 +81,7 @@ class MissionControl(Protocol):
 
     def start(self, row: int, first: int | None = None) -> int: ...
     def set_current(self, row: int, seq: int) -> int: ...
+    def has_mission(self, row: int, first: int | None = None) -> bool: ...
 
 
 class CommandHandler:
@@ -106,6 +107,8 @@ class CommandHandler:
         """Who sent the command being handled."""
         self.journal: list[tuple[int, int, int, int, str]] = []
         """(row, MAV_CMD, MAV_RESULT, driver, note) of every command handled since the host last drained it."""
+        self.takeoff_z = np.full(nav.size, np.nan)
+        """(N,) world z of a takeoff accepted while disarmed, flown once armed (NaN: MIS_TAKEOFF_ALT)."""
         self.counts: dict[int, int] = {}
         """Commands handled, by MAV_RESULT."""
         self._methods = self._table()
@@ -225,6 +228,14 @@ class CommandHandler:
             point = local
         return point
 
+    def stop_point(self, row: int) -> np.ndarray:
+        """(3,) where braking at MPC_ACC_HOR from the current velocity stops, at the current altitude (PX4's pause)."""
+        nav = self.nav
+        point = nav.position[row].copy()
+        v = nav.velocity[row, :2]
+        point[:2] += v * (float(np.hypot(*v)) / (2.0 * self.params.get(row, "MPC_ACC_HOR")))
+        return point
+
     def altitude_z(self, row: int, alt: float, frame: int) -> float:
         """World z of an altitude in `frame` (AMSL, relative to home, or above the ground)."""
         if frame in RELATIVE_FRAMES:
@@ -268,6 +279,7 @@ class CommandHandler:
                     self._hold(row)
                 else:
                     nav.home[row] = nav.position[row]
+                    self._start_selected(row)
                 log.info("uav %d: armed", self.uid(row))
             return ACCEPTED
         if cmd.p1 == 0.0:
@@ -279,19 +291,45 @@ class CommandHandler:
 
     def _takeoff(self, row: int, cmd: Cmd) -> int:
         nav = self.nav
-        if not nav.armed[row]:
-            return DENIED
-        here = nav.position[row]
         z = self.altitude_z(row, cmd.z, cmd.frame) if finite(cmd.z) else float("nan")
+        if nav.armed[row]:
+            return self._climb(row, z)
+        # As PX4's commander: on the ground, Takeoff mode may be chosen disarmed and is flown once armed
+        # (QGroundControl's Takeoff sends NAV_TAKEOFF, then arms when it is accepted).
+        if not nav.powered[row] or nav.collided[row] or nav.airborne[row]:
+            return DENIED
+        ground = float(nav.position[row, 2])  # home once armed
+        if not 0.0 <= (z if z > ground else ground + self.params.get(row, "MIS_TAKEOFF_ALT")) \
+                <= nav.fleet.max_elevation_m[row]:
+            return DENIED
+        self.takeoff_z[row] = z
+        self._show(row, TAKEOFF_MODE)
+        return ACCEPTED
+
+    def _climb(self, row: int, z: float) -> int:
+        """Armed: take off (or climb) to world `z`. As PX4's navigator: no altitude, or one not above the
+        UAV (MAVProxy's `takeoff 6` means 6 m up, not 6 m AMSL), takes off to MIS_TAKEOFF_ALT above home."""
+        nav = self.nav
+        here = nav.position[row]
         if not z > here[2]:
-            # As PX4's navigator: no altitude, or one not above the UAV (MAVProxy's `takeoff 6` means
-            # 6 m up, not 6 m AMSL), takes off to MIS_TAKEOFF_ALT above home.
             z = float(nav.home[row, 2] + self.params.get(row, "MIS_TAKEOFF_ALT"))
         if not 0.0 <= z <= nav.fleet.max_elevation_m[row]:
             return DENIED
         self._go(row, np.array([here[0], here[1], max(z, here[2])]), Mode.TAKEOFF)
         self._show(row, TAKEOFF_MODE)
         return ACCEPTED
+
+    def _start_selected(self, row: int) -> None:
+        """Armed on the ground: fly the mode chosen while disarmed (Takeoff, or Mission, as PX4 does)."""
+        nav = self.nav
+        mode = nav.flight_mode[row]
+        if mode == TAKEOFF_MODE:
+            z, self.takeoff_z[row] = float(self.takeoff_z[row]), np.nan
+            if self._climb(row, z) != ACCEPTED:
+                nav.flight_mode[row] = HOLD_MODE
+        elif mode == MISSION_MODE and self.missions is not None and nav.driver[row] != Driver.MISSION:
+            if self.missions.start(row) != ACCEPTED:
+                nav.flight_mode[row] = HOLD_MODE
 
     def _land(self, row: int, cmd: Cmd) -> int:
         nav = self.nav
@@ -343,7 +381,7 @@ class CommandHandler:
         if custom == RTL_MODE:
             return self._rtl(row, Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH))
         if custom == MISSION_MODE:
-            return self._mission_start(row, Cmd(mav.MAV_CMD_MISSION_START))
+            return self._mission_start(row, Cmd(mav.MAV_CMD_DO_SET_MODE))
         if not nav.powered[row]:
             return DENIED
         if custom == OFFBOARD_MODE and nav.armed[row] and self.setpoint_stale(row):
@@ -365,7 +403,10 @@ class CommandHandler:
         nav = self.nav
         if not nav.armed[row]:
             return DENIED
-        point = self.world_point(row, cmd)
+        if not (finite(cmd.x) or finite(cmd.y) or finite(cmd.z)):
+            point = self.stop_point(row)  # QGroundControl's Pause: every field NaN
+        else:
+            point = self.world_point(row, cmd)
         if not 0.0 <= point[2] <= nav.fleet.max_elevation_m[row]:
             return DENIED
         if finite(cmd.p1) and cmd.p1 > 0:
@@ -411,7 +452,25 @@ class CommandHandler:
         if self.missions is None:
             return UNSUPPORTED
         first = int(cmd.p1) if finite(cmd.p1) and cmd.p1 >= 0 else None
+        nav = self.nav
+        if not nav.armed[row] and not nav.airborne[row]:
+            if not self.missions.has_mission(row, first):
+                return DENIED
+            if cmd.command == mav.MAV_CMD_DO_SET_MODE:
+                # As PX4: Mission mode may be chosen disarmed and is flown once armed (QGroundControl's
+                # Start Mission sets the mode, then arms).
+                nav.flight_mode[row] = MISSION_MODE
+                return ACCEPTED
+            # MISSION_START arms and starts, as PX4's commander does
+            return self._arm(row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) if first is None else \
+                self._arm_and_start_at(row, first)
         return self.missions.start(row, first)
+
+    def _arm_and_start_at(self, row: int, first: int) -> int:
+        if self.missions is None or self.missions.set_current(row, first) != ACCEPTED:
+            return DENIED
+        self.nav.flight_mode[row] = MISSION_MODE
+        return self._arm(row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
 
     def _mission_current(self, row: int, cmd: Cmd) -> int:
         if self.missions is None or not finite(cmd.p1):

@@ -90,6 +90,11 @@ class Missions:
         self._run(row)
         return ACCEPTED
 
+    def has_mission(self, row: int, first: int | None = None) -> bool:
+        """Whether row has a mission to fly (from item `first`, if given)."""
+        items = self.items[row]
+        return bool(items) and (first is None or 0 <= first < len(items))
+
     def set_current(self, row: int, seq: int) -> int:
         if not 0 <= seq < len(self.items[row]):
             return DENIED

@@ -49,6 +49,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OBL_RC_ACT", 0, INT32, 0, 7),
     # The mode OFFBOARD is left for (agents.offboard): 0 position, 1 altitude, 2 manual (all three hold
     # here, without RC), 3 return, 4 land, 5 hold, 6 terminate, 7 disarm.
+    ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
+    # m/s^2, horizontal acceleration in auto modes: a pause (DO_REPOSITION with no position) stops at the
+    # point this braking reaches, as PX4's navigator does.
 )
 INDEX = {spec.name: i for i, spec in enumerate(SPECS)}
 

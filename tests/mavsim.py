@@ -98,6 +98,10 @@ class Bench:
         with self.lock:
             return self.world.position[row].copy()
 
+    def velocity(self, row: int = 0) -> np.ndarray:
+        with self.lock:
+            return self.world.velocity[row].copy()
+
     def gcs(self, index: int = 0, key: bytes | None = None) -> mavutil.mavfile:
         """A ground station: in client mode listening where vehicle `index` sends, in server mode dialling it."""
         if self.server_port is not None:

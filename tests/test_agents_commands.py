@@ -108,11 +108,13 @@ def test_commands_that_cannot_be_obeyed_are_refused() -> None:
     pilots.step(world.observe())
     h = pilots.handler
     assert h.handle(0, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) == mav.MAV_RESULT_DENIED
-    assert h.handle(1, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=500.0)) == mav.MAV_RESULT_DENIED
+    too_high = h.amsl(pilots.fleet.max_elevation_m[1] + 1)
+    assert h.handle(0, Cmd(mav.MAV_CMD_NAV_TAKEOFF)) == mav.MAV_RESULT_DENIED  # not powered
+    assert h.handle(1, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=too_high)) == mav.MAV_RESULT_DENIED  # disarmed
     assert h.handle(1, Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)) == mav.MAV_RESULT_DENIED
+    assert h.handle(1, Cmd(mav.MAV_CMD_MISSION_START)) == mav.MAV_RESULT_DENIED  # no mission to fly
     assert h.handle(1, Cmd(12345)) == mav.MAV_RESULT_UNSUPPORTED
     assert h.handle(1, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) == mav.MAV_RESULT_ACCEPTED
-    too_high = h.amsl(pilots.fleet.max_elevation_m[1] + 1)
-    assert h.handle(1, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=too_high)) == mav.MAV_RESULT_DENIED
+    assert h.handle(1, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=too_high)) == mav.MAV_RESULT_DENIED  # armed
     assert h.handle(1, Cmd(mav.MAV_CMD_DO_SET_MODE, 1.0, 9.0, 0.0)) == mav.MAV_RESULT_UNSUPPORTED
     assert TICKS_PER_S == 50

@@ -557,3 +557,72 @@ def test_each_ground_station_counts_every_frame_in_sequence_also_when_another_is
                 if station.recv_match(blocking=True, timeout=5) is not None:
                     received += 1
             assert station.mav_count > 200 and station.mav_loss == 0
+
+
+NAN = float("nan")
+CHANGE_MODE = mav.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE
+
+
+def test_qgroundcontrols_takeoff_pause_and_change_altitude_as_px4_answers_them() -> None:
+    """QGC's PX4 plugin: guidedModeTakeoff (NAV_TAKEOFF disarmed, arm once accepted), pauseVehicle and
+    guidedModeChangeAltitude (DO_REPOSITION with NaN for what stays as it is)."""
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        ground_amsl = geodetic(0, 0, 0)[2]
+        assert command(gcs, mav.MAV_CMD_NAV_TAKEOFF, -1, 0, 0, NAN, NAN, NAN, ground_amsl + 10) == 0
+        hb = wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == TAKEOFF_MODE)
+        assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED and bench.position()[2] < 0.05  # waits for arming
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        until(lambda: abs(bench.position()[2] - 10) < 0.3)
+        wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == HOLD_MODE)
+        lat, lon, alt = geodetic(80, 0, 10)
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, CHANGE_MODE, 0, NAN, lat, lon, alt) == 0
+        until(lambda: bench.position()[0] > 15)
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, CHANGE_MODE, 0, NAN, NAN, NAN, NAN) == 0  # Pause
+        paused_at = bench.position()[0]
+        until(lambda: np.linalg.norm(bench.velocity()) < 0.05, 10)
+        stopped = bench.position()
+        assert paused_at < stopped[0] < paused_at + 10 and abs(stopped[2] - 10) < 0.3  # braked, did not fly on
+        assert command(gcs, mav.MAV_CMD_DO_REPOSITION, -1, CHANGE_MODE, 0, NAN, NAN, NAN, ground_amsl + 20) == 0
+        until(lambda: abs(bench.position()[2] - 20) < 0.3)
+        until(lambda: np.linalg.norm(bench.velocity()) < 0.05, 10)
+        assert np.linalg.norm(bench.position()[:2] - stopped[:2]) < 0.5  # climbed where it was paused
+
+
+def test_qgroundcontrols_start_mission_sets_mission_mode_disarmed_then_arms() -> None:
+    """QGC's PX4 plugin startMission: SET_MODE to AUTO.MISSION (validated by the heartbeat), then arm."""
+    rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    lat, lon, _ = geodetic(10, 0, 0)
+    items = [(rel, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN), (0, 0, 5)),
+             (rel, mav.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, NAN), (round(lat * 1e7), round(lon * 1e7), 5))]
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        hb = wait_for(gcs, "HEARTBEAT")
+        upload(gcs, items)
+        base = (hb.base_mode & ~mav.MAV_MODE_FLAG_DECODE_POSITION_CUSTOM_MODE) | mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        gcs.mav.set_mode_send(1, base, MISSION_MODE)
+        hb = wait_for(gcs, "HEARTBEAT", where=lambda m: m.custom_mode == MISSION_MODE)
+        assert not hb.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert [wait_for(gcs, "MISSION_ITEM_REACHED", 30).seq for _ in items] == [0, 1]
+        assert np.linalg.norm(bench.position() - (10, 0, 5)) < 0.3
+        # Without a mission, Mission mode is refused, as PX4 refuses a mode whose requirements fail.
+        gcs.mav.mission_clear_all_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
+        assert wait_for(gcs, "MISSION_ACK").type == mav.MAV_MISSION_ACCEPTED
+        assert command(gcs, mav.MAV_CMD_NAV_LAND) == 0
+        wait_for(gcs, "HEARTBEAT", 30, lambda m: not m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, 4, 4) == mav.MAV_RESULT_DENIED
+
+
+def test_mission_start_disarmed_arms_and_flies_as_px4s_commander_does() -> None:
+    rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        upload(gcs, [(rel, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN), (0, 0, 4))])
+        assert command(gcs, mav.MAV_CMD_MISSION_START, 0, 0) == 0
+        hb = wait_for(gcs, "HEARTBEAT", where=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+        assert hb.custom_mode in (MISSION_MODE, HOLD_MODE)
+        assert wait_for(gcs, "MISSION_ITEM_REACHED", 30).seq == 0
+        assert abs(bench.position()[2] - 4) < 0.3
