@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from agents import offboard
+from agents.announce import Announcements
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
@@ -115,7 +116,9 @@ class Autopilots:
         """(row, reason) of emergencies not yet transmitted."""
         self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
         """(row, MAV_SEVERITY, text) for the MAVLink side's STATUSTEXT (which empties it), the last 100:
-        emergencies once transmitted, and the offboard loss failsafe's switches."""
+        emergencies once transmitted, the offboard loss failsafe's switches, and (agents.announce)
+        arming, disarming, takeoff, landing, return and the end of a mission."""
+        self.announcements = Announcements(self.nav, self.missions.finished)
         self.started = False
         radio = radio or AgentRadio()
         sensing = radio.sensing_range_m if radio.sensing_range_m is not None else np.full(fleet.size, 20.0)
@@ -281,6 +284,8 @@ class Autopilots:
             one_by_one += self.sites.step(obs.tick, obs.sim_time_ns)
         if one_by_one:
             sent.append(messages.Transmissions.of(one_by_one))
+        if self.never_done.any():  # vehicles with a MAVLink endpoint: what changed, as STATUSTEXT
+            self.notices.extend(self.announcements.check(np.flatnonzero(self.never_done)))
         return Command(desired.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
                        messages.Transmissions.concatenate(sent), yaw.astype(np.float32))
 

@@ -90,6 +90,10 @@ class Missions:
         self._run(row)
         return ACCEPTED
 
+    def finished(self, row: int) -> bool:
+        """Whether row has flown every item of its mission (and has one)."""
+        return bool(self.items[row]) and self.current[row] >= len(self.items[row])
+
     def has_mission(self, row: int, first: int | None = None) -> bool:
         """Whether row has a mission to fly (from item `first`, if given)."""
         items = self.items[row]

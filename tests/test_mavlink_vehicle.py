@@ -462,7 +462,9 @@ def test_com_obl_rc_act_selects_the_mode_offboard_is_left_for(action: int, mode:
         assert echo.param_value == answer.param_value == encode_value(action, INT32)
         fly_offboard(bench)
         assert fly_silent(bench, 1.5) is not None
-        assert [t.severity for t in of("STATUSTEXT", bench.sent())] == [severity]
+        # the failsafe's own text first; then what it changed (a return, a disarm) is announced as information
+        severities = [t.severity for t in of("STATUSTEXT", bench.sent())]
+        assert severities[0] == severity and set(severities[1:]) <= {mav.MAV_SEVERITY_INFO}
         fly_silent(bench, 1.0)
         assert of("HEARTBEAT", bench.sent())[-1].custom_mode == mode
         assert bool(bench.pilots.nav.armed[0]) == armed
@@ -626,3 +628,25 @@ def test_mission_start_disarmed_arms_and_flies_as_px4s_commander_does() -> None:
         assert hb.custom_mode in (MISSION_MODE, HOLD_MODE)
         assert wait_for(gcs, "MISSION_ITEM_REACHED", 30).seq == 0
         assert abs(bench.position()[2] - 4) < 0.3
+
+
+def test_arming_takeoff_landing_and_the_end_of_a_mission_are_announced_as_px4_words_them() -> None:
+    rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    lat, lon, _ = geodetic(5, 0, 0)
+    items = [(rel, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN), (0, 0, 4)),
+             (rel, mav.MAV_CMD_NAV_WAYPOINT, (0, 0, 0, NAN), (round(lat * 1e7), round(lon * 1e7), 4)),
+             (rel, mav.MAV_CMD_NAV_LAND, (0, 0, 0, NAN), (round(lat * 1e7), round(lon * 1e7), 0))]
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        upload(gcs, items)
+        assert command(gcs, mav.MAV_CMD_MISSION_START, 0, 0) == 0
+        texts: list[str] = []
+        while "Disarmed by landing" not in texts:
+            texts.append(wait_for(gcs, "STATUSTEXT", 30).text)
+        assert texts == ["Armed by external command", "Takeoff detected", "Landing detected",
+                         "Mission finished, landed", "Disarmed by landing"]
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+        assert wait_for(gcs, "STATUSTEXT").text == "Armed by external command"
+        assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
+        assert wait_for(gcs, "STATUSTEXT").text == "Disarmed by external command"
