@@ -32,7 +32,7 @@ def test_mavproxy_sets_a_parameter_arms_takes_off_and_flies_a_mission(tmp_path: 
                        "2\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1\n")
     with Bench([uav(1, (0, 0, 0))]) as bench:
         proxy = subprocess.Popen([sys.executable, "-m", "MAVProxy.mavproxy", f"--master=udpin:127.0.0.1:{bench.gcs_port}",
-                                  "--nowait", "--default-modules=link,arm,mode,cmdlong,param,wp",
+                                  "--nowait", "--default-modules=link,arm,mode,cmdlong,ftp,param,wp",
                                   f"--state-basedir={tmp_path}"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
         assert proxy.stdin is not None
@@ -59,3 +59,4 @@ def test_mavproxy_sets_a_parameter_arms_takes_off_and_flies_a_mission(tmp_path: 
     for line in ("Detected vehicle 1:1", f"Received {len(SPECS)} parameters", "COMPONENT_ARM_DISARM: ACCEPTED",
                  "NAV_TAKEOFF: ACCEPTED", "Got MISSION_ACK: TYPE_MISSION: ACCEPTED", "MISSION_START: ACCEPTED"):
         assert line in output, output
+    assert "FTP: request timed out" not in output  # its parameter download over FTP is refused at once

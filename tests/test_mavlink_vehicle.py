@@ -16,6 +16,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import CMD_RECHARGE
 from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
+from agents.mavlink import ftp
 from agents.params import INT32, REAL32, SPECS, encode_value
 from mavsim import Bench, command, until, wait_for
 from test_agents_autopilot import uav
@@ -650,3 +651,27 @@ def test_arming_takeoff_landing_and_the_end_of_a_mission_are_announced_as_px4_wo
         assert wait_for(gcs, "STATUSTEXT").text == "Armed by external command"
         assert command(gcs, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
         assert wait_for(gcs, "STATUSTEXT").text == "Disarmed by external command"
+
+
+def test_mavlink_ftp_is_answered_at_once_and_timesync_with_the_vehicles_clock() -> None:
+    def ftp_op(seq: int, opcode: int, data: bytes = b"") -> list[int]:
+        return list((ftp.HEADER.pack(seq, 0, opcode, len(data), 0, 0, 0, 0) + data).ljust(251, b"\0"))
+
+    with Bench([uav(1, (0, 0, 0))]) as bench:
+        gcs = bench.gcs()
+        wait_for(gcs, "HEARTBEAT")
+        for seq, opcode, data, answer, error in ((7, ftp.OPEN_FILE_RO, b"@PARAM/param.pck?withdefaults=1", ftp.NAK,
+                                                  ftp.ERR_FILE_NOT_FOUND),
+                                                 (8, ftp.LIST_DIRECTORY, b"/", ftp.NAK, ftp.ERR_FILE_NOT_FOUND),
+                                                 (9, ftp.BURST_READ_FILE, b"", ftp.NAK, ftp.ERR_INVALID_SESSION),
+                                                 (10, 99, b"", ftp.NAK, ftp.ERR_UNKNOWN_COMMAND),
+                                                 (65535, ftp.TERMINATE_SESSION, b"", ftp.ACK, None)):
+            gcs.mav.file_transfer_protocol_send(0, 1, 1, ftp_op(seq, opcode, data))
+            got = bytes(wait_for(gcs, "FILE_TRANSFER_PROTOCOL", 2).payload)
+            got_seq, _, got_op, size, req_opcode = ftp.HEADER.unpack_from(got)[:5]
+            assert (got_seq, got_op, req_opcode) == ((seq + 1) & 0xFFFF, answer, opcode)
+            assert list(got[ftp.HEADER.size:ftp.HEADER.size + size]) == ([] if error is None else [error])
+        until(lambda: bench.pilots.nav.now_ns > 0)
+        gcs.mav.timesync_send(0, 123456789)
+        sync = wait_for(gcs, "TIMESYNC", 2)
+        assert sync.ts1 == 123456789 and 0 < sync.tc1 <= bench.pilots.nav.now_ns

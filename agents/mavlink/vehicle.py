@@ -17,6 +17,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import ACCEPTED, DENIED, Cmd, finite
+from agents.mavlink import ftp
 from agents.mavlink.telemetry import DEFAULT_INTERVALS_S, Telemetry
 from agents.mavlink.udp import Address, UdpLink
 from agents.mission import MissionItem
@@ -116,6 +117,15 @@ class Vehicle:
 
     def _on_heartbeat(self, msg: mav.MAVLink_message, addr: Address) -> None:
         pass
+
+    def _on_file_transfer_protocol(self, msg: mav.MAVLink_message, addr: Address) -> None:
+        self.link.send(mav.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                  list(ftp.reply(bytes(msg.payload)))), addr)
+
+    def _on_timesync(self, msg: mav.MAVLink_message, addr: Address) -> None:
+        """A request (tc1 0) is answered with this vehicle's clock, sim ns since the run started, as PX4 does."""
+        if msg.tc1 == 0:
+            self.link.send(mav.MAVLink_timesync_message(int(self.pilots.nav.now_ns), msg.ts1), addr)
 
     # -- commands ------------------------------------------------------------------------------
 
