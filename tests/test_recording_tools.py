@@ -162,6 +162,18 @@ def test_a_file_that_is_not_mcap_gives_one_clear_error(tmp_path: Path, command: 
     assert f"utsim {command[0]}: not an MCAP recording" in done.stderr.strip().splitlines()[-1]
 
 
+@pytest.mark.parametrize("command", ["logs", "report"])
+def test_out_naming_a_file_is_one_clear_error_and_the_file_is_kept(run_dir: Path, tmp_path: Path,
+                                                                   command: str) -> None:
+    taken = tmp_path / "notes.txt"
+    taken.write_text("mine\n")
+    for out in (taken, taken / "inside"):
+        done = utsim([command, str(run_dir / "run.mcap"), "--out", str(out)], timeout_s=120)
+        assert done.returncode == 2 and "Traceback" not in done.stderr
+        assert done.stderr.strip().splitlines()[-1].startswith(f"utsim {command}: --out {out}: {taken} is a file")
+    assert taken.read_text() == "mine\n"
+
+
 # --- logs --------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")

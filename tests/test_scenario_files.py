@@ -130,3 +130,18 @@ def test_every_shipped_scenario_runs(path: Path, tmp_path: Path, no_orphans: lis
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["uavs"] == len(load(path).uavs) and summary["collided"] == 0
     assert summary["sim_time_s"] == pytest.approx(8.0) or summary["end_reason"] == "all UAVs done"
+
+
+def test_generate_makes_the_folders_of_out_and_replaces_a_file_only_when_forced(tmp_path: Path) -> None:
+    args = ["generate", "random", "--uavs", "5", "--seed", "2", "--out"]
+    nested = tmp_path / "new" / "sub" / "x.xml"
+    assert utsim([*args, str(nested)], timeout_s=60).returncode == 0 and len(load(nested).uavs) == 5
+    existing = tmp_path / "existing.txt"
+    existing.write_text("notes\n")
+    refused = utsim([*args, str(existing)], timeout_s=60)
+    assert refused.returncode == 2 and refused.stderr.strip().splitlines() == [
+        f"utsim generate: --out {existing}: the file exists; pass --force to replace it"]
+    assert existing.read_text() == "notes\n"
+    assert utsim([*args, str(existing), "--force"], timeout_s=60).returncode == 0 and len(load(existing).uavs) == 5
+    folder = utsim([*args, str(tmp_path)], timeout_s=60)
+    assert folder.returncode == 2 and "is a folder" in folder.stderr and "Traceback" not in folder.stderr

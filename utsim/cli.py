@@ -84,13 +84,39 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     scenario = random_scenario(args.uavs, args.area, args.altitude, args.seed, args.cruise, args.period)
     data = dumps(scenario)
     if args.out:
-        with open(args.out, "wb") as stream:
-            stream.write(data)
+        out = _out_file(args.out, args.force)
+        try:
+            out.write_bytes(data)
+        except OSError as exc:
+            raise UtsimError(f"--out {out}: cannot write it ({exc.strerror})") from exc
         print(f"wrote {args.out}: {args.uavs} UAVs in {args.area:g} m x {args.area:g} m at {args.altitude:g} m",
               file=sys.stderr)
     else:
         sys.stdout.buffer.write(data)
     return 0
+
+
+def _out_file(path: str, force: bool) -> Path:
+    """A file to write, its folders made; an existing file only with `force`."""
+    out = Path(path)
+    if out.is_dir():
+        raise UtsimError(f"--out {out}: is a folder; give the name of the file to write")
+    if out.exists() and not force:
+        raise UtsimError(f"--out {out}: the file exists; pass --force to replace it")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UtsimError(f"--out {out}: cannot make its folder {out.parent} ({exc.strerror})") from exc
+    return out
+
+
+def _out_folder(path: str, what: str) -> Path:
+    """A folder to write `what` into: a file there, or on the way to it, is an error, not a traceback."""
+    out = Path(path)
+    for place in (out, *out.parents):
+        if place.exists() and not place.is_dir():
+            raise UtsimError(f"--out {out}: {place} is a file; {what} are written into a folder")
+    return out
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -241,7 +267,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_logs(args: argparse.Namespace) -> int:
     from utsim.logs import write_logs
 
-    logs = write_logs(args.recording, args.out)
+    logs = write_logs(args.recording, _out_folder(args.out, "logs"))
     print(f"utsim logs: {len(logs.tables)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
     return 0
 
@@ -249,7 +275,7 @@ def _cmd_logs(args: argparse.Namespace) -> int:
 def _cmd_report(args: argparse.Namespace) -> int:
     from utsim.report import report
 
-    figures = report(args.source, args.out)
+    figures = report(args.source, _out_folder(args.out, "the report's figures"))
     print(f"utsim report: {len(figures)} figures and index.html in {args.out}", file=sys.stderr)
     return 0
 
@@ -453,7 +479,9 @@ def parser() -> argparse.ArgumentParser:
     rand.add_argument("--cruise", type=_positive, default=5.0, metavar="MPS", help="cruise speed (default 5)")
     rand.add_argument("--period", type=_positive, default=1.0, metavar="S",
                       help="periodic message period (default 1)")
-    rand.add_argument("--out", default=None, metavar="FILE", help="output file (default: standard output)")
+    rand.add_argument("--out", default=None, metavar="FILE",
+                      help="output file, its folders made (default: standard output)")
+    rand.add_argument("--force", action="store_true", help="replace --out if it exists")
     rand.set_defaults(handler=_cmd_generate)
 
     run = sub.add_parser("run", help="run a scenario: world, medium, agents and recorder on this machine")
