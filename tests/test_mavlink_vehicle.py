@@ -16,7 +16,11 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import CMD_RECHARGE
 from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
+from agents.autopilot import Autopilots
+from agents.errors import AgentError
 from agents.mavlink import ftp
+from agents.mavlink.config import MavlinkConfig
+from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.params import INT32, REAL32, SPECS, encode_value
 from mavsim import Bench, command, until, wait_for
 from test_agents_autopilot import uav
@@ -675,3 +679,15 @@ def test_mavlink_ftp_is_answered_at_once_and_timesync_with_the_vehicles_clock() 
         gcs.mav.timesync_send(0, 123456789)
         sync = wait_for(gcs, "TIMESYNC", 2)
         assert sync.ts1 == 123456789 and 0 < sync.tc1 <= bench.pilots.nav.now_ns
+
+
+def test_a_vehicle_port_another_program_holds_is_one_clear_error_not_a_shared_port() -> None:
+    """Without SO_REUSEADDR a second run cannot bind a port the first holds (and take its datagrams)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as holder:
+        holder.bind(("127.0.0.1", 0))
+        port = holder.getsockname()[1]
+        pilots = Autopilots.for_uavs([uav(1, (0, 0, 0))], 5_000_000_000)
+        config = MavlinkConfig(select="all", server_port=port, bind_host="127.0.0.1")
+        with pytest.raises(AgentError, match=rf"mavlink vehicle 0 \(a\): cannot bind udp 127.0.0.1:{port}: "
+                                             "Address already in use"):
+            MavlinkEndpoints(pilots, config, ["a"])

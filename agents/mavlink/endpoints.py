@@ -13,6 +13,7 @@ import logging
 from typing import Any
 
 from agents.autopilot import Autopilots
+from agents.errors import AgentError
 from agents.mavlink.config import MavlinkConfig, selected
 from agents.mavlink.udp import UdpLink
 from agents.mavlink.vehicle import Vehicle
@@ -39,10 +40,15 @@ class MavlinkEndpoints:
                 else:
                     bind = (config.bind_host, 0)
                     targets = [(config.target_host, config.base_port + index), (config.target_host, config.gcs_port)]
-                link = UdpLink(sysid, bind, targets, config.key)
+                try:
+                    link = UdpLink(sysid, bind, targets, config.key)
+                except OSError as exc:
+                    raise AgentError(f"mavlink vehicle {index} ({names[index]}): cannot bind udp {bind[0]}:{bind[1]}: "
+                                     f"{exc.strerror} (another run or program holds it: choose another "
+                                     f"--mavlink-server port)") from exc
                 self.vehicles.append(Vehicle(pilots, row, link))
                 pilots.never_done[row] = True
-        except OSError:
+        except (OSError, AgentError):
             self.close()
             raise
         for v in self.vehicles:

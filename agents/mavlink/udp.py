@@ -37,8 +37,11 @@ class UdpLink:
     def __init__(self, sysid: int, bind: Address, targets: list[Address], key: bytes | None = None) -> None:
         self.sysid = sysid
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        self.sock.bind(bind)
+        try:  # no SO_REUSEADDR: a second run binding the same port would silently take this one's datagrams
+            self.sock.bind(bind)
+        except OSError:
+            self.sock.close()
+            raise
         self.sock.setblocking(False)
         self.port = int(self.sock.getsockname()[1])
         self.targets = list(dict.fromkeys(targets))
