@@ -174,6 +174,8 @@ def test_a_client_with_bad_credentials_cannot_join(intruder: str, tmp_path: Path
         assert result.returncode == 2
         assert "no world answered" in result.stderr
         assert "joined" not in world_log.read_text()
+        if intruder != "wrong password":  # zenoh's own log names the refused handshake, in plain text
+            assert "zenoh_link_tls" in world_log.read_text() and "\x1b[" not in world_log.read_text()
         # the world was there all along: the same host with its real credentials is admitted at once
         with _session(cfg["agents-a"], connect=_tls(world_port)) as session:
             reply = participant.join(session, Keys(run_id), "agents", "agents-a", timeout_s=20)

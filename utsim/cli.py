@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import zenoh
+
 from utsim import zconfig
 from utsim.errors import RunError, UtsimError
 
@@ -551,11 +553,20 @@ def parser() -> argparse.ArgumentParser:
     return top
 
 
+_ZENOH_LOG_LEVELS = {"DEBUG": "debug", "INFO": "warn", "WARNING": "warn", "ERROR": "error", "CRITICAL": "error"}
+"""zenoh's log level for each of ours (zenoh's own info lines are its start-up chatter)."""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     os.environ.setdefault("ZENOH_RUNTIME", zconfig.ONE_THREAD_RUNTIME)  # before this process's first session
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)
+    # zenoh's own log on stderr too (RUST_LOG overrides): refused TLS handshakes, failed authentication
+    # and access-control denials are logged by zenoh alone
+    if not sys.stderr.isatty():
+        os.environ.setdefault("NO_COLOR", "1")  # plain text in log files
+    zenoh.init_log_from_env_or(_ZENOH_LOG_LEVELS.get(args.log_level, "warn"))
     try:
         return int(args.handler(args))
     except UtsimError as exc:
