@@ -17,7 +17,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic
+	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic --force
 	@cat runs/basic/summary.json
 
 # Network tests build their own hosts in network namespaces: they need iproute2 (installed when missing, as root).

@@ -235,3 +235,19 @@ def test_drone_1_senses_in_the_order_of_the_papers_first_scenario(basic_run: Pat
         (D, "Passive Object 1"), (L, "Passive Object 1"), (D, "drone 2"), (D, "drone 3"), (L, "drone 2"),
         (D, "Passive Object 2"), (L, "drone 3"), (L, "Passive Object 2")]
     assert seen[0][2] < 1e9 and 4e9 < seen[1][2] < 9e9  # the building at once, lost a few seconds later
+
+
+def test_an_earlier_run_is_not_overwritten_unless_forced(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    (out / "utsim-logs").mkdir(parents=True)
+    (out / "utsim-logs" / "messages.csv").write_text("time_s\n")
+    (out / "run.mcap").write_bytes(b"an earlier recording")
+    (out / "notes.txt").write_text("mine\n")
+    refused = utsim(["run", str(BASIC), "--out", str(out), "--until", "1"], timeout_s=60)
+    assert refused.returncode == 2 and refused.stderr.strip().splitlines() == [
+        f"utsim run: {out} holds an earlier run (run.mcap, utsim-logs): give another --out, or --force to replace it"]
+    assert (out / "run.mcap").read_bytes() == b"an earlier recording" and not (out / "logs").exists()
+    done = utsim(["run", str(BASIC), "--out", str(out), "--until", "1", "--force", "--run-id", rid("e2e-force")])
+    assert done.returncode == 0, done.stderr
+    assert not (out / "utsim-logs").exists() and (out / "notes.txt").read_text() == "mine\n"
+    assert json.loads((out / "summary.json").read_text())["sim_time_s"] >= 1.0

@@ -124,7 +124,7 @@ def _measure(case: BenchCase, workdir: Path, keep: bool) -> dict[str, Any]:
     started = time.monotonic()
     code = run(RunOptions(str(scenario_path), str(workdir), until_s=case.duration_s, agent_hosts=case.agent_hosts,
                           control_period_s=case.control_period_s, log_level="WARNING",
-                          run_id=f"bench-{uavs}-{os.getpid()}"), watch=sampler)
+                          run_id=f"bench-{uavs}-{os.getpid()}", replace=True), watch=sampler)  # --out: a scratch folder
     total_wall = time.monotonic() - started
     if code != 0:
         where = f"logs in {workdir / 'logs'}" if keep else "run it again with --out DIR to keep its logs"

@@ -139,7 +139,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
                           mavlink_args=tuple(_mavlink_args(args)),
-                          view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level))
+                          view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level,
+                          replace=args.force))
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
@@ -463,7 +464,8 @@ def parser() -> argparse.ArgumentParser:
                        help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
     bench.add_argument("--agent-hosts", type=_count, default=1, metavar="K")
     bench.add_argument("--seed", type=_seed, default=1)
-    bench.add_argument("--out", default=None, metavar="DIR", help="keep the run here (default: a temporary folder)")
+    bench.add_argument("--out", default=None, metavar="DIR",
+                       help="keep the run here, replacing an earlier one (default: a temporary folder)")
     bench.set_defaults(handler=_cmd_bench)
 
     check = sub.add_parser("check", help="validate a scenario without running it and describe it")
@@ -489,6 +491,8 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario: world, medium, agents and recorder on this machine")
     run.add_argument("scenario", help="UTSim scenario XML file")
     run.add_argument("--out", required=True, metavar="DIR", help="directory for run.mcap, summary.json, logs/")
+    run.add_argument("--force", action="store_true",
+                     help="replace an earlier run in --out (its run.mcap, summary.json, logs/, utsim-logs/, report/)")
     run.add_argument("--run-id", default=None, help="zenoh run id (default: derived from the scenario name)")
     run.add_argument("--agent-hosts", type=_count, default=1, metavar="K",
                      help="agent host processes sharing the fleet (default 1)")

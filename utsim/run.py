@@ -14,6 +14,7 @@ import logging
 
 import re
 import secrets
+import shutil
 import signal
 import subprocess
 import sys
@@ -61,6 +62,12 @@ class RunOptions:
     """And Foxglove live on this port (starts the view too)."""
     zstd_level: int | None = None
     """The recording's zstd level (None: the recorder's default)."""
+    replace: bool = False
+    """Replace an earlier run in `out_dir` (its recording, summary and logs); otherwise one there is an error."""
+
+
+RUN_OUTPUTS = ("run.mcap", "summary.json", "logs", "utsim-logs", "report")
+"""What a run (and `utsim logs` and `report` as the README runs them) leaves in its folder."""
 
 
 MAVLINK_PORTS_WAIT_S = 60.0
@@ -127,6 +134,25 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
             child.process.wait()
 
 
+def _clear_earlier_run(out: Path, replace: bool) -> None:
+    """An earlier run's outputs in `out` are an error, or (`replace`) removed, all of them, before anything starts."""
+    earlier = [name for name in RUN_OUTPUTS if (out / name).exists()]
+    if not earlier:
+        return
+    if not replace:
+        raise RunError(f"{out} holds an earlier run ({', '.join(earlier)}): give another --out, "
+                       "or --force to replace it")
+    try:
+        for name in earlier:
+            path = out / name
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path)
+            else:
+                path.unlink()
+    except OSError as exc:
+        raise RunError(f"cannot replace the earlier run in {out}: {exc.strerror or exc}") from None
+
+
 def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
     """Run one scenario; returns the process exit code."""
     problem = zstd_level_problem(options.zstd_level) if options.zstd_level is not None else None
@@ -139,13 +165,12 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     _check_algorithms(scenario, options)
     _check_mavlink(scenario, options)
     out = Path(options.out_dir)
+    _clear_earlier_run(out, options.replace)
     try:
         (out / "logs").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RunError(f"cannot write the run to {out}: {exc.strerror or exc}") from None
     mcap_path = out / "run.mcap"
-    if mcap_path.exists():
-        mcap_path.unlink()
     run_id = options.run_id or _run_id(scenario.name)
     pacing: list[str] = []
     if options.seed is not None:

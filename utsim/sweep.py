@@ -102,7 +102,7 @@ def plan_runs(options: SweepOptions) -> list[RunSpec]:
 
 def _run_one(spec: RunSpec, options: SweepOptions, tag: str) -> dict[str, Any]:
     command = [sys.executable, "-m", "utsim", "--log-level", options.log_level, "run",
-               str(spec.folder / "scenario.xml"), "--out", str(spec.folder),
+               str(spec.folder / "scenario.xml"), "--out", str(spec.folder), "--force",  # the sweep's own folder
                "--run-id", f"sweep-{tag}-n{spec.uavs}-{spec.avoid}-s{spec.seed}"]
     if options.until_s is not None:
         command += ["--until", str(options.until_s)]
