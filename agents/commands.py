@@ -461,16 +461,15 @@ class CommandHandler:
                 # Start Mission sets the mode, then arms).
                 nav.flight_mode[row] = MISSION_MODE
                 return ACCEPTED
-            # MISSION_START arms and starts, as PX4's commander does
-            return self._arm(row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) if first is None else \
-                self._arm_and_start_at(row, first)
+            # MISSION_START arms and starts (from `first`, if given), as PX4's commander does
+            if first is not None and self.missions.set_current(row, first) != ACCEPTED:
+                return DENIED
+            before, nav.flight_mode[row] = nav.flight_mode[row], MISSION_MODE
+            result = self._arm(row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
+            if result != ACCEPTED:
+                nav.flight_mode[row] = before
+            return result
         return self.missions.start(row, first)
-
-    def _arm_and_start_at(self, row: int, first: int) -> int:
-        if self.missions is None or self.missions.set_current(row, first) != ACCEPTED:
-            return DENIED
-        self.nav.flight_mode[row] = MISSION_MODE
-        return self._arm(row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0))
 
     def _mission_current(self, row: int, cmd: Cmd) -> int:
         if self.missions is None or not finite(cmd.p1):

@@ -622,13 +622,14 @@ def test_qgroundcontrols_start_mission_sets_mission_mode_disarmed_then_arms() ->
         assert command(gcs, mav.MAV_CMD_DO_SET_MODE, 1, 4, 4) == mav.MAV_RESULT_DENIED
 
 
-def test_mission_start_disarmed_arms_and_flies_as_px4s_commander_does() -> None:
+@pytest.mark.parametrize("first", [0.0, NAN], ids=["from item 0", "from the current item"])
+def test_mission_start_disarmed_arms_and_flies_as_px4s_commander_does(first: float) -> None:
     rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
     with Bench([uav(1, (0, 0, 0))]) as bench:
         gcs = bench.gcs()
         wait_for(gcs, "HEARTBEAT")
         upload(gcs, [(rel, mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, NAN), (0, 0, 4))])
-        assert command(gcs, mav.MAV_CMD_MISSION_START, 0, 0) == 0
+        assert command(gcs, mav.MAV_CMD_MISSION_START, first, first) == 0
         hb = wait_for(gcs, "HEARTBEAT", where=lambda m: m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
         assert hb.custom_mode in (MISSION_MODE, HOLD_MODE)
         assert wait_for(gcs, "MISSION_ITEM_REACHED", 30).seq == 0
