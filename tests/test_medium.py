@@ -295,7 +295,7 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         # already past: both are refused, and the medium still waits for the steps each frame lists.
         world.put(keys.end, b"", 0)
         world.put(keys.end, RunEnd(tick=0, sim_time_ns=0, reason="until").SerializeToString(), 0)
-        time.sleep(0.3)
+        time.sleep(0.3)  # the drops are not observable from outside; too short a wait could only hide the bug
         # Frame 2 comes before the AgentStep 1 it lists: the medium waits for it. UAV 2 has collided.
         world.put(keys.state, frame(2, ("agents/h1",), status=[ON, ON | COLLIDED, ON]).encode(), 40_000_000)
         world.put(keys.step("agents", "h1"), agent_step(1, "h1", [1], [message(4, 1, tick=1)]).encode(), 20_000_000)
