@@ -14,8 +14,9 @@ It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
 
 from __future__ import annotations
 
-import logging
 import json
+import logging
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
 from utsim import messages, participant, scenario, zconfig
 from utsim.stats import StageTimer
-from utsim.clock import DEFAULT_STEP_NS, TickGuard
+from utsim.clock import DEFAULT_STEP_NS, OVERTAKEN_FRAMES_WAIT_S, TickGuard
 from utsim.signals import sigterm_as_interrupt
 from utsim.errors import WireError
 from utsim.keys import Keys, check_name
@@ -105,6 +106,7 @@ class AgentHost:
                 continue
             if isinstance(incoming, RunEnded):
                 end = incoming.end
+                self._answer_through(end.tick)
                 log.info("run ended at tick %d (%s); served %d ticks, UAVs received %d messages", end.tick,
                          end.reason or "no reason given", self.ticks_served,
                          int(self.autopilots.received.counts.sum()))
@@ -118,6 +120,17 @@ class AgentHost:
                 return EXIT_WORLD_GONE
             assert isinstance(incoming, FrameArrived)
             self.handle(incoming.payload)
+
+    def _answer_through(self, tick: int) -> None:
+        """Answer the frames up to `tick`, the run's last, that its RunEnd overtook (waiting a little for them)."""
+        deadline = time.monotonic() + OVERTAKEN_FRAMES_WAIT_S
+        while self.last_tick is None or self.last_tick < tick:
+            left = deadline - time.monotonic()
+            incoming = self.link.next(left) if left > 0 else None
+            if incoming is None:
+                return
+            if isinstance(incoming, FrameArrived):
+                self.handle(incoming.payload)
 
     def handle(self, payload: bytes) -> None:
         """One StateFrame: wait for its inputs, step the autopilots, publish the answer."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import queue
 import threading
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -25,7 +26,7 @@ from medium.channel import Channel
 from medium.range import ReachModel
 from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
-from utsim.clock import TickGuard, s_to_ns
+from utsim.clock import OVERTAKEN_FRAMES_WAIT_S, TickGuard, s_to_ns
 from utsim.stats import StageTimer
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.keys import Keys, check_name
@@ -167,6 +168,7 @@ class Medium:
                         self._drops.drop(self._keys.end, refused)
                         self._arrivals.reopen()
                         continue
+                    self._handle_through(end.tick)
                     log.info("medium %s: run ended at tick %d (%s); %d ticks handled, %d samples dropped",
                              self._config.name, item.run_end.tick, item.run_end.reason, self.ticks_handled,
                              self._drops.total)
@@ -180,6 +182,20 @@ class Medium:
             for pub in self._publishers.values():
                 pub.undeclare()
             self._publishers.clear()
+
+    def _handle_through(self, tick: int) -> None:
+        """Answer the frames up to `tick`, the run's last, that its RunEnd overtook (waiting a little for them)."""
+        deadline = time.monotonic() + OVERTAKEN_FRAMES_WAIT_S
+        while self._last_tick is None or self._last_tick < tick:
+            left = deadline - time.monotonic()
+            try:
+                item = self._frames.get(timeout=left) if left > 0 else None
+            except queue.Empty:
+                item = None
+            if item is None:
+                return
+            if isinstance(item, StateFrame):
+                self.handle(item)
 
     def handle(self, frame: StateFrame) -> TickOutput | None:
         """Deliver the transmissions due on `frame` and publish the tick's answers."""

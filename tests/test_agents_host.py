@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -165,6 +166,35 @@ def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockste
     first = [m.msg_id for m in sent if m.sender == 1]
     assert first[:2] == [1 << 32 | 1, 1 << 32 | 2]  # periodic and status messages share one sequence per sender
     assert first == sorted(set(first))
+
+
+@pytest.mark.timeout(60)
+def test_in_real_time_a_frame_the_run_end_overtook_is_still_answered() -> None:
+    """The end's callback may run before the last frame's: the host answers that frame, then stops."""
+    port = zconfig.free_port()
+    world = FakeWorld("agents-host-overtaken", port, lockstep=False)
+    result: dict[str, int] = {}
+    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=5.0)
+    host = threading.Thread(target=lambda: result.update(code=main(config, zconfig.ZenohOptions(
+        connect=(zconfig.loopback_endpoint(port),)))), daemon=True)
+    try:
+        host.start()
+        world.joined.get(timeout=15)
+        assert world.alive.wait(timeout=15)
+        for tick in range(3):
+            world.publish_frame(tick, (f"agents/{HOST}",))
+            assert world.steps.get(timeout=10)[0].tick == tick
+        world.finish(3)  # the end first, then the frame it ends on, a moment later
+        time.sleep(0.2)
+        world.publish_frame(3, (f"agents/{HOST}",))
+        assert world.steps.get(timeout=10)[0].tick == 3
+        host.join(timeout=15)
+    finally:
+        if host.is_alive():
+            world.finish(3)
+            host.join(timeout=15)
+        world.close()
+    assert result == {"code": 0}
 
 
 HOST_PROCESS = """

@@ -27,6 +27,9 @@ DEFAULT_STEP_NS = 20_000_000
 """The tick when a join reply or frame gives none: 0.02 s, Unity's FixedUpdate default (a run's tick is its
 control period, which the world always gives)."""
 
+OVERTAKEN_FRAMES_WAIT_S = 1.0
+"""After a RunEnd, how long a participant waits for the frames up to its tick that the end overtook
+(in real time the end's callback may run before the last frame's): they are answered, then it stops."""
 RECORDER_LAG_TICKS = 100
 """How far (ticks) a recorder may fall behind the world in lockstep before the world waits for it."""
 RECORDER_STEP_EVERY_TICKS = 10
