@@ -299,8 +299,7 @@ class CommandHandler:
         if not nav.powered[row] or nav.collided[row] or nav.airborne[row]:
             return DENIED
         ground = float(nav.position[row, 2])  # home once armed
-        if not 0.0 <= (z if z > ground else ground + self.params.get(row, "MIS_TAKEOFF_ALT")) \
-                <= nav.fleet.max_elevation_m[row]:
+        if not 0.0 <= self._takeoff_z(row, z, ground, ground) <= nav.fleet.max_elevation_m[row]:
             return DENIED
         self.takeoff_z[row] = z
         self._show(row, TAKEOFF_MODE)
@@ -311,13 +310,16 @@ class CommandHandler:
         UAV (MAVProxy's `takeoff 6` means 6 m up, not 6 m AMSL), takes off to MIS_TAKEOFF_ALT above home."""
         nav = self.nav
         here = nav.position[row]
-        if not z > here[2]:
-            z = float(nav.home[row, 2] + self.params.get(row, "MIS_TAKEOFF_ALT"))
+        z = self._takeoff_z(row, z, float(here[2]), float(nav.home[row, 2]))
         if not 0.0 <= z <= nav.fleet.max_elevation_m[row]:
             return DENIED
         self._go(row, np.array([here[0], here[1], max(z, here[2])]), Mode.TAKEOFF)
         self._show(row, TAKEOFF_MODE)
         return ACCEPTED
+
+    def _takeoff_z(self, row: int, z: float, here_z: float, home_z: float) -> float:
+        """The takeoff's world z: `z` if above the UAV, else MIS_TAKEOFF_ALT above home."""
+        return z if z > here_z else home_z + self.params.get(row, "MIS_TAKEOFF_ALT")
 
     def _start_selected(self, row: int) -> None:
         """Armed on the ground: fly the mode chosen while disarmed (Takeoff, or Mission, as PX4 does)."""
