@@ -28,7 +28,7 @@ from medium.latency import Held
 from utsim.signals import sigterm_as_interrupt
 from utsim.clock import OVERTAKEN_FRAMES_WAIT_S, TickGuard, s_to_ns
 from utsim.stats import StageTimer
-from utsim.errors import JoinError, UtsimError, WireError
+from utsim.errors import JoinError, ListenerTaken, UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
 from utsim.participant import declare_alive, join, watch_world
@@ -274,6 +274,8 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     with sigterm_as_interrupt():
         try:
             session = open_session(zenoh_options)
+        except ListenerTaken:
+            raise  # its own exit code: `utsim run` starts the services again on other ports
         except UtsimError as exc:
             log.error("%s", exc)
             return 1

@@ -33,7 +33,7 @@ from utsim.garbage import DropCounter
 from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.signals import sigterm_as_interrupt
-from utsim.errors import JoinError, UtsimError
+from utsim.errors import JoinError, ListenerTaken, UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
@@ -224,6 +224,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
     with sigterm_as_interrupt():
         try:
             session = open_session(zenoh_options)
+        except ListenerTaken:
+            raise  # its own exit code: `utsim run` starts the services again on other ports
         except UtsimError as exc:
             log.error("%s", exc)
             return 1

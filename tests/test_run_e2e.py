@@ -251,3 +251,42 @@ def test_an_earlier_run_is_not_overwritten_unless_forced(tmp_path: Path) -> None
     assert done.returncode == 0, done.stderr
     assert not (out / "utsim-logs").exists() and (out / "notes.txt").read_text() == "mine\n"
     assert json.loads((out / "summary.json").read_text())["sim_time_s"] >= 1.0
+
+
+def test_a_port_taken_before_its_service_binds_it_starts_the_services_again(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        no_orphans: list[str]) -> None:
+    """Another program may take a picked port before the service binds it: the run starts again elsewhere."""
+    import socket
+
+    import utsim.run as run_module
+    from utsim.zconfig import free_port
+
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        taken = holder.getsockname()[1]
+        picks = iter([taken])  # the world's first pick is the held port, every later pick a free one
+        monkeypatch.setattr(run_module, "free_port", lambda: next(picks, None) or free_port())
+        run_id = rid("taken-port")
+        no_orphans.append(run_id)
+        code = run_module.run(run_module.RunOptions(scenario=str(BASIC), out_dir=str(tmp_path / "run"),
+                                                    until_s=1.0, run_id=run_id))
+    assert code == 0
+    assert "the port of world was taken; started again" in capsys.readouterr().err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["exit_codes"] == {"world": 0, "medium": 0, "agents": 0, "recorder": 0}
+    assert summary["sim_time_s"] == pytest.approx(1.0, abs=0.05)
+
+
+def test_a_service_whose_listen_port_is_taken_exits_with_its_own_code(tmp_path: Path) -> None:
+    import socket
+
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        endpoint = f"tcp/127.0.0.1:{holder.getsockname()[1]}"
+        for service in (["medium"], ["recorder", "--out", str(tmp_path / "r.mcap")], ["agents"]):
+            done = utsim([*service, "--run-id", rid("taken"), "--listen", endpoint], timeout_s=60)
+            assert done.returncode == 75, (service, done.stderr)
+            assert f"a listen endpoint is taken ({endpoint})" in done.stderr

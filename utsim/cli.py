@@ -16,7 +16,7 @@ from pathlib import Path
 import zenoh
 
 from utsim import zconfig
-from utsim.errors import RunError, UtsimError
+from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, RunError, UtsimError
 
 log = logging.getLogger("utsim")
 
@@ -573,6 +573,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     zenoh.init_log_from_env_or(_ZENOH_LOG_LEVELS.get(args.log_level, "warn"))
     try:
         return int(args.handler(args))
+    except ListenerTaken as exc:
+        print(f"utsim {args.command}: {exc}", file=sys.stderr)
+        return EXIT_LISTENER_TAKEN
     except UtsimError as exc:
         print(f"utsim {args.command}: {exc}", file=sys.stderr)
         return 2

@@ -28,3 +28,15 @@ class JoinError(UtsimError):
 
 class RunError(UtsimError):
     """A run that could not be started or did not finish cleanly."""
+
+
+class ListenerTaken(UtsimError):
+    """A zenoh listen endpoint's port is held by another process: the service exits with EXIT_LISTENER_TAKEN.
+
+    `utsim run` picks its services' ports itself; when one is taken between the pick and the
+    service's bind, it starts the services again on other ports.
+    """
+
+
+EXIT_LISTENER_TAKEN = 75
+"""The exit code of a service whose listen endpoint was taken (sysexits' EX_TEMPFAIL: try again)."""

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-from utsim.errors import RunError, UtsimError
+from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.model import AlgorithmRef, Source
@@ -71,6 +71,8 @@ RUN_OUTPUTS = ("run.mcap", "summary.json", "logs", "utsim-logs", "report")
 
 
 MAVLINK_PORTS_WAIT_S = 60.0
+START_ATTEMPTS = 5
+"""How many times the services are started when one finds its picked port taken (EXIT_LISTENER_TAKEN)."""
 
 
 @dataclass
@@ -201,34 +203,36 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     specs = [(role, [*args, "--stats", str(out / "logs" / f"{role}.stats.json")]) for role, args in specs]
     if options.view_port is not None or options.view_foxglove_port is not None:
         specs.insert(len(specs) - 1, ("viewer", _viewer_args(options, run_id)))  # the recorder stays last
-    endpoints = [loopback_endpoint(free_port()) for _ in specs]
 
-    def zenoh_args(index: int) -> list[str]:
-        return ZenohOptions(listen=(endpoints[index],), connect=tuple(endpoints[:index])).to_args()
+    def start_all() -> tuple[list[Child], str]:
+        """Every service, each listening on a port of its own and connected to those started before it."""
+        endpoints = [loopback_endpoint(free_port()) for _ in specs]
+        started = [_start(role, args + ZenohOptions(listen=(endpoints[index],),
+                                                    connect=tuple(endpoints[:index])).to_args(),
+                          out, options.log_level)
+                   for index, (role, args) in enumerate(specs)]
+        return started, endpoints[0]
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
     started = time.monotonic()
     interrupted = None
     try:
-        for index, (role, args) in enumerate(specs):
-            children.append(_start(role, args + zenoh_args(index), out, options.log_level))
-        print(f"utsim run: run {run_id}, world on {endpoints[0]} (watch it: utsim view --connect {endpoints[0]})",
+        children, world_endpoint = start_all()
+        print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view --connect {world_endpoint})",
               file=sys.stderr)
-        world = children[0]
-        mavlink_pending = bool(options.mavlink_args)
-        mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
-        while world.process.poll() is None:
-            if mavlink_pending and ((ports := _mavlink_ports(out, hosts)) is not None or
-                                    time.monotonic() > mavlink_deadline):
-                mavlink_pending = False
-                _print_mavlink_ports(ports)
-            failed = [c for c in children[1:] if c.process.poll() not in (None, 0)]
-            if failed:
+        restarts = 0
+        while True:
+            _watch_run(children, options, out, hosts, watch)
+            taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
+            if not taken or restarts == START_ATTEMPTS - 1:
                 break
-            if watch is not None:
-                watch(children)
-            time.sleep(0.05)
+            # another program took a port between our pick and the service's bind; nothing has run yet
+            restarts += 1
+            _stop(children)
+            children, world_endpoint = start_all()
+            print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
+                  f"the world on {world_endpoint}", file=sys.stderr)
         deadline = time.monotonic() + STOP_GRACE_S
         for child in children[1:]:
             try:
@@ -269,6 +273,24 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     return 0
 
 
+
+
+def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int,
+               watch: Callable[[list[Child]], None] | None) -> None:
+    """Until the world exits or another service fails: print the MAVLink ports once they are known."""
+    world = children[0]
+    mavlink_pending = bool(options.mavlink_args)
+    mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
+    while world.process.poll() is None:
+        if mavlink_pending and ((ports := _mavlink_ports(out, hosts)) is not None or
+                                time.monotonic() > mavlink_deadline):
+            mavlink_pending = False
+            _print_mavlink_ports(ports)
+        if any(c.process.poll() not in (None, 0) for c in children[1:]):
+            return
+        if watch is not None:
+            watch(children)
+        time.sleep(0.05)
 
 
 def _viewer_args(options: RunOptions, run_id: str) -> list[str]:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import socket
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import zenoh
 
-from utsim.errors import UtsimError
+from utsim.errors import ListenerTaken, UtsimError
 
 SIM_TIME_BYTES = 8
 
@@ -107,11 +108,35 @@ def open_session(options: ZenohOptions) -> zenoh.Session:
     try:
         return zenoh.open(make_config(options))
     except zenoh.ZError as exc:
+        if "Address already in use" in str(exc):
+            raise ListenerTaken(f"a listen endpoint is taken ({', '.join(options.listen)}): {exc}") from exc
         raise UtsimError(f"cannot open zenoh session ({options.listen=}, {options.connect=}): {exc}") from exc
 
 
+EPHEMERAL_PORTS = "/proc/sys/net/ipv4/ip_local_port_range"
+LISTEN_PORTS_FROM = 10000
+
+
 def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port that was free a moment ago on `host`."""
+    """A TCP port that was free a moment ago on `host`, below the kernel's ephemeral range.
+
+    Outgoing connections (zenoh's among them) take their local ports from the ephemeral
+    range, so a port below it cannot be taken by one between this pick and the listener's
+    bind; another program picking ports at the same moment still can (see ListenerTaken).
+    """
+    try:
+        with open(EPHEMERAL_PORTS) as ports:
+            first_ephemeral = int(ports.read().split()[0])
+    except (OSError, ValueError, IndexError):
+        first_ephemeral = 32768
+    for _ in range(64):
+        port = random.randrange(LISTEN_PORTS_FROM, max(first_ephemeral, LISTEN_PORTS_FROM + 1))
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind((host, port))
+            except OSError:
+                continue
+            return port
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind((host, 0))
         return int(sock.getsockname()[1])

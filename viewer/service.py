@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from utsim.errors import UtsimError, WireError
+from utsim.errors import ListenerTaken, UtsimError, WireError
 from utsim.foxglove import STATE_NAMES, states
 from utsim.keys import ROOT, Keys
 from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame,
@@ -250,6 +250,8 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     with _Signals() as signals:
         try:
             session = open_session(zenoh_options)
+        except ListenerTaken:
+            raise  # its own exit code: `utsim run` starts the services again on other ports
         except UtsimError as exc:
             log.error("%s", exc)
             return 1
