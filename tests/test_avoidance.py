@@ -191,8 +191,8 @@ def test_a_missing_plugin_file_fails_before_the_run_naming_the_line(tmp_path: Pa
 
 
 def test_sweep_smoke_writes_the_csv_and_the_report_plots_it(tmp_path: Path, no_orphans: list[str]) -> None:
-    no_orphans.append("sweep-")
     out = tmp_path / "sweep"
+    no_orphans.append(str(out))  # every run's command line names its folder in this test's own directory
     done = utsim(["--log-level", "WARNING", "sweep", "--uavs", "2,4", "--avoid", "none,mvp", "--seeds", "1",
                   "--jobs", "2", "--area", "50", "--until", "12", "--out", str(out)], timeout_s=200)
     assert done.returncode == 0, done.stderr
@@ -208,7 +208,7 @@ def test_sweep_smoke_writes_the_csv_and_the_report_plots_it(tmp_path: Path, no_o
         assert finished == 0 or float(r["flight_time_overhead"]) >= 0.99
     report = utsim(["report", str(out / "sweep.csv"), "--out", str(tmp_path / "report")], timeout_s=120)
     assert report.returncode == 0, report.stderr
-    assert (tmp_path / "report" / "collided_by_avoid.png").stat().st_size > 1000
+    assert (tmp_path / "report" / "collided.png").stat().st_size > 1000
 
 
 def test_tcas_in_a_real_run_resolves_from_messages_through_the_medium(tmp_path: Path,
@@ -224,3 +224,45 @@ def test_tcas_in_a_real_run_resolves_from_messages_through_the_medium(tmp_path: 
     advisories = [(e.uav, e.other, e.detail) for r in records(tmp_path / "run.mcap", ["EventBatch"])
                   for e in r.decode().events if e.kind == EventKind.EVENT_AVOIDANCE]
     assert (2, "1", "tcas: RA climb") in advisories and (1, "2", "tcas: TA") in advisories
+
+
+def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path: Path) -> None:
+    """SIGINT to the sweep's process group, as a terminal sends it (each run has a group of its own)."""
+    import os
+    import signal
+    import time
+
+    import psutil
+
+    from conftest import start
+
+    out = tmp_path / "sweep"
+    sweep = start(["--log-level", "WARNING", "sweep", "--uavs", "2", "--seeds", "2", "--jobs", "1", "--until", "300",
+                   "--area", "2000", "--out", str(out)], tmp_path / "sweep.log")
+    seen: set[psutil.Process] = set()
+    try:
+        deadline = time.monotonic() + 180
+        rows: list[dict[str, str]] = []
+        while not rows and time.monotonic() < deadline and sweep.poll() is None:
+            seen.update(psutil.Process(sweep.pid).children(recursive=True))
+            if (out / "sweep.csv").is_file():
+                with open(out / "sweep.csv", newline="") as stream:
+                    rows = list(csv.DictReader(stream))
+            time.sleep(0.1)
+        assert [r["seed"] for r in rows] == ["1"], (tmp_path / "sweep.log").read_text()
+        second = out / "runs" / "n2-none-s2"
+        while not (second / "run.mcap").is_file() and sweep.poll() is None:  # the second run is recording
+            seen.update(psutil.Process(sweep.pid).children(recursive=True))
+            time.sleep(0.05)
+        seen.update(psutil.Process(sweep.pid).children(recursive=True))
+        os.killpg(sweep.pid, signal.SIGINT)
+        assert sweep.wait(60) == 130
+    finally:
+        if sweep.poll() is None:
+            os.killpg(sweep.pid, signal.SIGKILL)
+            sweep.wait()
+    with open(out / "sweep.csv", newline="") as stream:
+        assert [r["seed"] for r in csv.DictReader(stream)] == ["1"]
+    assert json.loads((second / "summary.json").read_text())["interrupted"] == "SIGTERM"
+    _, alive = psutil.wait_procs(list(seen), timeout=15)
+    assert not alive, [p.pid for p in alive]

@@ -270,14 +270,50 @@ def test_report_of_a_sweep_plots_its_columns(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert all((out / f).stat().st_size > 5000 for f in ("collided.png", "percent_collided.png", "messages.png"))
     figures = report(sweep, tmp_path / "again")
-    assert figures["collided.png"] == {"uavs": [20, 40, 80], "collided": [2, 9, 30]}
-    assert figures["percent_collided.png"]["percent_collided"] == [10.0, 22.5, 37.5]
-    assert figures["messages.png"] == {"uavs": [20, 40, 80], "periodic_messages": [40, 80, 160],
-                                       "total_messages": [60, 200, 900]}
+    assert figures["collided.png"] == {"runs": {"uavs": [20, 40, 80], "collided": [2, 9, 30]}}  # no paper points
+    assert figures["percent_collided.png"]["runs"]["percent_collided"] == [10.0, 22.5, 37.5]
+    assert figures["messages.png"] == {"runs": {"uavs": [20, 40, 80], "periodic_messages": [40, 80, 160],
+                                                "total_messages": [60, 200, 900]}}
     broken = tmp_path / "broken.csv"
     broken.write_text("uavs,collided\n1,2\n")
     done = utsim(["report", str(broken), "--out", str(out)], timeout_s=60)
     assert done.returncode == 2 and "lacks column(s) percent_collided" in done.stderr
+
+
+def test_report_of_a_paper3_sweep_marks_the_papers_points_and_tables_the_means(tmp_path: Path) -> None:
+    from utsim.sweep import COLUMNS
+
+    rows = [{"uavs": n, "avoid": avoid, "seed": seed, "collided": c, "percent_collided": 100 * c / n,
+             "periodic_messages": 10 * n, "sent_messages": 11 * n, "received_messages": n * n,
+             "total_messages": 11 * n + n * n, "preset": "paper3", "area_m": 1000.0, "uav_size_m": 2.88}
+            for n, avoid, seed, c in ((200, "none", 1, 96), (200, "none", 2, 104), (750, "none", 1, 580),
+                                      (750, "none", 2, 590), (200, "mvp", 1, 10), (750, "mvp", 1, 40))]
+    sweep = tmp_path / "sweep.csv"
+    with open(sweep, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+    figures = report(sweep, tmp_path / "report")
+    assert figures["collided.png"]["none"] == {"uavs": [200, 750], "collided": [100.0, 585.0]}
+    assert figures["collided.png"]["mvp"]["collided"] == [10.0, 40.0]
+    assert figures["collided.png"]["paper"] == {"uavs": [200, 750], "collided": [100.0, 585.0]}
+    assert figures["percent_collided.png"]["paper"]["percent_collided"] == [50.0, 78.0]
+    assert figures["messages.png"]["none"]["total_messages"] == [11 * 200 + 200 ** 2, 11 * 750 + 750 ** 2]
+    with open(tmp_path / "report" / "table.csv", newline="") as stream:
+        table = {(r["avoid"], int(r["uavs"])): r for r in csv.DictReader(stream)}
+    assert float(table["none", 750]["collided"]) == 585 and table["none", 750]["collided_range"] == "580-590"
+    assert int(table["none", 200]["runs"]) == 2 and float(table["none", 200]["paper_percent_collided"]) == 50
+    assert float(table["mvp", 200]["received_messages"]) == 200 ** 2
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "<th>collided_range</th>" in page and "<td>580-590</td>" in page
+    assert "<th>received_messages grow as N^ (none)</th><td>2.0</td>" in page  # n * n receptions
+    assert "<th>periodic_messages grow as N^ (none)</th><td>1.0</td>" in page
+    # the paper's points belong to its 1 km square only
+    with open(sweep, "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=COLUMNS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows([{**r, "area_m": 500.0} for r in rows])
+    assert "paper" not in report(sweep, tmp_path / "small")["collided.png"]
 
 
 # --- replay ------------------------------------------------------------------------------

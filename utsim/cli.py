@@ -81,9 +81,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
 def _cmd_generate(args: argparse.Namespace) -> int:
     from utsim.scenario import dumps
-    from utsim.scenario.generate import random_scenario
+    from utsim.scenario.catalogue import BUILTIN
+    from utsim.scenario.generate import PAPER3_UAV_SIZE_M, paper3_scenario, random_scenario, sized
 
-    scenario = random_scenario(args.uavs, args.area, args.altitude, args.seed, args.cruise, args.period)
+    if args.kind == "paper3":
+        scenario = paper3_scenario(args.uavs, args.seed, args.uav_size or PAPER3_UAV_SIZE_M)
+        args.area, args.altitude = 1000.0, 50.0
+    else:
+        uav_type = BUILTIN if args.uav_size is None else sized(BUILTIN, args.uav_size)
+        scenario = random_scenario(args.uavs, args.area, args.altitude, args.seed, args.cruise, args.period, uav_type)
     data = dumps(scenario)
     if args.out:
         out = _out_file(args.out, args.force)
@@ -91,8 +97,9 @@ def _cmd_generate(args: argparse.Namespace) -> int:
             out.write_bytes(data)
         except OSError as exc:
             raise UtsimError(f"--out {out}: cannot write it ({exc.strerror})") from exc
-        print(f"wrote {args.out}: {args.uavs} UAVs in {args.area:g} m x {args.area:g} m at {args.altitude:g} m",
-              file=sys.stderr)
+        size = 2 * scenario.uavs[0].type.radius_m
+        print(f"wrote {args.out}: {args.uavs} UAVs {size:g} m across in {args.area:g} m x {args.area:g} m "
+              f"at {args.altitude:g} m", file=sys.stderr)
     else:
         sys.stdout.buffer.write(data)
     return 0
@@ -391,11 +398,15 @@ def _zstd_level_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from utsim.scenario.generate import PAPER3_FLEETS
     from utsim.sweep import SweepOptions, sweep
 
-    rows = sweep(SweepOptions(uavs=tuple(args.uavs), avoid=tuple(args.avoid), seeds=args.seeds, jobs=args.jobs,
-                              out_dir=args.out, area_m=args.area, altitude_m=args.altitude, until_s=args.until,
-                              log_level=args.log_level))
+    if args.uavs is None and args.preset != "paper3":
+        raise UtsimError("--uavs N1,N2,... is needed (only --preset paper3 has the paper's fleet sizes)")
+    rows = sweep(SweepOptions(uavs=tuple(args.uavs or PAPER3_FLEETS), avoid=tuple(args.avoid), seeds=args.seeds,
+                              jobs=args.jobs, out_dir=args.out, area_m=args.area, altitude_m=args.altitude,
+                              until_s=args.until, log_level=args.log_level, preset=args.preset,
+                              uav_size_m=args.uav_size))
     print(f"utsim sweep: {len(rows)} runs -> {args.out}/sweep.csv", file=sys.stderr)
     return 0
 
@@ -420,14 +431,20 @@ def _name_list(text: str) -> list[str]:
 def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("sweep", help="the paper's third scenario for several fleet sizes, algorithms and seeds "
                                      "(one `utsim run` each) into sweep.csv")
-    p.add_argument("--uavs", type=_int_list, required=True, metavar="N1,N2,...")
+    p.add_argument("--preset", choices=("random", "paper3"), default="random",
+                   help="random: `utsim generate random`'s scenario (default); paper3: `utsim generate paper3`'s")
+    p.add_argument("--uavs", type=_int_list, default=None, metavar="N1,N2,...",
+                   help="fleet sizes (paper3's default: the paper's 20,40,...,1500)")
+    p.add_argument("--uav-size", type=_positive, default=None, metavar="M",
+                   help="the UAVs' size across (default: the preset's, 0.6 m or paper3's calibrated size)")
     p.add_argument("--avoid", type=_name_list, default=["none"], metavar="A1,A2,...",
                    help="sense-and-avoid algorithms (default none)")
     p.add_argument("--seeds", type=_count, default=1, metavar="K", help="seeds 1..K per fleet size (default 1)")
     p.add_argument("--jobs", type=_count, default=None, metavar="J",
                    help="runs at once (default: cores / 2, at least 1)")
     p.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
-    p.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
+    p.add_argument("--altitude", type=_positive, default=50.0, metavar="M",
+                   help="flight altitude of the random preset (default 50)")
     p.add_argument("--until", type=_positive, default=None, metavar="SECONDS",
                    help="stop each run at this sim time (default: when every UAV is done)")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep.csv and one folder per run")
@@ -483,10 +500,19 @@ def parser() -> argparse.ArgumentParser:
     rand.add_argument("--cruise", type=_positive, default=5.0, metavar="MPS", help="cruise speed (default 5)")
     rand.add_argument("--period", type=_positive, default=1.0, metavar="S",
                       help="periodic message period (default 1)")
-    rand.add_argument("--out", default=None, metavar="FILE",
-                      help="output file, its folders made (default: standard output)")
-    rand.add_argument("--force", action="store_true", help="replace --out if it exists")
-    rand.set_defaults(handler=_cmd_generate)
+    rand.add_argument("--uav-size", type=_positive, default=None, metavar="M",
+                      help="the UAVs' size across, their collision sphere's diameter (default: basicDrone's 0.6)")
+    paper3 = kinds.add_parser("paper3", help="the paper's third scenario as published: N UAVs in 1 km x 1 km at 50 m, "
+                                             "5 m/s, the UAV size calibrated to the paper's collisions")
+    paper3.add_argument("--uavs", type=_count, required=True, metavar="N")
+    paper3.add_argument("--seed", type=_seed, default=0)
+    paper3.add_argument("--uav-size", type=_positive, default=None, metavar="M",
+                        help="the UAVs' size across (default: the size calibrated in docs/paper3.md)")
+    for kind in (rand, paper3):
+        kind.add_argument("--out", default=None, metavar="FILE",
+                          help="output file, its folders made (default: standard output)")
+        kind.add_argument("--force", action="store_true", help="replace --out if it exists")
+        kind.set_defaults(handler=_cmd_generate)
 
     run = sub.add_parser("run", help="run a scenario: world, medium, agents and recorder on this machine")
     run.add_argument("scenario", help="UTSim scenario XML file")

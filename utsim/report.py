@@ -10,19 +10,22 @@ plotted:
 * ``active.png``: active UAVs over time (the active-UAVs log);
 * ``trajectories.png``: top-down x/y tracks of the UAVs over the buildings' footprints.
 
-A sweep CSV (one row per run of one scenario at different fleet sizes) has the columns
+A sweep CSV (one row per run of one scenario at different fleet sizes) has at least the columns
 
 ``uavs``               UAVs at the start of the run
 ``collided``           UAVs that collided during the run
 ``percent_collided``   100 * collided / uavs
-``periodic_messages``  periodic messages transmitted
-``total_messages``     messages transmitted, of every type
+``periodic_messages``  periodic (update) messages transmitted
+``total_messages``     every message in the UAVs' logs: transmitted (``sent_messages``) plus
+                       received (``received_messages``, one per receiver reached)
 
-(:func:`sweep_row` makes one from a summary.json) and gives ``collided.png`` (Figure 12),
-``percent_collided.png`` (Figure 13) and ``messages.png`` (Figure 14). A CSV of `utsim sweep`
-also has ``avoid`` (the sense-and-avoid algorithm), ``seed`` and ``flight_time_overhead``; it
-gives ``collided_by_avoid.png``, ``percent_collided_by_avoid.png`` and
-``flight_time_overhead.png``: one line per algorithm, means over seeds.
+(:func:`sweep_row` makes one from a summary.json); `utsim sweep` adds ``avoid`` (the
+sense-and-avoid algorithm), ``seed``, ``flight_time_overhead`` and the scenario's ``preset``.
+It gives, one line per algorithm (means over the seeds, bars from least to greatest):
+``collided.png`` (Figure 12), ``percent_collided.png`` (Figure 13), ``messages.png``
+(Figure 14: periodic and total messages) and ``flight_time_overhead.png``; on a sweep of the
+paper's third scenario as published (preset paper3, 1 km square) the paper's two stated points
+are marked on Figures 12 and 13. ``table.csv`` (also on index.html) holds the figures' data.
 
 Every plotting function returns the data series it drew, so tests compare them with the logs.
 """
@@ -67,9 +70,11 @@ def sweep_row(summary: Mapping[str, Any]) -> dict[str, float]:
     uavs = int(summary["uavs"])
     collided = int(summary["collided"])
     messages = summary.get("messages", {})
+    sent, received = int(messages.get("sent", 0)), int(messages.get("delivered", 0))
     return {"uavs": uavs, "collided": collided,
             "percent_collided": round(100.0 * collided / uavs, 3) if uavs else 0.0,
-            "periodic_messages": int(messages.get("periodic", 0)), "total_messages": int(messages.get("sent", 0))}
+            "periodic_messages": int(messages.get("periodic", 0)), "sent_messages": sent,
+            "received_messages": received, "total_messages": sent + received}
 
 
 def _save(fig: Any, path: Path) -> Path:
@@ -222,114 +227,190 @@ def run_report(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
 
 # --- a sweep ----------------------------------------------------------------------------
 
-def read_sweep(path: str | os.PathLike[str]) -> dict[str, list[float]]:
-    """The sweep CSV's columns, sorted by uavs; ReportError naming what is missing or malformed."""
+PAPER3_STATED = {"collided": {200: 100.0, 750: 585.0}, "percent_collided": {200: 50.0, 750: 78.0}}
+"""The third scenario's points the paper's text states: half of 200 UAVs, "slightly less than 600" of 750."""
+TABLE_COLUMNS = ("collided", "percent_collided", "periodic_messages", "sent_messages", "received_messages",
+                 "total_messages", "flight_time_overhead")
+
+
+def read_sweep(path: str | os.PathLike[str]) -> dict[str, dict[str, list[float]]]:
+    """Per algorithm (the `avoid` column; "runs" without one): fleet sizes, runs of each, and every numeric
+    column's mean, least and greatest over the seeds ("C", "C_min", "C_max"), by fleet size.
+
+    ReportError naming what is missing or malformed.
+    """
     with open(path, newline="") as stream:
         reader = csv.DictReader(stream)
-        missing = [c for c in SWEEP_COLUMNS if c not in (reader.fieldnames or [])]
+        fields = reader.fieldnames or []
+        missing = [c for c in SWEEP_COLUMNS if c not in fields]
         if missing:
             raise ReportError(f"{path}: sweep CSV lacks column(s) {', '.join(missing)} "
-                              f"(expected {','.join(SWEEP_COLUMNS)})")
-        rows = []
-        for line, row in enumerate(reader, start=2):
-            try:
-                rows.append([float(row[c]) for c in SWEEP_COLUMNS])
-            except (TypeError, ValueError):
-                raise ReportError(f"{path}:{line}: expected numbers in {','.join(SWEEP_COLUMNS)}") from None
-    rows.sort(key=lambda r: r[0])
-    return {c: [r[i] for r in rows] for i, c in enumerate(SWEEP_COLUMNS)}
-
-
-def _xy(x: Sequence[float], ys: Mapping[str, Sequence[float]], xlabel: str, ylabel: str, title: str,
-        path: Path) -> Series:
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for label, y in ys.items():
-        ax.plot(x, y, marker="o", label=label)
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    if len(ys) > 1:
-        ax.legend()
-    ax.grid(alpha=0.3)
-    _save(fig, path)
-    return {"uavs": list(x), **{k: list(v) for k, v in ys.items()}}
-
-
-def sweep_report(csv_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> dict[str, Series]:
-    sweep = read_sweep(csv_path)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    x = sweep["uavs"]
-    figures = {
-        "collided.png": _xy(x, {"collided": sweep["collided"]}, "starting UAVs", "collided UAVs",
-                            "Collided vs starting UAVs", out / "collided.png"),
-        "percent_collided.png": _xy(x, {"percent_collided": sweep["percent_collided"]}, "starting UAVs",
-                                    "collided (%)", "Percentage of UAVs collided", out / "percent_collided.png"),
-        "messages.png": _xy(x, {"periodic_messages": sweep["periodic_messages"],
-                                "total_messages": sweep["total_messages"]}, "starting UAVs", "messages",
-                            "Periodic and total messages", out / "messages.png"),
-    }
-    by_avoid = read_sweep_by_avoid(csv_path)
-    if by_avoid:
-        figures.update(_per_algorithm(by_avoid, out))
-    _index(out, f"UTSim sweep {Path(csv_path).name}", figures, {"runs": len(x)})
-    return figures
-
-
-def read_sweep_by_avoid(path: str | os.PathLike[str]) -> dict[str, dict[str, list[float]]]:
-    """Per `avoid` column value (utsim sweep), each numeric column's mean over seeds by fleet size; {} without it."""
-    with open(path, newline="") as stream:
-        reader = csv.DictReader(stream)
-        if "avoid" not in (reader.fieldnames or []):
-            return {}
-        columns = [c for c in (reader.fieldnames or []) if c not in ("avoid", "seed", "uavs")]
+                              f"(expected at least {','.join(SWEEP_COLUMNS)})")
+        numeric = [c for c in fields if c in SWEEP_COLUMNS or c in TABLE_COLUMNS]
         groups: dict[str, dict[float, list[dict[str, float]]]] = {}
         for line, row in enumerate(reader, start=2):
             try:
-                values = {c: float(row[c]) for c in columns if row.get(c) not in (None, "")}
+                values = {c: float(row[c]) for c in numeric if row.get(c) not in (None, "")}
                 uavs = float(row["uavs"])
-            except ValueError:
-                raise ReportError(f"{path}:{line}: expected numbers in {','.join(columns)}") from None
-            groups.setdefault(row["avoid"], {}).setdefault(uavs, []).append(values)
+            except (TypeError, ValueError):
+                raise ReportError(f"{path}:{line}: expected numbers in {','.join(numeric)}") from None
+            if not all(c in values for c in SWEEP_COLUMNS):
+                raise ReportError(f"{path}:{line}: expected numbers in {','.join(SWEEP_COLUMNS)}")
+            groups.setdefault(row.get("avoid") or "runs", {}).setdefault(uavs, []).append(values)
     out: dict[str, dict[str, list[float]]] = {}
-    for avoid, by_n in groups.items():
+    for avoid, by_n in sorted(groups.items()):
         sizes = sorted(by_n)
-        series: dict[str, list[float]] = {"uavs": sizes}
-        for c in columns:
-            series[c] = [float(np.mean([r[c] for r in by_n[n] if c in r] or [math.nan])) for n in sizes]
+        series: dict[str, list[float]] = {"uavs": sizes, "runs": [float(len(by_n[n])) for n in sizes]}
+        for c in numeric:
+            if c == "uavs":
+                continue
+            per_n = [[r[c] for r in by_n[n] if c in r] for n in sizes]
+            series[c] = [float(np.mean(v)) if v else math.nan for v in per_n]
+            series[f"{c}_min"] = [float(min(v)) if v else math.nan for v in per_n]
+            series[f"{c}_max"] = [float(max(v)) if v else math.nan for v in per_n]
         out[avoid] = series
     return out
 
 
-def _per_algorithm(by_avoid: Mapping[str, Mapping[str, list[float]]], out: Path) -> dict[str, Series]:
-    """Collisions (count and %) and flight-time overhead by fleet size, one line per algorithm."""
-    figures: dict[str, Series] = {}
-    for column, file, ylabel, title in (
-            ("collided", "collided_by_avoid.png", "collided UAVs", "Collisions per sense-and-avoid algorithm"),
-            ("percent_collided", "percent_collided_by_avoid.png", "collided (%)",
-             "Percentage collided per sense-and-avoid algorithm"),
-            ("flight_time_overhead", "flight_time_overhead.png", "flight time / straight-line time",
-             "Flight-time overhead per sense-and-avoid algorithm")):
-        if not all(column in series for series in by_avoid.values()):
-            continue
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        drawn: Series = {}
-        for avoid, series in sorted(by_avoid.items()):
-            ax.plot(series["uavs"], series[column], marker="o", label=avoid)
-            drawn[avoid] = {"uavs": list(series["uavs"]), column: list(series[column])}
+def is_paper3(path: str | os.PathLike[str]) -> bool:
+    """A sweep of the paper's third scenario as published (preset paper3 in the 1 km square), every row."""
+    with open(path, newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    try:
+        return bool(rows) and all(r.get("preset") == "paper3" and float(r.get("area_m") or 0) == 1000.0
+                                  for r in rows)
+    except ValueError:
+        return False
+
+
+def _by_algorithm(groups: Mapping[str, Mapping[str, list[float]]], column: str, ylabel: str, title: str,
+                  path: Path, stated: Mapping[int, float] | None) -> Series:
+    """One line per algorithm (means over seeds, bars from least to greatest), the paper's points marked."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    drawn: Series = {}
+    for avoid, series in groups.items():
+        y = np.asarray(series[column])
+        low, high = y - np.asarray(series[f"{column}_min"]), np.asarray(series[f"{column}_max"]) - y
+        ax.errorbar(series["uavs"], y, yerr=np.vstack([low, high]), marker="o", capsize=3, label=avoid)
+        drawn[avoid] = {"uavs": list(series["uavs"]), column: [float(v) for v in y]}
+    if stated:
+        ax.plot(list(stated), list(stated.values()), linestyle="none", marker="X", markersize=11, color="tab:red",
+                label="paper (stated in its text)")
+        drawn["paper"] = {"uavs": [float(n) for n in stated], column: list(stated.values())}
+    ax.set_xlabel("starting UAVs")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    _save(fig, path)
+    return drawn
+
+
+def _messages(groups: Mapping[str, Mapping[str, list[float]]], path: Path) -> Series:
+    """Figure 14: periodic (update), received and total messages by fleet size, per algorithm; on linear
+    axes as the paper draws it, and on logarithmic ones, beside lines growing as N and as N^2."""
+    fig, (linear, logs) = plt.subplots(1, 2, figsize=(12, 4.5))
+    drawn: Series = {}
+    lines = (("periodic_messages", "periodic update messages", "o", "-"),
+             ("received_messages", "received messages", "^", ":"),
+             ("total_messages", "total messages (sent + received)", "s", "--"))
+    for avoid, series in groups.items():
+        label = "" if len(groups) == 1 else f" ({avoid})"
+        drawn[avoid] = {"uavs": list(series["uavs"])}
+        for column, name, marker, style in lines:
+            if column not in series:
+                continue
+            for ax in (linear, logs):
+                ax.plot(series["uavs"], series[column], marker=marker, linestyle=style, label=f"{name}{label}")
+            drawn[avoid][column] = list(series[column])
+    first = next(iter(groups.values()), None)
+    if first is not None and first["uavs"] and first["periodic_messages"][0] > 0:
+        n = np.asarray(first["uavs"], float)
+        for power, name in ((1, "grows as N"), (2, "grows as N^2")):
+            logs.plot(n, first["periodic_messages"][0] * (n / n[0]) ** power, color="grey", alpha=0.5,
+                      linewidth=1, linestyle="-" if power == 1 else "-.", label=name)
+    logs.set_xscale("log")
+    logs.set_yscale("log")
+    for ax, title in ((linear, "Periodic update and total messages (Figure 14)"), (logs, "The same, log-log")):
         ax.set_xlabel("starting UAVs")
-        ax.set_ylabel(ylabel)
+        ax.set_ylabel("messages")
         ax.set_title(title)
-        ax.legend(title="avoid")
+        ax.legend(fontsize="small")
         ax.grid(alpha=0.3)
-        _save(fig, out / file)
-        figures[file] = drawn
+    _save(fig, path)
+    return drawn
+
+
+def sweep_table(groups: Mapping[str, Mapping[str, list[float]]], stated: bool) -> list[dict[str, Any]]:
+    """The figures' data: one row per algorithm and fleet size (means over the runs, collided's range)."""
+    rows = []
+    for avoid, series in groups.items():
+        for i, n in enumerate(series["uavs"]):
+            row: dict[str, Any] = {"avoid": avoid, "uavs": int(n), "runs": int(series["runs"][i])}
+            for c in TABLE_COLUMNS:
+                if c in series:
+                    row[c] = round(series[c][i], 4)
+            row["collided_range"] = f"{series['collided_min'][i]:g}-{series['collided_max'][i]:g}"
+            if stated:
+                paper = PAPER3_STATED["percent_collided"].get(int(n))
+                row["paper_percent_collided"] = "" if paper is None else paper
+            rows.append(row)
+    return rows
+
+
+def growth_exponent(uavs: Sequence[float], values: Sequence[float]) -> float | None:
+    """The slope of log(values) against log(uavs) (least squares over the positive values), None if under 2."""
+    x, y = np.asarray(uavs, float), np.asarray(values, float)
+    keep = (x > 0) & (y > 0) if y.size == x.size else np.zeros(0, bool)
+    if keep.sum() < 2:
+        return None
+    return float(np.polyfit(np.log(x[keep]), np.log(y[keep]), 1)[0])
+
+
+def sweep_report(csv_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> dict[str, Series]:
+    """Figures 12-14 of a sweep (one line per algorithm, the paper's points on a paper3 sweep), and the table."""
+    groups = read_sweep(csv_path)
+    stated = is_paper3(csv_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    figures: dict[str, Series] = {
+        "collided.png": _by_algorithm(groups, "collided", "collided UAVs", "Collided vs starting UAVs (Figure 12)",
+                                      out / "collided.png", PAPER3_STATED["collided"] if stated else None),
+        "percent_collided.png": _by_algorithm(groups, "percent_collided", "collided (%)",
+                                              "Percentage of UAVs collided (Figure 13)", out / "percent_collided.png",
+                                              PAPER3_STATED["percent_collided"] if stated else None),
+        "messages.png": _messages(groups, out / "messages.png"),
+    }
+    if all("flight_time_overhead" in g for g in groups.values()):
+        figures["flight_time_overhead.png"] = _by_algorithm(
+            groups, "flight_time_overhead", "flight time / straight-line time",
+            "Flight-time overhead per sense-and-avoid algorithm", out / "flight_time_overhead.png", None)
+    table = sweep_table(groups, stated)
+    with open(out / "table.csv", "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=list(table[0]) if table else ["avoid", "uavs"])
+        writer.writeheader()
+        writer.writerows(table)
+    runs = int(sum(sum(g["runs"]) for g in groups.values()))
+    summary: dict[str, Any] = {"runs": runs, "table": "table.csv"}
+    for avoid, series in groups.items():
+        for column in ("periodic_messages", "received_messages", "total_messages"):
+            exponent = growth_exponent(series["uavs"], series.get(column, []))
+            if exponent is not None:
+                summary[f"{column} grow as N^ ({avoid})"] = round(exponent, 2)
+    _index(out, f"UTSim sweep {Path(csv_path).name}", figures, summary, table)
     return figures
 
 
 # --- index.html ------------------------------------------------------------------------
 
-def _index(out: Path, title: str, figures: Mapping[str, Series], summary: Mapping[str, Any]) -> Path:
+def _index(out: Path, title: str, figures: Mapping[str, Series], summary: Mapping[str, Any],
+           table: Sequence[Mapping[str, Any]] = ()) -> Path:
+    grid = ""
+    if table:
+        head = "".join(f"<th>{html.escape(str(k))}</th>" for k in table[0])
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row.values()) + "</tr>"
+                       for row in table)
+        grid = f"<table class='data'><tr>{head}</tr>{body}</table>"
     rows = "".join(f"<tr><th>{html.escape(str(k))}</th><td>{html.escape(json.dumps(v) if isinstance(v, (dict, list)) else str(v))}</td></tr>"
                    for k, v in summary.items() if k != "final_positions")
     images = "".join(f'<figure><img src="{html.escape(f)}" alt="{html.escape(f)}"><figcaption>{html.escape(f)}'
@@ -337,7 +418,7 @@ def _index(out: Path, title: str, figures: Mapping[str, Series], summary: Mappin
     page = (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>"
             "body{font-family:sans-serif;margin:2em}table{border-collapse:collapse}th,td{border:1px solid #ccc;"
             "padding:2px 8px;text-align:left}img{max-width:100%}figure{margin:1em 0}</style></head><body>"
-            f"<h1>{html.escape(title)}</h1><table>{rows}</table>{images}</body></html>\n")
+            f"<h1>{html.escape(title)}</h1><table>{rows}</table>{grid}{images}</body></html>\n")
     path = out / "index.html"
     path.write_text(page)
     return path

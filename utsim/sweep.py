@@ -1,20 +1,27 @@
 """`utsim sweep`: the paper's third scenario over fleet sizes, sense-and-avoid algorithms and seeds.
 
-For every (N, algorithm, seed) the generated scenario (``utsim generate random``: N UAVs at
-random starts flying to random targets at one altitude in a square, default 1 km) is
-written with its ``<avoidance name=...>`` to ``DIR/runs/n<N>-<algorithm>-s<seed>/scenario.xml``
-and run by its own ``utsim run`` (own run id, own ports), up to ``jobs`` at once. Each
-run's summary.json and recording give one row of ``DIR/sweep.csv``:
+For every (N, algorithm, seed) the generated scenario is written with its
+``<avoidance name=...>`` to ``DIR/runs/n<N>-<algorithm>-s<seed>/scenario.xml`` and run by its
+own ``utsim run`` (own run id, own ports), up to ``jobs`` at once. The preset says which
+scenario: ``random`` (``utsim generate random``: N basicDrones at random starts flying to
+random targets at one altitude in a square, default 1 km) or ``paper3`` (``utsim generate
+paper3``: the same with the UAV size calibrated to the paper's stated points, over the
+paper's fleet sizes unless ``--uavs`` gives others). Each run's summary.json and recording
+give one row of ``DIR/sweep.csv``:
 
 ``uavs, avoid, seed``        what was run
 ``collided``                 UAVs that collided; ``percent_collided`` = 100 * collided / uavs
-``periodic_messages``        periodic messages transmitted; ``total_messages``: of every type
+``periodic_messages``        periodic messages transmitted (the paper's update messages)
+``sent_messages``            messages transmitted, of every kind
+``received_messages``        receptions: one per receiver a transmitted message reached
+``total_messages``           sent + received: every message in the UAVs' logs (Figure 14's total)
 ``flight_time_overhead``     mean over the UAVs that finished (plan done, no collision, no emergency) of
                              flight time / straight-line time (distance / cruise speed); 1 = ideal
 ``finished``                 UAVs that finished
 ``advisories``               EVENT_AVOIDANCE events recorded
 ``sim_time_s, wall_s``       sim time reached and wall time of the run
 ``exit_code``                of its `utsim run`
+``preset, area_m, uav_size_m``  the scenario: its preset, the square's side, the UAVs' size across
 """
 
 from __future__ import annotations
@@ -27,11 +34,13 @@ import secrets
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -42,19 +51,22 @@ from utsim.recording import records
 from utsim.report import sweep_row
 from utsim.scenario import Scenario, dumps
 from utsim.scenario.actions import Move, SetSpeed
-from utsim.scenario.generate import random_scenario
+from utsim.scenario.catalogue import BUILTIN
+from utsim.scenario.generate import PAPER3_FLEETS, PAPER3_UAV_SIZE_M, paper3_scenario, random_scenario, sized
 from utsim.scenario.model import AlgorithmRef, Source
 
 log = logging.getLogger(__name__)
 
-COLUMNS = ("uavs", "avoid", "seed", "collided", "percent_collided", "periodic_messages", "total_messages",
-           "flight_time_overhead", "finished", "advisories", "sim_time_s", "wall_s", "exit_code")
+COLUMNS = ("uavs", "avoid", "seed", "collided", "percent_collided", "periodic_messages", "sent_messages",
+           "received_messages", "total_messages", "flight_time_overhead", "finished", "advisories", "sim_time_s",
+           "wall_s", "exit_code", "preset", "area_m", "uav_size_m")
+PRESETS = ("random", "paper3")
 RUN_TIMEOUT_S = 6 * 3600.0
 
 
 @dataclass(frozen=True)
 class SweepOptions:
-    uavs: tuple[int, ...]
+    uavs: tuple[int, ...] = PAPER3_FLEETS
     avoid: tuple[str, ...] = ("none",)
     seeds: int = 1
     """Seeds 1..seeds for every fleet size and algorithm."""
@@ -65,6 +77,19 @@ class SweepOptions:
     altitude_m: float = 50.0
     until_s: float | None = None
     log_level: str = "WARNING"
+    preset: str = "random"
+    """random: basicDrones (or `uav_size_m` ones) at `altitude_m`; paper3: the paper's calibrated UAVs at 50 m."""
+    uav_size_m: float | None = None
+    """The UAVs' size across (None: the preset's, 0.6 m for random, the calibrated size for paper3)."""
+
+    def scenario(self, uavs: int, seed: int) -> Scenario:
+        """The run's scenario, as `utsim generate <preset>` writes it."""
+        if self.preset == "paper3":
+            return paper3_scenario(uavs, seed, self.uav_size_m or PAPER3_UAV_SIZE_M, self.area_m)
+        if self.preset != "random":
+            raise UtsimError(f"unknown sweep preset {self.preset!r} (known: {', '.join(PRESETS)})")
+        uav_type = BUILTIN if self.uav_size_m is None else sized(BUILTIN, self.uav_size_m)
+        return random_scenario(uavs, self.area_m, self.altitude_m, seed, uav_type=uav_type)
 
 
 @dataclass(frozen=True)
@@ -90,7 +115,7 @@ def plan_runs(options: SweepOptions) -> list[RunSpec]:
     for n in options.uavs:
         for avoid in options.avoid:
             for seed in range(1, options.seeds + 1):
-                scenario = random_scenario(n, options.area_m, options.altitude_m, seed)
+                scenario = options.scenario(n, seed)
                 if avoid != "none":
                     scenario = replace(scenario, avoidance=AlgorithmRef(name=avoid, source=Source("<sweep>", None)))
                 folder = Path(options.out_dir) / "runs" / f"n{n}-{avoid}-s{seed}"
@@ -100,35 +125,85 @@ def plan_runs(options: SweepOptions) -> list[RunSpec]:
     return specs
 
 
-def _run_one(spec: RunSpec, options: SweepOptions, tag: str) -> dict[str, Any]:
+class _Runs:
+    """The `utsim run` processes in progress, so an interrupt stops them (each has its own process group)."""
+
+    def __init__(self) -> None:
+        self.stopping = threading.Event()
+        self._lock = threading.Lock()
+        self._live: set[subprocess.Popen[bytes]] = set()
+
+    def start(self, command: list[str], log_path: Path) -> subprocess.Popen[bytes] | None:
+        with self._lock, open(log_path, "wb") as stream:
+            if self.stopping.is_set():
+                return None
+            proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+            self._live.add(proc)
+            return proc
+
+    def done(self, proc: subprocess.Popen[bytes]) -> None:
+        with self._lock:
+            self._live.discard(proc)
+
+    def stop_all(self) -> None:
+        """No new run starts; every run in progress gets SIGTERM (`utsim run` stops its services and
+        keeps its recording)."""
+        with self._lock:
+            self.stopping.set()
+            for proc in self._live:
+                _signal_group(proc, signal.SIGTERM)
+
+
+def _signal_group(proc: subprocess.Popen[bytes], signum: int) -> None:
+    try:
+        os.killpg(proc.pid, signum)
+    except ProcessLookupError:
+        pass
+
+
+class _Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM reached `utsim sweep`."""
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    raise _Interrupted(signal.Signals(signum).name)
+
+
+def _run_one(spec: RunSpec, options: SweepOptions, tag: str, runs: _Runs) -> dict[str, Any] | None:
+    """One run's row; None when the sweep was interrupted before or during it."""
     command = [sys.executable, "-m", "utsim", "--log-level", options.log_level, "run",
                str(spec.folder / "scenario.xml"), "--out", str(spec.folder), "--force",  # the sweep's own folder
                "--run-id", f"sweep-{tag}-n{spec.uavs}-{spec.avoid}-s{spec.seed}"]
     if options.until_s is not None:
         command += ["--until", str(options.until_s)]
     started = time.monotonic()
-    with open(spec.folder / "run.log", "wb") as stream:
-        # its own process group, so a run that overstays is stopped with every service it started
-        proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+    proc = runs.start(command, spec.folder / "run.log")
+    if proc is None:
+        return None
+    try:
+        code = proc.wait(RUN_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        _signal_group(proc, signal.SIGTERM)
         try:
-            code = proc.wait(RUN_TIMEOUT_S)
+            proc.wait(30)
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGTERM)
-            try:
-                proc.wait(30)
-            except subprocess.TimeoutExpired:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-            raise RunError(f"run n={spec.uavs} avoid={spec.avoid} seed={spec.seed} took more than "
-                           f"{RUN_TIMEOUT_S:.0f} s; stopped (see {spec.folder / 'run.log'})") from None
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+        raise RunError(f"run n={spec.uavs} avoid={spec.avoid} seed={spec.seed} took more than "
+                       f"{RUN_TIMEOUT_S:.0f} s; stopped (see {spec.folder / 'run.log'})") from None
+    finally:
+        runs.done(proc)
+    if runs.stopping.is_set():
+        return None  # stopped part-way: not a row of the sweep
     wall_s = time.monotonic() - started
     summary_path = spec.folder / "summary.json"
     if not summary_path.is_file():
         raise RunError(f"run n={spec.uavs} avoid={spec.avoid} seed={spec.seed} left no summary.json "
                        f"(exit {code}); see {spec.folder / 'run.log'}")
     summary = json.loads(summary_path.read_text())
-    row: dict[str, Any] = {**sweep_row(summary), "avoid": spec.avoid, "seed": spec.seed}
+    row: dict[str, Any] = {**sweep_row(summary), "avoid": spec.avoid, "seed": spec.seed, "preset": options.preset,
+                           "area_m": options.area_m, "uav_size_m": round(2 * spec.scenario.uavs[0].type.radius_m, 4)}
     row.update(flight_times(spec.folder / "run.mcap", spec.scenario))
     row.update(sim_time_s=round(float(summary.get("sim_time_s", 0.0)), 3), wall_s=round(wall_s, 3), exit_code=code)
     log.info("sweep: n=%d %s seed %d: %d collided, overhead %.3f, %.1f s", spec.uavs, spec.avoid, spec.seed,
@@ -165,21 +240,49 @@ def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[
 
 
 def sweep(options: SweepOptions) -> list[dict[str, Any]]:
-    """Run the sweep; writes and returns the rows of DIR/sweep.csv (in plan order)."""
+    """Run the sweep; writes and returns the rows of DIR/sweep.csv (in plan order).
+
+    DIR/sweep.csv is rewritten as each run finishes. SIGINT or SIGTERM (Ctrl-C reaches only
+    the sweep: each run has its own process group) stops the runs in progress, keeps the rows
+    of those that finished, and raises KeyboardInterrupt.
+    """
     specs = plan_runs(options)
     jobs = options.jobs or max(1, (os.cpu_count() or 2) // 2)
     tag = secrets.token_hex(3)
+    csv_path = Path(options.out_dir) / "sweep.csv"
     log.info("sweep: %d runs, %d at once, into %s", len(specs), jobs, options.out_dir)
-    rows, failed = [], []
-    with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        futures = [pool.submit(_run_one, s, options, tag) for s in specs]
-        for future in futures:
+    runs = _Runs()
+    finished: dict[int, dict[str, Any]] = {}
+    failed: list[str] = []
+    write_csv(csv_path, [])
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
+    pool = ThreadPoolExecutor(max_workers=max(1, jobs))
+    try:
+        futures = {pool.submit(_run_one, s, options, tag, runs): i for i, s in enumerate(specs)}
+        for future in as_completed(futures):
             try:
-                rows.append(future.result())
+                row = future.result()
             except RunError as exc:
                 log.error("sweep: %s", exc)
                 failed.append(str(exc))
-    write_csv(Path(options.out_dir) / "sweep.csv", rows)  # the runs that finished are kept either way
+                continue
+            if row is not None:
+                finished[futures[future]] = row
+                write_csv(csv_path, [finished[i] for i in sorted(finished)])
+    except _Interrupted as stop:
+        for sig in previous:  # already stopping: a second signal changes nothing
+            signal.signal(sig, signal.SIG_IGN)
+        log.warning("sweep: %s: stopping the runs in progress; %d finished runs are in %s", stop, len(finished),
+                    csv_path)
+        runs.stop_all()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise KeyboardInterrupt from None
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    rows = [finished[i] for i in sorted(finished)]
     if failed:
         raise RunError(f"{len(failed)} of {len(specs)} sweep runs failed (the others are in sweep.csv): {failed[0]}")
     return rows
