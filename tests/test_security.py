@@ -136,6 +136,28 @@ def test_a_plain_tcp_endpoint_with_a_tls_only_config_is_refused_clearly(tmp_path
         make_config(options)
 
 
+def test_a_zenoh_config_files_mode_and_scouting_stand_unless_given_on_the_command_line(tmp_path: Path) -> None:
+    from utsim import zconfig
+
+    path = tmp_path / "client.json5"
+    path.write_text('{ mode: "client", scouting: { multicast: { enabled: true } } }')
+
+    def chosen(options: ZenohOptions) -> tuple[str, bool]:
+        config = make_config(options)
+        return json.loads(config.get_json("mode")), json.loads(config.get_json("scouting/multicast/enabled"))
+
+    assert chosen(ZenohOptions(config_file=str(path))) == ("client", True)
+    assert chosen(ZenohOptions(config_file=str(path), mode="peer")) == ("peer", True)
+    assert chosen(ZenohOptions()) == ("peer", False)  # no file: peer, explicit endpoints only
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    zconfig.add_arguments(parser)
+    options = zconfig.options_from_args(parser.parse_args(["--zenoh-config", str(path)]))
+    assert chosen(options) == ("client", True)
+    assert "--mode" not in options.to_args()  # a child started from these options reads the file's mode too
+
+
 def test_a_kept_authority_signs_the_next_run_and_a_mismatched_key_is_refused(tmp_path: Path) -> None:
     first = _configs(tmp_path / "first", "run-1", free_port())
     ca, ca_key = first["world"].with_name("ca.pem"), first["world"].with_name("ca-key.pem")

@@ -1,8 +1,9 @@
 """Zenoh session configuration shared by every service.
 
 Defaults suit one machine: peer mode, multicast scouting off, explicit endpoints.
-A zenoh JSON5 configuration file (TLS, credentials, access control) may be given
-instead or in addition; explicit --listen/--connect endpoints override its lists.
+A zenoh JSON5 configuration file (TLS, credentials, access control, mode, scouting) may
+be given instead or in addition: what it sets stands, except that explicit --listen and
+--connect endpoints replace its lists and an explicit --mode its mode.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import json
 import random
 import socket
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import zenoh
 
@@ -27,10 +28,9 @@ class ZenohOptions:
 
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
-    mode: str = "peer"
+    mode: str | None = None
+    """peer or client; None: the configuration file's, else peer."""
     config_file: str | None = None
-    multicast_scouting: bool = False
-    extra: dict[str, str] = field(default_factory=dict)
 
     def to_args(self) -> list[str]:
         """Command-line arguments that reproduce these options in a child process."""
@@ -39,7 +39,8 @@ class ZenohOptions:
             args += ["--listen", endpoint]
         for endpoint in self.connect:
             args += ["--connect", endpoint]
-        args += ["--mode", self.mode]
+        if self.mode:
+            args += ["--mode", self.mode]
         if self.config_file:
             args += ["--zenoh-config", self.config_file]
         return args
@@ -51,8 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="zenoh endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)")
     group.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                        help="zenoh endpoint to connect to, e.g. tcp/10.0.0.5:7447 (repeatable)")
-    group.add_argument("--mode", choices=("peer", "client"), default="peer",
-                       help="zenoh session mode (default: peer)")
+    group.add_argument("--mode", choices=("peer", "client"), default=None,
+                       help="zenoh session mode (default: the --zenoh-config file's, else peer)")
     group.add_argument("--zenoh-config", metavar="FILE", default=None,
                        help="zenoh JSON5 configuration file (TLS, credentials, access control)")
 
@@ -65,15 +66,14 @@ def options_from_args(args: argparse.Namespace) -> ZenohOptions:
 def make_config(options: ZenohOptions) -> zenoh.Config:
     try:
         config = zenoh.Config.from_file(options.config_file) if options.config_file else zenoh.Config()
-        config.insert_json5("mode", json.dumps(options.mode))
-        if not options.config_file or not options.multicast_scouting:
-            config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
+        if options.mode or not options.config_file:
+            config.insert_json5("mode", json.dumps(options.mode or "peer"))
+        if not options.config_file:  # zenoh's default scouts by multicast: on one machine, explicit endpoints only
+            config.insert_json5("scouting/multicast/enabled", "false")
         if options.listen:
             config.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         if options.connect:
             config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
-        for key, value in options.extra.items():
-            config.insert_json5(key, value)
         _check_protocols(config, options)
     except zenoh.ZError as exc:
         raise UtsimError(f"bad zenoh configuration: {exc}") from exc
