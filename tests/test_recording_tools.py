@@ -503,3 +503,39 @@ def test_logs_do_not_depend_on_the_order_samples_of_one_time_were_recorded_in(tm
     events = [r["event"] for r in read_csv(tmp_path / "a" / "uav" / "drone 1.csv")]
     assert events == ["collided", "command", "detected"]
     assert [r["uav"] for r in read_csv(tmp_path / "a" / "collisions.csv")] == ["drone 1", "drone 2", "drone 3"]
+
+
+def _descriptor_set(message_class: type, reverse: bool, drop: str | None = None) -> bytes:
+    """The FileDescriptorSet of a message type and its imports, dependencies first or last."""
+    from google.protobuf import descriptor_pb2
+
+    seen: dict[str, descriptor_pb2.FileDescriptorProto] = {}
+
+    def visit(file: object) -> None:
+        for dependency in file.dependencies:  # type: ignore[attr-defined]
+            visit(dependency)
+        proto = descriptor_pb2.FileDescriptorProto()
+        file.CopyToProto(proto)  # type: ignore[attr-defined]
+        seen.setdefault(proto.name, proto)
+
+    visit(message_class.DESCRIPTOR.file)  # type: ignore[attr-defined]
+    files = [f for name, f in seen.items() if name != drop]
+    return descriptor_pb2.FileDescriptorSet(file=files[::-1] if reverse else files).SerializeToString()
+
+
+def test_a_foreign_schemas_files_may_come_in_any_order_and_a_broken_one_is_a_clear_error() -> None:
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.records import Schema
+
+    from utsim.recording import RecordingReadError, schema_class
+
+    name = "foxglove.SceneUpdate"
+    for reverse in (False, True):  # dependencies first, then last (MCAP requires no order)
+        schema = Schema(id=1, name=name, encoding="protobuf", data=_descriptor_set(SceneUpdate, reverse))
+        assert schema_class(schema).DESCRIPTOR.full_name == name
+    missing = Schema(id=2, name=name, encoding="protobuf",
+                     data=_descriptor_set(SceneUpdate, True, drop="google/protobuf/timestamp.proto"))
+    with pytest.raises(RecordingReadError, match="imports google/protobuf/timestamp.proto, which it does not hold"):
+        schema_class(missing)
+    with pytest.raises(RecordingReadError, match="is not a FileDescriptorSet"):
+        schema_class(Schema(id=3, name=name, encoding="protobuf", data=b"\xff\xff\xff"))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from typing import IO, Any, TypeAlias
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
-from google.protobuf.message import Message
+from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Metadata, Schema
@@ -91,10 +91,32 @@ def schema_class(schema: Schema) -> type[Message]:
 
 @lru_cache(maxsize=64)
 def _class_from(descriptor_set: bytes, name: str) -> type[Message]:
-    files = descriptor_pb2.FileDescriptorSet.FromString(descriptor_set)
+    """The class of `name` from a FileDescriptorSet, its files in any order (MCAP asks for none)."""
+    try:
+        files = {f.name: f for f in descriptor_pb2.FileDescriptorSet.FromString(descriptor_set).file}
+    except DecodeError as exc:
+        raise RecordingReadError(f"the schema of {name} is not a FileDescriptorSet: {exc}") from None
     pool = descriptor_pool.DescriptorPool()
-    for proto in files.file:
-        pool.Add(proto)
+    added: set[str] = set()
+
+    def add(file_name: str, path: tuple[str, ...]) -> None:
+        if file_name in added:
+            return
+        if file_name in path:
+            raise RecordingReadError(f"the schema of {name}: {' -> '.join((*path, file_name))} is an import cycle")
+        proto = files.get(file_name)
+        if proto is None:
+            raise RecordingReadError(f"the schema of {name}: {path[-1]} imports {file_name}, which it does not hold")
+        for dependency in proto.dependency:
+            add(dependency, (*path, file_name))
+        try:
+            pool.Add(proto)
+        except (TypeError, KeyError, ValueError) as exc:
+            raise RecordingReadError(f"the schema of {name}: {file_name} does not build: {exc}") from None
+        added.add(file_name)
+
+    for file_name in files:
+        add(file_name, ())
     try:
         descriptor = pool.FindMessageTypeByName(name)
     except KeyError:
