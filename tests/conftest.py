@@ -17,6 +17,10 @@ from mcap.stream_reader import StreamReader
 
 ROOT = Path(__file__).resolve().parents[1]
 SESSION = os.getpid()
+SESSION_TAG = "UTSIM_TEST_SESSION"
+"""Every process this test session starts inherits SESSION in this environment variable, so the
+orphan checks see only the session's own processes, never another program's on the machine."""
+os.environ[SESSION_TAG] = str(SESSION)
 
 
 def chunks_at_level(data: bytes, level: int) -> bool:
@@ -50,12 +54,14 @@ def start(args: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
 
 
 def processes_mentioning(text: str) -> list[psutil.Process]:
+    """Processes this test session started (their environment says so) whose command line mentions `text`."""
     found = []
     for proc in psutil.process_iter(["cmdline"]):
         try:
-            if any(text in part for part in (proc.info["cmdline"] or [])):
+            if (proc.pid != SESSION and any(text in part for part in (proc.info["cmdline"] or []))
+                    and proc.environ().get(SESSION_TAG) == str(SESSION)):
                 found.append(proc)
-        except (psutil.NoSuchProcess, psutil.AccessDenied):
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
             continue
     return found
 

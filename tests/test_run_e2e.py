@@ -290,3 +290,24 @@ def test_a_service_whose_listen_port_is_taken_exits_with_its_own_code(tmp_path: 
             done = utsim([*service, "--run-id", rid("taken"), "--listen", endpoint], timeout_s=60)
             assert done.returncode == 75, (service, done.stderr)
             assert f"a listen endpoint is taken ({endpoint})" in done.stderr
+
+
+def test_the_orphan_check_sees_only_this_sessions_processes() -> None:
+    import os
+
+    from conftest import SESSION_TAG, processes_mentioning
+
+    marker = rid("orphan-check")
+    script = "import time; time.sleep(60)"
+    others = {k: v for k, v in os.environ.items() if k != SESSION_TAG}
+    foreign = subprocess.Popen([sys.executable, "-c", script, marker], env=others)  # another program's
+    own = subprocess.Popen([sys.executable, "-c", script, marker])
+    try:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not processes_mentioning(marker):
+            time.sleep(0.05)
+        assert [p.pid for p in processes_mentioning(marker)] == [own.pid]
+    finally:
+        for proc in (foreign, own):
+            proc.kill()
+            proc.wait()
