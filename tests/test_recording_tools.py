@@ -186,7 +186,8 @@ def logs_dir(run_dir: Path) -> Path:
 
 def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
     messages = read_csv(logs_dir / "messages.csv")
-    assert list(messages[0]) == ["time_s", "msg_id", "type", "sender", "priority", "delivered", "dropped"]
+    assert list(messages[0]) == ["time_s", "msg_id", "type", "sender", "priority", "delivered", "faded", "congested",
+                                 "beyond_reach"]
     sim_s = json.loads((run_dir / "summary.json").read_text())["sim_time_s"]
     expected_times = [PERIOD_S * k for k in range(1, int(sim_s // PERIOD_S) + 1)]
     for uav in ("drone 1", "drone 2", "drone 3"):
@@ -194,9 +195,12 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
         mine = [m for m in sent if m["type"] == "periodic"]
         assert [float(m["time_s"]) for m in mine] == expected_times   # a periodic message every 5 s
         assert {m["type"] for m in sent} == {"periodic", "status"}
-        assert all(int(m["delivered"]) + int(m["dropped"]) == 2 for m in sent)  # two other UAVs
+        # two other UAVs, reached or beyond reach: the first scenario's disk medium neither fades nor congests
+        assert all((int(m["faded"]), int(m["congested"])) == (0, 0) for m in sent)
+        assert all(int(m["delivered"]) + int(m["beyond_reach"]) == 2 for m in sent)
     summary = json.loads((run_dir / "summary.json").read_text())["messages"]
     assert sum(int(m["delivered"]) for m in messages) == summary["delivered"]
+    assert sum(int(m["beyond_reach"]) for m in messages) == summary["beyond_reach"]
 
     communication = read_csv(logs_dir / "communication.csv")
     by_msg: dict[str, list[str]] = defaultdict(list)
@@ -206,13 +210,16 @@ def test_logs_of_the_first_scenario(run_dir: Path, logs_dir: Path) -> None:
         outcomes = by_msg[m["msg_id"]]
         assert outcomes.count("delivered") == int(m["delivered"])
         # misses within range get a row each; the broadcast's receivers beyond range get none
-        assert len(outcomes) - outcomes.count("delivered") <= int(m["dropped"])
+        assert len(outcomes) - outcomes.count("delivered") <= int(m["beyond_reach"])
         assert "out_of_range" not in outcomes
     assert set(r["outcome"] for r in communication) <= {"delivered", "out_of_range", "lost"}
 
     active = read_csv(logs_dir / "active_uavs.csv")
     frames = sum(1 for _, c, _ in iter_raw(run_dir / "run.mcap") if c.topic.endswith("/world/state"))
     assert len(active) == frames and {r["active"] for r in active} == {"3"}
+    assert list(active[0]) == ["time_s", "active", "airborne", "on_ground", "powered", "collided", "lost"]
+    assert {r["collided"] for r in active} == {r["lost"] for r in active} == {"0"}
+    assert {r["airborne"] for r in active[-5:]} == {"3"}  # hovering at their last targets
     assert [float(r["time_s"]) for r in active[:3]] == [0.0, 0.1, 0.2]  # one row per frame: the control period
     assert read_csv(logs_dir / "collisions.csv") == []
     assert (logs_dir / "collisions.csv").read_text().strip() == "time_s,uav,other,speed_mps"

@@ -29,12 +29,15 @@ def basic_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_run_leaves_recording_and_summary(basic_run: Path) -> None:
     summary = json.loads((basic_run / "summary.json").read_text())
-    for key in ("uavs", "collided", "active_at_end", "sim_time_s", "wall_time_s", "ticking_wall_s", "realtime_factor",
+    for key in ("uavs", "collided", "at_end", "sim_time_s", "wall_time_s", "ticking_wall_s", "realtime_factor",
                 "messages"):
         assert key in summary
-    assert summary["uavs"] == 3 and summary["collided"] == 0 and summary["active_at_end"] == 3
+    assert summary["uavs"] == 3 and summary["collided"] == 0
+    # all three hover at their last targets: active (not collided, not lost), in the air, powered
+    assert summary["at_end"] == {"active": 3, "airborne": 3, "on_ground": 0, "powered": 3, "collided": 0, "lost": 0}
     assert summary["end_reason"] == "all UAVs done"
-    assert set(summary["messages"]) >= {"sent", "delivered", "dropped", "periodic"}
+    assert set(summary["messages"]) >= {"sent", "delivered", "faded", "congested", "beyond_reach", "periodic"}
+    assert "dropped" not in summary["messages"]
     assert summary["messages"]["sent"] == summary["messages"]["periodic"] + summary["messages"]["status"]
     assert summary["messages"]["periodic"] > 0 and summary["messages"]["status"] > 0
     assert summary["messages"]["delivered"] > 0

@@ -91,8 +91,8 @@ def test_a_frame_is_one_binary_message_of_typed_arrays(n: int, arcs: int) -> Non
     assert names.count("collided") == int(((status & COLLIDED) != 0).sum())
     assert names.count("lost") == int(((status & LOST) != 0).sum())
     assert names.count("emergency") == int(((status & EMERGENCY) != 0).sum())
-    active = ((status & AIRBORNE) != 0) & ((status & (COLLIDED | LOST)) == 0)
-    assert got.active == int(active.sum()) and got.collided == int(((status & COLLIDED) != 0).sum())
+    airborne = ((status & AIRBORNE) != 0) & ((status & (COLLIDED | LOST)) == 0)
+    assert got.airborne == int(airborne.sum()) and got.collided == int(((status & COLLIDED) != 0).sum())
     # every array starts 4-byte aligned so the page can view it as a typed array without copying
     assert (HEADER_BYTES % 8, (HEADER_BYTES + 16 * n) % 4) == (0, 0)
 
@@ -298,13 +298,14 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
         driver.get(f"http://127.0.0.1:{port}/")
         view = "window.utsimView"
         _until("a frame with every UAV in the air", lambda: driver.execute_script(
-            f"const f = {view}.lastFrame(); return f && f.active === f.n && {view}.scene().uavs.ids.length > 0"), 60,
+            f"const f = {view}.lastFrame(); return f && f.airborne === f.n && {view}.scene().uavs.ids.length > 0"), 60,
             run)
         frame = driver.execute_script(f"return {view}.lastFrame()")
         assert frame["n"] == len(scenario.uavs)
-        assert driver.execute_script(f"return {view}.drawnMarkers()") == frame["active"] == frame["n"]
-        active_states = sum(s in ("flying", "emergency") for s in frame["states"])
-        assert frame["active"] == active_states
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == frame["airborne"] == frame["n"]
+        in_the_air = sum(s in ("flying", "emergency") for s in frame["states"])
+        assert frame["airborne"] == in_the_air
+        assert driver.find_element("id", "airborne").text == str(frame["airborne"])
 
         from selenium.webdriver.common.action_chains import ActionChains
         from selenium.webdriver.common.by import By

@@ -7,14 +7,15 @@ to the recording (``uav<ID>`` when it has none).
 =====================  ===========================================================  ==============================
 file                   columns                                                      from
 =====================  ===========================================================  ==============================
-messages               time_s, msg_id, type, sender, priority, delivered, dropped   AgentStep transmissions (one
-                                                                                    row per message), counts from
-                                                                                    MediumStep
+messages               time_s, msg_id, type, sender, priority, delivered, faded,    AgentStep transmissions (one
+                       congested, beyond_reach                                      row per message), counts of
+                                                                                    receivers from MediumStep
 communication          time_s, msg_id, type, sender, receiver, outcome              DeliveryBatch (delivered);
                                                                                     the rest derived, see below
 uav/<name>             time_s, event, other, detail                                 that UAV's events, messages
                                                                                     sent and received
-active_uavs            time_s, active                                               every StateFrame
+active_uavs            time_s, active, airborne, on_ground, powered, collided,      every StateFrame
+                       lost (utsim.messages.UAV_COUNTS)
 collisions             time_s, uav, other, speed_mps                                EVENT_COLLIDED at its physics
                                                                                     step, speed from the frame before
 satellite              time_s, satellite, event, other, detail                      what each satellite received,
@@ -22,6 +23,11 @@ satellite              time_s, satellite, event, other, detail                  
 ground_stations        time_s, station, event, other, detail                        what each ground station
                                                                                     received, sent, requested
 =====================  ===========================================================  ==============================
+
+A message's receivers: ``delivered`` reached it; ``faded`` (in reach, lost to fading) and
+``congested`` (in reach, no capacity left in the slot) did not; ``beyond_reach`` counts every
+other active UAV, beyond the sender's range or the receiver's processing radius (or flown by
+a host that did not answer): it grows with the fleet and is no loss.
 
 Communication outcomes: ``delivered`` rows come from the DeliveryBatches; ``faded``
 and ``congested`` from the receivers the MediumStep names as missed in range. Every
@@ -59,8 +65,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from utsim.errors import UtsimError
-from utsim.messages import (COLLIDED, KIND_NAMES, LOST, POWERED, EventKind, LinkOutcome, MessageKind, StateFrame,
-                            frame_rows)
+from utsim.messages import (COLLIDED, KIND_NAMES, LOST, POWERED, UAV_COUNTS, EventKind, LinkOutcome, MessageKind,
+                            StateFrame, frame_rows, uav_counts)
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 from utsim.spatial import FAST_TREE, row_norm
@@ -70,10 +76,10 @@ log = logging.getLogger(__name__)
 NS = 1_000_000_000
 
 COLUMNS: dict[str, tuple[str, ...]] = {
-    "messages": ("time_s", "msg_id", "type", "sender", "priority", "delivered", "dropped"),
+    "messages": ("time_s", "msg_id", "type", "sender", "priority", "delivered", "faded", "congested", "beyond_reach"),
     "communication": ("time_s", "msg_id", "type", "sender", "receiver", "outcome"),
     "uav": ("time_s", "event", "other", "detail"),
-    "active_uavs": ("time_s", "active"),
+    "active_uavs": ("time_s", *UAV_COUNTS),
     "collisions": ("time_s", "uav", "other", "speed_mps"),
     "satellite": ("time_s", "satellite", "event", "other", "detail"),
     "ground_stations": ("time_s", "station", "event", "other", "detail"),
@@ -152,7 +158,9 @@ class _Sent:
     sender: int
     priority: int
     delivered: int = 0
-    dropped: int = 0
+    faded: int = 0
+    congested: int = 0
+    beyond_reach: int = 0
     receiver: int = 0
     """The addressee of a unicast (request, ack, relay); 0 for a broadcast."""
 
@@ -185,7 +193,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
         msg = record.decode()
         if record.type_name == "StateFrame":
             assert isinstance(msg, StateFrame)
-            active.append((t, int(((msg.status & (COLLIDED | LOST)) == 0).sum())))
+            active.append((t, *uav_counts(msg.status).values()))
             frames[msg.tick] = msg
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
@@ -214,8 +222,12 @@ def derive(path: str | os.PathLike[str]) -> Logs:
             for i, msg_id in enumerate(msg.msg_ids.tolist()):  # type: ignore[union-attr]
                 entry = sent.get(msg_id)
                 if entry is not None:
+                    faded = int(msg.faded[i]) if msg.faded.size else 0  # type: ignore[union-attr]
+                    congested = int(msg.congested[i]) if msg.congested.size else 0  # type: ignore[union-attr]
                     entry.delivered += int(msg.delivered[i])  # type: ignore[union-attr]
-                    entry.dropped += int(msg.dropped[i])  # type: ignore[union-attr]
+                    entry.faded += faded
+                    entry.congested += congested
+                    entry.beyond_reach += int(msg.dropped[i]) - faded - congested  # type: ignore[union-attr]
             medium_ticks.append((record.log_time_ns, msg.tick, msg))  # type: ignore[union-attr]
         elif record.type_name == "DeliveryBatch":
             carried = list(msg.messages)  # type: ignore[union-attr]
@@ -232,8 +244,8 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name, origin)
     communication.sort(key=lambda r: (r[0], r[1], r[4]))
     logs = Logs(uav_names={i: name(i) for i in (names or {})})
-    logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered,
-                                       s.dropped) for s in sent.values()), key=lambda r: (r[0], r[1]))
+    logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered, s.faded,
+                                       s.congested, s.beyond_reach) for s in sent.values()), key=lambda r: (r[0], r[1]))
     logs.tables["communication"] = communication
     ids = sorted((set(names) | set(uav_rows)) - set(sites))
     for uav_id in ids:

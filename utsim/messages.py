@@ -44,6 +44,28 @@ MOTORS = pb.STATUS_MOTORS
 AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS
 """The status bits an agent host owns and reports in AgentStep.flags."""
 
+UAV_COUNTS = ("active", "airborne", "on_ground", "powered", "collided", "lost")
+"""How a fleet is counted, with one meaning wherever a count is shown (summary, logs, report, view):
+
+active      still in the run: neither collided nor lost (the paper's active UAVs: it removes collided ones)
+airborne    active and in the air
+on_ground   active and on the ground (not taken off yet, or landed)
+powered     active and switched on (a landed UAV may be off)
+collided    collided with a UAV, an object or the ground
+lost        flown by an agent host the world lost
+"""
+
+
+def uav_counts(status: np.ndarray) -> dict[str, int]:
+    """The UAV_COUNTS of a frame's status words."""
+    status = np.asarray(status, np.uint32)
+    active = (status & (COLLIDED | LOST)) == 0
+    airborne = active & ((status & AIRBORNE) != 0)
+    return {"active": int(active.sum()), "airborne": int(airborne.sum()), "on_ground": int((active & ~airborne).sum()),
+            "powered": int((active & ((status & POWERED) != 0)).sum()),
+            "collided": int(((status & COLLIDED) != 0).sum()), "lost": int(((status & LOST) != 0).sum())}
+
+
 KIND_NAMES = {
     pb.MESSAGE_PERIODIC: "periodic",
     pb.MESSAGE_STATUS: "status",

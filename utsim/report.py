@@ -7,7 +7,7 @@ plotted:
 * ``timeline_<uav>.png``: every event and message of one UAV over time (paper Figure 8);
 * ``periodic.png``: periodic messages transmitted per period, over time (Figure 10;
   the period is the scenario's ``periodic_period_s``);
-* ``active.png``: active UAVs over time (the active-UAVs log);
+* ``active.png``: active UAVs over time, with those airborne and on the ground (the active-UAVs log);
 * ``trajectories.png``: top-down x/y tracks of the UAVs over the buildings' footprints.
 
 A sweep CSV (one row per run of one scenario at different fleet sizes) has at least the columns
@@ -50,7 +50,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
 from utsim.errors import UtsimError  # noqa: E402
-from utsim.logs import Logs, derive, scenario_of  # noqa: E402
+from utsim.logs import COLUMNS, Logs, derive, scenario_of  # noqa: E402
 from utsim.recording import decoded  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
 
@@ -142,16 +142,22 @@ def plot_periodic(messages: Sequence[Sequence[Any]], period_s: float, path: Path
 
 
 def plot_active(active: Sequence[Sequence[Any]], path: Path) -> Series:
+    """The active-UAVs log: active (the paper's: not collided, not lost), airborne and on the ground, over time."""
     t = [float(r[0]) for r in active]
-    n = [int(r[1]) for r in active]
+    columns = COLUMNS["active_uavs"][1:]
+    drawn: Series = {"time_s": t}
     fig, ax = plt.subplots(figsize=(8, 3.5))
-    ax.plot(t, n, drawstyle="steps-post")
+    for name in ("active", "airborne", "on_ground"):
+        drawn[name] = [int(r[1 + columns.index(name)]) for r in active]
+        ax.plot(t, drawn[name], drawstyle="steps-post", label=name.replace("_", " "))
     ax.set_xlabel("sim time (s)")
-    ax.set_ylabel("active UAVs")
+    ax.set_ylabel("UAVs")
+    ax.set_title("Active UAVs (neither collided nor lost), airborne and on the ground")
     ax.set_ylim(bottom=0)
+    ax.legend()
     ax.grid(alpha=0.3)
     _save(fig, path)
-    return {"time_s": t, "active": n}
+    return drawn
 
 
 def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | None, path: Path) -> Series:

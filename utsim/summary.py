@@ -8,11 +8,19 @@ from typing import Any
 
 import numpy as np
 
-from utsim.messages import COLLIDED, KIND_NAMES, LOST, EventKind
+from utsim.messages import KIND_NAMES, UAV_COUNTS, EventKind, uav_counts
 from utsim.recording import records
 
 
 def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
+    """The run in numbers (README, "Running a scenario", says what each means).
+
+    ``at_end`` counts the fleet in the last frame (utsim.messages.UAV_COUNTS). Of the
+    messages, ``delivered``, ``faded``, ``congested`` and ``beyond_reach`` count receivers:
+    reached; in reach but lost to fading; in reach but over the slot's capacity; and every
+    other active UAV, beyond the sender's range or its own processing radius (or flown by
+    a host that did not answer), which grows with messages times fleet and is no loss.
+    """
     last_frame = None
     collided: set[int] = set()
     lost_participants: list[str] = []
@@ -51,7 +59,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             end_reason, end_tick = run_end.reason, run_end.tick
     frame = last_frame.decode() if last_frame else None
     uavs = int(frame.ids.size) if frame else 0
-    active = int(((frame.status & (COLLIDED | LOST)) == 0).sum()) if frame else 0
+    at_end = uav_counts(frame.status) if frame else dict.fromkeys(UAV_COUNTS, 0)
     sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0
     ticking_wall_s = ticked_s = 0.0
     if first_frame and last_frame:  # from the first frame to the last, as the recorder received them
@@ -59,11 +67,11 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
         ticked_s = (last_frame.log_time_ns - first_frame.log_time_ns) / 1e9
     last_tick = end_tick if end_tick is not None else (frame.tick if frame else 0)
     unhandled = [tick for msg_id, tick in transmitted.items() if msg_id not in handled]
-    at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
+    sent_at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
     return {
         "uavs": uavs,
         "collided": len(collided),
-        "active_at_end": active,
+        "at_end": at_end,
         "sim_time_s": sim_time_s,
         "control_period_s": frame.step_ns / 1e9 if frame else None,
         "physics_step_s": (frame.physics_step_ns or frame.step_ns) / 1e9 if frame else None,
@@ -75,11 +83,11 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
         "messages": {
             "sent": int(sum(sent.values())),
             "delivered": delivered,
-            "dropped": dropped,
             "faded": faded,
             "congested": congested,
-            "lost": len(unhandled) - at_end,
-            "sent_at_end": at_end,
+            "beyond_reach": dropped - faded - congested,
+            "lost": len(unhandled) - sent_at_end,
+            "sent_at_end": sent_at_end,
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
         "final_positions": {int(i): [round(float(v), 3) for v in p]

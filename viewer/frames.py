@@ -9,7 +9,7 @@ no per-UAV parsing)::
     8       uint64      sim time, ns
     16      uint64      tick
     24      float32     realtime factor (sim seconds per wall second; 0 unknown)
-    28      uint32      active UAVs (airborne, not collided, not lost)
+    28      uint32      airborne UAVs (utsim.messages.UAV_COUNTS)
     32      uint32      collided UAVs
     36      float32     messages per sim second (transmissions the medium handled, last second)
     40      uint32      a, message arcs (deliveries of the last sim second)
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from utsim.foxglove import (COLLIDED_RGBA, EMERGENCY_RGBA, FLYING, LANDED, LOST_RGBA, STATE_NAMES, states)
-from utsim.messages import AIRBORNE, COLLIDED, LOST, StateFrame
+from utsim.messages import StateFrame, uav_counts
 from utsim.scenario import Scenario
 from utsim.scenario.actions import Move
 
@@ -100,10 +100,6 @@ class Headings:
         return self._heading
 
 
-def active_mask(status: np.ndarray) -> np.ndarray:
-    """(N,) bool: airborne and neither collided nor lost."""
-    status = np.asarray(status, np.uint32)
-    return ((status & AIRBORNE) != 0) & ((status & (COLLIDED | LOST)) == 0)
 
 
 def encode_frame(frame: StateFrame, heading_rad: np.ndarray, arcs: np.ndarray, counters: Counters) -> bytes:
@@ -111,8 +107,9 @@ def encode_frame(frame: StateFrame, heading_rad: np.ndarray, arcs: np.ndarray, c
     n = int(frame.ids.size)
     arcs = np.ascontiguousarray(arcs, dtype="<u4").reshape(-1, 2)
     status = np.asarray(frame.status, np.uint32)
+    counts = uav_counts(status)
     header = HEADER.pack(MAGIC, n, int(frame.sim_time_ns), int(frame.tick), float(counters.realtime_factor),
-                         int(active_mask(status).sum()), int(((status & COLLIDED) != 0).sum()),
+                         counts["airborne"], counts["collided"],
                          float(counters.messages_per_s), int(arcs.shape[0]), FLAG_ENDED if counters.ended else 0)
     position = np.asarray(frame.position, np.float32).reshape(n, 3)
     return b"".join((
@@ -134,7 +131,7 @@ class DecodedFrame:
     sim_time_ns: int
     tick: int
     realtime_factor: float
-    active: int
+    airborne: int
     collided: int
     messages_per_s: float
     ended: bool
@@ -149,7 +146,7 @@ class DecodedFrame:
 def decode_frame(data: bytes) -> DecodedFrame:
     if len(data) < HEADER_BYTES or data[:4] != MAGIC:
         raise ValueError("not a UTV1 view frame")
-    magic, n, sim, tick, rtf, active, collided, rate, a, flags = HEADER.unpack_from(data)
+    magic, n, sim, tick, rtf, airborne, collided, rate, a, flags = HEADER.unpack_from(data)
     expected = HEADER_BYTES + 16 * n + 8 * a + n
     if len(data) != expected:
         raise ValueError(f"view frame of {len(data)} bytes, expected {expected} for {n} UAVs and {a} arcs")
@@ -163,7 +160,7 @@ def decode_frame(data: bytes) -> DecodedFrame:
 
     ids, x, y, heading = take("<u4", n), take("<f4", n), take("<f4", n), take("<f4", n)
     arcs = take("<u4", 2 * a).reshape(a, 2)
-    return DecodedFrame(n, sim, tick, rtf, active, collided, rate, bool(flags & FLAG_ENDED), ids, x, y, heading,
+    return DecodedFrame(n, sim, tick, rtf, airborne, collided, rate, bool(flags & FLAG_ENDED), ids, x, y, heading,
                         arcs, take("u1", n))
 
 

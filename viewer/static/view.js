@@ -46,7 +46,7 @@
     const take = (Type, count) => { const v = new Type(buf, off, count); off += v.byteLength; return v; };
     const f = {
       n, t: Number(dv.getBigUint64(8, true)) / 1e9, tick: Number(dv.getBigUint64(16, true)),
-      rtf: dv.getFloat32(24, true), active: dv.getUint32(28, true), collided: dv.getUint32(32, true),
+      rtf: dv.getFloat32(24, true), airborne: dv.getUint32(28, true), collided: dv.getUint32(32, true),
       rate: dv.getFloat32(36, true), ended: (dv.getUint32(44, true) & 1) !== 0,
     };
     f.ids = take(Uint32Array, n); f.x = take(Float32Array, n); f.y = take(Float32Array, n);
@@ -385,7 +385,7 @@
   function updateCounters(f) {
     $("simtime").textContent = f.t.toFixed(2);
     $("rtf").textContent = f.rtf > 0 ? f.rtf.toFixed(f.rtf < 10 ? 2 : 0) : "–";
-    $("active").textContent = f.active;
+    $("airborne").textContent = f.airborne;
     $("collisions").textContent = f.collided;
     $("rate").textContent = f.rate.toFixed(0);
     if (replay) return;  // the replay's own state is on the status line
@@ -491,7 +491,7 @@
   const api = {
     socket: null,
     drawnMarkers: () => drawn,
-    lastFrame: () => shown && { n: shown.n, active: shown.active, collided: shown.collided, tick: shown.tick, t: shown.t,
+    lastFrame: () => shown && { n: shown.n, airborne: shown.airborne, collided: shown.collided, tick: shown.tick, t: shown.t,
                                 ids: Array.from(shown.ids), states: Array.from(shown.state, (s) => scene.states[s]) },
     received: () => received,
     drawMs: () => drawMs,
