@@ -314,3 +314,37 @@ def test_the_orphan_check_sees_only_this_sessions_processes() -> None:
         for proc in (foreign, own):
             proc.kill()
             proc.wait()
+
+
+def test_a_run_on_a_terminal_shows_its_progress_and_is_quiet_in_a_pipe(tmp_path: Path, no_orphans: list[str]) -> None:
+    import os
+    import pty
+
+    run_id = rid("progress")
+    no_orphans.append(run_id)
+    command = [sys.executable, "-m", "utsim", "--log-level", "WARNING", "run", str(BASIC), "--out",
+               str(tmp_path / "tty"), "--run-id", run_id]
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=follower, stderr=follower)
+    os.close(follower)
+    shown = b""
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:  # the terminal's other end closed: the run is over
+            break
+        if not chunk:
+            break
+        shown += chunk
+    os.close(leader)
+    assert proc.wait(60) == 0
+    text = shown.decode()
+    lines = [part for part in text.split("\r") if part.startswith("utsim run: t=")]
+    assert lines, text
+    assert "of about 29 s" in lines[0] and "x real time" in lines[0] and "/3 UAVs done" in lines[0]
+    assert "3/3 UAVs done" in lines[-1]  # the last line is the end of the run
+    assert "summarising the recording" in text and "summarised in" in text
+    summary = json.loads((tmp_path / "tty" / "summary.json").read_text())
+    assert summary["summary_wall_s"] > 0
+    quiet = utsim(["--log-level", "WARNING", "run", str(BASIC), "--out", str(tmp_path / "pipe"), "--run-id", run_id])
+    assert quiet.returncode == 0 and "\r" not in quiet.stderr and "x real time" not in quiet.stderr

@@ -224,7 +224,7 @@ def _cmd_world(args: argparse.Namespace) -> int:
     config = WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
                          control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                          expect=tuple(args.expect), answer_timeout_s=args.timeout,
-                         start_timeout_s=args.start_timeout, stats_path=args.stats)
+                         start_timeout_s=args.start_timeout, stats_path=args.stats, progress_path=args.progress)
     return world_main(config, zconfig.options_from_args(args))
 
 
@@ -540,6 +540,8 @@ def parser() -> argparse.ArgumentParser:
                        help="wait for these participants before the first tick (repeatable)")
     world.add_argument("--start-timeout", type=_positive, default=60.0, metavar="SECONDS")
     world.add_argument("--stats", default=None, metavar="FILE", help="write the tick loop's stage timing (JSON)")
+    world.add_argument("--progress", default=None, metavar="FILE",
+                       help="keep the run's progress in FILE (JSON: tick, sim_time_s, wall_s, uavs, done; every second)")
     _pacing(world)
     zconfig.add_arguments(world)
     world.set_defaults(handler=_cmd_world)

@@ -28,6 +28,8 @@ from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.model import AlgorithmRef, Source
+from utsim.progress import ProgressLine, duration
+from utsim.scenario.estimate import estimated_s
 from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
 
@@ -194,7 +196,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         for i in range(hosts)]
     specs = [
         ("world", ["world", str(Path(options.scenario).resolve()), "--run-id", run_id,
-                   "--expect", f"agents:{hosts}", "--expect", "medium:1", "--expect", "recorder:1", *pacing]),
+                   "--expect", f"agents:{hosts}", "--expect", "medium:1", "--expect", "recorder:1", *pacing,
+                   "--progress", str(out / "logs" / "progress.json")]),
         ("medium", ["medium", "--run-id", run_id]),
         *agents,
         ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path),
@@ -222,8 +225,9 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view --connect {world_endpoint})",
               file=sys.stderr)
         restarts = 0
+        line = _RunProgress(out / "logs" / "progress.json", options.until_s or estimated_s(scenario))
         while True:
-            _watch_run(children, options, out, hosts, watch)
+            _watch_run(children, options, out, hosts, watch, line)
             taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
             if not taken or restarts == START_ATTEMPTS - 1:
                 break
@@ -252,7 +256,14 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     failed = [c for c in children if c.process.returncode not in (0, None)]
     if not mcap_path.exists():
         raise RunError(f"no recording was written; recorder log:\n{children[-1].tail()}")
+    summarising = ProgressLine("utsim run: ")
+    megabytes = mcap_path.stat().st_size / 1e6
+    summarising.show(f"summarising the recording ({megabytes:.{1 if megabytes < 10 else 0}f} MB) into summary.json",
+                     force=True)
+    summary_started = time.monotonic()
     summary = summarize(mcap_path, wall_s)
+    summary["summary_wall_s"] = round(time.monotonic() - summary_started, 3)
+    summarising.end()
     summary["run_id"] = run_id
     summary["exit_codes"] = codes
     if interrupted:
@@ -269,15 +280,43 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
                   f"last lines of {child.log_path}:\n{child.tail()}", file=sys.stderr)
         return 1
     print(f"utsim run: {scenario.name} finished at t={summary['sim_time_s']:.2f} s "
-          f"({summary['end_reason']}); recording {mcap_path}", file=sys.stderr)
+          f"({summary['end_reason']}) in {duration(wall_s)}, summarised in {duration(summary['summary_wall_s'])}; "
+          f"recording {mcap_path}", file=sys.stderr)
     return 0
 
 
 
 
+class _RunProgress:
+    """On a terminal, the run's progress line from the world's progress file."""
+
+    def __init__(self, path: Path, estimate_s: float) -> None:
+        self.path = path
+        self.estimate_s = estimate_s
+        self.line = ProgressLine("utsim run: ")
+
+    def update(self) -> None:
+        if not self.line.enabled:
+            return
+        try:
+            progress = json.loads(self.path.read_text())
+            sim_s, wall_s = float(progress["sim_time_s"]), float(progress["wall_s"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return
+        rate = sim_s / wall_s if wall_s > 0 else 0.0
+        text = f"t={sim_s:.1f} s"
+        if self.estimate_s > 0:
+            text += f" of about {self.estimate_s:.0f} s"
+        text += f", {rate:.1f}x real time, {progress.get('done', 0)}/{progress.get('uavs', 0)} UAVs done"
+        if rate > 0 and self.estimate_s > sim_s:
+            text += f", about {duration((self.estimate_s - sim_s) / rate)} left"
+        self.line.show(text)
+
+
 def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int,
-               watch: Callable[[list[Child]], None] | None) -> None:
-    """Until the world exits or another service fails: print the MAVLink ports once they are known."""
+               watch: Callable[[list[Child]], None] | None, progress: _RunProgress | None = None) -> None:
+    """Until the world exits or another service fails: print the MAVLink ports once they are known,
+    and the progress line."""
     world = children[0]
     mavlink_pending = bool(options.mavlink_args)
     mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
@@ -290,7 +329,11 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
             return
         if watch is not None:
             watch(children)
+        if progress is not None:
+            progress.update()
         time.sleep(0.05)
+    if progress is not None:
+        progress.line.end()
 
 
 def _viewer_args(options: RunOptions, run_id: str) -> list[str]:

@@ -8,10 +8,11 @@ period's physics steps on them (world.flight), collisions are tested along every
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
 
@@ -53,6 +54,8 @@ NEIGHBOUR_SKIN_PERIODS = 4
 whole period's path and lasts a few periods before it is built again."""
 
 LEAVE_WAIT_S = 2.0
+PROGRESS_EVERY_S = 1.0
+"""Wall seconds between two rewrites of the progress file."""
 """After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
 
 TOKEN_GONE = "its liveliness token disappeared"
@@ -79,6 +82,8 @@ class WorldConfig:
     end_timeout_s: float = 15.0
     stats_path: str | None = None
     """Where to write the per-stage timing of the tick loop (JSON) at the end."""
+    progress_path: str | None = None
+    """Where to keep the run's progress (JSON: tick, sim_time_s, wall_s, uavs, done), rewritten every second."""
 
 
 @dataclass
@@ -390,7 +395,7 @@ class World:
         self._pending.events.sort(key=lambda e: (e.kind, e.other))  # joins arrive in any order; record them in one
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
-        started = time.monotonic()
+        started = next_progress = time.monotonic()
         self.publish_tick(tick, [], sense=False)
         while True:
             with self.timer.stage("wait"):
@@ -409,11 +414,30 @@ class World:
                 if delay > 0:
                     time.sleep(delay)
             self.publish_tick(tick, sorted(answers))
+            if self.config.progress_path and time.monotonic() >= next_progress:
+                next_progress = time.monotonic() + PROGRESS_EVERY_S
+                self.write_progress(tick, started)
+        if self.config.progress_path:
+            self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
         self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
+
+    def write_progress(self, tick: int, started: float) -> None:
+        """The progress file, replaced whole (a reader never sees half of it)."""
+        path = Path(self.config.progress_path or "")
+        progress = {"tick": tick, "sim_time_s": round(ns_to_s(self.sim_time_ns(tick)), 3),
+                    "wall_s": round(time.monotonic() - started, 3), "uavs": self.fleet.size,
+                    "done": int(self.fleet.done.sum())}
+        try:
+            part = path.with_name(path.name + ".part")
+            part.write_text(json.dumps(progress))
+            part.replace(path)
+        except OSError as exc:
+            log.warning("cannot write the progress file %s: %s", path, exc.strerror or exc)
+            self.config = replace(self.config, progress_path=None)
 
     def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
         """Stay until every participant's token has gone (bounded): closing at once could drop the RunEnd."""

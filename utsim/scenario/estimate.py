@@ -40,6 +40,11 @@ def plan_duration_s(uav: Uav, scenario: Scenario) -> float:
     return total
 
 
+def estimated_s(scenario: Scenario) -> float:
+    """Sim seconds until the longest plan is done (0 for no UAVs)."""
+    return max((plan_duration_s(u, scenario) for u in scenario.uavs), default=0.0)
+
+
 def counted(n: int, noun: str) -> str:
     """'1 UAV', '3 UAVs', '0 satellites'."""
     return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
