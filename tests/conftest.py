@@ -53,6 +53,29 @@ def start(args: Sequence[str], log: Path) -> subprocess.Popen[bytes]:
     return start_argv([sys.executable, "-m", "utsim", *args], log)
 
 
+def on_a_terminal(args: Sequence[str], timeout_s: float = 120.0) -> tuple[int, str]:
+    """Run `utsim ARGS...` with its output on a pseudo-terminal, as in a user's shell: (exit code, what it showed)."""
+    import pty
+
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdin=subprocess.DEVNULL,
+                            stdout=follower, stderr=follower)
+    os.close(follower)
+    shown = b""
+    try:
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:  # the other end closed: the command is over
+                break
+            if not chunk:
+                break
+            shown += chunk
+    finally:
+        os.close(leader)
+    return proc.wait(timeout_s), shown.decode(errors="replace")
+
+
 def processes_mentioning(text: str) -> list[psutil.Process]:
     """Processes this test session started (their environment says so) whose command line mentions `text`."""
     found = []

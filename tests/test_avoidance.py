@@ -193,9 +193,13 @@ def test_a_missing_plugin_file_fails_before_the_run_naming_the_line(tmp_path: Pa
 def test_sweep_smoke_writes_the_csv_and_the_report_plots_it(tmp_path: Path, no_orphans: list[str]) -> None:
     out = tmp_path / "sweep"
     no_orphans.append(str(out))  # every run's command line names its folder in this test's own directory
-    done = utsim(["--log-level", "WARNING", "sweep", "--uavs", "2,4", "--avoid", "none,mvp", "--seeds", "1",
-                  "--jobs", "2", "--area", "50", "--until", "12", "--out", str(out)], timeout_s=200)
-    assert done.returncode == 0, done.stderr
+    from conftest import on_a_terminal
+
+    code, shown = on_a_terminal(["--log-level", "WARNING", "sweep", "--uavs", "2,4", "--avoid", "none,mvp", "--seeds",
+                                 "1", "--jobs", "2", "--area", "50", "--until", "12", "--out", str(out)], timeout_s=200)
+    assert code == 0, shown
+    progress = [part for part in shown.split("\r") if part.startswith("utsim sweep: ")]
+    assert progress[0].startswith("utsim sweep: 0/4 runs done") and "4/4 runs done (0 failed)" in progress[-1], shown
     with open(out / "sweep.csv", newline="") as stream:
         rows = list(csv.DictReader(stream))
     assert {"uavs", "avoid", "seed", "collided", "percent_collided", "periodic_messages", "total_messages",

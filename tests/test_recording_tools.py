@@ -546,3 +546,14 @@ def test_a_foreign_schemas_files_may_come_in_any_order_and_a_broken_one_is_a_cle
         schema_class(missing)
     with pytest.raises(RecordingReadError, match="is not a FileDescriptorSet"):
         schema_class(Schema(id=3, name=name, encoding="protobuf", data=b"\xff\xff\xff"))
+
+
+def test_logs_on_a_terminal_show_how_far_into_the_recording_they_are(run_dir: Path, tmp_path: Path) -> None:
+    from conftest import on_a_terminal
+
+    code, text = on_a_terminal(["logs", str(run_dir / "run.mcap"), "--out", str(tmp_path / "logs")])
+    assert code == 0, text
+    lines = [part for part in text.split("\r") if part.startswith(f"reading {run_dir / 'run.mcap'}: t=")]
+    assert lines and lines[0].startswith(f"reading {run_dir / 'run.mcap'}: t=0 s of 2"), text
+    quiet = utsim(["logs", str(run_dir / "run.mcap"), "--out", str(tmp_path / "piped")])
+    assert quiet.returncode == 0 and "reading" not in quiet.stderr

@@ -317,28 +317,13 @@ def test_the_orphan_check_sees_only_this_sessions_processes() -> None:
 
 
 def test_a_run_on_a_terminal_shows_its_progress_and_is_quiet_in_a_pipe(tmp_path: Path, no_orphans: list[str]) -> None:
-    import os
-    import pty
+    from conftest import on_a_terminal
 
     run_id = rid("progress")
     no_orphans.append(run_id)
-    command = [sys.executable, "-m", "utsim", "--log-level", "WARNING", "run", str(BASIC), "--out",
-               str(tmp_path / "tty"), "--run-id", run_id]
-    leader, follower = pty.openpty()
-    proc = subprocess.Popen(command, cwd=ROOT, stdin=subprocess.DEVNULL, stdout=follower, stderr=follower)
-    os.close(follower)
-    shown = b""
-    while True:
-        try:
-            chunk = os.read(leader, 4096)
-        except OSError:  # the terminal's other end closed: the run is over
-            break
-        if not chunk:
-            break
-        shown += chunk
-    os.close(leader)
-    assert proc.wait(60) == 0
-    text = shown.decode()
+    code, text = on_a_terminal(["--log-level", "WARNING", "run", str(BASIC), "--out", str(tmp_path / "tty"),
+                                "--run-id", run_id])
+    assert code == 0, text
     lines = [part for part in text.split("\r") if part.startswith("utsim run: t=")]
     assert lines, text
     assert "of about 29 s" in lines[0] and "x real time" in lines[0] and "/3 UAVs done" in lines[0]

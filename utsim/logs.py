@@ -67,6 +67,7 @@ from scipy.spatial import cKDTree
 from utsim.errors import UtsimError
 from utsim.messages import (COLLIDED, KIND_NAMES, LOST, POWERED, UAV_COUNTS, EventKind, LinkOutcome, MessageKind,
                             StateFrame, frame_rows, uav_counts)
+from utsim.progress import reading
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 from utsim.spatial import FAST_TREE, row_norm
@@ -188,7 +189,8 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     got: dict[int, set[int]] = defaultdict(set)
     medium_ticks: list[tuple[int, int, Any]] = []   # (log time, tick, MediumStep)
     frames: dict[int, StateFrame] = {}
-    for record in records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]):
+    for record in reading(records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]),
+                          path):
         t = seconds(record.log_time_ns)
         msg = record.decode()
         if record.type_name == "StateFrame":

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
-from typing import TextIO
+from collections.abc import Iterable, Iterator
+from typing import TextIO, TypeVar
+
+T = TypeVar("T")
 
 
 class ProgressLine:
@@ -42,3 +46,22 @@ def duration(seconds: float) -> str:
     if seconds < 3600:
         return f"{int(seconds // 60)} min {int(seconds % 60)} s"
     return f"{int(seconds // 3600)} h {int(seconds % 3600 // 60):02d} min"
+
+
+def reading(items: Iterable[T], path: str | os.PathLike[str], what: str = "reading") -> Iterator[T]:
+    """`items` (records of the recording at `path`, in log-time order), with a progress line on a terminal:
+    how far into the recording's sim time they are."""
+    from utsim.recording import end_time_ns
+
+    line = ProgressLine(f"{what} {os.fspath(path)}: ")
+    if not line.enabled:
+        yield from items
+        return
+    end_ns = end_time_ns(path) or 0
+    try:
+        for item in items:
+            log_ns = getattr(item, "log_time_ns", 0)
+            line.show(f"t={log_ns / 1e9:.0f} s of {end_ns / 1e9:.0f} s" if end_ns else f"t={log_ns / 1e9:.0f} s")
+            yield item
+    finally:
+        line.end()

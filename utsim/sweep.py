@@ -47,6 +47,7 @@ import numpy as np
 
 from utsim.errors import RunError, UtsimError
 from utsim.messages import EventKind
+from utsim.progress import ProgressLine, duration
 from utsim.recording import records
 from utsim.report import sweep_row
 from utsim.scenario import Scenario, dumps
@@ -258,6 +259,9 @@ def sweep(options: SweepOptions) -> list[dict[str, Any]]:
     in_main = threading.current_thread() is threading.main_thread()
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
     pool = ThreadPoolExecutor(max_workers=max(1, jobs))
+    line = ProgressLine("utsim sweep: ")
+    started = time.monotonic()
+    line.show(f"0/{len(specs)} runs done", force=True)
     try:
         futures = {pool.submit(_run_one, s, options, tag, runs): i for i, s in enumerate(specs)}
         for future in as_completed(futures):
@@ -270,6 +274,10 @@ def sweep(options: SweepOptions) -> list[dict[str, Any]]:
             if row is not None:
                 finished[futures[future]] = row
                 write_csv(csv_path, [finished[i] for i in sorted(finished)])
+            done = len(finished) + len(failed)
+            elapsed = time.monotonic() - started
+            line.show(f"{done}/{len(specs)} runs done ({len(failed)} failed) in {duration(elapsed)}, "
+                      f"about {duration(elapsed / done * (len(specs) - done))} left", force=True)
     except _Interrupted as stop:
         for sig in previous:  # already stopping: a second signal changes nothing
             signal.signal(sig, signal.SIG_IGN)
@@ -279,6 +287,7 @@ def sweep(options: SweepOptions) -> list[dict[str, Any]]:
         pool.shutdown(wait=True, cancel_futures=True)
         raise KeyboardInterrupt from None
     finally:
+        line.end()
         pool.shutdown(wait=True, cancel_futures=True)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
