@@ -2,6 +2,7 @@ PYTHON ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+CORE := $(VENV)/.installed-core
 
 .PHONY: demo test install proto clean netns-tools browser-tools
 
@@ -10,13 +11,21 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 
+# the core: what running and recording a scenario needs (make demo). pybullet's wheel carries
+# 140 MB of example robot models (pybullet_data) that UTSim never loads: they are left out.
+$(CORE): $(BIN)/python pyproject.toml
+	$(BIN)/pip install --quiet -e .
+	rm -rf $$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')/pybullet_data
+	touch $(CORE)
+
+# every extra, the tests' packages and the ground station the MAVProxy test drives
 $(STAMP): $(BIN)/python pyproject.toml
-	$(BIN)/pip install --quiet -e '.[test,gcs]'
-	touch $(STAMP)
+	$(BIN)/pip install --quiet -e '.[all,test,gcs]'
+	touch $(STAMP) $(CORE)
 
 install: $(STAMP)
 
-demo: $(STAMP)
+demo: $(CORE)
 	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic --force
 	@cat runs/basic/summary.json
 

@@ -17,6 +17,7 @@ import zenoh
 
 from utsim import zconfig
 from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, RunError, UtsimError
+from utsim.extras import require
 
 log = logging.getLogger("utsim")
 
@@ -129,6 +130,7 @@ def _out_folder(path: str, what: str) -> Path:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    require("bench")
     from utsim.bench import BenchCase, main as bench_main
 
     if (args.uavs is None) == (args.scenario is None):
@@ -141,6 +143,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from utsim.run import RunOptions, run
 
+    if args.view is not None or args.foxglove_port is not None:
+        require("view", "--view" if args.foxglove_port is None else "--foxglove-port",
+                ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
+
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
                           control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
@@ -151,6 +157,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_view(args: argparse.Namespace) -> int:
+    require("view", "", ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
     from viewer.service import ViewerConfig, main as view_main
 
     config = ViewerConfig(run_id=args.run_id, host=args.host, port=args.port, foxglove_port=args.foxglove_port,
@@ -283,6 +290,7 @@ def _cmd_logs(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
+    require("report")
     from utsim.report import report
 
     figures = report(args.source, _out_folder(args.out, "the report's figures"))
@@ -291,6 +299,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_secure_config(args: argparse.Namespace) -> int:
+    require("secure")
     from utsim import security
     from utsim.scenario import load
 

@@ -53,6 +53,7 @@ from utsim.errors import UtsimError  # noqa: E402
 from utsim.logs import COLUMNS, Logs, derive, scenario_of  # noqa: E402
 from utsim.recording import decoded  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
+from utsim.summary import sweep_row  # noqa: E402, F401  (a sweep CSV's row, from a summary)
 
 SWEEP_COLUMNS = ("uavs", "collided", "percent_collided", "periodic_messages", "total_messages")
 MAX_TIMELINES = 20
@@ -63,18 +64,6 @@ Series = dict[str, Any]
 
 class ReportError(UtsimError):
     """Input a report cannot be made from."""
-
-
-def sweep_row(summary: Mapping[str, Any]) -> dict[str, float]:
-    """One sweep CSV row from a run's summary.json."""
-    uavs = int(summary["uavs"])
-    collided = int(summary["collided"])
-    messages = summary.get("messages", {})
-    sent, received = int(messages.get("sent", 0)), int(messages.get("delivered", 0))
-    return {"uavs": uavs, "collided": collided,
-            "percent_collided": round(100.0 * collided / uavs, 3) if uavs else 0.0,
-            "periodic_messages": int(messages.get("periodic", 0)), "sent_messages": sent,
-            "received_messages": received, "total_messages": sent + received}
 
 
 def _save(fig: Any, path: Path) -> Path:

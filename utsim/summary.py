@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -95,3 +96,13 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     }
 
 
+def sweep_row(summary: Mapping[str, Any]) -> dict[str, float]:
+    """One sweep CSV row from a run's summary.json."""
+    uavs = int(summary["uavs"])
+    collided = int(summary["collided"])
+    messages = summary.get("messages", {})
+    sent, received = int(messages.get("sent", 0)), int(messages.get("delivered", 0))
+    return {"uavs": uavs, "collided": collided,
+            "percent_collided": round(100.0 * collided / uavs, 3) if uavs else 0.0,
+            "periodic_messages": int(messages.get("periodic", 0)), "sent_messages": sent,
+            "received_messages": received, "total_messages": sent + received}
