@@ -509,3 +509,19 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         viewer.join(20)
         session.close()
     assert not viewer.is_alive()
+
+
+@pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)])
+def test_the_view_stops_at_once_on_a_signal_while_it_looks_for_a_run(tmp_path: Path, signum: int, code: int) -> None:
+    from conftest import start
+
+    port = free_port()
+    proc = start(["view", "--port", str(port), "--join-timeout", "60", "--listen", f"tcp/127.0.0.1:{free_port()}"],
+                 tmp_path / "view.log")
+    try:
+        _until("the page", lambda: _page_up(port), 60, proc)  # serving: now looking for a run that is not there
+        proc.send_signal(signum)
+        assert proc.wait(20) == code  # well before its 60 s join timeout
+    finally:
+        _stop(proc)
+    assert "while looking for a run" in (tmp_path / "view.log").read_text()

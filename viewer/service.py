@@ -14,6 +14,7 @@ import secrets
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
 from typing import Any
@@ -67,8 +68,11 @@ class ViewerConfig:
     """Name in the join request (default: viewer-<random>)."""
 
 
-def discover_run(session: zenoh.Session, timeout_s: float) -> str:
-    """The run id of the one run on the network: its world's liveliness token or its state frames (a replay)."""
+def discover_run(session: zenoh.Session, timeout_s: float, stopping: Callable[[], bool] = lambda: False) -> str | None:
+    """The run id of the one run on the network: its world's liveliness token or its state frames (a replay).
+
+    None when `stopping()` turns true first (looked at about every second).
+    """
     found: set[str] = set()
     seen = threading.Event()
 
@@ -85,6 +89,8 @@ def discover_run(session: zenoh.Session, timeout_s: float) -> str:
                     found.add(str(reply.ok.key_expr).split("/")[1])
             if found or seen.wait(0.2):
                 break
+            if stopping():
+                return None
             if time.monotonic() > deadline:
                 raise ViewerError(f"no run found on the zenoh network within {timeout_s:.0f} s "
                                   "(no world liveliness token, no state frames); give --run-id or --connect")
@@ -271,7 +277,11 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             log.info("view on %s%s", page.url, f" (Foxglove ws://{config.host}:{live.port})" if live else "")
             if on_ready is not None:
                 on_ready(page.url, live.port if live else None)
-            run_id = config.run_id or discover_run(session, config.join_timeout_s)
+            run_id = config.run_id or discover_run(
+                session, config.join_timeout_s, lambda: signals.stop.is_set() or (stop is not None and stop.is_set()))
+            if run_id is None:
+                log.info("view stopped by %s while looking for a run", signal.Signals(signals.signal or 15).name)
+                return EXIT_INTERRUPTED if signals.signal == signal.SIGINT else 0
             keys = Keys(run_id)
             viewer = Viewer(session, keys, config, page, live)
             declarations += viewer.feed.subscribe(session)
