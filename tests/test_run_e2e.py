@@ -333,3 +333,16 @@ def test_a_run_on_a_terminal_shows_its_progress_and_is_quiet_in_a_pipe(tmp_path:
     assert summary["summary_wall_s"] > 0
     quiet = utsim(["--log-level", "WARNING", "run", str(BASIC), "--out", str(tmp_path / "pipe"), "--run-id", run_id])
     assert quiet.returncode == 0 and "\r" not in quiet.stderr and "x real time" not in quiet.stderr
+
+
+@pytest.mark.parametrize("option", ["--view", "--foxglove-port"])
+def test_a_taken_view_port_fails_before_any_process(tmp_path: Path, option: str) -> None:
+    import socket
+
+    with socket.socket() as holder:
+        holder.bind(("127.0.0.1", 0))
+        holder.listen()
+        port = holder.getsockname()[1]
+        done = utsim(["run", str(BASIC), "--out", str(tmp_path / "out"), option, str(port)], timeout_s=60)
+    assert done.returncode == 2 and f"{option} {port}: the port is taken" in done.stderr, done.stderr
+    assert "live view on" not in done.stderr and not (tmp_path / "out" / "logs").exists()

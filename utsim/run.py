@@ -16,6 +16,7 @@ import re
 import secrets
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -168,6 +169,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     scenario = load(options.scenario).with_control_period(options.control_period_s)
     _check_algorithms(scenario, options)
     _check_mavlink(scenario, options)
+    _check_view_ports(options)
     out = Path(options.out_dir)
     _clear_earlier_run(out, options.replace)
     try:
@@ -334,6 +336,20 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
         time.sleep(0.05)
     if progress is not None:
         progress.line.end()
+
+
+def _check_view_ports(options: RunOptions) -> None:
+    """The view's page and Foxglove ports must be free now, before anything starts (RunError naming the port)."""
+    if options.view_port is None and options.view_foxglove_port is None:
+        return
+    for option, port in (("--view", options.view_port or 8080), ("--foxglove-port", options.view_foxglove_port)):
+        if port is None:
+            continue
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            try:
+                probe.bind(("127.0.0.1", port))
+            except OSError as exc:
+                raise RunError(f"{option} {port}: the port is taken ({exc.strerror}); give another") from None
 
 
 def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
