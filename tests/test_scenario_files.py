@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -145,3 +146,35 @@ def test_generate_makes_the_folders_of_out_and_replaces_a_file_only_when_forced(
     assert utsim([*args, str(existing), "--force"], timeout_s=60).returncode == 0 and len(load(existing).uavs) == 5
     folder = utsim([*args, str(tmp_path)], timeout_s=60)
     assert folder.returncode == 2 and "is a folder" in folder.stderr and "Traceback" not in folder.stderr
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["--altitude", "500"], "--altitude 500: basicDrone flies at most 120 m high"),
+    (["--cruise", "50"], "--cruise 50: basicDrone flies at most 15 m/s"),
+])
+def test_generate_refuses_what_check_would_reject(tmp_path: Path, args: list[str], says: str) -> None:
+    done = utsim(["generate", "random", "--uavs", "3", *args, "--out", str(tmp_path / "g.xml")], timeout_s=60)
+    assert done.returncode == 2 and says in done.stderr, done.stderr
+    assert not (tmp_path / "g.xml").exists()
+
+
+def test_check_warns_of_uavs_that_collide_at_their_start(tmp_path: Path) -> None:
+    from utsim.scenario import dumps, load
+    from utsim.scenario.model import PassiveObject
+
+    base = load(ROOT / "scenarios" / "paper" / "basic.xml")
+    first, second, third = base.uavs
+    building = next(o for o in base.objects if isinstance(o, PassiveObject))
+    moved = (replace(second, position=first.position),                 # on top of drone 1
+             replace(third, position=(building.position[0], building.position[1], 1.0)))  # inside the building
+    path = tmp_path / "bad-starts.xml"
+    path.write_bytes(dumps(replace(base, uavs=(first, *moved))))
+    done = utsim(["check", str(path)], timeout_s=60)
+    assert done.returncode == 0, done.stderr
+    warnings = [line for line in done.stderr.splitlines() if line.startswith("warning: ")]
+    assert warnings == [
+        f"warning: {path}: {third.name} starts inside {building.name}: it collides at t=0",
+        f"warning: {path}: {first.name} and {second.name} start 0.00 m apart, closer than their collision spheres "
+        "(0.6 m): they collide at t=0"], done.stderr
+    clean = utsim(["check", str(ROOT / "scenarios" / "paper" / "basic.xml")], timeout_s=60)
+    assert clean.returncode == 0 and "warning" not in clean.stderr

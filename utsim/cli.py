@@ -72,11 +72,21 @@ def _count(text: str) -> int:
     return value
 
 
+CHECK_WARNINGS_SHOWN = 20
+
+
 def _cmd_check(args: argparse.Namespace) -> int:
     from utsim.scenario import load
     from utsim.scenario.estimate import describe
+    from world.starts import start_warnings
 
-    print(describe(load(args.scenario)))
+    scenario = load(args.scenario)
+    print(describe(scenario))
+    warnings = start_warnings(scenario)
+    for line in warnings[:CHECK_WARNINGS_SHOWN]:
+        print(f"warning: {args.scenario}: {line}", file=sys.stderr)
+    if len(warnings) > CHECK_WARNINGS_SHOWN:
+        print(f"warning: {args.scenario}: and {len(warnings) - CHECK_WARNINGS_SHOWN} more", file=sys.stderr)
     return 0
 
 

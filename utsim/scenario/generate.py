@@ -73,6 +73,10 @@ def random_scenario(uavs: int, area_m: float = 1000.0, altitude_m: float = 50.0,
         raise UtsimError("--uavs must be at least 1")
     if area_m <= 0 or altitude_m <= 0:
         raise UtsimError("--area and --altitude must be positive")
+    if altitude_m > uav_type.max_elevation_m:
+        raise UtsimError(f"--altitude {altitude_m:g}: {uav_type.name} flies at most {uav_type.max_elevation_m:g} m high")
+    if speed_mps > uav_type.max_speed_mps:
+        raise UtsimError(f"--cruise {speed_mps:g}: {uav_type.name} flies at most {uav_type.max_speed_mps:g} m/s")
     area_m, altitude_m, speed_mps, period_s = float(area_m), float(altitude_m), float(speed_mps), float(period_s)
     rng = np.random.default_rng(seed)
     half = area_m / 2
