@@ -53,8 +53,9 @@ def fly_both(scenario: Path, out: Path, *extra: str) -> list[Outcome]:
     results = []
     for period in PERIODS:
         folder = out / period
+        # a long answer timeout: on a busy machine a late answer must not lose a participant and change the run
         result = utsim(["run", str(scenario), "--out", str(folder), "--control-period", period,
-                        "--run-id", rid(f"period-{period}"), *extra])
+                        "--run-id", rid(f"period-{period}"), "--timeout", "60", *extra])
         assert result.returncode == 0, result.stderr
         results.append(outcome(folder / "run.mcap"))
     return results
