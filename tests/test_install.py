@@ -49,3 +49,40 @@ def test_a_command_whose_extra_is_missing_names_the_extra_to_install(missing: st
     assert done.returncode == 2, done.stderr
     assert f"needs the {missing} package: pip install 'utsim[{extra}]'" in done.stderr
     assert "Traceback" not in done.stderr and not (ROOT / "x").exists()
+
+
+def _commands(parser, path=()):  # type: ignore[no-untyped-def]
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, child in action.choices.items():
+                yield from _commands(child, (*path, name))
+
+
+def test_every_command_says_what_it_does_and_every_option_has_help() -> None:
+    import argparse
+
+    from utsim.cli import parser
+
+    missing = []
+    for path, command in _commands(parser()):
+        if path and not command.description:
+            missing.append(f"utsim {' '.join(path)}: no description")
+        for action in command._actions:
+            if isinstance(action, (argparse._HelpAction, argparse._SubParsersAction)):
+                continue
+            if not action.help or action.help == argparse.SUPPRESS:
+                missing.append(f"utsim {' '.join(path)} {'/'.join(action.option_strings) or action.dest}: no help")
+    assert not missing, "\n".join(missing)
+
+
+def test_version_and_a_misspelt_option_shows_its_commands_usage() -> None:
+    done = subprocess.run([sys.executable, "-m", "utsim", "--version"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and re.fullmatch(r"utsim \d+\.\d+\.\d+\n", done.stdout)
+    done = subprocess.run([sys.executable, "-m", "utsim", "generate", "paper3", "--uavs", "3", "--seeed", "2"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr.startswith("usage: utsim generate paper3 ") and \
+        "utsim generate paper3: error: unrecognized arguments: --seeed 2" in done.stderr

@@ -115,7 +115,7 @@ def test_mavlink_bridge_command_line_relays_a_vehicle_of_a_run(tmp_path: Path, n
                zconfig.loopback_endpoint(zconfig.free_port()), "--mavlink", "0", "--mavlink-server",
                str(free_udp_port()), "--mavlink-bind", "127.0.0.1"], tmp_path / "agents.log"),
         start(["mavlink-bridge", "--run-id", run_id, "--connect", world_ep, "--udp-target", "127.0.0.1",
-               "--base-port", str(gcs_port), "--gcs-port", str(gcs_port)], tmp_path / "bridge.log"),
+               "--base-port", str(gcs_port), "--gcs-port", str(gcs_port), "--sysids", "1"], tmp_path / "bridge.log"),
     ]
     try:
         heartbeat = wait_for(gcs, "HEARTBEAT", 60)

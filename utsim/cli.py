@@ -230,7 +230,7 @@ def _mavlink_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
     from agents.mavlink.bridge import BridgeConfig, main as bridge_main
 
-    config = BridgeConfig(run_id=args.run_id, udp_target=args.udp_target, select=args.mavlink,
+    config = BridgeConfig(run_id=args.run_id, udp_target=args.udp_target, select=args.sysids,
                           base_port=args.base_port, gcs_port=args.gcs_port)
     return bridge_main(config, zconfig.options_from_args(args))
 
@@ -343,7 +343,7 @@ def _cmd_secure_config(args: argparse.Namespace) -> int:
 def _secure(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("secure-config", help="write zenoh TLS, credential and access-control files for a run")
     p.add_argument("--out", required=True, metavar="DIR", help="directory for certificates, users.txt and configs")
-    p.add_argument("--run-id", required=True)
+    p.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
     p.add_argument("--hosts", required=True, metavar="A,B,...", help="agent host names (host i flies share i/K)")
     p.add_argument("--mediums", default="medium", metavar="NAMES", help="medium names (default medium)")
     p.add_argument("--recorders", default="recorder", metavar="NAMES", help="recorder names (default recorder)")
@@ -353,7 +353,8 @@ def _secure(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--world-endpoint", default=None, metavar="tls/HOST:PORT",
                    help="where the world listens and the others connect (default tls/<world address>:7447)")
     p.add_argument("--ca", default=None, metavar="CA.pem", help="reuse this certificate authority (with --ca-key)")
-    p.add_argument("--ca-key", default=None, metavar="CA-KEY.pem")
+    p.add_argument("--ca-key", default=None, metavar="CA-KEY.pem",
+                   help="the authority's private key, with --ca: sign this run's certificates with a kept authority")
     p.add_argument("--scenario", default=None, metavar="FILE",
                    help="limit each host's MAVLink keys to the vehicles it flies in this scenario")
     p.add_argument("--no-access-control", action="store_true", help="TLS and credentials only")
@@ -363,12 +364,12 @@ def _secure(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     """The recording tools: recover, replay, logs, report."""
     p = sub.add_parser("recover", help="rewrite a cut recording into a complete, indexed MCAP file")
-    p.add_argument("recording", metavar="BROKEN.mcap")
-    p.add_argument("--out", required=True, metavar="FIXED.mcap")
+    p.add_argument("recording", metavar="BROKEN.mcap", help="a recording its recorder did not finish")
+    p.add_argument("--out", required=True, metavar="FIXED.mcap", help="the recovered recording to write")
     p.set_defaults(handler=_cmd_recover)
 
     p = sub.add_parser("replay", help="republish a recording over zenoh on its original keys and timing")
-    p.add_argument("recording", metavar="RUN.mcap")
+    p.add_argument("recording", metavar="RUN.mcap", help="the recording to replay")
     p.add_argument("--speed", type=_positive, default=1.0, metavar="X", help="sim seconds per wall second (default 1)")
     p.add_argument("--start", type=float, default=None, metavar="T", help="from sim time T seconds")
     p.add_argument("--end", type=float, default=None, metavar="T", help="up to sim time T seconds")
@@ -378,19 +379,20 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--run-id", default=None, help="run id of the replayed keys (default: the recorded one)")
     p.add_argument("--expect-recorders", type=int, default=0, metavar="N",
                    help="wait for N recorders to join before replaying")
-    p.add_argument("--start-timeout", type=_positive, default=30.0, metavar="SECONDS")
+    p.add_argument("--start-timeout", type=_positive, default=30.0, metavar="SECONDS",
+                   help="wait this long for the expected recorders (default 30)")
     p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     zconfig.add_arguments(p)
     p.set_defaults(handler=_cmd_replay)
 
     p = sub.add_parser("logs", help="the paper's logs (CSV and JSON Lines) derived from a recording")
-    p.add_argument("recording", metavar="RUN.mcap")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("recording", metavar="RUN.mcap", help="the recording to derive the logs from")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the logs (made if missing)")
     p.set_defaults(handler=_cmd_logs)
 
     p = sub.add_parser("report", help="the paper's figures (PNG) and an index.html, from a run or a sweep CSV")
-    p.add_argument("source", metavar="RUN_DIR_OR_SWEEP_CSV")
-    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("source", metavar="RUN_DIR_OR_SWEEP_CSV", help="a run's folder (or its run.mcap), or a sweep.csv")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for the figures and index.html (made if missing)")
     p.set_defaults(handler=_cmd_report)
 
 
@@ -484,9 +486,53 @@ def _pacing(parser: argparse.ArgumentParser) -> None:
                         help="declare a participant lost after this long without an answer (default 5)")
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("utsim")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+def _describe(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Each sub-command's --help starts with what the command does (its line in the list above it)."""
+    for action in sub._choices_actions:
+        command = sub.choices[action.dest]
+        if command.description is None:
+            command.description = action.help
+        for nested in command._subparsers._group_actions if command._subparsers else ():
+            if isinstance(nested, argparse._SubParsersAction):
+                _describe(nested)
+
+
+def _command_parser(top: argparse.ArgumentParser, args: argparse.Namespace) -> argparse.ArgumentParser:
+    """The parser of the (sub-)sub-command `args` was parsed by."""
+    found = top
+    for dest in ("command", "kind"):
+        actions = [a for a in (found._subparsers._group_actions if found._subparsers else ())
+                   if isinstance(a, argparse._SubParsersAction)]
+        name = getattr(args, dest, None)
+        if not actions or name not in actions[0].choices:
+            break
+        found = actions[0].choices[name]
+    return found
+
+
+def parse(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    """The command line; a misspelt option is reported with the usage of the command it was given to."""
+    top = parser()
+    args, unknown = top.parse_known_args(argv)
+    if unknown:
+        _command_parser(top, args).error(f"unrecognized arguments: {' '.join(unknown)}")
+    return args
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="utsim", description="UAV air-traffic co-simulator")
-    top.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"))
+    top.add_argument("--version", action="version", version=f"utsim {_version()}")
+    top.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+                     help="what the command and the services it starts log (default INFO)")
     sub = top.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="measure the full pipeline on a generated fleet (JSON on the last line)")
@@ -498,8 +544,9 @@ def parser() -> argparse.ArgumentParser:
                        help="the control period (default: the scenario's, 0.1 s)")
     bench.add_argument("--area", type=_positive, default=None, metavar="M",
                        help="side of the square (default: the paper's density, 1,500 UAVs per km2)")
-    bench.add_argument("--agent-hosts", type=_count, default=1, metavar="K")
-    bench.add_argument("--seed", type=_seed, default=1)
+    bench.add_argument("--agent-hosts", type=_count, default=1, metavar="K",
+                       help="agent host processes sharing the fleet (default 1)")
+    bench.add_argument("--seed", type=_seed, default=1, help="the generated fleet's seed (default 1)")
     bench.add_argument("--out", default=None, metavar="DIR",
                        help="keep the run here, replacing an earlier one (default: a temporary folder)")
     bench.set_defaults(handler=_cmd_bench)
@@ -512,10 +559,10 @@ def parser() -> argparse.ArgumentParser:
     kinds = generate.add_subparsers(dest="kind", required=True)
     rand = kinds.add_parser("random", help="the paper's third scenario: N UAVs, random start and target, "
                                            "one altitude, no avoidance")
-    rand.add_argument("--uavs", type=_count, required=True, metavar="N")
+    rand.add_argument("--uavs", type=_count, required=True, metavar="N", help="how many UAVs")
     rand.add_argument("--area", type=_positive, default=1000.0, metavar="M", help="side of the square (default 1000)")
     rand.add_argument("--altitude", type=_positive, default=50.0, metavar="M", help="flight altitude (default 50)")
-    rand.add_argument("--seed", type=_seed, default=0)
+    rand.add_argument("--seed", type=_seed, default=0, help="random starts and targets from this seed (default 0)")
     rand.add_argument("--cruise", type=_positive, default=5.0, metavar="MPS", help="cruise speed (default 5)")
     rand.add_argument("--period", type=_positive, default=1.0, metavar="S",
                       help="periodic message period (default 1)")
@@ -523,8 +570,8 @@ def parser() -> argparse.ArgumentParser:
                       help="the UAVs' size across, their collision sphere's diameter (default: basicDrone's 0.6)")
     paper3 = kinds.add_parser("paper3", help="the paper's third scenario as published: N UAVs in 1 km x 1 km at 50 m, "
                                              "5 m/s, the UAV size calibrated to the paper's collisions")
-    paper3.add_argument("--uavs", type=_count, required=True, metavar="N")
-    paper3.add_argument("--seed", type=_seed, default=0)
+    paper3.add_argument("--uavs", type=_count, required=True, metavar="N", help="how many UAVs")
+    paper3.add_argument("--seed", type=_seed, default=0, help="random starts and targets from this seed (default 0)")
     paper3.add_argument("--uav-size", type=_positive, default=None, metavar="M",
                         help="the UAVs' size across (default: the size calibrated in docs/paper3.md)")
     for kind in (rand, paper3):
@@ -554,10 +601,11 @@ def parser() -> argparse.ArgumentParser:
 
     world = sub.add_parser("world", help="the world service alone")
     world.add_argument("scenario", help="UTSim scenario XML file")
-    world.add_argument("--run-id", required=True)
+    world.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
     world.add_argument("--expect", type=_expect, action="append", default=[], metavar="ROLE[:COUNT]",
                        help="wait for these participants before the first tick (repeatable)")
-    world.add_argument("--start-timeout", type=_positive, default=60.0, metavar="SECONDS")
+    world.add_argument("--start-timeout", type=_positive, default=60.0, metavar="SECONDS",
+                       help="wait this long for the --expect participants (default 60)")
     world.add_argument("--stats", default=None, metavar="FILE", help="write the tick loop's stage timing (JSON)")
     world.add_argument("--progress", default=None, metavar="FILE",
                        help="keep the run's progress in FILE (JSON: tick, sim_time_s, wall_s, uavs, done; every second)")
@@ -569,9 +617,10 @@ def parser() -> argparse.ArgumentParser:
                                 ("medium", _cmd_medium, "the communication medium"),
                                 ("recorder", _cmd_recorder, "the MCAP recorder")):
         p = sub.add_parser(name, help=f"{what} alone")
-        p.add_argument("--run-id", required=True)
+        p.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
         p.add_argument("--name", default=name, help=f"participant name, unique among {name} (default {name})")
-        p.add_argument("--join-timeout", type=_positive, default=30.0, metavar="SECONDS")
+        p.add_argument("--join-timeout", type=_positive, default=30.0, metavar="SECONDS",
+                       help="give up when no world admits it within this long (default 30)")
         p.add_argument("--stats", default=None, metavar="FILE", help="write the tick loop's stage timing (JSON)")
         if name == "agents":
             p.add_argument("--share", type=_share, default=None, metavar="I/K",
@@ -590,17 +639,19 @@ def parser() -> argparse.ArgumentParser:
     _secure(sub)
     bridge = sub.add_parser("mavlink-bridge",
                             help="turn a run's MAVLink streams on zenoh into UDP endpoints on this machine")
-    bridge.add_argument("--run-id", required=True)
+    bridge.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
     bridge.add_argument("--udp-target", default="127.0.0.1", metavar="HOST",
                         help="send vehicle i to HOST:14540+i and HOST:14550 (default 127.0.0.1)")
     bridge.add_argument("--base-port", type=int, default=14540, metavar="PORT",
                         help="vehicle i is sent to --udp-target:PORT+i (default 14540)")
     bridge.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                         help="and to --udp-target:PORT (default 14550)")
-    bridge.add_argument("--mavlink", default="all", metavar="all|LIST",
-                        help="system ids (1-based) to bridge: all (default) or a comma-separated list / ranges")
+    bridge.add_argument("--sysids", default="all", metavar="all|LIST",
+                        help="MAVLink system ids to bridge (a vehicle's index + 1, unlike the 0-based vehicle "
+                             "indexes of run --mavlink): all (default) or a comma-separated list / ranges A-B")
     zconfig.add_arguments(bridge)
     bridge.set_defaults(handler=_cmd_mavlink_bridge)
+    _describe(sub)
     return top
 
 
@@ -609,7 +660,7 @@ _ZENOH_LOG_LEVELS = {"DEBUG": "debug", "INFO": "warn", "WARNING": "warn", "ERROR
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = parser().parse_args(argv)
+    args = parse(argv)
     os.environ.setdefault("ZENOH_RUNTIME", zconfig.ONE_THREAD_RUNTIME)  # before this process's first session
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)

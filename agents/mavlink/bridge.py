@@ -52,10 +52,10 @@ def wanted_sysids(select: str) -> set[int] | None:
         try:
             ids.update(range(int(lo), int(hi or lo) + 1))
         except ValueError:
-            raise UtsimError(f"--mavlink {part!r}: expected system ids or ranges A-B") from None
+            raise UtsimError(f"--sysids {part!r}: expected system ids or ranges A-B") from None
     outside = sorted(i for i in ids if not 1 <= i <= MAX_SYSID)
     if outside:
-        raise UtsimError(f"--mavlink: no system id {outside[0]} (system ids are 1..{MAX_SYSID}: "
+        raise UtsimError(f"--sysids: no system id {outside[0]} (system ids are 1..{MAX_SYSID}: "
                          "a vehicle's index + 1)")
     return ids
 
