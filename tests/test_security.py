@@ -377,3 +377,16 @@ def test_the_world_refuses_and_counts_commands_for_uavs_the_sender_does_not_fly(
     assert height(last, 2) - height(first, 2) < 0.5  # the other host's UAV does not
     refused = re.findall(r"agents/agents-a sent commands for (\d+) UAVs it does not fly", world_log.read_text())
     assert len(refused) >= len(frames) - 1 and set(refused) == {"1"}
+
+
+def test_secure_config_warns_of_a_service_other_machines_cannot_reach(tmp_path: Path) -> None:
+    base = ["secure-config", "--run-id", "r", "--hosts", "a", "--address", "world=10.0.0.1", "--address", "a=10.0.0.2"]
+    partial = utsim([*base, "--out", str(tmp_path / "partial")], timeout_s=60)
+    assert partial.returncode == 0, partial.stderr
+    warned = [line.split("warning: ")[1].split()[0] for line in partial.stderr.splitlines() if "warning: " in line]
+    assert warned == ["medium", "recorder"], partial.stderr
+    full = utsim([*base, "--address", "medium=10.0.0.1", "--address", "recorder=10.0.0.1",
+                  "--out", str(tmp_path / "full")], timeout_s=60)
+    assert full.returncode == 0 and "warning" not in full.stderr
+    local = utsim(["secure-config", "--run-id", "r", "--hosts", "a", "--out", str(tmp_path / "local")], timeout_s=60)
+    assert local.returncode == 0 and "warning" not in local.stderr  # one machine: localhost is right

@@ -337,6 +337,10 @@ def _cmd_secure_config(args: argparse.Namespace) -> int:
                                          authority=authority, sysids=sysids, access=not args.no_access_control)
     for name, path in written.items():
         print(f"{name}\t{path}")
+    if addresses:  # a run across machines: a service without an address listens where no other machine reaches
+        for name in (n for n in written if n not in addresses and n not in names(args.bridges)):
+            print(f"utsim secure-config: warning: {name} has no --address: it listens on tls/127.0.0.1:0, "
+                  "which only its own machine reaches", file=sys.stderr)
     return 0
 
 
