@@ -178,3 +178,17 @@ def test_check_warns_of_uavs_that_collide_at_their_start(tmp_path: Path) -> None
         "(0.6 m): they collide at t=0"], done.stderr
     clean = utsim(["check", str(ROOT / "scenarios" / "paper" / "basic.xml")], timeout_s=60)
     assert clean.returncode == 0 and "warning" not in clean.stderr
+
+
+def test_the_docs_smallest_complete_file_loads_and_flies(tmp_path: Path) -> None:
+    import re
+
+    text = (ROOT / "docs" / "scenarios.md").read_text()
+    block = re.search(r"The smallest complete file.*?```xml\n(.*?)```", text, re.S)
+    assert block, "docs/scenarios.md lost its smallest complete file"
+    path = tmp_path / "minimal.xml"
+    path.write_text(block.group(1))
+    done = utsim(["run", str(path), "--out", str(tmp_path / "run"), "--run-id", rid("minimal")], timeout_s=120)
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["end_reason"] == "all UAVs done" and summary["uavs"] == 1
