@@ -297,7 +297,7 @@ class _RunProgress:
         self.estimate_s = estimate_s
         self.line = ProgressLine("utsim run: ")
 
-    def update(self) -> None:
+    def update(self, force: bool = False) -> None:
         if not self.line.enabled:
             return
         try:
@@ -312,7 +312,7 @@ class _RunProgress:
         text += f", {rate:.1f}x real time, {progress.get('done', 0)}/{progress.get('uavs', 0)} UAVs done"
         if rate > 0 and self.estimate_s > sim_s:
             text += f", about {duration((self.estimate_s - sim_s) / rate)} left"
-        self.line.show(text)
+        self.line.show(text, force)
 
 
 def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int,
@@ -335,6 +335,7 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
             progress.update()
         time.sleep(0.05)
     if progress is not None:
+        progress.update(force=True)  # the world's last word: where the run ended
         progress.line.end()
 
 
