@@ -431,22 +431,29 @@ def _frames_for(ws, seconds: float) -> list:  # type: ignore[no-untyped-def]
     return frames
 
 
-def test_utsim_run_names_the_endpoint_a_view_finds_its_run_on(tmp_path: Path, no_orphans: list[str]) -> None:
-    run_id = rid("view-endpoint")
+def test_a_plain_utsim_view_finds_the_run_going_on_on_this_machine(tmp_path: Path, no_orphans: list[str],
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    from utsim import local_runs
+
+    monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "runtime"))  # this test's runs only, and its children's
+    run_id = rid("view-local")
     no_orphans.append(run_id)
-    run_log, view_log = tmp_path / "run.log", tmp_path / "view.log"
+    run_log = tmp_path / "run.log"
     run = start(["run", str(BASIC), "--out", str(tmp_path / "out"), "--run-id", run_id, "--speed", "1"], run_log)
-    viewer = None
+    viewers = []
     try:
-        said = _until("the run's endpoint", lambda: re.search(r"world on (tcp/\S+) \(watch it: utsim view --connect",
-                                                            run_log.read_text()), 60, run)
-        viewer = start(["view", "--connect", said.group(1), "--port", str(free_port()), "--join-timeout", "30"],
-                       view_log)  # no --run-id: the one run it finds there
-        _until("the view to find the run", lambda: f"watching run {run_id}" in view_log.read_text(), 40, viewer)
+        _until("the run's entry", lambda: [r.run_id for r in local_runs.running()] == [run_id], 60, run)
+        for name, extra in (("plain", []), ("by-id", ["--run-id", run_id])):  # no --connect either way
+            log = tmp_path / f"view-{name}.log"
+            viewers.append(start(["view", "--port", str(free_port()), "--join-timeout", "30", *extra], log))
+            _until(f"the {name} view to find the run", lambda: f"watching run {run_id}" in log.read_text(), 40,
+                   viewers[-1])
+            assert f"run {run_id} on this machine, world on tcp/127.0.0.1:" in log.read_text()
     finally:
-        if viewer is not None:
+        for viewer in viewers:
             _stop(viewer)
         _stop(run)
+    assert local_runs.running() == [] and not list(local_runs.folder().glob("*.json"))  # gone with the run
 
 
 def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:

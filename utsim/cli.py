@@ -166,9 +166,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           replace=args.force))
 
 
+def _connect_to_a_local_run(args: argparse.Namespace) -> None:
+    """No endpoint given: connect to the run `utsim run` has going on this machine (the one, or --run-id's)."""
+    from utsim import local_runs
+
+    runs = [r for r in local_runs.running() if args.run_id in (None, r.run_id)]
+    if len(runs) == 1:
+        args.connect, args.run_id = [runs[0].world_endpoint], runs[0].run_id
+        print(f"utsim view: run {runs[0].run_id} on this machine, world on {runs[0].world_endpoint}", file=sys.stderr)
+    elif len(runs) > 1:
+        raise UtsimError(f"{len(runs)} runs on this machine ({', '.join(r.run_id for r in runs)}): "
+                         "choose one with --run-id")
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     require("view", "", ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
     from viewer.service import ViewerConfig, main as view_main
+
+    if not args.connect and not args.listen and not args.zenoh_config:
+        _connect_to_a_local_run(args)
 
     config = ViewerConfig(run_id=args.run_id, host=args.host, port=args.port, foxglove_port=args.foxglove_port,
                           max_rate_hz=args.rate, scenario_path=args.scenario, join_timeout_s=args.join_timeout,

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
+from utsim import local_runs
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import zstd_level_problem
 from utsim.scenario import Scenario, load
@@ -220,12 +221,13 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
+    announced: Path | None = None
     started = time.monotonic()
     interrupted = None
     try:
         children, world_endpoint = start_all()
-        print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view --connect {world_endpoint})",
-              file=sys.stderr)
+        announced = local_runs.announce(run_id, world_endpoint)
+        print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view)", file=sys.stderr)
         restarts = 0
         line = _RunProgress(out / "logs" / "progress.json", options.until_s or estimated_s(scenario))
         while True:
@@ -237,6 +239,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
             restarts += 1
             _stop(children)
             children, world_endpoint = start_all()
+            announced = local_runs.announce(run_id, world_endpoint)
             print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
                   f"the world on {world_endpoint}", file=sys.stderr)
         deadline = time.monotonic() + STOP_GRACE_S
@@ -249,6 +252,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         interrupted = str(stop)
         log.warning("%s: stopping every process", interrupted)
     finally:
+        local_runs.withdraw(announced)
         _stop(children)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
