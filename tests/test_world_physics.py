@@ -247,6 +247,26 @@ def test_sensing_enters_and_leaves_at_the_exact_range() -> None:
         scene.close()
 
 
+def test_a_powered_off_uav_is_sensed_but_senses_nothing() -> None:
+    building = PassiveObject("building", "Cube", (0.0, 0.0, 50.0), (2.0, 2.0, 50.0), (0.0, 0.0, 0.0),
+                             (0.0, 0.0, 0.0, 1.0), Source("t", 1))
+    scene = Scene((building,), inflate_m=0.0)
+    try:
+        sensing = Sensing(("on", "off"), np.array([20.0, 20.0]), scene)
+        pos = np.array([[10.0, 0.0, 50.0], [15.0, 0.0, 50.0]])  # both near the building and each other
+        active, powered = np.ones(2, bool), np.array([True, False])
+        changes = sensing.update(pos, active, sensing=powered)
+        assert [(c.row, c.other, c.entered) for c in changes] == [(0, "building", True), (0, "off", True)]
+        powered[1] = True  # switched on: it sees what is around it
+        changes = sensing.update(pos, active, sensing=powered)
+        assert [(c.row, c.other, c.entered) for c in changes] == [(1, "building", True), (1, "on", True)]
+        powered[1] = False  # and off again: it loses sight of all of it
+        changes = sensing.update(pos, active, sensing=powered)
+        assert [(c.row, c.other, c.entered) for c in changes] == [(1, "building", False), (1, "on", False)]
+    finally:
+        scene.close()
+
+
 def test_sensing_changes_come_by_row_then_entering_first_then_name() -> None:
     tower = PassiveObject("a-tower", "Cube", (0.0, 0.0, 50.0), (1.0, 1.0, 50.0), (0.0, 0.0, 0.0),
                           (0.0, 0.0, 0.0, 1.0), Source("t", 1))

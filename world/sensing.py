@@ -69,12 +69,16 @@ class Sensing:
     def reach_m(self) -> float:
         return float(self.range_m.max()) if self.range_m.size else 0.0
 
-    def update(self, position: np.ndarray, active: np.ndarray, neighbours: Neighbours | None = None) -> Changes:
+    def update(self, position: np.ndarray, active: np.ndarray, neighbours: Neighbours | None = None,
+               sensing: np.ndarray | None = None) -> Changes:
         """Sense from `position` ((N, 3) metres) among `active` ((N,) bool) UAVs; returns what changed.
 
         `neighbours`: the tick's pairs of active UAVs (a query of at least `reach_m`), if already found.
+        `sensing`: (N,) bool, the active UAVs whose sensors work (None: all); the others are sensed but
+        sense nothing (a powered-off UAV).
         """
         rows = np.flatnonzero(active)
+        observer = active if sensing is None else active & sensing
         codes: list[np.ndarray] = []
         dists: list[np.ndarray] = []
         if rows.size > 1 and self.range_m.size:
@@ -82,13 +86,14 @@ class Sensing:
             a, b, d = (neighbours or Neighbours.query(position, rows, reach)).within(reach)
             if a.size:
                 for obs, tgt in ((a, b), (b, a)):
-                    seen = d <= self.range_m[obs]
+                    seen = (d <= self.range_m[obs]) & observer[obs]
                     codes.append(obs[seen] * self._width + tgt[seen])
                     dists.append(d[seen])
-        if rows.size and self.scene.objects:
-            surface = self.scene.surface_distance(position[rows])  # (K, M)
-            obs, obj = np.nonzero(surface <= self.range_m[rows][:, None])
-            codes.append(rows[obs] * self._width + self._n + obj)
+        looking = np.flatnonzero(observer)
+        if looking.size and self.scene.objects:
+            surface = self.scene.surface_distance(position[looking])  # (K, M)
+            obs, obj = np.nonzero(surface <= self.range_m[looking][:, None])
+            codes.append(looking[obs] * self._width + self._n + obj)
             dists.append(surface[obs, obj])
         now = np.concatenate(codes) if codes else np.zeros(0, dtype=np.int64)
         distance = np.concatenate(dists) if dists else np.zeros(0)

@@ -28,7 +28,7 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.keys import Keys
 from utsim.participant import WORLD, declare_alive
-from utsim.messages import (AIRBORNE, COLLIDED, LOST, AgentStep, EventBatch, EventKind, JoinReply, JoinRequest,
+from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
@@ -376,9 +376,10 @@ class World:
         f = self.fleet
         with self.timer.stage("sensing"):
             flying = f.flying
-            # the UAVs that collided this tick have left the sky: only those still flying sense or are sensed
+            # the UAVs that collided this tick have left the sky: only those still flying sense or are sensed,
+            # and a powered-off UAV's sensors are off (it is sensed, it senses nothing)
             near = self.neighbours.pairs(f.position, np.flatnonzero(flying))
-            changes = self.sensing.update(f.position, flying, near)
+            changes = self.sensing.update(f.position, flying, near, (f.status & POWERED) != 0)
         entered = changes.entered.tolist()
         self.emit_rows(np.where(changes.entered, DETECTED, OUT_OF_RANGE).tolist(), changes.rows.tolist(), changes.others,
                        [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
