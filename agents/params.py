@@ -4,7 +4,9 @@ Values are float64 in a (N, P) table; INT32 parameters hold whole numbers. The o
 that change behaviour are read where they act (MIS_TAKEOFF_ALT by takeoff,
 MPC_XY_CRUISE by the cruise speed, RTL_RETURN_ALT by RTL, BAT_* by the battery
 failsafe and the reported voltage, COM_OF_LOSS_T and COM_OBL_RC_ACT by the offboard
-loss failsafe and the switch to OFFBOARD).
+loss failsafe and the switch to OFFBOARD, NAV_DLL_ACT and COM_DL_LOSS_T by the data-link
+loss failsafe). A few more are kept only so the setup scripts that set them (RC, speed
+limits) run as they do on PX4.
 """
 
 from __future__ import annotations
@@ -49,6 +51,16 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OBL_RC_ACT", 0, INT32, 0, 7),
     # The mode OFFBOARD is left for (agents.offboard): 0 position, 1 altitude, 2 manual (all three hold
     # here, without RC), 3 return, 4 land, 5 hold, 6 terminate, 7 disarm.
+    ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
+    # The data-link loss failsafe (agents.datalink): 0 disabled, 1 hold, 2 return, 3 land, 5 terminate, 6 disarm.
+    ParamSpec("COM_DL_LOSS_T", 10, INT32, 5, 300),
+    # Seconds without a ground station's heartbeat after which the data link is lost.
+    ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),
+    ParamSpec("COM_RCL_EXCEPT", 0, INT32, 0, 31),
+    ParamSpec("COM_RC_IN_MODE", 3, INT32, 0, 4),
+    # RC: stored for the setup scripts that set them; UTSim has no RC, so no RC loss either.
+    ParamSpec("MPC_XY_VEL_MAX", 12.0, REAL32, 0.0, 20.0),
+    # m/s: stored and reported; the vehicle's own limit is its type's maxSpeed.
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
     # m/s^2, horizontal acceleration in auto modes: a pause (DO_REPOSITION with no position) stops at the
     # point this braking reaches, as PX4's navigator does.

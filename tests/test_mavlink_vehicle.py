@@ -692,3 +692,74 @@ def test_a_vehicle_port_another_program_holds_is_one_clear_error_not_a_shared_po
         with pytest.raises(AgentError, match=rf"mavlink vehicle 0 \(a\): cannot bind udp 127.0.0.1:{port}: "
                                              "Address already in use"):
             MavlinkEndpoints(pilots, config, ["a"])
+
+
+def gcs_heartbeat() -> mav.MAVLink_message:
+    return mav.MAVLink_heartbeat_message(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)
+
+
+@pytest.mark.parametrize("action, mode, armed, what", [
+    (0, HOLD_MODE, True, "no action"),
+    (1, HOLD_MODE, True, "hold"),
+    (2, RTL_MODE, True, "return to launch"),
+    (3, LAND_MODE, True, "land"),
+    (6, HOLD_MODE, False, "motors stopped"),
+], ids=["disabled", "hold", "return", "land", "disarm"])
+def test_the_data_link_loss_failsafe_acts_at_com_dl_loss_t_as_nav_dll_act_says(action: int, mode: int, armed: bool,
+                                                                               what: str) -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.step()  # in the air, armed, holding
+        bench.send(param_set("NAV_DLL_ACT", action, INT32))
+        bench.send(param_set("COM_DL_LOSS_T", 5, INT32))
+        bench.step()
+        assert [m.param_id for m in of("PARAM_VALUE", bench.sent())] == ["NAV_DLL_ACT", "COM_DL_LOSS_T"]
+        for tick in range(round(3.0 / TICK_S)):  # QGroundControl's heartbeat at 1 Hz
+            if tick % round(1.0 / TICK_S) == 0:
+                bench.send(gcs_heartbeat())
+                last_ns = bench.step()
+            else:
+                bench.step()
+        assert of("STATUSTEXT", bench.sent()) == []
+        lost_ns = None
+        for _ in range(round(7.0 / TICK_S)):  # then silence
+            now_ns = bench.step()
+            texts = of("STATUSTEXT", bench.sent())
+            if texts and lost_ns is None:
+                lost_ns = now_ns
+                assert (texts[0].severity, texts[0].text) == (mav.MAV_SEVERITY_CRITICAL,
+                                                              f"Data link lost after 5 s: {what}")
+        assert lost_ns is not None and (lost_ns - last_ns) * 1e-9 == pytest.approx(5.0, abs=2.5 * TICK_S)
+        assert int(bench.pilots.nav.flight_mode[0]) == mode and bool(bench.pilots.nav.armed[0]) == armed
+        bench.send(gcs_heartbeat())
+        bench.step()
+        assert [t.text for t in of("STATUSTEXT", bench.sent())] == ["Data link regained"]
+        bench.step()
+        assert int(bench.pilots.nav.flight_mode[0]) == mode  # as PX4: the failsafe's mode stays
+
+
+def test_no_data_link_failsafe_before_a_ground_station_was_ever_heard() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.pilots.params.set(0, "NAV_DLL_ACT", 2)
+        for _ in range(round(15.0 / TICK_S)):
+            bench.step()
+        assert of("STATUSTEXT", bench.sent()) == [] and int(bench.pilots.nav.flight_mode[0]) == HOLD_MODE
+
+
+def test_a_parameter_the_vehicle_does_not_have_is_answered_with_param_error_as_px4_does() -> None:
+    with Bench([uav(1, (0, 0, 0))], threaded=False) as bench:
+        bench.step()
+        bench.send(param_set("NOT_A_PARAM", 1, INT32))
+        bench.send(mav.MAVLink_param_request_read_message(1, 1, b"NOT_A_PARAM", -1))
+        bench.send(mav.MAVLink_param_request_read_message(1, 1, b"", 999))
+        for name, value, kind in (("NAV_RCL_ACT", 0, INT32), ("COM_RCL_EXCEPT", 4, INT32), ("COM_RC_IN_MODE", 1, INT32),
+                                  ("MPC_XY_VEL_MAX", 8.0, REAL32)):  # what PX4 SITL setup scripts set
+            bench.send(param_set(name, value, kind))
+        bench.step()
+        sent = bench.sent()
+        errors = [(e.param_id, e.param_index, e.error, e.target_system) for e in of("PARAM_ERROR", sent)]
+        assert errors == [("NOT_A_PARAM", -1, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST, 255),
+                          ("NOT_A_PARAM", -1, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST, 255),
+                          ("", 999, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST, 255)]
+        echoes = {m.param_id: m for m in of("PARAM_VALUE", sent)}
+        assert echoes["COM_RCL_EXCEPT"].param_value == encode_value(4, INT32)
+        assert echoes["MPC_XY_VEL_MAX"].param_value == pytest.approx(8.0)

@@ -17,6 +17,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import ACCEPTED, DENIED, Cmd, finite
+from agents.datalink import DataLink
 from agents.mavlink import ftp
 from agents.mavlink.telemetry import DEFAULT_INTERVALS_S, Telemetry
 from agents.mavlink.udp import Address, UdpLink
@@ -69,6 +70,7 @@ class Vehicle:
         """Messages not addressed to this vehicle or not handled."""
         self.acks: dict[int, int] = {}
         """COMMAND_ACKs sent, by MAV_RESULT."""
+        self.datalink = DataLink(pilots.handler, row)
 
     # -- per tick ------------------------------------------------------------------------------
 
@@ -83,7 +85,10 @@ class Vehicle:
         self._retry_upload()
 
     def stream(self, now_ns: int) -> None:
-        """Send the streams that are due at sim time `now_ns`, and mission progress."""
+        """Send the streams that are due at sim time `now_ns`, and mission progress; the data-link failsafe."""
+        lost = self.datalink.check(now_ns)
+        if lost is not None:
+            self.statustext(*lost)
         missions = self.pilots.missions
         for seq in [s for r, s in missions.reached if r == self.row]:
             self.link.send(mav.MAVLink_mission_item_reached_message(seq))
@@ -116,7 +121,10 @@ class Vehicle:
         handler(msg, addr)
 
     def _on_heartbeat(self, msg: mav.MAVLink_message, addr: Address) -> None:
-        pass
+        if msg.type == mav.MAV_TYPE_GCS:
+            regained = self.datalink.heartbeat(int(self.pilots.nav.now_ns))
+            if regained is not None:
+                self.statustext(mav.MAV_SEVERITY_INFO, regained)
 
     def _on_file_transfer_protocol(self, msg: mav.MAVLink_message, addr: Address) -> None:
         self.link.send(mav.MAVLink_file_transfer_protocol_message(0, msg.get_srcSystem(), msg.get_srcComponent(),
@@ -229,6 +237,12 @@ class Vehicle:
         return mav.MAVLink_param_value_message(spec.name.encode(), encode_value(value, spec.kind), spec.kind,
                                                len(SPECS), index)
 
+    def _param_error(self, msg: mav.MAVLink_message, addr: Address, name: str, index: int) -> None:
+        """PARAM_ERROR DOES_NOT_EXIST to the asker, as PX4 answers a parameter it does not have."""
+        self.link.send(mav.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(), name.encode(),
+                                                       index if name == "" else -1,
+                                                       mav.MAV_PARAM_ERROR_DOES_NOT_EXIST), addr)
+
     def _on_param_request_list(self, msg: mav.MAVLink_message, addr: Address) -> None:
         for index in range(len(SPECS)):
             self.link.send(self._param_value(index), addr)
@@ -240,14 +254,14 @@ class Vehicle:
         if 0 <= index < len(SPECS):
             self.link.send(self._param_value(index), addr)
         else:
-            self.ignored += 1
+            self._param_error(msg, addr, _name(msg.param_id) if msg.param_index < 0 else "", msg.param_index)
 
     def _on_param_set(self, msg: mav.MAVLink_message, addr: Address) -> None:
         name = _name(msg.param_id)
         index = INDEX.get(name)
         if index is None:
-            self.ignored += 1
-            log.info("vehicle %d: PARAM_SET of unknown %r ignored", self.sysid, name)
+            log.info("vehicle %d: PARAM_SET of unknown %r refused", self.sysid, name)
+            self._param_error(msg, addr, name, -1)
             return
         value = decode_value(msg.param_value, SPECS[index].kind)
         if name == "MAV_SYS_ID":

@@ -1,0 +1,88 @@
+"""The data-link loss failsafe: the ground station's heartbeats stop, the UAV does what NAV_DLL_ACT says.
+
+As PX4's commander: once a ground station's HEARTBEAT (type GCS) has been heard, an armed
+UAV that hears none for COM_DL_LOSS_T seconds (default 10) of sim time has lost its data
+link; NAV_DLL_ACT (default 0) says what it does, once per loss, with a STATUSTEXT. A
+heartbeat again is "Data link regained"; the UAV stays in the mode the failsafe put it in,
+as in PX4, until the operator changes it.
+
+=====  ==============  ====================================================================
+value  PX4             here
+=====  ==============  ====================================================================
+0      Disabled        nothing but the STATUSTEXT
+1      Hold mode       Hold (AUTO.LOITER) where the UAV is
+2      Return mode     Return to launch; Land where it cannot return
+3      Land mode       Land where it is
+5      Terminate       motors stopped (force disarm: an airborne UAV falls)
+6      Disarm          motors stopped, as Terminate
+=====  ==============  ====================================================================
+"""
+
+from __future__ import annotations
+
+import logging
+
+from pymavlink.dialects.v20 import common as mav
+
+from agents.commands import ACCEPTED, FORCE_DISARM_MAGIC, Cmd, CommandHandler
+from agents.nav import HOLD_MODE, Driver
+
+log = logging.getLogger(__name__)
+
+NOTE = "data link lost"
+"""The note of the commands the failsafe issues, in the command events."""
+HOLD, RETURN, LAND, TERMINATE, DISARM = 1, 2, 3, 5, 6
+
+
+class DataLink:
+    """One vehicle's link to its ground stations."""
+
+    def __init__(self, handler: CommandHandler, row: int) -> None:
+        self.handler = handler
+        self.row = row
+        self.heard_ns: int | None = None
+        """Sim time of the last ground-station heartbeat; None before the first."""
+        self.lost = False
+
+    def heartbeat(self, now_ns: int) -> str | None:
+        """A ground station's heartbeat at sim time `now_ns`; the notice to send when it ends a loss."""
+        self.heard_ns = now_ns
+        if self.lost:
+            self.lost = False
+            log.info("uav %d: data link regained", self.handler.uid(self.row))
+            return "Data link regained"
+        return None
+
+    def check(self, now_ns: int) -> tuple[int, str] | None:
+        """(MAV_SEVERITY, text) when the link is lost at `now_ns` and the failsafe acts, else None."""
+        if self.heard_ns is None or self.lost:
+            return None
+        params = self.handler.params
+        timeout_s = params.get(self.row, "COM_DL_LOSS_T")
+        if (now_ns - self.heard_ns) / 1e9 < timeout_s or not self.handler.nav.armed[self.row]:
+            return None
+        self.lost = True
+        action = int(params.get(self.row, "NAV_DLL_ACT"))
+        severity, what = mav.MAV_SEVERITY_CRITICAL, self._act(action)
+        text = f"Data link lost after {timeout_s:g} s: {what}"
+        log.warning("uav %d: %s", self.handler.uid(self.row), text)
+        return severity, text
+
+    def _act(self, action: int) -> str:
+        handler, row = self.handler, self.row
+        if action == RETURN and self._do(Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)):
+            return "return to launch"
+        if action in (RETURN, LAND):
+            self._do(Cmd(mav.MAV_CMD_NAV_LAND))
+            return "land"
+        if action in (TERMINATE, DISARM):
+            self._do(Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM_MAGIC))
+            handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, NOTE)
+            return "motors stopped"
+        if action == HOLD:
+            handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, NOTE)
+            return "hold"
+        return "no action"
+
+    def _do(self, cmd: Cmd) -> bool:
+        return self.handler.handle(self.row, cmd, Driver.OPERATOR, NOTE) == ACCEPTED
