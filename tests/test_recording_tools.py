@@ -8,6 +8,7 @@ import threading
 import time
 from collections import defaultdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -557,3 +558,30 @@ def test_logs_on_a_terminal_show_how_far_into_the_recording_they_are(run_dir: Pa
     assert lines and lines[0].startswith(f"reading {run_dir / 'run.mcap'}: t=0 s of 2"), text
     quiet = utsim(["logs", str(run_dir / "run.mcap"), "--out", str(tmp_path / "piped")])
     assert quiet.returncode == 0 and "reading" not in quiet.stderr
+
+
+def test_report_figures_stay_readable_for_busy_uavs_many_uavs_and_all_zero_data(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from utsim import report as r
+
+    captured: list[Any] = []
+    real_save = r._save
+
+    def keep(fig: Any, path: Path) -> Path:
+        captured.append(fig)
+        return real_save(fig, path)
+
+    monkeypatch.setattr(r, "_save", keep)
+    busy = [(0.1 * k, "received", f"uav{k % 40}", "periodic") for k in range(2000)]
+    r.plot_timeline("busy", busy, tmp_path / "busy.png")
+    labels = captured[-1].axes[0].texts
+    assert 0 < len(labels) <= 1 / r.LABEL_GAP + 1  # not one per message: a readable row
+    many = {f"uav {i}": np.array([[i, 0.0], [i, 10.0]]) for i in range(100)}
+    r.plot_trajectories(many, None, tmp_path / "many.png")
+    ax = captured[-1].axes[0]
+    assert ax.get_legend() is None and "100 UAVs" in ax.get_title()
+    csv_path = tmp_path / "zero.csv"
+    csv_path.write_text(",".join(r.SWEEP_COLUMNS) + "\n20,0,0,0,0\n40,0,0,0,0\n")
+    captured.clear()
+    r.sweep_report(csv_path, tmp_path / "zero")
+    assert [fig.axes[0].get_ylim()[0] for fig in captured] == [0, 0, 0]  # Figures 12, 13, 14 of all-zero data

@@ -57,6 +57,11 @@ from utsim.summary import sweep_row  # noqa: E402, F401  (a sweep CSV's row, fro
 
 SWEEP_COLUMNS = ("uavs", "collided", "percent_collided", "periodic_messages", "total_messages")
 MAX_TIMELINES = 20
+"""A run's report draws the timelines of its first MAX_TIMELINES UAVs (index.html says when there are more)."""
+MAX_LEGEND = 12
+"""The trajectories' legend names at most this many UAVs."""
+LABEL_GAP = 0.04
+"""A timeline row labels its events at most once per this share of the time axis."""
 DPI = 110
 
 Series = dict[str, Any]
@@ -102,8 +107,15 @@ def plot_timeline(uav: str, rows: Sequence[Sequence[Any]], path: Path) -> Series
             names = labels.setdefault((float(time_s), event), [])
             if str(other) not in names:
                 names.append(str(other))
-    for (time_s, event), names in labels.items():
-        ax.annotate(", ".join(names), (time_s, kinds.index(event)), xytext=(2, 5), textcoords="offset points",
+    span = max((float(r[0]) for r in rows), default=0.0) or 1.0
+    shown_until: dict[str, float] = {}
+    for (time_s, event), names in sorted(labels.items()):
+        # a label per LABEL_GAP of the time axis and row at most: on a busy UAV the rest would be one smear
+        if time_s < shown_until.get(event, -math.inf):
+            continue
+        shown_until[event] = time_s + LABEL_GAP * span
+        text = ", ".join(names[:3]) + (f" +{len(names) - 3}" if len(names) > 3 else "")
+        ax.annotate(text, (time_s, kinds.index(event)), xytext=(2, 5), textcoords="offset points",
                     fontsize=7, rotation=30)
     ax.set_yticks(range(len(kinds)), kinds)
     ax.set_ylim(-0.7, len(kinds) - 0.3)
@@ -123,6 +135,7 @@ def plot_periodic(messages: Sequence[Sequence[Any]], period_s: float, path: Path
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(bins[:-1], counts, marker="o", drawstyle="steps-post")
     ax.set_xlabel("sim time (s)")
+    ax.set_ylim(bottom=0)
     ax.set_ylabel(f"periodic messages per {period_s:g} s")
     ax.set_title("Periodic update messages")
     ax.grid(alpha=0.3)
@@ -171,8 +184,9 @@ def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | Non
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
-    ax.set_title("Trajectories (o start, x end)")
-    if tracks:
+    ax.set_title("Trajectories (o start, x end)" if len(tracks) <= MAX_LEGEND
+                 else f"Trajectories of {len(tracks)} UAVs (o start, x end)")
+    if 0 < len(tracks) <= MAX_LEGEND:  # a legend of more names would run off the figure
         ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     _save(fig, path)
@@ -216,6 +230,9 @@ def run_report(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
                                                     out / "trajectories.png")
     summary_path = run / "summary.json" if run.is_dir() else run.parent / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
+    if len(uav_tables) > MAX_TIMELINES:
+        summary = {"timelines": f"the first {MAX_TIMELINES} of {len(uav_tables)} UAVs (every UAV's log is in logs/uav/)",
+                   **summary}
     _index(out, f"UTSim run {summary.get('run_id', run.name)}", figures, summary)
     return figures
 
@@ -279,7 +296,7 @@ def is_paper3(path: str | os.PathLike[str]) -> bool:
 
 
 def _by_algorithm(groups: Mapping[str, Mapping[str, list[float]]], column: str, ylabel: str, title: str,
-                  path: Path, stated: Mapping[int, float] | None) -> Series:
+                  path: Path, stated: Mapping[int, float] | None, from_zero: bool = True) -> Series:
     """One line per algorithm (means over seeds, bars from least to greatest), the paper's points marked."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     drawn: Series = {}
@@ -295,6 +312,8 @@ def _by_algorithm(groups: Mapping[str, Mapping[str, list[float]]], column: str, 
     ax.set_xlabel("starting UAVs")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
+    if from_zero:
+        ax.set_ylim(bottom=0)  # counts and shares: never below zero, also when all are zero
     ax.legend()
     ax.grid(alpha=0.3)
     _save(fig, path)
@@ -324,8 +343,10 @@ def _messages(groups: Mapping[str, Mapping[str, list[float]]], path: Path) -> Se
         for power, name in ((1, "grows as N"), (2, "grows as N^2")):
             logs.plot(n, first["periodic_messages"][0] * (n / n[0]) ** power, color="grey", alpha=0.5,
                       linewidth=1, linestyle="-" if power == 1 else "-.", label=name)
-    logs.set_xscale("log")
-    logs.set_yscale("log")
+    if any(v > 0 for series in groups.values() for c, *_ in lines for v in series.get(c, [])):
+        logs.set_xscale("log")  # (all-zero counts have nothing to put on logarithmic axes)
+        logs.set_yscale("log")
+    linear.set_ylim(bottom=0)
     for ax, title in ((linear, "Periodic update and total messages (Figure 14)"), (logs, "The same, log-log")):
         ax.set_xlabel("starting UAVs")
         ax.set_ylabel("messages")
@@ -379,7 +400,8 @@ def sweep_report(csv_path: str | os.PathLike[str], out_dir: str | os.PathLike[st
     if all("flight_time_overhead" in g for g in groups.values()):
         figures["flight_time_overhead.png"] = _by_algorithm(
             groups, "flight_time_overhead", "flight time / straight-line time",
-            "Flight-time overhead per sense-and-avoid algorithm", out / "flight_time_overhead.png", None)
+            "Flight-time overhead per sense-and-avoid algorithm", out / "flight_time_overhead.png", None,
+            from_zero=False)
     table = sweep_table(groups, stated)
     with open(out / "table.csv", "w", newline="") as stream:
         writer = csv.DictWriter(stream, fieldnames=list(table[0]) if table else ["avoid", "uavs"])
