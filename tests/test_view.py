@@ -13,6 +13,7 @@ import shutil
 import signal
 import struct
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
@@ -22,7 +23,7 @@ import pytest
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from websockets.sync.client import connect
 
-from conftest import BASIC, rid, start
+from conftest import BASIC, ROOT, rid, start
 from utsim.foxglove import SCENE_STATIC, SCENE_UAVS, STATE_NAMES
 from utsim.keys import Keys
 from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, POWERED, DeliveryBatch, Event, EventBatch, EventKind,
@@ -532,3 +533,43 @@ def test_the_view_stops_at_once_on_a_signal_while_it_looks_for_a_run(tmp_path: P
     finally:
         _stop(proc)
     assert "while looking for a run" in (tmp_path / "view.log").read_text()
+
+
+def test_on_a_terminal_the_runs_view_stays_up_after_the_run_until_ctrl_c(tmp_path: Path, no_orphans: list[str]) -> None:
+    import os
+    import pty
+
+    run_id = rid("view-kept")
+    no_orphans.append(run_id)
+    port = free_port()
+    leader, follower = pty.openpty()
+    run = subprocess.Popen([sys.executable, "-m", "utsim", "--log-level", "WARNING", "run", str(BASIC), "--out",
+                            str(tmp_path / "out"), "--run-id", run_id, "--until", "3", "--view", str(port)],
+                           cwd=ROOT, stdin=subprocess.DEVNULL, stdout=follower, stderr=follower, start_new_session=True)
+    os.close(follower)
+    shown = bytearray()
+
+    def read() -> None:
+        while True:
+            try:
+                chunk = os.read(leader, 4096)
+            except OSError:
+                return
+            if not chunk:
+                return
+            shown.extend(chunk)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        _until("the run to end and its view to stay", lambda: b"showing the end of the run" in shown, 90, run)
+        assert (tmp_path / "out" / "summary.json").is_file() and _page_up(port)
+        time.sleep(2.0)  # well past the 1 s an unattended view lingers
+        assert run.poll() is None and _page_up(port)
+        os.killpg(run.pid, signal.SIGINT)  # Ctrl-C
+        assert run.wait(30) == 0
+    finally:
+        _stop(run)
+        reader.join(5)
+        os.close(leader)
+    assert not _page_up(port)

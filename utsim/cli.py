@@ -153,17 +153,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from utsim.run import RunOptions, run
 
-    if args.view is not None or args.foxglove_port is not None:
+    viewed = args.view is not None or args.foxglove_port is not None
+    if viewed:
         require("view", "--view" if args.foxglove_port is None else "--foxglove-port",
                 ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
-
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
                           control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
                           mavlink_args=tuple(_mavlink_args(args)),
                           view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level,
-                          replace=args.force))
+                          replace=args.force, keep_view=viewed and sys.stderr.isatty()))
 
 
 def _connect_to_a_local_run(args: argparse.Namespace) -> None:
@@ -611,7 +611,8 @@ def parser() -> argparse.ArgumentParser:
     _pacing(run)
     _avoid_option(run)
     run.add_argument("--view", type=int, nargs="?", const=8080, default=None, metavar="PORT",
-                     help="also serve the live view on http://127.0.0.1:PORT/ (default port 8080)")
+                     help="also serve the live view on http://127.0.0.1:PORT/ (default port 8080); on a terminal "
+                          "it stays up after the run, showing its end, until Ctrl-C")
     run.add_argument("--foxglove-port", type=int, default=None, metavar="PORT",
                      help="also serve Foxglove live on ws://127.0.0.1:PORT (starts the view)")
     _mavlink_options(run)

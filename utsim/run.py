@@ -68,6 +68,8 @@ class RunOptions:
     """The recording's zstd level (None: the recorder's default)."""
     replace: bool = False
     """Replace an earlier run in `out_dir` (its recording, summary and logs); otherwise one there is an error."""
+    keep_view: bool = False
+    """With the view: keep it up after the run, showing its end, until SIGINT or SIGTERM."""
 
 
 RUN_OUTPUTS = ("run.mcap", "summary.json", "logs", "utsim-logs", "report")
@@ -244,6 +246,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
                   f"the world on {world_endpoint}", file=sys.stderr)
         deadline = time.monotonic() + STOP_GRACE_S
         for child in children[1:]:
+            if _kept(child, options):
+                continue
             try:
                 child.process.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -253,13 +257,43 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         log.warning("%s: stopping every process", interrupted)
     finally:
         local_runs.withdraw(announced)
-        _stop(children)
+        _stop([c for c in children if interrupted or not _kept(c, options)])
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     wall_s = time.monotonic() - started
+    try:
+        return _finish(options, scenario, run_id, out, mcap_path, children, wall_s, interrupted)
+    finally:
+        kept = [c for c in children if _kept(c, options) and c.process.poll() is None]
+        if kept:
+            _hold_view(kept[0], options)
 
-    codes = {c.role: c.process.returncode for c in children}
-    failed = [c for c in children if c.process.returncode not in (0, None)]
+
+def _kept(child: Child, options: RunOptions) -> bool:
+    return child.role == "viewer" and options.keep_view
+
+
+def _hold_view(viewer: Child, options: RunOptions) -> None:
+    """The run is over; its view stays up, showing the end, until SIGINT or SIGTERM (or it exits)."""
+    print(f"utsim run: the view stays on http://127.0.0.1:{options.view_port or 8080}/ showing the end of the run; "
+          "Ctrl-C closes it", file=sys.stderr)
+    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        while viewer.process.poll() is None:
+            time.sleep(0.2)
+    except _Stop:
+        pass
+    finally:
+        _stop([viewer])
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mcap_path: Path,
+            children: list[Child], wall_s: float, interrupted: str | None) -> int:
+    """summary.json, and what the run tells its user at the end; the exit code."""
+    codes = {c.role: c.process.returncode for c in children if not _kept(c, options)}
+    failed = [c for c in children if c.process.returncode not in (0, None) and not _kept(c, options)]
     if not mcap_path.exists():
         raise RunError(f"no recording was written; recorder log:\n{children[-1].tail()}")
     summarising = ProgressLine("utsim run: ")
@@ -359,7 +393,8 @@ def _check_view_ports(options: RunOptions) -> None:
 
 def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
     """`utsim view` for this run: a passive consumer that stops when the run ends."""
-    args = ["view", "--run-id", run_id, "--exit-on-end", "--port", str(options.view_port or 8080),
+    args = ["view", "--run-id", run_id, *([] if options.keep_view else ["--exit-on-end"]),
+            "--port", str(options.view_port or 8080),
             "--scenario", str(Path(options.scenario).resolve())]
     if options.view_foxglove_port is not None:
         args += ["--foxglove-port", str(options.view_foxglove_port)]
