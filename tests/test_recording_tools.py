@@ -391,7 +391,7 @@ def test_replay_keeps_the_recorded_timing_scaled_by_speed(run_dir: Path) -> None
         frames.undeclare()
         session.close()
     assert done.returncode == 0, done.stderr
-    assert f"replay {run_id}: t=" in done.stderr  # the progress line
+    assert f"replay {run_id}: t=" not in done.stderr  # no progress line in a pipe
     assert len(arrivals) > 20  # 3 s of frames at 0.1 s
     (wall0, sim0), (wall1, sim1) = arrivals[0], arrivals[-1]
     speed = (sim1 - sim0) / 1e9 / (wall1 - wall0)
@@ -404,11 +404,13 @@ def test_a_replay_knows_where_the_recording_ends_and_says_so_in_its_progress(run
     cut = tmp_path / "cut.mcap"
     cut.write_bytes((run_dir / "run.mcap").read_bytes()[:-100])  # no summary: the end is not known
     assert describe(cut).end_ns is None
+    from conftest import on_a_terminal
+
     endpoint = loopback_endpoint(free_port())
-    done = utsim(["replay", str(run_dir / "run.mcap"), "--speed", "50", "--run-id", rid("replay-end"),
-                  "--listen", endpoint], timeout_s=60)
-    assert done.returncode == 0, done.stderr
-    assert f"s of {last / 1e9:.2f} s" in done.stderr
+    code, shown = on_a_terminal(["replay", str(run_dir / "run.mcap"), "--speed", "50", "--run-id", rid("replay-end"),
+                                 "--listen", endpoint], timeout_s=60)
+    assert code == 0, shown
+    assert f"s of {last / 1e9:.2f} s" in shown  # the progress line, on a terminal
 
 
 def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:

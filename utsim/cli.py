@@ -304,7 +304,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     config = ReplayConfig(path=args.recording, speed=args.speed, start_s=args.start, end_s=args.end,
                           topics=tuple(args.topics), loop=args.loop, run_id=args.run_id,
                           expect_recorders=args.expect_recorders, start_timeout_s=args.start_timeout)
-    return replay_main(config, zconfig.options_from_args(args), progress=None if args.quiet else sys.stderr)
+    shown = not args.quiet and sys.stderr.isatty()  # a progress line on a terminal, as every long command
+    return replay_main(config, zconfig.options_from_args(args), progress=sys.stderr if shown else None)
 
 
 def _cmd_logs(args: argparse.Namespace) -> int:
@@ -401,7 +402,7 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="wait for N recorders to join before replaying")
     p.add_argument("--start-timeout", type=_positive, default=30.0, metavar="SECONDS",
                    help="wait this long for the expected recorders (default 30)")
-    p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress line on stderr (there is none in a pipe either)")
     zconfig.add_arguments(p)
     p.set_defaults(handler=_cmd_replay)
 
