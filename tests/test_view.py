@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from websockets.sync.client import connect
 
@@ -307,6 +308,14 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
         in_the_air = sum(s in ("flying", "emergency") for s in frame["states"])
         assert frame["airborne"] == in_the_air
         assert driver.find_element("id", "airborne").text == str(frame["airborne"])
+        # at 1280 px every header item shows in full (it wraps rather than cuts), list numbers have room
+        # for two digits, and no UAV label is drawn over another
+        cut = driver.execute_script("""return [...document.querySelectorAll('header > *')].filter((e) => {
+            const r = e.getBoundingClientRect(); return r.right > window.innerWidth || r.width === 0; }).map((e) => e.id)""")
+        assert cut == []
+        indent = driver.execute_script("return parseFloat(getComputedStyle(document.querySelector('ol')).paddingLeft)")
+        assert indent >= 30
+        assert 0 < driver.execute_script(f"return {view}.drawnLabels()") <= frame["n"]
 
         from selenium.webdriver.common.action_chains import ActionChains
         from selenium.webdriver.common.by import By
@@ -573,3 +582,44 @@ def test_on_a_terminal_the_runs_view_stays_up_after_the_run_until_ctrl_c(tmp_pat
         reader.join(5)
         os.close(leader)
     assert not _page_up(port)
+
+
+def test_a_uavs_panel_names_the_ground_station_and_satellite_it_talks_to_as_the_map_does() -> None:
+    from utsim.scenario import load
+    from viewer.service import uav_detail
+
+    scenario = load(ROOT / "scenarios" / "messages" / "stations.xml")
+    sites = {s.kind: s for s in scenario.radio_sites}
+    feed = RunFeed(Keys(rid("view-names")))
+    feed.messages.extend([(10 * 10**9, sites["groundStation"].id, 1, "request", 1),
+                          (11 * 10**9, 1, sites["satellite"].id, "periodic", 2), (12 * 10**9, 2, 1, "periodic", 3)])
+    frame = frame_of(len(scenario.uavs), 120)
+    detail = uav_detail(frame, 0, scenario, feed)
+    assert [(m["dir"], m["other_name"]) for m in detail["messages"]] == [
+        ("received", scenario.uavs[1].name), ("sent", sites["satellite"].name),
+        ("received", sites["groundStation"].name)]
+    assert {s["name"] for s in scene_json(scenario, "x")["sites"]} == {"control", "sat 1"}  # the map's names
+
+
+def test_a_replays_next_loop_starts_the_views_events_and_messages_over() -> None:
+    keys = Keys(rid("view-loop"))
+    feed = RunFeed(keys)
+
+    def arrive(key: str, data: bytes, sim_ns: int) -> None:
+        feed.on_sample(type("Sample", (), {"kind": zenoh.SampleKind.PUT, "key_expr": key,  # what zenoh hands over
+                                           "payload": zenoh.ZBytes(data),
+                                           "attachment": zenoh.ZBytes(sim_time_attachment(sim_ns))})())
+
+    def took_off(tick: int) -> bytes:
+        return EventBatch(tick=tick, sim_time_ns=tick * STEP_NS,
+                          events=[Event(kind=EventKind.EVENT_TOOK_OFF, uav=2, uav_name="drone 2")]).SerializeToString()
+
+    for loop in range(2):
+        arrive(keys.events, took_off(10), 10 * STEP_NS)
+        arrive(keys.state, frame_of(3, 10).encode(), 10 * STEP_NS)
+        first = feed.collect()
+        arrive(keys.state, frame_of(3, 50).encode(), 50 * STEP_NS)
+        feed.collect()
+        assert first.restarted == (loop == 1)
+        assert [e["kind"] for e in first.new_events] == ["took_off"]
+        assert len(feed.uav_events(2)) == 1  # once, not once per loop

@@ -56,6 +56,8 @@ class Update:
     realtime_factor: float
     ended: RunEnd | None
     new_events: list[dict[str, object]] = field(default_factory=list)
+    restarted: bool = False
+    """The frames went back in sim time (a replay's next loop): what was shown starts over."""
 
 
 def event_name(kind: int) -> str:
@@ -149,6 +151,7 @@ class RunFeed:
             except (WireError, UtsimError) as exc:
                 self._drops.drop(raw.key, str(exc))
         frame = None
+        restarted = False
         if state is not None:
             try:
                 frame = StateFrame.decode(state.data)
@@ -159,9 +162,17 @@ class RunFeed:
             except WireError as exc:
                 self._drops.drop(state.key, str(exc))
         if frame is not None:
-            if frame.sim_time_ns < self._last_frame_ns:  # a replay started again
+            if frame.sim_time_ns < self._last_frame_ns:  # a replay started again: what it showed starts over
                 self._arcs.clear()
                 self._sent.clear()
+                self.events.clear()
+                self.messages.clear()
+                new_events = [e for e in new_events if float(e["t"]) * NS <= frame.sim_time_ns]  # type: ignore[arg-type]
+                for entry in new_events:  # the new pass's own, decoded before its frame came
+                    if entry["uav"]:
+                        self.events.setdefault(int(entry["uav"]),  # type: ignore[call-overload]
+                                               collections.deque(maxlen=EVENTS_PER_UAV)).append(entry)
+                restarted = True
             self._last_frame_ns = frame.sim_time_ns
             self.frames_seen += 1
         if end is not None:
@@ -171,7 +182,7 @@ class RunFeed:
                 self._drops.drop(self.keys.end, str(exc))
         now_ns = self._last_frame_ns
         return Update(frame, self._recent_arcs(now_ns), self._rate(now_ns), self._realtime_factor(),
-                      self.ended if end is not None else None, new_events)
+                      self.ended if end is not None else None, new_events, restarted)
 
     def _decode(self, raw: Raw, new_events: list[dict[str, object]]) -> None:
         parts = self.keys.relative(raw.key)

@@ -110,13 +110,23 @@ def uav_detail(frame: StateFrame, row: int, scenario: Scenario | None, feed: Run
     name, kind = f"uav{uav}", ""
     if scenario is not None and 0 < uav <= len(scenario.uavs):
         name, kind = scenario.uavs[uav - 1].name, scenario.uavs[uav - 1].type.name
+    names = party_names(scenario)
+    messages = [{**m, "other_name": names.get(int(m["other"]), f"uav{m['other']}")}  # type: ignore[call-overload]
+                for m in feed.uav_messages(uav)]
     return {"type": "detail", "id": uav, "name": name, "uav_type": kind,
             "state": STATE_NAMES[int(states(np.array([status]))[0])],
             "flags": [label for bit, label in _BITS if status & bit], "t": frame.sim_time_ns / 1e9,
             "position_m": [round(x, 2), round(y, 2), round(z, 2)],
             "speed_mps": round(math.sqrt(vx * vx + vy * vy + vz * vz), 2), "climb_mps": round(vz, 2),
             "battery": round(float(frame.battery[row]), 4),
-            "messages": feed.uav_messages(uav), "events": feed.uav_events(uav)[::-1]}
+            "messages": messages, "events": feed.uav_events(uav)[::-1]}
+
+
+def party_names(scenario: Scenario | None) -> dict[int, str]:
+    """Who may send or receive, by id: the UAVs, then the ground stations and satellites (radio sites)."""
+    if scenario is None:
+        return {}
+    return {**{u.id: u.name for u in scenario.uavs}, **{s.id: s.name for s in scenario.radio_sites}}
 
 
 class Viewer:
@@ -197,6 +207,8 @@ class Viewer:
             self.frames_sent += 1
             if self._foxglove is not None:
                 self._foxglove.on_frame(frame)
+        if update.restarted:
+            self._page.restart()
         if update.new_events:
             self._page.send_text({"type": "events", "events": update.new_events[-50:]}, keep=True)
         if update.ended is not None:

@@ -235,6 +235,12 @@ class PageServer:
                 self._history.append(text)
         self._post(lambda c: c.texts.append(text))
 
+    def restart(self) -> None:
+        """The run starts over (a replay's next loop): pages clear their event log, later pages get none of before."""
+        with self._lock:
+            self._history.clear()
+        self.send_text({"type": "restart"})
+
     def send_details(self, details: dict[int, dict[str, Any]]) -> None:
         texts = {uav: json.dumps(d) for uav, d in details.items()}
 

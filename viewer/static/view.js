@@ -23,6 +23,7 @@
                 states: ["landed", "flying", "collided", "lost", "emergency"],
                 colours: ["#8c8c8c", "#1f78f2", "#e61a1a", "#ff8c00", "#ffd900"] };
   let uavIndex = new Map();       // id -> index in scene.uavs
+  let siteNames = new Map();      // id -> name of a ground station or satellite (they send and receive too)
   let siteIndex = new Map();      // id -> site
   const buffer = [];              // {wall, f}
   let bufferBytes = 0;
@@ -30,7 +31,7 @@
   let paused = false, live = true, speed = 1, headWall = 0, lastTick = 0;
   let selected = null, detail = null;
   let replay = null;              // {paused, speed, t} while watching a `utsim replay`: the controls steer it
-  let drawn = 0, ended = null;
+  let drawn = 0, labels = 0, ended = null;
   let rowOf = new Map(), rowIds = null;
   const trails = new Map();       // id -> {pts: Float32Array(2*TRAIL_POINTS), len, lastT}
   let view = { bounds: null, zoom: 1, panX: 0, panY: 0 };
@@ -72,6 +73,7 @@
     if (msg.type === "scene") setScene(msg);
     else if (msg.type === "detail") { if (msg.id === selected) { detail = msg; renderPanel(); } }
     else if (msg.type === "events") addEvents(msg.events);
+    else if (msg.type === "restart") { eventLog.length = 0; addEvents([]); ended = null; }
     else if (msg.type === "end") { ended = msg; $("status").textContent = `run ended (${msg.reason}) at t = ${msg.t.toFixed(1)} s`; }
     else if (msg.type === "replay") onReplay(msg);
   }
@@ -94,6 +96,7 @@
   function setScene(s) {
     scene = Object.assign(scene, s);
     uavIndex = new Map(scene.uavs.ids.map((id, i) => [id, i]));
+    siteNames = new Map((scene.sites || []).map((site) => [site.id, site.name]));
     siteIndex = new Map(scene.sites.map((site) => [site.id, site]));
     view.bounds = scene.bounds ? scene.bounds.slice() : null;
     $("title").textContent = "UTSim " + (scene.name || "") + (scene.run_id ? " · " + scene.run_id : "");
@@ -374,13 +377,26 @@
       ctx.fill();
     }
     drawn = count;
+    labels = 0;
     if (f.n <= 60 && scale > 0.5) {
       ctx.fillStyle = "#222"; ctx.font = "11px system-ui";
-      for (let i = 0; i < f.n; i++) ctx.fillText(nameOf(f.ids[i]), sx(f.x[i]) + size + 3, sy(f.y[i]) - size);
+      const taken = new Set();  // 80 x 14 px cells already labelled: a label never covers another
+      for (let i = 0; i < f.n; i++) {
+        const x = sx(f.x[i]) + size + 3, y = sy(f.y[i]) - size;
+        const cell = `${Math.floor(x / 80)},${Math.floor(y / 14)}`;
+        if (taken.has(cell)) continue;
+        taken.add(cell);
+        ctx.fillText(nameOf(f.ids[i]), x, y);
+        labels++;
+      }
     }
   }
 
-  function nameOf(id) { const i = uavIndex.get(id); return i !== undefined ? scene.uavs.names[i] : "uav" + id; }
+  function nameOf(id) {
+    const i = uavIndex.get(id);
+    if (i !== undefined) return scene.uavs.names[i];
+    return siteNames.get(id) ?? "uav" + id;
+  }
 
   function updateCounters(f) {
     $("simtime").textContent = f.t.toFixed(2);
@@ -432,7 +448,7 @@
         <tr><td>speed</td><td>${detail.speed_mps.toFixed(1)} m/s (climb ${detail.climb_mps.toFixed(1)})</td></tr>
         <tr><td>battery</td><td>${(detail.battery * 100).toFixed(1)} %</td></tr>
         <tr><td>flags</td><td>${esc(detail.flags.join(" "))}</td></tr></table>
-        <h2>Last messages</h2><ol>${detail.messages.map((m) => `<li>t=${m.t.toFixed(1)} ${m.dir} ${esc(m.kind)} ${m.dir === "sent" ? "to" : "from"} ${esc(nameOf(m.other))}</li>`).join("") || "<li>none yet</li>"}</ol>
+        <h2>Last messages</h2><ol>${detail.messages.map((m) => `<li>t=${m.t.toFixed(1)} ${m.dir} ${esc(m.kind)} ${m.dir === "sent" ? "to" : "from"} ${esc(m.other_name ?? nameOf(m.other))}</li>`).join("") || "<li>none yet</li>"}</ol>
         <h2>Event log</h2><ol id="panel-events">${detail.events.map((e) => `<li>t=${e.t.toFixed(1)} ${esc(e.kind)} ${esc(e.other)} ${esc(e.detail)}</li>`).join("") || "<li>none yet</li>"}</ol>`;
     } else html += "</table>";
     panel.innerHTML = html;
@@ -491,6 +507,7 @@
   const api = {
     socket: null,
     drawnMarkers: () => drawn,
+    drawnLabels: () => labels,
     lastFrame: () => shown && { n: shown.n, airborne: shown.airborne, collided: shown.collided, tick: shown.tick, t: shown.t,
                                 ids: Array.from(shown.ids), states: Array.from(shown.state, (s) => scene.states[s]) },
     received: () => received,
