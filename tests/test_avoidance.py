@@ -209,6 +209,8 @@ def test_sweep_smoke_writes_the_csv_and_the_report_plots_it(tmp_path: Path, no_o
         assert int(r["exit_code"]) == 0 and int(r["periodic_messages"]) > 0 and float(r["wall_s"]) > 0
         assert 100 * int(r["collided"]) / int(r["uavs"]) == pytest.approx(float(r["percent_collided"]))
         finished = int(r["finished"])
+        # a ratio: none when no UAV finished, never a 0 that reads as "no overhead at all"
+        assert (finished == 0) == (r["flight_time_overhead"] == "")
         assert finished == 0 or float(r["flight_time_overhead"]) >= 0.99
     report = utsim(["report", str(out / "sweep.csv"), "--out", str(tmp_path / "report")], timeout_s=120)
     assert report.returncode == 0, report.stderr
@@ -270,3 +272,17 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
     assert json.loads((second / "summary.json").read_text())["interrupted"] == "SIGTERM"
     _, alive = psutil.wait_procs(list(seen), timeout=15)
     assert not alive, [p.pid for p in alive]
+
+
+def test_the_flight_time_overhead_of_a_run_in_which_no_uav_finished_is_none_not_zero(tmp_path: Path,
+                                                                                     no_orphans: list[str]) -> None:
+    from conftest import BASIC
+    from utsim.scenario import load
+    from utsim.sweep import flight_times
+
+    run_id = rid("overhead-none")
+    no_orphans.append(run_id)
+    done = utsim(["run", str(BASIC), "--out", str(tmp_path), "--until", "2", "--run-id", run_id], timeout_s=120)
+    assert done.returncode == 0, done.stderr
+    assert flight_times(tmp_path / "run.mcap", load(BASIC)) == {"finished": 0, "flight_time_overhead": None,
+                                                                 "advisories": 0}

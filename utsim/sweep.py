@@ -15,7 +15,8 @@ give one row of ``DIR/sweep.csv``:
 ``sent_messages``            messages transmitted, of every kind
 ``received_messages``        receptions: one per receiver a transmitted message reached
 ``total_messages``           sent + received: every message in the UAVs' logs (Figure 14's total)
-``flight_time_overhead``     mean over the UAVs that finished (plan done, no collision, no emergency) of
+``flight_time_overhead``     (empty when none finished) mean over the UAVs that finished (plan done, no collision,
+                             no emergency) of
                              flight time / straight-line time (distance / cruise speed); 1 = ideal
 ``finished``                 UAVs that finished
 ``advisories``               EVENT_AVOIDANCE events recorded
@@ -207,8 +208,9 @@ def _run_one(spec: RunSpec, options: SweepOptions, tag: str, runs: _Runs) -> dic
                            "area_m": options.area_m, "uav_size_m": round(2 * spec.scenario.uavs[0].type.radius_m, 4)}
     row.update(flight_times(spec.folder / "run.mcap", spec.scenario))
     row.update(sim_time_s=round(float(summary.get("sim_time_s", 0.0)), 3), wall_s=round(wall_s, 3), exit_code=code)
-    log.info("sweep: n=%d %s seed %d: %d collided, overhead %.3f, %.1f s", spec.uavs, spec.avoid, spec.seed,
-             row["collided"], row["flight_time_overhead"], wall_s)
+    overhead = row["flight_time_overhead"]
+    log.info("sweep: n=%d %s seed %d: %d collided, overhead %s, %.1f s", spec.uavs, spec.avoid, spec.seed,
+             row["collided"], "none finished" if overhead is None else f"{overhead:.3f}", wall_s)
     return row
 
 
@@ -236,7 +238,7 @@ def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[
             elif event.kind == EventKind.EVENT_AVOIDANCE:
                 advisories += 1
     ratios = [t / ideal[u] for u, t in done_s.items() if u not in not_flown and ideal.get(u, 0) > 0]
-    return {"finished": len(ratios), "flight_time_overhead": round(float(np.mean(ratios)), 4) if ratios else 0.0,
+    return {"finished": len(ratios), "flight_time_overhead": round(float(np.mean(ratios)), 4) if ratios else None,
             "advisories": advisories}
 
 
