@@ -23,7 +23,6 @@
                 states: ["landed", "flying", "collided", "lost", "emergency"],
                 colours: ["#8c8c8c", "#1f78f2", "#e61a1a", "#ff8c00", "#ffd900"] };
   let uavIndex = new Map();       // id -> index in scene.uavs
-  let siteNames = new Map();      // id -> name of a ground station or satellite (they send and receive too)
   let siteIndex = new Map();      // id -> site
   const buffer = [];              // {wall, f}
   let bufferBytes = 0;
@@ -96,7 +95,6 @@
   function setScene(s) {
     scene = Object.assign(scene, s);
     uavIndex = new Map(scene.uavs.ids.map((id, i) => [id, i]));
-    siteNames = new Map((scene.sites || []).map((site) => [site.id, site.name]));
     siteIndex = new Map(scene.sites.map((site) => [site.id, site]));
     view.bounds = scene.bounds ? scene.bounds.slice() : null;
     $("title").textContent = "UTSim " + (scene.name || "") + (scene.run_id ? " · " + scene.run_id : "");
@@ -395,7 +393,8 @@
   function nameOf(id) {
     const i = uavIndex.get(id);
     if (i !== undefined) return scene.uavs.names[i];
-    return siteNames.get(id) ?? "uav" + id;
+    const site = siteIndex.get(id);  // a ground station or satellite: they send and receive too
+    return site ? site.name : "uav" + id;
   }
 
   function updateCounters(f) {
