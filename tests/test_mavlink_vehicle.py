@@ -763,3 +763,38 @@ def test_a_parameter_the_vehicle_does_not_have_is_answered_with_param_error_as_p
         echoes = {m.param_id: m for m in of("PARAM_VALUE", sent)}
         assert echoes["COM_RCL_EXCEPT"].param_value == encode_value(4, INT32)
         assert echoes["MPC_XY_VEL_MAX"].param_value == pytest.approx(8.0)
+
+
+def test_a_mission_upload_belongs_to_the_station_that_started_it_and_a_lost_ack_is_sent_again() -> None:
+    """PX4's mission protocol: one transfer partner; another station's MISSION_COUNT meanwhile is an error,
+    its items are not the partner's; the last item sent again (the ACK was lost) is acknowledged again."""
+    other = mav.MAVLink(None, srcSystem=254, srcComponent=190)
+    wp = mav.MAV_CMD_NAV_WAYPOINT
+    rel = mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+    lat, lon, _ = geodetic(10, 0, 0)
+
+    def item(seq: int) -> mav.MAVLink_message:
+        return mav.MAVLink_mission_item_int_message(1, 1, seq, rel, wp, 0, 1, 0, 0, 0, NAN, round(lat * 1e7),
+                                                    round(lon * 1e7), 10, mav.MAV_MISSION_TYPE_MISSION)
+
+    with Bench([uav(1, (0, 0, 0))], threaded=False) as bench:
+        bench.step()
+        bench.send(mav.MAVLink_mission_count_message(1, 1, 2, mav.MAV_MISSION_TYPE_MISSION))
+        bench.step()
+        assert [m.seq for m in of("MISSION_REQUEST_INT", bench.sent())] == [0]
+        bench.endpoints.inject(1, [bytes(mav.MAVLink_mission_count_message(1, 1, 5, 0).pack(other))])
+        bench.endpoints.inject(1, [bytes(item(0).pack(other))])  # the other station's item: not the partner's
+        bench.step()
+        sent = bench.sent()
+        assert [(a.type, a.target_system) for a in of("MISSION_ACK", sent)] == [(mav.MAV_MISSION_ERROR, 254)]
+        assert of("MISSION_REQUEST_INT", sent) == [] and bench.endpoints.vehicles[0].upload.items == []
+        for seq in (0, 1):
+            bench.send(item(seq))
+            bench.step()
+        acks = of("MISSION_ACK", bench.sent())
+        assert [(a.type, a.target_system) for a in acks] == [(mav.MAV_MISSION_ACCEPTED, 255)]
+        assert len(bench.pilots.missions.items[0]) == 2
+        bench.send(item(1))  # the ACK was lost: the station sends the last item again
+        bench.step()
+        assert [a.type for a in of("MISSION_ACK", bench.sent())] == [mav.MAV_MISSION_ACCEPTED]
+        assert len(bench.pilots.missions.items[0]) == 2  # acknowledged, not uploaded twice

@@ -66,6 +66,8 @@ class Vehicle:
         self.interval_ns = {m: int(s * 1e9) for m, s in DEFAULT_INTERVALS_S.items()}
         self.next_ns: dict[int, int] = {}
         self.upload: Upload | None = None
+        self.uploaded: Upload | None = None
+        """The last upload that completed: its last item sent again (the ACK was lost) is acknowledged again."""
         self.ignored = 0
         """Messages not addressed to this vehicle or not handled."""
         self.acks: dict[int, int] = {}
@@ -283,6 +285,12 @@ class Vehicle:
         if kind != mav.MAV_MISSION_TYPE_MISSION:
             self._ack(addr, msg, mav.MAV_MISSION_ACCEPTED if msg.count == 0 else mav.MAV_MISSION_UNSUPPORTED, kind)
             return
+        up = self.upload
+        if up is not None and (msg.get_srcSystem(), msg.get_srcComponent()) != (up.sysid, up.compid):
+            # another ground station's upload is in progress: PX4 is busy with its partner
+            self.statustext(mav.MAV_SEVERITY_CRITICAL, "Mission upload busy")
+            self._ack(addr, msg, mav.MAV_MISSION_ERROR, kind)
+            return
         if msg.count > MAX_MISSION_ITEMS:
             self._ack(addr, msg, mav.MAV_MISSION_NO_SPACE, kind)
             return
@@ -323,8 +331,18 @@ class Vehicle:
 
     def _item(self, msg: mav.MAVLink_message, addr: Address, x: float, y: float) -> None:
         up = self.upload
-        if up is None or getattr(msg, "mission_type", 0) != up.mission_type:
+        partner = (msg.get_srcSystem(), msg.get_srcComponent())
+        if up is None:
+            done = self.uploaded
+            if done is not None and partner == (done.sysid, done.compid) and msg.seq == done.count - 1:
+                # the last item again: our ACK was lost, so acknowledge once more (as PX4 does)
+                self.link.send(mav.MAVLink_mission_ack_message(done.sysid, done.compid, mav.MAV_MISSION_ACCEPTED,
+                                                               done.mission_type), addr)
+                return
             self.ignored += 1
+            return
+        if partner != (up.sysid, up.compid) or getattr(msg, "mission_type", 0) != up.mission_type:
+            self.ignored += 1  # only the station that started the upload completes it
             return
         if msg.seq != len(up.items):
             self._request_next()  # a duplicate or one out of order: ask again for the one expected
@@ -339,7 +357,7 @@ class Vehicle:
         log.info("vehicle %d: mission of %d items uploaded", self.sysid, len(up.items))
         self.link.send(mav.MAVLink_mission_ack_message(up.sysid, up.compid, mav.MAV_MISSION_ACCEPTED,
                                                        up.mission_type), up.peer)
-        self.upload = None
+        self.upload, self.uploaded = None, up
 
     def _on_mission_request_list(self, msg: mav.MAVLink_message, addr: Address) -> None:
         kind = getattr(msg, "mission_type", 0)
