@@ -272,6 +272,9 @@ class CommandHandler:
         if cmd.p1 == 1.0:
             if not nav.powered[row] or nav.collided[row]:
                 return DENIED
+            if not nav.armed[row] and not nav.airborne[row] and self.driver == Driver.OPERATOR \
+                    and not self._can_arm_in(row, int(nav.flight_mode[row])):
+                return DENIED  # (the plan's own arming before its next leg flies that leg's mode)
             if not nav.armed[row]:
                 nav.armed[row] = True
                 nav.failsafe[row] = False
@@ -288,6 +291,13 @@ class CommandHandler:
             self._disarm(row)
             return ACCEPTED
         return DENIED
+
+    def _can_arm_in(self, row: int, mode: int) -> bool:
+        """As PX4's arming checks: never in Return or Land (modes that prevent arming), and in OFFBOARD only
+        with the ground station's setpoint stream already going (the mode could not run otherwise)."""
+        if mode in (RTL_MODE, LAND_MODE):
+            return False
+        return mode != OFFBOARD_MODE or not self.setpoint_stale(row)
 
     def _takeoff(self, row: int, cmd: Cmd) -> int:
         nav = self.nav

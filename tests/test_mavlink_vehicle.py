@@ -514,14 +514,20 @@ def test_offboard_is_refused_in_flight_without_a_recent_setpoint_and_taken_with_
         assert nav.flight_mode[0] == HOLD_MODE
         assert switch(setpoint=True) == mav.MAV_RESULT_ACCEPTED
         assert nav.flight_mode[0] == OFFBOARD_MODE
-        # Disarmed, as PX4, any mode may be chosen; armed without a stream, OFFBOARD is left at once.
+        # Disarmed, as PX4, any mode may be chosen; but OFFBOARD arms only with the setpoint stream going.
         assert not nav.armed[1]
         assert switch(2) == mav.MAV_RESULT_ACCEPTED
         assert nav.flight_mode[1] == OFFBOARD_MODE
-        bench.send(mav.MAVLink_command_long_message(2, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0), 2)
-        bench.step()
-        bench.step()
-        assert nav.armed[1] and nav.flight_mode[1] == HOLD_MODE
+
+        def arm() -> int:
+            bench.send(mav.MAVLink_command_long_message(2, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                        0), 2)
+            bench.step()
+            return int(of("COMMAND_ACK", bench.sent())[0].result)
+
+        assert arm() == mav.MAV_RESULT_DENIED and not nav.armed[1]
+        bench.send(north(sysid=2), 2)
+        assert arm() == mav.MAV_RESULT_ACCEPTED and nav.armed[1] and nav.flight_mode[1] == OFFBOARD_MODE
 
 
 def test_the_plans_set_heading_is_no_stream_and_flies_on_without_setpoints() -> None:
@@ -798,3 +804,33 @@ def test_a_mission_upload_belongs_to_the_station_that_started_it_and_a_lost_ack_
         bench.step()
         assert [a.type for a in of("MISSION_ACK", bench.sent())] == [mav.MAV_MISSION_ACCEPTED]
         assert len(bench.pilots.missions.items[0]) == 2  # acknowledged, not uploaded twice
+
+
+@pytest.mark.parametrize("command, mode", [(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, RTL_MODE),
+                                           (mav.MAV_CMD_NAV_LAND, LAND_MODE)], ids=["return", "land"])
+def test_arming_again_after_a_return_or_a_landing_is_denied_until_the_mode_changes(command: int, mode: int) -> None:
+    """As PX4: Return and Land prevent arming; a vehicle that landed in them is armed again after a mode change."""
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        nav = bench.pilots.nav
+        bench.step()
+        bench.pilots.params.set(0, "RTL_RETURN_ALT", 10.0)
+        bench.send(mav.MAVLink_command_long_message(1, 1, command, 0, 0, 0, 0, 0, 0, 0, 0))
+        for _ in range(round(30 / TICK_S)):
+            bench.step()
+            if not nav.armed[0]:
+                break
+        assert not nav.armed[0] and int(nav.flight_mode[0]) == mode  # landed and disarmed, the mode stays
+        bench.sent()
+
+        def arm() -> int:
+            bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0,
+                                                        0))
+            bench.step()
+            return int(next(a.result for a in of("COMMAND_ACK", bench.sent())
+                            if a.command == mav.MAV_CMD_COMPONENT_ARM_DISARM))
+
+        assert arm() == mav.MAV_RESULT_DENIED and not nav.armed[0]
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_SET_MODE, 0,
+                                                    mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3, 0, 0, 0, 0))  # Hold
+        bench.step()
+        assert arm() == mav.MAV_RESULT_ACCEPTED and nav.armed[0]
