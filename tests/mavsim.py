@@ -111,6 +111,9 @@ class Bench:
         else:
             conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.gcs_port}", source_system=255,
                                               source_component=190, dialect="common")
+        # the bench runs at about 10x real time, so the streams come 10x as fast as from a real vehicle: room
+        # for the seconds a test spends not reading (waiting on the world), lest the kernel drop an ACK
+        conn.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 8 << 20)
         if key is not None:
             conn.setup_signing(key, sign_outgoing=True)
         return conn

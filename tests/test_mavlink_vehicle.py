@@ -6,6 +6,7 @@ the test thread is the ground station.
 
 from __future__ import annotations
 
+import math
 import socket
 from collections.abc import Callable
 
@@ -834,3 +835,47 @@ def test_arming_again_after_a_return_or_a_landing_is_denied_until_the_mode_chang
                                                     mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4, 3, 0, 0, 0, 0))  # Hold
         bench.step()
         assert arm() == mav.MAV_RESULT_ACCEPTED and nav.armed[0]
+
+
+def test_the_streams_qgroundcontrol_shows_vfr_hud_local_position_altitude_estimator_and_their_intervals() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.step()
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, NAN, NAN, NAN,
+                                                    geodetic(0, 0, 60)[2]))  # climbing
+        for message, interval_us in ((mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION, 100_000),
+                                     (mav.MAVLINK_MSG_ID_VFR_HUD, 500_000)):
+            bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, message,
+                                                        interval_us, 0, 0, 0, 0, 0))
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
+                                                    mav.MAVLINK_MSG_ID_VFR_HUD, 0, 0, 0, 0, 0, 0))
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
+                                                    mav.MAVLINK_MSG_ID_DEBUG, 0, 0, 0, 0, 0, 0))
+        for _ in range(round(3.0 / TICK_S)):
+            bench.step()
+        sent = bench.sent()
+        acks = of("COMMAND_ACK", sent)
+        assert [a.result for a in acks if a.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL] == [0, 0]
+        assert [a.result for a in acks if a.command == mav.MAV_CMD_GET_MESSAGE_INTERVAL] == [0, 0]
+        assert [(m.message_id, m.interval_us) for m in of("MESSAGE_INTERVAL", sent)] == [
+            (mav.MAVLINK_MSG_ID_VFR_HUD, 500_000), (mav.MAVLINK_MSG_ID_DEBUG, -1)]  # -1: not streamed
+        assert 5 <= len(of("VFR_HUD", sent)) <= 7  # every 0.5 s for 3 s
+        status = of("ESTIMATOR_STATUS", sent)[-1]
+        seen: dict[str, tuple[mav.MAVLink_message, np.ndarray, np.ndarray]] = {}
+        for _ in range(round(1.2 / TICK_S)):  # the next second: each with what the autopilot saw when it was sent
+            bench.step()
+            nav = bench.pilots.nav
+            for m in bench.sent():
+                seen[m.get_type()] = (m, nav.position[0].copy(), nav.velocity[0].copy())
+        hud, position, velocity = seen["VFR_HUD"]
+        where, where_p, where_v = seen["LOCAL_POSITION_NED"]
+        alt, alt_p, _ = seen["ALTITUDE"]
+        att, quat = seen["ATTITUDE"][0], seen["ATTITUDE_QUATERNION"][0]
+        assert hud.climb == pytest.approx(velocity[2], abs=0.01) and hud.climb > 0.5 and 0 < hud.throttle <= 100
+        assert (where.z, where.vz) == (pytest.approx(-where_p[2], abs=0.01), pytest.approx(-where_v[2], abs=0.01))
+        home_z = float(bench.pilots.nav.home[0, 2])
+        assert alt.altitude_relative == pytest.approx(alt_p[2] - home_z, abs=0.01)  # above home
+        assert alt.altitude_amsl - alt.altitude_relative == pytest.approx(hud.alt - (position[2] - home_z), abs=0.01)
+        w, x, y, z = quat.q1, quat.q2, quat.q3, quat.q4
+        assert w * w + x * x + y * y + z * z == pytest.approx(1.0)
+        assert math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == pytest.approx(att.yaw, abs=1e-3)
+        assert status.flags & mav.ESTIMATOR_POS_HORIZ_ABS and status.flags & mav.ESTIMATOR_POS_VERT_ABS

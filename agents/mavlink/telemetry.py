@@ -28,7 +28,16 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mav.MAVLINK_MSG_ID_HOME_POSITION: 2.0,
     mav.MAVLINK_MSG_ID_BATTERY_STATUS: 1.0,
     mav.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    mav.MAVLINK_MSG_ID_VFR_HUD: 0.25,
+    mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
+    mav.MAVLINK_MSG_ID_ALTITUDE: 1.0,
+    mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
 }
+"""Streamed unasked. ATTITUDE_QUATERNION is built too, streamed once a SET_MESSAGE_INTERVAL asks for it."""
+EKF_GOOD = (mav.ESTIMATOR_ATTITUDE | mav.ESTIMATOR_VELOCITY_HORIZ | mav.ESTIMATOR_VELOCITY_VERT
+            | mav.ESTIMATOR_POS_HORIZ_REL | mav.ESTIMATOR_POS_HORIZ_ABS | mav.ESTIMATOR_POS_VERT_ABS
+            | mav.ESTIMATOR_PRED_POS_HORIZ_REL | mav.ESTIMATOR_PRED_POS_HORIZ_ABS)
+"""The estimator is the simulation's truth: every solution it reports is good."""
 SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL | mav.MAV_SYS_STATUS_SENSOR_3D_MAG
            | mav.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | mav.MAV_SYS_STATUS_SENSOR_GPS
            | mav.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL | mav.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
@@ -84,6 +93,11 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
             mav.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
             mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            mav.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position,
+            mav.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
+            mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
         }.get(msg_id)
         return builder() if builder else None
 
@@ -113,8 +127,8 @@ class Telemetry:
             self._ms, lat, lon, int(round(alt * 1000)), int(round(rel * 1000)),
             *(int(np.clip(round(c * 100), -32767, 32767)) for c in ned), self._yaw_cdeg())
 
-    def attitude(self) -> mav.MAVLink_message:
-        """The vehicle's heading as yaw (NED: clockwise from north); roll and pitch tilt the body z axis onto
+    def _euler(self) -> tuple[float, float, float]:
+        """(roll, pitch, yaw) radians, NED: yaw clockwise from north; roll and pitch tilt the body z axis onto
         the mean thrust of the last period."""
         heading = math.pi / 2 - float(self.pilots.nav.yaw[self.row])
         yaw = math.remainder(heading, 2 * math.pi)
@@ -124,7 +138,49 @@ class Telemetry:
             forward = north * math.cos(heading) + east * math.sin(heading)
             right = -north * math.sin(heading) + east * math.cos(heading)
             pitch, roll = -math.atan2(forward, up), math.atan2(right, up)
-        return mav.MAVLink_attitude_message(self._ms, roll, pitch, yaw, 0.0, 0.0, 0.0)
+        return roll, pitch, yaw
+
+    def attitude(self) -> mav.MAVLink_message:
+        return mav.MAVLink_attitude_message(self._ms, *self._euler(), 0.0, 0.0, 0.0)
+
+    def attitude_quaternion(self) -> mav.MAVLink_message:
+        """The same attitude as a quaternion (w, x, y, z), ZYX Euler order as PX4's."""
+        roll, pitch, yaw = self._euler()
+        cr, sr, cp, sp = math.cos(roll / 2), math.sin(roll / 2), math.cos(pitch / 2), math.sin(pitch / 2)
+        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+        q = (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+             cr * cp * sy - sr * sp * cy)
+        return mav.MAVLink_attitude_quaternion_message(self._ms, *q, 0.0, 0.0, 0.0)
+
+    def vfr_hud(self) -> mav.MAVLink_message:
+        """What QGroundControl's instrument panel shows: speeds, heading (degrees), throttle, altitude, climb."""
+        nav, row = self.pilots.nav, self.row
+        v = nav.velocity[row]
+        ground = math.hypot(float(v[0]), float(v[1]))
+        _, _, alt = self._geodetic(nav.position[row])
+        # throttle: thrust over the most the type has, as a share (hovering takes 1 / maxThrustPerWeight of it)
+        most = float(nav.fleet.max_thrust_n[row])
+        thrust = float(np.linalg.norm(nav.thrust[row]))
+        throttle = int(np.clip(round(100 * thrust / most), 0, 100)) if most > 0 and nav.armed[row] else 0
+        return mav.MAVLink_vfr_hud_message(ground, ground, self._yaw_cdeg() // 100, throttle, alt, float(v[2]))
+
+    def local_position(self) -> mav.MAVLink_message:
+        """NED about the world origin, the frame SET_POSITION_TARGET_LOCAL_NED takes."""
+        nav, row = self.pilots.nav, self.row
+        x, y, z = (float(c) for c in geo.enu_to_ned(nav.position[row]))
+        vx, vy, vz = (float(c) for c in geo.enu_to_ned(nav.velocity[row]))
+        return mav.MAVLink_local_position_ned_message(self._ms, x, y, z, vx, vy, vz)
+
+    def altitude(self) -> mav.MAVLink_message:
+        nav, row = self.pilots.nav, self.row
+        _, _, amsl = self._geodetic(nav.position[row])
+        z = float(nav.position[row, 2])
+        relative = z - float(nav.home[row, 2])
+        return mav.MAVLink_altitude_message(int(nav.now_ns // 1000), amsl, amsl, z, relative, float("nan"), z)
+
+    def estimator_status(self) -> mav.MAVLink_message:
+        return mav.MAVLink_estimator_status_message(int(self.pilots.nav.now_ns // 1000), EKF_GOOD, 0.05, 0.05, 0.05,
+                                                    0.05, 0.0, 0.0, 0.5, 0.8)
 
     def gps_raw(self) -> mav.MAVLink_message:
         nav, row = self.pilots.nav, self.row

@@ -35,6 +35,8 @@ UPLOAD_RETRY_S = 0.5
 """Wall seconds without the next MISSION_ITEM_INT before the request is sent again."""
 UPLOAD_RETRIES = 5
 MAX_MISSION_ITEMS = 1000
+INTERVAL_REPLY = -1
+"""The reply to send after GET_MESSAGE_INTERVAL's ack: the MESSAGE_INTERVAL it asked for."""
 GLOBAL_INT_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
                      mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
                      mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
@@ -73,6 +75,7 @@ class Vehicle:
         self.acks: dict[int, int] = {}
         """COMMAND_ACKs sent, by MAV_RESULT."""
         self.datalink = DataLink(pilots.handler, row)
+        self._interval_reply: mav.MAVLink_message | None = None
 
     # -- per tick ------------------------------------------------------------------------------
 
@@ -160,7 +163,10 @@ class Vehicle:
         self.acks[result] = self.acks.get(result, 0) + 1
         self.link.send(mav.MAVLink_command_ack_message(cmd.command, result, 0, 0, msg.get_srcSystem(),
                                                        msg.get_srcComponent()), addr)
-        if then is not None:
+        if then == INTERVAL_REPLY:
+            if self._interval_reply is not None:
+                self.link.send(self._interval_reply, addr)
+        elif then is not None:
             reply = self.telemetry.build(then)
             if reply is not None:
                 self.link.send(reply, addr)
@@ -185,6 +191,15 @@ class Vehicle:
                 self.interval_ns[msg_id] = int(interval_us * 1000)
             self.next_ns.pop(msg_id, None)
             return ACCEPTED, None
+        if c == mav.MAV_CMD_GET_MESSAGE_INTERVAL:
+            msg_id = int(cmd.p1) if finite(cmd.p1) else -1
+            if mav.mavlink_map.get(msg_id) is None:
+                return DENIED, None
+            interval_ns = self.interval_ns.get(msg_id, 0)
+            # as PX4: the interval in us, -1 for a message not streamed (0 would mean "the default rate")
+            self._interval_reply = mav.MAVLink_message_interval_message(msg_id, interval_ns // 1000 if interval_ns > 0
+                                                                        else -1)
+            return ACCEPTED, INTERVAL_REPLY
         if c == mav.MAV_CMD_REQUEST_MESSAGE:
             msg_id = int(cmd.p1) if finite(cmd.p1) else -1
             if msg_id in (mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION, mav.MAVLINK_MSG_ID_HOME_POSITION) or \
