@@ -74,8 +74,11 @@ def test_request_message_autopilot_version_and_message_interval() -> None:
         assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
         version = wait_for(gcs, "AUTOPILOT_VERSION")
         for bit in (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2, mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
-                    mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
+                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT, mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
             assert version.capabilities & bit
+        for bit in (mav.MAV_PROTOCOL_CAPABILITY_FTP, mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
+                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):  # not served: not advertised
+            assert not version.capabilities & bit
         assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION) == 0
         wait_for(gcs, "HOME_POSITION")
         # ATTITUDE off, then GLOBAL_POSITION_INT at 50 Hz.

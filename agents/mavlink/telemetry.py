@@ -47,10 +47,12 @@ HEALTHY = SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
 """No fence is present (only an empty one is accepted), so none is breached: a clear health bit reads as a
 breach to MAVProxy."""
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-                | mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY)
+                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
+"""What the vehicle does, and only that: no FTP (every request is NAKed), no geofence or rally points (only
+empty ones are accepted), so ground stations do not offer them; PX4 sets those three as well."""
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # reported as PX4 v1.15.0 release
 GPS_SATELLITES = 12
 
