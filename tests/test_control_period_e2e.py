@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import ROOT, rid, utsim
+from conftest import ROOT, rid, start, utsim
 from utsim.messages import EventKind
 from utsim.recording import decoded
 from utsim.scenario import dumps
@@ -50,13 +50,23 @@ def outcome(mcap: Path) -> Outcome:
 
 
 def fly_both(scenario: Path, out: Path, *extra: str) -> list[Outcome]:
-    results = []
+    """The scenario at both periods, the two runs at once (each is four processes waiting on each other in turn)."""
+    runs = []
     for period in PERIODS:
         folder = out / period
+        folder.mkdir(parents=True, exist_ok=True)
         # a long answer timeout: on a busy machine a late answer must not lose a participant and change the run
-        result = utsim(["run", str(scenario), "--out", str(folder), "--control-period", period,
-                        "--run-id", rid(f"period-{period}"), "--timeout", "60", *extra])
-        assert result.returncode == 0, result.stderr
+        runs.append((folder, start(["run", str(scenario), "--out", str(folder), "--control-period", period,
+                                    "--run-id", rid(f"period-{period}"), "--timeout", "60", *extra],
+                                   folder / "utsim-run.log")))
+    results = []
+    for folder, run in runs:
+        try:
+            assert run.wait(600) == 0, (folder / "utsim-run.log").read_text()[-3000:]
+        finally:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
         results.append(outcome(folder / "run.mcap"))
     return results
 

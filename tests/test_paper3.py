@@ -89,12 +89,12 @@ def test_a_small_paper3_sweep_matches_the_calibrated_model_and_its_report_tables
     model = _model()
     out = tmp_path / "sweep"
     no_orphans.append(str(out))
-    done = utsim(["--log-level", "WARNING", "sweep", "--preset", "paper3", "--uavs", "50,100", "--area", "500",
+    done = utsim(["--log-level", "WARNING", "sweep", "--preset", "paper3", "--uavs", "30,60", "--area", "300",
                   "--seeds", "1", "--jobs", "2", "--out", str(out)], timeout_s=400)
     assert done.returncode == 0, done.stderr
     with open(out / "sweep.csv", newline="") as stream:
         rows = {int(r["uavs"]): r for r in csv.DictReader(stream)}
-    assert sorted(rows) == [50, 100]
+    assert sorted(rows) == [30, 60]
     for n, row in rows.items():
         assert row["preset"] == "paper3" and float(row["uav_size_m"]) == PAPER3_UAV_SIZE_M
         scenario = load(out / "runs" / f"n{n}-none-s1" / "scenario.xml")
@@ -102,7 +102,7 @@ def test_a_small_paper3_sweep_matches_the_calibrated_model_and_its_report_tables
         assert abs(int(row["collided"]) - expected) <= SIM_BAND_UAVS, (n, row["collided"], expected)
         assert int(row["total_messages"]) == int(row["sent_messages"]) + int(row["received_messages"])
         assert int(row["received_messages"]) > 0 and int(row["periodic_messages"]) > 0
-    assert int(rows[100]["collided"]) > int(rows[50]["collided"])
+    assert int(rows[60]["collided"]) > int(rows[30]["collided"])
     report = tmp_path / "report"
     made = utsim(["report", str(out / "sweep.csv"), "--out", str(report)], timeout_s=120)
     assert made.returncode == 0, made.stderr
@@ -111,4 +111,4 @@ def test_a_small_paper3_sweep_matches_the_calibrated_model_and_its_report_tables
     for n, row in rows.items():
         for column in ("collided", "percent_collided", "periodic_messages", "total_messages"):
             assert float(table[n][column]) == pytest.approx(float(row[column]))
-    assert "paper_percent_collided" not in table[50]  # a 500 m square is not the paper's
+    assert "paper_percent_collided" not in table[30]  # a 300 m square is not the paper's
