@@ -1,8 +1,9 @@
 """The data-link loss failsafe: the ground station's heartbeats stop, the UAV does what NAV_DLL_ACT says.
 
 As PX4's commander: once a ground station's HEARTBEAT (type GCS) has been heard, an armed
-UAV that hears none for COM_DL_LOSS_T seconds (default 10) of sim time has lost its data
-link; NAV_DLL_ACT (default 0) says what it does, once per loss, with a STATUSTEXT. A
+UAV that hears none for COM_DL_LOSS_T seconds (default 10) has lost its data link. The
+seconds are wall seconds: ground stations send their heartbeats by the wall clock, so a run
+faster than real time must not read their gaps as a loss (in a real-time run the two agree); NAV_DLL_ACT (default 0) says what it does, once per loss, with a STATUSTEXT. A
 heartbeat again is "Data link regained"; the UAV stays in the mode the failsafe put it in,
 as in PX4, until the operator changes it.
 
@@ -21,6 +22,8 @@ value  PX4             here
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mav
 
@@ -37,29 +40,31 @@ HOLD, RETURN, LAND, TERMINATE, DISARM = 1, 2, 3, 5, 6
 class DataLink:
     """One vehicle's link to its ground stations."""
 
-    def __init__(self, handler: CommandHandler, row: int) -> None:
+    def __init__(self, handler: CommandHandler, row: int, clock: Callable[[], float] = time.monotonic) -> None:
         self.handler = handler
         self.row = row
-        self.heard_ns: int | None = None
-        """Sim time of the last ground-station heartbeat; None before the first."""
+        self.clock = clock
+        """Wall seconds (a test gives its own)."""
+        self.heard_s: float | None = None
+        """Wall time of the last ground-station heartbeat; None before the first."""
         self.lost = False
 
-    def heartbeat(self, now_ns: int) -> str | None:
-        """A ground station's heartbeat at sim time `now_ns`; the notice to send when it ends a loss."""
-        self.heard_ns = now_ns
+    def heartbeat(self) -> str | None:
+        """A ground station's heartbeat now; the notice to send when it ends a loss."""
+        self.heard_s = self.clock()
         if self.lost:
             self.lost = False
             log.info("uav %d: data link regained", self.handler.uid(self.row))
             return "Data link regained"
         return None
 
-    def check(self, now_ns: int) -> tuple[int, str] | None:
-        """(MAV_SEVERITY, text) when the link is lost at `now_ns` and the failsafe acts, else None."""
-        if self.heard_ns is None or self.lost:
+    def check(self) -> tuple[int, str] | None:
+        """(MAV_SEVERITY, text) when the link is lost now and the failsafe acts, else None."""
+        if self.heard_s is None or self.lost:
             return None
         params = self.handler.params
         timeout_s = params.get(self.row, "COM_DL_LOSS_T")
-        if (now_ns - self.heard_ns) / 1e9 < timeout_s or not self.handler.nav.armed[self.row]:
+        if self.clock() - self.heard_s < timeout_s or not self.handler.nav.armed[self.row]:
             return None
         self.lost = True
         action = int(params.get(self.row, "NAV_DLL_ACT"))

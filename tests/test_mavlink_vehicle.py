@@ -718,6 +718,15 @@ def gcs_heartbeat() -> mav.MAVLink_message:
 def test_the_data_link_loss_failsafe_acts_at_com_dl_loss_t_as_nav_dll_act_says(action: int, mode: int, armed: bool,
                                                                                what: str) -> None:
     with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        wall = [0.0]  # the loss is timed by the wall clock, on which ground stations send: here one step is 20 ms
+        bench.endpoints.vehicles[0].datalink.clock = lambda: wall[0]
+        real_step = bench.step
+
+        def step() -> int:
+            wall[0] += TICK_S
+            return real_step()
+
+        bench.step = step  # type: ignore[method-assign]
         bench.step()  # in the air, armed, holding
         bench.send(param_set("NAV_DLL_ACT", action, INT32))
         bench.send(param_set("COM_DL_LOSS_T", 5, INT32))
@@ -745,6 +754,17 @@ def test_the_data_link_loss_failsafe_acts_at_com_dl_loss_t_as_nav_dll_act_says(a
         assert [t.text for t in of("STATUSTEXT", bench.sent())] == ["Data link regained"]
         bench.step()
         assert int(bench.pilots.nav.flight_mode[0]) == mode  # as PX4: the failsafe's mode stays
+
+
+def test_no_data_link_loss_in_a_run_faster_than_the_ground_stations_heartbeats() -> None:
+    with Bench([uav(1, (0, 0, 10))], threaded=False) as bench:
+        bench.pilots.params.set(0, "NAV_DLL_ACT", 2)
+        bench.pilots.params.set(0, "COM_DL_LOSS_T", 30)
+        bench.step()
+        bench.send(gcs_heartbeat())
+        for _ in range(round(40.0 / TICK_S)):  # 40 s of sim time in a few wall seconds
+            bench.step()
+        assert of("STATUSTEXT", bench.sent()) == [] and int(bench.pilots.nav.flight_mode[0]) == HOLD_MODE
 
 
 def test_no_data_link_failsafe_before_a_ground_station_was_ever_heard() -> None:

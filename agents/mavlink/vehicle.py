@@ -91,7 +91,7 @@ class Vehicle:
 
     def stream(self, now_ns: int) -> None:
         """Send the streams that are due at sim time `now_ns`, and mission progress; the data-link failsafe."""
-        lost = self.datalink.check(now_ns)
+        lost = self.datalink.check()
         if lost is not None:
             self.statustext(*lost)
         missions = self.pilots.missions
@@ -127,7 +127,7 @@ class Vehicle:
 
     def _on_heartbeat(self, msg: mav.MAVLink_message, addr: Address) -> None:
         if msg.type == mav.MAV_TYPE_GCS:
-            regained = self.datalink.heartbeat(int(self.pilots.nav.now_ns))
+            regained = self.datalink.heartbeat()
             if regained is not None:
                 self.statustext(mav.MAV_SEVERITY_INFO, regained)
 
