@@ -614,8 +614,13 @@ def test_a_replays_next_loop_starts_the_views_events_and_messages_over() -> None
         return EventBatch(tick=tick, sim_time_ns=tick * STEP_NS,
                           events=[Event(kind=EventKind.EVENT_TOOK_OFF, uav=2, uav_name="drone 2")]).SerializeToString()
 
+    def delivery(tick: int) -> bytes:
+        msgs = [UavMessage(msg_id=(1 << 32) | tick, kind=1, sender=1)]
+        return DeliveryBatch(tick, "agents", np.array([2], np.uint32), np.array([0], np.uint32), msgs).encode()
+
     for loop in range(2):
         arrive(keys.events, took_off(10), 10 * STEP_NS)
+        arrive(keys.deliveries("medium", "agents"), delivery(10), 10 * STEP_NS)
         arrive(keys.state, frame_of(3, 10).encode(), 10 * STEP_NS)
         first = feed.collect()
         arrive(keys.state, frame_of(3, 50).encode(), 50 * STEP_NS)
@@ -623,3 +628,4 @@ def test_a_replays_next_loop_starts_the_views_events_and_messages_over() -> None
         assert first.restarted == (loop == 1)
         assert [e["kind"] for e in first.new_events] == ["took_off"]
         assert len(feed.uav_events(2)) == 1  # once, not once per loop
+        assert [m["dir"] for m in feed.uav_messages(2)] == ["received"]  # and its delivery kept, once

@@ -212,14 +212,19 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     if options.view_port is not None or options.view_foxglove_port is not None:
         specs.insert(len(specs) - 1, ("viewer", _viewer_args(options, run_id)))  # the recorder stays last
 
-    def start_all() -> tuple[list[Child], str]:
-        """Every service, each listening on a port of its own and connected to those started before it."""
+    def start_all() -> str:
+        """Every service into `children` (the one list the clean-up stops, also after a failure part-way),
+        each listening on a port of its own and connected to those started before it; the world's endpoint.
+        What an earlier attempt left (its MAVLink ports, its progress) is removed first."""
+        children.clear()
+        for stale in [*(out / "logs").glob("mavlink-*.json"), out / "logs" / "progress.json"]:
+            stale.unlink(missing_ok=True)
         endpoints = [loopback_endpoint(free_port()) for _ in specs]
-        started = [_start(role, args + ZenohOptions(listen=(endpoints[index],),
-                                                    connect=tuple(endpoints[:index])).to_args(),
-                          out, options.log_level)
-                   for index, (role, args) in enumerate(specs)]
-        return started, endpoints[0]
+        for index, (role, args) in enumerate(specs):
+            children.append(_start(role, args + ZenohOptions(listen=(endpoints[index],),
+                                                             connect=tuple(endpoints[:index])).to_args(),
+                                   out, options.log_level))
+        return endpoints[0]
 
     previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
@@ -227,7 +232,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     started = time.monotonic()
     interrupted = None
     try:
-        children, world_endpoint = start_all()
+        world_endpoint = start_all()
         announced = local_runs.announce(run_id, world_endpoint)
         print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view)", file=sys.stderr)
         restarts = 0
@@ -240,7 +245,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
             # another program took a port between our pick and the service's bind; nothing has run yet
             restarts += 1
             _stop(children)
-            children, world_endpoint = start_all()
+            world_endpoint = start_all()
             announced = local_runs.announce(run_id, world_endpoint)
             print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
                   f"the world on {world_endpoint}", file=sys.stderr)
@@ -261,12 +266,15 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     wall_s = time.monotonic() - started
+    kept = [c for c in children if _kept(c, options)]
     try:
-        return _finish(options, scenario, run_id, out, mcap_path, children, wall_s, interrupted)
-    finally:
-        kept = [c for c in children if _kept(c, options) and c.process.poll() is None]
-        if kept:
-            _hold_view(kept[0], options)
+        code = _finish(options, scenario, run_id, out, mcap_path, children, wall_s, interrupted)
+    except BaseException:
+        _stop(kept)  # the run's own error (or Ctrl-C while summarising) first, not after a held view
+        raise
+    if kept and kept[0].process.poll() is None:
+        _hold_view(kept[0], options)
+    return code
 
 
 def _kept(child: Child, options: RunOptions) -> bool:
@@ -292,8 +300,8 @@ def _hold_view(viewer: Child, options: RunOptions) -> None:
 def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mcap_path: Path,
             children: list[Child], wall_s: float, interrupted: str | None) -> int:
     """summary.json, and what the run tells its user at the end; the exit code."""
-    codes = {c.role: c.process.returncode for c in children if not _kept(c, options)}
-    failed = [c for c in children if c.process.returncode not in (0, None) and not _kept(c, options)]
+    codes = {c.role: c.process.returncode for c in children if c.process.returncode is not None}
+    failed = [c for c in children if c.process.returncode not in (0, None)]  # a kept view still up is neither
     if not mcap_path.exists():
         raise RunError(f"no recording was written; recorder log:\n{children[-1].tail()}")
     summarising = ProgressLine("utsim run: ")

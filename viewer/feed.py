@@ -86,6 +86,8 @@ class RunFeed:
         self._last_frame_ns = -1
         self.events: dict[int, collections.deque[dict[str, object]]] = {}
         self.messages: collections.deque[tuple[int, int, int, str, int]] = collections.deque(maxlen=MESSAGES_KEPT)
+        self._messages_added = 0
+        """Deliveries ever added to `messages` (its length stops at MESSAGES_KEPT)."""
         """(sim ns, sender, receiver, kind name, msg id) of recent deliveries."""
         self.ended: RunEnd | None = None
         self.frames_seen = 0
@@ -145,6 +147,7 @@ class RunFeed:
         if dropped:
             self._drops.drop("deliveries", f"{dropped} batches waited too long for the view")
         new_events: list[dict[str, object]] = []
+        messages_before = self._messages_added
         for raw in pending:
             try:
                 self._decode(raw, new_events)
@@ -165,9 +168,13 @@ class RunFeed:
             if frame.sim_time_ns < self._last_frame_ns:  # a replay started again: what it showed starts over
                 self._arcs.clear()
                 self._sent.clear()
+                # what came since the last frame and belongs to the new pass: up to the new frame's time
+                added = min(self._messages_added - messages_before, len(self.messages))
+                fresh = [m for m in list(self.messages)[len(self.messages) - added:] if m[0] <= frame.sim_time_ns]
                 self.events.clear()
                 self.messages.clear()
-                new_events = [e for e in new_events if float(e["t"]) * NS <= frame.sim_time_ns]  # type: ignore[arg-type]
+                self.messages.extend(fresh)
+                new_events = [e for e in new_events if int(e["t_ns"]) <= frame.sim_time_ns]  # type: ignore[call-overload]
                 for entry in new_events:  # the new pass's own, decoded before its frame came
                     if entry["uav"]:
                         self.events.setdefault(int(entry["uav"]),  # type: ignore[call-overload]
@@ -190,7 +197,8 @@ class RunFeed:
         if parts[-1] == "events":
             batch = parse(EventBatch, raw.data)
             for ev in batch.events:  # type: ignore[attr-defined]
-                entry: dict[str, object] = {"t": batch.sim_time_ns / NS, "kind": event_name(ev.kind),  # type: ignore[attr-defined]
+                entry: dict[str, object] = {"t": batch.sim_time_ns / NS, "t_ns": int(batch.sim_time_ns),  # type: ignore[attr-defined]
+                                            "kind": event_name(ev.kind),
                                             "uav": ev.uav, "name": ev.uav_name, "other": ev.other,
                                             "detail": ev.detail}
                 new_events.append(entry)
@@ -210,6 +218,7 @@ class RunFeed:
                 kind = int(sent.kind[index])
                 self.messages.append((sim_ns, int(sent.sender[index]), receiver, KIND_NAMES.get(kind, str(kind)),
                                       int(sent.msg_id[index])))
+                self._messages_added += 1
 
     def _recent_arcs(self, now_ns: int) -> np.ndarray:
         while self._arcs and self._arcs[0][0] < now_ns - ARC_WINDOW_NS:

@@ -54,9 +54,9 @@ NEIGHBOUR_SKIN_PERIODS = 4
 whole period's path and lasts a few periods before it is built again."""
 
 LEAVE_WAIT_S = 2.0
+"""After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
 PROGRESS_EVERY_S = 1.0
 """Wall seconds between two rewrites of the progress file."""
-"""After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
 
 TOKEN_GONE = "its liveliness token disappeared"
 """Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
