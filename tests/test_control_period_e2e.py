@@ -89,7 +89,7 @@ def same_flight(fine: Outcome, coarse: Outcome) -> None:
     assert not off, f"final positions more than 0.5 m apart: {off}"
 
 
-@pytest.mark.parametrize("name", ["paper/basic.xml", "messages/stations.xml", "city/city.xml"])
+@pytest.mark.parametrize("name", ["messages/stations.xml", "city/city.xml"])  # (basic.xml: a subset of both)
 def test_a_shipped_scenario_flies_the_same_at_both_periods(name: str, tmp_path: Path) -> None:
     fine, coarse = fly_both(ROOT / "scenarios" / name, tmp_path)
     assert any(what == "plan done" for legs in fine[0].values() for what, _ in legs), "some plan finishes"

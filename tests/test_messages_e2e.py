@@ -101,13 +101,14 @@ def test_status_messages_report_changes_and_not_a_steady_hover(run: Path) -> Non
 
 
 def test_the_second_scenarios_periodic_messages_rise_hold_at_ten_and_fall(tmp_path: Path) -> None:
-    """The paper's Figure 10, from a run of scenarios/paper/periodic.xml (at a 0.1 s physics step, to be quick;
-    the control period, which the messages follow, is the shipped 0.1 s)."""
+    """The paper's Figure 10, from a run of scenarios/paper/periodic.xml (at a 0.1 s physics step and a 0.2 s
+    control period, to be quick: the periodic messages every 10 s follow either)."""
     source = (ROOT / "scenarios" / "paper" / "periodic.xml").read_text()
     assert "<physicsStep>0.02</physicsStep>" in source
     scenario = tmp_path / "periodic.xml"
     scenario.write_text(source.replace("<physicsStep>0.02</physicsStep>", "<physicsStep>0.1</physicsStep>"))
-    result = utsim(["run", str(scenario), "--out", str(tmp_path / "run"), "--run-id", rid("figure10")], timeout_s=400)
+    result = utsim(["run", str(scenario), "--out", str(tmp_path / "run"), "--run-id", rid("figure10"),
+                    "--control-period", "0.2"], timeout_s=400)
     assert result.returncode == 0, result.stderr
     times = np.array([m.sim_time_ns / 1e9 for m in transmissions(tmp_path / "run")
                       if m.kind == MessageKind.MESSAGE_PERIODIC])
