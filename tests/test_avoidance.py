@@ -243,8 +243,8 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
     from conftest import start
 
     out = tmp_path / "sweep"
-    sweep = start(["--log-level", "WARNING", "sweep", "--uavs", "2", "--seeds", "2", "--jobs", "1", "--until", "300",
-                   "--area", "2000", "--out", str(out)], tmp_path / "sweep.log")
+    sweep = start(["--log-level", "WARNING", "sweep", "--uavs", "2", "--seeds", "2", "--jobs", "1", "--until", "60",
+                   "--area", "2000", "--out", str(out)], tmp_path / "sweep.log")  # 60 s: no UAV gets across
     seen: set[psutil.Process] = set()
     try:
         deadline = time.monotonic() + 180

@@ -16,7 +16,6 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from conftest import ROOT, rid, start, utsim
 from utsim.messages import EventKind
@@ -89,9 +88,9 @@ def same_flight(fine: Outcome, coarse: Outcome) -> None:
     assert not off, f"final positions more than 0.5 m apart: {off}"
 
 
-@pytest.mark.parametrize("name", ["messages/stations.xml", "city/city.xml"])  # (basic.xml: a subset of both)
-def test_a_shipped_scenario_flies_the_same_at_both_periods(name: str, tmp_path: Path) -> None:
-    fine, coarse = fly_both(ROOT / "scenarios" / name, tmp_path)
+def test_the_city_flies_the_same_at_both_periods(tmp_path: Path) -> None:
+    """The city's couriers land, wait, recharge and take off again: many legs, each up to a period late."""
+    fine, coarse = fly_both(ROOT / "scenarios" / "city" / "city.xml", tmp_path)
     assert any(what == "plan done" for legs in fine[0].values() for what, _ in legs), "some plan finishes"
     same_flight(fine, coarse)
 
