@@ -27,7 +27,7 @@ from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
-from utsim import messages, participant, scenario, zconfig
+from utsim import messages, participant, scenario, seal, zconfig
 from utsim.stats import StageTimer
 from utsim.clock import DEFAULT_STEP_NS, OVERTAKEN_FRAMES_WAIT_S, TickGuard
 from utsim.signals import sigterm_as_interrupt
@@ -228,7 +228,7 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
                 Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
         deliveries = Deliveries()
         guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
-        link = HostLink(session, keys, config.name, deliveries, guard)
+        link = HostLink(session, keys, config.name, deliveries, seal.from_join(reply.run_key), guard)
         if endpoints is not None:
             link.subscribe_mavlink(endpoints.inject)
         link.declare_alive()

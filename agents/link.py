@@ -19,8 +19,10 @@ from agents.deliveries import MEDIUM_ROLE, Deliveries
 from utsim.clock import TickGuard
 from utsim import messages, participant, zconfig
 from utsim.errors import UtsimError
+from utsim.garbage import DropCounter
 from utsim.keys import Keys
 from utsim.proto.utsim_pb2 import MavlinkFrames
+from utsim.seal import RunSeal
 
 log = logging.getLogger(__name__)
 
@@ -50,12 +52,16 @@ class HostLink:
     """Subscriptions, the in-order event queue and the step publisher of one agent host.
 
     Declare it before the liveliness token (:meth:`declare_alive`), so nothing the
-    world sends after admitting the host is missed.
+    world sends after admitting the host is missed. What it takes in must carry the run's
+    seal (utsim.seal); what it publishes carries it.
     """
 
-    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries,
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries, seal: RunSeal,
                  guard: TickGuard | None = None) -> None:
         self.session = session
+        self.seal = seal
+        self.refused = DropCounter(log)
+        """Samples without the run's seal, by key."""
         self.guard = guard
         self.keys = keys
         self.name = name
@@ -69,6 +75,7 @@ class HostLink:
             participant.watch_world(session, keys, self._on_world_gone),
         ]
         step_key = keys.step(ROLE, name)
+        self._step_key = step_key
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
         self._mavlink: dict[str, zenoh.Publisher] = {}
         self._events: zenoh.Publisher | None = None
@@ -86,14 +93,14 @@ class HostLink:
     def publish(self, step: messages.AgentStep, sim_time_ns: int,
                 events: list[messages.Event] | None = None) -> None:
         """The tick's command events (if any), then its answer."""
-        attachment = zconfig.sim_time_attachment(sim_time_ns)
         if events:
+            key = self.keys.agent_events(self.name)
             if self._events is None:
-                key = self.keys.agent_events(self.name)
                 self._events = zconfig.publisher(self.session, key, self.keys.message_type(key))
-            batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events)
-            self._events.put(batch.SerializeToString(), attachment=attachment)
-        self._publisher.put(step.encode(), attachment=attachment)
+            batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events).SerializeToString()
+            self._events.put(batch, attachment=self.seal.attachment(key, sim_time_ns, batch))
+        payload = step.encode()
+        self._publisher.put(payload, attachment=self.seal.attachment(self._step_key, sim_time_ns, payload))
 
     def publish_mavlink(self, sysid: int, direction: str, frames: list[bytes], sim_time_ns: int) -> None:
         """Mirror one tick of a vehicle's raw MAVLink frames on utsim/<run>/mavlink/<sysid>/<direction>."""
@@ -135,16 +142,31 @@ class HostLink:
             publisher.undeclare()
         self._mavlink = {}
 
+    def _opened(self, sample: zenoh.Sample) -> bytes | None:
+        """The payload of a sample sealed for the run; None (logged) for any other."""
+        payload = sample.payload.to_bytes()
+        try:
+            self.seal.open(str(sample.key_expr), payload, zconfig.attachment_bytes(sample))
+        except UtsimError as exc:
+            self.refused.drop(str(sample.key_expr), exc)
+            return None
+        return payload
+
     def _on_state(self, sample: zenoh.Sample) -> None:
-        self.incoming.put(FrameArrived(sample.payload.to_bytes()))
+        payload = self._opened(sample)
+        if payload is not None:
+            self.incoming.put(FrameArrived(payload))
 
     def _on_world_gone(self) -> None:
         self.incoming.put(WorldGone())
         self.deliveries.close()
 
     def _on_end(self, sample: zenoh.Sample) -> None:
+        payload = self._opened(sample)
+        if payload is None:
+            return
         try:
-            end = messages.parse(messages.RunEnd, sample.payload.to_bytes())
+            end = messages.parse(messages.RunEnd, payload)
         except UtsimError as exc:
             log.warning("ignoring malformed RunEnd: %s", exc)
             return
@@ -157,9 +179,12 @@ class HostLink:
 
     def _on_delivery(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
+        payload = self._opened(sample)
+        if payload is None:
+            return
         try:
             parts = self.keys.relative(key)
-            batch = messages.DeliveryBatch.decode(sample.payload.to_bytes())
+            batch = messages.DeliveryBatch.decode(payload)
         except UtsimError as exc:
             log.warning("ignoring delivery on %s: %s", key, exc)
             return

@@ -33,7 +33,8 @@ from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
 from utsim.participant import declare_alive, join, watch_world
 from utsim.scenario import Scenario, loads
-from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
+from utsim.seal import RunSeal, from_join
+from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +72,9 @@ class Medium:
     """The medium's state and zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: MediumConfig, scenario: Scenario,
-                 channel: Channel, lockstep: bool = True) -> None:
+                 channel: Channel, seal: RunSeal, lockstep: bool = True) -> None:
         self._session = session
+        self._seal = seal
         self._keys = keys
         self._config = config
         self._channel = channel
@@ -93,9 +95,15 @@ class Medium:
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
 
+    def _opened(self, sample: zenoh.Sample) -> bytes:
+        """The payload of a sample sealed for the run (utsim.seal); raises NotOfRun for any other."""
+        payload = sample.payload.to_bytes()
+        self._seal.open(str(sample.key_expr), payload, attachment_bytes(sample))
+        return payload
+
     def _on_frame(self, sample: zenoh.Sample) -> None:
         try:
-            frame = StateFrame.decode(sample.payload.to_bytes())
+            frame = StateFrame.decode(self._opened(sample))
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
@@ -105,7 +113,7 @@ class Medium:
         key = str(sample.key_expr)
         try:
             host = self._keys.relative(key)[1]
-            step = AgentStep.decode(sample.payload.to_bytes())
+            step = AgentStep.decode(self._opened(sample))
             if step.host != host:
                 raise WireError(f"AgentStep of host {step.host!r} published on {key}")
             if step.ids.size and (int(step.ids.min()) < 1 or int(step.ids.max()) > self._uav_count):
@@ -121,7 +129,7 @@ class Medium:
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         try:
-            run_end = parse(RunEnd, sample.payload.to_bytes())
+            run_end = parse(RunEnd, self._opened(sample))
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
@@ -219,13 +227,10 @@ class Medium:
         out = self.deliver_tick(frame, steps, hosts)
         if out.unroutable:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
-        attachment = sim_time_attachment(frame.sim_time_ns)
         with self.timer.stage("publish"):
             for host, batch in out.batches.items():
-                self._publisher(self._keys.deliveries(self._config.name, host)).put(batch.encode(),
-                                                                                    attachment=attachment)
-            self._publisher(self._keys.step(ROLE, self._config.name)).put(out.step.encode(),
-                                                                          attachment=attachment)
+                self._put(self._keys.deliveries(self._config.name, host), frame.sim_time_ns, batch.encode())
+            self._put(self._keys.step(ROLE, self._config.name), frame.sim_time_ns, out.step.encode())
         self.ticks_handled += 1
         if out.step.msg_ids.size:
             log.debug("tick %d: %d messages, %d deliveries", frame.tick, out.step.msg_ids.size,
@@ -247,6 +252,9 @@ class Medium:
         with self.timer.stage("deliveries"):
             return deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
                            self._channel, self._held, self._sites)
+
+    def _put(self, key: str, sim_time_ns: int, payload: bytes) -> None:
+        self._publisher(key).put(payload, attachment=self._seal.attachment(key, sim_time_ns, payload))
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         pub = self._publishers.get(key)
@@ -289,7 +297,7 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             channel = Channel.for_scenario(scenario, seed=int(reply.seed))
             if model is not None:
                 channel = replace(channel, reach_model=model)
-            return Medium(session, keys, config, scenario, channel, reply.lockstep).serve(stop)
+            return Medium(session, keys, config, scenario, channel, from_join(reply.run_key), reply.lockstep).serve(stop)
         except KeyboardInterrupt:
             log.info("medium %s interrupted", config.name)
             return EXIT_INTERRUPTED

@@ -16,9 +16,17 @@ step answer, and ends the file when the run ends:
   unless it is behind: with more than `behind_samples` samples waiting it skips the
   visual update (counted) and says so in the log (at most every `BEHIND_LOG_S`).
 
+Each sample is checked with the rules its consumers apply before it goes on its own
+channel: the run's seal (utsim.seal) on every key but MAVLink frames and a replay's, a
+sim time not earlier than the last one on its key (nor the same sample again), within the
+run (not past the latest frame by more than the lag window), and a frame that continues
+the run (:class:`utsim.clock.TickGuard`). A sample that fails goes, whole, with the key
+and the reason, on the one ``recorder/<name>/refused`` channel (RefusedSample, at the
+latest frame's sim time), never on a typed channel.
+
 When it closes the file it adds the ``utsim.recorder`` metadata record: messages
-written, visual messages, visual updates skipped, samples dropped (undecodable,
-inbox full, no UTSim type) and the largest backlog seen.
+written, visual messages, visual updates skipped, samples refused, dropped (inbox full)
+and without a UTSim type, and the largest backlog seen.
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ from dataclasses import dataclass
 from typing import cast
 
 from utsim.recording import decode
-from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
+from utsim.clock import RECORDER_LAG_TICKS, RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.stats import StageTimer
 from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
@@ -40,6 +48,8 @@ from utsim.errors import WireError
 from utsim.foxglove import VisualLayer
 from utsim.keys import PROTO_PACKAGE, Keys
 from utsim.messages import RunEnd, StateFrame, parse
+from utsim.proto.utsim_pb2 import RefusedSample
+from utsim.seal import TIME_BYTES, RunSeal
 
 log = logging.getLogger(__name__)
 
@@ -50,6 +60,7 @@ BEHIND_LOG_S = 10.0
 STATS_METADATA = "utsim.recorder"
 STATE_FRAME = f"{PROTO_PACKAGE}.StateFrame"
 RUN_END = f"{PROTO_PACKAGE}.RunEnd"
+REFUSED = f"{PROTO_PACKAGE}.RefusedSample"
 
 StepCallback = Callable[[int, int, int, bool], None]
 """publish_step(tick, sim_time_ns, messages_written, final)."""
@@ -61,8 +72,8 @@ class Received:
 
     key: str
     payload: bytes
-    sim_time_ns: int | None
-    """From the sample's attachment; None when it had none."""
+    attachment: bytes | None
+    """As the sample carried it: its sim time, and on the run's own keys the run's seal."""
     wall_ns: int
     """Wall clock when received, ns since the Unix epoch (MCAP publish time)."""
 
@@ -85,7 +96,7 @@ class Pipeline:
     """Writes queued samples into `recording`; every method runs in the writer thread."""
 
     def __init__(self, recording: McapRecording, keys: Keys, name: str, publish_step: StepCallback,
-                 end_timeout_s: float, drops: DropCounter, *, visual: VisualLayer | None = None,
+                 end_timeout_s: float, drops: DropCounter, *, seal: RunSeal, visual: VisualLayer | None = None,
                  overflow: DropCounter | None = None, behind_samples: int = BEHIND_SAMPLES,
                  guard: TickGuard | None = None, announce_every: int = RECORDER_STEP_EVERY_TICKS) -> None:
         if announce_every < 1:
@@ -105,7 +116,14 @@ class Pipeline:
         self.timer = StageTimer()
         self.guard = guard
         self._keys = keys
+        self._seal = seal
+        self._refused_key = keys.refused(name)
+        self.refused = 0
+        """Samples written on the refused channel."""
+        self._last_on_key: dict[str, tuple[int, bytes | None]] = {}
+        """Per sealed key, the sim time and attachment of the last sample recorded (a sample sent again is refused)."""
         self._self = f"recorder/{name}"
+        self._own_step = keys.step("recorder", name)
         self._publish_step = publish_step
         self._end_timeout_s = end_timeout_s
         self._drops = drops
@@ -114,7 +132,7 @@ class Pipeline:
         self._frame_tick: int | None = None
         self._frame_sim_ns = 0
         self._announced: int | None = None
-        self._end: tuple[RunEnd, Received] | None = None
+        self._end: tuple[RunEnd, Received, int] | None = None
         self._end_deadline = 0.0
 
     @property
@@ -149,10 +167,11 @@ class Pipeline:
 
     @property
     def utsim_written(self) -> int:
-        return self._recording.messages_written - self.visual_written
+        """The run's messages written (the visual layer and the refused channel not counted)."""
+        return self._recording.messages_written - self.visual_written - self.refused
 
     def handle(self, item: Received) -> None:
-        """Check and write one sample (RunEnd is held back until the end)."""
+        """Check and write one sample (RunEnd is held back until the end; a refused one goes on its channel)."""
         type_name = self._keys.message_type(item.key)
         if type_name is None:
             count = self._unknown.get(item.key, 0)
@@ -161,35 +180,27 @@ class Pipeline:
                 log.warning("not recording %s: UTSim defines no message type for this key", item.key)
             return
         try:
-            run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
-            if run_end is None:
-                with self.timer.stage("check"):
-                    decoded = decode(type_name, item.payload)  # a sample that does not decode whole is not recorded
-                tick = int(getattr(decoded, "tick", 0))
-                if type_name == STATE_FRAME and self.guard is not None:
-                    f = cast(StateFrame, decoded)
-                    refused = self.guard.frame(f.tick, f.sim_time_ns, f.step_ns, f.lockstep, f.ids)
-                    if refused:
-                        raise WireError(refused)
-            elif self.guard is not None:
-                refused = self.guard.end(run_end.tick, run_end.sim_time_ns, run_end.reason)
-                if refused:
-                    raise WireError(refused)
+            if item.key == self._own_step:
+                raise WireError("on this recorder's own key, not published by it")
+            with self.timer.stage("check"):
+                sim_ns = self._sim_time(item, type_name)
+                run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
+                decoded = decode(type_name, item.payload) if run_end is None else run_end
+                self._check(type_name, decoded, sim_ns)
         except WireError as exc:
-            self._drops.drop(item.key, exc)
+            self._refuse(item, exc)
             return
+        if self._keys.is_sealed(item.key):
+            self._last_on_key[item.key] = (cast(int, sim_ns), item.attachment)
         if run_end is not None:
             if self._end is None:
-                self._end = (run_end, item)
+                self._end = (run_end, item, cast(int, sim_ns))
                 self._end_deadline = time.monotonic() + self._end_timeout_s
                 log.info("run ended at tick %d (%s); waiting for the answers of %s", run_end.tick,
                          run_end.reason, ", ".join(run_end.answered) or "nobody")
             return
-        if type_name == STATE_FRAME:
-            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else cast(StateFrame, decoded).sim_time_ns
-            log_time = sim_ns
-        else:
-            log_time = item.sim_time_ns if item.sim_time_ns is not None else self._frame_sim_ns
+        tick = int(getattr(decoded, "tick", 0))
+        log_time = sim_ns if sim_ns is not None else self._frame_sim_ns
         with self.timer.stage("write"):
             self._recording.write(item.key, type_name, log_time, item.wall_ns, item.payload)
         if type_name == STATE_FRAME:
@@ -203,6 +214,49 @@ class Pipeline:
             who = self._keys.participant_of(item.key)
             if who is not None:
                 self._answers[who] = max(self._answers.get(who, -1), tick)
+
+    def _sim_time(self, item: Received, type_name: str) -> int | None:
+        """The sample's sim time, sealed for the run on its own keys (else as the attachment says, if it does)."""
+        if self._keys.is_sealed(item.key):
+            sim_ns: int | None = self._seal.open(item.key, item.payload, item.attachment)
+            last = self._last_on_key.get(item.key)
+            if last is not None and (sim_ns < last[0] or (sim_ns, item.attachment) == last):  # type: ignore[operator]
+                raise WireError(f"sent again: sim time {sim_ns} ns after {last[0]} ns on the same key")
+        elif item.attachment is not None and len(item.attachment) == TIME_BYTES:
+            sim_ns = int.from_bytes(item.attachment, "little")
+        else:
+            sim_ns = None
+        if sim_ns is not None and type_name != STATE_FRAME and self.guard is not None:
+            latest = self._frame_sim_ns if self._frame_tick is not None else 0
+            if sim_ns > latest + RECORDER_LAG_TICKS * self.guard.step_ns:
+                raise WireError(f"sim time {sim_ns / 1e9:.3f} s is outside the run (latest frame at "
+                                f"{latest / 1e9:.3f} s)")
+        return sim_ns
+
+    def _check(self, type_name: str, decoded: object, sim_ns: int | None) -> None:
+        """The consumers' rules: a frame continues the run, a run end fits it (raises WireError if not)."""
+        if self.guard is None:
+            return
+        if type_name == STATE_FRAME:
+            f = cast(StateFrame, decoded)
+            if sim_ns is not None and sim_ns != f.sim_time_ns:
+                raise WireError(f"frame {f.tick}: sealed at {sim_ns} ns, says {f.sim_time_ns} ns")
+            refused = self.guard.frame(f.tick, f.sim_time_ns, f.step_ns, f.lockstep, f.ids)
+        elif type_name == RUN_END:
+            end = cast(RunEnd, decoded)
+            refused = self.guard.end(end.tick, end.sim_time_ns, end.reason)
+        else:
+            refused = None
+        if refused:
+            raise WireError(refused)
+
+    def _refuse(self, item: Received, why: Exception) -> None:
+        """`item` on the refused channel, whole, at the latest frame's sim time."""
+        self._drops.drop(item.key, why)
+        record = RefusedSample(key=item.key, reason=str(why), payload=item.payload, attachment=item.attachment or b"")
+        self._recording.write(self._refused_key, REFUSED, self._frame_sim_ns, item.wall_ns,
+                              record.SerializeToString())
+        self.refused += 1
 
     def _write_visual(self, item: Received, log_time: int, frame: StateFrame) -> None:
         if self._visual is None or not self._visual.due(log_time):
@@ -247,13 +301,12 @@ class Pipeline:
         complete = True
         run_end: RunEnd | None = None
         if self._end is not None:
-            run_end, item = self._end
+            run_end, item, sim_ns = self._end
             missing = self._waiting_for()
             if missing:
                 complete = False
                 log.warning("closing the recording without the tick-%d answers of %s (%.1f s timeout)",
                             run_end.tick, ", ".join(missing), self._end_timeout_s)
-            sim_ns = item.sim_time_ns if item.sim_time_ns is not None else run_end.sim_time_ns
             self._recording.write(item.key, RUN_END, sim_ns, item.wall_ns, item.payload)
         else:
             complete = False
@@ -262,7 +315,7 @@ class Pipeline:
             "messages_written": written,
             "visual_messages": self.visual_written,
             "visual_updates_skipped": self.visual_skipped,
-            "dropped_undecodable": self._drops.total,
+            "refused": self.refused,
             "dropped_inbox_full": self._overflow.total if self._overflow is not None else 0,
             "unknown_key_samples": sum(self._unknown.values()),
             "max_backlog": self._max_backlog,

@@ -23,6 +23,7 @@ import shlex
 import sys
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 
@@ -39,13 +40,15 @@ from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
 from utsim.participant import declare_alive, join, watch_world
 from utsim.scenario import loads
-from utsim.zconfig import ZenohOptions, open_session, publisher, read_sim_time, sim_time_attachment
+from utsim.seal import RunSeal, from_join
+from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 
 log = logging.getLogger(__name__)
 
 ROLE = "recorder"
 POLL_S = 0.2
 EXIT_INTERRUPTED = 130
+OWN_STEPS_KEPT = 16
 
 
 @dataclass(frozen=True)
@@ -101,9 +104,10 @@ class Recorder:
     """The recorder's zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: RecorderConfig,
-                 recording: McapRecording, visual: VisualLayer | None = None,
+                 recording: McapRecording, seal: RunSeal, visual: VisualLayer | None = None,
                  guard: TickGuard | None = None) -> None:
         self._session = session
+        self._seal = seal
         self._keys = keys
         self._config = config
         self._recording = recording
@@ -115,6 +119,8 @@ class Recorder:
         self._visual = visual
         self._guard = guard
         self._step_pub: zenoh.Publisher | None = None
+        self._own_attachments: deque[bytes] = deque(maxlen=OWN_STEPS_KEPT)
+        """The attachments of its latest RecorderSteps, which its subscription hears back."""
         self.outcome: Outcome | None = None
         self._failure: Exception | None = None
 
@@ -122,17 +128,21 @@ class Recorder:
         if sample.kind != zenoh.SampleKind.PUT:
             return
         key = str(sample.key_expr)
-        if key == self._own_step or key.startswith(self._alive_prefix):
+        if key.startswith(self._alive_prefix):
             return
+        if key == self._own_step and attachment_bytes(sample) in self._own_attachments:
+            return  # its own progress (another's sample on its key goes on to be refused)
         if self._inbox.qsize() >= self._config.max_backlog:
             self._overflow.drop(key, f"recorder inbox full ({self._config.max_backlog} samples waiting)")
             return
-        self._inbox.put(Received(key, sample.payload.to_bytes(), read_sim_time(sample), time.time_ns()))
+        self._inbox.put(Received(key, sample.payload.to_bytes(), attachment_bytes(sample), time.time_ns()))
 
     def _publish_step(self, tick: int, sim_time_ns: int, written: int, final: bool) -> None:
         assert self._step_pub is not None
-        step = RecorderStep(tick=tick, name=self._config.name, final=final, messages_written=written)
-        self._step_pub.put(step.SerializeToString(), attachment=sim_time_attachment(sim_time_ns))
+        step = RecorderStep(tick=tick, name=self._config.name, final=final, messages_written=written).SerializeToString()
+        attachment = self._seal.attachment(self._own_step, sim_time_ns, step)
+        self._own_attachments.append(attachment)
+        self._step_pub.put(step, attachment=attachment)
 
     def _write(self, pipeline: Pipeline, stop: threading.Event, done: threading.Event) -> None:
         try:
@@ -154,7 +164,7 @@ class Recorder:
         sub = self._session.declare_subscriber(self._keys.everything, self._on_sample)
         self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
-                            self._config.end_timeout_s, self._drops, visual=self._visual,
+                            self._config.end_timeout_s, self._drops, seal=self._seal, visual=self._visual,
                             overflow=self._overflow, guard=self._guard, announce_every=self._config.announce_every)
         halt = threading.Event()
         done = threading.Event()
@@ -198,10 +208,9 @@ class Recorder:
             if outcome.run_end is not None and code == 0:
                 self._publish_step(outcome.run_end.tick, outcome.run_end.sim_time_ns, outcome.messages_written,
                                    True)
-            log.info("recorder %s wrote %d messages (+%d visual) to %s (%d samples dropped: %d undecodable, "
-                     "%d inbox full)", self._config.name, outcome.messages_written,
-                     outcome.stats["visual_messages"], self._config.out_path,
-                     self._drops.total + self._overflow.total, self._drops.total, self._overflow.total)
+            log.info("recorder %s wrote %d messages (+%d visual) to %s (%d samples refused, %d dropped with the "
+                     "inbox full)", self._config.name, outcome.messages_written,
+                     outcome.stats["visual_messages"], self._config.out_path, self._drops.total, self._overflow.total)
             return code
         finally:
             self._step_pub.undeclare()
@@ -233,6 +242,7 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
         serving = False
         try:
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
+            seal = from_join(reply.run_key)
             recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}",
                                              zstd_level=config.zstd_level)
             recording.add_metadata(RUN_METADATA, run_metadata(config, reply, recording.zstd_level))
@@ -240,8 +250,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
             scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")  # parsed once
             guard = TickGuard(reply.step_ns, len(scenario.uavs), reply.lockstep)
-            recorder = Recorder(session, keys, config, recording, VisualLayer(scenario) if config.visual else None,
-                                guard)
+            recorder = Recorder(session, keys, config, recording, seal,
+                                VisualLayer(scenario) if config.visual else None, guard)
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
         except KeyboardInterrupt:

@@ -1,4 +1,4 @@
-"""Test hosts in network namespaces: two namespaces joined by a veth pair, made and removed by the test."""
+"""Test hosts in network namespaces, made and removed by the test: two on one veth pair, or several on a bridge."""
 
 from __future__ import annotations
 
@@ -44,6 +44,32 @@ def two_hosts(tag: str, subnet: str = "10.231.7") -> Iterator[tuple[Host, Host]]
         yield hosts
     finally:
         for ns in names:
+            subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
+
+
+@contextmanager
+def hosts_on_bridge(tag: str, count: int, subnet: str = "10.231.9") -> Iterator[tuple[Host, ...]]:
+    """`count` namespaces (subnet.1, .2, ...) each linked by veth to one bridge in a switch namespace of its own."""
+    suffix = f"{os.getpid() % 100000}"
+    switch = f"{tag}s{suffix}"
+    names = [f"{tag}{i}{suffix}" for i in range(count)]
+    hosts = tuple(Host(ns, f"{subnet}.{i + 1}") for i, ns in enumerate(names))
+    try:
+        for ns in (switch, *names):
+            _ip("netns", "add", ns)
+            _ip("-n", ns, "link", "set", "lo", "up")
+        _ip("-n", switch, "link", "add", "br0", "type", "bridge")
+        _ip("-n", switch, "link", "set", "br0", "up")
+        for i, host in enumerate(hosts):
+            port, dev = f"p{i}{suffix}", f"h{i}{suffix}"
+            _ip("link", "add", port, "netns", switch, "type", "veth", "peer", "name", dev, "netns", host.namespace)
+            _ip("-n", switch, "link", "set", port, "master", "br0")
+            _ip("-n", switch, "link", "set", port, "up")
+            _ip("-n", host.namespace, "addr", "add", f"{host.address}/24", "dev", dev)
+            _ip("-n", host.namespace, "link", "set", dev, "up")
+        yield hosts
+    finally:
+        for ns in (*names, switch):
             subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
 
 

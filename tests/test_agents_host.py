@@ -23,6 +23,7 @@ import zenoh
 from agents.host import AgentHostConfig, main
 from utsim import messages, scenario, zconfig
 from utsim.keys import Keys
+from utsim.seal import RunSeal
 from utsim.scenario import Move
 from test_agents_autopilot import PointMassWorld
 
@@ -44,6 +45,7 @@ class FakeWorld:
         self.xml = SCENARIO.read_bytes()
         self.scenario = scenario.loads(self.xml, SCENARIO.name)
         self.session = zconfig.open_session(zconfig.ZenohOptions(listen=(zconfig.loopback_endpoint(port),)))
+        self.seal = RunSeal.new()
         self.joined: queue.Queue[messages.JoinRequest] = queue.Queue()
         self.alive = threading.Event()
         self.gone = threading.Event()
@@ -67,8 +69,8 @@ class FakeWorld:
         self.joined.put(request)
         reply = messages.JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
                                    scenario_xml=self.xml, seed=1, step_ns=STEP_NS, lockstep=self.lockstep,
-                                   owned_ids=self.ids.tolist())
-        query.reply(self.keys.join, reply.SerializeToString())
+                                   owned_ids=self.ids.tolist(), run_key=self.seal.secret)
+        query.reply(query.key_expr, reply.SerializeToString())
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
@@ -85,7 +87,10 @@ class FakeWorld:
                                     self.position.astype(np.float32), self.velocity.astype(np.float32),
                                     status, np.ones(self.ids.size, dtype=np.float32), self.vehicles.fleet.yaw_rad,
                                     self.vehicles.fleet.thrust_mean_n)
-        self.state.put(frame.encode(), attachment=zconfig.sim_time_attachment(tick * STEP_NS))
+        self.put(self.state, self.keys.state, tick * STEP_NS, frame.encode())
+
+    def put(self, publisher: zenoh.Publisher, key: str, sim_time_ns: int, payload: bytes) -> None:
+        publisher.put(payload, attachment=self.seal.attachment(key, sim_time_ns, payload))
 
     def apply(self, step: messages.AgentStep) -> None:
         order = np.searchsorted(self.ids, step.ids)
@@ -102,11 +107,11 @@ class FakeWorld:
                     index.append(i)
         batch = messages.DeliveryBatch(tick + 1, HOST, np.array(receivers, dtype=np.uint32),
                                        np.array(index, dtype=np.uint32), list(step.transmissions))
-        self.deliver.put(batch.encode(), attachment=zconfig.sim_time_attachment((tick + 1) * STEP_NS))
+        self.put(self.deliver, self.keys.deliveries(MEDIUM, HOST), (tick + 1) * STEP_NS, batch.encode())
 
     def finish(self, tick: int) -> None:
         end = messages.RunEnd(tick=tick, sim_time_ns=tick * STEP_NS, reason="test over")
-        self.end.put(end.SerializeToString(), attachment=zconfig.sim_time_attachment(tick * STEP_NS))
+        self.put(self.end, self.keys.end, tick * STEP_NS, end.SerializeToString())
 
     def close(self) -> None:
         for declared in self._declared:

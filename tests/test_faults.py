@@ -1,10 +1,11 @@
-"""Faults: the medium killed and restarted, the recorder killed, garbage on every key."""
+"""Faults: the medium killed and restarted, the recorder killed, agent hosts killed and restarted, the world dying.
+
+Stale, forged and garbage samples are sent from a host of their own in tests/test_distributed.py."""
 
 from __future__ import annotations
 
 import json
 import os
-import random
 import signal
 import subprocess
 import sys
@@ -122,21 +123,6 @@ def test_a_killed_recorder_fails_the_run_and_its_file_is_recovered(tmp_path: Pat
     assert len(frames) > 50 and [f.tick for f in frames] == sorted(f.tick for f in frames)
 
 
-def _garbage(rng: random.Random) -> list[bytes]:
-    good = StateFrame(3, 60_000_000, 20_000_000, True, (), np.arange(1, 4, dtype=np.uint32),
-                      np.zeros((3, 3), np.float32), np.zeros((3, 3), np.float32), np.ones(3, np.uint32),
-                      np.ones(3, np.float32)).encode()
-    nan = StateFrame(3, 60_000_000, 20_000_000, True, (), np.arange(1, 4, dtype=np.uint32),
-                     np.full((3, 3), np.nan, np.float32), np.full((3, 3), np.inf, np.float32),
-                     np.ones(3, np.uint32), np.ones(3, np.float32)).encode()
-    return [bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300))) for _ in range(20)] + [
-        b"", good[: len(good) // 2], good + b"\xff\xff", good[:-3], b"\x0a\xff\xff\xff\xff\x0f" + bytes(50), nan,
-        bytes(200_000), b"\x08" + b"\xff" * 11]
-
-
-GARBAGE_AFTER_TICK = 10
-
-
 def _wait_for_tick(session: zenoh.Session, keys: Keys, tick: int, timeout_s: float = 60.0) -> None:
     """Until the world's frames reach `tick`."""
     frames = session.declare_subscriber(keys.state, zenoh.handlers.FifoChannel(1024))
@@ -151,44 +137,6 @@ def _wait_for_tick(session: zenoh.Session, keys: Keys, tick: int, timeout_s: flo
         raise AssertionError(f"no frame of tick {tick} within {timeout_s:.0f} s")
     finally:
         frames.undeclare()
-
-
-def test_garbage_on_every_key_is_dropped_and_the_run_finishes_unchanged(tmp_path: Path,
-                                                                       no_orphans: list[str]) -> None:
-    run_id = rid("garbage-run")
-    no_orphans.append(run_id)
-    reference = utsim(["run", str(BASIC), "--out", str(tmp_path / "ref"), "--run-id", rid("garbage-ref")])
-    assert reference.returncode == 0, reference.stderr
-    run = ByHand(tmp_path, run_id)
-    world_ep, world_log = run.world_ep, run.world_log
-    world = run.world("--timeout", "10")
-    others = run.others()
-    keys = Keys(run_id)
-    targets = [keys.state, keys.events, keys.end, keys.step("agents", "agents"), keys.step("medium", "medium"),
-               keys.step("recorder", "recorder"), keys.deliveries("medium", "agents"), keys.step("agents", "rogue")]
-    rng = random.Random(7)
-    session = open_session(ZenohOptions(connect=(world_ep,)))
-    try:
-        wait_for(world_log, "joined", 3)
-        # Half a frame of tick 3 decodes as a frame: sent earlier, it could be a participant's first frame.
-        _wait_for_tick(session, keys, GARBAGE_AFTER_TICK)
-        for _ in range(5):
-            for key in targets:
-                for payload in _garbage(rng):
-                    session.put(key, payload, attachment=rng.randbytes(rng.choice([0, 3, 8])) or None)
-            for reply in session.get(keys.join, payload=rng.randbytes(40), timeout=2.0):
-                assert reply.ok is not None  # the world answers garbage joins with a refusal
-        assert world.wait(120) == 0 and all(p.wait(30) == 0 for p in others)
-    finally:
-        session.close()
-        kill_leftovers([world, *others])
-    logs = "".join((tmp_path / f).read_text() for f in ("world.log", "medium.log", "agents.log", "recorder.log"))
-    assert "dropped" in logs and "Traceback" not in logs
-    *_, (_, last) = decoded(tmp_path / "run.mcap", "StateFrame")
-    *_, (_, ref) = decoded(tmp_path / "ref" / "run.mcap", "StateFrame")
-    np.testing.assert_allclose(last.position, ref.position, atol=0.5)
-    summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
-    assert summary["collided"] == 0
 
 
 def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, no_orphans: list[str]) -> None:

@@ -126,6 +126,7 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
         "JoinReply": JoinReply(accepted=True, owned_ids=[1, 2], scenario_xml=b"<a/>"),
         "MavlinkFrames": pb.MavlinkFrames(frames=[b"\xfd\x09"], sim_time_ns=7),
         "ReplayControl": pb.ReplayControl(paused=True, speed=2.0, sim_time_ns=9),
+        "RefusedSample": pb.RefusedSample(key="utsim/r/world/end", reason="not sealed", payload=b"\x08\x01"),
     }
     out: dict[str, tuple[Callable[[bytes], object], bytes]] = {
         "StateFrame": (StateFrame.decode, frame(3).encode()),

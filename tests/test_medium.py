@@ -23,7 +23,8 @@ from medium.service import MediumConfig, main
 from utsim.keys import Keys
 from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, JoinReply, JoinRequest,
                             MediumStep, RunEnd, StateFrame, Transmissions, UavMessage, parse)
-from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
+from utsim.seal import RunSeal
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
 ON = POWERED | AIRBORNE
@@ -187,6 +188,7 @@ class FakeWorld:
         self.lockstep = lockstep
         self.endpoint = loopback_endpoint(free_port())
         self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
+        self.seal = RunSeal.new()
         self.joined: queue.Queue[str] = queue.Queue()
         self.alive: queue.Queue[str] = queue.Queue()
         self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
@@ -197,8 +199,9 @@ class FakeWorld:
     def _on_join(self, query: zenoh.Query) -> None:
         request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
         reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
-                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=self.lockstep)
-        query.reply(self.keys.join, reply.SerializeToString())
+                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=self.lockstep,
+                          run_key=self.seal.secret)
+        query.reply(query.key_expr, reply.SerializeToString())
         self.joined.put(f"{request.role}/{request.name}")  # type: ignore[attr-defined]
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
@@ -216,7 +219,8 @@ class FakeWorld:
         return q
 
     def put(self, key: str, payload: bytes, sim_time_ns: int) -> None:
-        self.session.put(key, payload, attachment=sim_time_attachment(sim_time_ns))
+        """A sample sealed for the run, as the world and the agent hosts send them."""
+        self.session.put(key, payload, attachment=self.seal.attachment(key, sim_time_ns, payload))
 
     def close(self) -> None:
         for decl in self._decls:

@@ -29,6 +29,7 @@ from utsim.recording import RecordingReadError, is_complete, iter_messages, read
 from utsim.schemas import message_names
 from recorder.service import RecorderConfig, main
 from utsim.keys import Keys
+from utsim.seal import RunSeal
 from utsim.messages import (POWERED, AgentStep, Event, EventBatch, JoinReply, JoinRequest, MediumStep, RecorderStep,
                             RunEnd, StateFrame, UavMessage, parse)
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
@@ -235,6 +236,7 @@ class FakeWorld:
         self.keys = Keys(run_id)
         self.endpoint = loopback_endpoint(free_port())
         self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
+        self.seal = RunSeal.new()
         self.alive: queue.Queue[str] = queue.Queue()
         self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
             self.session.declare_queryable(self.keys.join, self._on_join),
@@ -244,8 +246,9 @@ class FakeWorld:
     def _on_join(self, query: zenoh.Query) -> None:
         parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
         reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
-                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=STEP_NS, lockstep=True)
-        query.reply(self.keys.join, reply.SerializeToString())
+                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=STEP_NS, lockstep=True,
+                          run_key=self.seal.secret)
+        query.reply(query.key_expr, reply.SerializeToString())
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
@@ -260,9 +263,9 @@ class FakeWorld:
         self._decls.append(self.session.declare_subscriber(key, q.put))
         return q
 
-    def put(self, key: str, payload: bytes, sim_time_ns: int | None) -> None:
-        attachment = sim_time_attachment(sim_time_ns) if sim_time_ns is not None else None
-        self.session.put(key, payload, attachment=attachment)
+    def put(self, key: str, payload: bytes, sim_time_ns: int) -> None:
+        """A sample sealed for the run, as the world and the participants send them."""
+        self.session.put(key, payload, attachment=self.seal.attachment(key, sim_time_ns, payload))
 
     def close(self) -> None:
         for decl in self._decls:
@@ -309,8 +312,9 @@ def announced(tmp_path: Path, frames: list[StateFrame], every: int) -> list[int]
     """Ticks the writer announces for `frames` arriving one at a time, then finishing."""
     ticks: list[int] = []
     recording = McapRecording.create(tmp_path / "run.mcap")
+    seal = RunSeal.new()
     pipeline = Pipeline(recording, KEYS, "r", lambda tick, sim, written, final: ticks.append(tick), 1.0,
-                        DropCounter(logging.getLogger("test")), announce_every=every)
+                        DropCounter(logging.getLogger("test")), seal=seal, announce_every=every)
     taken_all = threading.Event()
 
     class OneAtATime(queue.Queue[Received]):
@@ -327,7 +331,8 @@ def announced(tmp_path: Path, frames: list[StateFrame], every: int) -> list[int]
 
     inbox = OneAtATime()
     for f in frames:
-        inbox.put(Received(KEYS.state, f.encode(), f.sim_time_ns, 0))
+        payload = f.encode()
+        inbox.put(Received(KEYS.state, payload, seal.attachment(KEYS.state, f.sim_time_ns, payload), 0))
     stop = threading.Event()
     writer = threading.Thread(target=pipeline.run, args=(inbox, stop))
     writer.start()
@@ -351,7 +356,7 @@ def test_in_real_time_the_writer_announces_every_frame(tmp_path: Path) -> None:
 def test_the_writer_refuses_an_announcement_interval_below_one_tick(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="at least 1 tick"):
         Pipeline(McapRecording(io.BytesIO()), KEYS, "r", lambda *_: None, 1.0, DropCounter(logging.getLogger("t")),
-                 announce_every=0)
+                 seal=RunSeal.new(), announce_every=0)
 
 
 def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, tmp_path: Path) -> None:
@@ -368,11 +373,17 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
         assert (step.tick, step.final, sim, step.messages_written) == (0, False, 0, 1)
 
         world.put(keys.step("agents", "h1"), agent_step(0).encode(), 0)
-        world.put(keys.step("medium", "medium"), medium_step(0).encode(), None)  # log time: latest frame's
-        world.put(keys.events, b"\xff\xff", STEP_NS)                             # garbage: dropped
+        world.put(keys.step("medium", "medium"), medium_step(0).encode(), 0)
+        world.put(keys.events, b"\xff\xff", STEP_NS)                             # garbage: refused
         world.put(f"{keys.prefix}/somebody/else", b"x", STEP_NS)                 # no UTSim type: not recorded
         world.put(keys.events, events(1).SerializeToString(), STEP_NS)
         answered = ("agents/h1", "medium/medium", "recorder/recorder")
+        unsealed, stale = frame(1, answered).encode(), RunSeal.new()              # refused: not of this run
+        world.session.put(keys.state, unsealed, attachment=sim_time_attachment(STEP_NS))
+        world.session.put(keys.state, unsealed, attachment=stale.attachment(keys.state, STEP_NS, unsealed))
+        again = agent_step(0).encode()                                           # refused: sent again
+        world.session.put(keys.step("agents", "h1"), again, attachment=world.seal.attachment(
+            keys.step("agents", "h1"), 0, again))
         world.put(keys.state, frame(1, answered).encode(), STEP_NS)
         step, sim = next_step(steps)
         assert (step.tick, sim, step.messages_written) == (1, STEP_NS, 5)
@@ -389,7 +400,8 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
         service.close()
 
     everything = list(iter_messages(out, log_time_order=False))
-    got = [m for m in everything if m[0].startswith(keys.prefix + "/")]
+    refused = [m for topic, _, m in everything if topic == keys.refused("recorder")]
+    got = [m for m in everything if m[0].startswith(keys.prefix + "/") and m[0] != keys.refused("recorder")]
     visual = {topic: type(m).DESCRIPTOR.full_name for topic, _, m in everything if topic.startswith("/foxglove/")}
     assert visual == {"/foxglove/scene/static": "foxglove.SceneUpdate", "/foxglove/map/objects": "foxglove.GeoJSON",
                       "/foxglove/scene/uavs": "foxglove.SceneUpdate", "/foxglove/uavs/drone_1/fix": "foxglove.LocationFix",
@@ -415,8 +427,13 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
         assert all(channel.schema_id for channel in reader.get_summary().channels.values())  # type: ignore[union-attr]
         assert len(list(reader.iter_decoded_messages())) == len(everything)
     stats = read_metadata(out)["utsim.recorder"]
-    assert (stats["messages_written"], stats["dropped_undecodable"], stats["unknown_key_samples"]) == ("8", "1", "1")
-    assert int(stats["visual_messages"]) == len(everything) - 8
+    assert (stats["messages_written"], stats["refused"], stats["unknown_key_samples"]) == ("8", "4", "1")
+    assert int(stats["visual_messages"]) == len(everything) - 8 - 4
+    assert [(r.key.removeprefix(keys.prefix + "/"), r.reason.split(":")[0]) for r in refused] == [
+        ("world/events", "cannot decode utsim.v1.EventBatch"),
+        ("world/state", "not sealed for the run (8 attachment bytes, a seal is 24)"),
+        ("world/state", "its seal does not check out"), ("agents/h1/step", "sent again")]
+    assert refused[1].payload == unsealed and refused[1].attachment == sim_time_attachment(STEP_NS)
 
 
 def test_recorder_service_finishes_the_file_when_stopped(world: FakeWorld, tmp_path: Path) -> None:

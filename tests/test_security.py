@@ -34,6 +34,7 @@ from utsim.keys import Keys
 from utsim.messages import MOTORS, POWERED, AgentStep, JoinReply, StateFrame
 from utsim.recording import decoded
 from utsim.scenario import load
+from utsim.seal import RunSeal, from_join
 from utsim.security import fleet_split, write_run_configs
 from utsim.zconfig import ZenohOptions, free_port, make_config
 
@@ -344,19 +345,23 @@ def test_the_world_refuses_and_counts_commands_for_uavs_the_sender_does_not_fly(
     ended = threading.Event()
     try:
         with zenoh.open(make_config(ZenohOptions(connect=(world_ep,)))) as session:
-            step_pub = session.declare_publisher(keys.step("agents", "agents-a"))
+            step_key = keys.step("agents", "agents-a")
+            step_pub = session.declare_publisher(step_key)
+            seals: list[RunSeal] = []
 
             def answer(sample: zenoh.Sample) -> None:
                 frame = StateFrame.decode(sample.payload.to_bytes())
                 frames.append(frame)
                 up = np.array([[0.0, 0.0, 10.0], [0.0, 0.0, 10.0]], np.float32)
-                step_pub.put(AgentStep(frame.tick, "agents-a", np.array([1, 2], np.uint32), up,
-                                       np.array([POWERED | MOTORS, POWERED | MOTORS], np.uint32),
-                                       np.ones(2, np.float32)).encode())
+                step = AgentStep(frame.tick, "agents-a", np.array([1, 2], np.uint32), up,
+                                 np.array([POWERED | MOTORS, POWERED | MOTORS], np.uint32),
+                                 np.ones(2, np.float32)).encode()
+                step_pub.put(step, attachment=seals[0].attachment(step_key, frame.sim_time_ns, step))
 
             handles = [session.declare_subscriber(keys.state, answer),
                        session.declare_subscriber(keys.end, lambda _: ended.set())]
             reply = participant.join(session, keys, "agents", "agents-a", share_index=0, share_count=2, timeout_s=60)
+            seals.append(from_join(reply.run_key))
             assert sorted(reply.owned_ids) == [1, 3]
             token = participant.declare_alive(session, keys, "agents", "agents-a")
             assert ended.wait(120), world_log.read_text()[-2000:]

@@ -1,4 +1,4 @@
-"""Counting and rate-limited logging of samples that do not decode.
+"""Counting and rate-limited logging of samples that are refused: not sealed for the run, or not decodable.
 
 A zenoh callback never raises on garbage: it hands the key and the WireError to a
 :class:`DropCounter` and returns.
@@ -34,7 +34,7 @@ class DropCounter:
                 return
             self._last_log[key] = now
             n = self._unlogged.pop(key)
-        self._log.warning("dropped %d undecodable sample(s) on %s: %s", n, key, reason)
+        self._log.warning("dropped %d sample(s) on %s: %s", n, key, reason)
 
     @property
     def total(self) -> int:

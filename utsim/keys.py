@@ -8,12 +8,13 @@ key                                             message                publisher
 utsim/<run>/world/state                         StateFrame             world
 utsim/<run>/world/events                        EventBatch             world
 utsim/<run>/world/end                           RunEnd                 world
-utsim/<run>/world/join                          JoinRequest/JoinReply  world (queryable)
+utsim/<run>/world/join/<role>/<name>            JoinRequest/JoinReply  world (queryable)
 utsim/<run>/agents/<host>/step                  AgentStep              agent host
 utsim/<run>/agents/<host>/events                EventBatch             agent host (commands)
 utsim/<run>/medium/<name>/step                  MediumStep             medium
 utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
 utsim/<run>/recorder/<name>/step                RecorderStep           recorder
+utsim/<run>/recorder/<name>/refused             RefusedSample          recorder (in its file only)
 utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
 utsim/<run>/mavlink/<sysid>/out                 MavlinkFrames          agent host (frames it sent)
 utsim/<run>/mavlink/<sysid>/in                  MavlinkFrames          agent host (frames received)
@@ -77,7 +78,17 @@ class Keys:
 
     @property
     def join(self) -> str:
-        return f"{self.prefix}/world/join"
+        """What the world answers: every participant asks on a key of its own (`join_as`)."""
+        return f"{self.prefix}/world/join/**"
+
+    def join_as(self, role: str, name: str) -> str:
+        """Where `role/name` asks to join (an access-control list lets each service ask under its own name only)."""
+        return f"{self.prefix}/world/join/{role}/{name}"
+
+    def joining(self, key: str) -> str | None:
+        """'role/name' of the participant a join query's key names, None when it names none."""
+        parts = self.relative(key)
+        return f"{parts[2]}/{parts[3]}" if len(parts) == 4 and parts[:2] == ["world", "join"] else None
 
     def step(self, role: str, name: str) -> str:
         return f"{self.prefix}/{role}/{name}/step"
@@ -129,6 +140,17 @@ class Keys:
             raise UtsimError(f"key {key!r} is not under {head}")
         return key[len(head) :].split("/")
 
+    def refused(self, recorder: str) -> str:
+        """Where a recorder writes the samples it did not record on their own channel."""
+        return f"{self.prefix}/recorder/{recorder}/refused"
+
+    def is_sealed(self, key: str) -> bool:
+        """Whether samples on `key` carry the run's seal (utsim.seal): all but MAVLink frames and a replay's."""
+        try:
+            return self.relative(key)[0] in ("world", *ROLES)
+        except UtsimError:
+            return False
+
     def participant_of(self, key: str) -> str | None:
         """'role/name' for a step or liveliness key, None for other keys."""
         parts = self.relative(key)
@@ -166,6 +188,8 @@ def _type_of(parts: list[str]) -> str | None:
             return "DeliveryBatch"
         case ["recorder", _, "step"]:
             return "RecorderStep"
+        case ["recorder", _, "refused"]:
+            return "RefusedSample"
         case ["mavlink", sysid, "out" | "in"] if sysid.isdigit():
             return "MavlinkFrames"
         case ["replay", "control" | "state"]:

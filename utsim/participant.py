@@ -26,8 +26,9 @@ def join(session: zenoh.Session, keys: Keys, role: str, name: str, *, share_inde
     request = JoinRequest(role=role, name=name, share_index=share_index, share_count=share_count)
     payload = request.SerializeToString()
     deadline = time.monotonic() + timeout_s
+    key = keys.join_as(role, name)
     while True:
-        for reply in session.get(keys.join, payload=payload, timeout=2.0):
+        for reply in session.get(key, payload=payload, timeout=2.0):
             if reply.ok is None:
                 continue
             try:
@@ -39,7 +40,7 @@ def join(session: zenoh.Session, keys: Keys, role: str, name: str, *, share_inde
                 raise JoinError(f"world refused {participant(role, name)}: {answer.error}")
             return answer  # type: ignore[return-value]
         if time.monotonic() > deadline:
-            raise JoinError(f"no world answered on {keys.join} within {timeout_s:.0f} s")
+            raise JoinError(f"no world answered on {key} within {timeout_s:.0f} s")
         time.sleep(0.2)
 
 

@@ -2,7 +2,7 @@
 
 Every recorded UTSim sample (the keys of :mod:`utsim.keys`; the Foxglove visual layer
 is not republished) goes out again on its key, the run id replaced by `run_id`
-(default: the recorded one), with its sim time as the usual 8-byte attachment, at the
+(default: the recorded one), with its sim time as the usual attachment, at the
 recorded sim-time spacing divided by `speed`. `start_s`/`end_s` cut a window of sim
 time, `topics` (globs on the key, with or without the ``utsim/<run>/`` prefix, e.g.
 ``world/*``) select keys, `loop` starts again at the end.
@@ -13,8 +13,9 @@ the replay publishes its pacing and position on ``utsim/<run>/replay/state``.
 
 So that a recorder can record a replay, the replay answers the world's join
 queryable (``utsim/<run>/world/join``) for role ``recorder`` with the scenario
-attached to the recording, and refuses other roles (nothing can be simulated
-against a replay). With `expect_recorders` it waits for that many recorders'
+attached to the recording and a run key of its own, with which it seals what it
+republishes as a world would (utsim.seal), and refuses other roles (nothing can be
+simulated against a replay). A recording's refused channel is not republished. With `expect_recorders` it waits for that many recorders'
 liveliness tokens before the first sample.
 """
 
@@ -32,12 +33,16 @@ from typing import TextIO
 import zenoh
 
 from utsim.errors import UtsimError, WireError
-from utsim.keys import ROOT, Keys
+from utsim.keys import PROTO_PACKAGE, ROOT, Keys
 from utsim.messages import JoinReply, JoinRequest, ReplayControl, parse
 from utsim.recording import end_time_ns, iter_raw, read_attachments, read_metadata
+from utsim.seal import RunSeal
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 
 log = logging.getLogger(__name__)
+
+REFUSED = f"{PROTO_PACKAGE}.RefusedSample"
+"""The recorder's channel of samples it refused: not part of the run, not republished."""
 
 PROGRESS_INTERVAL_S = 0.25
 STATE_INTERVAL_S = 0.5
@@ -157,7 +162,7 @@ def describe(path: str | os.PathLike[str]) -> Recorded:
 
 def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
     """Whether `topic` is a UTSim key of the run matching one of `globs` (every key when none)."""
-    if keys.message_type(topic) is None or topic.startswith(f"{keys.prefix}/replay/"):
+    if keys.message_type(topic) in (None, REFUSED) or topic.startswith(f"{keys.prefix}/replay/"):
         return False  # a recorded replay's own pacing is not replayed
     if not globs:
         return True
@@ -193,6 +198,7 @@ class Replay:
         self._changed = threading.Condition()
         self._state = publisher(session, keys.replay_state, keys.message_type(keys.replay_state))
         self._state_sent = 0.0
+        self.seal = RunSeal.new()
         self._decls = [
             session.declare_queryable(keys.join, self._on_join),
             session.liveliness().declare_subscriber(keys.any_alive, self._on_alive, history=True),
@@ -228,11 +234,11 @@ class Replay:
                 r = self._recorded
                 reply = JoinReply(accepted=True, run_id=self._keys.run_id, scenario_name=r.scenario_name,
                                   scenario_xml=r.scenario_xml, seed=r.seed, step_ns=r.step_ns,
-                                  lockstep=r.lockstep)
+                                  lockstep=r.lockstep, run_key=self.seal.secret)
                 log.info("%s joined the replay", request.name)
             else:
                 reply = JoinReply(accepted=False, error=f"a replay admits recorders only, not {request.role!r}")
-        query.reply(self._keys.join, reply.SerializeToString())
+        query.reply(query.key_expr, reply.SerializeToString())
 
     def _on_alive(self, sample: zenoh.Sample) -> None:
         try:
@@ -258,11 +264,12 @@ class Replay:
                                   f"{timeout_s:.0f} s")
 
     def put(self, relative: str, sim_ns: int, payload: bytes) -> None:
+        key = f"{self._keys.prefix}/{relative}"
         pub = self._publishers.get(relative)
         if pub is None:
-            key = f"{self._keys.prefix}/{relative}"
             pub = self._publishers[relative] = publisher(self._session, key, self._keys.message_type(key))
-        pub.put(payload, attachment=sim_time_attachment(sim_ns))
+        sealed = self._keys.is_sealed(key)
+        pub.put(payload, attachment=self.seal.attachment(key, sim_ns, payload) if sealed else sim_time_attachment(sim_ns))
 
     def close(self) -> None:
         self._state.undeclare()

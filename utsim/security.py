@@ -17,7 +17,9 @@ the others accept from it:
 - anyone may subscribe, query liveliness and send its own samples out (``egress``);
 - the world may publish under ``utsim/<run>/world/**`` and answer the join queryable;
 - a medium, a recorder or an agent host may publish only under its own
-  ``utsim/<run>/<role>/<name>/**``, declare only its own liveliness token and ask to join;
+  ``utsim/<run>/<role>/<name>/**``, declare only its own liveliness token and ask to join
+  under its own name only (``utsim/<run>/world/join/<role>/<name>``), so the run's secret
+  (utsim.seal) reaches no one but the service it was issued to;
 - an agent host may also publish the MAVLink mirror of the vehicles it flies
   (``utsim/<run>/mavlink/<sysid>/*``; every vehicle when the fleet split is not known);
 - a MAVLink bridge may publish only frames for the vehicles (``utsim/<run>/mavlink/*/in``).
@@ -193,7 +195,7 @@ def access_control(keys: Keys, principals: Sequence[Principal],
             rules.append(_rule("world-join", "ingress", ("declare_queryable", "reply"), [keys.join]))
             rule_ids.append("world-join")
         else:
-            rules.append(_rule(f"{p.name}-join", "ingress", ("query",), [keys.join]))
+            rules.append(_rule(f"{p.name}-join", "ingress", ("query",), [keys.join_as(p.role, p.name)]))
             rule_ids.append(f"{p.name}-join")
         policies.append({"id": f"{p.name}-own", "rules": rule_ids, "subjects": [p.name]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,

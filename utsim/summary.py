@@ -33,8 +33,12 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     end_reason = ""
     end_tick: int | None = None
     first_frame = None
-    for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd"]):
-        if record.type_name == "StateFrame":
+    refused = 0
+    for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd",
+                                      "RefusedSample"]):
+        if record.type_name == "RefusedSample":
+            refused += 1
+        elif record.type_name == "StateFrame":
             first_frame = first_frame or record
             last_frame = record
         elif record.type_name == "EventBatch":
@@ -91,6 +95,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             "sent_at_end": sent_at_end,
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
+        "refused_samples": refused,
         "final_positions": {int(i): [round(float(v), 3) for v in p]
                             for i, p in zip(frame.ids, frame.position)} if frame and uavs <= 100 else {},
     }

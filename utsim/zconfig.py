@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import zenoh
 
 from utsim.errors import ListenerTaken, UtsimError
+from utsim.seal import SEALED_BYTES
 
 SIM_TIME_BYTES = 8
 
@@ -152,13 +153,16 @@ def sim_time_attachment(sim_time_ns: int) -> bytes:
 
 
 def read_sim_time(sample: zenoh.Sample) -> int | None:
+    """The sim time a sample's attachment says (plain, or followed by a run's seal: utsim.seal); None if neither."""
+    data = attachment_bytes(sample)
+    if data is None or len(data) not in (SIM_TIME_BYTES, SEALED_BYTES):
+        return None
+    return int.from_bytes(data[:SIM_TIME_BYTES], "little")
+
+
+def attachment_bytes(sample: zenoh.Sample) -> bytes | None:
     attachment = sample.attachment
-    if attachment is None:
-        return None
-    data = attachment.to_bytes()
-    if len(data) != SIM_TIME_BYTES:
-        return None
-    return int.from_bytes(data, "little")
+    return None if attachment is None else attachment.to_bytes()
 
 
 def publisher(session: zenoh.Session, key: str, type_name: str | None = None) -> zenoh.Publisher:

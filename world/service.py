@@ -26,12 +26,13 @@ from utsim.garbage import DropCounter
 from utsim.neighbours import NeighbourList
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.keys import Keys
+from utsim.keys import Keys, participant
 from utsim.participant import WORLD, declare_alive
 from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, EventBatch, EventKind, JoinReply, JoinRequest,
                             RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
-from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
+from utsim.seal import RunSeal
+from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 from world import collisions
 from world.events import status_events
 from world.fleet import Fleet
@@ -109,6 +110,8 @@ class World:
     physics_step_ns: int = 0
     seed: int = 0
     timer: StageTimer = field(default_factory=StageTimer)
+    seal: RunSeal = field(default_factory=RunSeal.new)
+    """The run's secret: given to each participant admitted, it seals every sample of the run (utsim.seal)."""
 
     def __post_init__(self) -> None:
         self.physics_step_ns = s_to_ns(self.scenario.step_s)
@@ -144,18 +147,23 @@ class World:
     def on_join(self, query: zenoh.Query) -> None:
         try:
             request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
+            asked_as = self.keys.joining(str(query.key_expr))
+            if asked_as != participant(request.role, request.name):
+                raise JoinError(f"a join request for {participant(request.role, request.name)} asked on "
+                                f"{query.key_expr}: each participant asks on {self.keys.join_as('<role>', '<name>')}")
             member = self.registry.admit(request.role, request.name, request.share_index, request.share_count)
             reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
                               scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
                               physics_step_ns=self.physics_step_ns,
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
-                              scenario_dir=str(Path(self.scenario.path).resolve().parent))
+                              scenario_dir=str(Path(self.scenario.path).resolve().parent),
+                              run_key=self.seal.secret)
             log.info("admitted %s (%d UAV%s)", member.key, member.owned.size, "" if member.owned.size == 1 else "s")
         except (WireError, JoinError, UtsimError) as exc:
             log.warning("refused a join: %s", exc)
             reply = JoinReply(accepted=False, error=str(exc))
-        query.reply(self.keys.join, reply.SerializeToString())
+        query.reply(query.key_expr, reply.SerializeToString())
 
     def on_alive(self, sample: zenoh.Sample) -> None:
         try:
@@ -170,8 +178,10 @@ class World:
 
     def on_step(self, sample: zenoh.Sample) -> None:
         try:
-            who = self.keys.participant_of(str(sample.key_expr))
+            key = str(sample.key_expr)
+            who = self.keys.participant_of(key)
             payload = sample.payload.to_bytes()
+            self.seal.open(key, payload, attachment_bytes(sample))
             tick = wire.first_tick(payload)
             step: AgentStep | bytes = payload
             if who and who.startswith("recorder/"):
@@ -217,20 +227,22 @@ class World:
         if batch.events:
             batch.tick = tick
             batch.sim_time_ns = sim_ns = self.sim_time_ns(tick)
-            self._events.put(batch.SerializeToString(), attachment=sim_time_attachment(sim_ns))
+            self._put(self._events, self.keys.events, sim_ns, batch.SerializeToString())
             self._pending = EventBatch()
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
         """The tick's state frame (`publish_tick` publishes its events after it)."""
         sim_ns = self.sim_time_ns(tick)
-        attachment = sim_time_attachment(sim_ns)
         f = self.fleet
         frame = StateFrame(tick=tick, sim_time_ns=sim_ns, step_ns=self.step_ns, lockstep=not self.config.realtime,
                            answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
                            status=f.status, battery=f.battery, yaw=f.yaw_rad, thrust=f.thrust_mean_n,
                            physics_step_ns=self.physics_step_ns)
-        self._state.put(frame.encode(), attachment=attachment)
+        self._put(self._state, self.keys.state, sim_ns, frame.encode())
         self._lost_unshown = False
+
+    def _put(self, publisher: zenoh.Publisher, key: str, sim_ns: int, payload: bytes) -> None:
+        publisher.put(payload, attachment=self.seal.attachment(key, sim_ns, payload))
 
     def wait_for_start(self) -> None:
         deadline = time.monotonic() + self.config.start_timeout_s
@@ -422,7 +434,7 @@ class World:
             self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
-        self._end.put(end.SerializeToString(), attachment=sim_time_attachment(end.sim_time_ns))
+        self._put(self._end, self.keys.end, end.sim_time_ns, end.SerializeToString())
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
 
