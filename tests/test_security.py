@@ -1,7 +1,7 @@
 """Security of a distributed run: TLS, credentials, access control, owned commands, MAVLink signing.
 
 Every service is started by hand on tls/ endpoints on loopback with the files `utsim secure-config`
-writes. A client with a wrong password or a certificate from another authority never gets into the
+writes. A client without a certificate or with one from another authority never gets into the
 run; an agent host that publishes on another host's or the world's keys is denied by the receiving
 instance, while its own keys pass; the world ignores commands for UAVs the sender does not fly; a
 ground station in another network namespace is obeyed only when it signs with the vehicle's key.
@@ -121,7 +121,7 @@ def _by_hand_run(out: Path, run_id: str, secure: bool) -> Path:
     return out / "run.mcap"
 
 
-def test_a_lockstep_run_over_tls_with_credentials_and_acl_records_the_same_as_the_plain_run(
+def test_a_lockstep_run_over_tls_with_certificates_and_acl_records_the_same_as_the_plain_run(
         tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("secure-run")
     no_orphans.append(run_id)
@@ -161,28 +161,48 @@ def test_a_zenoh_config_files_mode_and_scouting_stand_unless_given_on_the_comman
 
 def test_a_kept_authority_signs_the_next_run_and_a_mismatched_key_is_refused(tmp_path: Path) -> None:
     first = _configs(tmp_path / "first", "run-1", free_port())
-    ca, ca_key = first["world"].with_name("ca.pem"), first["world"].with_name("ca-key.pem")
+    ca, ca_key = tmp_path / "first" / "ca.pem", tmp_path / "first" / "ca-key.pem"
     result = utsim(["secure-config", "--out", str(tmp_path / "second"), "--run-id", "run-2", "--hosts", "h",
                     "--ca", str(ca), "--ca-key", str(ca_key)], timeout_s=60)
     assert result.returncode == 0, result.stderr
     authority = x509.load_pem_x509_certificate(ca.read_bytes())
     for name in ("world", "medium", "recorder", "h"):
-        x509.load_pem_x509_certificate((tmp_path / "second" / f"{name}.pem").read_bytes()).verify_directly_issued_by(
-            authority)
+        own = tmp_path / "second" / name
+        x509.load_pem_x509_certificate((own / f"{name}.pem").read_bytes()).verify_directly_issued_by(authority)
+        assert (own / "ca.pem").read_bytes() == ca.read_bytes()
     other = _configs(tmp_path / "other", "run-3", free_port())
     result = utsim(["secure-config", "--out", str(tmp_path / "third"), "--run-id", "run-3", "--hosts", "h",
-                    "--ca", str(ca), "--ca-key", str(other["world"].with_name("ca-key.pem"))], timeout_s=60)
+                    "--ca", str(ca), "--ca-key", str(tmp_path / "other" / "ca-key.pem")], timeout_s=60)
     assert result.returncode == 2 and "is not the private key of" in result.stderr
 
 
-@pytest.mark.parametrize("intruder", ["wrong password", "certificate from another authority"])
+def test_each_services_folder_holds_its_own_credentials_and_no_one_elses(tmp_path: Path) -> None:
+    """What is copied to a machine: the authority's certificate, its own certificate, key and configuration.
+
+    The authority's key stays in the top folder; no folder holds another service's key or a password.
+    """
+    written = _configs(tmp_path, "own-only", free_port())
+    keys = {name: (path.parent / f"{name}-key.pem").read_bytes() for name, path in written.items()}
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["ca-key.pem", "ca.pem"]
+    for name, path in written.items():
+        folder = path.parent
+        assert folder == tmp_path / name
+        assert {p.name for p in folder.iterdir()} == {"ca.pem", f"{name}.pem", f"{name}-key.pem", f"{name}.json5"}
+        held = b"".join(p.read_bytes() for p in folder.iterdir())
+        assert not any(keys[other] in held for other in written if other != name)
+        config = json.loads(path.read_text())
+        assert "auth" not in config["transport"] and config["transport"]["link"]["tls"]["enable_mtls"]
+        assert str(tmp_path / name) in config["transport"]["link"]["tls"]["connect_private_key"]
+
+
+@pytest.mark.parametrize("intruder", ["no certificate", "certificate from another authority"])
 def test_a_client_with_bad_credentials_cannot_join(intruder: str, tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("secure-intruder")
     no_orphans.append(run_id)
     world_port = free_port()
     cfg = _configs(tmp_path / "cfg", run_id, world_port)
-    if intruder == "wrong password":
-        bad = _with(cfg["agents-a"], tmp_path / "bad.json5", **{"transport/auth/usrpwd/password": "guessed"})
+    if intruder == "no certificate":
+        bad = _with(cfg["agents-a"], tmp_path / "bad.json5", **{"transport/link/tls/enable_mtls": False})
     else:
         other = _configs(tmp_path / "other", run_id, world_port)  # same names, another CA
         bad = other["agents-a"]
@@ -197,8 +217,8 @@ def test_a_client_with_bad_credentials_cannot_join(intruder: str, tmp_path: Path
         assert result.returncode == 2
         assert "no world answered" in result.stderr
         assert "joined" not in world_log.read_text()
-        if intruder != "wrong password":  # zenoh's own log names the refused handshake, in plain text
-            assert "zenoh_link_tls" in world_log.read_text() and "\x1b[" not in world_log.read_text()
+        # zenoh's own log names the refused handshake, in plain text
+        assert "zenoh_link_tls" in world_log.read_text() and "\x1b[" not in world_log.read_text()
         # the world was there all along: the same host with its real credentials is admitted at once
         with _session(cfg["agents-a"], connect=_tls(world_port)) as session:
             reply = participant.join(session, Keys(run_id), "agents", "agents-a", timeout_s=20)
@@ -264,6 +284,7 @@ def test_with_access_control_an_agent_host_publishes_only_on_its_own_keys(tmp_pa
     with _session(cfg["world"], listen=_tls(world_port)) as world, \
             _session(cfg["agents-a"], connect=_tls(world_port), listen=_tls(victim_port)) as victim:
         heard = {"world": _Heard(world, keys, marker), "agents-a": _Heard(victim, keys, marker)}
+        joins = world.declare_queryable(keys.join, lambda query: query.reply(query.key_expr, b"admitted"))
         # connected to both, so each victim receives straight from the attacker and filters it itself
         with _session(cfg["agents-b"], connect=[_tls(world_port), _tls(victim_port)]) as attacker:
             _wait_peers(attacker, 2)
@@ -284,6 +305,12 @@ def test_with_access_control_an_agent_host_publishes_only_on_its_own_keys(tmp_pa
                 time.sleep(0.05)
             for token in tokens:
                 token.undeclare()
+            # joins: asked under its own name only, so the run's secret reaches no one it was not issued to
+            answered = {who: [r.ok is not None for r in attacker.get(keys.join_as(*who.split("/")), timeout=2.0)]
+                        for who in ("agents/agents-b", "agents/agents-a", "recorder/spy", "medium/medium")}
+            assert answered == {"agents/agents-b": [True], "agents/agents-a": [], "recorder/spy": [],
+                                "medium/medium": []}
+            joins.undeclare()
     for name, ear in heard.items():
         after_probes = [k for k in ear.keys if k != probe]
         assert after_probes == [*own, marker], name  # every forbidden sample denied, own ones in order

@@ -363,7 +363,7 @@ def _cmd_secure_config(args: argparse.Namespace) -> int:
 
 def _secure(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("secure-config", help="write zenoh TLS, credential and access-control files for a run")
-    p.add_argument("--out", required=True, metavar="DIR", help="directory for certificates, users.txt and configs")
+    p.add_argument("--out", required=True, metavar="DIR", help="directory for the authority and one folder per service (certificate, key, config)")
     p.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
     p.add_argument("--hosts", required=True, metavar="A,B,...", help="agent host names (host i flies share i/K)")
     p.add_argument("--mediums", default="medium", metavar="NAMES", help="medium names (default medium)")

@@ -1,13 +1,22 @@
-"""Zenoh configuration files for a run across machines: TLS, user/password and access control.
+"""Zenoh configuration files for a run across machines: mutual TLS and access control.
 
-``write_run_configs`` writes, into one directory:
+``write_run_configs`` writes, into one directory, the authority and one folder per service
+holding all that service's machine needs, and nothing of any other service:
 
-==========================  ==========================================================
-``ca.pem``, ``ca-key.pem``  the run's certificate authority (or the one given, reused)
-``<name>.pem``/``-key.pem`` one certificate per service, common name = service name
-``users.txt``               the user/password dictionary (``user:password`` a line)
-``<name>.json5``            the zenoh configuration of that service
-==========================  ==========================================================
+==================================  ==================================================
+``ca.pem``, ``ca-key.pem``          the run's certificate authority (or the one given,
+                                    reused): the key stays on the operator's machine
+``<name>/ca.pem``                   the authority's certificate, which every peer's
+                                    certificate is checked against
+``<name>/<name>.pem``, ``-key.pem`` the service's certificate (common name = its name)
+``<name>/<name>.json5``             its zenoh configuration
+==================================  ==================================================
+
+Every link is mutual TLS: each end presents the certificate the run's authority issued to
+its service and checks the other's against the authority. That is the whole of a service's
+credentials, so a machine holds its own and no one else's. (Zenoh's user/password
+authentication is not used: in a mesh of peers each would have to hold every other
+service's password, in the same folder as its key, adding nothing but copies of secrets.)
 
 Every configuration holds the same access-control list. Each zenoh instance applies it to
 what its peers send it (``ingress``), matching a peer by the common name of the certificate
@@ -33,7 +42,6 @@ import ipaddress
 import json
 import logging
 import os
-import secrets
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -240,21 +248,22 @@ def write_run_configs(out_dir: str | Path, run_id: str, hosts: Sequence[str], *,
     try:
         out.mkdir(parents=True, exist_ok=True)
         authority = authority or new_authority(f"utsim {run_id} CA")
-        ca_path = out / "ca.pem"
-        ca_path.write_bytes(_cert_pem(authority.cert))
+        ca_cert = _cert_pem(authority.cert)
+        (out / "ca.pem").write_bytes(ca_cert)
         _write_secret(out / "ca-key.pem", _key_pem(authority.key))
-        passwords = {p.name: secrets.token_urlsafe(24) for p in principals}
-        users = out / "users.txt"
-        _write_secret(users, "".join(f"{name}:{pw}\n" for name, pw in passwords.items()).encode())
         acl = access_control(keys, principals, sysids) if access else {"enabled": False}
         written: dict[str, Path] = {}
         for p in principals:
+            own = out / p.name
+            own.mkdir(exist_ok=True)
+            ca_path = own / "ca.pem"
+            ca_path.write_bytes(ca_cert)
             key, cert = issue(authority, p.name, [p.address, *LOCAL_NAMES])
-            cert_path, key_path = out / f"{p.name}.pem", out / f"{p.name}-key.pem"
+            cert_path, key_path = own / f"{p.name}.pem", own / f"{p.name}-key.pem"
             cert_path.write_bytes(_cert_pem(cert))
             _write_secret(key_path, _key_pem(key))
-            config = service_config(p, world_endpoint, ca_path, cert_path, key_path, users, passwords[p.name], acl)
-            path = out / f"{p.name}.json5"
+            config = service_config(p, world_endpoint, ca_path, cert_path, key_path, acl)
+            path = own / f"{p.name}.json5"
             _write_secret(path, (json.dumps(config, indent=2) + "\n").encode())
             written[p.name] = path
     except OSError as exc:
@@ -263,9 +272,9 @@ def write_run_configs(out_dir: str | Path, run_id: str, hosts: Sequence[str], *,
     return written
 
 
-def service_config(principal: Principal, world_endpoint: str, ca: Path, cert: Path, key: Path, users: Path,
-                   password: str, acl: Mapping[str, object]) -> dict[str, object]:
-    """One service's zenoh configuration: peer mode, TLS endpoints, mutual TLS, credentials, ACL."""
+def service_config(principal: Principal, world_endpoint: str, ca: Path, cert: Path, key: Path,
+                   acl: Mapping[str, object]) -> dict[str, object]:
+    """One service's zenoh configuration: peer mode, TLS endpoints, mutual TLS with its certificate, ACL."""
     if principal.role == "world":
         listen, connect = [world_endpoint], []
     else:
@@ -278,9 +287,7 @@ def service_config(principal: Principal, world_endpoint: str, ca: Path, cert: Pa
         "listen": {"endpoints": listen},
         "connect": {"endpoints": connect},
         "scouting": {"multicast": {"enabled": False}},
-        "transport": {"link": {"protocols": ["tls"], "tls": tls},
-                      "auth": {"usrpwd": {"user": principal.name, "password": password,
-                                          "dictionary_file": str(users.resolve())}}},
+        "transport": {"link": {"protocols": ["tls"], "tls": tls}},
         "access_control": dict(acl),
     }
 
