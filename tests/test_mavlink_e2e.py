@@ -69,3 +69,38 @@ def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, n
     parser = mav.MAVLink(None)
     kinds = {parser.decode(bytearray(f)).get_type() for m in out for f in m.frames}
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_ACK", "COMMAND_INT"} <= kinds
+
+
+def test_in_client_mode_a_run_sends_to_the_ports_it_is_given(tmp_path: Path, no_orphans: list[str]) -> None:
+    """Two runs on one machine stay apart: this one's vehicle 0 sends to BASE+0 and GCS, not 14540 and 14550."""
+    import socket
+
+    run_id = rid("e2e-mavlink-client")
+    no_orphans.append(run_id)
+    listeners = []
+    for _ in range(2):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.settimeout(30)
+        listeners.append(sock)
+    base, gcs = (s.getsockname()[1] for s in listeners)
+    run = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path), "--speed", "4",
+                            "--until", "4", "--run-id", run_id, "--mavlink", "0", "--mavlink-target", "127.0.0.1",
+                            "--mavlink-base-port", str(base), "--mavlink-gcs-port", str(gcs)], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for sock in listeners:
+            parser = mav.MAVLink(None)
+            heartbeats = []
+            while not heartbeats:
+                heartbeats = [m for m in parser.parse_buffer(sock.recv(65535)) or [] if m.get_type() == "HEARTBEAT"]
+            assert heartbeats[0].get_srcSystem() == 1 and heartbeats[0].autopilot == mav.MAV_AUTOPILOT_PX4
+        _, stderr = run.communicate(timeout=90)
+    finally:
+        for sock in listeners:
+            sock.close()
+        if run.poll() is None:
+            run.terminate()
+            run.wait(20)
+    assert run.returncode == 0, stderr
+    assert f"sending to 127.0.0.1:{base}, 127.0.0.1:{gcs}" in (tmp_path / "logs" / "agents.log").read_text()

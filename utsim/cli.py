@@ -65,6 +65,13 @@ def _positive(text: str) -> float:
     return value
 
 
+def _port(text: str) -> int:
+    value = _whole(text)
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"a UDP port is a whole number from 1 to 65535, got {text}")
+    return value
+
+
 def _count(text: str) -> int:
     value = _whole(text)
     if value < 1:
@@ -218,6 +225,11 @@ def _mavlink_options(parser: argparse.ArgumentParser) -> None:
                             "0-based indexes, ranges A-B or UAV names")
     group.add_argument("--mavlink-target", default="127.0.0.1", metavar="HOST",
                        help="send to HOST:14540+i (MAVSDK, MAVProxy) and HOST:14550 (QGroundControl)")
+    group.add_argument("--mavlink-base-port", type=_port, default=14540, metavar="PORT",
+                       help="client mode: vehicle i sends to --mavlink-target:PORT+i (default 14540, PX4 SITL's); "
+                            "a second run on the machine takes other ports")
+    group.add_argument("--mavlink-gcs-port", type=_port, default=14550, metavar="PORT",
+                       help="client mode: and every vehicle to --mavlink-target:PORT (default 14550, QGroundControl's)")
     group.add_argument("--mavlink-server", type=int, default=None, metavar="PORT",
                        help="server mode: vehicle i listens on PORT+i and answers whoever talks to it")
     group.add_argument("--mavlink-bind", default="0.0.0.0", metavar="ADDR",
@@ -227,7 +239,8 @@ def _mavlink_options(parser: argparse.ArgumentParser) -> None:
 
 
 def _mavlink_args(args: argparse.Namespace) -> list[str]:
-    out = ["--mavlink", args.mavlink, "--mavlink-target", args.mavlink_target, "--mavlink-bind", args.mavlink_bind]
+    out = ["--mavlink", args.mavlink, "--mavlink-target", args.mavlink_target, "--mavlink-bind", args.mavlink_bind,
+           "--mavlink-base-port", str(args.mavlink_base_port), "--mavlink-gcs-port", str(args.mavlink_gcs_port)]
     if args.mavlink_server is not None:
         out += ["--mavlink-server", str(args.mavlink_server)]
     if args.mavlink_key is not None:
@@ -239,7 +252,7 @@ def _mavlink_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     from agents.mavlink.config import MavlinkConfig, signing_key
 
     return MavlinkConfig(select=args.mavlink, target_host=args.mavlink_target, server_port=args.mavlink_server,
-                         bind_host=args.mavlink_bind,
+                         bind_host=args.mavlink_bind, base_port=args.mavlink_base_port, gcs_port=args.mavlink_gcs_port,
                          key=signing_key(args.mavlink_key) if args.mavlink_key else None)
 
 

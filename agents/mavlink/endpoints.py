@@ -2,7 +2,7 @@
 
 Vehicle i (0-based index in the scenario, so UAV id i + 1) has system id i + 1 and,
 in the default client mode, sends to TARGET:14540+i and TARGET:14550 as PX4 SITL
-does; in server mode it listens on SERVER_PORT+i and answers whoever talks to it.
+does (another base and ground-station port keep two runs on one machine apart); in server mode it listens on SERVER_PORT+i and answers whoever talks to it.
 Vehicles that a ground station may fly never report PLAN_DONE, so a run with
 endpoints goes on until --until or Ctrl-C.
 """
@@ -19,6 +19,8 @@ from agents.mavlink.udp import UdpLink
 from agents.mavlink.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
+
+MAX_PORT = 65535
 
 
 class MavlinkEndpoints:
@@ -38,6 +40,10 @@ class MavlinkEndpoints:
                     bind = (config.bind_host, config.server_port + index)
                     targets = []
                 else:
+                    if config.base_port + index > MAX_PORT:
+                        raise AgentError(f"mavlink vehicle {index} ({names[index]}) would send to port "
+                                         f"{config.base_port + index}, past {MAX_PORT}: choose a lower "
+                                         "--mavlink-base-port")
                     bind = (config.bind_host, 0)
                     targets = [(config.target_host, config.base_port + index), (config.target_host, config.gcs_port)]
                 try:
