@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Collection, Iterable
 
 from utsim import messages
 from utsim.clock import Inbox
@@ -44,17 +44,23 @@ class Deliveries:
         """Wake a waiting consumer for good (the run is over)."""
         self._inbox.close()
 
-    def lockstep(self, tick: int, media: list[str], timeout_s: float | None) -> list[messages.DeliveryBatch]:
-        """The batches of `tick` from every one of `media`, waiting up to `timeout_s` for them.
+    def wake(self) -> None:
+        """Look again at which media are gone (a medium's liveliness token changed)."""
+        self._inbox.wake()
+
+    def lockstep(self, tick: int, media: list[str], timeout_s: float | None,
+                 gone: Callable[[], Collection[str]] = frozenset) -> list[messages.DeliveryBatch]:
+        """The batches of `tick` from every one of `media`, waiting up to `timeout_s` for them (not for those `gone`).
 
         With `timeout_s` None, takes what is already here and does not wait.
         """
-        have = self._inbox.take(tick, media, timeout_s)
+        have = self._inbox.take(tick, media, timeout_s, gone)
         self._consumed_through = max(self._consumed_through, tick)
         missing = [m for m in media if m not in have]
         if missing and timeout_s is not None:
-            log.warning("tick %d: no deliveries from %s within %.1f s, going on without them",
-                        tick, ", ".join(missing), timeout_s)
+            left = [m for m in missing if m in gone()]
+            log.warning("tick %d: no deliveries from %s %s, going on without them", tick, ", ".join(missing),
+                        f"(its liveliness token went: {', '.join(left)})" if left else f"within {timeout_s:.1f} s")
         return [have[m] for m in media if m in have]
 
     def available(self, through_tick: int) -> list[messages.DeliveryBatch]:

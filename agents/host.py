@@ -185,7 +185,7 @@ class AgentHost:
             return self.deliveries.available(frame.tick - 1)
         delivered_to_me = self.was_answered and self.last_tick == frame.tick - 1
         timeout = self.config.wait_timeout_s if delivered_to_me else None
-        return self.deliveries.lockstep(frame.tick - 1, media_of(frame.answered), timeout)
+        return self.deliveries.lockstep(frame.tick - 1, media_of(frame.answered), timeout, self.link.media.gone)
 
 
 def participant_name(name: str) -> str:

@@ -74,6 +74,8 @@ class HostLink:
             session.declare_subscriber(keys.deliveries_for(name), self._on_delivery),
             participant.watch_world(session, keys, self._on_world_gone),
         ]
+        self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake)
+        """Which media's tokens went: the host does not wait for their deliveries."""
         step_key = keys.step(ROLE, name)
         self._step_key = step_key
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
@@ -134,6 +136,7 @@ class HostLink:
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._subscribers = []
+        self.media.undeclare()
         self._publisher.undeclare()
         if self._events is not None:
             self._events.undeclare()

@@ -71,6 +71,7 @@ from utsim.logs import scenario_of  # noqa: E402
 from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame  # noqa: E402
 from utsim.recording import iter_raw, read_metadata  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
+from utsim.seal import RunSeal  # noqa: E402
 from utsim.wire import first_tick  # noqa: E402
 from utsim.zconfig import ZenohOptions, open_session  # noqa: E402
 
@@ -85,6 +86,8 @@ class Inputs:
     scenario: Scenario
     run_id: str
     samples: list[Received] = field(default_factory=list)
+    """Sealed again for the replay (`seal`), as the recorder received them."""
+    seal: RunSeal = field(default_factory=RunSeal.new)
     frames: list[bytes] = field(default_factory=list)
     """StateFrame payloads by tick."""
     steps: dict[int, list[bytes]] = field(default_factory=lambda: defaultdict(list))
@@ -113,7 +116,8 @@ def load(path: str) -> Inputs:
         data = bytes(message.data)
         name = schema.name.rsplit(".", 1)[-1] if schema else ""
         if parts[2] != "recorder" and name != "RunEnd":
-            inputs.samples.append(Received(channel.topic, data, message.log_time, message.publish_time))
+            attachment = inputs.seal.attachment(channel.topic, message.log_time, data)
+            inputs.samples.append(Received(channel.topic, data, attachment, message.publish_time))
         if name == "StateFrame":
             inputs.frames.append(data)
         elif name == "AgentStep":
@@ -223,7 +227,7 @@ def agents(inputs: Inputs) -> Replay:
         pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed, site_ids=sites)
         attach_algorithms(pilots, scenario, None, inputs.seed, None)
         deliveries = Deliveries()
-        link = HostLink(session, keys, name, deliveries)
+        link = HostLink(session, keys, name, deliveries, inputs.seal)
         state["host"] = AgentHost(AgentHostConfig(inputs.run_id, name), pilots, link, deliveries,
                                   s_to_ns(scenario.step_s))
 
@@ -252,7 +256,7 @@ def medium(inputs: Inputs) -> Replay:
 
     def setup() -> None:
         channel = Channel.for_scenario(scenario, seed=inputs.seed)
-        state["medium"] = Medium(session, keys, MediumConfig(inputs.run_id, name), scenario, channel)
+        state["medium"] = Medium(session, keys, MediumConfig(inputs.run_id, name), scenario, channel, inputs.seal)
 
     def work(tick: int) -> bytes:
         frame = StateFrame.decode(inputs.frames[tick])
@@ -287,7 +291,8 @@ def recorder(inputs: Inputs) -> Replay:
         finish()
         recording = McapRecording.create(Path(folder.name) / "replay.mcap")
         state.update(recording=recording, pipeline=Pipeline(
-            recording, keys, "recorder", lambda *_: None, 1.0, DropCounter(log), visual=VisualLayer(inputs.scenario)))
+            recording, keys, "recorder", lambda *_: None, 1.0, DropCounter(log), seal=inputs.seal,
+            visual=VisualLayer(inputs.scenario)))
 
     def work(tick: int) -> None:
         pipeline = state["pipeline"]

@@ -8,6 +8,7 @@ that arrived for a tick before k and was not handled yet, without waiting.
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable, Collection
 
 from utsim.clock import Inbox
 from utsim.keys import participant
@@ -35,13 +36,18 @@ class StepArrivals:
         """Wait again (what closed it turned out not to end the run)."""
         self._inbox.reopen()
 
-    def lockstep(self, tick: int, hosts: list[str], timeout_s: float) -> list[AgentStep]:
-        """AgentStep `tick` of each of `hosts`, sorted by host, waiting up to `timeout_s`.
+    def wake(self) -> None:
+        """Look again at who is gone (a host's liveliness token changed)."""
+        self._inbox.wake()
+
+    def lockstep(self, tick: int, hosts: list[str], timeout_s: float,
+                 gone: Callable[[], Collection[str]] = frozenset) -> list[AgentStep]:
+        """AgentStep `tick` of each of `hosts`, sorted by host, waiting up to `timeout_s` (not for those `gone`).
 
         Steps of `tick` and older are forgotten afterwards; a missing host is simply absent.
         """
         who = {participant("agents", h): h for h in hosts}
-        got = self._inbox.take(tick, who, timeout_s)
+        got = self._inbox.take(tick, who, timeout_s, gone)
         with self._lock:
             self._pending = {p for p in self._pending if p[1] > tick}
         return [got[w] for w in sorted(got, key=lambda w: who[w])]

@@ -31,7 +31,7 @@ from utsim.stats import StageTimer
 from utsim.errors import JoinError, ListenerTaken, UtsimError, WireError
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
-from utsim.participant import declare_alive, join, watch_world
+from utsim.participant import Presence, declare_alive, join, watch_world
 from utsim.scenario import Scenario, loads
 from utsim.seal import RunSeal, from_join
 from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
@@ -88,6 +88,7 @@ class Medium:
         self._drops = DropCounter(log)
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._last_tick: int | None = None
+        self._hosts_present: Presence | None = None
         self.ticks_handled = 0
         self.timer = StageTimer()
         self._guard = TickGuard(s_to_ns(scenario.control_period_s), len(scenario.uavs), lockstep)
@@ -150,6 +151,8 @@ class Medium:
             self._session.declare_subscriber(self._keys.end, self._on_end),
             watch_world(self._session, self._keys, lambda: self._frames.put(_WorldGone())),
         ]
+        self._hosts_present = Presence(self._session, self._keys, "agents", self._arrivals.wake)
+        subs.append(self._hosts_present)  # type: ignore[arg-type]
         token = declare_alive(self._session, self._keys, ROLE, self._config.name)
         log.info("medium %s serving run %s", self._config.name, self._keys.run_id)
         try:
@@ -215,11 +218,15 @@ class Medium:
         answered = sorted({p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")})
         if frame.lockstep:
             hosts = answered
-            steps = self._arrivals.lockstep(frame.tick - 1, hosts, self._config.wait_timeout_s) if frame.tick else []
+            gone = self._hosts_present.gone if self._hosts_present is not None else frozenset
+            steps = self._arrivals.lockstep(frame.tick - 1, hosts, self._config.wait_timeout_s,
+                                            gone) if frame.tick else []
             missing = set(hosts) - {s.host for s in steps}
             if missing:
-                log.warning("tick %d: no AgentStep %d from %s within %.1f s", frame.tick, frame.tick - 1,
-                            ", ".join(sorted(missing)), self._config.wait_timeout_s)
+                left = sorted(h for h in missing if f"agents/{h}" in gone())
+                log.warning("tick %d: no AgentStep %d from %s %s", frame.tick, frame.tick - 1,
+                            ", ".join(sorted(missing)), f"(its liveliness token went: {', '.join(left)})" if left
+                            else f"within {self._config.wait_timeout_s:.1f} s")
         else:
             steps = self._arrivals.realtime(frame.tick)
             hosts = sorted(set(answered) | self._seen_hosts | {s.host for s in steps})

@@ -400,4 +400,27 @@ def test_a_medium_that_no_world_admits_says_so_in_one_line_and_exits_2() -> None
                    timeout_s=60)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        f"utsim medium: no world answered on utsim/{run_id}/world/join within 1 s"]
+        f"utsim medium: no world answered on utsim/{run_id}/world/join/medium/medium within 1 s"]
+
+
+def test_the_medium_stops_waiting_for_a_host_whose_token_goes(world: FakeWorld) -> None:
+    """Frame 1 lists h1 as answered, but h1's AgentStep 0 never comes and its token goes: no 30 s wait."""
+    keys = world.keys
+    steps_out = world.listen(keys.step("medium", "medium"))
+    host = open_session(ZenohOptions(connect=(world.endpoint,)))
+    token = host.liveliness().declare_token(keys.alive("agents", "h1"))
+    service = Service(main, MediumConfig(run_id=keys.run_id, wait_timeout_s=30.0), ZenohOptions(connect=(world.endpoint,)))
+    try:
+        world.wait_alive("medium/medium")
+        world.put(keys.state, frame(0).encode(), 0)
+        assert MediumStep.decode(steps_out.get(timeout=TIMEOUT_S).payload.to_bytes()).tick == 0
+        world.put(keys.state, frame(1, ("agents/h1", "medium/medium")).encode(), 20_000_000)
+        time.sleep(0.5)
+        assert steps_out.empty()  # it waits for h1's step 0 while h1 is there
+        gone_at = time.monotonic()
+        token.undeclare()
+        assert MediumStep.decode(steps_out.get(timeout=TIMEOUT_S).payload.to_bytes()).tick == 1
+        assert time.monotonic() - gone_at < 5.0
+    finally:
+        service.close()
+        host.close()

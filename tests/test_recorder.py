@@ -492,5 +492,5 @@ def test_a_recorder_that_no_world_admits_says_so_in_one_line_exits_2_and_makes_n
                     "--listen", loopback_endpoint(free_port())], timeout_s=60)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        f"utsim recorder: no world answered on utsim/{run_id}/world/join within 1 s"]
+        f"utsim recorder: no world answered on utsim/{run_id}/world/join/recorder/recorder within 1 s"]
     assert not out.exists()

@@ -110,9 +110,10 @@ class Inbox(Generic[T]):
                     return have
                 self._cond.wait(left)
 
-    def take(self, tick: int, who: Iterable[str], timeout_s: float | None) -> dict[str, T]:
+    def take(self, tick: int, who: Iterable[str], timeout_s: float | None,
+             gone: Callable[[], Collection[str]] = frozenset) -> dict[str, T]:
         """Like wait, and forget every item of `tick` and older afterwards."""
-        have = self.wait(tick, who, timeout_s)
+        have = self.wait(tick, who, timeout_s, gone)
         self.forget_through(tick)
         return have
 

@@ -8,6 +8,7 @@ It then declares a liveliness token so the world notices at once when it goes aw
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from collections.abc import Callable
 
@@ -63,3 +64,37 @@ def watch_world(session: zenoh.Session, keys: Keys, on_gone: Callable[[], None])
             on_gone()
 
     return session.liveliness().declare_subscriber(keys.alive(*WORLD), handler, history=True)
+
+
+class Presence:
+    """Which participants of one role have lost their liveliness token (and not declared it again).
+
+    A participant waiting for another's sample in lockstep asks `gone()` so that it stops
+    waiting at once for one whose token went (crashed, or its link was dropped), instead of
+    for its whole timeout; `on_change` is called after every change (to wake the waiter).
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, role: str, on_change: Callable[[], None]) -> None:
+        self._keys = keys
+        self._on_change = on_change
+        self._lock = threading.Lock()
+        self._gone: set[str] = set()
+        self._subscriber = session.liveliness().declare_subscriber(f"{keys.prefix}/alive/{role}/*", self._on_token)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        who = self._keys.participant_of(str(sample.key_expr))
+        if who is None:
+            return
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._gone.add(who)
+            else:
+                self._gone.discard(who)
+        self._on_change()
+
+    def gone(self) -> frozenset[str]:
+        with self._lock:
+            return frozenset(self._gone)
+
+    def undeclare(self) -> None:
+        self._subscriber.undeclare()
