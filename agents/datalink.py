@@ -27,14 +27,15 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, FORCE_DISARM_MAGIC, Cmd, CommandHandler
-from agents.nav import HOLD_MODE, Driver
+from agents.commands import CommandHandler
+from agents.failsafe import Action, act
 
 log = logging.getLogger(__name__)
 
 NOTE = "data link lost"
 """The note of the commands the failsafe issues, in the command events."""
-HOLD, RETURN, LAND, TERMINATE, DISARM = 1, 2, 3, 5, 6
+ACTIONS = {1: Action.HOLD, 2: Action.RETURN, 3: Action.LAND, 5: Action.STOP, 6: Action.STOP}
+"""NAV_DLL_ACT values (any other: no action)."""
 
 
 class DataLink:
@@ -67,27 +68,8 @@ class DataLink:
         if self.clock() - self.heard_s < timeout_s or not self.handler.nav.armed[self.row]:
             return None
         self.lost = True
-        action = int(params.get(self.row, "NAV_DLL_ACT"))
-        severity, what = mav.MAV_SEVERITY_CRITICAL, self._act(action)
+        action = ACTIONS.get(int(params.get(self.row, "NAV_DLL_ACT")), Action.NONE)
+        severity, what = mav.MAV_SEVERITY_CRITICAL, act(self.handler, self.row, action, NOTE)
         text = f"Data link lost after {timeout_s:g} s: {what}"
         log.warning("uav %d: %s", self.handler.uid(self.row), text)
         return severity, text
-
-    def _act(self, action: int) -> str:
-        handler, row = self.handler, self.row
-        if action == RETURN and self._do(Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)):
-            return "return to launch"
-        if action in (RETURN, LAND):
-            self._do(Cmd(mav.MAV_CMD_NAV_LAND))
-            return "land"
-        if action in (TERMINATE, DISARM):
-            self._do(Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM_MAGIC))
-            handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, NOTE)
-            return "motors stopped"
-        if action == HOLD:
-            handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, NOTE)
-            return "hold"
-        return "no action"
-
-    def _do(self, cmd: Cmd) -> bool:
-        return self.handler.handle(self.row, cmd, Driver.OPERATOR, NOTE) == ACCEPTED

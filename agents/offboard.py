@@ -32,14 +32,15 @@ import logging
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, FORCE_DISARM_MAGIC, Cmd, CommandHandler
-from agents.nav import HOLD_MODE, OFFBOARD_MODE, Driver
+from agents.commands import CommandHandler
+from agents.failsafe import Action, act
+from agents.nav import OFFBOARD_MODE
 
 log = logging.getLogger(__name__)
 
 NOTE = "offboard lost"
 """The note of the commands the failsafe issues, in the command events."""
-RETURN, LAND, TERMINATE, DISARM = 3, 4, 6, 7
+ACTIONS = {3: Action.RETURN, 4: Action.LAND, 6: Action.STOP, 7: Action.STOP}
 """The COM_OBL_RC_ACT values that do not hold."""
 
 
@@ -52,23 +53,10 @@ def lost(handler: CommandHandler) -> np.ndarray:
 
 def leave(handler: CommandHandler, row: int) -> tuple[int, str]:
     """Take `row` out of OFFBOARD per its COM_OBL_RC_ACT; (MAV_SEVERITY, text) for the ground station."""
-    action = int(handler.params.get(row, "COM_OBL_RC_ACT"))
+    action = ACTIONS.get(int(handler.params.get(row, "COM_OBL_RC_ACT")), Action.HOLD)
     seconds = handler.params.get(row, "COM_OF_LOSS_T")
-    severity, what = mav.MAV_SEVERITY_WARNING, "hold"
-    if action == RETURN and _do(handler, row, Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)):
-        what = "return to launch"
-    elif action in (RETURN, LAND):
-        _do(handler, row, Cmd(mav.MAV_CMD_NAV_LAND))
-        what = "land"
-    else:
-        if action in (TERMINATE, DISARM):
-            _do(handler, row, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM_MAGIC))
-            severity, what = mav.MAV_SEVERITY_CRITICAL, "motors stopped"
-        handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, NOTE)
+    what = act(handler, row, action, NOTE)
+    severity = mav.MAV_SEVERITY_CRITICAL if action is Action.STOP else mav.MAV_SEVERITY_WARNING
     text = f"offboard lost after {seconds:g} s: {what}"
     log.warning("uav %d: %s", handler.uid(row), text)
     return severity, text
-
-
-def _do(handler: CommandHandler, row: int, cmd: Cmd) -> bool:
-    return handler.handle(row, cmd, Driver.OPERATOR, NOTE) == ACCEPTED
