@@ -16,6 +16,7 @@ and the counts land in the ``utsim.recorder`` metadata record.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import platform
 import queue
@@ -26,6 +27,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 import zenoh
 
@@ -39,6 +41,7 @@ from utsim.foxglove import VisualLayer
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
 from utsim.participant import declare_alive, join, watch_world
+from utsim.recording import parts, read_metadata
 from utsim.scenario import loads
 from utsim.seal import RunSeal, from_join
 from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
@@ -216,6 +219,27 @@ class Recorder:
             self._step_pub.undeclare()
 
 
+def out_path(path: str | Path, run_id: str) -> Path:
+    """Where to record: `path`, or when it holds the start of this very run (a recorder started again), its next part.
+
+    A file of another run, or no recording, is never written over.
+    """
+    first = Path(path)
+    if not first.exists():
+        return first
+    try:
+        recorded = read_metadata(first).get(RUN_METADATA, {}).get("run_id")
+    except (UtsimError, OSError):
+        recorded = None
+    if recorded != run_id:
+        held = f"run {recorded}" if recorded else "no recording of a run"
+        raise UtsimError(f"{first} exists and holds {held}: give another --out (a recorder of run {run_id} "
+                         "continues only its own recording)")
+    part = first.with_name(f"{first.stem}.part{len(parts(first)) + 1}{first.suffix}")
+    log.warning("%s holds the start of run %s: recording the rest into %s", first, run_id, part)
+    return part
+
+
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
     """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
 
@@ -241,10 +265,12 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
         recording: McapRecording | None = None
         serving = False
         try:
+            out = out_path(config.out_path, keys.run_id)  # before joining: a recorder that cannot write stays out
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
             seal = from_join(reply.run_key)
-            recording = McapRecording.create(config.out_path, library=f"utsim-recorder/{_version('utsim')}",
+            recording = McapRecording.create(out, library=f"utsim-recorder/{_version('utsim')}",
                                              zstd_level=config.zstd_level)
+            config = dataclasses.replace(config, out_path=str(out))
             recording.add_metadata(RUN_METADATA, run_metadata(config, reply, recording.zstd_level))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())

@@ -15,6 +15,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import pytest
 import zenoh
 
 from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
@@ -103,24 +104,74 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
     assert summary["messages"]["delivered"] > 0  # before the kill and after the restart
 
 
-def test_a_killed_recorder_fails_the_run_and_its_file_is_recovered(tmp_path: Path, no_orphans: list[str]) -> None:
+def test_a_killed_recorder_ends_the_run_after_the_timeout_and_its_file_is_recovered(tmp_path: Path,
+                                                                                      no_orphans: list[str]) -> None:
+    """In real time the world flies on for --timeout without it, then ends the run "recorder lost" (exit 1)."""
     run_id = rid("recorder-killed")
     no_orphans.append(run_id)
-    proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path / "out"),
-                             "--run-id", run_id, "--speed", "2"], cwd=ROOT, stdout=subprocess.PIPE,
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(out), "--run-id", run_id,
+                             "--speed", "2", "--timeout", "2"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    wait_for(tmp_path / "out" / "logs" / "world.log", "joined", 3)
+    wait_for(out / "logs" / "world.log", "joined", 3)
     time.sleep(3.0)  # a few chunks' worth of wall time recorded
     recorders = [p for p in processes_mentioning(run_id) if "recorder" in p.cmdline()]
     assert len(recorders) == 1
     os.kill(recorders[0].pid, signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 1 and "recorder exited with code -9" in err
+    assert "world exited with code 1" in err and "(recorder lost)" in (out / "logs" / "world.log").read_text()
+    summary = json.loads((out / "summary.json").read_text())
+    (missed_from, flown_to), = summary["unrecorded_s"]  # after the last frame the file holds, to the world's end
+    assert missed_from == pytest.approx(summary["sim_time_s"] + 0.1) and flown_to >= missed_from + 2 * 2.0 - 0.2
+    assert flown_to < 27.0  # --timeout 2 at x2: long before the plans end
     fixed = tmp_path / "fixed.mcap"
-    result = utsim(["recover", str(tmp_path / "out" / "run.mcap"), "--out", str(fixed)], timeout_s=60)
+    result = utsim(["recover", str(out / "run.mcap"), "--out", str(fixed)], timeout_s=60)
     assert result.returncode == 0, result.stderr
     frames = [f for _, f in decoded(fixed, "StateFrame")]
-    assert len(frames) > 50 and [f.tick for f in frames] == sorted(f.tick for f in frames)
+    assert len(frames) > 20 and [f.tick for f in frames] == sorted(f.tick for f in frames)
+
+
+def test_a_recorder_started_again_records_the_rest_of_the_run_into_its_next_part(tmp_path: Path,
+                                                                                  no_orphans: list[str]) -> None:
+    """In lockstep the world waits for it: the second part starts where the world stopped; the readers join them."""
+    run_id = rid("recorder-again")
+    no_orphans.append(run_id)
+    run = ByHand(tmp_path, run_id)
+    world = run.world("--timeout", "30")
+    session = open_session(ZenohOptions(connect=(run.world_ep,)))
+    frames = session.declare_subscriber(Keys(run_id).state, zenoh.handlers.FifoChannel(4096))
+    deadline = time.monotonic() + 60
+    while not [r for r in session.liveliness().get(Keys(run_id).alive("world", "world"), timeout=1.0) if r.ok]:
+        assert time.monotonic() < deadline, "never reached the world"  # linked to it before it can tick
+    others = run.others()
+    again = None
+    try:
+        deadline = time.monotonic() + 120
+        while (sample := frames.try_recv()) is None or StateFrame.decode(sample.payload.to_bytes()).tick < 60:
+            assert time.monotonic() < deadline and world.poll() is None, "the run never reached tick 60"
+            time.sleep(0.01 if sample is None else 0)
+        others[-1].kill()
+        wait_for(run.world_log, "waiting up to 30 s for recorder/recorder to come back")
+        again = run.service("recorder", "recorder-2", "--out", str(tmp_path / "run.mcap"))
+        assert world.wait(120) == 0, run.world_log.read_text()[-2000:]
+        assert all(p.wait(30) == 0 for p in [*others[:-1], again])
+    finally:
+        session.close()
+        kill_leftovers([world, *others, *([again] if again else [])])
+    assert "recording the rest into" in (tmp_path / "recorder-2.log").read_text()
+    assert (tmp_path / "run.part2.mcap").is_file()
+    ticks = [f.tick for _, f in decoded(tmp_path / "run.mcap", "StateFrame")]  # both parts, in order
+    assert ticks == sorted(set(ticks)) and ticks[-1] > 200  # the plans' end, recorded by the second
+    summary = summarize(tmp_path / "run.mcap", 1.0)
+    assert summary["end_reason"] == "all UAVs done" and summary["uavs"] == 3
+    # what the killed recorder had not written out yet (nothing, if it had just written a chunk) is reported
+    unrecorded = {tick for a, b in summary["unrecorded_s"] for tick in range(round(a * 10), round(b * 10) + 1)}
+    assert len(summary["unrecorded_s"]) <= 1 and set(range(ticks[-1] + 1)) - set(ticks) == unrecorded
+    events = [(e.kind, e.other) for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events
+              if e.other == "recorder/recorder"]  # the loss and the return, recorded by the one that returned
+    assert events[-2:] == [(EventKind.EVENT_PARTICIPANT_LOST, "recorder/recorder"),
+                           (EventKind.EVENT_PARTICIPANT_JOINED, "recorder/recorder")]
 
 
 def _wait_for_tick(session: zenoh.Session, keys: Keys, tick: int, timeout_s: float = 60.0) -> None:

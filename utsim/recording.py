@@ -19,6 +19,7 @@ import struct
 from collections.abc import Callable, Iterable, Iterator
 from functools import lru_cache
 from dataclasses import dataclass
+from pathlib import Path
 from typing import IO, Any, TypeAlias
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -202,17 +203,34 @@ def _linear(stream: IO[bytes], topics: set[str] | None) -> Iterator[Raw]:
                 yield schemas.get(channel.schema_id), channel, record
 
 
+def parts(path: str | os.PathLike[str]) -> list[Path]:
+    """The recording at `path`, then the parts a recorder of the same run started again wrote after it, in order.
+
+    A recorder whose ``--out`` already holds the start of its run continues into
+    ``<stem>.part2.mcap``, ``<stem>.part3.mcap``, ... beside it (recorder.service).
+    """
+    first = Path(path)
+    found = [first]
+    while (part := first.with_name(f"{first.stem}.part{len(found) + 1}{first.suffix}")).is_file():
+        found.append(part)
+    return found
+
+
 def iter_raw(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,
              log_time_order: bool = True) -> Iterator[Raw]:
-    """(schema, channel, message) records of the recording at `path`, optionally of some topics."""
+    """(schema, channel, message) records of the recording at `path` and its parts, optionally of some topics.
+
+    A part holds later sim time than the one before it, so the parts are read one after the other.
+    """
     wanted = set(topics) if topics is not None else None
-    with _open(path) as stream:
-        if is_complete(stream):
-            stream.seek(0)
-            reader = SeekingReader(stream)
-            yield from reader.iter_messages(topics=wanted, log_time_order=log_time_order)
-        else:
-            yield from _linear(stream, wanted)
+    for part in parts(path):
+        with _open(part) as stream:
+            if is_complete(stream):
+                stream.seek(0)
+                reader = SeekingReader(stream)
+                yield from reader.iter_messages(topics=wanted, log_time_order=log_time_order)
+            else:
+                yield from _linear(stream, wanted)
 
 
 def iter_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,

@@ -27,7 +27,7 @@ from types import FrameType
 
 from utsim import local_runs
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
-from utsim.recording import zstd_level_problem
+from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.model import AlgorithmRef, Source
 from utsim.progress import ProgressLine, duration
@@ -145,6 +145,7 @@ def _stop(children: list[Child], grace_s: float = STOP_GRACE_S) -> None:
 def _clear_earlier_run(out: Path, replace: bool) -> None:
     """An earlier run's outputs in `out` are an error, or (`replace`) removed, all of them, before anything starts."""
     earlier = [name for name in RUN_OUTPUTS if (out / name).exists()]
+    earlier += [path.name for path in parts(out / "run.mcap")[1:]]  # what a recorder started again wrote
     if not earlier:
         return
     if not replace:
@@ -314,6 +315,10 @@ def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mca
     summarising.end()
     summary["run_id"] = run_id
     summary["exit_codes"] = codes
+    flown_s = _flown_s(out)
+    step_s = summary["control_period_s"] or 0.0
+    if flown_s is not None and flown_s > summary["sim_time_s"] + 1e-6:  # the world flew on after the last frame
+        summary["unrecorded_s"].append([round(summary["sim_time_s"] + step_s, 9), flown_s])
     if interrupted:
         summary["interrupted"] = interrupted
         summary["end_reason"] = summary["end_reason"] or f"interrupted ({interrupted})"
@@ -333,6 +338,13 @@ def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mca
     return 0
 
 
+
+def _flown_s(out: Path) -> float | None:
+    """How far the world flew (its progress file's last word), None when it left none."""
+    try:
+        return float(json.loads((out / "logs" / "progress.json").read_text())["sim_time_s"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
 
 
 class _RunProgress:
@@ -363,8 +375,8 @@ class _RunProgress:
 
 def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int,
                watch: Callable[[list[Child]], None] | None, progress: _RunProgress | None = None) -> None:
-    """Until the world exits or another service fails: print the MAVLink ports once they are known,
-    and the progress line."""
+    """Until the world exits or another service but the recorder fails: print the MAVLink ports once they are
+    known, and the progress line."""
     world = children[0]
     mavlink_pending = bool(options.mavlink_args)
     mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
@@ -373,8 +385,8 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
                                 time.monotonic() > mavlink_deadline):
             mavlink_pending = False
             _print_mavlink_ports(ports)
-        if any(c.process.poll() not in (None, 0) for c in children[1:]):
-            return
+        if any(c.process.poll() not in (None, 0) for c in children[1:] if c.role != "recorder"):
+            return  # (a recorder gone: the world waits --timeout for it, then ends the run "recorder lost")
         if watch is not None:
             watch(children)
         if progress is not None:

@@ -34,12 +34,21 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     end_tick: int | None = None
     first_frame = None
     refused = 0
+    gaps: list[list[float]] = []
+    """[first, last] sim time of each run of frames not recorded (a recorder gone meanwhile)."""
+    step_ns = 0
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd",
                                       "RefusedSample"]):
         if record.type_name == "RefusedSample":
             refused += 1
         elif record.type_name == "StateFrame":
-            first_frame = first_frame or record
+            if first_frame is None:
+                first_frame, step_ns = record, record.decode().step_ns
+                missed_ns = (0, record.log_time_ns - step_ns)
+            else:
+                missed_ns = (last_frame.log_time_ns + step_ns, record.log_time_ns - step_ns)  # type: ignore[union-attr]
+            if missed_ns[1] >= missed_ns[0]:
+                gaps.append([missed_ns[0] / 1e9, missed_ns[1] / 1e9])
             last_frame = record
         elif record.type_name == "EventBatch":
             for event in record.decode().events:
@@ -96,6 +105,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
         "refused_samples": refused,
+        "unrecorded_s": gaps,
         "final_positions": {int(i): [round(float(v), 3) for v in p]
                             for i, p in zip(frame.ids, frame.position)} if frame and uavs <= 100 else {},
     }

@@ -28,6 +28,8 @@ class Member:
     sites: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
     """Radio sites (ground stations, satellites) an agent host runs: all of them, on one host."""
     alive: bool = False
+    joined: bool = False
+    """Whether it was ever in the run (declared its token), not only asked to join."""
 
     @property
     def key(self) -> str:
@@ -95,7 +97,7 @@ class Registry:
         with self._lock:
             appeared = [self._members[k] for k in sorted(set(self._appeared)) if not self._members[k].alive]
             for m in appeared:
-                m.alive = True
+                m.alive = m.joined = True
             vanished = [self._members[k] for k in sorted(set(self._vanished)) if self._members[k].alive]
             self._appeared.clear()
             self._vanished.clear()
@@ -119,6 +121,11 @@ class Registry:
     def alive(self) -> list[Member]:
         with self._lock:
             return sorted((m for m in self._members.values() if m.alive), key=lambda m: m.key)
+
+    def missing(self, role: str) -> list[str]:
+        """Participants of `role` that were in the run and are not now (lost, not back yet)."""
+        with self._lock:
+            return sorted(m.key for m in self._members.values() if m.role == role and m.joined and not m.alive)
 
     def count_alive(self, role: str) -> int:
         return sum(1 for m in self.alive() if m.role == role)

@@ -59,6 +59,8 @@ LEAVE_WAIT_S = 2.0
 PROGRESS_EVERY_S = 1.0
 """Wall seconds between two rewrites of the progress file."""
 
+RECORDER_LOST = "recorder lost"
+"""The end reason of a run whose recorder went and did not come back within the answer timeout."""
 TOKEN_GONE = "its liveliness token disappeared"
 """Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
 
@@ -129,6 +131,8 @@ class World:
         """Wall time (monotonic) each participant last answered, or joined."""
         self._lost_unshown = False
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
+        self._recorder_gone_at: float | None = None
+        """Real time: when the world found a recorder gone (monotonic), None while every recorder is there."""
         self.wind = Wind(self.scenario.weather, self.seed, self.scenario.step_s)
         self.flight = Flight(self.fleet, self.scenario.step_s, self.wind)
         self.movers = Movers(self.scenario.objects)
@@ -396,6 +400,30 @@ class World:
         self.emit_rows(np.where(changes.entered, DETECTED, OUT_OF_RANGE).tolist(), changes.rows.tolist(), changes.others,
                        [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
 
+    def recorder_lost(self) -> bool:
+        """Whether a recorder that was in the run is gone and did not come back within the answer timeout.
+
+        In lockstep the world waits here for it (nothing happens meanwhile, so nothing goes unrecorded:
+        the recorder started again records from the next frame on); in real time it flies on and
+        ends the run once the timeout has passed without it.
+        """
+        timeout_s = self.config.answer_timeout_s
+        missing = self.registry.missing("recorder")
+        if not missing:
+            self._recorder_gone_at = None
+            return False
+        if self.config.realtime:
+            now = time.monotonic()
+            self._recorder_gone_at = self._recorder_gone_at or now
+            return now - self._recorder_gone_at > timeout_s
+        log.warning("waiting up to %.0f s for %s to come back", timeout_s, ", ".join(missing))
+        deadline = time.monotonic() + timeout_s
+        while missing and time.monotonic() < deadline:
+            time.sleep(0.05)
+            self.apply_membership()
+            missing = self.registry.missing("recorder")
+        return bool(missing)
+
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
             return "until"
@@ -419,6 +447,9 @@ class World:
             if reason:
                 break
             self.apply_membership()
+            if self.recorder_lost():  # after the membership: its participant_lost event is for the one coming back
+                reason = RECORDER_LOST
+                break
             self.physics(tick + 1)
             tick += 1
             if self.config.realtime:
@@ -496,13 +527,16 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
                  config.run_id)
         with sigterm_as_interrupt():
             try:
-                world.run()
+                end = world.run()
                 world.wait_for_recorders()
                 world.wait_for_leaving()
             finally:
                 world.timer.write(config.stats_path)
         for handle in handles:
             handle.undeclare()
+        if end.reason == RECORDER_LOST:
+            log.error("the run ended unrecorded from where %s went", ", ".join(registry.missing("recorder")))
+            return 1
         return 0
     except KeyboardInterrupt:
         log.info("interrupted")
