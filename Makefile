@@ -4,7 +4,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CORE := $(VENV)/.installed-core
 
-.PHONY: demo test install proto clean netns-tools browser-tools
+.PHONY: demo test lint install proto clean netns-tools browser-tools
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=/path/to/python3.11)"; exit 1; }
@@ -40,8 +40,12 @@ browser-tools:
 		{ [ "$$(id -u)" = 0 ] && (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver); } || \
 		echo "note: chromium or chromium-driver is missing; tests/test_view.py will fail"
 
-test: $(STAMP) netns-tools browser-tools
+test: lint netns-tools browser-tools
 	$(BIN)/python -m pytest -q tests
+
+# pyflakes, pycodestyle, bugbear, pyupgrade and import order (pyproject.toml [tool.ruff])
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 # Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).
 proto: $(BIN)/python

@@ -23,27 +23,26 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
 from agents import offboard
 from agents.announce import Announcements
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
+from agents.errors import AgentError
 from agents.fleet import Fleet, owned_uavs
 from agents.guidance import GuidanceGains, heading, landing, toward
+from agents.malfunction import Malfunctions
 from agents.mission import Missions
 from agents.nav import POSITION_MODES, Driver, Mode, Nav, Until
 from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
-from agents.errors import AgentError
-from agents.malfunction import Malfunctions
 from agents.received import ReceivedTable
 from agents.requests import Answers, Radio, ack_message, message
 from agents.rows import Observation, lookup
 from agents.sites import RadioSites
 from agents.status import StatusChanges
-from pymavlink.dialects.v20 import common as mav
-
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.errors import ScenarioError

@@ -26,8 +26,21 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.battery import Battery
-from agents.nav import (HOLD_MODE, KNOWN_MODES, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, POSCTL_MODE, RTL_MODE,
-                        TAKEOFF_MODE, Driver, Mode, Nav, Phase, Until)
+from agents.nav import (
+    HOLD_MODE,
+    KNOWN_MODES,
+    LAND_MODE,
+    MISSION_MODE,
+    OFFBOARD_MODE,
+    POSCTL_MODE,
+    RTL_MODE,
+    TAKEOFF_MODE,
+    Driver,
+    Mode,
+    Nav,
+    Phase,
+    Until,
+)
 from agents.params import Params
 from utsim import geo
 from utsim.scenario.model import GeoOrigin, Station

@@ -28,11 +28,11 @@ from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
 from utsim import messages, participant, scenario, seal, zconfig
-from utsim.stats import StageTimer
 from utsim.clock import DEFAULT_STEP_NS, OVERTAKEN_FRAMES_WAIT_S, TickGuard
-from utsim.signals import sigterm_as_interrupt
 from utsim.errors import WireError
 from utsim.keys import Keys, check_name
+from utsim.signals import sigterm_as_interrupt
+from utsim.stats import StageTimer
 
 log = logging.getLogger(__name__)
 

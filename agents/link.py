@@ -16,8 +16,8 @@ import zenoh
 from google.protobuf.message import DecodeError
 
 from agents.deliveries import MEDIUM_ROLE, Deliveries
-from utsim.clock import TickGuard
 from utsim import messages, participant, zconfig
+from utsim.clock import TickGuard
 from utsim.errors import UtsimError
 from utsim.garbage import DropCounter
 from utsim.keys import Keys

@@ -32,11 +32,23 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, Cmd, CommandHandler
 from agents.errors import AgentError
-from agents.nav import (ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode,
-                        Phase, Until)
+from agents.nav import ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode, Phase, Until
 from utsim import geo
-from utsim.scenario import (Action, GotoStation, Land, Move, PowerOff, PowerOn, Recharge, Refuel, SetAltitude,
-                            SetHeading, SetSpeed, TakeOff, Wait)
+from utsim.scenario import (
+    Action,
+    GotoStation,
+    Land,
+    Move,
+    PowerOff,
+    PowerOn,
+    Recharge,
+    Refuel,
+    SetAltitude,
+    SetHeading,
+    SetSpeed,
+    TakeOff,
+    Wait,
+)
 
 __all__ = ["ARRIVE_DISTANCE_M", "ARRIVE_SPEED_MPS", "DEFAULT_CRUISE_MPS", "POSITION_MODES", "Mode", "Plan", "Until"]
 

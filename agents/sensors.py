@@ -26,10 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from utsim.spatial import FAST_TREE
-
 from utsim.scenario.model import PassiveObject, UavType
 from utsim.scenario.moving import WaypointLoops
+from utsim.spatial import FAST_TREE
 
 HEADING_MIN_SPEED_MPS = 0.1
 """Below this speed a UAV has no direction of flight and its sensor sees all around."""

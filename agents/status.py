@@ -13,6 +13,7 @@ The thresholds keep a controller's wobble from counting as a change.
 from __future__ import annotations
 
 import numpy as np
+
 from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
 from agents.fleet import Fleet
 from agents.rows import Observation

@@ -43,8 +43,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from utsim.scenario.actions import Move, SetSpeed  # noqa: E402
-from utsim.scenario.generate import (PAPER3_AREA_M, PAPER3_FLEETS, PAPER3_POINTS, PAPER3_UAV_SIZE_M,  # noqa: E402
-                                     paper3_scenario)
+from utsim.scenario.generate import PAPER3_AREA_M, PAPER3_FLEETS, PAPER3_POINTS, PAPER3_UAV_SIZE_M, paper3_scenario  # noqa: E402
 from utsim.scenario.model import Scenario  # noqa: E402
 
 

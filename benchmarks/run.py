@@ -25,7 +25,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from bluesky_peer import BlueskyError, measure as bluesky_measure  # noqa: E402
+from bluesky_peer import BlueskyError  # noqa: E402
+from bluesky_peer import measure as bluesky_measure  # noqa: E402
 
 READMES = (HERE / "README.md", ROOT / "README.md")
 BEGIN, END = "<!-- bench:begin -->", "<!-- bench:end -->"

@@ -15,8 +15,17 @@ import numpy as np
 from medium.channel import Channel, Links, rows_where
 from medium.latency import Held
 from medium.range import BROADCAST, NOWHERE
-from utsim.messages import (COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, MediumStep, StateFrame, Transmissions,
-                            frame_rows)
+from utsim.messages import (
+    COLLIDED,
+    LOST,
+    POWERED,
+    AgentStep,
+    DeliveryBatch,
+    MediumStep,
+    StateFrame,
+    Transmissions,
+    frame_rows,
+)
 from utsim.scenario import Scenario
 
 

@@ -20,20 +20,20 @@ import numpy as np
 import zenoh
 
 from medium.arrivals import StepArrivals
-from medium.delivery import HostMap, Sites, TickOutput, deliver, gather, tx_ranges_by_id
-from utsim.garbage import DropCounter
 from medium.channel import Channel
-from medium.range import ReachModel
+from medium.delivery import HostMap, Sites, TickOutput, deliver, gather, tx_ranges_by_id
 from medium.latency import Held
-from utsim.signals import sigterm_as_interrupt
+from medium.range import ReachModel
 from utsim.clock import OVERTAKEN_FRAMES_WAIT_S, TickGuard, s_to_ns
-from utsim.stats import StageTimer
 from utsim.errors import JoinError, ListenerTaken, UtsimError, WireError
+from utsim.garbage import DropCounter
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
 from utsim.participant import Presence, declare_alive, join, watch_world
 from utsim.scenario import Scenario, loads
 from utsim.seal import RunSeal, from_join
+from utsim.signals import sigterm_as_interrupt
+from utsim.stats import StageTimer
 from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 
 log = logging.getLogger(__name__)

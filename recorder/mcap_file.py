@@ -25,9 +25,9 @@ import mcap.writer
 import zstandard
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
+from utsim.errors import UtsimError
 from utsim.recording import zstd_level_problem
 from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, file_descriptor_set, generated_class
-from utsim.errors import UtsimError
 
 log = logging.getLogger(__name__)
 

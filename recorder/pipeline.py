@@ -39,17 +39,17 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import cast
 
-from utsim.recording import decode
-from utsim.clock import RECORDER_LAG_TICKS, RECORDER_STEP_EVERY_TICKS, TickGuard
-from utsim.stats import StageTimer
-from utsim.garbage import DropCounter
 from recorder.mcap_file import McapRecording
+from utsim.clock import RECORDER_LAG_TICKS, RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.errors import WireError
 from utsim.foxglove import VisualLayer
+from utsim.garbage import DropCounter
 from utsim.keys import PROTO_PACKAGE, Keys
 from utsim.messages import RunEnd, StateFrame, parse
 from utsim.proto.utsim_pb2 import RefusedSample
+from utsim.recording import decode
 from utsim.seal import TIME_BYTES, RunSeal
+from utsim.stats import StageTimer
 
 log = logging.getLogger(__name__)
 

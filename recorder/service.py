@@ -31,19 +31,19 @@ from pathlib import Path
 
 import zenoh
 
-from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
-from utsim.garbage import DropCounter
 from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
-from utsim.signals import sigterm_as_interrupt
+from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.errors import JoinError, ListenerTaken, UtsimError
 from utsim.foxglove import VisualLayer
+from utsim.garbage import DropCounter
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
 from utsim.participant import declare_alive, join, watch_world
 from utsim.recording import parts, read_metadata
 from utsim.scenario import loads
 from utsim.seal import RunSeal, from_join
+from utsim.signals import sigterm_as_interrupt
 from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 
 log = logging.getLogger(__name__)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from test_agents_autopilot import PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.avoidance.registry import AVOIDANCE_GROUP, load
@@ -13,7 +14,6 @@ from agents.rows import Observation
 from utsim import messages
 from utsim.scenario import Uav, UavType, parse_action
 from utsim.scenario.model import AlgorithmRef, PassiveObject, Source
-from test_agents_autopilot import PointMassWorld
 
 STEP_NS = 20_000_000
 DT_S = STEP_NS * 1e-9

@@ -16,11 +16,11 @@ from collections.abc import Callable, Sequence
 import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
+from test_agents_autopilot import PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
-from test_agents_autopilot import PointMassWorld
 from utsim.scenario import Uav
 from utsim.scenario.model import Station
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from agents.autopilot import Autopilots, Command, Gains
+from agents.autopilot import Autopilots, Command
 from agents.plan import Mode
 from agents.rows import Observation
 from utsim import messages

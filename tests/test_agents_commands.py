@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
+from test_agents_autopilot import SOURCE, TICKS_PER_S, PointMassWorld, fly, uav
 
 from agents.autopilot import Autopilots
 from agents.commands import Cmd
 from agents.nav import LAND_MODE, OFFBOARD_MODE, RTL_MODE, Mode
-from test_agents_autopilot import SOURCE, TICKS_PER_S, PointMassWorld, fly, uav
 from utsim import messages
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY
 from utsim.scenario import Action, UavType

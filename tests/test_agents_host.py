@@ -19,13 +19,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from test_agents_autopilot import PointMassWorld
 
 from agents.host import AgentHostConfig, main
 from utsim import messages, scenario, zconfig
 from utsim.keys import Keys
-from utsim.seal import RunSeal
 from utsim.scenario import Move
-from test_agents_autopilot import PointMassWorld
+from utsim.seal import RunSeal
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
 STEP_NS = 20_000_000

@@ -239,7 +239,6 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
     import time
 
     import psutil
-
     from conftest import start
 
     out = tmp_path / "sweep"
@@ -277,6 +276,7 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
 def test_the_flight_time_overhead_of_a_run_in_which_no_uav_finished_is_none_not_zero(tmp_path: Path,
                                                                                      no_orphans: list[str]) -> None:
     from conftest import BASIC
+
     from utsim.scenario import load
     from utsim.sweep import flight_times
 

@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from conftest import BASIC, ROOT, rid, utsim
+
 from utsim.recording import decoded
 
 KEYS = {"uavs", "sim_s", "wall_s", "realtime_factor", "peak_rss_mb_total", "processes", "stage_ms_per_tick",

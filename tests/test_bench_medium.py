@@ -9,9 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-
 from conftest import ROOT
+from scipy.spatial import cKDTree
 
 SCRIPT = ROOT / "benchmarks" / "medium.py"
 UAVS = 300

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, utsim
+
 from utsim.errors import ScenarioError
 from utsim.messages import MOTORS, POWERED
-from utsim.scenario import Uav, UavType, loads
 from utsim.neighbours import NeighbourList
+from utsim.scenario import Uav, UavType, loads
 from utsim.scenario.model import Source
 from world import collisions
 from world.fleet import Fleet

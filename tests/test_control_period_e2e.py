@@ -16,8 +16,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-
 from conftest import ROOT, rid, start, utsim
+
 from utsim.messages import EventKind
 from utsim.recording import decoded
 from utsim.scenario import dumps
@@ -41,10 +41,7 @@ def outcome(mcap: Path) -> Outcome:
                 legs[event.uav].append(("plan done", t / 1e9))
             elif event.kind == EventKind.EVENT_COLLIDED:
                 collided.add(event.uav)
-    last = None
-    for _, last in decoded(mcap, "StateFrame"):
-        pass
-    assert last is not None
+    *_, (_, last) = decoded(mcap, "StateFrame")
     return dict(legs), collided, {int(i): p.astype(float) for i, p in zip(last.ids, last.position)}, last.step_ns
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from conftest import BASIC, rid, start_argv, utsim
 from netns import Host, hosts_on_bridge, link, two_hosts
 from test_run_e2e import _payloads
+
 from utsim.proto.utsim_pb2 import RefusedSample
 from utsim.summary import summarize
 

@@ -13,20 +13,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 from pymavlink.dialects.v20 import common as mav
+from test_agents_autopilot import PointMassWorld, uav
+from test_wire import frame
 
 from agents.autopilot import Autopilots
 from agents.mavlink.udp import UdpLink
 from agents.mavlink.vehicle import Vehicle
-from conftest import ROOT
-from test_agents_autopilot import PointMassWorld, uav
-from test_wire import frame
 from utsim.errors import UtsimError
-from utsim.messages import (AgentStep, DeliveryBatch, Event, EventBatch, JoinReply, JoinRequest, MediumStep,
-                            RecorderStep, RunEnd, StateFrame, Transmissions, UavMessage, Vec3, parse)
+from utsim.messages import (
+    AgentStep,
+    DeliveryBatch,
+    Event,
+    EventBatch,
+    JoinReply,
+    JoinRequest,
+    MediumStep,
+    RecorderStep,
+    RunEnd,
+    StateFrame,
+    Transmissions,
+    UavMessage,
+    Vec3,
+    parse,
+)
 from utsim.proto import utsim_pb2 as pb
 from utsim.scenario import loads
 

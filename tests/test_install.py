@@ -8,7 +8,6 @@ import sys
 import tomllib
 
 import pytest
-
 from conftest import ROOT
 
 HEAVY = ("matplotlib", "websockets", "foxglove-sdk", "cryptography", "psutil", "pytest", "mavsdk", "mavproxy",

@@ -8,18 +8,17 @@ import subprocess
 import sys
 import threading
 import time
-
 from pathlib import Path
 
 import pytest
 import zenoh
-from pymavlink import mavutil
-from pymavlink.dialects.v20 import common as mav
-
-from agents.mavlink.bridge import Bridge, BridgeConfig, wanted_sysids
 from conftest import BASIC, ROOT, rid
 from mavsim import Bench, free_udp_port, until, wait_for
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
 from test_agents_autopilot import uav
+
+from agents.mavlink.bridge import Bridge, BridgeConfig, wanted_sysids
 from utsim import zconfig
 from utsim.errors import UtsimError
 from utsim.keys import Keys

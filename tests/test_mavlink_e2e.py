@@ -9,15 +9,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from conftest import BASIC, ROOT, rid
+from mavsim import free_udp_port, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from conftest import BASIC, ROOT, rid
-from mavsim import free_udp_port, wait_for
 from utsim import geo
+from utsim.proto.utsim_pb2 import MavlinkFrames
 from utsim.recording import decoded
 from utsim.scenario import load
-from utsim.proto.utsim_pb2 import MavlinkFrames
 
 
 def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, no_orphans: list[str]) -> None:

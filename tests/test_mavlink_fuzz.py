@@ -8,11 +8,11 @@ import random
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
+from test_agents_autopilot import PointMassWorld, uav
 
 from agents.autopilot import Autopilots
 from agents.mavlink.udp import UdpLink
 from agents.mavlink.vehicle import Vehicle
-from test_agents_autopilot import PointMassWorld, uav
 
 INT_RANGES = {"int8_t": (-128, 127), "uint8_t": (0, 255), "int16_t": (-32768, 32767), "uint16_t": (0, 65535),
               "int32_t": (-2**31, 2**31 - 1), "uint32_t": (0, 2**32 - 1), "int64_t": (-2**63, 2**63 - 1),

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from agents.params import SPECS
 from mavsim import Bench, until
 from test_agents_autopilot import uav
+
+from agents.params import SPECS
 from utsim import geo
 from utsim.scenario.model import GeoOrigin
 

@@ -12,19 +12,19 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from mavsim import Bench, command, until, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
+from test_agents_autopilot import uav
 
-from agents.commands import CMD_RECHARGE
-from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
 from agents.autopilot import Autopilots
+from agents.commands import CMD_RECHARGE
 from agents.errors import AgentError
 from agents.mavlink import ftp
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
+from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
 from agents.params import INT32, REAL32, SPECS, encode_value
-from mavsim import Bench, command, until, wait_for
-from test_agents_autopilot import uav
 from utsim import geo, messages
 from utsim.scenario.model import GeoOrigin, Source, Station
 
@@ -43,7 +43,7 @@ def test_heartbeat_identifies_a_px4_quadrotor_standing_by() -> None:
         while len(seen) < 2:
             hb = wait_for(gcs, "HEARTBEAT")
             seen[hb.get_srcSystem()] = hb
-        for sysid, hb in seen.items():
+        for hb in seen.values():
             assert hb.get_srcComponent() == 1
             assert (hb.type, hb.autopilot) == (mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4)
             assert hb.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED

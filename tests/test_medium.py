@@ -14,15 +14,29 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-
 from conftest import rid, utsim
+
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, active_mask, deliver, rows_of
 from medium.range import BROADCAST, NOWHERE, reach
 from medium.service import MediumConfig, main
 from utsim.keys import Keys
-from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, DeliveryBatch, JoinReply, JoinRequest,
-                            MediumStep, RunEnd, StateFrame, Transmissions, UavMessage, parse)
+from utsim.messages import (
+    AIRBORNE,
+    COLLIDED,
+    LOST,
+    POWERED,
+    AgentStep,
+    DeliveryBatch,
+    JoinReply,
+    JoinRequest,
+    MediumStep,
+    RunEnd,
+    StateFrame,
+    Transmissions,
+    UavMessage,
+    parse,
+)
 from utsim.seal import RunSeal
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 

@@ -6,15 +6,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_agents_autopilot import DT_S, PointMassWorld
 
 from agents.autopilot import Autopilots
+from agents.fleet import Fleet
 from agents.malfunction import Malfunctions
 from agents.requests import Outbox
 from agents.status import StatusChanges
-from agents.fleet import Fleet
 from medium.channel import Channel
 from medium.delivery import HostMap, Sites, deliver
-from test_agents_autopilot import DT_S, PointMassWorld
 from utsim import messages
 from utsim.errors import ScenarioError
 from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, Transmissions, UavMessage

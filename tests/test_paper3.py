@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import ROOT, utsim
 from scipy.spatial.distance import pdist
 
-from conftest import ROOT, utsim
 from utsim.scenario import load
 from utsim.scenario.generate import PAPER3_UAV_SIZE_M, START_CLEARANCE_M, paper3_scenario
 

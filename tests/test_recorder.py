@@ -16,22 +16,34 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from conftest import chunks_at_level, rid, utsim
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import chunks_at_level, rid, utsim
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.pipeline import Pipeline, Received
+from recorder.service import RecorderConfig, main
 from utsim.garbage import DropCounter
+from utsim.keys import Keys
+from utsim.messages import (
+    POWERED,
+    AgentStep,
+    Event,
+    EventBatch,
+    JoinReply,
+    JoinRequest,
+    MediumStep,
+    RecorderStep,
+    RunEnd,
+    StateFrame,
+    UavMessage,
+    parse,
+)
 from utsim.recording import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
 from utsim.schemas import message_names
-from recorder.service import RecorderConfig, main
-from utsim.keys import Keys
 from utsim.seal import RunSeal
-from utsim.messages import (POWERED, AgentStep, Event, EventBatch, JoinReply, JoinRequest, MediumStep, RecorderStep,
-                            RunEnd, StateFrame, UavMessage, parse)
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
 
 SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"

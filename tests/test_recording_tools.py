@@ -12,23 +12,33 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import BASIC, chunks_at_level, rid, utsim
 from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from conftest import BASIC, chunks_at_level, rid, utsim
 from recorder.mcap_file import McapRecording, RecordingError
-from recorder.service import RecorderConfig, main as recorder_main
+from recorder.service import RecorderConfig
+from recorder.service import main as recorder_main
+from utsim import logs
+from utsim.errors import RunError
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
 from utsim.keys import Keys
-from utsim import logs
-from utsim.messages import (AIRBORNE, COLLIDED, POWERED, Event, EventBatch, EventKind, LinkOutcome, MediumStep,
-                            StateFrame)
+from utsim.messages import (
+    AIRBORNE,
+    COLLIDED,
+    POWERED,
+    Event,
+    EventBatch,
+    EventKind,
+    LinkOutcome,
+    MediumStep,
+    StateFrame,
+)
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
-from utsim.errors import RunError
 from utsim.replay import ReplayConfig, describe, replay
-from utsim.run import RunOptions, run
 from utsim.report import SWEEP_COLUMNS, report
+from utsim.run import RunOptions, run
 from utsim.scenario import GeoOrigin
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 

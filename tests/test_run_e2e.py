@@ -11,9 +11,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import BASIC, ROOT, processes_mentioning, rid, utsim
 from mcap.reader import make_reader
 
-from conftest import BASIC, ROOT, processes_mentioning, rid, utsim
 from utsim.messages import COLLIDED, EventKind, MessageKind
 from utsim.recording import decoded, read_metadata, records
 from utsim.scenario import Move, load

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, rid, utsim
 from test_scenario import PAPER_EXAMPLE
+
 from utsim.errors import ScenarioError
 from utsim.scenario import GotoStation, Move, PowerOn, Wait, dumps, load, loads
 from utsim.scenario.generate import random_scenario

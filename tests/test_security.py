@@ -19,15 +19,15 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
+import netns
 import numpy as np
 import pytest
 import zenoh
+from conftest import BASIC, rid, start, start_argv, utsim
 from cryptography import x509
 from pymavlink.dialects.v20 import common as mav
-
-import netns
-from conftest import BASIC, rid, start, start_argv, utsim
 from test_distributed import _assert_same_payloads
+
 from utsim import geo, participant
 from utsim.errors import UtsimError
 from utsim.keys import Keys
@@ -160,7 +160,7 @@ def test_a_zenoh_config_files_mode_and_scouting_stand_unless_given_on_the_comman
 
 
 def test_a_kept_authority_signs_the_next_run_and_a_mismatched_key_is_refused(tmp_path: Path) -> None:
-    first = _configs(tmp_path / "first", "run-1", free_port())
+    _configs(tmp_path / "first", "run-1", free_port())
     ca, ca_key = tmp_path / "first" / "ca.pem", tmp_path / "first" / "ca-key.pem"
     result = utsim(["secure-config", "--out", str(tmp_path / "second"), "--run-id", "run-2", "--hosts", "h",
                     "--ca", str(ca), "--ca-key", str(ca_key)], timeout_s=60)
@@ -170,7 +170,7 @@ def test_a_kept_authority_signs_the_next_run_and_a_mismatched_key_is_refused(tmp
         own = tmp_path / "second" / name
         x509.load_pem_x509_certificate((own / f"{name}.pem").read_bytes()).verify_directly_issued_by(authority)
         assert (own / "ca.pem").read_bytes() == ca.read_bytes()
-    other = _configs(tmp_path / "other", "run-3", free_port())
+    _configs(tmp_path / "other", "run-3", free_port())
     result = utsim(["secure-config", "--out", str(tmp_path / "third"), "--run-id", "run-3", "--hosts", "h",
                     "--ca", str(ca), "--ca-key", str(tmp_path / "other" / "ca-key.pem")], timeout_s=60)
     assert result.returncode == 2 and "is not the private key of" in result.stderr

@@ -11,13 +11,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from conftest import BASIC, rid, start
+
 from utsim.messages import LOST, EventKind
 from utsim.recording import decoded
 from utsim.zconfig import free_port, loopback_endpoint
-
-
 
 
 def thread_names(pid: int) -> list[str]:

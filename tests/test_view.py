@@ -8,7 +8,6 @@ the recording and watches the replay with `utsim view`.
 from __future__ import annotations
 
 import json
-import re
 import shutil
 import signal
 import struct
@@ -21,14 +20,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
+from conftest import BASIC, ROOT, rid, start
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from websockets.sync.client import connect
 
-from conftest import BASIC, ROOT, rid, start
 from utsim.foxglove import SCENE_STATIC, SCENE_UAVS, STATE_NAMES
 from utsim.keys import Keys
-from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, POWERED, DeliveryBatch, Event, EventBatch, EventKind,
-                            MediumStep, StateFrame, UavMessage)
+from utsim.messages import (
+    AIRBORNE,
+    COLLIDED,
+    EMERGENCY,
+    LOST,
+    POWERED,
+    DeliveryBatch,
+    Event,
+    EventBatch,
+    EventKind,
+    MediumStep,
+    StateFrame,
+    UavMessage,
+)
 from utsim.recording import decoded
 from utsim.scenario import load
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
@@ -470,7 +481,8 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
     """10,000 UAVs published at 50 Hz: the page gets at most the view's rate, draws every marker, and draws fast."""
     from utsim.scenario import dumps
     from utsim.scenario.generate import random_scenario
-    from viewer.service import ViewerConfig, main as view_main
+    from viewer.service import ViewerConfig
+    from viewer.service import main as view_main
 
     n = 10_000
     scenario_path = tmp_path / "fleet.xml"

@@ -148,7 +148,8 @@ def _out_folder(path: str, what: str) -> Path:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     require("bench")
-    from utsim.bench import BenchCase, main as bench_main
+    from utsim.bench import BenchCase
+    from utsim.bench import main as bench_main
 
     if (args.uavs is None) == (args.scenario is None):
         raise RunError("utsim bench needs --uavs N (a generated fleet) or --scenario FILE, one of the two")
@@ -188,7 +189,8 @@ def _connect_to_a_local_run(args: argparse.Namespace) -> None:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     require("view", "", ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
-    from viewer.service import ViewerConfig, main as view_main
+    from viewer.service import ViewerConfig
+    from viewer.service import main as view_main
 
     if not args.connect and not args.listen and not args.zenoh_config:
         _connect_to_a_local_run(args)
@@ -257,7 +259,8 @@ def _mavlink_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
-    from agents.mavlink.bridge import BridgeConfig, main as bridge_main
+    from agents.mavlink.bridge import BridgeConfig
+    from agents.mavlink.bridge import main as bridge_main
 
     config = BridgeConfig(run_id=args.run_id, udp_target=args.udp_target, select=args.sysids,
                           base_port=args.base_port, gcs_port=args.gcs_port)
@@ -265,7 +268,8 @@ def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
 
 
 def _cmd_world(args: argparse.Namespace) -> int:
-    from world.service import WorldConfig, main as world_main
+    from world.service import WorldConfig
+    from world.service import main as world_main
 
     config = WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
                          control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
@@ -275,7 +279,8 @@ def _cmd_world(args: argparse.Namespace) -> int:
 
 
 def _cmd_agents(args: argparse.Namespace) -> int:
-    from agents.host import AgentHostConfig, main as agents_main
+    from agents.host import AgentHostConfig
+    from agents.host import main as agents_main
 
     index, count = args.share or (0, 0)
     config = AgentHostConfig(run_id=args.run_id, name=args.name, share_index=index, share_count=count,
@@ -285,7 +290,8 @@ def _cmd_agents(args: argparse.Namespace) -> int:
 
 
 def _cmd_medium(args: argparse.Namespace) -> int:
-    from medium.service import MediumConfig, main as medium_main
+    from medium.service import MediumConfig
+    from medium.service import main as medium_main
 
     config = MediumConfig(run_id=args.run_id, name=args.name, join_timeout_s=args.join_timeout,
                           stats_path=args.stats)
@@ -293,7 +299,8 @@ def _cmd_medium(args: argparse.Namespace) -> int:
 
 
 def _cmd_recorder(args: argparse.Namespace) -> int:
-    from recorder.service import RecorderConfig, main as recorder_main
+    from recorder.service import RecorderConfig
+    from recorder.service import main as recorder_main
 
     config = RecorderConfig(run_id=args.run_id, out_path=args.out, name=args.name,
                             join_timeout_s=args.join_timeout, command_line=tuple(sys.argv), stats_path=args.stats,
@@ -312,7 +319,8 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from utsim.replay import ReplayConfig, main as replay_main
+    from utsim.replay import ReplayConfig
+    from utsim.replay import main as replay_main
 
     config = ReplayConfig(path=args.recording, speed=args.speed, start_s=args.start, end_s=args.end,
                           topics=tuple(args.topics), loop=args.loop, run_id=args.run_id,

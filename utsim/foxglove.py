@@ -358,9 +358,10 @@ class VisualLayer:
                 continue
             coords = _lon_lat_pairs(geo[rows, 1], geo[rows, 0])
             r, g, b, _ = (int(v * 255) for v in _PALETTE[index])
-            features.append('{"type":"Feature","properties":{"state":"%s","count":%d,"style":{"color":"#%02x%02x%02x"}},'
-                            '"geometry":{"type":"MultiPoint","coordinates":[%s]}}' % (state, rows.size, r, g, b, coords))
-        return GeoJSON(geojson='{"type":"FeatureCollection","features":[%s]}' % ",".join(features))
+            features.append(f'{{"type":"Feature","properties":{{"state":"{state}","count":{rows.size},'
+                            f'"style":{{"color":"#{r:02x}{g:02x}{b:02x}"}}}},'
+                            f'"geometry":{{"type":"MultiPoint","coordinates":[{coords}]}}}}')
+        return GeoJSON(geojson='{"type":"FeatureCollection","features":[' + ",".join(features) + "]}")
 
 
 def _lon_lat_pairs(lon_deg: np.ndarray, lat_deg: np.ndarray) -> str:

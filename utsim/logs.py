@@ -65,8 +65,19 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from utsim.errors import UtsimError
-from utsim.messages import (COLLIDED, KIND_NAMES, LOST, POWERED, UAV_COUNTS, EventKind, LinkOutcome, MessageKind,
-                            StateFrame, frame_rows, uav_counts)
+from utsim.messages import (
+    COLLIDED,
+    KIND_NAMES,
+    LOST,
+    POWERED,
+    UAV_COUNTS,
+    EventKind,
+    LinkOutcome,
+    MessageKind,
+    StateFrame,
+    frame_rows,
+    uav_counts,
+)
 from utsim.progress import reading
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads

@@ -234,7 +234,7 @@ class Transmissions(Columns):
     def encode(self) -> bytes:
         """The Transmissions protobuf message; all-zero columns but msg_id are left out (they read back as zeros)."""
         out = []
-        for name, (num, _, width) in _TX_COLUMNS.items():
+        for name, (num, _, _width) in _TX_COLUMNS.items():
             col = getattr(self, name)
             if not col.any() and (name != "msg_id" or not col.size):  # msg_id always: it counts the messages
                 continue

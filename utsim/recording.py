@@ -17,8 +17,8 @@ import logging
 import os
 import struct
 from collections.abc import Callable, Iterable, Iterator
-from functools import lru_cache
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import IO, Any, TypeAlias
 
@@ -30,10 +30,10 @@ from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
 
-from utsim.schemas import SCHEMA_ENCODING, generated_class
 from utsim.errors import UtsimError
 from utsim.keys import PROTO_PACKAGE
 from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, parse
+from utsim.schemas import SCHEMA_ENCODING, generated_class
 
 log = logging.getLogger(__name__)
 

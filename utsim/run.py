@@ -11,7 +11,6 @@ from __future__ import annotations
 import ctypes
 import json
 import logging
-
 import re
 import secrets
 import shutil
@@ -27,11 +26,11 @@ from types import FrameType
 
 from utsim import local_runs
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
+from utsim.progress import ProgressLine, duration
 from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
-from utsim.scenario.model import AlgorithmRef, Source
-from utsim.progress import ProgressLine, duration
 from utsim.scenario.estimate import estimated_s
+from utsim.scenario.model import AlgorithmRef, Source
 from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
 
@@ -426,7 +425,8 @@ def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
 
 def _check_algorithms(scenario: Scenario, options: RunOptions) -> None:
     """Find and make the scenario's sense-and-avoid and planner now (ScenarioError), not in the agent hosts."""
-    from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load as load_algorithm
+    from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP
+    from agents.avoidance.registry import load as load_algorithm
 
     folder = Path(options.scenario).resolve().parent
     avoidance = AlgorithmRef(name=options.avoid, source=Source("--avoid", None)) if options.avoid \

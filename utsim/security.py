@@ -92,7 +92,7 @@ class Authority:
 def new_authority(common_name: str = "utsim run CA") -> Authority:
     key = ec.generate_private_key(ec.SECP256R1())
     name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)])
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     cert = (x509.CertificateBuilder().subject_name(name).issuer_name(name).public_key(key.public_key())
             .serial_number(x509.random_serial_number())
             .not_valid_before(now - datetime.timedelta(minutes=5))
@@ -135,7 +135,7 @@ def issue(authority: Authority, common_name: str, addresses: Sequence[str]
           ) -> tuple[ec.EllipticCurvePrivateKey, x509.Certificate]:
     """A certificate for one service, good as TLS server (names `addresses`) and as TLS client."""
     key = ec.generate_private_key(ec.SECP256R1())
-    now = datetime.datetime.now(datetime.timezone.utc)
+    now = datetime.datetime.now(datetime.UTC)
     cert = (x509.CertificateBuilder()
             .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, common_name)]))
             .issuer_name(authority.cert.subject).public_key(key.public_key())

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from utsim.foxglove import (COLLIDED_RGBA, EMERGENCY_RGBA, FLYING, LANDED, LOST_RGBA, STATE_NAMES, states)
+from utsim.foxglove import COLLIDED_RGBA, EMERGENCY_RGBA, FLYING, LANDED, LOST_RGBA, STATE_NAMES, states
 from utsim.messages import StateFrame, uav_counts
 from utsim.scenario import Scenario
 from utsim.scenario.actions import Move

@@ -25,8 +25,7 @@ import zenoh
 from utsim.errors import ListenerTaken, UtsimError, WireError
 from utsim.foxglove import STATE_NAMES, states
 from utsim.keys import ROOT, Keys
-from utsim.messages import (AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame,
-                            parse)
+from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame, parse
 from utsim.participant import WORLD, join
 from utsim.scenario import Scenario, load, loads
 from utsim.zconfig import ZenohOptions, open_session, publisher

@@ -27,7 +27,6 @@ from world.control import ControlGains, clip_thrust
 from world.fleet import Fleet, wrap_angle
 from world.weather import Wind
 
-
 GROUND_Z_M = 0.0
 """A UAV that reaches it stops there, rests while its thrust does not lift it, and is not airborne."""
 

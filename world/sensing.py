@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
+
 from utsim.neighbours import Neighbours
 from world.scene import Scene
 

@@ -23,25 +23,39 @@ from utsim import wire
 from utsim.clock import RECORDER_LAG_TICKS, Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
-from utsim.neighbours import NeighbourList
-from utsim.signals import sigterm_as_interrupt
-from utsim.stats import StageTimer
 from utsim.keys import Keys, participant
+from utsim.messages import (
+    AIRBORNE,
+    COLLIDED,
+    LOST,
+    POWERED,
+    AgentStep,
+    EventBatch,
+    EventKind,
+    JoinReply,
+    JoinRequest,
+    RecorderStep,
+    RunEnd,
+    StateFrame,
+    Vec3,
+    parse,
+)
+from utsim.neighbours import NeighbourList
 from utsim.participant import WORLD, declare_alive
-from utsim.messages import (AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, EventBatch, EventKind, JoinReply, JoinRequest,
-                            RecorderStep, RunEnd, StateFrame, Vec3, parse)
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
+from utsim.signals import sigterm_as_interrupt
+from utsim.stats import StageTimer
 from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
 from world import collisions
 from world.events import status_events
 from world.fleet import Fleet
 from world.flight import Flight
 from world.moving import Movers
-from world.weather import Wind
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
 from world.sensing import Sensing
+from world.weather import Wind
 
 log = logging.getLogger(__name__)
 

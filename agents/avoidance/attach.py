@@ -15,7 +15,6 @@ from agents.planning.route import Routes
 from utsim.scenario import Scenario
 from utsim.scenario.model import AlgorithmRef, Source
 
-
 log = logging.getLogger(__name__)
 
 

@@ -1,10 +1,24 @@
 """The scenario model: UTSim XML parsed once into frozen dataclasses."""
 
-from utsim.scenario.actions import (Action, GotoStation, Land, Move, PowerOff, PowerOn, Recharge, Refuel, SetAltitude,
-                                    SetHeading, SetSpeed, TakeOff, Wait, parse_action)
+from utsim.scenario.actions import (
+                                    Action,
+                                    GotoStation,
+                                    Land,
+                                    Move,
+                                    PowerOff,
+                                    PowerOn,
+                                    Recharge,
+                                    Refuel,
+                                    SetAltitude,
+                                    SetHeading,
+                                    SetSpeed,
+                                    TakeOff,
+                                    Wait,
+                                    parse_action,
+)
 from utsim.scenario.loader import load, loads
-from utsim.scenario.writer import dumps
 from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, Source, Station, Uav, UavType
+from utsim.scenario.writer import dumps
 
 __all__ = [
     "Action", "GotoStation", "Land", "Move", "PowerOff", "PowerOn", "Recharge", "Refuel", "SetAltitude",

@@ -22,11 +22,34 @@ from lxml import etree
 
 from utsim.errors import ScenarioError
 from utsim.scenario import catalogue, radio
-from utsim.scenario.actions import (Action, GotoStation, Move, PowerOn, SetAltitude, SetHeading, SetSpeed, TakeOff,
-                                    Wait, parse_action)
+from utsim.scenario.actions import (
+    Action,
+    GotoStation,
+    Move,
+    PowerOn,
+    SetAltitude,
+    SetHeading,
+    SetSpeed,
+    TakeOff,
+    Wait,
+    parse_action,
+)
 from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_scale_to_world, unity_to_world
-from utsim.scenario.model import (AlgorithmRef, Area, GeoOrigin, PassiveObject, Radio, RadioSite, Scenario, Station,
-                                  Uav, UavType, Vec, Weather, default_control_period_s)
+from utsim.scenario.model import (
+    AlgorithmRef,
+    Area,
+    GeoOrigin,
+    PassiveObject,
+    Radio,
+    RadioSite,
+    Scenario,
+    Station,
+    Uav,
+    UavType,
+    Vec,
+    Weather,
+    default_control_period_s,
+)
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")

@@ -10,8 +10,17 @@ from __future__ import annotations
 from lxml import etree
 
 from utsim.scenario.catalogue import BUILTIN, SPELLING
-from utsim.scenario.model import (AlgorithmRef, GeoOrigin, MessageRules, PassiveObject, Radio, Scenario, UavType,
-                                  Vec, Weather)
+from utsim.scenario.model import (
+    AlgorithmRef,
+    GeoOrigin,
+    MessageRules,
+    PassiveObject,
+    Radio,
+    Scenario,
+    UavType,
+    Vec,
+    Weather,
+)
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"
