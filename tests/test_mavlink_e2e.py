@@ -71,36 +71,60 @@ def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, n
     assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_ACK", "COMMAND_INT"} <= kinds
 
 
-def test_in_client_mode_a_run_sends_to_the_ports_it_is_given(tmp_path: Path, no_orphans: list[str]) -> None:
-    """Two runs on one machine stay apart: this one's vehicle 0 sends to BASE+0 and GCS, not 14540 and 14550."""
+def test_two_runs_at_once_in_client_mode_send_each_to_its_own_ports(tmp_path: Path, no_orphans: list[str]) -> None:
+    """Each run's vehicle 0 sends to its own --mavlink-base-port and --mavlink-gcs-port: no cross-talk.
+
+    Both vehicles have system id 1, so a listener tells them apart by the socket they send from:
+    each listener hears one, and not the other run's.
+    """
+    import select
     import socket
 
-    run_id = rid("e2e-mavlink-client")
-    no_orphans.append(run_id)
-    listeners = []
-    for _ in range(2):
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind(("127.0.0.1", 0))
-        sock.settimeout(30)
-        listeners.append(sock)
-    base, gcs = (s.getsockname()[1] for s in listeners)
-    run = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path), "--speed", "4",
-                            "--until", "4", "--run-id", run_id, "--mavlink", "0", "--mavlink-target", "127.0.0.1",
-                            "--mavlink-base-port", str(base), "--mavlink-gcs-port", str(gcs)], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs, listeners, ports = [], [], []
     try:
-        for sock in listeners:
-            parser = mav.MAVLink(None)
-            heartbeats = []
-            while not heartbeats:
-                heartbeats = [m for m in parser.parse_buffer(sock.recv(65535)) or [] if m.get_type() == "HEARTBEAT"]
-            assert heartbeats[0].get_srcSystem() == 1 and heartbeats[0].autopilot == mav.MAV_AUTOPILOT_PX4
-        _, stderr = run.communicate(timeout=90)
+        for name in ("a", "b"):
+            run_id = rid(f"e2e-mavlink-client-{name}")
+            no_orphans.append(run_id)
+            pair = []
+            for _ in range(2):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sock.bind(("127.0.0.1", 0))
+                sock.settimeout(30)
+                pair.append(sock)
+            listeners.append(pair)
+            base, gcs = (s.getsockname()[1] for s in pair)
+            ports.append((base, gcs))
+            runs.append(subprocess.Popen(
+                [sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path / name), "--speed", "4",
+                 "--until", "16", "--run-id", run_id, "--mavlink", "0", "--mavlink-target", "127.0.0.1",
+                 "--mavlink-base-port", str(base), "--mavlink-gcs-port", str(gcs)], cwd=ROOT,
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+        first_heard = float("inf")
+        heard: dict[socket.socket, set[tuple[str, int]]] = {sock: set() for pair in listeners for sock in pair}
+        parsers = {sock: mav.MAVLink(None) for sock in heard}
+        deadline = time.monotonic() + 60
+        while not all(heard.values()) or time.monotonic() < first_heard + 2.5:  # 2.5 s more: a stray one shows
+            assert time.monotonic() < deadline, "no heartbeat on some port"
+            for sock in select.select(list(heard), [], [], 0.2)[0]:
+                data, sender = sock.recvfrom(65535)
+                if any(m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1
+                       for m in parsers[sock].parse_buffer(data) or []):
+                    heard[sock].add(sender)
+            if all(heard.values()) and first_heard == float("inf"):
+                first_heard = time.monotonic()
+        senders = []
+        for base, gcs in listeners:
+            assert len(heard[base]) == 1 and heard[base] == heard[gcs], heard  # one vehicle socket, on both ports
+            senders.append(next(iter(heard[base])))
+        assert senders[0] != senders[1]
+        results = [run.communicate(timeout=90) for run in runs]
     finally:
-        for sock in listeners:
+        for sock in (s for pair in listeners for s in pair):
             sock.close()
-        if run.poll() is None:
-            run.terminate()
-            run.wait(20)
-    assert run.returncode == 0, stderr
-    assert f"sending to 127.0.0.1:{base}, 127.0.0.1:{gcs}" in (tmp_path / "logs" / "agents.log").read_text()
+        for run in runs:
+            if run.poll() is None:
+                run.terminate()
+                run.wait(20)
+    assert [run.returncode for run in runs] == [0, 0], [err for _, err in results]
+    for name, (base, gcs) in zip("ab", ports):
+        assert f"sending to 127.0.0.1:{base}, 127.0.0.1:{gcs}" in (tmp_path / name / "logs" / "agents.log").read_text()

@@ -384,8 +384,9 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
                                 time.monotonic() > mavlink_deadline):
             mavlink_pending = False
             _print_mavlink_ports(ports)
-        if any(c.process.poll() not in (None, 0) for c in children[1:] if c.role != "recorder"):
-            return  # (a recorder gone: the world waits --timeout for it, then ends the run "recorder lost")
+        failed = [c.role for c in children[1:] if c.process.poll() not in (None, 0)]
+        if failed and (failed != ["recorder"] or not (out / "logs" / "progress.json").exists()):
+            return  # (a recorder gone once the run ticks: the world waits --timeout for it, then ends the run)
         if watch is not None:
             watch(children)
         if progress is not None:
