@@ -43,14 +43,15 @@ browser-tools:
 test: lint netns-tools browser-tools
 	$(BIN)/python -m pytest -q tests
 
-# pyflakes, pycodestyle, bugbear, pyupgrade and import order (pyproject.toml [tool.ruff])
+# pyflakes, pycodestyle, bugbear, pyupgrade and import order, then the types (pyproject.toml [tool.ruff], [tool.mypy])
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/mypy
 
 # Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).
 proto: $(BIN)/python
 	$(BIN)/pip install --quiet grpcio-tools
-	$(BIN)/python -m grpc_tools.protoc -Iutsim/proto --python_out=utsim/proto utsim/proto/utsim.proto
+	$(BIN)/python -m grpc_tools.protoc -Iutsim/proto --python_out=utsim/proto --pyi_out=utsim/proto utsim/proto/utsim.proto
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

@@ -225,7 +225,7 @@ class Autopilots:
         """Take in where the UAVs are; on the first call, start every plan."""
         nav = self.nav
         hit = ((obs.status & messages.COLLIDED) != 0) & ~nav.collided
-        for row in np.flatnonzero(hit):
+        for row in np.flatnonzero(hit).tolist():
             log.info("uav %d collided: stops its plan", self.fleet.ids[row])
         nav.collided |= hit
         nav.mode[hit] = Mode.IDLE
@@ -239,11 +239,10 @@ class Autopilots:
             nav.home[:, 2] = np.where(nav.airborne, 0.0, obs.position[:, 2])
             nav.armed[:] = nav.powered & nav.airborne & ~nav.collided
             nav.mode[:] = np.where(nav.armed, Mode.HOLD, Mode.IDLE)
-            for row in np.flatnonzero(~nav.collided):
-                self.plan.advance(int(row))
+            for row in np.flatnonzero(~nav.collided).tolist():
+                self.plan.advance(row)
             return
-        for row in np.flatnonzero(nav.ended()):
-            row = int(row)
+        for row in np.flatnonzero(nav.ended()).tolist():
             if not self.handler.finish(row):
                 continue
             if nav.driver[row] == Driver.PLAN:
@@ -295,8 +294,7 @@ class Autopilots:
         action = params.column("COM_LOW_BAT_ACT")
         live = nav.armed & nav.airborne & ~nav.collided
         critical = live & ~nav.failsafe & (charge <= params.column("BAT_CRIT_THR")) & (action > 0)
-        for row in np.flatnonzero(critical):
-            row = int(row)
+        for row in np.flatnonzero(critical).tolist():
             nav.failsafe[row] = True
             nav.driver[row] = Driver.OPERATOR
             if action[row] == 2:
@@ -310,9 +308,9 @@ class Autopilots:
             self.emergencies.append((row, reason))
         emergency = live & nav.failsafe & (charge <= params.column("BAT_EMERGEN_THR")) & (action == 3) \
             & (nav.mode != Mode.LAND)
-        for row in np.flatnonzero(emergency):
-            self.handler.land(int(row))
-            self.emergencies.append((int(row), f"battery emergency ({charge[row]:.0%}): land"))
+        for row in np.flatnonzero(emergency).tolist():
+            self.handler.land(row)
+            self.emergencies.append((row, f"battery emergency ({charge[row]:.0%}): land"))
 
     def _offboard_loss(self) -> None:
         """OFFBOARD without a ground station's setpoint for COM_OF_LOSS_T: the COM_OBL_RC_ACT mode, and a notice."""

@@ -202,7 +202,7 @@ class Plan:
             case Wait(seconds=seconds):
                 return [Cmd(mav.MAV_CMD_NAV_LOITER_TIME, seconds)]
             case GotoStation(station=name):
-                station = handler.stations and next((s for s in handler.stations if s.name == name), None)
+                station = next((s for s in handler.stations if s.name == name), None)
                 if not station:
                     log.warning("uav %d: %s: no station %r here: skipped (%s)", uav, action.text, name, action.source)
                     return None

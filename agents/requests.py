@@ -13,6 +13,7 @@ whose ack was lost is not done twice. The sender sends an unanswered request aga
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -52,7 +53,7 @@ def message(kind: int, radio: Radio, msg_id: int, tick: int, now_ns: int, receiv
     speed = float(np.linalg.norm(radio.velocity))
     direction = radio.velocity / speed if speed >= HOVER_SPEED_MPS else np.zeros(3)
     return messages.UavMessage(
-        msg_id=msg_id, kind=kind, sender=radio.sender, receiver=receiver, tick=tick, sim_time_ns=now_ns,
+        msg_id=msg_id, kind=cast(messages.MessageKind, kind), sender=radio.sender, receiver=receiver, tick=tick, sim_time_ns=now_ns,
         position=messages.vec3(radio.position), direction=messages.vec3(direction), speed_mps=speed,
         priority=radio.priority, battery=radio.battery, text=text, request_id=request_id, attempt=attempt,
         accepted=accepted)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Mapping, Sequence
+from typing import cast
 
 import numpy as np
 
@@ -51,7 +52,7 @@ class RadioSites:
         return Radio(site, np.asarray(self._by_id[site].position, float), np.zeros(3), SITE_PRIORITY)
 
     def _event(self, kind: int, site: int, other: int, detail: str) -> None:
-        self.events.append(messages.Event(kind=kind, uav=site, uav_name=self.names.get(site, str(site)),
+        self.events.append(messages.Event(kind=cast(messages.EventKind, kind), uav=site, uav_name=self.names.get(site, str(site)),
                                           other=self.names.get(other, str(other)) if other else "", detail=detail,
                                           position=messages.vec3(np.asarray(self._by_id[site].position))))
 

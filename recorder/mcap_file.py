@@ -69,7 +69,7 @@ class _LeveledZstandard:
 LEVEL_SETTABLE = getattr(mcap.writer, "zstandard", None) is zstandard
 """Whether this mcap version compresses through its module's `zstandard` (else chunks get zstd's default level)."""
 if LEVEL_SETTABLE:
-    mcap.writer.zstandard = _LeveledZstandard()  # type: ignore[attr-defined]
+    mcap.writer.zstandard = _LeveledZstandard()  # type: ignore[attr-defined, assignment]
 
 
 class RecordingError(UtsimError):

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Any, TypeAlias
 
 import numpy as np
 
@@ -36,7 +37,11 @@ EP2 = (A_M**2 - B_M**2) / B_M**2
 """Second eccentricity squared."""
 
 
-def geodetic_to_ecef(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray) -> np.ndarray:
+Values: TypeAlias = np.ndarray | np.floating[Any] | float
+"""An array of values, or one."""
+
+
+def geodetic_to_ecef(lat_deg: Values, lon_deg: Values, alt_m: Values) -> np.ndarray:
     """(..., 3) ECEF metres of WGS-84 latitude, longitude (degrees) and ellipsoid height (metres)."""
     lat, lon = np.radians(lat_deg), np.radians(lon_deg)
     sin_lat = np.sin(lat)
@@ -93,7 +98,7 @@ def _frame_floats(origin: GeoOrigin) -> tuple[tuple[float, float, float], tuple[
     return tuple(base.tolist()), tuple(tuple(row) for row in rotation.tolist())
 
 
-def enu_to_geodetic(origin: GeoOrigin, enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def enu_to_geodetic(origin: GeoOrigin, enu_m: np.ndarray) -> tuple[Values, Values, Values]:
     """Latitude, longitude (degrees), altitude (metres AMSL) of (..., 3) world-frame points."""
     enu = np.asarray(enu_m, dtype=float)
     if enu.shape == (3,):
@@ -103,8 +108,7 @@ def enu_to_geodetic(origin: GeoOrigin, enu_m: np.ndarray) -> tuple[np.ndarray, n
     return ecef_to_geodetic(base + enu @ rotation)
 
 
-def geodetic_to_enu(origin: GeoOrigin, lat_deg: np.ndarray, lon_deg: np.ndarray,
-                    alt_m: np.ndarray) -> np.ndarray:
+def geodetic_to_enu(origin: GeoOrigin, lat_deg: Values, lon_deg: Values, alt_m: Values) -> np.ndarray:
     """(..., 3) world-frame metres of latitude, longitude (degrees) and altitude (metres AMSL)."""
     if np.ndim(lat_deg) == np.ndim(lon_deg) == np.ndim(alt_m) == 0:
         return np.array(_geodetic_to_enu_point(origin, float(lat_deg), float(lon_deg), float(alt_m)))

@@ -366,7 +366,7 @@ def _within_reach(position: np.ndarray, origin: np.ndarray, reach: np.ndarray,
     return np.concatenate(msgs), np.concatenate(rows)
 
 
-_LINK_OUTCOMES = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}
+_LINK_OUTCOMES: dict[int, str] = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}
 
 
 def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Logs:

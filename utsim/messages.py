@@ -66,7 +66,7 @@ def uav_counts(status: np.ndarray) -> dict[str, int]:
             "collided": int(((status & COLLIDED) != 0).sum()), "lost": int(((status & LOST) != 0).sum())}
 
 
-KIND_NAMES = {
+KIND_NAMES: dict[int, str] = {
     pb.MESSAGE_PERIODIC: "periodic",
     pb.MESSAGE_STATUS: "status",
     pb.MESSAGE_REQUEST: "request",
@@ -263,16 +263,16 @@ class Transmissions(Columns):
         k = raw["msg_id"].size if "msg_id" in raw else 0
         cols: dict[str, np.ndarray] = {}
         for name, (_, dtype, width) in _TX_COLUMNS.items():
-            value = raw.get(name)
-            if value is None:
+            column = raw.get(name)
+            if column is None:
                 continue
-            if value.size != width * k:
-                raise WireError(f"Transmissions column {name} has {value.size} values for {k} messages")
+            if column.size != width * k:
+                raise WireError(f"Transmissions column {name} has {column.size} values for {k} messages")
             if dtype == _F32:
-                _finite(value, f"Transmissions column {name}")
-            elif dtype == _U32 and value.size and int(value.max()) > 0xFFFFFFFF:
+                _finite(column, f"Transmissions column {name}")
+            elif dtype == _U32 and column.size and int(column.max()) > 0xFFFFFFFF:
                 raise WireError(f"Transmissions column {name} holds a value beyond 32 bits")
-            cols[name] = value
+            cols[name] = column
         if len(texts) != text_of.size:
             raise WireError(f"Transmissions has {len(texts)} texts for {text_of.size} text indexes")
         if text_of.size and (int(text_of.max()) >= k or (np.diff(text_of.astype(np.int64)) <= 0).any()):

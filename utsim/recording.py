@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import IO, Any, TypeAlias
+from typing import IO, Any, TypeAlias, TypeVar
 
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from google.protobuf.message import DecodeError, Message
@@ -40,6 +40,7 @@ log = logging.getLogger(__name__)
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 Decoded: TypeAlias = StateFrame | AgentStep | MediumStep | DeliveryBatch | Message
+D = TypeVar("D")
 Raw: TypeAlias = tuple[Schema | None, Channel, McapMessage]
 
 TYPED: dict[str, Callable[[bytes], Decoded]] = {
@@ -293,6 +294,13 @@ class Record:
 
     def decode(self) -> Decoded:
         return decode(f"{PROTO_PACKAGE}.{self.type_name}", self.data)
+
+    def decode_as(self, kind: type[D]) -> D:
+        """The message as `kind` (the record's type; RecordingReadError when it is another)."""
+        message = self.decode()
+        if not isinstance(message, kind):
+            raise RecordingReadError(f"{self.topic}: a {self.type_name}, not a {kind.__name__}")
+        return message
 
 
 def records(path: str | os.PathLike[str], types: Iterable[str] | None = None) -> Iterator[Record]:

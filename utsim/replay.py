@@ -199,7 +199,7 @@ class Replay:
         self._state = publisher(session, keys.replay_state, keys.message_type(keys.replay_state))
         self._state_sent = 0.0
         self.seal = RunSeal.new()
-        self._decls = [
+        self._decls: list[zenoh.Queryable[None] | zenoh.Subscriber[None]] = [
             session.declare_queryable(keys.join, self._on_join),
             session.liveliness().declare_subscriber(keys.any_alive, self._on_alive, history=True),
             session.declare_subscriber(keys.replay_control, self._on_control),

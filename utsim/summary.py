@@ -9,7 +9,17 @@ from typing import Any
 
 import numpy as np
 
-from utsim.messages import KIND_NAMES, UAV_COUNTS, EventKind, uav_counts
+from utsim.messages import (
+    KIND_NAMES,
+    UAV_COUNTS,
+    AgentStep,
+    EventBatch,
+    EventKind,
+    MediumStep,
+    RunEnd,
+    StateFrame,
+    uav_counts,
+)
 from utsim.recording import records
 
 
@@ -43,7 +53,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             refused += 1
         elif record.type_name == "StateFrame":
             if first_frame is None:
-                first_frame, step_ns = record, record.decode().step_ns
+                first_frame, step_ns = record, record.decode_as(StateFrame).step_ns
                 missed_ns = (0, record.log_time_ns - step_ns)
             else:
                 missed_ns = (last_frame.log_time_ns + step_ns, record.log_time_ns - step_ns)  # type: ignore[union-attr]
@@ -51,27 +61,27 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
                 gaps.append([missed_ns[0] / 1e9, missed_ns[1] / 1e9])
             last_frame = record
         elif record.type_name == "EventBatch":
-            for event in record.decode().events:
+            for event in record.decode_as(EventBatch).events:
                 if event.kind == EventKind.EVENT_COLLIDED:
                     collided.add(event.uav)
                 elif event.kind == EventKind.EVENT_PARTICIPANT_LOST:
                     lost_participants.append(event.other)
         elif record.type_name == "AgentStep":
-            tx = record.decode().transmissions
+            tx = record.decode_as(AgentStep).transmissions
             for kind, count in zip(*np.unique(tx.kind, return_counts=True)):
                 sent[KIND_NAMES.get(int(kind), "unknown")] += int(count)
             transmitted.update(zip(tx.msg_id.tolist(), tx.tick.tolist()))
         elif record.type_name == "MediumStep":
-            step = record.decode()
+            step = record.decode_as(MediumStep)
             delivered += int(step.delivered.sum())
             dropped += int(step.dropped.sum())
             faded += int(step.faded.sum())
             congested += int(step.congested.sum())
             handled.update(step.msg_ids.tolist())
         elif record.type_name == "RunEnd":
-            run_end = record.decode()
+            run_end = record.decode_as(RunEnd)
             end_reason, end_tick = run_end.reason, run_end.tick
-    frame = last_frame.decode() if last_frame else None
+    frame = last_frame.decode_as(StateFrame) if last_frame else None
     uavs = int(frame.ids.size) if frame else 0
     at_end = uav_counts(frame.status) if frame else dict.fromkeys(UAV_COUNTS, 0)
     sim_time_s = frame.sim_time_ns / 1e9 if frame else 0.0

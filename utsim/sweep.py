@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from utsim.errors import RunError, UtsimError
-from utsim.messages import EventKind
+from utsim.messages import EventBatch, EventKind
 from utsim.progress import ProgressLine, duration
 from utsim.recording import records
 from utsim.scenario import Scenario, dumps
@@ -229,7 +229,7 @@ def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[
     not_flown: set[int] = set()
     advisories = 0
     for record in records(mcap_path, ["EventBatch"]):
-        batch = record.decode()
+        batch = record.decode_as(EventBatch)
         for event in batch.events:
             if event.kind == EventKind.EVENT_PLAN_DONE:
                 done_s.setdefault(int(event.uav), batch.sim_time_ns * 1e-9)

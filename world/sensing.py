@@ -103,9 +103,9 @@ class Sensing:
         new, kept = _compare(now, self.sensed)
         left = self.sensed[~kept]
         self.sensed = now
-        codes = np.concatenate((now[new], left))
-        entered = np.arange(codes.size) < codes.size - left.size
-        rows, targets = np.divmod(codes, self._width)
+        changed = np.concatenate((now[new], left))
+        entered = np.arange(changed.size) < changed.size - left.size
+        rows, targets = np.divmod(changed, self._width)
         order = np.lexsort((self._rank[targets], ~entered, rows))
         distance_m = np.concatenate((distance[new], np.zeros(left.size)))[order]
         return Changes(rows[order], [self._targets[t] for t in targets[order].tolist()], distance_m, entered[order])

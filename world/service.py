@@ -531,7 +531,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         registry = Registry(fleet.size, len(scenario.radio_sites))
         world = World(config, scenario, xml, keys, session, fleet, scene, registry)
         _start_inside_objects(world)
-        handles = [
+        handles: list[zenoh.Subscriber[None] | zenoh.Queryable[None] | zenoh.LivelinessToken] = [
             session.declare_subscriber(keys.any_step, world.on_step),
             session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
             session.declare_queryable(keys.join, world.on_join),

@@ -95,8 +95,7 @@ class Tcas:
                  velocity: np.ndarray, ids: np.ndarray) -> list[Advisory]:
         assert self.state is not None and self.sense is not None
         out: list[Advisory] = []
-        for row in np.flatnonzero(new_state != self.state):
-            row = int(row)
+        for row in np.flatnonzero(new_state != self.state).tolist():
             before, after = int(self.state[row]), int(new_state[row])
             if after == RA:
                 self.sense[row] = self._escape(position[row], velocity[row], ra_offset[row])

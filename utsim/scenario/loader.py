@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from dataclasses import replace
 from pathlib import Path
+from typing import cast
 
 from lxml import etree
 
@@ -221,7 +222,7 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
             if reader.child(medium, "decodeRate") is not None:
                 raise reader.error(slots, "give <decodeRate> (messages per second) or <slotCapacity> (messages "
                                           "per physics step), not both")
-            decode_rate = reader.number(slots, "<slotCapacity>") / float(out.get("step_s", Scenario.step_s))
+            decode_rate = reader.number(slots, "<slotCapacity>") / float(cast(float, out.get("step_s", Scenario.step_s)))
         out["radio"] = Radio(
             fading=reader.text(medium, "fading", d.fading),
             path_loss_exponent=reader.optional_number(medium, "pathLossExponent", d.path_loss_exponent),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, fields, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from utsim.scenario.actions import Action
@@ -82,7 +82,7 @@ class UavType:
     def max_thrust_n(self) -> float:
         return self.max_thrust_per_weight * self.mass_kg * GRAVITY_MPS2
 
-    def overridden(self, values: dict[str, float]) -> UavType:
+    def overridden(self, values: dict[str, Any]) -> UavType:
         return replace(self, **values)
 
     @classmethod
