@@ -226,8 +226,8 @@ class Pipeline:
             sim_ns = int.from_bytes(item.attachment, "little")
         else:
             sim_ns = None
-        if sim_ns is not None and type_name != STATE_FRAME and self.guard is not None:
-            latest = self._frame_sim_ns if self._frame_tick is not None else 0
+        if sim_ns is not None and type_name != STATE_FRAME and self.guard is not None and self._frame_tick is not None:
+            latest = self._frame_sim_ns  # (before its first frame a recorder started again knows no run time yet)
             if sim_ns > latest + RECORDER_LAG_TICKS * self.guard.step_ns:
                 raise WireError(f"sim time {sim_ns / 1e9:.3f} s is outside the run (latest frame at "
                                 f"{latest / 1e9:.3f} s)")

@@ -89,6 +89,7 @@ def run_metadata(config: RecorderConfig, reply: JoinReply, zstd_level: int) -> d
     """The ``utsim`` metadata record: what ran, with which software (`zstd_level`: the level chunks get)."""
     return {
         "run_id": config.run_id,
+        "run_fingerprint": from_join(reply.run_key).fingerprint,
         "seed": str(reply.seed),
         "scenario": reply.scenario_name,
         "step_ns": str(reply.step_ns),
@@ -219,20 +220,21 @@ class Recorder:
             self._step_pub.undeclare()
 
 
-def out_path(path: str | Path, run_id: str) -> Path:
+def out_path(path: str | Path, run_id: str, fingerprint: str) -> Path:
     """Where to record: `path`, or when it holds the start of this very run (a recorder started again), its next part.
 
-    A file of another run, or no recording, is never written over.
+    This very run: its run id and its fingerprint (utsim.seal), since a run id may be used again. A file of
+    another run, or no recording, is never written over.
     """
     first = Path(path)
     if not first.exists():
         return first
     try:
-        recorded = read_metadata(first).get(RUN_METADATA, {}).get("run_id")
+        recorded = read_metadata(first).get(RUN_METADATA, {})
     except (UtsimError, OSError):
-        recorded = None
-    if recorded != run_id:
-        held = f"run {recorded}" if recorded else "no recording of a run"
+        recorded = {}
+    if recorded.get("run_id") != run_id or recorded.get("run_fingerprint") != fingerprint:
+        held = f"another run (run id {recorded['run_id']})" if recorded.get("run_id") else "no recording of a run"
         raise UtsimError(f"{first} exists and holds {held}: give another --out (a recorder of run {run_id} "
                          "continues only its own recording)")
     part = first.with_name(f"{first.stem}.part{len(parts(first)) + 1}{first.suffix}")
@@ -265,9 +267,9 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
         recording: McapRecording | None = None
         serving = False
         try:
-            out = out_path(config.out_path, keys.run_id)  # before joining: a recorder that cannot write stays out
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
             seal = from_join(reply.run_key)
+            out = out_path(config.out_path, keys.run_id, seal.fingerprint)  # in the run only once it has a file
             recording = McapRecording.create(out, library=f"utsim-recorder/{_version('utsim')}",
                                              zstd_level=config.zstd_level)
             config = dataclasses.replace(config, out_path=str(out))

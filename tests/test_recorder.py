@@ -24,7 +24,8 @@ from mcap_protobuf.decoder import DecoderFactory
 
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.pipeline import Pipeline, Received
-from recorder.service import RecorderConfig, main
+from recorder.service import RecorderConfig, main, out_path
+from utsim.errors import UtsimError
 from utsim.garbage import DropCounter
 from utsim.keys import Keys
 from utsim.messages import (
@@ -506,3 +507,23 @@ def test_a_recorder_that_no_world_admits_says_so_in_one_line_exits_2_and_makes_n
     assert result.stderr.strip().splitlines() == [
         f"utsim recorder: no world answered on utsim/{run_id}/world/join/recorder/recorder within 1 s"]
     assert not out.exists()
+
+
+def test_a_recorder_continues_only_its_own_run_into_the_next_part(tmp_path: Path) -> None:
+    """Same run id and fingerprint: the next part. The same run id reused by another run, or no recording: refused."""
+    this_run, other_run = RunSeal.new(), RunSeal.new()
+    first = tmp_path / "run.mcap"
+    recording = McapRecording.create(first)
+    recording.add_metadata("utsim", {"run_id": "demo", "run_fingerprint": this_run.fingerprint})
+    recording.finish()
+    assert out_path(tmp_path / "new.mcap", "demo", this_run.fingerprint) == tmp_path / "new.mcap"
+    assert out_path(first, "demo", this_run.fingerprint) == tmp_path / "run.part2.mcap"
+    (tmp_path / "run.part2.mcap").write_bytes(first.read_bytes())
+    assert out_path(first, "demo", this_run.fingerprint) == tmp_path / "run.part3.mcap"
+    with pytest.raises(UtsimError, match=r"holds another run \(run id demo\)"):
+        out_path(first, "demo", other_run.fingerprint)  # `--run-id demo` again: another run all the same
+    with pytest.raises(UtsimError, match="holds another run"):
+        out_path(first, "other", this_run.fingerprint)
+    (tmp_path / "notes.txt").write_text("not a recording")
+    with pytest.raises(UtsimError, match="holds no recording of a run"):
+        out_path(tmp_path / "notes.txt", "demo", this_run.fingerprint)

@@ -42,8 +42,9 @@ _NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 def check_name(what: str, name: str) -> str:
     """Run ids, host names and roles become key chunks: no '/', '*', '$', '?', '#'."""
-    if not _NAME.match(name):
-        raise UtsimError(f"{what} {name!r} must be 1-64 characters of letters, digits, '_', '-', '.'")
+    if not _NAME.match(name) or not name.strip("."):
+        raise UtsimError(f"{what} {name!r} must be 1-64 characters of letters, digits, '_', '-', '.' "
+                         "(not dots alone)")
     return name
 
 

@@ -15,7 +15,9 @@ So that a recorder can record a replay, the replay answers the world's join
 queryable (``utsim/<run>/world/join``) for role ``recorder`` with the scenario
 attached to the recording and a run key of its own, with which it seals what it
 republishes as a world would (utsim.seal), and refuses other roles (nothing can be
-simulated against a replay). A recording's refused channel is not republished. With `expect_recorders` it waits for that many recorders'
+simulated against a replay). A recording's refused channel and its recorder's progress are not
+republished. A recorder records one pass of a looped replay: when it starts again its samples
+go back in sim time, and the recorder refuses them as sent again. With `expect_recorders` it waits for that many recorders'
 liveliness tokens before the first sample.
 """
 
@@ -43,6 +45,8 @@ log = logging.getLogger(__name__)
 
 REFUSED = f"{PROTO_PACKAGE}.RefusedSample"
 """The recorder's channel of samples it refused: not part of the run, not republished."""
+RECORDER_STEP = f"{PROTO_PACKAGE}.RecorderStep"
+"""A recorder's progress: the recording's own recorder's, which a recorder of the replay would take as forged."""
 
 PROGRESS_INTERVAL_S = 0.25
 STATE_INTERVAL_S = 0.5
@@ -162,8 +166,8 @@ def describe(path: str | os.PathLike[str]) -> Recorded:
 
 def selected(keys: Keys, topic: str, globs: tuple[str, ...]) -> bool:
     """Whether `topic` is a UTSim key of the run matching one of `globs` (every key when none)."""
-    if keys.message_type(topic) in (None, REFUSED) or topic.startswith(f"{keys.prefix}/replay/"):
-        return False  # a recorded replay's own pacing is not replayed
+    if keys.message_type(topic) in (None, REFUSED, RECORDER_STEP) or topic.startswith(f"{keys.prefix}/replay/"):
+        return False  # a recorded replay's own pacing, and the recorder's progress, are not replayed
     if not globs:
         return True
     relative = topic.removeprefix(keys.prefix + "/")

@@ -215,9 +215,9 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     def start_all() -> str:
         """Every service into `children` (the one list the clean-up stops, also after a failure part-way),
         each listening on a port of its own and connected to those started before it; the world's endpoint.
-        What an earlier attempt left (its MAVLink ports, its progress) is removed first."""
+        What an earlier attempt left (its MAVLink ports, its progress, its recorder's file) is removed first."""
         children.clear()
-        for stale in [*(out / "logs").glob("mavlink-*.json"), out / "logs" / "progress.json"]:
+        for stale in [*(out / "logs").glob("mavlink-*.json"), out / "logs" / "progress.json", *parts(mcap_path)]:
             stale.unlink(missing_ok=True)
         endpoints = [loopback_endpoint(free_port()) for _ in specs]
         for index, (role, args) in enumerate(specs):
@@ -316,7 +316,7 @@ def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mca
     summary["exit_codes"] = codes
     flown_s = _flown_s(out)
     step_s = summary["control_period_s"] or 0.0
-    if flown_s is not None and flown_s > summary["sim_time_s"] + 1e-6:  # the world flew on after the last frame
+    if flown_s is not None and flown_s > summary["sim_time_s"] + step_s / 2:  # the world flew on after the last frame
         summary["unrecorded_s"].append([round(summary["sim_time_s"] + step_s, 9), flown_s])
     if interrupted:
         summary["interrupted"] = interrupted

@@ -54,6 +54,11 @@ class RunSeal:
     def secret(self) -> bytes:
         return self._key
 
+    @property
+    def fingerprint(self) -> str:
+        """Names this very run (not its secret): two runs under one run id have two fingerprints."""
+        return hmac.new(self._key, b"utsim run fingerprint", hashlib.sha256).hexdigest()[:32]
+
     def _tag(self, key: str, time_bytes: bytes, payload: bytes) -> bytes:
         mac = hmac.new(self._key, key.encode(), hashlib.sha256)
         mac.update(b"\0")

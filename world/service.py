@@ -415,28 +415,29 @@ class World:
                        [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
 
     def recorder_lost(self) -> bool:
-        """Whether a recorder that was in the run is gone and did not come back within the answer timeout.
+        """Whether fewer recorders than the run expects (`--expect recorder:N`) are in it, and none came back in time.
 
-        In lockstep the world waits here for it (nothing happens meanwhile, so nothing goes unrecorded:
-        the recorder started again records from the next frame on); in real time it flies on and
-        ends the run once the timeout has passed without it.
+        In lockstep the world waits here, up to the answer timeout, for one to join again (nothing
+        happens meanwhile, so nothing goes unrecorded: the recorder started again records from the
+        next frame on); in real time it flies on and ends the run once the timeout has passed. An
+        extra recorder, beyond those expected, may come and go.
         """
-        timeout_s = self.config.answer_timeout_s
-        missing = self.registry.missing("recorder")
-        if not missing:
+        needed = sum(n for role, n in self.config.expect if role == "recorder")
+        if self.registry.count_alive("recorder") >= needed:
             self._recorder_gone_at = None
             return False
+        timeout_s = self.config.answer_timeout_s
         if self.config.realtime:
             now = time.monotonic()
             self._recorder_gone_at = self._recorder_gone_at or now
             return now - self._recorder_gone_at > timeout_s
-        log.warning("waiting up to %.0f s for %s to come back", timeout_s, ", ".join(missing))
+        log.warning("waiting up to %.0f s for %s to come back", timeout_s,
+                    ", ".join(self.registry.missing("recorder")) or "a recorder")
         deadline = time.monotonic() + timeout_s
-        while missing and time.monotonic() < deadline:
+        while self.registry.count_alive("recorder") < needed and time.monotonic() < deadline:
             time.sleep(0.05)
             self.apply_membership()
-            missing = self.registry.missing("recorder")
-        return bool(missing)
+        return self.registry.count_alive("recorder") < needed
 
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
