@@ -174,6 +174,44 @@ def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockste
 
 
 @pytest.mark.timeout(60)
+def test_the_host_stops_waiting_for_the_deliveries_of_a_medium_whose_token_goes() -> None:
+    """Frame 3 lists the medium, whose batch for it never comes: the host answers once the medium's token goes,
+    not after its 30 s wait."""
+    port = zconfig.free_port()
+    world = FakeWorld("agents-host-medium-gone", port)
+    result: dict[str, int] = {}
+    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=30.0)
+    host = threading.Thread(target=lambda: result.update(code=main(config, zconfig.ZenohOptions(
+        connect=(zconfig.loopback_endpoint(port),)))), daemon=True)
+    medium = world.session.liveliness().declare_token(world.keys.alive("medium", MEDIUM))
+    answered = (f"agents/{HOST}", f"medium/{MEDIUM}")
+    try:
+        host.start()
+        world.joined.get(timeout=15)
+        assert world.alive.wait(timeout=15)
+        for tick in range(3):  # the medium delivers what frame 2 waits for; what frame 3 waits for never comes
+            world.publish_frame(tick, answered if tick else ())
+            step = world.steps.get(timeout=10)[0]
+            if tick == 0:
+                world.relay(tick, step)
+        world.publish_frame(3, answered)
+        with pytest.raises(queue.Empty):
+            world.steps.get(timeout=0.5)  # it waits for the medium while the medium is there
+        gone_at = time.monotonic()
+        medium.undeclare()
+        assert world.steps.get(timeout=10)[0].tick == 3
+        assert time.monotonic() - gone_at < 5.0
+        world.finish(3)
+        host.join(timeout=15)
+    finally:
+        if host.is_alive():
+            world.finish(3)
+            host.join(timeout=15)
+        world.close()
+    assert result == {"code": 0}
+
+
+@pytest.mark.timeout(60)
 def test_in_real_time_a_frame_the_run_end_overtook_is_still_answered() -> None:
     """The end's callback may run before the last frame's: the host answers that frame, then stops."""
     port = zconfig.free_port()
