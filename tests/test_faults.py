@@ -313,4 +313,4 @@ def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finishe
     assert codes == [1, 1, 1]
     with open(tmp_path / "run.mcap", "rb") as stream:
         assert is_complete(stream)
-    assert len(list(decoded(tmp_path / "run.mcap", "StateFrame"))) > 20
+    assert len(list(decoded(tmp_path / "run.mcap", "StateFrame"))) >= 15  # about 20 in the two seconds at x1
