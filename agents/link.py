@@ -77,7 +77,6 @@ class HostLink:
         self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake)
         """Which media's tokens went: the host does not wait for their deliveries."""
         step_key = keys.step(ROLE, name)
-        self._step_key = step_key
         self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
         self._mavlink: dict[str, zenoh.Publisher] = {}
         self._events: zenoh.Publisher | None = None
@@ -96,13 +95,12 @@ class HostLink:
                 events: list[messages.Event] | None = None) -> None:
         """The tick's command events (if any), then its answer."""
         if events:
-            key = self.keys.agent_events(self.name)
             if self._events is None:
+                key = self.keys.agent_events(self.name)
                 self._events = zconfig.publisher(self.session, key, self.keys.message_type(key))
-            batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events).SerializeToString()
-            self._events.put(batch, attachment=self.seal.attachment(key, sim_time_ns, batch))
-        payload = step.encode()
-        self._publisher.put(payload, attachment=self.seal.attachment(self._step_key, sim_time_ns, payload))
+            batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events)
+            self.seal.put(self._events, sim_time_ns, batch.SerializeToString())
+        self.seal.put(self._publisher, sim_time_ns, step.encode())
 
     def publish_mavlink(self, sysid: int, direction: str, frames: list[bytes], sim_time_ns: int) -> None:
         """Mirror one tick of a vehicle's raw MAVLink frames on utsim/<run>/mavlink/<sysid>/<direction>."""
@@ -147,13 +145,11 @@ class HostLink:
 
     def _opened(self, sample: zenoh.Sample) -> bytes | None:
         """The payload of a sample sealed for the run; None (logged) for any other."""
-        payload = sample.payload.to_bytes()
         try:
-            self.seal.open(str(sample.key_expr), payload, zconfig.attachment_bytes(sample))
+            return self.seal.opened(sample)
         except UtsimError as exc:
             self.refused.drop(str(sample.key_expr), exc)
             return None
-        return payload
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         payload = self._opened(sample)

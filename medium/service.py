@@ -34,7 +34,7 @@ from utsim.scenario import Scenario, loads
 from utsim.seal import RunSeal, from_join
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
+from utsim.zconfig import ZenohOptions, open_session, publisher
 
 log = logging.getLogger(__name__)
 
@@ -96,15 +96,9 @@ class Medium:
 
     # zenoh callbacks: decode, hand over, never raise on garbage ---------------------------
 
-    def _opened(self, sample: zenoh.Sample) -> bytes:
-        """The payload of a sample sealed for the run (utsim.seal); raises NotOfRun for any other."""
-        payload = sample.payload.to_bytes()
-        self._seal.open(str(sample.key_expr), payload, attachment_bytes(sample))
-        return payload
-
     def _on_frame(self, sample: zenoh.Sample) -> None:
         try:
-            frame = StateFrame.decode(self._opened(sample))
+            frame = StateFrame.decode(self._seal.opened(sample))
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
@@ -114,7 +108,7 @@ class Medium:
         key = str(sample.key_expr)
         try:
             host = self._keys.relative(key)[1]
-            step = AgentStep.decode(self._opened(sample))
+            step = AgentStep.decode(self._seal.opened(sample))
             if step.host != host:
                 raise WireError(f"AgentStep of host {step.host!r} published on {key}")
             if step.ids.size and (int(step.ids.min()) < 1 or int(step.ids.max()) > self._uav_count):
@@ -130,7 +124,7 @@ class Medium:
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         try:
-            run_end = parse(RunEnd, self._opened(sample))
+            run_end = parse(RunEnd, self._seal.opened(sample))
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
@@ -236,8 +230,10 @@ class Medium:
             log.debug("tick %d: %d deliveries to UAVs of hosts not answered", frame.tick, out.unroutable)
         with self.timer.stage("publish"):
             for host, batch in out.batches.items():
-                self._put(self._keys.deliveries(self._config.name, host), frame.sim_time_ns, batch.encode())
-            self._put(self._keys.step(ROLE, self._config.name), frame.sim_time_ns, out.step.encode())
+                self._seal.put(self._publisher(self._keys.deliveries(self._config.name, host)), frame.sim_time_ns,
+                               batch.encode())
+            self._seal.put(self._publisher(self._keys.step(ROLE, self._config.name)), frame.sim_time_ns,
+                           out.step.encode())
         self.ticks_handled += 1
         if out.step.msg_ids.size:
             log.debug("tick %d: %d messages, %d deliveries", frame.tick, out.step.msg_ids.size,
@@ -259,9 +255,6 @@ class Medium:
         with self.timer.stage("deliveries"):
             return deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
                            self._channel, self._held, self._sites)
-
-    def _put(self, key: str, sim_time_ns: int, payload: bytes) -> None:
-        self._publisher(key).put(payload, attachment=self._seal.attachment(key, sim_time_ns, payload))
 
     def _publisher(self, key: str) -> zenoh.Publisher:
         pub = self._publishers.get(key)

@@ -182,15 +182,16 @@ class Pipeline:
         try:
             if item.key == self._own_step:
                 raise WireError("on this recorder's own key, not published by it")
+            sealed = self._keys.is_sealed(item.key)
             with self.timer.stage("check"):
-                sim_ns = self._sim_time(item, type_name)
+                sim_ns = self._sim_time(item, type_name, sealed)
                 run_end = cast(RunEnd, parse(RunEnd, item.payload)) if type_name == RUN_END else None
                 decoded = decode(type_name, item.payload) if run_end is None else run_end
                 self._check(type_name, decoded, sim_ns)
         except WireError as exc:
             self._refuse(item, exc)
             return
-        if self._keys.is_sealed(item.key):
+        if sealed:
             self._last_on_key[item.key] = (cast(int, sim_ns), item.attachment)
         if run_end is not None:
             if self._end is None:
@@ -215,9 +216,9 @@ class Pipeline:
             if who is not None:
                 self._answers[who] = max(self._answers.get(who, -1), tick)
 
-    def _sim_time(self, item: Received, type_name: str) -> int | None:
+    def _sim_time(self, item: Received, type_name: str, sealed: bool) -> int | None:
         """The sample's sim time, sealed for the run on its own keys (else as the attachment says, if it does)."""
-        if self._keys.is_sealed(item.key):
+        if sealed:
             sim_ns: int | None = self._seal.open(item.key, item.payload, item.attachment)
             last = self._last_on_key.get(item.key)
             if last is not None and (sim_ns < last[0] or (sim_ns, item.attachment) == last):  # type: ignore[operator]

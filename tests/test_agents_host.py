@@ -119,6 +119,36 @@ class FakeWorld:
         self.session.close()
 
 
+class Hosted:
+    """An agent host (`main`) on its own thread, joined to `world`; `end_tick`: where a clean-up ends the run."""
+
+    def __init__(self, world: FakeWorld, port: int, wait_timeout_s: float) -> None:
+        self.world = world
+        self.result: dict[str, int] = {}
+        self.end_tick = 0
+        config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0,
+                                 wait_timeout_s=wait_timeout_s)
+        options = zconfig.ZenohOptions(connect=(zconfig.loopback_endpoint(port),))
+        self.thread = threading.Thread(target=lambda: self.result.update(code=main(config, options)), daemon=True)
+
+    def __enter__(self) -> Hosted:
+        self.thread.start()
+        request = self.world.joined.get(timeout=15)
+        assert (request.role, request.name) == ("agents", HOST)
+        assert self.world.alive.wait(timeout=15)
+        return self
+
+    def end(self, tick: int) -> None:
+        """RunEnd at `tick`; the host leaves."""
+        self.world.finish(tick)
+        self.thread.join(timeout=15)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.thread.is_alive():
+            self.end(self.end_tick)
+        self.world.close()
+
+
 def targets(world: FakeWorld) -> np.ndarray:
     return np.array([[a.target for a in u.actions if isinstance(a, Move)][-1] for u in world.scenario.uavs])
 
@@ -128,20 +158,12 @@ def targets(world: FakeWorld) -> np.ndarray:
 def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockstep: bool) -> None:
     port = zconfig.free_port()
     world = FakeWorld("agents-host-test", port, lockstep)
-    result: dict[str, int] = {}
-    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=5.0)
-    options = zconfig.ZenohOptions(connect=(zconfig.loopback_endpoint(port),))
-    host = threading.Thread(target=lambda: result.update(code=main(config, options)), daemon=True)
     tick = 0
-    try:
-        host.start()
-        request = world.joined.get(timeout=15)
-        assert (request.role, request.name) == ("agents", HOST)
-        assert world.alive.wait(timeout=15)
-
+    with Hosted(world, port, wait_timeout_s=5.0) as host:
         answered: tuple[str, ...] = ()
         sent: list[messages.UavMessage] = []
         while tick < MAX_TICKS:
+            host.end_tick = tick
             world.publish_frame(tick, answered)
             step, sim_time_ns = world.steps.get(timeout=10)
             assert (step.tick, step.host, sim_time_ns) == (tick, HOST, tick * STEP_NS)
@@ -153,16 +175,9 @@ def test_the_host_answers_every_tick_and_flies_its_uavs_to_their_targets(lockste
             if np.all(step.flags & messages.PLAN_DONE):
                 break
             tick += 1
-        world.finish(tick)
-        host.join(timeout=15)
-    finally:
-        if host.is_alive():
-            world.finish(tick)
-            host.join(timeout=15)
-        world.close()
-
-    assert not host.is_alive()
-    assert result == {"code": 0}
+        host.end(tick)
+    assert not host.thread.is_alive()
+    assert host.result == {"code": 0}
     assert tick < MAX_TICKS, "the UAVs did not finish their plans"
     assert np.linalg.norm(world.position - targets(world), axis=1).max() < 0.3
     assert world.steps.empty()
@@ -179,16 +194,10 @@ def test_the_host_stops_waiting_for_the_deliveries_of_a_medium_whose_token_goes(
     not after its 30 s wait."""
     port = zconfig.free_port()
     world = FakeWorld("agents-host-medium-gone", port)
-    result: dict[str, int] = {}
-    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=30.0)
-    host = threading.Thread(target=lambda: result.update(code=main(config, zconfig.ZenohOptions(
-        connect=(zconfig.loopback_endpoint(port),)))), daemon=True)
     medium = world.session.liveliness().declare_token(world.keys.alive("medium", MEDIUM))
     answered = (f"agents/{HOST}", f"medium/{MEDIUM}")
-    try:
-        host.start()
-        world.joined.get(timeout=15)
-        assert world.alive.wait(timeout=15)
+    with Hosted(world, port, wait_timeout_s=30.0) as host:
+        host.end_tick = 3
         for tick in range(3):  # the medium delivers what frame 2 waits for; what frame 3 waits for never comes
             world.publish_frame(tick, answered if tick else ())
             step = world.steps.get(timeout=10)[0]
@@ -201,14 +210,8 @@ def test_the_host_stops_waiting_for_the_deliveries_of_a_medium_whose_token_goes(
         medium.undeclare()
         assert world.steps.get(timeout=10)[0].tick == 3
         assert time.monotonic() - gone_at < 5.0
-        world.finish(3)
-        host.join(timeout=15)
-    finally:
-        if host.is_alive():
-            world.finish(3)
-            host.join(timeout=15)
-        world.close()
-    assert result == {"code": 0}
+        host.end(3)
+    assert host.result == {"code": 0}
 
 
 @pytest.mark.timeout(60)
@@ -216,14 +219,8 @@ def test_in_real_time_a_frame_the_run_end_overtook_is_still_answered() -> None:
     """The end's callback may run before the last frame's: the host answers that frame, then stops."""
     port = zconfig.free_port()
     world = FakeWorld("agents-host-overtaken", port, lockstep=False)
-    result: dict[str, int] = {}
-    config = AgentHostConfig(run_id=world.keys.run_id, name=HOST, join_timeout_s=10.0, wait_timeout_s=5.0)
-    host = threading.Thread(target=lambda: result.update(code=main(config, zconfig.ZenohOptions(
-        connect=(zconfig.loopback_endpoint(port),)))), daemon=True)
-    try:
-        host.start()
-        world.joined.get(timeout=15)
-        assert world.alive.wait(timeout=15)
+    with Hosted(world, port, wait_timeout_s=5.0) as host:
+        host.end_tick = 3
         for tick in range(3):
             world.publish_frame(tick, (f"agents/{HOST}",))
             assert world.steps.get(timeout=10)[0].tick == tick
@@ -231,13 +228,8 @@ def test_in_real_time_a_frame_the_run_end_overtook_is_still_answered() -> None:
         time.sleep(0.2)
         world.publish_frame(3, (f"agents/{HOST}",))
         assert world.steps.get(timeout=10)[0].tick == 3
-        host.join(timeout=15)
-    finally:
-        if host.is_alive():
-            world.finish(3)
-            host.join(timeout=15)
-        world.close()
-    assert result == {"code": 0}
+        host.thread.join(timeout=15)
+    assert host.result == {"code": 0}
 
 
 HOST_PROCESS = """

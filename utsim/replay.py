@@ -272,8 +272,10 @@ class Replay:
         pub = self._publishers.get(relative)
         if pub is None:
             pub = self._publishers[relative] = publisher(self._session, key, self._keys.message_type(key))
-        sealed = self._keys.is_sealed(key)
-        pub.put(payload, attachment=self.seal.attachment(key, sim_ns, payload) if sealed else sim_time_attachment(sim_ns))
+        if self._keys.is_sealed(key):
+            self.seal.put(pub, sim_ns, payload)
+        else:
+            pub.put(payload, attachment=sim_time_attachment(sim_ns))
 
     def close(self) -> None:
         self._state.undeclare()

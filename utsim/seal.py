@@ -25,8 +25,12 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
+from typing import TYPE_CHECKING
 
 from utsim.errors import JoinError, WireError
+
+if TYPE_CHECKING:
+    import zenoh
 
 SECRET_BYTES = 32
 TAG_BYTES = 16
@@ -70,6 +74,17 @@ class RunSeal:
         """What a sample of `payload` on `key` at `sim_time_ns` carries as its attachment."""
         time_bytes = int(sim_time_ns).to_bytes(TIME_BYTES, "little")
         return time_bytes + self._tag(key, time_bytes, payload)
+
+    def put(self, publisher: zenoh.Publisher, sim_time_ns: int, payload: bytes) -> None:
+        """Publish `payload` sealed for the run, on the publisher's own key."""
+        publisher.put(payload, attachment=self.attachment(str(publisher.key_expr), sim_time_ns, payload))
+
+    def opened(self, sample: zenoh.Sample) -> bytes:
+        """The payload of a zenoh sample sealed for the run; raises :class:`NotOfRun` when it is not."""
+        payload = sample.payload.to_bytes()
+        attachment = sample.attachment
+        self.open(str(sample.key_expr), payload, None if attachment is None else attachment.to_bytes())
+        return payload
 
     def open(self, key: str, payload: bytes, attachment: bytes | None) -> int:
         """The sim time of a sample sealed for this run; raises :class:`NotOfRun` saying why not."""

@@ -46,7 +46,7 @@ from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
+from utsim.zconfig import ZenohOptions, open_session, publisher
 from world import collisions
 from world.events import status_events
 from world.fleet import Fleet
@@ -147,6 +147,8 @@ class World:
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
         self._recorder_gone_at: float | None = None
         """Real time: when the world found a recorder gone (monotonic), None while every recorder is there."""
+        self._recorders_needed = sum(n for role, n in self.config.expect if role == "recorder")
+        """How many recorders the run must have (`--expect recorder:N`)."""
         self.wind = Wind(self.scenario.weather, self.seed, self.scenario.step_s)
         self.flight = Flight(self.fleet, self.scenario.step_s, self.wind)
         self.movers = Movers(self.scenario.objects)
@@ -196,10 +198,8 @@ class World:
 
     def on_step(self, sample: zenoh.Sample) -> None:
         try:
-            key = str(sample.key_expr)
-            who = self.keys.participant_of(key)
-            payload = sample.payload.to_bytes()
-            self.seal.open(key, payload, attachment_bytes(sample))
+            who = self.keys.participant_of(str(sample.key_expr))
+            payload = self.seal.opened(sample)
             tick = wire.first_tick(payload)
             step: AgentStep | bytes = payload
             if who and who.startswith("recorder/"):
@@ -245,7 +245,7 @@ class World:
         if batch.events:
             batch.tick = tick
             batch.sim_time_ns = sim_ns = self.sim_time_ns(tick)
-            self._put(self._events, self.keys.events, sim_ns, batch.SerializeToString())
+            self.seal.put(self._events, sim_ns, batch.SerializeToString())
             self._pending = EventBatch()
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
@@ -256,11 +256,8 @@ class World:
                            answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
                            status=f.status, battery=f.battery, yaw=f.yaw_rad, thrust=f.thrust_mean_n,
                            physics_step_ns=self.physics_step_ns)
-        self._put(self._state, self.keys.state, sim_ns, frame.encode())
+        self.seal.put(self._state, sim_ns, frame.encode())
         self._lost_unshown = False
-
-    def _put(self, publisher: zenoh.Publisher, key: str, sim_ns: int, payload: bytes) -> None:
-        publisher.put(payload, attachment=self.seal.attachment(key, sim_ns, payload))
 
     def wait_for_start(self) -> None:
         deadline = time.monotonic() + self.config.start_timeout_s
@@ -422,7 +419,7 @@ class World:
         next frame on); in real time it flies on and ends the run once the timeout has passed. An
         extra recorder, beyond those expected, may come and go.
         """
-        needed = sum(n for role, n in self.config.expect if role == "recorder")
+        needed = self._recorders_needed
         if self.registry.count_alive("recorder") >= needed:
             self._recorder_gone_at = None
             return False
@@ -480,7 +477,7 @@ class World:
             self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
-        self._put(self._end, self.keys.end, end.sim_time_ns, end.SerializeToString())
+        self.seal.put(self._end, end.sim_time_ns, end.SerializeToString())
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
 
