@@ -441,6 +441,31 @@ def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
     assert clock.control(paused=False, speed=float("nan")) is False  # a NaN speed leaves it as it is
 
 
+def test_a_replay_that_fell_behind_goes_on_at_its_speed_rather_than_in_a_burst(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import utsim.replay
+    from utsim.replay import ReplayClock
+
+    wall = [100.0]
+    monkeypatch.setattr(utsim.replay.time, "monotonic", lambda: wall[0])
+    clock = ReplayClock(2.0)
+    clock.start(0)
+    step_ns = 20_000_000
+    out = []  # wall times of 300 frames, 20 ms of sim apart, published as each falls due
+    for tick in range(300):
+        if tick == 100:
+            wall[0] += 1.5  # the replay stalls for 1.5 s
+        due = clock.due(tick * step_ns)
+        assert due is not None
+        wall[0] = max(wall[0], due)
+        out.append(wall[0])
+        clock.sent(tick * step_ns)
+    gaps = np.diff(out)
+    assert gaps[:99] == pytest.approx(0.01)  # x2: 10 ms of wall per frame
+    assert gaps[99] == pytest.approx(1.5)  # the stall
+    assert gaps[100:] == pytest.approx(0.01)  # and after it x2 again: no burst to catch up
+
+
 def _misses_of_one_broadcast(x_m: list[float], got: set[int], named: dict[int, int], tx_range_m: float) -> list:
     """The communication log's rows for a broadcast from UAV 1 among UAVs at `x_m` along a line, 10 m up.
 

@@ -7,6 +7,7 @@ the recording and watches the replay with `utsim view`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import shutil
 import signal
@@ -15,6 +16,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +43,7 @@ from utsim.messages import (
     UavMessage,
 )
 from utsim.recording import decoded
-from utsim.scenario import load
+from utsim.scenario import Scenario, load
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
 from viewer.feed import RunFeed
 from viewer.foxglove_live import FoxgloveLive
@@ -477,17 +479,18 @@ def test_a_plain_utsim_view_finds_the_run_going_on_on_this_machine(tmp_path: Pat
     assert local_runs.running() == [] and not list(local_runs.folder().glob("*.json"))  # gone with the run
 
 
-def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
-    """10,000 UAVs published at 50 Hz: the page gets at most the view's rate, draws every marker, and draws fast."""
+@contextlib.contextmanager
+def _page_fed(tmp_path: Path, scenario: Scenario, frame: StateFrame,
+              move: Callable[[StateFrame], None] = lambda frame: None):  # type: ignore[no-untyped-def]
+    """A `utsim view` of `scenario` in a thread and headless Chromium on its page, fed `frame` at 50 Hz
+    (`move` changes it before each put); yields the browser driver."""
     from utsim.scenario import dumps
-    from utsim.scenario.generate import random_scenario
     from viewer.service import ViewerConfig
     from viewer.service import main as view_main
 
-    n = 10_000
     scenario_path = tmp_path / "fleet.xml"
-    scenario_path.write_bytes(dumps(random_scenario(n, 1000.0, 50.0, 3)))
-    keys = Keys(rid("view-10k"))
+    scenario_path.write_bytes(dumps(scenario))
+    keys = Keys(rid("view-fed"))
     endpoint = loopback_endpoint(free_port())
     session = open_session(ZenohOptions(listen=(endpoint,)))
     stop, ready = threading.Event(), threading.Event()
@@ -495,16 +498,15 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
     config = ViewerConfig(run_id=keys.run_id, port=0, max_rate_hz=10.0, scenario_path=str(scenario_path))
     viewer = threading.Thread(target=view_main, args=(config, ZenohOptions(connect=(endpoint,))),
                               kwargs={"stop": stop, "on_ready": lambda url, _: (urls.append(url), ready.set())})
-    base = frame_of(n)
 
     def publish() -> None:
         pub = publisher(session, keys.state)
         tick = 0
         while not stop.is_set():
             tick += 1
-            base.tick, base.sim_time_ns = tick, tick * STEP_NS
-            base.position[:, :2] += base.velocity[:, :2] * 0.02
-            pub.put(base.encode(), attachment=sim_time_attachment(base.sim_time_ns))
+            frame.tick, frame.sim_time_ns = tick, tick * STEP_NS
+            move(frame)
+            pub.put(frame.encode(), attachment=sim_time_attachment(frame.sim_time_ns))
             time.sleep(0.02)
         pub.undeclare()
 
@@ -516,17 +518,7 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         feeder.start()
         driver = _chrome()
         driver.get(urls[0])
-        view = "window.utsimView"
-        _until("a 10,000-UAV frame", lambda: driver.execute_script(
-            f"const f = {view}.lastFrame(); return f && f.n === {n} && {view}.scene().uavs.ids.length === {n}"), 60)
-        first = driver.execute_script(f"return {view}.received()")
-        time.sleep(3.0)
-        got = driver.execute_script(f"return {view}.received()") - first
-        assert 5 <= got <= 3 * 10 + 2  # down-sampled server-side to the view's 10 Hz, not the 50 Hz of the run
-        assert driver.execute_script(f"return {view}.drawnMarkers()") == n
-        draw_ms = driver.execute_script(f"return {view}.drawMs()")
-        assert draw_ms < 100, f"one draw of 10,000 UAVs took {draw_ms:.0f} ms"
-        driver.save_screenshot(str(tmp_path / "view-10k.png"))
+        yield driver
         errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
         assert not errors, errors
     finally:
@@ -538,6 +530,60 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         viewer.join(20)
         session.close()
     assert not viewer.is_alive()
+
+
+def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
+    """10,000 UAVs published at 50 Hz: the page gets at most the view's rate, draws every marker, and draws fast."""
+    from utsim.scenario.generate import random_scenario
+
+    n = 10_000
+
+    def fly(frame: StateFrame) -> None:
+        frame.position[:, :2] += frame.velocity[:, :2] * 0.02
+
+    with _page_fed(tmp_path, random_scenario(n, 1000.0, 50.0, 3), frame_of(n), fly) as driver:
+        view = "window.utsimView"
+        _until("a 10,000-UAV frame", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.n === {n} && {view}.scene().uavs.ids.length === {n}"), 60)
+        first = driver.execute_script(f"return {view}.received()")
+        time.sleep(3.0)
+        got = driver.execute_script(f"return {view}.received()") - first
+        assert 5 <= got <= 3 * 10 + 2  # down-sampled server-side to the view's 10 Hz, not the 50 Hz of the run
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == n
+        draw_ms = driver.execute_script(f"return {view}.drawMs()")
+        assert draw_ms < 100, f"one draw of 10,000 UAVs took {draw_ms:.0f} ms"
+        driver.save_screenshot(str(tmp_path / "view-10k.png"))
+
+
+def test_uavs_at_the_areas_corners_and_edges_are_drawn_with_their_labels_on_the_map(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from utsim.scenario.generate import random_scenario
+    from utsim.scenario.model import Area
+
+    square = random_scenario(8, 200.0, 50.0, 1)
+    assert square.area is not None
+    top = square.area.high[2]
+    scenario = replace(square, area=Area((-400.0, -120.0, 0.0), (400.0, 120.0, top)))  # wider than the page
+    (x0, y0, _), (x1, y1, _) = scenario.area.low, scenario.area.high
+    frame = frame_of(8)
+    frame.position[:, 0] = [x0, x1, x0, x1, x0, x1, (x0 + x1) / 2, (x0 + x1) / 2]  # corners, then edge middles
+    frame.position[:, 1] = [y0, y0, y1, y1, (y0 + y1) / 2, (y0 + y1) / 2, y0, y1]
+    frame.velocity[:] = 0
+    frame.status[:] = POWERED | AIRBORNE
+    with _page_fed(tmp_path, scenario, frame) as driver:
+        view = "window.utsimView"
+        _until("the frame on the page", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.n === 8 && {view}.drawnLabels() === 8"), 60)
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == 8
+        size = driver.execute_script(f"return {view}.size()")
+        boxes = driver.execute_script(f"return {view}.labelBoxes()")
+        outside = [b for b in boxes if b["x"] < 0 or b["y"] < 0 or b["x"] + b["w"] > size["w"]
+                   or b["y"] + b["h"] > size["h"]]
+        assert len(boxes) == 8 and not outside, (size, outside)
+        for uav_id in range(1, 9):  # and every marker with room for its arrowhead (1.4 x 8 px)
+            at = driver.execute_script(f"return {view}.markerAt(arguments[0])", uav_id)
+            assert 12 <= at["x"] <= size["w"] - 12 and 12 <= at["y"] <= size["h"] - 12, (uav_id, at, size)
 
 
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)])

@@ -51,6 +51,8 @@ RECORDER_STEP = f"{PROTO_PACKAGE}.RecorderStep"
 PROGRESS_INTERVAL_S = 0.25
 STATE_INTERVAL_S = 0.5
 MAX_SPEED = 1000.0
+MAX_LAG_S = 0.1
+"""How far behind its clock a replay may fall before it slips rather than catches up."""
 NS = 1_000_000_000
 
 
@@ -111,12 +113,21 @@ class ReplayClock:
             self.sim_ns = sim_ns
 
     def due(self, sim_ns: int) -> float | None:
-        """Wall time to publish a sample of `sim_ns`; None while paused."""
+        """Wall time to publish a sample of `sim_ns`; None while paused.
+
+        A replay that fell more than MAX_LAG_S behind (a stalled machine, a slow subscriber) goes on
+        at its speed from where it is, rather than catching up in a burst faster than asked.
+        """
         with self.changed:
             if self.paused or self._anchor is None:
                 return None
             anchor_sim, anchor_wall = self._anchor
-            return anchor_wall + (sim_ns - anchor_sim) / NS / self.speed
+            due = anchor_wall + (sim_ns - anchor_sim) / NS / self.speed
+            now = time.monotonic()
+            if due < now - MAX_LAG_S:
+                self._anchor = (sim_ns, now)
+                return now
+            return due
 
     def sent(self, sim_ns: int) -> None:
         with self.changed:

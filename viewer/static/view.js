@@ -8,7 +8,8 @@
   const TRAIL_POINTS = 60;
   const MAX_TRAILED = 500;                 // beyond this many UAVs only the selected one has a trail
   const HIT_PX = 12;
-  const PIXEL_MARKERS = 1500;              // beyond this many UAVs markers are written as pixels (one putImageData)
+  const PIXEL_MARKERS = 1500;
+  const LABEL_PX = 11;                     // label font size: its height above the baseline              // beyond this many UAVs markers are written as pixels (one putImageData)
 
   const canvas = document.getElementById("map");
   const ctx = canvas.getContext("2d");
@@ -31,6 +32,7 @@
   let selected = null, detail = null;
   let replay = null;              // {paused, speed, t} while watching a `utsim replay`: the controls steer it
   let drawn = 0, labels = 0, ended = null;
+  const labelBoxes = [];          // {x, y, w, h} of each label drawn, in CSS pixels
   let rowOf = new Map(), rowIds = null;
   const trails = new Map();       // id -> {pts: Float32Array(2*TRAIL_POINTS), len, lastT}
   let view = { bounds: null, zoom: 1, panX: 0, panY: 0 };
@@ -376,15 +378,22 @@
     }
     drawn = count;
     labels = 0;
+    labelBoxes.length = 0;
     if (f.n <= 60 && scale > 0.5) {
-      ctx.fillStyle = "#222"; ctx.font = "11px system-ui";
+      ctx.fillStyle = "#222"; ctx.font = "11px system-ui"; ctx.textBaseline = "alphabetic";
       const taken = new Set();  // 80 x 14 px cells already labelled: a label never covers another
       for (let i = 0; i < f.n; i++) {
-        const x = sx(f.x[i]) + size + 3, y = sy(f.y[i]) - size;
+        const mx = sx(f.x[i]), my = sy(f.y[i]);
+        if (!(mx > -size && mx < w + size && my > -size && my < h + size)) continue;
+        const name = nameOf(f.ids[i]), width = ctx.measureText(name).width;
+        // right of and above the marker, or on whichever side keeps the label on the map
+        const x = mx + size + 3 + width <= w ? mx + size + 3 : mx - size - 3 - width;
+        const y = my - size - LABEL_PX >= 0 ? my - size : my + size + LABEL_PX;
         const cell = `${Math.floor(x / 80)},${Math.floor(y / 14)}`;
         if (taken.has(cell)) continue;
         taken.add(cell);
-        ctx.fillText(nameOf(f.ids[i]), x, y);
+        ctx.fillText(name, x, y);
+        labelBoxes.push({ x, y: y - LABEL_PX, w: width, h: LABEL_PX });
         labels++;
       }
     }
@@ -507,6 +516,8 @@
     socket: null,
     drawnMarkers: () => drawn,
     drawnLabels: () => labels,
+    labelBoxes: () => labelBoxes.slice(),
+    size: () => ({ w: canvas.clientWidth, h: canvas.clientHeight }),
     lastFrame: () => shown && { n: shown.n, airborne: shown.airborne, collided: shown.collided, tick: shown.tick, t: shown.t,
                                 ids: Array.from(shown.ids), states: Array.from(shown.state, (s) => scene.states[s]) },
     received: () => received,
