@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import logging
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from agents.autopilot import Autopilots
@@ -57,7 +57,8 @@ class AgentHostConfig:
     """Fly share `share_index` of `share_count` of the fleet; 0: all UAVs not yet taken."""
     join_timeout_s: float = 30.0
     wait_timeout_s: float = 10.0
-    """How long to wait for a lockstep input (a medium's deliveries) before going on without it."""
+    """How long to wait for a lockstep input (a medium's deliveries) before going on without it, when the
+    world does not say (its answer timeout)."""
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     """Which UAVs are MAVLink vehicles, and where they send (default: none)."""
     mavlink_ports_file: str | None = None
@@ -85,6 +86,7 @@ class AgentHost:
         self.last_tick: int | None = None
         self.was_answered = False
         """Whether the last frame handled listed this host in `answered`."""
+        self._last_frame_at = time.monotonic()
         self.ticks_served = 0
         self.timer = StageTimer()
 
@@ -101,6 +103,10 @@ class AgentHost:
         while True:
             incoming = self.link.next(IDLE_POLL_S if self.endpoints else POLL_S)
             if incoming is None:
+                if self.link.world.given_up():
+                    log.error("the world stayed cut off; agent host %s stops after %d ticks", self.config.name,
+                              self.ticks_served)
+                    return EXIT_WORLD_GONE
                 if self.endpoints:
                     self.endpoints.poll()
                 continue
@@ -140,6 +146,9 @@ class AgentHost:
             log.warning("ignoring malformed state frame: %s", exc)
             return
         guard = self.link.guard
+        now = time.monotonic()
+        if guard is not None and now - self._last_frame_at > self.config.wait_timeout_s:
+            guard.allow_jump()  # the world may have gone on without this host (lost, answers late)
         refused = guard.frame(frame.tick, frame.sim_time_ns, frame.step_ns, frame.lockstep, frame.ids) if guard else (
             f"already at tick {self.last_tick}" if self.last_tick is not None and frame.tick <= self.last_tick
             else None)
@@ -161,6 +170,7 @@ class AgentHost:
             self.link.publish(step, frame.sim_time_ns, self.autopilots.command_events())
         self.was_answered = self.me in frame.answered
         self.last_tick = frame.tick
+        self._last_frame_at = now
         self.ticks_served += 1
 
     def step(self, frame: messages.StateFrame, batches: list[messages.DeliveryBatch]) -> messages.AgentStep:
@@ -216,6 +226,7 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
     try:
         reply = participant.join(session, keys, ROLE, config.name, share_index=config.share_index,
                                  share_count=config.share_count, timeout_s=config.join_timeout_s)
+        config = replace(config, wait_timeout_s=participant.input_wait_s(reply, config.wait_timeout_s))
         loaded = scenario.loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
         autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids), seed=int(reply.seed),
                                              site_ids=list(reply.owned_sites))
@@ -228,7 +239,8 @@ def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOption
                 Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
         deliveries = Deliveries()
         guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
-        link = HostLink(session, keys, config.name, deliveries, seal.from_join(reply.run_key), guard)
+        link = HostLink(session, keys, config.name, deliveries, seal.from_join(reply.run_key), guard,
+                        zenoh_options.link_lease_s, participant.world_wait_s(reply, config.join_timeout_s))
         if endpoints is not None:
             link.subscribe_mavlink(endpoints.inject)
         link.declare_alive()

@@ -57,7 +57,8 @@ class HostLink:
     """
 
     def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries, seal: RunSeal,
-                 guard: TickGuard | None = None) -> None:
+                 guard: TickGuard | None = None, lease_s: float = zconfig.LEASE_S,
+                 world_wait_s: float = 60.0) -> None:
         self.session = session
         self.seal = seal
         self.refused = DropCounter(log)
@@ -68,18 +69,19 @@ class HostLink:
         self.deliveries = deliveries
         self.incoming: queue.Queue[Incoming] = queue.Queue()
         self._token: zenoh.LivelinessToken | None = None
-        self._subscribers = [
-            session.declare_subscriber(keys.state, self._on_state),
-            session.declare_subscriber(keys.end, self._on_end),
-            session.declare_subscriber(keys.deliveries_for(name), self._on_delivery),
-            participant.watch_world(session, keys, self._on_world_gone),
+        self._subscribers: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None]] = [
+            zconfig.subscriber(session, keys.state, self._on_state),
+            zconfig.subscriber(session, keys.end, self._on_end),
+            zconfig.subscriber(session, keys.deliveries_for(name), self._on_delivery),
         ]
-        self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake)
-        """Which media's tokens went: the host does not wait for their deliveries."""
+        self.world = participant.WorldWatch(session, keys, self._on_world_gone, lease_s, world_wait_s,
+                                            guard.allow_jump if guard is not None else None)
+        self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake, lease_s)
+        """Which media left: the host does not wait for their deliveries."""
         step_key = keys.step(ROLE, name)
-        self._publisher = zconfig.publisher(session, step_key, keys.message_type(step_key))
+        self._publisher = zconfig.cached_publisher(session, step_key, keys.message_type(step_key))
         self._mavlink: dict[str, zenoh.Publisher] = {}
-        self._events: zenoh.Publisher | None = None
+        self._events: zenoh.ext.AdvancedPublisher | None = None
 
     def declare_alive(self) -> None:
         self._token = participant.declare_alive(self.session, self.keys, ROLE, self.name)
@@ -97,7 +99,8 @@ class HostLink:
         if events:
             if self._events is None:
                 key = self.keys.agent_events(self.name)
-                self._events = zconfig.publisher(self.session, key, self.keys.message_type(key))
+                self._events = zconfig.cached_publisher(self.session, key, self.keys.message_type(key),
+                                                        zconfig.EVENT_CACHE)
             batch = messages.EventBatch(tick=step.tick, sim_time_ns=sim_time_ns, events=events)
             self.seal.put(self._events, sim_time_ns, batch.SerializeToString())
         self.seal.put(self._publisher, sim_time_ns, step.encode())
@@ -134,6 +137,7 @@ class HostLink:
         for subscriber in self._subscribers:
             subscriber.undeclare()
         self._subscribers = []
+        self.world.undeclare()
         self.media.undeclare()
         self._publisher.undeclare()
         if self._events is not None:
@@ -154,6 +158,7 @@ class HostLink:
     def _on_state(self, sample: zenoh.Sample) -> None:
         payload = self._opened(sample)
         if payload is not None:
+            self.world.heard_world()
             self.incoming.put(FrameArrived(payload))
 
     def _on_world_gone(self) -> None:
@@ -187,4 +192,6 @@ class HostLink:
         except UtsimError as exc:
             log.warning("ignoring delivery on %s: %s", key, exc)
             return
-        self.deliveries.put(f"{MEDIUM_ROLE}/{parts[1]}", batch)
+        medium = f"{MEDIUM_ROLE}/{parts[1]}"
+        self.media.heard(medium)
+        self.deliveries.put(medium, batch)

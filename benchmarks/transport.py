@@ -75,7 +75,7 @@ def subscribe(endpoint: str, samples: int) -> float:
 def measure(size: int, subscribers: int, samples: int, period_ms: float) -> dict[str, float]:
     endpoint = zconfig.loopback_endpoint(zconfig.free_port())
     env = dict(os.environ)
-    env.setdefault("ZENOH_RUNTIME", zconfig.ONE_THREAD_RUNTIME)
+    env.setdefault("ZENOH_RUNTIME", zconfig.SERVICE_RUNTIME)
     me = [sys.executable, __file__, "--role"]
     common = ["--endpoint", endpoint, "--samples", str(samples), "--period-ms", str(period_ms)]
     procs = [subprocess.Popen([*me, "pub", "--size", str(size), *common], env=env, stdout=subprocess.PIPE, text=True)]

@@ -29,12 +29,12 @@ from utsim.errors import JoinError, ListenerTaken, UtsimError, WireError
 from utsim.garbage import DropCounter
 from utsim.keys import Keys, check_name
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
-from utsim.participant import Presence, declare_alive, join, watch_world
+from utsim.participant import Presence, WorldWatch, declare_alive, input_wait_s, join, world_wait_s
 from utsim.scenario import Scenario, loads
 from utsim.seal import RunSeal, from_join
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import ZenohOptions, open_session, publisher
+from utsim.zconfig import LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +52,8 @@ class MediumConfig:
     join_timeout_s: float = 30.0
     """How long to keep asking the world to admit us, seconds."""
     wait_timeout_s: float = 10.0
-    """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds."""
+    """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds, when the world does
+    not say (its answer timeout)."""
     stats_path: str | None = None
     """Where to write the per-stage timing (JSON) at the end."""
 
@@ -72,7 +73,10 @@ class Medium:
     """The medium's state and zenoh plumbing for one run; `serve` runs it."""
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: MediumConfig, scenario: Scenario,
-                 channel: Channel, seal: RunSeal, lockstep: bool = True) -> None:
+                 channel: Channel, seal: RunSeal, lockstep: bool = True, lease_s: float = LEASE_S,
+                 world_wait_s: float = 60.0) -> None:
+        self._lease_s = lease_s
+        self._world_wait_s = world_wait_s
         self._session = session
         self._seal = seal
         self._keys = keys
@@ -86,9 +90,10 @@ class Medium:
         self._arrivals = StepArrivals()
         self._frames: queue.Queue[StateFrame | _End | _WorldGone] = queue.Queue()
         self._drops = DropCounter(log)
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, zenoh.ext.AdvancedPublisher] = {}
         self._last_tick: int | None = None
         self._hosts_present: Presence | None = None
+        self._world: WorldWatch | None = None
         self.ticks_handled = 0
         self.timer = StageTimer()
         self._guard = TickGuard(s_to_ns(scenario.control_period_s), len(scenario.uavs), lockstep)
@@ -102,6 +107,8 @@ class Medium:
         except WireError as exc:
             self._drops.drop(str(sample.key_expr), exc)
             return
+        if self._world is not None:
+            self._world.heard_world()
         self._frames.put(frame)
 
     def _on_step(self, sample: zenoh.Sample) -> None:
@@ -120,6 +127,8 @@ class Medium:
         except (WireError, UtsimError, IndexError) as exc:
             self._drops.drop(key, exc)
             return
+        if self._hosts_present is not None:
+            self._hosts_present.heard(f"agents/{step.host}")
         self._arrivals.put(step)
 
     def _on_end(self, sample: zenoh.Sample) -> None:
@@ -139,14 +148,16 @@ class Medium:
 
     def serve(self, stop: threading.Event | None = None) -> int:
         """Subscribe, declare liveliness, handle frames until RunEnd (0) or `stop` (130)."""
-        subs = [
-            self._session.declare_subscriber(self._keys.agent_steps(), self._on_step),
-            self._session.declare_subscriber(self._keys.state, self._on_frame),
-            self._session.declare_subscriber(self._keys.end, self._on_end),
-            watch_world(self._session, self._keys, lambda: self._frames.put(_WorldGone())),
+        subs: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | Presence] = [
+            subscriber(self._session, self._keys.agent_steps(), self._on_step),
+            subscriber(self._session, self._keys.state, self._on_frame),
+            subscriber(self._session, self._keys.end, self._on_end),
         ]
-        self._hosts_present = Presence(self._session, self._keys, "agents", self._arrivals.wake)
-        subs.append(self._hosts_present)  # type: ignore[arg-type]
+        self._world = WorldWatch(self._session, self._keys, lambda: self._frames.put(_WorldGone()), self._lease_s,
+                                 self._world_wait_s, self._guard.allow_jump)
+        subs.append(self._world)
+        self._hosts_present = Presence(self._session, self._keys, "agents", self._arrivals.wake, self._lease_s)
+        subs.append(self._hosts_present)
         token = declare_alive(self._session, self._keys, ROLE, self._config.name)
         log.info("medium %s serving run %s", self._config.name, self._keys.run_id)
         try:
@@ -156,6 +167,10 @@ class Medium:
                 try:
                     item = self._frames.get(timeout=POLL_S)
                 except queue.Empty:
+                    if self._world.given_up():
+                        log.error("medium %s: the world stayed cut off after %d ticks", self._config.name,
+                                  self.ticks_handled)
+                        return 1
                     continue
                 if isinstance(item, _WorldGone):
                     try:  # a RunEnd may trail the world's goodbye
@@ -256,10 +271,10 @@ class Medium:
             return deliver(frame, self._config.name, gather(steps), hosts, self._tx_range_by_id, self._hosts,
                            self._channel, self._held, self._sites)
 
-    def _publisher(self, key: str) -> zenoh.Publisher:
+    def _publisher(self, key: str) -> zenoh.ext.AdvancedPublisher:
         pub = self._publishers.get(key)
         if pub is None:
-            pub = publisher(self._session, key, self._keys.message_type(key))
+            pub = cached_publisher(self._session, key, self._keys.message_type(key))
             self._publishers[key] = pub
         return pub
 
@@ -289,6 +304,7 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             return 1
         try:
             reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
+            config = replace(config, wait_timeout_s=input_wait_s(reply, config.wait_timeout_s))
             scenario = loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
             if reply.step_ns:  # the run's tick, as the world says (it may override the file's control period)
                 scenario = replace(scenario, control_period_s=reply.step_ns / 1e9)
@@ -297,7 +313,8 @@ def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             channel = Channel.for_scenario(scenario, seed=int(reply.seed))
             if model is not None:
                 channel = replace(channel, reach_model=model)
-            return Medium(session, keys, config, scenario, channel, from_join(reply.run_key), reply.lockstep).serve(stop)
+            return Medium(session, keys, config, scenario, channel, from_join(reply.run_key), reply.lockstep,
+                          zenoh_options.link_lease_s, world_wait_s(reply, config.join_timeout_s)).serve(stop)
         except KeyboardInterrupt:
             log.info("medium %s interrupted", config.name)
             return EXIT_INTERRUPTED

@@ -39,12 +39,12 @@ from utsim.foxglove import VisualLayer
 from utsim.garbage import DropCounter
 from utsim.keys import Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
-from utsim.participant import declare_alive, join, watch_world
+from utsim.participant import WorldWatch, declare_alive, join, world_wait_s
 from utsim.recording import parts, read_metadata
 from utsim.scenario import loads
 from utsim.seal import RunSeal, from_join
 from utsim.signals import sigterm_as_interrupt
-from utsim.zconfig import ZenohOptions, attachment_bytes, open_session, publisher
+from utsim.zconfig import LEASE_S, ZenohOptions, attachment_bytes, cached_publisher, open_session, subscriber
 
 log = logging.getLogger(__name__)
 
@@ -109,8 +109,11 @@ class Recorder:
 
     def __init__(self, session: zenoh.Session, keys: Keys, config: RecorderConfig,
                  recording: McapRecording, seal: RunSeal, visual: VisualLayer | None = None,
-                 guard: TickGuard | None = None) -> None:
+                 guard: TickGuard | None = None, lease_s: float = LEASE_S, world_wait_s: float = 60.0) -> None:
         self._session = session
+        self._lease_s = lease_s
+        self._world_wait_s = world_wait_s
+        self._world: WorldWatch | None = None
         self._seal = seal
         self._keys = keys
         self._config = config
@@ -122,7 +125,7 @@ class Recorder:
         self._overflow = DropCounter(log)
         self._visual = visual
         self._guard = guard
-        self._step_pub: zenoh.Publisher | None = None
+        self._step_pub: zenoh.ext.AdvancedPublisher | None = None
         self._own_attachments: deque[bytes] = deque(maxlen=OWN_STEPS_KEPT)
         """The attachments of its latest RecorderSteps, which its subscription hears back."""
         self.outcome: Outcome | None = None
@@ -134,6 +137,8 @@ class Recorder:
         key = str(sample.key_expr)
         if key.startswith(self._alive_prefix):
             return
+        if key == self._keys.state and self._world is not None:
+            self._world.heard_world()
         if key == self._own_step and attachment_bytes(sample) in self._own_attachments:
             return  # its own progress (another's sample on its key goes on to be refused)
         if self._inbox.qsize() >= self._config.max_backlog:
@@ -165,8 +170,8 @@ class Recorder:
 
     def serve(self, stop: threading.Event | None = None) -> int:
         """Record until RunEnd (0), an interrupt or `stop` (130); the file is finished either way."""
-        sub = self._session.declare_subscriber(self._keys.everything, self._on_sample)
-        self._step_pub = publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
+        sub = subscriber(self._session, self._keys.everything, self._on_sample)
+        self._step_pub = cached_publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
                             self._config.end_timeout_s, self._drops, seal=self._seal, visual=self._visual,
                             overflow=self._overflow, guard=self._guard, announce_every=self._config.announce_every)
@@ -180,14 +185,15 @@ class Recorder:
                  self._config.out_path)
         code = 0
         world_gone = threading.Event()
-        watcher = watch_world(self._session, self._keys, world_gone.set)
+        watcher = self._world = WorldWatch(self._session, self._keys, world_gone.set, self._lease_s,
+                                           self._world_wait_s, self._guard.allow_jump if self._guard else None)
         # Wait on an Event, not Thread.join: an interrupted join can leave the thread looking finished.
         try:
             while not done.wait(POLL_S):
                 if stop is not None and stop.is_set():
                     halt.set()
                     code = EXIT_INTERRUPTED
-                if world_gone.is_set() and not halt.is_set():
+                if (world_gone.is_set() or watcher.given_up()) and not halt.is_set():
                     log.error("recorder %s: the world is gone; finishing %s", self._config.name,
                               self._config.out_path)
                     halt.set()
@@ -279,7 +285,8 @@ def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading
             scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")  # parsed once
             guard = TickGuard(reply.step_ns, len(scenario.uavs), reply.lockstep)
             recorder = Recorder(session, keys, config, recording, seal,
-                                VisualLayer(scenario) if config.visual else None, guard)
+                                VisualLayer(scenario) if config.visual else None, guard, zenoh_options.link_lease_s,
+                                world_wait_s(reply, config.join_timeout_s))
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
         except KeyboardInterrupt:

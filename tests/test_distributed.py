@@ -8,20 +8,23 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from conftest import BASIC, rid, start_argv, utsim
 from netns import Host, hosts_on_bridge, link, two_hosts
 from test_run_e2e import _payloads
 
 from utsim.proto.utsim_pb2 import RefusedSample
+from utsim.recording import decoded
 from utsim.summary import summarize
 
 PY = [sys.executable, "-m", "utsim"]
 
 
-def _reference(tmp_path: Path, name: str) -> Path:
-    """The same scenario and seed run on one machine: the recording to compare with."""
-    local = tmp_path / "local"
-    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", rid(name)])
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The same scenario and seed run on one machine: the recording every distributed run is compared with."""
+    local = tmp_path_factory.mktemp("local")
+    result = utsim(["run", str(BASIC), "--out", str(local), "--seed", "1", "--run-id", rid("one-host"), "--force"])
     assert result.returncode == 0, result.stderr
     return local / "run.mcap"
 
@@ -56,10 +59,10 @@ def _assert_same_payloads(reference: Path, recording: Path) -> None:
         assert here[topic] == there[topic], topic
 
 
-def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orphans: list[str]) -> None:
+def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orphans: list[str],
+                                                       reference: Path) -> None:
     run_id = rid("two-hosts")
     no_orphans.append(run_id)
-    reference = _reference(tmp_path, "one-host")
     with two_hosts("ut") as (a, b):
         procs = _split_run(a, b, run_id, tmp_path)
         try:
@@ -70,32 +73,87 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
-def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str]) -> None:
+@pytest.mark.parametrize("cut_s", [10.0, 35.0])
+def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str],
+                                                                    reference: Path, cut_s: float) -> None:
+    """The agent host's link cut for 10 s (about zenoh's lease: TCP or a new link bridges it) and for 35 s
+    (the old link closed, a new one opened, what it lost fetched again), both within the 40 s timeout."""
     run_id = rid("cut-link")
     no_orphans.append(run_id)
-    reference = _reference(tmp_path, "cut-link-ref")
     world_log = tmp_path / "world.log"
     with two_hosts("uc", subnet="10.231.8") as (a, b):
-        procs = _split_run(a, b, run_id, tmp_path, "--timeout", "30")
+        procs = _split_run(a, b, run_id, tmp_path, "--timeout", "40")
         try:
             deadline = time.monotonic() + 60
             while world_log.read_text().count("joined") < 3:
                 assert time.monotonic() < deadline and procs[0].poll() is None
                 time.sleep(0.05)
             link(b, up=False)
-            time.sleep(3.0)  # the outage itself is what is tested: three wall seconds without the agent host
-            stalled = procs[0].poll() is None
+            time.sleep(cut_s)  # the outage itself is what is tested: wall seconds without the agent host
+            stalled = all(p.poll() is None for p in procs)
             link(b, up=True)
             codes = [p.wait(180) for p in procs]
         finally:
             _stop(procs)
-    assert stalled and codes == [0, 0, 0, 0], world_log.read_text()[-2000:]
-    assert "lost" not in world_log.read_text()
+    logs = {name: (tmp_path / f"{name}.log").read_text() for name in ("world", "medium", "agents", "recorder")}
+    assert stalled and codes == [0, 0, 0, 0], logs
+    assert "lost" not in logs["world"]
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
-def test_stale_forged_replayed_and_garbage_samples_from_a_third_host_change_nothing(
+def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_uavs_fly_on(
         tmp_path: Path, no_orphans: list[str]) -> None:
+    """Two agent hosts sharing the fleet, one on a host of its own whose link is cut for longer than the
+    world's timeout (a real-time run at x2, a lease longer than the cut): it is lost, its UAV stops, and
+    when the link comes back it answers again, is taken back under its name and its UAV flies its plan
+    to the end. (A cut past the lease, whose token goes and comes back, is in the test above.)"""
+    from utsim.messages import LOST
+
+    run_id = rid("rejoin")
+    no_orphans.append(run_id)
+    world_log, far_log = tmp_path / "world.log", tmp_path / "agents-1.log"
+    with hosts_on_bridge("ur", 2, subnet="10.231.10") as (a, b):
+        world_ep = a.endpoint(7447)
+        common = ["--run-id", run_id, "--lease", "30"]
+        argv = {
+            "world": a.command([*PY, "world", str(BASIC), *common, "--seed", "1", "--listen", world_ep, "--speed", "2",
+                                "--timeout", "4", "--expect", "agents:2", "--expect", "medium",
+                                "--expect", "recorder"]),
+            "medium": a.command([*PY, "medium", *common, "--connect", world_ep, "--listen", a.endpoint(7448)]),
+            "recorder": a.command([*PY, "recorder", *common, "--out", str(tmp_path / "run.mcap"),
+                                   "--connect", world_ep, "--listen", a.endpoint(7449)]),
+            "agents-0": a.command([*PY, "agents", *common, "--name", "agents-0", "--share", "0/2",
+                                   "--connect", world_ep, "--listen", a.endpoint(7450)]),
+            "agents-1": b.command([*PY, "agents", *common, "--name", "agents-1", "--share", "1/2",
+                                   "--connect", world_ep, "--listen", b.endpoint(7451)]),
+        }
+        procs = [start_argv(command, tmp_path / f"{name}.log") for name, command in argv.items()]
+        try:
+            deadline = time.monotonic() + 60
+            while world_log.read_text().count("joined") < 4:
+                assert time.monotonic() < deadline and procs[0].poll() is None
+                time.sleep(0.05)
+            link(b, up=False)
+            time.sleep(10.0)  # past the 4 s timeout
+            link(b, up=True)
+            codes = [p.wait(120) for p in procs]
+        finally:
+            _stop(procs)
+    logs = world_log.read_text()
+    assert codes == [0, 0, 0, 0, 0], (logs[-3000:], far_log.read_text()[-3000:])
+    assert "agents/agents-1 lost: no answer" in logs and "agents/agents-1 re-attached 1 UAVs" in logs, logs[-3000:]
+    frames = [f for _, f in decoded(tmp_path / "run.mcap", "StateFrame")]
+    lost = [f.tick for f in frames if f.status[1] & LOST]  # UAV 2, agents-1's
+    assert lost and lost == list(range(lost[0], lost[-1] + 1)), "lost once, for one stretch of frames"
+    assert lost[-1] < frames[-1].tick and not (frames[-1].status & LOST).any()
+    assert (frames[-1].position[1] != frames[lost[-1]].position[1]).any(), "it flew on after coming back"
+    assert "uav 2: plan done" in far_log.read_text()
+    [(_, end)] = decoded(tmp_path / "run.mcap", "RunEnd")
+    assert end.reason == "all UAVs done"
+
+
+def test_stale_forged_replayed_and_garbage_samples_from_a_third_host_change_nothing(
+        tmp_path: Path, no_orphans: list[str], reference: Path) -> None:
     """World, medium and recorder on host 1, the agent host on host 2, an intruder on host 3, all on one bridge.
 
     The intruder (tests/intruder.py) did not join: it sends another run's RunEnd, an empty one, live
@@ -105,7 +163,6 @@ def test_stale_forged_replayed_and_garbage_samples_from_a_third_host_change_noth
     """
     run_id = rid("intruded")
     no_orphans.append(run_id)
-    reference = _reference(tmp_path, "intruded-ref")
     world_log = tmp_path / "world.log"
     with hosts_on_bridge("ui", 3) as (a, b, c):
         intruder = subprocess.Popen(c.command([*PY[:1], str(Path(__file__).with_name("intruder.py")), run_id,

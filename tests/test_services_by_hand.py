@@ -48,10 +48,10 @@ def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orph
             assert time.monotonic() < deadline and procs["world"].poll() is None
             time.sleep(0.1)
         time.sleep(1.0)  # a few simulated seconds with both hosts
-        for role, proc in procs.items():  # each service runs all of zenoh on one thread
+        for role, proc in procs.items():  # each service runs zenoh's receiving on two threads, the rest on one
             threads = thread_names(proc.pid)
-            assert "app-0" in threads and not [t for t in threads if t.split("-")[0] in ("rx", "tx", "net", "acc")], \
-                (role, threads)
+            runtimes = sorted({t.split("-")[0] for t in threads if t.split("-")[0] in ("app", "rx", "tx", "net", "acc")})
+            assert runtimes == ["app", "rx"] and "rx-1" in threads and "rx-2" not in threads, (role, threads)
         procs["agents-b"].send_signal(signal.SIGKILL)
         assert procs["world"].wait(120) == 0
         for role in ("medium", "agents-a", "recorder"):

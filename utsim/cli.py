@@ -704,7 +704,7 @@ _ZENOH_LOG_LEVELS = {"DEBUG": "debug", "INFO": "warn", "WARNING": "warn", "ERROR
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse(argv)
-    os.environ.setdefault("ZENOH_RUNTIME", zconfig.ONE_THREAD_RUNTIME)  # before this process's first session
+    os.environ.setdefault("ZENOH_RUNTIME", zconfig.SERVICE_RUNTIME)  # before this process's first session
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(name)s %(levelname)s %(message)s",
                         stream=sys.stderr)
     # zenoh's own log on stderr too (RUST_LOG overrides): refused TLS handshakes, failed authentication

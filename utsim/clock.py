@@ -147,6 +147,11 @@ class TickGuard:
         self.lockstep = lockstep
         """The run's pacing, from the join reply (a frame's own flag is not trusted)."""
         self.last_tick: int | None = None
+        self._may_jump = False
+
+    def allow_jump(self) -> None:
+        """The next frame may skip ticks: this participant was cut off, and the world may have gone on without it."""
+        self._may_jump = True
 
     def frame(self, tick: int, sim_time_ns: int, step_ns: int, lockstep: bool, ids: Any) -> str | None:
         if step_ns != self.step_ns or sim_time_ns != tick * self.step_ns:
@@ -157,13 +162,14 @@ class TickGuard:
         if self.last_tick is not None:
             if tick <= self.last_tick:
                 return f"frame {tick}: already at tick {self.last_tick}"
-            if self.lockstep and tick != self.last_tick + 1:
+            if self.lockstep and tick != self.last_tick + 1 and not self._may_jump:
                 return f"frame {tick}: lockstep frames follow one another, expected {self.last_tick + 1}"
-            if tick - self.last_tick > self.MAX_JUMP_TICKS:
+            if tick - self.last_tick > self.MAX_JUMP_TICKS and not self._may_jump:
                 return f"frame {tick}: jumps {tick - self.last_tick} ticks past {self.last_tick}"
         if lockstep != self.lockstep:
             return f"frame {tick}: pacing {'lockstep' if lockstep else 'real time'} is not the run's"
         self.last_tick = tick
+        self._may_jump = False
         return None
 
     def end(self, tick: int, sim_time_ns: int, reason: str) -> str | None:

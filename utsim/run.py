@@ -32,7 +32,7 @@ from utsim.scenario import Scenario, load
 from utsim.scenario.estimate import estimated_s
 from utsim.scenario.model import AlgorithmRef, Source
 from utsim.summary import summarize
-from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint
+from utsim.zconfig import ZenohOptions, free_port, lease_for, loopback_endpoint
 
 log = logging.getLogger(__name__)
 
@@ -222,7 +222,8 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         endpoints = [loopback_endpoint(free_port()) for _ in specs]
         for index, (role, args) in enumerate(specs):
             children.append(_start(role, args + ZenohOptions(listen=(endpoints[index],),
-                                                             connect=tuple(endpoints[:index])).to_args(),
+                                                             connect=tuple(endpoints[:index]),
+                                                             lease_s=lease_for(options.answer_timeout_s)).to_args(),
                                    out, options.log_level))
         return endpoints[0]
 

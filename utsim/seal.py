@@ -75,7 +75,7 @@ class RunSeal:
         time_bytes = int(sim_time_ns).to_bytes(TIME_BYTES, "little")
         return time_bytes + self._tag(key, time_bytes, payload)
 
-    def put(self, publisher: zenoh.Publisher, sim_time_ns: int, payload: bytes) -> None:
+    def put(self, publisher: zenoh.Publisher | zenoh.ext.AdvancedPublisher, sim_time_ns: int, payload: bytes) -> None:
         """Publish `payload` sealed for the run, on the publisher's own key."""
         publisher.put(payload, attachment=self.attachment(str(publisher.key_expr), sim_time_ns, payload))
 

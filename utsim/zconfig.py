@@ -12,10 +12,11 @@ import argparse
 import json
 import random
 import socket
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import zenoh
+import zenoh.ext
 
 from utsim.errors import ListenerTaken, UtsimError
 from utsim.seal import SEALED_BYTES
@@ -32,6 +33,8 @@ class ZenohOptions:
     mode: str | None = None
     """peer or client; None: the configuration file's, else peer."""
     config_file: str | None = None
+    lease_s: float | None = None
+    """How long a silent link lives before zenoh closes it (None: zenoh's 10 s); see `lease_for`."""
 
     def to_args(self) -> list[str]:
         """Command-line arguments that reproduce these options in a child process."""
@@ -44,7 +47,38 @@ class ZenohOptions:
             args += ["--mode", self.mode]
         if self.config_file:
             args += ["--zenoh-config", self.config_file]
+        if self.lease_s is not None:
+            args += ["--lease", f"{self.lease_s:g}"]
         return args
+
+    @property
+    def link_lease_s(self) -> float:
+        return LEASE_S if self.lease_s is None else self.lease_s
+
+
+LINGER_STALL_S = 10.0
+"""How long closing a TCP link with data unsent holds up a process's zenoh (its links close with a
+10 s SO_LINGER: eclipse-zenoh/zenoh#1101): a link cut longer than its lease is closed that way."""
+LEASE_S = 12.0
+"""The link lease every service uses unless told (zenoh's own is 10 s): a link silent this long is
+closed (and its liveliness tokens go). Longer than LINGER_STALL_S, so that while one link's close
+holds a process up, its other links (to the services beside it) live on."""
+RECONNECT_S = 1.0
+"""How often a closed link to a --connect endpoint is tried again (zenoh's default backs off to 4 s)."""
+
+
+def lease_for(timeout_s: float) -> float:
+    """The link lease for a run whose world waits `timeout_s` for an answer.
+
+    A cut shorter than the lease is bridged by TCP, whose retransmissions back off
+    exponentially: traffic resumes up to about the cut's length again after the link comes
+    back. A cut longer than the lease closes the link (holding up both ends for
+    LINGER_STALL_S), a fresh one is opened within RECONNECT_S of the link's return, and
+    what was lost with the old one is fetched from the publishers' caches
+    (`cached_publisher`, `subscriber`). So the lease is a third of the timeout, and never
+    under LEASE_S: a cut resumes within the timeout when the timeout is 36 s or more.
+    """
+    return max(LEASE_S, timeout_s / 3)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -57,11 +91,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="zenoh session mode (default: the --zenoh-config file's, else peer)")
     group.add_argument("--zenoh-config", metavar="FILE", default=None,
                        help="zenoh JSON5 configuration file (TLS, credentials, access control)")
+    group.add_argument("--lease", type=float, default=None, metavar="S",
+                       help=f"seconds a silent link lives before it is closed and opened again (default "
+                            f"{LEASE_S:g}; give every service of a run the same: `utsim run` gives a third of "
+                            "--timeout, at least the default)")
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    lease = getattr(args, "lease", None)
+    if lease is not None and not 0.5 <= lease <= 3600:
+        raise UtsimError(f"--lease {lease:g}: give a lease between 0.5 and 3600 seconds")
     return ZenohOptions(listen=tuple(args.listen), connect=tuple(args.connect), mode=args.mode,
-                        config_file=args.zenoh_config)
+                        config_file=args.zenoh_config, lease_s=lease)
 
 
 def make_config(options: ZenohOptions) -> zenoh.Config:
@@ -75,6 +116,11 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
             config.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         if options.connect:
             config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+        config.insert_json5("transport/link/tx/lease", str(round(options.link_lease_s * 1000)))
+        if json.loads(config.get_json("connect/retry")) is None:
+            ms = round(RECONNECT_S * 1000)
+            config.insert_json5("connect/retry", json.dumps(
+                {"period_init_ms": ms // 4, "period_max_ms": ms, "period_increase_factor": 2}))
         _check_protocols(config, options)
     except zenoh.ZError as exc:
         raise UtsimError(f"bad zenoh configuration: {exc}") from exc
@@ -93,13 +139,17 @@ def _check_protocols(config: zenoh.Config, options: ZenohOptions) -> None:
                              f"allows only {allowed}: write it as {allowed[0]}/{endpoint.split('/', 1)[-1]}")
 
 
-ONE_THREAD_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
-                      "net: (handover: app), acc: (handover: app))")
-"""zenoh's runtimes (receive, transmit, links, accept) on one thread per process.
+SERVICE_RUNTIME = ("(app: (worker_threads: 1), rx: (worker_threads: 2), tx: (handover: app), "
+                   "net: (handover: app), acc: (handover: app))")
+"""zenoh's runtimes per process: two threads receiving, one for the rest (transmit, links, accept).
 
-A service's tick is a few samples in and out; by default zenoh spreads them over five
-threads, and every hand-over between them is a wake-up. On one thread the 1,500-UAV
-pipeline does about 30% fewer context switches and runs about 9% faster (2 cores).
+A service's tick is a few samples in and out; by default zenoh spreads them over more
+threads, and every hand-over between them is a wake-up. Receiving keeps two threads of its
+own: zenoh closes a TCP link with a 10 s SO_LINGER, so closing a cut link (its lease
+expired with data unsent) blocks the thread that closes it for 10 s; on a thread shared
+with everything else, every other link of the process stalled with it (and closed in turn
+when their lease was shorter), and a caching publisher's put waited for the receiving work
+(50 ms per tick at 1,500 UAVs).
 The `utsim` command sets it for its process (zenoh reads it once, when it starts its
 runtimes), unless ZENOH_RUNTIME is set in the environment already.
 """
@@ -165,12 +215,44 @@ def attachment_bytes(sample: zenoh.Sample) -> bytes | None:
     return None if attachment is None else attachment.to_bytes()
 
 
+EVENT_CACHE = 4
+"""Event batches a publisher keeps for readers that missed them (a tick may carry a world's and a host's)."""
+HEARTBEAT_S = 0.5
+"""How often a caching publisher says its latest sequence number (so a reader finds what it missed last)."""
+
+
 def publisher(session: zenoh.Session, key: str, type_name: str | None = None) -> zenoh.Publisher:
     """A reliable publisher that blocks rather than drops when a reader falls behind."""
-    encoding = zenoh.Encoding(f"application/protobuf;{type_name}") if type_name else None
-    return session.declare_publisher(key, encoding=encoding,
+    return session.declare_publisher(key, encoding=_encoding(type_name),
                                      congestion_control=zenoh.CongestionControl.BLOCK,
                                      reliability=zenoh.Reliability.RELIABLE)
+
+
+def cached_publisher(session: zenoh.Session, key: str, type_name: str | None = None,
+                     cache: int = 1) -> zenoh.ext.AdvancedPublisher:
+    """A `publisher` that keeps its last `cache` samples for the readers (`subscriber`) that missed them.
+
+    Samples published into a link that was then closed (a cut longer than the lease) are
+    fetched again when a new link comes up, in order and each once.
+    """
+    return zenoh.ext.declare_advanced_publisher(
+        session, key, encoding=_encoding(type_name), congestion_control=zenoh.CongestionControl.BLOCK,
+        reliability=zenoh.Reliability.RELIABLE, cache=zenoh.ext.CacheConfig(cache),
+        sample_miss_detection=zenoh.ext.MissDetectionConfig(heartbeat=HEARTBEAT_S, sporadic_heartbeat=None),
+        publisher_detection=True)
+
+
+def subscriber(session: zenoh.Session, key_expr: str,
+               callback: Callable[[zenoh.Sample], None]) -> zenoh.ext.AdvancedSubscriber[None]:
+    """A subscriber that gets again, from the caches of `cached_publisher`s, what a closed link lost, and
+    the newest sample of a publisher it finds late (a link back after a cut)."""
+    return zenoh.ext.declare_advanced_subscriber(
+        session, key_expr, callback, history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1),
+        recovery=zenoh.ext.RecoveryConfig(heartbeat=True, periodic_queries=None))
+
+
+def _encoding(type_name: str | None) -> zenoh.Encoding | None:
+    return zenoh.Encoding(f"application/protobuf;{type_name}") if type_name else None
 
 
 def endpoints(values: Sequence[str]) -> tuple[str, ...]:

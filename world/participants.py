@@ -118,6 +118,17 @@ class Registry:
             member.alive = False
             return member
 
+    def was_lost(self, key: str) -> bool:
+        """Whether `key` was in the run and is not now."""
+        with self._lock:
+            member = self._members.get(key)
+            return member is not None and member.joined and not member.alive
+
+    def is_alive(self, key: str) -> bool:
+        with self._lock:
+            member = self._members.get(key)
+            return member is not None and member.alive
+
     def alive(self) -> list[Member]:
         with self._lock:
             return sorted((m for m in self._members.values() if m.alive), key=lambda m: m.key)

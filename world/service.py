@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -41,12 +42,12 @@ from utsim.messages import (
     parse,
 )
 from utsim.neighbours import NeighbourList
-from utsim.participant import WORLD, declare_alive
+from utsim.participant import TOKEN_GRACE_S, WORLD, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import ZenohOptions, open_session, publisher
+from utsim.zconfig import EVENT_CACHE, LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
 from world import collisions
 from world.events import status_events
 from world.fleet import Fleet
@@ -101,6 +102,9 @@ class WorldConfig:
     """Where to write the per-stage timing of the tick loop (JSON) at the end."""
     progress_path: str | None = None
     """Where to keep the run's progress (JSON: tick, sim_time_s, wall_s, uavs, done), rewritten every second."""
+    link_lease_s: float = LEASE_S
+    """The zenoh link lease (`--lease`): a participant's token that goes after half of it in silence is
+    a cut link, not a participant that left (utsim.participant.fell_silent)."""
 
 
 @dataclass
@@ -134,14 +138,17 @@ class World:
         self.substeps = self.scenario.substeps
         self.step_ns = self.substeps * self.physics_step_ns
         self.seed = self.config.seed if self.config.seed is not None else self.scenario.seed
-        self._state = publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
-        self._events = publisher(self.session, self.keys.events, "utsim.v1.EventBatch")
-        self._end = publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
+        self._state = cached_publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
+        self._events = cached_publisher(self.session, self.keys.events, "utsim.v1.EventBatch", EVENT_CACHE)
+        self._end = cached_publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
         self._pending = EventBatch()
         """The events of the next batch, built in place (a list of Events copied in costs twice as much)."""
         self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
+        self._leaving: dict[str, threading.Timer] = {}
+        """Participants whose token went while they were talking, given TOKEN_GRACE_S to come back."""
+        self._ended = False
         """Wall time (monotonic) each participant last answered, or joined."""
         self._lost_unshown = False
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
@@ -178,7 +185,7 @@ class World:
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
                               scenario_dir=str(Path(self.scenario.path).resolve().parent),
-                              run_key=self.seal.secret)
+                              run_key=self.seal.secret, answer_timeout_ns=s_to_ns(self.config.answer_timeout_s))
             log.info("admitted %s (%d UAV%s)", member.key, member.owned.size, "" if member.owned.size == 1 else "s")
         except (WireError, JoinError, UtsimError) as exc:
             log.warning("refused a join: %s", exc)
@@ -190,11 +197,33 @@ class World:
             who = self.keys.participant_of(str(sample.key_expr))
         except UtsimError:
             return
-        if who:
-            alive = sample.kind == zenoh.SampleKind.PUT
-            self.registry.liveliness(who, alive)
-            if not alive:
-                self.answers.wake()  # the tick loop may be waiting for its answer
+        if not who:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            leaving = self._leaving.pop(who, None)
+            if leaving is not None:
+                leaving.cancel()
+            self.registry.liveliness(who, True)
+        elif self._ended:
+            self._left(who)
+        elif fell_silent(self._heard.get(who), self.config.link_lease_s):
+            if self.registry.is_alive(who):  # its answer, or the timeout, decides; a new link may bring it back
+                log.warning("%s's link closed after %.1f s of silence: waiting for it up to the answer timeout "
+                            "(%g s)", who, time.monotonic() - self._heard[who], self.config.answer_timeout_s)
+        elif who not in self._leaving:
+            timer = self._leaving[who] = threading.Timer(TOKEN_GRACE_S, self._grace_over, (who,))
+            timer.daemon = True
+            timer.start()
+
+    def _grace_over(self, who: str) -> None:
+        if self._leaving.pop(who, None) is not None:  # (not back in the meantime)
+            self._left(who)
+
+    def _left(self, who: str) -> None:
+        """`who`'s token went while it was talking (it crashed or ended) and did not come back."""
+        self._leaving.pop(who, None)
+        self.registry.liveliness(who, False)
+        self.answers.wake()  # the tick loop may be waiting for its answer
 
     def on_step(self, sample: zenoh.Sample) -> None:
         try:
@@ -218,6 +247,8 @@ class World:
             return
         self.answers.put(who, tick, step)
         self._heard[who] = time.monotonic()
+        if self.registry.was_lost(who):  # its link came back before its lease ran out (its token never went):
+            self.registry.liveliness(who, True)  # it is re-attached with the next membership change
 
     # --- the tick loop -------------------------------------------------------------------
 
@@ -477,6 +508,10 @@ class World:
             self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.publish_events(tick)
+        self._ended = True  # from now on participants leave: a token that goes is gone
+        for who, timer in list(self._leaving.items()):
+            timer.cancel()
+            self._left(who)
         self.seal.put(self._end, end.sim_time_ns, end.SerializeToString())
         log.info("run ended at t=%.2f s (%s)", ns_to_s(end.sim_time_ns), reason)
         return end
@@ -518,6 +553,7 @@ def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
 
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     """Run the world for one scenario; returns 0 when the run reached its end."""
+    config = replace(config, link_lease_s=zenoh_options.link_lease_s)
     scenario = load(config.scenario_path).with_control_period(config.control_period_s)
     xml = dumps(scenario)  # self-contained: catalogue types inline, so other machines need no files
     keys = Keys(config.run_id)
@@ -529,8 +565,9 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         registry = Registry(fleet.size, len(scenario.radio_sites))
         world = World(config, scenario, xml, keys, session, fleet, scene, registry)
         _start_inside_objects(world)
-        handles: list[zenoh.Subscriber[None] | zenoh.Queryable[None] | zenoh.LivelinessToken] = [
-            session.declare_subscriber(keys.any_step, world.on_step),
+        handles: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | zenoh.Queryable[None]
+                      | zenoh.LivelinessToken] = [
+            subscriber(session, keys.any_step, world.on_step),
             session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
             session.declare_queryable(keys.join, world.on_join),
             declare_alive(session, keys, *WORLD),

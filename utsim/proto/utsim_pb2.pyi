@@ -336,7 +336,7 @@ class JoinRequest(_message.Message):
     def __init__(self, role: _Optional[str] = ..., name: _Optional[str] = ..., share_index: _Optional[int] = ..., share_count: _Optional[int] = ...) -> None: ...
 
 class JoinReply(_message.Message):
-    __slots__ = ("accepted", "error", "run_id", "scenario_name", "scenario_xml", "seed", "step_ns", "lockstep", "owned_ids", "scenario_dir", "owned_sites", "physics_step_ns", "run_key")
+    __slots__ = ("accepted", "error", "run_id", "scenario_name", "scenario_xml", "seed", "step_ns", "lockstep", "owned_ids", "scenario_dir", "owned_sites", "physics_step_ns", "run_key", "answer_timeout_ns")
     ACCEPTED_FIELD_NUMBER: _ClassVar[int]
     ERROR_FIELD_NUMBER: _ClassVar[int]
     RUN_ID_FIELD_NUMBER: _ClassVar[int]
@@ -350,6 +350,7 @@ class JoinReply(_message.Message):
     OWNED_SITES_FIELD_NUMBER: _ClassVar[int]
     PHYSICS_STEP_NS_FIELD_NUMBER: _ClassVar[int]
     RUN_KEY_FIELD_NUMBER: _ClassVar[int]
+    ANSWER_TIMEOUT_NS_FIELD_NUMBER: _ClassVar[int]
     accepted: bool
     error: str
     run_id: str
@@ -363,7 +364,8 @@ class JoinReply(_message.Message):
     owned_sites: _containers.RepeatedScalarFieldContainer[int]
     physics_step_ns: int
     run_key: bytes
-    def __init__(self, accepted: _Optional[bool] = ..., error: _Optional[str] = ..., run_id: _Optional[str] = ..., scenario_name: _Optional[str] = ..., scenario_xml: _Optional[bytes] = ..., seed: _Optional[int] = ..., step_ns: _Optional[int] = ..., lockstep: _Optional[bool] = ..., owned_ids: _Optional[_Iterable[int]] = ..., scenario_dir: _Optional[str] = ..., owned_sites: _Optional[_Iterable[int]] = ..., physics_step_ns: _Optional[int] = ..., run_key: _Optional[bytes] = ...) -> None: ...
+    answer_timeout_ns: int
+    def __init__(self, accepted: _Optional[bool] = ..., error: _Optional[str] = ..., run_id: _Optional[str] = ..., scenario_name: _Optional[str] = ..., scenario_xml: _Optional[bytes] = ..., seed: _Optional[int] = ..., step_ns: _Optional[int] = ..., lockstep: _Optional[bool] = ..., owned_ids: _Optional[_Iterable[int]] = ..., scenario_dir: _Optional[str] = ..., owned_sites: _Optional[_Iterable[int]] = ..., physics_step_ns: _Optional[int] = ..., run_key: _Optional[bytes] = ..., answer_timeout_ns: _Optional[int] = ...) -> None: ...
 
 class RefusedSample(_message.Message):
     __slots__ = ("key", "reason", "payload", "attachment")
