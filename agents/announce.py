@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mav
 from agents.nav import MISSION_MODE, RTL_MODE, Nav
 
 INFO = mav.MAV_SEVERITY_INFO
+CRITICAL = mav.MAV_SEVERITY_CRITICAL
 
 
 class Announcements:
@@ -29,6 +30,7 @@ class Announcements:
         self.armed = nav.armed.copy()
         self.airborne = nav.airborne.copy()
         self.flight_mode = nav.flight_mode.copy()
+        self.collided = nav.collided.copy()
         self._seen = False
         """Whether a tick has been checked: the first one only sets the state (a UAV may start in the air)."""
 
@@ -38,11 +40,14 @@ class Announcements:
         if not self._seen:
             self._seen = True
             self.armed[:], self.airborne[:], self.flight_mode[:] = nav.armed, nav.airborne, nav.flight_mode
+            self.collided[:] = nav.collided
             return []
         changed = rows[(nav.armed[rows] != self.armed[rows]) | (nav.airborne[rows] != self.airborne[rows])
-                       | (nav.flight_mode[rows] != self.flight_mode[rows])]
+                       | (nav.flight_mode[rows] != self.flight_mode[rows]) | (nav.collided[rows] != self.collided[rows])]
         out: list[tuple[int, int, str]] = []
         for row in changed.tolist():
+            if nav.collided[row] and not self.collided[row]:
+                out.append((row, CRITICAL, "Collision detected: motors stopped"))
             was_armed, was_airborne, was_mode = bool(self.armed[row]), bool(self.airborne[row]), self.flight_mode[row]
             armed, airborne, mode = bool(nav.armed[row]), bool(nav.airborne[row]), nav.flight_mode[row]
             if armed and not was_armed:
@@ -56,9 +61,10 @@ class Announcements:
             if was_mode == MISSION_MODE and mode != MISSION_MODE and self.mission_done(row):
                 out.append((row, INFO, "Mission finished, loitering" if airborne else "Mission finished, landed"))
             if was_armed and not armed:
-                out.append((row, INFO, "Disarmed by landing" if was_airborne and not nav.collided[row]
-                            else "Disarmed by external command"))
+                landed = was_airborne and not airborne and not nav.collided[row]
+                out.append((row, INFO, "Disarmed by landing" if landed else "Disarmed by external command"))
         self.armed[changed] = nav.armed[changed]
         self.airborne[changed] = nav.airborne[changed]
         self.flight_mode[changed] = nav.flight_mode[changed]
+        self.collided[changed] = nav.collided[changed]
         return out

@@ -270,7 +270,8 @@ class Autopilots:
         landed_in_emergency = nav.failsafe & (nav.mode == Mode.IDLE) & ~nav.airborne
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
-                 | np.where(nav.failsafe, messages.EMERGENCY, 0) | np.where(flying, messages.MOTORS, 0))
+                 | np.where(nav.failsafe, messages.EMERGENCY, 0) | np.where(flying, messages.MOTORS, 0)
+                 | np.where(self.never_done, messages.ATTENDED, 0))
         sent: list[messages.Transmissions] = []
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
             senders = nav.powered & ~nav.collided

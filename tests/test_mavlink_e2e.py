@@ -128,3 +128,54 @@ def test_two_runs_at_once_in_client_mode_send_each_to_its_own_ports(tmp_path: Pa
     assert [run.returncode for run in runs] == [0, 0], [err for _, err in results]
     for name, (base, gcs) in zip("ab", ports):
         assert f"sending to 127.0.0.1:{base}, 127.0.0.1:{gcs}" in (tmp_path / name / "logs" / "agents.log").read_text()
+
+
+def test_a_vehicle_disarmed_in_the_air_crashes_shows_on_the_ground_and_the_run_goes_on(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    """PX4's force disarm (21196) in flight: the vehicle falls, hits the ground, and its ground station sees it
+    there (on the ground, still, disarmed, flight termination, said in STATUSTEXT); its run, with no other UAV,
+    goes on to --until rather than ending with it."""
+    from utsim.scenario import dumps
+    from utsim.scenario.generate import random_scenario
+
+    run_id = rid("e2e-crash")
+    no_orphans.append(run_id)
+    scenario = tmp_path / "one.xml"
+    scenario.write_bytes(dumps(random_scenario(1, 1000.0, 50.0, 2)))
+    port = free_udp_port()
+    run = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(scenario), "--out", str(tmp_path / "run"),
+                            "--speed", "4", "--until", "24", "--run-id", run_id, "--mavlink", "0",
+                            "--mavlink-server", str(port), "--mavlink-bind", "127.0.0.1"], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
+                                         dialect="common")
+        deadline, heartbeat = time.monotonic() + 60, None
+        while heartbeat is None and time.monotonic() < deadline:
+            gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        assert heartbeat is not None and heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED  # flying its plan
+        gcs.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
+        assert wait_for(gcs, "COMMAND_ACK", 10).result == mav.MAV_RESULT_ACCEPTED
+        texts = []
+        while not any("Collision" in t for t in texts):
+            texts.append(wait_for(gcs, "STATUSTEXT", 20).text)
+        assert texts[0] == "Disarmed by external command" and "Landing detected" not in texts
+        assert texts[-1] == "Collision detected: motors stopped"
+        state = wait_for(gcs, "EXTENDED_SYS_STATE", 5)
+        assert state.landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+        heartbeat = wait_for(gcs, "HEARTBEAT", 5)
+        assert not heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED
+        assert heartbeat.system_status == mav.MAV_STATE_FLIGHT_TERMINATION
+        positions = [wait_for(gcs, "GLOBAL_POSITION_INT", 5) for _ in range(5)]
+        assert all(abs(p.relative_alt) < 100 and (p.vx, p.vy, p.vz) == (0, 0, 0) for p in positions)
+        assert run.poll() is None  # the crash did not end the run
+        gcs.close()
+        _, stderr = run.communicate(timeout=90)
+    finally:
+        if run.poll() is None:
+            run.terminate()
+            run.wait(20)
+    assert run.returncode == 0, stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["end_reason"] == "until" and summary["collided"] == 1

@@ -62,9 +62,10 @@ def test_heartbeat_identifies_a_px4_quadrotor_standing_by() -> None:
         assert status.battery_remaining == 100 and status.voltage_battery == 16200
         landed = wait_for(gcs, "EXTENDED_SYS_STATE")
         assert landed.landed_state == mav.MAV_LANDED_STATE_ON_GROUND
-        # No command list, but a ground station may fly it: waiting powered and disarmed, not "plan done".
+        # No command list, but a ground station may fly it: waiting powered and disarmed, not "plan done", and
+        # attended (the run does not end for it)
         with bench.lock:
-            assert (bench.last_flags == messages.POWERED).all()
+            assert (bench.last_flags == messages.POWERED | messages.ATTENDED).all()
 
 
 def test_request_message_autopilot_version_and_message_interval() -> None:

@@ -41,7 +41,8 @@ LOST = pb.STATUS_LOST
 PLAN_DONE = pb.STATUS_PLAN_DONE
 EMERGENCY = pb.STATUS_EMERGENCY
 MOTORS = pb.STATUS_MOTORS
-AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS
+ATTENDED = pb.STATUS_ATTENDED
+AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS | ATTENDED
 """The status bits an agent host owns and reports in AgentStep.flags."""
 
 UAV_COUNTS = ("active", "airborne", "on_ground", "powered", "collided", "lost")

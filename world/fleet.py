@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from utsim.messages import AGENT_FLAGS, AIRBORNE, COLLIDED, LOST, MOTORS, PLAN_DONE, POWERED
+from utsim.messages import AGENT_FLAGS, AIRBORNE, ATTENDED, COLLIDED, LOST, MOTORS, PLAN_DONE, POWERED
 from utsim.scenario import Scenario, Uav
 
 
@@ -91,8 +91,10 @@ class Fleet:
 
     @property
     def done(self) -> np.ndarray:
-        """(N,) bool: UAVs that finished their plan, collided or were lost."""
-        return (self.status & (COLLIDED | LOST | PLAN_DONE)) != 0
+        """(N,) bool: UAVs that finished their plan, collided or were lost; one a ground station may fly
+        (ATTENDED) is done only when lost: a crashed MAVLink vehicle stays on its station's map."""
+        status = self.status
+        return ((status & LOST) != 0) | (((status & (COLLIDED | PLAN_DONE)) != 0) & ((status & ATTENDED) == 0))
 
     @property
     def pushing(self) -> np.ndarray:

@@ -17,6 +17,7 @@ class StatusBit(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     STATUS_PLAN_DONE: _ClassVar[StatusBit]
     STATUS_EMERGENCY: _ClassVar[StatusBit]
     STATUS_MOTORS: _ClassVar[StatusBit]
+    STATUS_ATTENDED: _ClassVar[StatusBit]
 
 class MessageKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -60,6 +61,7 @@ STATUS_LOST: StatusBit
 STATUS_PLAN_DONE: StatusBit
 STATUS_EMERGENCY: StatusBit
 STATUS_MOTORS: StatusBit
+STATUS_ATTENDED: StatusBit
 MESSAGE_UNKNOWN: MessageKind
 MESSAGE_PERIODIC: MessageKind
 MESSAGE_STATUS: MessageKind
