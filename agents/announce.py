@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.nav import MISSION_MODE, RTL_MODE, Nav
+from agents.nav import DISARM_TEXT, MISSION_MODE, RTL_MODE, Nav
 
 INFO = mav.MAV_SEVERITY_INFO
 CRITICAL = mav.MAV_SEVERITY_CRITICAL
@@ -61,8 +61,7 @@ class Announcements:
             if was_mode == MISSION_MODE and mode != MISSION_MODE and self.mission_done(row):
                 out.append((row, INFO, "Mission finished, loitering" if airborne else "Mission finished, landed"))
             if was_armed and not armed:
-                landed = was_airborne and not airborne and not nav.collided[row]
-                out.append((row, INFO, "Disarmed by landing" if landed else "Disarmed by external command"))
+                out.append((row, INFO, DISARM_TEXT[int(nav.disarmed_by[row])]))
         self.armed[changed] = nav.armed[changed]
         self.airborne[changed] = nav.airborne[changed]
         self.flight_mode[changed] = nav.flight_mode[changed]

@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents import offboard
 from agents.announce import Announcements
+from agents.autodisarm import AutoDisarm
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
@@ -35,7 +36,7 @@ from agents.fleet import Fleet, owned_uavs
 from agents.guidance import GuidanceGains, heading, landing, toward
 from agents.malfunction import Malfunctions
 from agents.mission import Missions
-from agents.nav import POSITION_MODES, Driver, Mode, Nav, Until
+from agents.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
 from agents.params import Params
 from agents.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.received import ReceivedTable
@@ -109,8 +110,9 @@ class Autopilots:
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
         self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count, keeps_traffic=False)
         """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (`avoidance` is set)."""
-        self.never_done = np.zeros(fleet.size, dtype=bool)
+        self.never_done = self.nav.attended
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
+        self.auto_disarm = AutoDisarm(self.nav, self.params, self.handler)
         self.emergencies: list[tuple[int, str]] = []
         """(row, reason) of emergencies not yet transmitted."""
         self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
@@ -230,6 +232,7 @@ class Autopilots:
         nav.collided |= hit
         nav.mode[hit] = Mode.IDLE
         nav.until[hit] = Until.NOTHING
+        nav.disarmed_by[hit & nav.armed] = DISARMED_BY_CRASH
         nav.armed[hit] = False
         nav.observe(obs.position, obs.velocity, obs.status, obs.sim_time_ns, obs.yaw, obs.thrust)
         if not self.started:
@@ -284,6 +287,7 @@ class Autopilots:
         if one_by_one:
             sent.append(messages.Transmissions.of(one_by_one))
         if self.never_done.any():  # vehicles with a MAVLink endpoint: what changed, as STATUSTEXT
+            self.auto_disarm.check(obs.sim_time_ns)
             self.notices.extend(self.announcements.check(np.flatnonzero(self.never_done)))
         return Command(desired.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
                        messages.Transmissions.concatenate(sent), yaw.astype(np.float32))

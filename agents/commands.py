@@ -27,6 +27,8 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.battery import Battery
 from agents.nav import (
+    DISARMED_BY_COMMAND,
+    DISARMED_BY_LANDING,
     HOLD_MODE,
     KNOWN_MODES,
     LAND_MODE,
@@ -219,8 +221,10 @@ class CommandHandler:
                 nav.flight_mode[row] = HOLD_MODE
         elif mode == Mode.LAND:
             nav.mode[row] = Mode.IDLE
-            nav.armed[row] = False  # PX4 disarms on landing
-            log.info("uav %d: landed and disarmed", self.uid(row))
+            if not nav.attended[row]:  # (a vehicle a ground station flies disarms after COM_DISARM_LAND)
+                nav.armed[row] = False
+                nav.disarmed_by[row] = DISARMED_BY_LANDING
+                log.info("uav %d: landed and disarmed", self.uid(row))
         return True
 
     def uid(self, row: int) -> int:
@@ -301,7 +305,7 @@ class CommandHandler:
         if cmd.p1 == 0.0:
             if nav.airborne[row] and cmd.p2 != FORCE_DISARM_MAGIC:
                 return DENIED
-            self._disarm(row)
+            self.disarm(row)
             return ACCEPTED
         return DENIED
 
@@ -511,14 +515,15 @@ class CommandHandler:
             return ACCEPTED
         if cmd.p1 == 0.0:
             nav.powered[row] = False
-            self._disarm(row)
+            self.disarm(row)
             return ACCEPTED
         return DENIED
 
-    def _disarm(self, row: int) -> None:
+    def disarm(self, row: int, reason: int = DISARMED_BY_COMMAND) -> None:
         """Motors stopped: nothing running, no leg of any command left."""
         nav = self.nav
         nav.armed[row] = False
+        nav.disarmed_by[row] = reason
         nav.mode[row] = Mode.IDLE
         nav.until[row] = Until.NOTHING
         nav.phase[row] = Phase.NONE

@@ -81,6 +81,12 @@ class Driver(IntEnum):
     OPERATOR = 2  # nobody: a ground station commands it
 
 
+DISARMED_BY_COMMAND, DISARMED_BY_LANDING, DISARMED_BY_PREFLIGHT, DISARMED_BY_CRASH = 0, 1, 2, 3
+DISARM_TEXT = {DISARMED_BY_COMMAND: "Disarmed by external command", DISARMED_BY_LANDING: "Disarmed by landing",
+               DISARMED_BY_PREFLIGHT: "Disarmed by auto preflight disarming",
+               DISARMED_BY_CRASH: "Disarmed by failure detector"}
+"""What PX4's commander says when it disarms, by reason."""
+
 class Nav:
     """Per-UAV navigation state; every array has one row per UAV of `fleet`."""
 
@@ -106,6 +112,10 @@ class Nav:
         self.armed = np.zeros(n, dtype=bool)
         """(N,) the motors may spin."""
         self.collided = np.zeros(n, dtype=bool)
+        self.attended = np.zeros(n, dtype=bool)
+        """(N,) a ground station may fly it (a MAVLink vehicle): never done, and PX4's auto-disarm applies."""
+        self.disarmed_by = np.zeros(n, dtype=np.uint8)
+        """(N,) why it was last disarmed (DISARMED_BY_*), for the STATUSTEXT that says so."""
         self.flight_mode = np.full(n, HOLD_MODE, dtype=np.uint32)
         """(N,) PX4 custom mode reported in HEARTBEAT."""
         self.driver = np.full(n, Driver.PLAN, dtype=np.uint8)

@@ -5,7 +5,7 @@ that change behaviour are read where they act (MIS_TAKEOFF_ALT by takeoff,
 MPC_XY_CRUISE by the cruise speed, RTL_RETURN_ALT by RTL, BAT_* by the battery
 failsafe and the reported voltage, COM_OF_LOSS_T and COM_OBL_RC_ACT by the offboard
 loss failsafe and the switch to OFFBOARD, NAV_DLL_ACT and COM_DL_LOSS_T by the data-link
-loss failsafe). A few more are kept only so the setup scripts that set them (RC, speed
+loss failsafe, COM_DISARM_LAND and COM_DISARM_PRFLT by the automatic disarming on the ground). A few more are kept only so the setup scripts that set them (RC, speed
 limits) run as they do on PX4.
 """
 
@@ -61,6 +61,10 @@ SPECS: tuple[ParamSpec, ...] = (
     # RC: stored for the setup scripts that set them; UTSim has no RC, so no RC loss either.
     ParamSpec("MPC_XY_VEL_MAX", 12.0, REAL32, 0.0, 20.0),
     # m/s: stored and reported; the vehicle's own limit is its type's maxSpeed.
+    ParamSpec("COM_DISARM_LAND", 2.0, REAL32, -1.0, 20.0),
+    # Seconds on the ground after landing before a vehicle a ground station flies disarms (<= 0: it does not).
+    ParamSpec("COM_DISARM_PRFLT", 10.0, REAL32, -1.0, 20.0),
+    # Seconds armed on the ground without taking off before it disarms again (<= 0: it does not).
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
     # m/s^2, horizontal acceleration in auto modes: a pause (DO_REPOSITION with no position) stops at the
     # point this braking reaches, as PX4's navigator does.

@@ -903,3 +903,40 @@ def test_the_streams_qgroundcontrol_shows_vfr_hud_local_position_altitude_estima
         assert w * w + x * x + y * y + z * z == pytest.approx(1.0)
         assert math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)) == pytest.approx(att.yaw, abs=1e-3)
         assert status.flags & mav.ESTIMATOR_POS_HORIZ_ABS and status.flags & mav.ESTIMATOR_POS_VERT_ABS
+
+
+def step_for(bench: Bench, seconds: float) -> None:
+    for _ in range(round(seconds / TICK_S)):
+        bench.step()
+
+
+def test_a_vehicle_armed_on_the_ground_disarms_after_com_disarm_prflt_and_after_landing_com_disarm_land() -> None:
+    """As PX4's commander: armed and never taking off, it disarms after COM_DISARM_PRFLT (10 s); landed, it stays
+    armed COM_DISARM_LAND (2 s), long enough to take off again, then disarms; 0 turns a timer off."""
+    arm = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    with Bench([uav(1, (0, 0, 0))], threaded=False) as bench:
+        nav = bench.pilots.nav
+        bench.step()
+        bench.send(arm)
+        step_for(bench, 9.5)
+        assert nav.armed[0]
+        step_for(bench, 1.0)
+        assert not nav.armed[0]
+        assert [t.text for t in of("STATUSTEXT", bench.sent())] == ["Armed by external command",
+                                                                    "Disarmed by auto preflight disarming"]
+        bench.send(param_set("COM_DISARM_PRFLT", 0.0, mav.MAV_PARAM_TYPE_REAL32))
+        bench.send(arm)
+        step_for(bench, 15.0)
+        assert nav.armed[0]  # the preflight timer is off
+
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, NAN, 0, 0, 0))
+        step_for(bench, 6.0)
+        assert nav.airborne[0]
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_LAND, 0, 0, 0, 0, NAN, 0, 0, 0))
+        until(lambda: (bench.step(), not nav.airborne[0])[1], 60)
+        bench.sent()
+        step_for(bench, 1.5)
+        assert nav.armed[0]  # landed, and still armed for COM_DISARM_LAND
+        step_for(bench, 1.0)
+        assert not nav.armed[0]
+        assert [t.text for t in of("STATUSTEXT", bench.sent())] == ["Disarmed by landing"]
