@@ -35,10 +35,19 @@ class Deliveries:
         self._consumed_through = -1
 
     def put(self, medium: str, batch: messages.DeliveryBatch) -> None:
-        """Called from the zenoh callback."""
+        """Called from the zenoh callback. A batch of a tick already consumed, or from before this host's
+        first frame (a medium's cache hands a new subscriber its newest: a host before this one's), is dropped."""
         with self._lock:
             self._media.add(medium)
+            if batch.tick <= self._consumed_through:
+                return
         self._inbox.put(medium, batch.tick, batch)
+
+    def start(self, first_tick: int) -> None:
+        """The host's first frame is `first_tick`: only deliveries of its previous tick and later count."""
+        with self._lock:
+            self._consumed_through = max(self._consumed_through, first_tick - 2)
+        self._inbox.forget_through(first_tick - 2)
 
     def close(self) -> None:
         """Wake a waiting consumer for good (the run is over)."""

@@ -86,7 +86,6 @@ class AgentHost:
         self.last_tick: int | None = None
         self.was_answered = False
         """Whether the last frame handled listed this host in `answered`."""
-        self._last_frame_at = time.monotonic()
         self.ticks_served = 0
         self.timer = StageTimer()
 
@@ -146,15 +145,16 @@ class AgentHost:
             log.warning("ignoring malformed state frame: %s", exc)
             return
         guard = self.link.guard
-        now = time.monotonic()
-        if guard is not None and now - self._last_frame_at > self.config.wait_timeout_s:
-            guard.allow_jump()  # the world may have gone on without this host (lost, answers late)
+        if guard is not None and self.me not in frame.answered:
+            guard.allow_jump()  # the world went on without this host (it was lost): the frame may skip ticks
         refused = guard.frame(frame.tick, frame.sim_time_ns, frame.step_ns, frame.lockstep, frame.ids) if guard else (
             f"already at tick {self.last_tick}" if self.last_tick is not None and frame.tick <= self.last_tick
             else None)
         if refused:
             log.warning("ignoring state frame %d: %s", frame.tick, refused)
             return
+        if self.last_tick is None:
+            self.deliveries.start(frame.tick)
         self.timer.tick()
         with self.timer.stage("wait"):
             batches = self._deliveries(frame)
@@ -170,7 +170,6 @@ class AgentHost:
             self.link.publish(step, frame.sim_time_ns, self.autopilots.command_events())
         self.was_answered = self.me in frame.answered
         self.last_tick = frame.tick
-        self._last_frame_at = now
         self.ticks_served += 1
 
     def step(self, frame: messages.StateFrame, batches: list[messages.DeliveryBatch]) -> messages.AgentStep:

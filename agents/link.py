@@ -68,7 +68,7 @@ class HostLink:
         self.name = name
         self.deliveries = deliveries
         self.incoming: queue.Queue[Incoming] = queue.Queue()
-        self._token: zenoh.LivelinessToken | None = None
+        self._token: participant.Alive | None = None
         self._subscribers: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None]] = [
             zconfig.subscriber(session, keys.state, self._on_state),
             zconfig.subscriber(session, keys.end, self._on_end),

@@ -219,6 +219,8 @@ class Medium:
 
     def handle(self, frame: StateFrame) -> TickOutput | None:
         """Deliver the transmissions due on `frame` and publish the tick's answers."""
+        if f"{ROLE}/{self._config.name}" not in frame.answered:
+            self._guard.allow_jump()  # the world went on without this medium (it was lost): it may skip ticks
         refused = self._guard.frame(frame.tick, frame.sim_time_ns, frame.step_ns, frame.lockstep, frame.ids)
         if refused:
             self._drops.drop(self._keys.state, refused)

@@ -37,7 +37,7 @@ from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
 from utsim.errors import JoinError, ListenerTaken, UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.garbage import DropCounter
-from utsim.keys import Keys, check_name
+from utsim.keys import BEAT, Keys, check_name
 from utsim.messages import JoinReply, RecorderStep
 from utsim.participant import WorldWatch, declare_alive, join, world_wait_s
 from utsim.recording import parts, read_metadata
@@ -135,8 +135,8 @@ class Recorder:
         if sample.kind != zenoh.SampleKind.PUT:
             return
         key = str(sample.key_expr)
-        if key.startswith(self._alive_prefix):
-            return
+        if key.startswith(self._alive_prefix) or (key.endswith(BEAT) and self._keys.beat_of(key)):
+            return  # presence, not the run's data
         if key == self._keys.state and self._world is not None:
             self._world.heard_world()
         if key == self._own_step and attachment_bytes(sample) in self._own_attachments:
@@ -170,6 +170,9 @@ class Recorder:
 
     def serve(self, stop: threading.Event | None = None) -> int:
         """Record until RunEnd (0), an interrupt or `stop` (130); the file is finished either way."""
+        world_gone = threading.Event()
+        watcher = self._world = WorldWatch(self._session, self._keys, world_gone.set, self._lease_s,
+                                           self._world_wait_s, self._guard.allow_jump if self._guard else None)
         sub = subscriber(self._session, self._keys.everything, self._on_sample)
         self._step_pub = cached_publisher(self._session, self._own_step, self._keys.message_type(self._own_step))
         pipeline = Pipeline(self._recording, self._keys, self._config.name, self._publish_step,
@@ -184,9 +187,6 @@ class Recorder:
         log.info("recorder %s recording run %s into %s", self._config.name, self._keys.run_id,
                  self._config.out_path)
         code = 0
-        world_gone = threading.Event()
-        watcher = self._world = WorldWatch(self._session, self._keys, world_gone.set, self._lease_s,
-                                           self._world_wait_s, self._guard.allow_jump if self._guard else None)
         # Wait on an Event, not Thread.join: an interrupted join can leave the thread looking finished.
         try:
             while not done.wait(POLL_S):

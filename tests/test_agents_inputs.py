@@ -149,3 +149,13 @@ def test_a_counting_table_counts_and_refuses_to_be_read_as_traffic() -> None:
     assert table.counts.tolist() == [1, 2]
     with pytest.raises(UtsimError, match="keeps no traffic"):
         table.heard_by(2)
+
+
+def test_a_new_host_takes_no_deliveries_from_before_its_first_frame() -> None:
+    """A medium's cache hands a host that starts (again) the newest batch it published: a predecessor's."""
+    deliveries = Deliveries()
+    deliveries.put("medium/m1", batch(40, [], []))  # the last one for the host of that name before
+    deliveries.start(100)
+    deliveries.put("medium/m1", batch(41, [], []))
+    deliveries.put("medium/m1", batch(99, [], []))
+    assert [b.tick for b in deliveries.available(99)] == [99]

@@ -56,7 +56,7 @@ def test_a_token_gone_after_half_a_lease_of_silence_is_a_cut_link() -> None:
 
 def test_a_participant_that_left_is_gone_after_the_grace_unless_its_token_comes_back(
         session: zenoh.Session, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(utsim.participant, "TOKEN_GRACE_S", 0.2)
+    monkeypatch.setattr(utsim.participant, "TOKEN_GRACE_S", 1.0)
     keys = Keys(rid("presence"))
     changed = threading.Event()
     hosts = Presence(session, keys, "agents", changed.set, lease_s=12.0)
@@ -68,7 +68,7 @@ def test_a_participant_that_left_is_gone_after_the_grace_unless_its_token_comes_
         assert hosts.gone() == frozenset()  # not at once: a link closed at its far end looks the same
         hosts._on_token(token(keys, "agents", "b", True))  # type: ignore[arg-type]  # b's new link
         assert changed.wait(2)
-        time.sleep(0.4)
+        time.sleep(1.3)
         assert hosts.gone() == {"agents/a"}  # a did not come back
         assert hosts.silent_since("agents/a") is None
     finally:
@@ -79,14 +79,14 @@ def test_a_participant_cut_off_is_waited_for_and_a_world_back_lets_the_next_fram
         session: zenoh.Session) -> None:
     keys = Keys(rid("world-watch"))
     gone, back = threading.Event(), threading.Event()
-    world = WorldWatch(session, keys, gone.set, lease_s=1.0, wait_s=0.3, on_back=back.set)
+    world = WorldWatch(session, keys, gone.set, lease_s=1.0, wait_s=1.5, on_back=back.set)
     try:
         world.heard_world()
         time.sleep(0.6)  # silent for more than half the lease
         world._on_token(token(keys, "world", "world", False))  # type: ignore[arg-type]
         assert world.silent_since("world/world") is not None and world.gone() == frozenset()
         assert not world.given_up()
-        time.sleep(0.4)
+        time.sleep(1.7)
         assert world.given_up()  # longer than it waits for the world
         world._on_token(token(keys, "world", "world", True))  # type: ignore[arg-type]
         assert back.is_set() and not gone.is_set() and not world.given_up()
@@ -160,3 +160,31 @@ def test_a_reader_that_missed_a_cached_sample_gets_it_with_its_attachment() -> N
     finally:
         reading.close()
         publishing.close()
+
+
+def test_a_token_gone_right_after_a_beat_is_a_participant_that_left_even_in_a_long_lockstep_wait(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """No sample of the run for longer than half a lease (the lockstep waited for someone else), but its beats
+    came: when its token goes it has left (crashed), and nobody waits the answer timeout for it."""
+    from utsim.participant import declare_alive
+
+    monkeypatch.setattr(utsim.participant, "TOKEN_GRACE_S", 0.2)
+    endpoint = loopback_endpoint(free_port())
+    host_side = open_session(ZenohOptions(listen=(endpoint,)))
+    watching = open_session(ZenohOptions(connect=(endpoint,)))
+    keys = Keys(rid("beats"))
+    changed = threading.Event()
+    hosts = Presence(watching, keys, "agents", changed.set, lease_s=4.0)
+    try:
+        alive = declare_alive(host_side, keys, "agents", "h1")
+        hosts.heard("agents/h1")  # its first answer
+        time.sleep(2.6)  # silent (no sample) for more than half the lease, beating every second
+        alive.undeclare()  # its token goes, as when the process dies
+        deadline = time.monotonic() + 5
+        while "agents/h1" not in hosts.gone() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert hosts.gone() == {"agents/h1"} and hosts.silent_since("agents/h1") is None
+    finally:
+        hosts.undeclare()
+        watching.close()
+        host_side.close()

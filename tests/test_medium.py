@@ -315,7 +315,8 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         world.put(keys.end, RunEnd(tick=0, sim_time_ns=0, reason="until").SerializeToString(), 0)
         time.sleep(0.3)  # the drops are not observable from outside; too short a wait could only hide the bug
         # Frame 2 comes before the AgentStep 1 it lists: the medium waits for it. UAV 2 has collided.
-        world.put(keys.state, frame(2, ("agents/h1",), status=[ON, ON | COLLIDED, ON]).encode(), 40_000_000)
+        world.put(keys.state, frame(2, ("agents/h1", "medium/medium"), status=[ON, ON | COLLIDED, ON]).encode(),
+                  40_000_000)
         world.put(keys.step("agents", "h1"), agent_step(1, "h1", [1], [message(4, 1, tick=1)]).encode(), 20_000_000)
         step2, batches2 = answers(2, hosts=1)
         assert step2.msg_ids.tolist() == [(1 << 32) | 4] and step2.sent_ticks.tolist() == [1]
@@ -323,14 +324,19 @@ def test_medium_service_delivers_in_lockstep_and_exits_on_run_end(world: FakeWor
         assert list(batches2) == ["h1"] and batches2["h1"].receivers.size == 0
 
         # A frame that does not follow (a skipped tick in lockstep) or claims real-time pacing is refused.
-        world.put(keys.state, frame(4, ("agents/h1",)).encode(), 80_000_000)
-        world.put(keys.state, frame(3, ("agents/h1",), lockstep=False).encode(), 60_000_000)
+        world.put(keys.state, frame(4, ("agents/h1", "medium/medium")).encode(), 80_000_000)
+        world.put(keys.state, frame(3, ("agents/h1", "medium/medium"), lockstep=False).encode(), 60_000_000)
         world.put(keys.step("agents", "h1"), agent_step(2, "h1", [1], []).encode(), 40_000_000)
-        world.put(keys.state, frame(3, ("agents/h1",)).encode(), 60_000_000)
+        world.put(keys.state, frame(3, ("agents/h1", "medium/medium")).encode(), 60_000_000)
         assert answers(3, hosts=1)[0].tick == 3
+        # One that skips ticks without the medium among those answered is the world gone on without it
+        # (it was lost, cut off): it is taken, and the medium answers it.
+        world.put(keys.step("agents", "h1"), agent_step(6, "h1", [1], []).encode(), 6 * 20_000_000)
+        world.put(keys.state, frame(7, ("agents/h1",)).encode(), 7 * 20_000_000)
+        assert answers(7, hosts=1)[0].tick == 7
 
-        world.put(keys.end, RunEnd(tick=3, sim_time_ns=3 * 20_000_000, reason="until").SerializeToString(),
-                  3 * 20_000_000)
+        world.put(keys.end, RunEnd(tick=7, sim_time_ns=7 * 20_000_000, reason="until").SerializeToString(),
+                  7 * 20_000_000)
         assert service.exit_code() == 0
     finally:
         service.close()

@@ -622,3 +622,26 @@ def test_report_figures_stay_readable_for_busy_uavs_many_uavs_and_all_zero_data(
     captured.clear()
     r.sweep_report(csv_path, tmp_path / "zero")
     assert [fig.axes[0].get_ylim()[0] for fig in captured] == [0, 0, 0]  # Figures 12, 13, 14 of all-zero data
+
+
+def test_the_parts_of_a_recording_read_as_one_without_the_samples_a_restarted_recorder_was_handed_again(
+        tmp_path: Path) -> None:
+    """A recorder started again gets each publisher's newest sample; the part before may hold it already."""
+    from mcap.writer import Writer
+
+    from utsim.recording import iter_raw
+
+    def part(path: Path, messages: list[tuple[str, int, bytes]]) -> None:
+        with path.open("wb") as stream:
+            writer = Writer(stream)
+            writer.start()
+            schema = writer.register_schema("x", "jsonschema", b"{}")
+            channels = {topic: writer.register_channel(topic, "json", schema) for topic in ("a", "b")}
+            for topic, t, data in messages:
+                writer.add_message(channels[topic], log_time=t, data=data, publish_time=t)
+            writer.finish()
+
+    part(tmp_path / "run.mcap", [("a", 1, b"1"), ("a", 2, b"2"), ("b", 2, b"B")])
+    part(tmp_path / "run.part2.mcap", [("a", 2, b"2"), ("b", 2, b"B"), ("a", 2, b"other"), ("a", 3, b"3")])
+    read = [(c.topic, m.log_time, bytes(m.data)) for _, c, m in iter_raw(tmp_path / "run.mcap")]
+    assert read == [("a", 1, b"1"), ("a", 2, b"2"), ("b", 2, b"B"), ("a", 2, b"other"), ("a", 3, b"3")]

@@ -34,6 +34,8 @@ ROOT = "utsim"
 PROTO_PACKAGE = "utsim.v1"
 ENCODING_PREFIX = "application/protobuf"
 
+BEAT = "beat"
+"""The last chunk of a beat key: `utsim/<run>/<role>/<name>/beat`."""
 ROLES = ("agents", "medium", "recorder")
 MAVLINK_DIRECTIONS = ("out", "in")
 
@@ -116,6 +118,18 @@ class Keys:
     @property
     def any_alive(self) -> str:
         return f"{self.prefix}/alive/**"
+
+    def beat(self, role: str, name: str) -> str:
+        """Where a service's link says every second that it is up (utsim.participant.Beat); on its own keys."""
+        return f"{self.prefix}/{role}/{name}/{BEAT}"
+
+    def any_beat(self, role: str = "*") -> str:
+        return f"{self.prefix}/{role}/*/{BEAT}"
+
+    def beat_of(self, key: str) -> str | None:
+        """'role/name' for a beat key, None for any other."""
+        parts = key.removeprefix(self.prefix + "/").split("/")
+        return f"{parts[0]}/{parts[1]}" if len(parts) == 3 and parts[2] == BEAT else None
 
     def mavlink(self, sysid: int, direction: str) -> str:
         """Raw MAVLink frames of vehicle `sysid`: direction "out" (vehicle to ground) or "in"."""

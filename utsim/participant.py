@@ -63,8 +63,44 @@ WORLD = ("world", "world")
 """Role and name of the world's liveliness token."""
 
 
-def declare_alive(session: zenoh.Session, keys: Keys, role: str, name: str) -> zenoh.LivelinessToken:
-    return session.liveliness().declare_token(keys.alive(role, name))
+BEAT_S = 1.0
+"""How often a service's beat goes out: far more often than half a lease (`fell_silent`)."""
+
+
+class Alive:
+    """A service's presence in its run: its liveliness token, and its beat.
+
+    The beat (an empty sample on `Keys.beat(role, name)` every BEAT_S, never blocking) tells
+    the others that its link carries traffic even while the lockstep waits for someone
+    else, so a token that goes right after a beat is a service that left (crashed or
+    ended), and one that goes after half a lease without beats is a cut link.
+    """
+
+    def __init__(self, session: zenoh.Session, keys: Keys, role: str, name: str) -> None:
+        self._beat = session.declare_publisher(keys.beat(role, name), congestion_control=zenoh.CongestionControl.DROP,
+                                               reliability=zenoh.Reliability.BEST_EFFORT)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beating, name=f"beat-{role}-{name}", daemon=True)
+        self._thread.start()
+        self._token = session.liveliness().declare_token(keys.alive(role, name))  # last: others act on it
+
+    def _beating(self) -> None:
+        while not self._stop.wait(BEAT_S):
+            try:
+                self._beat.put(b"")
+            except zenoh.ZError:  # the session is closing
+                return
+
+    def undeclare(self) -> None:
+        """The token first (the others stop waiting at once), then the beat."""
+        self._token.undeclare()
+        self._stop.set()
+        self._thread.join(2 * BEAT_S)
+        self._beat.undeclare()
+
+
+def declare_alive(session: zenoh.Session, keys: Keys, role: str, name: str) -> Alive:
+    return Alive(session, keys, role, name)
 
 
 TOKEN_GRACE_S = 2.0
@@ -80,8 +116,8 @@ def fell_silent(last_heard: float | None, lease_s: float, now: float | None = No
     is talking (a lockstep participant speaks every tick). A link that is cut goes silent, and
     zenoh closes it only after its lease: a token that goes when its owner had been silent
     for half the lease or more may come back with a new link. `last_heard` is
-    `time.monotonic()` of the owner's last sample (None: never heard, so it cannot have
-    fallen silent).
+    `time.monotonic()` of the owner's last beat (`Alive`) or sample (None: never heard, so
+    it cannot have fallen silent).
     """
     now = time.monotonic() if now is None else now
     return last_heard is not None and now - last_heard >= lease_s / 2
@@ -109,9 +145,15 @@ class Presence:
         self._cut: dict[str, float] = {}
         self._heard: dict[str, float] = {}
         self._subscriber = session.liveliness().declare_subscriber(f"{keys.prefix}/alive/{role}/*", self._on_token)
+        self._beats = session.declare_subscriber(keys.any_beat(role), self._on_beat)
 
     def heard(self, who: str) -> None:
         self._heard[who] = time.monotonic()
+
+    def _on_beat(self, sample: zenoh.Sample) -> None:
+        who = self._keys.beat_of(str(sample.key_expr))
+        if who is not None:
+            self._heard[who] = time.monotonic()
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         who = self._keys.participant_of(str(sample.key_expr))
@@ -157,6 +199,7 @@ class Presence:
 
     def undeclare(self) -> None:
         self._subscriber.undeclare()
+        self._beats.undeclare()
         with self._lock:
             for timer in self._leaving.values():
                 timer.cancel()

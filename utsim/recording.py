@@ -12,6 +12,7 @@ protobuf schema stored in the file.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import logging
 import os
@@ -222,16 +223,37 @@ def iter_raw(path: str | os.PathLike[str], topics: Iterable[str] | None = None, 
     """(schema, channel, message) records of the recording at `path` and its parts, optionally of some topics.
 
     A part holds later sim time than the one before it, so the parts are read one after the other.
+    A recorder started again is handed, on each key, the newest sample its publisher kept
+    (utsim.zconfig.cached_publisher): one the part before already holds as its last on that
+    topic is left out.
     """
     wanted = set(topics) if topics is not None else None
-    for part in parts(path):
+    found = parts(path)
+    last_before: dict[str, tuple[int, bytes]] = {}
+    for index, part in enumerate(found):
+        tracked = index + 1 < len(found)
+        last: dict[str, tuple[int, bytes]] = {}
         with _open(part) as stream:
             if is_complete(stream):
                 stream.seek(0)
-                reader = SeekingReader(stream)
-                yield from reader.iter_messages(topics=wanted, log_time_order=log_time_order)
+                records: Iterator[Raw] = SeekingReader(stream).iter_messages(topics=wanted,
+                                                                             log_time_order=log_time_order)
             else:
-                yield from _linear(stream, wanted)
+                records = _linear(stream, wanted)
+            for record in records:
+                _, channel, message = record
+                if last_before:
+                    seen = last_before.get(channel.topic)
+                    if seen is not None and seen == (message.log_time, _digest(message.data)):
+                        continue
+                if tracked:
+                    last[channel.topic] = (message.log_time, _digest(message.data))
+                yield record
+        last_before = last
+
+
+def _digest(data: bytes) -> bytes:
+    return hashlib.blake2b(data, digest_size=16).digest()
 
 
 def iter_messages(path: str | os.PathLike[str], topics: Iterable[str] | None = None, *,

@@ -34,7 +34,8 @@ class ZenohOptions:
     """peer or client; None: the configuration file's, else peer."""
     config_file: str | None = None
     lease_s: float | None = None
-    """How long a silent link lives before zenoh closes it (None: zenoh's 10 s); see `lease_for`."""
+    """How long a silent link lives before zenoh closes it (None: the --zenoh-config file's, if it sets one,
+    else LEASE_S); see `lease_for`."""
 
     def to_args(self) -> list[str]:
         """Command-line arguments that reproduce these options in a child process."""
@@ -59,6 +60,8 @@ class ZenohOptions:
 LINGER_STALL_S = 10.0
 """How long closing a TCP link with data unsent holds up a process's zenoh (its links close with a
 10 s SO_LINGER: eclipse-zenoh/zenoh#1101): a link cut longer than its lease is closed that way."""
+ZENOH_LEASE_MS = 10_000
+"""zenoh's own default lease: a configuration file that leaves it gets LEASE_S instead."""
 LEASE_S = 12.0
 """The link lease every service uses unless told (zenoh's own is 10 s): a link silent this long is
 closed (and its liveliness tokens go). Longer than LINGER_STALL_S, so that while one link's close
@@ -116,7 +119,8 @@ def make_config(options: ZenohOptions) -> zenoh.Config:
             config.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
         if options.connect:
             config.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
-        config.insert_json5("transport/link/tx/lease", str(round(options.link_lease_s * 1000)))
+        if options.lease_s is not None or json.loads(config.get_json("transport/link/tx/lease")) == ZENOH_LEASE_MS:
+            config.insert_json5("transport/link/tx/lease", str(round(options.link_lease_s * 1000)))
         if json.loads(config.get_json("connect/retry")) is None:
             ms = round(RECONNECT_S * 1000)
             config.insert_json5("connect/retry", json.dumps(
@@ -216,7 +220,8 @@ def attachment_bytes(sample: zenoh.Sample) -> bytes | None:
 
 
 EVENT_CACHE = 4
-"""Event batches a publisher keeps for readers that missed them (a tick may carry a world's and a host's)."""
+"""Event batches a publisher keeps for readers that missed them: the last few ticks' (a lockstep stall
+publishes none, a real-time run one per tick with events)."""
 HEARTBEAT_S = 0.5
 """How often a caching publisher says its latest sequence number (so a reader finds what it missed last)."""
 

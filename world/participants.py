@@ -2,8 +2,9 @@
 
 Zenoh callbacks (join queries, liveliness changes) only record what happened; the
 world's tick loop applies it between ticks (`changes`), so nobody joins the barrier of a
-tick while that tick is in flight. A participant whose token goes (`token_gone`) while
-the world waits for its answer is dropped from the barrier at once.
+tick while that tick is in flight. A participant whose token goes for good (`token_gone`:
+the world's `on_alive` decides when, utsim.participant.fell_silent) while the world waits
+for its answer is dropped from the barrier at once.
 """
 
 from __future__ import annotations
@@ -86,11 +87,15 @@ class Registry:
         return wanted
 
     def liveliness(self, key: str, alive: bool) -> None:
+        """The token of `key` came (alive) or went; only the latest of the two since `changes` counts."""
         with self._lock:
             member = self._members.get(key)
             if member is None:
                 return
-            (self._appeared if alive else self._vanished).append(key)
+            now, before = (self._appeared, self._vanished) if alive else (self._vanished, self._appeared)
+            if key in before:
+                before.remove(key)
+            now.append(key)
 
     def changes(self) -> tuple[list[Member], list[Member]]:
         """Participants that appeared and vanished since the last call; applies them."""

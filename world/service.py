@@ -42,7 +42,7 @@ from utsim.messages import (
     parse,
 )
 from utsim.neighbours import NeighbourList
-from utsim.participant import TOKEN_GRACE_S, WORLD, declare_alive, fell_silent
+from utsim.participant import TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
 from utsim.signals import sigterm_as_interrupt
@@ -146,10 +146,13 @@ class World:
         self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
+        """Wall time (monotonic) each participant last answered, or joined."""
+        self._link_heard: dict[str, float] = {}
+        """Wall time (monotonic) each participant's link last carried its beat (utsim.participant.Beat)."""
         self._leaving: dict[str, threading.Timer] = {}
         """Participants whose token went while they were talking, given TOKEN_GRACE_S to come back."""
         self._ended = False
-        """Wall time (monotonic) each participant last answered, or joined."""
+        """The RunEnd is out: from now on a token that goes is a participant that left."""
         self._lost_unshown = False
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
         self._recorder_gone_at: float | None = None
@@ -206,14 +209,20 @@ class World:
             self.registry.liveliness(who, True)
         elif self._ended:
             self._left(who)
-        elif fell_silent(self._heard.get(who), self.config.link_lease_s):
+        elif fell_silent(self._link_heard.get(who, self._heard.get(who)), self.config.link_lease_s):
             if self.registry.is_alive(who):  # its answer, or the timeout, decides; a new link may bring it back
                 log.warning("%s's link closed after %.1f s of silence: waiting for it up to the answer timeout "
-                            "(%g s)", who, time.monotonic() - self._heard[who], self.config.answer_timeout_s)
+                            "(%g s)", who, time.monotonic() - self._link_heard.get(who, self._heard[who]),
+                            self.config.answer_timeout_s)
         elif who not in self._leaving:
             timer = self._leaving[who] = threading.Timer(TOKEN_GRACE_S, self._grace_over, (who,))
             timer.daemon = True
             timer.start()
+
+    def on_beat(self, sample: zenoh.Sample) -> None:
+        who = self.keys.beat_of(str(sample.key_expr))
+        if who is not None:
+            self._link_heard[who] = time.monotonic()
 
     def _grace_over(self, who: str) -> None:
         if self._leaving.pop(who, None) is not None:  # (not back in the meantime)
@@ -566,8 +575,9 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         world = World(config, scenario, xml, keys, session, fleet, scene, registry)
         _start_inside_objects(world)
         handles: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | zenoh.Queryable[None]
-                      | zenoh.LivelinessToken] = [
+                      | Alive] = [
             subscriber(session, keys.any_step, world.on_step),
+            session.declare_subscriber(keys.any_beat(), world.on_beat),
             session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
             session.declare_queryable(keys.join, world.on_join),
             declare_alive(session, keys, *WORLD),
