@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import BASIC, rid, start_argv, utsim
+from conftest import BASIC, ROOT, rid, start_argv, utsim
 from netns import Host, hosts_on_bridge, link, two_hosts
 from test_run_e2e import _payloads
 
@@ -150,6 +150,76 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
     assert "uav 2: plan done" in far_log.read_text()
     [(_, end)] = decoded(tmp_path / "run.mcap", "RunEnd")
     assert end.reason == "all UAVs done"
+
+
+WATCH_TICK = """
+import sys, zenoh
+from utsim.keys import Keys
+from utsim.messages import StateFrame
+from utsim.zconfig import ZenohOptions, open_session
+session = open_session(ZenohOptions(connect=(sys.argv[1],)))
+frames = session.declare_subscriber(Keys(sys.argv[2]).state, zenoh.handlers.FifoChannel(4096))
+print("watching", flush=True)
+while StateFrame.decode(frames.recv().payload.to_bytes()).tick < int(sys.argv[3]):
+    pass
+print("reached", flush=True)
+session.close()
+"""
+
+
+def test_a_recorder_on_its_own_host_killed_and_started_again_records_the_rest_into_its_next_part(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    """World, medium and agent host on one host, the recorder on another. The recorder is SIGKILLed at tick 60;
+    in lockstep the world waits for it; a recorder started again on its host with the same --out records the
+    rest of the run into run.part2.mcap, and the readers take both parts as one recording."""
+    from utsim.messages import EventKind
+
+    run_id = rid("recorder-again")
+    no_orphans.append(run_id)
+    world_log, out = tmp_path / "world.log", tmp_path / "run.mcap"
+    with hosts_on_bridge("uk", 2, subnet="10.231.11") as (a, b):
+        world_ep = a.endpoint(7447)
+        common = ["--run-id", run_id]
+        procs = [start_argv(a.command([*PY, "world", str(BASIC), *common, "--listen", world_ep, "--timeout", "30",
+                                       "--expect", "agents:1", "--expect", "medium", "--expect", "recorder"]),
+                            world_log)]
+        watcher = subprocess.Popen(a.command([PY[0], "-c", WATCH_TICK, world_ep, run_id, "60"]), cwd=ROOT,
+                                   stdout=subprocess.PIPE, text=True)
+        try:
+            assert watcher.stdout is not None and watcher.stdout.readline().strip() == "watching"
+            procs += [start_argv(a.command([*PY, "medium", *common, "--connect", world_ep,
+                                            "--listen", a.endpoint(7448)]), tmp_path / "medium.log"),
+                      start_argv(a.command([*PY, "agents", *common, "--connect", world_ep,
+                                            "--listen", a.endpoint(7449)]), tmp_path / "agents.log")]
+            recorder = [*PY, "recorder", *common, "--out", str(out), "--connect", world_ep, "--listen",
+                        b.endpoint(7450)]
+            first = start_argv(b.command(recorder), tmp_path / "recorder.log")
+            procs.append(first)
+            assert watcher.stdout.readline().strip() == "reached"
+            first.kill()
+            deadline = time.monotonic() + 60
+            while "waiting up to 30 s for recorder/recorder to come back" not in world_log.read_text():
+                assert time.monotonic() < deadline and procs[0].poll() is None, world_log.read_text()[-2000:]
+                time.sleep(0.05)
+            again = start_argv(b.command(recorder), tmp_path / "recorder-2.log")
+            procs.append(again)
+            codes = [p.wait(120) for p in (procs[0], procs[1], procs[2], again)]
+        finally:
+            _stop([*procs, watcher])  # type: ignore[list-item]
+    assert codes == [0, 0, 0, 0], world_log.read_text()[-2000:]
+    assert "recording the rest into" in (tmp_path / "recorder-2.log").read_text()
+    assert (tmp_path / "run.part2.mcap").is_file()
+    ticks = [f.tick for _, f in decoded(out, "StateFrame")]  # both parts, in order, each frame once
+    assert ticks == sorted(set(ticks)) and ticks[-1] > 200  # the plans' end, recorded by the second
+    summary = summarize(out, 1.0)
+    assert summary["end_reason"] == "all UAVs done" and summary["uavs"] == 3
+    # what the killed recorder had not written out yet (nothing, if it had just written a chunk) is reported
+    unrecorded = {tick for a_s, b_s in summary["unrecorded_s"] for tick in range(round(a_s * 10), round(b_s * 10) + 1)}
+    assert len(summary["unrecorded_s"]) <= 1 and set(range(ticks[-1] + 1)) - set(ticks) == unrecorded
+    events = [(e.kind, e.other) for _, batch in decoded(out, "EventBatch") for e in batch.events
+              if e.other == "recorder/recorder"]  # the loss and the return, recorded by the one that returned
+    assert events[-2:] == [(EventKind.EVENT_PARTICIPANT_LOST, "recorder/recorder"),
+                           (EventKind.EVENT_PARTICIPANT_JOINED, "recorder/recorder")]
 
 
 def test_stale_forged_replayed_and_garbage_samples_from_a_third_host_change_nothing(

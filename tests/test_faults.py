@@ -130,48 +130,6 @@ def test_a_killed_recorder_ends_the_run_after_the_timeout_and_its_file_is_recove
     assert len(frames) > 20 and [f.tick for f in frames] == sorted(f.tick for f in frames)
 
 
-def test_a_recorder_started_again_records_the_rest_of_the_run_into_its_next_part(tmp_path: Path,
-                                                                                  no_orphans: list[str]) -> None:
-    """In lockstep the world waits for it: the second part starts where the world stopped; the readers join them."""
-    run_id = rid("recorder-again")
-    no_orphans.append(run_id)
-    run = ByHand(tmp_path, run_id)
-    world = run.world("--timeout", "30")
-    session = open_session(ZenohOptions(connect=(run.world_ep,)))
-    frames = session.declare_subscriber(Keys(run_id).state, zenoh.handlers.FifoChannel(4096))
-    deadline = time.monotonic() + 60
-    while not [r for r in session.liveliness().get(Keys(run_id).alive("world", "world"), timeout=1.0) if r.ok]:
-        assert time.monotonic() < deadline, "never reached the world"  # linked to it before it can tick
-    others = run.others()
-    again = None
-    try:
-        deadline = time.monotonic() + 120
-        while (sample := frames.try_recv()) is None or StateFrame.decode(sample.payload.to_bytes()).tick < 60:
-            assert time.monotonic() < deadline and world.poll() is None, "the run never reached tick 60"
-            time.sleep(0.01 if sample is None else 0)
-        others[-1].kill()
-        wait_for(run.world_log, "waiting up to 30 s for recorder/recorder to come back")
-        again = run.service("recorder", "recorder-2", "--out", str(tmp_path / "run.mcap"))
-        assert world.wait(120) == 0, run.world_log.read_text()[-2000:]
-        assert all(p.wait(30) == 0 for p in [*others[:-1], again])
-    finally:
-        session.close()
-        kill_leftovers([world, *others, *([again] if again else [])])
-    assert "recording the rest into" in (tmp_path / "recorder-2.log").read_text()
-    assert (tmp_path / "run.part2.mcap").is_file()
-    ticks = [f.tick for _, f in decoded(tmp_path / "run.mcap", "StateFrame")]  # both parts, in order
-    assert ticks == sorted(set(ticks)) and ticks[-1] > 200  # the plans' end, recorded by the second
-    summary = summarize(tmp_path / "run.mcap", 1.0)
-    assert summary["end_reason"] == "all UAVs done" and summary["uavs"] == 3
-    # what the killed recorder had not written out yet (nothing, if it had just written a chunk) is reported
-    unrecorded = {tick for a, b in summary["unrecorded_s"] for tick in range(round(a * 10), round(b * 10) + 1)}
-    assert len(summary["unrecorded_s"]) <= 1 and set(range(ticks[-1] + 1)) - set(ticks) == unrecorded
-    events = [(e.kind, e.other) for _, b in decoded(tmp_path / "run.mcap", "EventBatch") for e in b.events
-              if e.other == "recorder/recorder"]  # the loss and the return, recorded by the one that returned
-    assert events[-2:] == [(EventKind.EVENT_PARTICIPANT_LOST, "recorder/recorder"),
-                           (EventKind.EVENT_PARTICIPANT_JOINED, "recorder/recorder")]
-
-
 def _wait_for_tick(session: zenoh.Session, keys: Keys, tick: int, timeout_s: float = 60.0) -> None:
     """Until the world's frames reach `tick`."""
     frames = session.declare_subscriber(keys.state, zenoh.handlers.FifoChannel(1024))
