@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from test_agents_autopilot import PointMassWorld
+from helpers import PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.avoidance.registry import AVOIDANCE_GROUP, load

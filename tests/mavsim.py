@@ -14,9 +14,9 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
+from helpers import PointMassWorld
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.mavlink.config import MavlinkConfig

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import SOURCE, TICKS_PER_S, PointMassWorld, fly, uav
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import SOURCE, TICKS_PER_S, PointMassWorld, fly, uav
 
 from agents.autopilot import Autopilots
 from agents.commands import Cmd

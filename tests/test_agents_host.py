@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from test_agents_autopilot import PointMassWorld
+from helpers import PointMassWorld
 
 from agents.host import AgentHostConfig, main
 from utsim import messages, scenario, zconfig

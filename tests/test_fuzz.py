@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT
+from helpers import PointMassWorld, uav
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from lxml import etree
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import PointMassWorld, uav
 from test_wire import frame
 
 from agents.autopilot import Autopilots

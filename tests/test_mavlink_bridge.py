@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 import zenoh
 from conftest import BASIC, ROOT, rid
+from helpers import uav
 from mavsim import Bench, free_udp_port, until, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import uav
 
 from agents.mavlink.bridge import Bridge, BridgeConfig, wanted_sysids
 from utsim import zconfig

@@ -7,8 +7,8 @@ import random
 
 import numpy as np
 import pytest
+from helpers import PointMassWorld, uav
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import PointMassWorld, uav
 
 from agents.autopilot import Autopilots
 from agents.mavlink.udp import UdpLink

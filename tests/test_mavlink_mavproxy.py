@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import uav
 from mavsim import Bench, until
-from test_agents_autopilot import uav
 
 from agents.params import SPECS
 from utsim import geo

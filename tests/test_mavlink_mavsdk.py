@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import uav
 from mavsim import Bench
-from test_agents_autopilot import uav
 
 from utsim import geo
 from utsim.scenario.model import GeoOrigin

@@ -12,10 +12,10 @@ from collections.abc import Callable
 
 import numpy as np
 import pytest
+from helpers import uav
 from mavsim import Bench, command, until, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
-from test_agents_autopilot import uav
 
 from agents.autopilot import Autopilots
 from agents.commands import CMD_RECHARGE

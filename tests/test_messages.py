@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_agents_autopilot import DT_S, PointMassWorld
+from helpers import DT_S, PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.fleet import Fleet
