@@ -10,6 +10,7 @@ endpoints goes on until --until or Ctrl-C.
 from __future__ import annotations
 
 import logging
+import selectors
 from typing import Any
 
 from agents.autopilot import Autopilots
@@ -30,6 +31,8 @@ class MavlinkEndpoints:
         self.pilots = pilots
         self.config = config
         self.vehicles: list[Vehicle] = []
+        self._selector = selectors.DefaultSelector()
+        """Every vehicle's socket, registered with its vehicle."""
         rows_by_id = {int(uid): row for row, uid in enumerate(pilots.ids)}
         chosen = [i for i in selected(config.select, names) if i + 1 in rows_by_id]
         try:
@@ -52,7 +55,9 @@ class MavlinkEndpoints:
                     raise AgentError(f"mavlink vehicle {index} ({names[index]}): cannot bind udp {bind[0]}:{bind[1]}: "
                                      f"{exc.strerror} (another run or program holds it: choose another "
                                      f"--mavlink-server port)") from exc
-                self.vehicles.append(Vehicle(pilots, row, link))
+                vehicle = Vehicle(pilots, row, link)
+                self.vehicles.append(vehicle)
+                self._selector.register(link.sock, selectors.EVENT_READ, vehicle)
                 pilots.never_done[row] = True
         except (OSError, AgentError):
             self.close()
@@ -66,11 +71,13 @@ class MavlinkEndpoints:
         return len(self.vehicles)
 
     def poll(self) -> None:
-        """Handle what every vehicle has received (once the autopilots have seen a first frame)."""
+        """Handle what every vehicle has received (once the autopilots have seen a first frame): one select
+        over every vehicle's socket, then a read only where datagrams wait."""
         if not self.pilots.started:
             return
+        ready = {key.data for key, _ in self._selector.select(0)} if self.vehicles else set()
         for vehicle in self.vehicles:
-            vehicle.poll()
+            vehicle.poll(readable=vehicle in ready)
 
     def stream(self, now_ns: int) -> None:
         """Send what is due; report the notices (emergencies, failsafes); then forget the mission progress reported."""
@@ -119,6 +126,7 @@ class MavlinkEndpoints:
         return out
 
     def close(self) -> None:
+        self._selector.close()
         for vehicle in self.vehicles:
             vehicle.link.close()
         self.vehicles = []

@@ -10,9 +10,9 @@ Garbage and rejected (unsigned / wrongly signed) input is counted and dropped.
 from __future__ import annotations
 
 import logging
-import queue
 import socket
 import time
+from collections import deque
 from collections.abc import Iterator
 
 from pymavlink.dialects.v20 import common as mav
@@ -56,7 +56,8 @@ class UdpLink:
             self.out.signing.sign_outgoing = True
             self.out.signing.link_id = 0
             self.out.signing.timestamp = signing_timestamp()
-        self._injected: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+        self._injected: deque[bytes] = deque()
+        """Frames from zenoh: appended by zenoh's thread, taken by the host's (deque's ends are thread-safe)."""
         self.frames_in: list[bytes] = []
         self.frames_out: list[bytes] = []
         self.received = 0
@@ -83,10 +84,10 @@ class UdpLink:
 
     def inject(self, data: bytes) -> None:
         """Bytes from a ground station reached over zenoh (any thread); read by the next `receive`."""
-        self._injected.put(data)
+        self._injected.append(data)
 
-    def _datagrams(self) -> Iterator[tuple[bytes, Address]]:
-        while True:
+    def _datagrams(self, readable: bool) -> Iterator[tuple[bytes, Address]]:
+        while readable:
             try:
                 data, addr = self.sock.recvfrom(MAX_DATAGRAM)
             except (BlockingIOError, InterruptedError):
@@ -95,15 +96,13 @@ class UdpLink:
                 log.debug("vehicle %d: socket error %s", self.sysid, exc)
                 continue
             yield data, (addr[0], int(addr[1]))
-        while True:
-            try:
-                yield self._injected.get_nowait(), ZENOH_PEER
-            except queue.Empty:
-                return
+        while self._injected:
+            yield self._injected.popleft(), ZENOH_PEER
 
-    def receive(self) -> Iterator[tuple[mav.MAVLink_message, Address]]:
-        """Every message waiting on the socket (or injected from zenoh), with its sender."""
-        for data, addr in self._datagrams():
+    def receive(self, readable: bool = True) -> Iterator[tuple[mav.MAVLink_message, Address]]:
+        """Every message waiting on the socket (when `readable`: a selector found datagrams there) or injected
+        from zenoh, with its sender."""
+        for data, addr in self._datagrams(readable):
             parser = self._parser(addr)
             try:
                 messages = parser.parse_buffer(data) or []

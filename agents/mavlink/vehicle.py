@@ -79,9 +79,9 @@ class Vehicle:
 
     # -- per tick ------------------------------------------------------------------------------
 
-    def poll(self) -> None:
-        """Handle every message that has arrived."""
-        for msg, addr in self.link.receive():
+    def poll(self, readable: bool = True) -> None:
+        """Handle every message that has arrived (on the socket only when `readable`, as a selector says)."""
+        for msg, addr in self.link.receive(readable):
             try:
                 self.handle(msg, addr)
             except Exception:  # noqa: BLE001 - a bad message must never stop the host
