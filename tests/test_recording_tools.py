@@ -645,3 +645,23 @@ def test_the_parts_of_a_recording_read_as_one_without_the_samples_a_restarted_re
     part(tmp_path / "run.part2.mcap", [("a", 2, b"2"), ("b", 2, b"B"), ("a", 2, b"other"), ("a", 3, b"3")])
     read = [(c.topic, m.log_time, bytes(m.data)) for _, c, m in iter_raw(tmp_path / "run.mcap")]
     assert read == [("a", 1, b"1"), ("a", 2, b"2"), ("b", 2, b"B"), ("a", 2, b"other"), ("a", 3, b"3")]
+
+
+def test_the_logs_keep_only_the_frames_of_the_last_sim_seconds_while_they_read(run_dir: Path,
+                                                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    """`derive` works out each medium tick's misses a sim second after it and lets older frames go, so its memory
+    does not grow with the recording's length (the basic run: 280 frames at 0.1 s)."""
+    import utsim.logs as logs_module
+
+    kept: list[int] = []
+    classify = logs_module._missed
+
+    def counting(medium_ticks, frames, *args, **kwargs):  # type: ignore[no-untyped-def]
+        kept.append(len(frames))
+        return classify(medium_ticks, frames, *args, **kwargs)
+
+    monkeypatch.setattr(logs_module, "_missed", counting)
+    whole = logs_module.derive(run_dir / "run.mcap")
+    assert len(kept) > 100 and max(kept) <= 25  # about two sim seconds of frames, never all 280
+    monkeypatch.setattr(logs_module, "CLASSIFY_AFTER_NS", 10**15)  # everything at the end, all frames kept
+    assert logs_module.derive(run_dir / "run.mcap").tables == whole.tables

@@ -56,7 +56,8 @@ import csv
 import json
 import logging
 import os
-from collections import defaultdict
+from collections import defaultdict, deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -198,8 +199,24 @@ def derive(path: str | os.PathLike[str]) -> Logs:
     collisions: list[Row] = []
     delivered: list[Row] = []
     got: dict[int, set[int]] = defaultdict(set)
-    medium_ticks: list[tuple[int, int, Any]] = []   # (log time, tick, MediumStep)
-    frames: dict[int, StateFrame] = {}
+    medium_ticks: deque[tuple[int, int, Any]] = deque()   # (log time, tick, MediumStep) not classified yet
+    frames: dict[int, StateFrame] = {}  # the last FRAMES_KEPT_NS of sim time's
+    missed: list[Row] = []
+    origin = {i: np.array(s.radio_position) for i, s in sites.items()}
+    tx_range.update({i: s.range_m for i, s in sites.items()})
+
+    def classify(through_ns: float) -> None:
+        """The misses of every medium tick up to `through_ns`, whose deliveries have all been read; the frames
+        no tick still to classify (nor a collision's speed) needs are let go."""
+        due: list[tuple[int, int, Any]] = []
+        while medium_ticks and medium_ticks[0][0] <= through_ns:
+            due.append(medium_ticks.popleft())
+        if due:
+            missed.extend(_missed(due, frames, sent, got, tx_range, name, origin))
+        oldest = medium_ticks[0][0] if medium_ticks else through_ns
+        for tick in [k for k, f in frames.items() if f.sim_time_ns < min(oldest, through_ns) - FRAMES_KEPT_NS]:
+            del frames[tick]
+
     for record in reading(records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]),
                           path):
         t = seconds(record.log_time_ns)
@@ -208,6 +225,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
             assert isinstance(msg, StateFrame)
             active.append((t, *uav_counts(msg.status).values()))
             frames[msg.tick] = msg
+            classify(msg.sim_time_ns - CLASSIFY_AFTER_NS)
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
@@ -252,9 +270,8 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 what = "emergency" if receiver in sites and kind == "emergency" else "received"
                 rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
 
-    origin = {i: np.array(s.radio_position) for i, s in sites.items()}
-    tx_range.update({i: s.range_m for i, s in sites.items()})
-    communication = delivered + _missed(medium_ticks, frames, sent, got, tx_range, name, origin)
+    classify(float("inf"))
+    communication = delivered + missed
     communication.sort(key=lambda r: (r[0], r[1], r[4]))
     logs = Logs(uav_names={i: name(i) for i in (names or {})})
     logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered, s.faded,
@@ -284,7 +301,14 @@ def _detail(kind: str, m: Any) -> str:
     return f"{text}: {m.text}" if m.text else text
 
 
-def _missed(medium_ticks: list[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
+CLASSIFY_AFTER_NS = 1_000_000_000
+"""A medium tick's misses are worked out once the recording is a sim second past it: its deliveries (at its
+own log time) have all been read by then."""
+FRAMES_KEPT_NS = 1_000_000_000
+"""How far back of the oldest tick still to classify frames are kept (a collision's speed is the frame before)."""
+
+
+def _missed(medium_ticks: Iterable[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
             got: dict[int, set[int]], tx_range: dict[int, float], name: Any,
             site_position: dict[int, np.ndarray] | None = None) -> list[Row]:
     """UAVs a message did not reach, classified from the frame the medium used.
