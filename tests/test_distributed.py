@@ -45,6 +45,14 @@ def _split_run(a: Host, b: Host, run_id: str, tmp_path: Path, *world_args: str) 
     ]
 
 
+def _until_joined(world_log: Path, count: int, world: subprocess.Popen[bytes], timeout_s: float = 60.0) -> None:
+    """Wait until the world has logged `count` participants joined (and has not ended)."""
+    deadline = time.monotonic() + timeout_s
+    while world_log.read_text().count("joined") < count:
+        assert time.monotonic() < deadline and world.poll() is None, world_log.read_text()[-2000:]
+        time.sleep(0.05)
+
+
 def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
     for p in procs:
         if p.poll() is None:
@@ -84,10 +92,7 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
     with two_hosts("uc", subnet="10.231.8") as (a, b):
         procs = _split_run(a, b, run_id, tmp_path, "--timeout", "40")
         try:
-            deadline = time.monotonic() + 60
-            while world_log.read_text().count("joined") < 3:
-                assert time.monotonic() < deadline and procs[0].poll() is None
-                time.sleep(0.05)
+            _until_joined(world_log, 3, procs[0])
             link(b, up=False)
             time.sleep(cut_s)  # the outage itself is what is tested: wall seconds without the agent host
             stalled = all(p.poll() is None for p in procs)
@@ -129,10 +134,7 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
         }
         procs = [start_argv(command, tmp_path / f"{name}.log") for name, command in argv.items()]
         try:
-            deadline = time.monotonic() + 60
-            while world_log.read_text().count("joined") < 4:
-                assert time.monotonic() < deadline and procs[0].poll() is None
-                time.sleep(0.05)
+            _until_joined(world_log, 4, procs[0])
             link(b, up=False)
             time.sleep(10.0)  # past the 4 s timeout
             link(b, up=True)

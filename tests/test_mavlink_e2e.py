@@ -20,6 +20,18 @@ from utsim.recording import decoded
 from utsim.scenario import load
 
 
+def _ground_station(port: int, timeout_s: float = 60.0) -> tuple[mavutil.mavfile, object | None]:
+    """A pymavlink ground station talking to the run's vehicle server at `port`, and the first HEARTBEAT it
+    heard back (None: none within `timeout_s`), sending its own heartbeats as QGroundControl does."""
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
+                                     dialect="common")
+    deadline, heartbeat = time.monotonic() + timeout_s, None
+    while heartbeat is None and time.monotonic() < deadline:
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+    return gcs, heartbeat
+
+
 def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, no_orphans: list[str]) -> None:
     run_id = rid("e2e-mavlink")
     no_orphans.append(run_id)
@@ -30,13 +42,7 @@ def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, n
                             "--mavlink-bind", "127.0.0.1"], cwd=ROOT, stdout=subprocess.PIPE,
                            stderr=subprocess.PIPE, text=True)
     try:
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
-                                         dialect="common")
-        deadline = time.monotonic() + 60
-        heartbeat = None
-        while heartbeat is None and time.monotonic() < deadline:
-            gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        gcs, heartbeat = _ground_station(port)
         assert heartbeat is not None, "no heartbeat from the run's vehicle"
         assert heartbeat.get_srcSystem() == 1 and heartbeat.autopilot == mav.MAV_AUTOPILOT_PX4
         assert heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED  # it starts in the air, flying its plan
@@ -148,12 +154,7 @@ def test_a_vehicle_disarmed_in_the_air_crashes_shows_on_the_ground_and_the_run_g
                             "--mavlink-server", str(port), "--mavlink-bind", "127.0.0.1"], cwd=ROOT,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255, source_component=190,
-                                         dialect="common")
-        deadline, heartbeat = time.monotonic() + 60, None
-        while heartbeat is None and time.monotonic() < deadline:
-            gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        gcs, heartbeat = _ground_station(port)
         assert heartbeat is not None and heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED  # flying its plan
         gcs.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
         assert wait_for(gcs, "COMMAND_ACK", 10).result == mav.MAV_RESULT_ACCEPTED
