@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +20,19 @@ from utsim import geo
 from utsim.proto.utsim_pb2 import MavlinkFrames
 from utsim.recording import decoded
 from utsim.scenario import load
+
+
+@contextlib.contextmanager
+def _utsim_run(args: list[str]) -> Iterator[subprocess.Popen[str]]:
+    """`utsim ARGS...` with its output piped, stopped on the way out if it is still running."""
+    run = subprocess.Popen([sys.executable, "-m", "utsim", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)
+    try:
+        yield run
+    finally:
+        if run.poll() is None:
+            run.terminate()
+            run.wait(20)
 
 
 def _ground_station(port: int, timeout_s: float = 60.0) -> tuple[mavutil.mavfile, object | None]:
@@ -37,11 +52,8 @@ def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, n
     no_orphans.append(run_id)
     port = free_udp_port()
     origin = load(BASIC).origin
-    run = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path), "--speed", "4",
-                            "--until", "40", "--run-id", run_id, "--mavlink", "0", "--mavlink-server", str(port),
-                            "--mavlink-bind", "127.0.0.1"], cwd=ROOT, stdout=subprocess.PIPE,
-                           stderr=subprocess.PIPE, text=True)
-    try:
+    with _utsim_run(["run", str(BASIC), "--out", str(tmp_path), "--speed", "4", "--until", "40", "--run-id", run_id,
+                     "--mavlink", "0", "--mavlink-server", str(port), "--mavlink-bind", "127.0.0.1"]) as run:
         gcs, heartbeat = _ground_station(port)
         assert heartbeat is not None, "no heartbeat from the run's vehicle"
         assert heartbeat.get_srcSystem() == 1 and heartbeat.autopilot == mav.MAV_AUTOPILOT_PX4
@@ -58,10 +70,6 @@ def test_a_ground_station_sees_and_commands_a_vehicle_of_a_run(tmp_path: Path, n
         wait_for(gcs, "GLOBAL_POSITION_INT", 30, near)
         gcs.close()
         _, stderr = run.communicate(timeout=90)
-    finally:
-        if run.poll() is None:
-            run.terminate()
-            run.wait(20)
     assert run.returncode == 0, stderr
     assert "MAVLink vehicle 0 (drone 1) system id 1: listening on udp port" in stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -149,11 +157,9 @@ def test_a_vehicle_disarmed_in_the_air_crashes_shows_on_the_ground_and_the_run_g
     scenario = tmp_path / "one.xml"
     scenario.write_bytes(dumps(random_scenario(1, 1000.0, 50.0, 2)))
     port = free_udp_port()
-    run = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(scenario), "--out", str(tmp_path / "run"),
-                            "--speed", "4", "--until", "24", "--run-id", run_id, "--mavlink", "0",
-                            "--mavlink-server", str(port), "--mavlink-bind", "127.0.0.1"], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
+    with _utsim_run(["run", str(scenario), "--out", str(tmp_path / "run"),
+                     "--speed", "4", "--until", "24", "--run-id", run_id, "--mavlink", "0",
+                     "--mavlink-server", str(port), "--mavlink-bind", "127.0.0.1"]) as run:
         gcs, heartbeat = _ground_station(port)
         assert heartbeat is not None and heartbeat.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED  # flying its plan
         gcs.mav.command_long_send(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196, 0, 0, 0, 0, 0)
@@ -173,10 +179,6 @@ def test_a_vehicle_disarmed_in_the_air_crashes_shows_on_the_ground_and_the_run_g
         assert run.poll() is None  # the crash did not end the run
         gcs.close()
         _, stderr = run.communicate(timeout=90)
-    finally:
-        if run.poll() is None:
-            run.terminate()
-            run.wait(20)
     assert run.returncode == 0, stderr
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["end_reason"] == "until" and summary["collided"] == 1
