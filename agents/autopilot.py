@@ -242,6 +242,8 @@ class Autopilots:
             nav.home[:, 2] = np.where(nav.airborne, 0.0, obs.position[:, 2])
             nav.armed[:] = nav.powered & nav.airborne & ~nav.collided
             nav.mode[:] = np.where(nav.armed, Mode.HOLD, Mode.IDLE)
+            for row in np.flatnonzero(nav.attended & ~nav.collided).tolist():
+                self.plan.show_as_mission(row)
             for row in np.flatnonzero(~nav.collided).tolist():
                 self.plan.advance(row)
             return

@@ -20,7 +20,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -46,6 +46,9 @@ from agents.nav import (
 from agents.params import Params
 from utsim import geo
 from utsim.scenario.model import GeoOrigin, Station
+
+if TYPE_CHECKING:
+    from agents.mission import MissionItem
 
 log = logging.getLogger(__name__)
 
@@ -97,6 +100,10 @@ class MissionControl(Protocol):
     def start(self, row: int, first: int | None = None) -> int: ...
     def set_current(self, row: int, seq: int) -> int: ...
     def has_mission(self, row: int, first: int | None = None) -> bool: ...
+    def show_plan(self, row: int, items: list[MissionItem]) -> None: ...
+    def follow(self, row: int, seq: int) -> None: ...
+    plan_shown: list[bool]
+    items: list[list[MissionItem]]
 
 
 class CommandHandler:
@@ -352,6 +359,8 @@ class CommandHandler:
         """Armed on the ground: fly the mode chosen while disarmed (Takeoff, or Mission, as PX4 does)."""
         nav = self.nav
         mode = nav.flight_mode[row]
+        if self.driver == Driver.PLAN:
+            return  # the plan arms for its next leg, which it flies itself
         if mode == TAKEOFF_MODE:
             z, self.takeoff_z[row] = float(self.takeoff_z[row]), np.nan
             if self._climb(row, z) != ACCEPTED:
@@ -376,13 +385,19 @@ class CommandHandler:
         nav = self.nav
         if not nav.armed[row] or not nav.airborne[row]:
             return DENIED
-        return self.return_to_launch(row)
+        return self._return(row)
 
     def land(self, row: int) -> int:
-        """Land where the UAV is (the battery failsafe's land)."""
+        """Land where the UAV is (a failsafe's land, for the driver the row has now)."""
+        self.driver = Driver(int(self.nav.driver[row]))
         return self._land(row, Cmd(mav.MAV_CMD_NAV_LAND))
 
     def return_to_launch(self, row: int) -> int:
+        """Return to home (a failsafe's return, for the driver the row has now)."""
+        self.driver = Driver(int(self.nav.driver[row]))
+        return self._return(row)
+
+    def _return(self, row: int) -> int:
         nav = self.nav
         top = float(nav.fleet.max_elevation_m[row])
         z = min(max(float(nav.position[row, 2]), float(nav.home[row, 2]) + self.params.get(row, "RTL_RETURN_ALT")), top)
@@ -444,8 +459,7 @@ class CommandHandler:
         if finite(cmd.p4):  # a heading, radians clockwise from north, as PX4 reads param 4 (NaN: face the way)
             nav.yaw_target[row] = math.pi / 2 - cmd.p4
         nav.phase[row] = Phase.NONE
-        if self.driver != Driver.MISSION:
-            nav.flight_mode[row] = HOLD_MODE
+        self._show(row, HOLD_MODE)
         return ACCEPTED
 
     def _change_speed(self, row: int, cmd: Cmd) -> int:
@@ -575,8 +589,14 @@ class CommandHandler:
 
     def _show(self, row: int, custom_mode: int) -> None:
         """Report `custom_mode`, unless the command is part of a mission (which reports MISSION)."""
-        if self.driver != Driver.MISSION:
+        if not self._in_mission(row):
             self.nav.flight_mode[row] = custom_mode
+
+    def _in_mission(self, row: int) -> bool:
+        """Whether the command being handled flies a mission leg: an uploaded mission's, or the plan's where the
+        vehicle shows its plan as its mission."""
+        return self.driver == Driver.MISSION or (self.driver == Driver.PLAN and self.missions is not None
+                                                 and self.missions.plan_shown[row])
 
     def _go(self, row: int, point: np.ndarray, mode: Mode) -> None:
         nav = self.nav

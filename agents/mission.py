@@ -12,9 +12,15 @@ NAV_RETURN_TO_LAUNCH  NAV_RETURN_TO_LAUNCH
 DO_CHANGE_SPEED       DO_CHANGE_SPEED (instant)
 ====================  ===================================================================
 
+MAV_CMD_USER_1/2/3 (UTSim's power switch, recharge and refuel) are issued as they are.
 Any other item is skipped (logged). Each item, when done, is reported once through
 `reached` (the MAVLink side turns it into MISSION_ITEM_REACHED); after the last
 item the UAV holds where it is (PX4 loiters).
+
+A vehicle a ground station may fly shows its scenario plan as its mission
+(:meth:`Missions.show_plan`): the plan's legs are the items, and the plan moves the
+current item as it flies them (:meth:`Missions.follow`), so a ground station sees
+the mission being flown in Mission mode, as PX4 shows one. An upload replaces it.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, DENIED, Cmd, CommandHandler
+from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, DENIED, Cmd, CommandHandler
 from agents.nav import HOLD_MODE, MISSION_MODE, Driver, Phase, Until
 
 log = logging.getLogger(__name__)
@@ -48,7 +54,7 @@ class MissionItem:
 
 
 FLOWN = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LAND,
-         mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_DO_CHANGE_SPEED)
+         mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_DO_CHANGE_SPEED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL)
 
 
 class Missions:
@@ -66,13 +72,48 @@ class Missions:
         """(row, seq) of items completed since the caller last emptied this list."""
         self.changed: list[int] = []
         """Rows whose current item changed since the caller last emptied this list."""
+        self.plan_shown = [False] * n
+        """Per row, whether its mission is its scenario plan, shown while the plan flies it."""
         handler.missions = self
 
     def upload(self, row: int, items: list[MissionItem]) -> None:
+        """A ground station's mission replaces row's; one being flown (or the plan shown) stops, and the UAV
+        holds once its running leg ends."""
+        nav = self.nav
+        flying = nav.driver[row] == Driver.MISSION or (self.plan_shown[row] and nav.driver[row] == Driver.PLAN)
         self.items[row] = list(items)
+        self.plan_shown[row] = False
         self._set(row, 0)
-        if self.nav.driver[row] == Driver.MISSION:
-            self.nav.driver[row] = Driver.OPERATOR
+        if flying:
+            nav.driver[row] = Driver.OPERATOR
+            nav.flight_mode[row] = HOLD_MODE
+
+    def show_plan(self, row: int, items: list[MissionItem]) -> None:
+        """Show row's scenario plan as its mission, in Mission mode, before the plan starts."""
+        if not items:
+            return
+        self.items[row] = list(items)
+        self.plan_shown[row] = True
+        self.nav.flight_mode[row] = MISSION_MODE
+        self._set(row, 0)
+
+    def follow(self, row: int, seq: int) -> None:
+        """The plan starts the leg shown as item `seq` (the items before it are reached); past the last item the
+        mission is complete and the UAV holds in Hold mode, as PX4 after a mission."""
+        if not self.plan_shown[row] or seq == self.current[row]:
+            return
+        for done in range(self.current[row], min(seq, len(self.items[row]))):
+            self.reached.append((row, done))
+        self._set(row, seq)
+        if seq >= len(self.items[row]):
+            self.plan_shown[row] = False
+            if self.nav.flight_mode[row] == MISSION_MODE:
+                self.nav.flight_mode[row] = HOLD_MODE
+
+    def flown(self, row: int) -> bool:
+        """Whether row flies its mission now: an uploaded one, or the plan it shows."""
+        driver = self.nav.driver[row]
+        return bool(driver == Driver.MISSION or (driver == Driver.PLAN and self.plan_shown[row]))
 
     def start(self, row: int, first: int | None = None) -> int:
         nav = self.nav
@@ -86,6 +127,7 @@ class Missions:
             self._set(row, 0)
         nav.driver[row] = Driver.MISSION
         nav.flight_mode[row] = MISSION_MODE
+        self.plan_shown[row] = False  # the plan's items, if they are the mission, are flown as uploaded ones
         self.stage[row] = 0
         self._run(row)
         return ACCEPTED
@@ -102,6 +144,8 @@ class Missions:
     def set_current(self, row: int, seq: int) -> int:
         if not 0 <= seq < len(self.items[row]):
             return DENIED
+        if self.plan_shown[row] and self.nav.driver[row] == Driver.PLAN and self.nav.armed[row]:
+            return self.start(row, seq)  # a jump in the plan shown: the rest is flown as a mission from there
         self._set(row, seq)
         if self.nav.driver[row] == Driver.MISSION:
             self._run(row)
@@ -172,4 +216,6 @@ class Missions:
             return Cmd(c)
         if c == mav.MAV_CMD_DO_CHANGE_SPEED:
             return Cmd(c, item.p1, item.p2, item.p3)
+        if c in (CMD_POWER, CMD_RECHARGE, CMD_REFUEL):
+            return Cmd(c, item.p1)
         return None

@@ -20,6 +20,13 @@ refuel         MAV_CMD_USER_3: at a station, full at once
 =============  =====================================================================
 
 A command the autopilot refuses is logged and skipped; the plan goes on.
+
+A vehicle a ground station may fly shows its plan as a PX4 mission
+(:meth:`Plan.show_as_mission`): each of those commands is one mission item (takeoff
+NAV_TAKEOFF, move and setAltitude NAV_WAYPOINT, land NAV_LAND, wait NAV_LOITER_TIME,
+gotoStation a NAV_WAYPOINT and a NAV_LAND, setSpeed DO_CHANGE_SPEED, the rest their
+MAV_CMD_USER_*), placed where the plan will be when it issues them; the listing ends
+at a setHeading, after which where the UAV flies is not known beforehand.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, Cmd, CommandHandler
 from agents.errors import AgentError
+from agents.mission import MissionItem
 from agents.nav import ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode, Phase, Until
 from utsim import geo
 from utsim.scenario import (
@@ -60,6 +68,9 @@ SETPOINT_VELOCITY = -1
 """Not a MAV_CMD: an offboard velocity setpoint (x, y, z: east, north, up m/s), as SET_POSITION_TARGET_* gives."""
 STATION_CLEARANCE_M = 2.0
 """gotoStation flies at least this high above the station's landing surface."""
+ITEM_COMMANDS = (mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_LOITER_TIME,
+                 mav.MAV_CMD_DO_CHANGE_SPEED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL)
+"""The plan's commands that are one mission item each where the plan is shown as a mission."""
 
 
 class Plan:
@@ -81,6 +92,10 @@ class Plan:
         """(N,) whether `pending` of the row is not empty (kept in step with it)."""
         self.skipped = 0
         """Actions or commands refused by the autopilot (logged and skipped)."""
+        self.first_item: dict[int, list[int]] = {}
+        """Per row that shows its plan as a mission: the item of each action's first leg."""
+        self.next_item = np.zeros(n, dtype=np.int64)
+        """(N,) where the plan is shown: the item of the next leg the running action issues."""
 
     @property
     def size(self) -> int:
@@ -109,8 +124,14 @@ class Plan:
             actions = self.actions[row]
             if self.next_index[row] >= len(actions):
                 log.info("uav %d: plan done", nav.fleet.ids[row])
+                self._shown_past(row)
                 return
             action = actions[self.next_index[row]]
+            firsts = self.first_item.get(row)
+            if firsts is not None:
+                self.next_item[row] = firsts[self.next_index[row]]
+                if isinstance(action, SetHeading):
+                    self._shown_past(row)
             self.next_index[row] += 1
             log.debug("uav %d: %s (%s)", nav.fleet.ids[row], action.text, action.source)
             commands = self._commands(row, action)
@@ -131,6 +152,8 @@ class Plan:
         """
         nav, handler = self.nav, self.handler
         driver = Driver(nav.driver[row])
+        if isinstance(action, (GotoStation, SetHeading)):
+            self._shown_past(row)  # the rest of the plan, as shown, is not flown
         match action:
             case SetSpeed(speed_mps=speed):
                 cmd = Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0)
@@ -168,6 +191,9 @@ class Plan:
         if cmd.command == SETPOINT_VELOCITY:  # setHeading, before the switch to OFFBOARD (which needs it)
             self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True)
             return False
+        if cmd.command in ITEM_COMMANDS and row in self.first_item:
+            self._follow(row, int(self.next_item[row]))
+            self.next_item[row] += 1
         result = self.handler.handle(row, cmd, Driver.PLAN, action.text if action else "")
         if result != ACCEPTED:
             self.skipped += 1
@@ -240,3 +266,85 @@ class Plan:
         target[2] = self._capped(row, float(target[2]), action)
         lat, lon, alt = geo.enu_to_geodetic(self.handler.origin, target)
         return Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, x=float(lat), y=float(lon), z=float(alt))
+
+    # -- the plan shown as a mission -----------------------------------------------------------
+
+    def show_as_mission(self, row: int) -> None:
+        """Show row's plan, from where the UAV is now, as its mission (through the handler's missions)."""
+        missions = self.handler.missions
+        if missions is None:
+            return
+        items, firsts = self.mission_items(row, self.nav.position[row].copy())
+        if items:
+            self.first_item[row] = firsts
+            missions.show_plan(row, items)
+
+    def mission_items(self, row: int, start: np.ndarray) -> tuple[list[MissionItem], list[int]]:
+        """Row's plan as mission items (MAV_FRAME_GLOBAL, AMSL), flown from world point `start`, and the item
+        of each action's first leg (the number of items for actions past the listing's end)."""
+        handler, fleet = self.handler, self.nav.fleet
+        top = float(fleet.max_elevation_m[row])
+        here = np.asarray(start, dtype=float).copy()
+        items: list[MissionItem] = []
+        firsts: list[int] = []
+        ended = False
+
+        def add(command: int, at: np.ndarray | None = None, p1: float = 0.0, p2: float = 0.0,
+                p3: float = 0.0) -> None:
+            if at is None:
+                items.append(MissionItem(len(items), mav.MAV_FRAME_MISSION, command, p1, p2, p3, 0.0, 0.0, 0.0, 0.0))
+                return
+            lat, lon, alt = geo.enu_to_geodetic(handler.origin, at)
+            items.append(MissionItem(len(items), mav.MAV_FRAME_GLOBAL, command, p1, p2, p3, float("nan"),
+                                     float(lat), float(lon), float(alt)))
+
+        for action in self.actions[row]:
+            firsts.append(len(items))
+            ended = ended or isinstance(action, SetHeading)
+            if ended:
+                continue
+            match action:
+                case SetSpeed(speed_mps=speed):
+                    add(mav.MAV_CMD_DO_CHANGE_SPEED, p1=1.0, p2=speed, p3=-1.0)
+                case PowerOn():
+                    add(CMD_POWER, p1=1.0)
+                case PowerOff():
+                    add(CMD_POWER, p1=0.0)
+                case Recharge():
+                    add(CMD_RECHARGE)
+                case Refuel():
+                    add(CMD_REFUEL)
+                case Move(target=target):
+                    here = np.asarray(target, dtype=float).copy()
+                    here[2] = min(max(here[2], 0.0), top)
+                    add(mav.MAV_CMD_NAV_WAYPOINT, here)
+                case TakeOff(altitude_m=altitude):
+                    here[2] = max(here[2], min(max(altitude, 0.0), top))
+                    add(mav.MAV_CMD_NAV_TAKEOFF, here)
+                case Land():
+                    here[2] = 0.0
+                    add(mav.MAV_CMD_NAV_LAND, here)
+                case Wait(seconds=seconds):
+                    add(mav.MAV_CMD_NAV_LOITER_TIME, here, p1=seconds)
+                case SetAltitude(altitude_m=altitude):
+                    here[2] = min(max(altitude, 0.0), top)
+                    add(mav.MAV_CMD_NAV_WAYPOINT, here)
+                case GotoStation(station=name):
+                    station = next((s for s in handler.stations if s.name == name), None)
+                    if station is not None:
+                        sx, sy, sz = station.position
+                        add(mav.MAV_CMD_NAV_WAYPOINT, np.array([sx, sy, max(here[2], sz + STATION_CLEARANCE_M)]))
+                        here = np.array([sx, sy, sz], dtype=float)
+                        add(mav.MAV_CMD_NAV_LAND, here)
+        return items, firsts
+
+    def _follow(self, row: int, seq: int) -> None:
+        missions = self.handler.missions
+        if missions is not None:
+            missions.follow(row, seq)
+
+    def _shown_past(self, row: int) -> None:
+        """The plan goes past what its mission shows (its end, a setHeading, a request that ends it)."""
+        missions = self.handler.missions
+        if self.first_item.pop(row, None) is not None and missions is not None:
+            missions.follow(row, len(missions.items[row]))

@@ -910,6 +910,15 @@ def step_for(bench: Bench, seconds: float) -> None:
         bench.step()
 
 
+def step_until(bench: Bench, predicate: Callable[[], bool], seconds: float = 60.0) -> None:
+    """Step the bench until `predicate` holds, within `seconds` of sim time."""
+    for _ in range(round(seconds / TICK_S)):
+        bench.step()
+        if predicate():
+            return
+    raise AssertionError(f"condition not met within {seconds} sim s")
+
+
 def test_a_vehicle_armed_on_the_ground_disarms_after_com_disarm_prflt_and_after_landing_com_disarm_land() -> None:
     """As PX4's commander: armed and never taking off, it disarms after COM_DISARM_PRFLT (10 s); landed, it stays
     armed COM_DISARM_LAND (2 s), long enough to take off again, then disarms; 0 turns a timer off."""
@@ -933,10 +942,118 @@ def test_a_vehicle_armed_on_the_ground_disarms_after_com_disarm_prflt_and_after_
         step_for(bench, 6.0)
         assert nav.airborne[0]
         bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_LAND, 0, 0, 0, 0, NAN, 0, 0, 0))
-        until(lambda: (bench.step(), not nav.airborne[0])[1], 60)
+        step_until(bench, lambda: not nav.airborne[0])
         bench.sent()
         step_for(bench, 1.5)
         assert nav.armed[0]  # landed, and still armed for COM_DISARM_LAND
         step_for(bench, 1.0)
         assert not nav.armed[0]
         assert [t.text for t in of("STATUSTEXT", bench.sent())] == ["Disarmed by landing"]
+
+
+PLAN = ["takeoff 6", "setSpeed 4", "move 10 6 0", "setAltitude 8", "wait 1", "land"]
+"""A scenario plan, and the mission items a ground station sees for it, placed where the plan flies them."""
+PLAN_ITEMS = [(mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 6)), (mav.MAV_CMD_DO_CHANGE_SPEED, None),
+              (mav.MAV_CMD_NAV_WAYPOINT, (10, 0, 6)), (mav.MAV_CMD_NAV_WAYPOINT, (10, 0, 8)),
+              (mav.MAV_CMD_NAV_LOITER_TIME, (10, 0, 8)), (mav.MAV_CMD_NAV_LAND, (10, 0, 0))]
+
+
+def download(bench: Bench) -> list[mav.MAVLink_message]:
+    """The vehicle's mission, as QGroundControl reads it (MISSION_REQUEST_LIST, then each item)."""
+    bench.send(mav.MAVLink_mission_request_list_message(1, 1, mav.MAV_MISSION_TYPE_MISSION))
+    bench.step()
+    count = of("MISSION_COUNT", bench.sent())[0].count
+    for seq in range(count):
+        bench.send(mav.MAVLink_mission_request_int_message(1, 1, seq, mav.MAV_MISSION_TYPE_MISSION))
+    bench.step()
+    return of("MISSION_ITEM_INT", bench.sent())
+
+
+def test_a_scripted_plan_is_shown_as_the_px4_mission_being_flown() -> None:
+    """As PX4 shows a mission in flight: Mission mode, the plan's legs as items where they are flown, MISSION_CURRENT
+    advancing, each item reached once, then "Mission finished" and Hold; a plan without legs shows no mission."""
+    with Bench([uav(1, (0, 0, 0), PLAN), uav(2, (5, 5, 0))], threaded=False) as bench:
+        bench.step()
+        items = download(bench)
+        assert [(m.seq, m.command) for m in items] == [(i, c) for i, (c, _) in enumerate(PLAN_ITEMS)]
+        for m, (_, where) in zip(items, PLAN_ITEMS):
+            if where is None:
+                assert m.frame == mav.MAV_FRAME_MISSION and (m.param2, m.x, m.y) == (4, 0, 0)
+                continue
+            lat, lon, alt = geodetic(*where)
+            assert m.frame == mav.MAV_FRAME_GLOBAL
+            assert (m.x, m.y) == (round(lat * 1e7), round(lon * 1e7))
+            assert m.z == pytest.approx(alt, abs=1e-3) or m.command == mav.MAV_CMD_NAV_LAND
+        assert items[4].param1 == 1.0
+        modes: list[int] = []
+        currents, reached, texts = [], [], []
+        moving_current = set()
+        for _ in range(round(40 / TICK_S)):
+            bench.step()
+            for m in bench.sent():
+                if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1 and modes[-1:] != [m.custom_mode]:
+                    modes.append(m.custom_mode)
+                elif m.get_type() == "MISSION_CURRENT" and m.get_srcSystem() == 1:
+                    currents.append((m.seq, m.mission_state))
+                elif m.get_type() == "MISSION_ITEM_REACHED":
+                    reached.append(m.seq)
+                elif m.get_type() == "STATUSTEXT" and m.get_srcSystem() == 1:
+                    texts.append(m.text)
+            if abs(bench.position()[0] - 5.0) < 0.2:
+                moving_current.add(currents[-1][0])
+            if "Mission finished, landed" in texts:
+                break
+        assert reached == list(range(len(PLAN_ITEMS)))
+        seqs = [seq for seq, state in currents if state == mav.MISSION_STATE_ACTIVE]
+        assert seqs == sorted(seqs) and set(seqs) == {0, 2, 3, 4, 5}  # the speed change is current for no time
+        assert currents[-1] == (len(PLAN_ITEMS) - 1, mav.MISSION_STATE_COMPLETE)
+        assert moving_current == {2}  # halfway to the waypoint, it is the current item
+        assert modes in ([MISSION_MODE], [MISSION_MODE, HOLD_MODE])
+        assert texts[-1] == "Mission finished, landed"
+        assert np.allclose(bench.position(), (10, 0, 0), atol=0.3)
+        step_for(bench, 1.0)
+        assert bench.pilots.nav.flight_mode[0] == HOLD_MODE
+        # the second vehicle has no plan to show: no mission, in Hold
+        bench.send(mav.MAVLink_mission_request_list_message(2, 1, mav.MAV_MISSION_TYPE_MISSION), sysid=2)
+        bench.step()
+        assert of("MISSION_COUNT", bench.sent())[0].count == 0
+        assert bench.pilots.nav.flight_mode[1] == HOLD_MODE
+
+
+def test_a_ground_station_takes_over_a_shown_plan_and_flies_the_rest_of_it_as_a_mission() -> None:
+    """An operator's reposition takes the vehicle from its plan (Hold, the mission paused at its leg); Mission mode
+    then flies the plan's remaining items as a mission; an upload replaces the plan shown."""
+    with Bench([uav(1, (0, 0, 0), PLAN)], threaded=False) as bench:
+        nav = bench.pilots.nav
+        step_until(bench, lambda: bench.position()[0] > 3.0)
+        lat, lon, alt = geodetic(3, 5, 6)
+        bench.send(mav.MAVLink_command_int_message(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_REPOSITION, 0, 0,
+                                                   -1, 0, 0, NAN, round(lat * 1e7), round(lon * 1e7), alt))
+        step_for(bench, 8.0)
+        assert nav.flight_mode[0] == HOLD_MODE and np.allclose(bench.position(), (3, 5, 6), atol=0.3)
+        bench.sent()
+        step_for(bench, 1.0)
+        current = of("MISSION_CURRENT", bench.sent())[-1]
+        assert (current.seq, current.mission_state) == (2, mav.MISSION_STATE_PAUSED)
+        bench.send(mav.MAVLink_set_mode_message(1, mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MISSION_MODE))
+        bench.step()
+        assert nav.flight_mode[0] == MISSION_MODE
+        step_until(bench, lambda: not nav.airborne[0])
+        assert nav.flight_mode[0] == HOLD_MODE  # the mission is complete
+        assert np.allclose(bench.position(), (10, 0, 0), atol=0.3)  # the rest: waypoint, altitude, wait, land
+        assert [m.seq for m in of("MISSION_ITEM_REACHED", bench.sent())] == [2, 3, 4, 5]
+
+    with Bench([uav(1, (0, 0, 0), PLAN)], threaded=False) as bench:
+        nav = bench.pilots.nav
+        step_until(bench, lambda: bench.position()[2] > 3.0)
+        lat, lon, _ = geodetic(0, 10, 0)
+        bench.send(mav.MAVLink_mission_count_message(1, 1, 1, mav.MAV_MISSION_TYPE_MISSION))
+        bench.send(mav.MAVLink_mission_item_int_message(1, 1, 0, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                                        mav.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, NAN,
+                                                        round(lat * 1e7), round(lon * 1e7), 6,
+                                                        mav.MAV_MISSION_TYPE_MISSION))
+        bench.step()
+        assert of("MISSION_ACK", bench.sent())[0].type == mav.MAV_MISSION_ACCEPTED
+        assert [m.command for m in download(bench)] == [mav.MAV_CMD_NAV_WAYPOINT]
+        step_for(bench, 5.0)
+        assert nav.flight_mode[0] == HOLD_MODE and bench.position()[0] < 0.3  # the plan stopped: it holds
