@@ -33,7 +33,7 @@ from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
 from agents.errors import AgentError
 from agents.fleet import Fleet, owned_uavs
-from agents.guidance import GuidanceGains, heading, landing, toward
+from agents.guidance import GuidanceGains, heading, landing, orbiting, toward
 from agents.malfunction import Malfunctions
 from agents.mission import Missions
 from agents.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
@@ -442,7 +442,13 @@ class Autopilots:
         velocity = nav.mode == Mode.VELOCITY
         if velocity.any():
             desired[velocity] = nav.velocity_target[velocity]
-        desired[~_STEERED[nav.mode] & ~land & ~velocity] = 0.0
+        orbit = nav.mode == Mode.ORBIT
+        if orbit.any():
+            desired[orbit], yaw = orbiting(ahead[orbit], nav.orbit_center[orbit], nav.orbit_radius_m[orbit],
+                                           nav.orbit_speed_mps[orbit], nav.cruise_mps[orbit], nav.orbit_yaw[orbit],
+                                           g.approach_gain_per_s)
+            nav.yaw_target[orbit] = np.where(np.isnan(yaw), nav.yaw_target[orbit], yaw)
+        desired[~_STEERED[nav.mode] & ~land & ~velocity & ~orbit] = 0.0
         if self.avoidance is not None:
             desired = self.avoidance.correct(desired, obs.position, obs.velocity, nav, self.received,
                                              obs.sim_time_ns)

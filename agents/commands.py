@@ -34,6 +34,7 @@ from agents.nav import (
     LAND_MODE,
     MISSION_MODE,
     OFFBOARD_MODE,
+    ORBIT_MODE,
     POSCTL_MODE,
     RTL_MODE,
     TAKEOFF_MODE,
@@ -69,7 +70,7 @@ RELATIVE_FRAMES = (mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELAT
 TERRAIN_FRAMES = (mav.MAV_FRAME_GLOBAL_TERRAIN_ALT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
 NAV_COMMANDS = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_NAV_LOITER_TIME,
-                mav.MAV_CMD_MISSION_START)
+                mav.MAV_CMD_MISSION_START, mav.MAV_CMD_DO_ORBIT)
 NAN = float("nan")
 NEVER_NS = -(1 << 62)
 """A sim time long before any run: of a setpoint never received."""
@@ -281,6 +282,7 @@ class CommandHandler:
             mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: self._rtl,
             mav.MAV_CMD_DO_SET_MODE: self._do_set_mode,
             mav.MAV_CMD_DO_REPOSITION: self._reposition,
+            mav.MAV_CMD_DO_ORBIT: self._orbit,
             mav.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
             mav.MAV_CMD_NAV_LOITER_TIME: self._loiter_time,
             mav.MAV_CMD_DO_SET_HOME: self._set_home,
@@ -460,6 +462,51 @@ class CommandHandler:
             nav.yaw_target[row] = math.pi / 2 - cmd.p4
         nav.phase[row] = Phase.NONE
         self._show(row, HOLD_MODE)
+        return ACCEPTED
+
+    def _orbit(self, row: int, cmd: Cmd) -> int:
+        """DO_ORBIT, as PX4's Orbit flight task takes it, in flight only.
+
+        p1 the radius (its sign the direction: positive clockwise seen from above), p2 the speed along the
+        circle, p3 the ORBIT_YAW_BEHAVIOUR, x y the centre and z its altitude; each NaN keeps the orbit's own
+        (a new orbit's: 1 m, 1 m/s, MC_ORBIT_YAW_MOD, about where the UAV is, at its altitude). The radius is
+        kept within 1 m..MC_ORBIT_RAD_MAX and the speed within MPC_XY_VEL_MAX and what MPC_ACC_HOR allows on
+        that radius (v^2 < a r). p4 (the angle to fly) is not used: PX4 orbits until told otherwise.
+        """
+        nav = self.nav
+        if not (nav.armed[row] and nav.airborne[row]):
+            return DENIED
+        if int(nav.mode[row]) != Mode.ORBIT:
+            nav.orbit_center[row] = nav.position[row]
+            nav.orbit_radius_m[row], nav.orbit_speed_mps[row] = 1.0, 1.0
+            nav.orbit_yaw[row] = int(self.params.get(row, "MC_ORBIT_YAW_MOD"))
+        center = nav.orbit_center[row].copy()
+        if finite(cmd.x) and finite(cmd.y):
+            center[:2] = self.world_point(row, Cmd(cmd.command, x=cmd.x, y=cmd.y, frame=cmd.frame))[:2]
+        if finite(cmd.z):
+            center[2] = self.altitude_z(row, cmd.z, cmd.frame)
+        if not 0.0 <= center[2] <= nav.fleet.max_elevation_m[row]:
+            return DENIED
+        clockwise, radius = bool(nav.orbit_speed_mps[row] > 0), float(nav.orbit_radius_m[row])
+        if finite(cmd.p1) and cmd.p1 != 0:
+            clockwise, radius = cmd.p1 > 0, abs(cmd.p1)
+        speed = cmd.p2 if finite(cmd.p2) else abs(float(nav.orbit_speed_mps[row]))
+        radius = min(max(radius, 1.0), self.params.get(row, "MC_ORBIT_RAD_MAX"))
+        most = min(self.params.get(row, "MPC_XY_VEL_MAX"), float(nav.fleet.max_speed_mps[row]),
+                   math.sqrt(self.params.get(row, "MPC_ACC_HOR") * radius))
+        velocity = math.copysign(min(abs(speed), most), speed) * (1.0 if clockwise else -1.0)
+        if finite(cmd.p3):
+            if not 0 <= cmd.p3 <= 4:
+                return DENIED
+            nav.orbit_yaw[row] = int(cmd.p3)
+        nav.orbit_center[row] = center
+        nav.orbit_radius_m[row], nav.orbit_speed_mps[row] = radius, velocity
+        nav.target[row] = center
+        nav.mode[row] = Mode.ORBIT
+        nav.until[row] = Until.NOTHING
+        nav.phase[row] = Phase.NONE
+        nav.yaw_target[row] = nav.yaw[row]  # held where the behaviour sets no heading (each tick otherwise)
+        self._show(row, ORBIT_MODE)
         return ACCEPTED
 
     def _change_speed(self, row: int, cmd: Cmd) -> int:

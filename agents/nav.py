@@ -27,6 +27,7 @@ class Mode(IntEnum):
     LAND = 3      # sink vertically above `target` x, y to the ground
     IDLE = 4      # zero force: landed and disarmed, or powered off
     VELOCITY = 5  # fly `velocity_target` (offboard velocity, setHeading)
+    ORBIT = 6     # circle `orbit_center` at `orbit_radius_m`, `orbit_speed_mps` (DO_ORBIT)
 
 
 POSITION_MODES = (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF)
@@ -69,6 +70,8 @@ MISSION_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_MISSION)
 RTL_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_RTL)
 LAND_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND)
 POSCTL_MODE = px4_mode(PX4_MAIN_POSCTL)
+ORBIT_MODE = px4_mode(PX4_MAIN_POSCTL, 1)
+"""PX4's Orbit (POSCTL main mode, ORBIT sub mode): entered by DO_ORBIT only, as in PX4."""
 OFFBOARD_MODE = px4_mode(PX4_MAIN_OFFBOARD)
 KNOWN_MODES = (HOLD_MODE, TAKEOFF_MODE, MISSION_MODE, RTL_MODE, LAND_MODE, POSCTL_MODE, OFFBOARD_MODE)
 
@@ -107,6 +110,15 @@ class Nav:
         self.cruise_mps = np.minimum(cruise_mps, fleet.max_speed_mps)
         """(N,) m/s, speed cap of moves and holds."""
         self.wait_until_ns = np.zeros(n, dtype=np.int64)
+        self.orbit_center = np.zeros((n, 3))
+        """(N, 3) metres, world frame: the centre of the circle flown in Mode.ORBIT, at its altitude."""
+        self.orbit_radius_m = np.ones(n)
+        self.orbit_speed_mps = np.ones(n)
+        """(N,) m/s along the circle: positive clockwise seen from above, negative counterclockwise (MAVLink's
+        sign of the radius)."""
+        self.orbit_yaw = np.zeros(n, dtype=np.uint8)
+        """(N,) ORBIT_YAW_BEHAVIOUR: 0 face the centre, 1 keep the first heading, 2 and 4 uncontrolled (kept),
+        3 face along the circle."""
         self.powered = powered.astype(bool).copy()
         """(N,) the autopilot and motors have power."""
         self.armed = np.zeros(n, dtype=bool)

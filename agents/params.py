@@ -68,6 +68,9 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
     # m/s^2, horizontal acceleration in auto modes: a pause (DO_REPOSITION with no position) stops at the
     # point this braking reaches, as PX4's navigator does.
+    ParamSpec("MC_ORBIT_RAD_MAX", 1000.0, REAL32, 1.0, 10000.0),
+    ParamSpec("MC_ORBIT_YAW_MOD", 0, INT32, 0, 4),
+    # DO_ORBIT: the largest radius, and the yaw behaviour of an orbit that gives none (ORBIT_YAW_BEHAVIOUR).
 )
 INDEX = {spec.name: i for i, spec in enumerate(SPECS)}
 

@@ -23,7 +23,7 @@ from agents.errors import AgentError
 from agents.mavlink import ftp
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
-from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, RTL_MODE, TAKEOFF_MODE
+from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, ORBIT_MODE, RTL_MODE, TAKEOFF_MODE
 from agents.params import INT32, REAL32, SPECS, encode_value
 from utsim import geo, messages
 from utsim.scenario.model import GeoOrigin, Source, Station
@@ -1057,3 +1057,71 @@ def test_a_ground_station_takes_over_a_shown_plan_and_flies_the_rest_of_it_as_a_
         assert [m.command for m in download(bench)] == [mav.MAV_CMD_NAV_WAYPOINT]
         step_for(bench, 5.0)
         assert nav.flight_mode[0] == HOLD_MODE and bench.position()[0] < 0.3  # the plan stopped: it holds
+
+
+def orbit(radius: float, speed: float, yaw: float, center: tuple[float, float, float]) -> mav.MAVLink_message:
+    """DO_ORBIT as a COMMAND_INT in MAV_FRAME_GLOBAL, as QGroundControl's and MAVSDK's Orbit send it."""
+    lat, lon, alt = geodetic(*center)
+    return mav.MAVLink_command_int_message(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_ORBIT, 0, 0, radius, speed,
+                                           yaw, NAN, round(lat * 1e7), round(lon * 1e7), alt)
+
+
+def test_do_orbit_circles_the_centre_at_its_radius_speed_and_direction_facing_as_asked() -> None:
+    """As PX4's Orbit: denied on the ground; in flight the vehicle flies to the circle, then around it at the
+    speed asked (clockwise for a positive radius), facing the centre, reported as Orbit with
+    ORBIT_EXECUTION_STATUS; too fast for the radius, it flies what MPC_ACC_HOR allows; a reposition ends it."""
+    takeoff = mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, NAN, NAN, NAN, 510.0)
+    with Bench([uav(1, (0, 0, 0))], threaded=False) as bench:
+        nav = bench.pilots.nav
+        bench.step()
+        bench.send(orbit(8, 3, 0, (20, 0, 10)))
+        bench.step()
+        assert of("COMMAND_ACK", bench.sent())[0].result == mav.MAV_RESULT_DENIED
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        bench.send(takeoff)
+        step_until(bench, lambda: bench.position()[2] > 9.5)
+        bench.send(orbit(8, 3, 0, (20, 0, 10)))
+        bench.step()
+        assert of("COMMAND_ACK", bench.sent())[-1].result == mav.MAV_RESULT_ACCEPTED
+        assert nav.flight_mode[0] == ORBIT_MODE
+        step_for(bench, 15.0)  # to the circle, 12 m away, and onto it
+        angles, radii, facing = [], [], []
+        for _ in range(round(10.0 / TICK_S)):
+            bench.step()
+            rel = bench.position()[:2] - (20, 0)
+            angles.append(math.atan2(rel[1], rel[0]))
+            radii.append(float(np.hypot(*rel)))
+            facing.append(math.remainder(float(bench.world.fleet.yaw_rad[0]) - math.atan2(-rel[1], -rel[0]), 2 * math.pi))
+        assert max(abs(r - 8) for r in radii) < 0.5
+        rate = np.diff(np.unwrap(angles)) / TICK_S
+        assert np.median(rate) == pytest.approx(-3 / 8, rel=0.05)  # clockwise: the angle from east falls
+        assert max(abs(f) for f in facing[-100:]) < 0.1
+        assert abs(bench.position()[2] - 10) < 0.3
+        sent = bench.sent()
+        status = of("ORBIT_EXECUTION_STATUS", sent)[-1]
+        lat, lon, alt = geodetic(20, 0, 10)
+        assert (status.radius, status.frame, status.x, status.y) == (8, mav.MAV_FRAME_GLOBAL, round(lat * 1e7),
+                                                                     round(lon * 1e7))
+        assert status.z == pytest.approx(alt, abs=0.01)
+        assert {m.custom_mode for m in of("HEARTBEAT", sent)} == {ORBIT_MODE}
+
+        # counterclockwise on a 2 m circle, asked 10 m/s: MPC_ACC_HOR (3 m/s^2) allows sqrt(3 * 2) m/s
+        bench.send(orbit(-2, 10, NAN, (20, 0, 10)))
+        step_for(bench, 15.0)
+        angles, radii, speeds = [], [], []
+        for _ in range(round(5.0 / TICK_S)):
+            bench.step()
+            rel = bench.position()[:2] - (20, 0)
+            angles.append(math.atan2(rel[1], rel[0]))
+            radii.append(float(np.hypot(*rel)))
+            speeds.append(float(np.hypot(*bench.velocity()[:2])))
+        assert np.median(np.diff(np.unwrap(angles))) > 0
+        assert np.median(speeds) == pytest.approx(math.sqrt(6), rel=0.05)
+        assert max(abs(r - 2) for r in radii) < 1.0  # at the acceleration limit the inner loop lags outward
+        bench.send(mav.MAVLink_command_int_message(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_REPOSITION, 0, 0, -1,
+                                                   0, 0, NAN, round(lat * 1e7), round(lon * 1e7), alt))
+        step_for(bench, 1.0)
+        assert nav.flight_mode[0] == HOLD_MODE
+        bench.sent()
+        step_for(bench, 1.0)
+        assert of("ORBIT_EXECUTION_STATUS", bench.sent()) == []

@@ -7,6 +7,7 @@ them per vehicle. Times are sim time (time_boot_ms = sim ms since the run starte
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,6 +33,7 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 1.0,
     mav.MAVLINK_MSG_ID_ALTITUDE: 1.0,
     mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
+    mav.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.2,
 }
 """Streamed unasked. ATTITUDE_QUATERNION is built too, streamed once a SET_MESSAGE_INTERVAL asks for it."""
 EKF_GOOD = (mav.ESTIMATOR_ATTITUDE | mav.ESTIMATOR_VELOCITY_HORIZ | mav.ESTIMATOR_VELOCITY_VERT
@@ -63,6 +65,24 @@ class Telemetry:
     def __init__(self, pilots: Autopilots, row: int) -> None:
         self.pilots = pilots
         self.row = row
+        self._builders: dict[int, Callable[[], mav.MAVLink_message | None]] = {
+            mav.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
+            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position,
+            mav.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
+            mav.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw,
+            mav.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
+            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
+            mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
+            mav.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
+            mav.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+            mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
+            mav.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
+            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position,
+            mav.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
+            mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
+            mav.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_status,
+        }
 
     @property
     def _ms(self) -> int:
@@ -83,24 +103,13 @@ class Telemetry:
             return 0
         return int(round(math.degrees(math.atan2(v[0], v[1])) % 360.0 * 100)) % 36000
 
+    def builds(self, msg_id: int) -> bool:
+        """Whether this vehicle sends message `msg_id` (when it applies: ORBIT_EXECUTION_STATUS in an orbit)."""
+        return msg_id in self._builders
+
     def build(self, msg_id: int) -> mav.MAVLink_message | None:
-        builder = {
-            mav.MAVLINK_MSG_ID_HEARTBEAT: self.heartbeat,
-            mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position,
-            mav.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
-            mav.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw,
-            mav.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
-            mav.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self.extended_sys_state,
-            mav.MAVLINK_MSG_ID_HOME_POSITION: self.home_position,
-            mav.MAVLINK_MSG_ID_BATTERY_STATUS: self.battery_status,
-            mav.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
-            mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
-            mav.MAVLINK_MSG_ID_VFR_HUD: self.vfr_hud,
-            mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position,
-            mav.MAVLINK_MSG_ID_ALTITUDE: self.altitude,
-            mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
-            mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
-        }.get(msg_id)
+        """Message `msg_id` now; None if the vehicle does not send it, or not now."""
+        builder = self._builders.get(msg_id)
         return builder() if builder else None
 
     def heartbeat(self) -> mav.MAVLink_message:
@@ -183,6 +192,16 @@ class Telemetry:
     def estimator_status(self) -> mav.MAVLink_message:
         return mav.MAVLink_estimator_status_message(int(self.pilots.nav.now_ns // 1000), EKF_GOOD, 0.05, 0.05, 0.05,
                                                     0.05, 0.0, 0.0, 0.5, 0.8)
+
+    def orbit_status(self) -> mav.MAVLink_message | None:
+        """Where QGroundControl draws the circle being flown: only in an orbit, as PX4 sends it."""
+        nav, row = self.pilots.nav, self.row
+        if nav.mode[row] != Mode.ORBIT:
+            return None
+        lat, lon, alt = self._geodetic(nav.orbit_center[row])
+        radius = math.copysign(float(nav.orbit_radius_m[row]), float(nav.orbit_speed_mps[row]))
+        return mav.MAVLink_orbit_execution_status_message(int(nav.now_ns // 1000), radius, mav.MAV_FRAME_GLOBAL,
+                                                          lat, lon, alt)
 
     def gps_raw(self) -> mav.MAVLink_message:
         nav, row = self.pilots.nav, self.row

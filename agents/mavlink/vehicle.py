@@ -186,7 +186,7 @@ class Vehicle:
             elif interval_us < 0:
                 self.interval_ns[msg_id] = 0
             else:
-                if self.telemetry.build(msg_id) is None:
+                if not self.telemetry.builds(msg_id):
                     return DENIED, None
                 self.interval_ns[msg_id] = int(interval_us * 1000)
             self.next_ns.pop(msg_id, None)
