@@ -43,9 +43,8 @@ def test_random_messages_of_every_handled_type_are_answered_or_dropped() -> None
     vehicle = Vehicle(pilots, 0, link)
     gcs = mav.MAVLink(None, srcSystem=255, srcComponent=190)
     parser = mav.MAVLink(None)
-    handled = [cls for cls in mav.mavlink_map.values()
-               if hasattr(vehicle, "_on_" + cls.msgname.lower())]
-    assert len(handled) >= 15
+    handled = [cls for cls in mav.mavlink_map.values() if cls.msgname in vehicle.message_types]
+    assert len(handled) == len(vehicle.message_types) >= 15
     try:
         for _ in range(150):
             for cls in handled:

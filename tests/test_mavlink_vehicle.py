@@ -818,7 +818,7 @@ def test_a_mission_upload_belongs_to_the_station_that_started_it_and_a_lost_ack_
         bench.step()
         sent = bench.sent()
         assert [(a.type, a.target_system) for a in of("MISSION_ACK", sent)] == [(mav.MAV_MISSION_ERROR, 254)]
-        assert of("MISSION_REQUEST_INT", sent) == [] and bench.endpoints.vehicles[0].upload.items == []
+        assert of("MISSION_REQUEST_INT", sent) == [] and bench.endpoints.vehicles[0].missions.upload.items == []
         for seq in (0, 1):
             bench.send(item(seq))
             bench.step()
