@@ -468,7 +468,7 @@ class CommandHandler:
         """DO_ORBIT, as PX4's Orbit flight task takes it, in flight only.
 
         p1 the radius (its sign the direction: positive clockwise seen from above), p2 the speed along the
-        circle, p3 the ORBIT_YAW_BEHAVIOUR, x y the centre and z its altitude; each NaN keeps the orbit's own
+        circle, p3 the ORBIT_YAW_BEHAVIOUR, x y the centre and z its altitude AMSL; each NaN keeps the orbit's own
         (a new orbit's: 1 m, 1 m/s, MC_ORBIT_YAW_MOD, about where the UAV is, at its altitude). The radius is
         kept within 1 m..MC_ORBIT_RAD_MAX and the speed within MPC_XY_VEL_MAX and what MPC_ACC_HOR allows on
         that radius (v^2 < a r). p4 (the angle to fly) is not used: PX4 orbits until told otherwise.
@@ -483,8 +483,8 @@ class CommandHandler:
         center = nav.orbit_center[row].copy()
         if finite(cmd.x) and finite(cmd.y):
             center[:2] = self.world_point(row, Cmd(cmd.command, x=cmd.x, y=cmd.y, frame=cmd.frame))[:2]
-        if finite(cmd.z):
-            center[2] = self.altitude_z(row, cmd.z, cmd.frame)
+        if finite(cmd.z):  # AMSL in any frame, as PX4's Orbit reads it (MAVSDK sends its AMSL altitude in
+            center[2] = self.altitude_z(row, cmd.z, mav.MAV_FRAME_GLOBAL)  # MAV_FRAME_GLOBAL_RELATIVE_ALT)
         if not 0.0 <= center[2] <= nav.fleet.max_elevation_m[row]:
             return DENIED
         clockwise, radius = bool(nav.orbit_speed_mps[row] > 0), float(nav.orbit_radius_m[row])

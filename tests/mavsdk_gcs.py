@@ -2,20 +2,22 @@
 
     python tests/mavsdk_gcs.py PORT TARGET_LAT TARGET_LON TARGET_ALT_AMSL WP_LAT WP_LON
 
-Listens on udpin://127.0.0.1:PORT; arms, takes off, goes to the target, uploads, downloads
-and flies a two-waypoint mission (the second waypoint at the target), holds, returns to
-launch and lands. Prints one JSON line per step: {"step": ..., "ok": ..., ...}.
+Listens on udpin://127.0.0.1:PORT; sets and reads the parameters PX4 setup scripts set (the
+param plugin), arms, takes off, goes to the target, orbits it, uploads, downloads and flies a
+two-waypoint mission (the second waypoint at the target), holds, returns to launch and lands. Prints one JSON line per step: {"step": ..., "ok": ..., ...}.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 
 from mavsdk import ComponentType, Configuration, Mavsdk
-from mavsdk.plugins.action import Action
+from mavsdk.plugins.action import Action, OrbitYawBehavior
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
+from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import Telemetry
 
 
@@ -32,6 +34,13 @@ def wait(predicate, timeout_s: float) -> bool:  # type: ignore[no-untyped-def]
     return False
 
 
+def distance_m(position: object, lat: float, lon: float) -> float:
+    """Horizontal metres from a telemetry position to (lat, lon) (flat-earth, fine at a few metres)."""
+    north = (position.latitude_deg - lat) * 111_320.0  # type: ignore[attr-defined]
+    east = (position.longitude_deg - lon) * 111_320.0 * math.cos(math.radians(lat))  # type: ignore[attr-defined]
+    return math.hypot(north, east)
+
+
 def main() -> int:
     port, lat, lon, alt = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
     wp_lat, wp_lon = float(sys.argv[5]), float(sys.argv[6])
@@ -44,6 +53,20 @@ def main() -> int:
     telemetry, action, mission = Telemetry(system), Action(system), Mission(system)
     report("health", ok=wait(lambda: telemetry.health_all_ok(), 20))
     report("flight_mode", mode=telemetry.flight_mode().name)
+    param = Param(system)
+    started = time.monotonic()
+    param.set_param_int("NAV_DLL_ACT", 0)
+    param.set_param_int("COM_RCL_EXCEPT", 4)
+    param.set_param_float("MPC_XY_VEL_MAX", 10.0)
+    report("params_set", ok=param.get_param_int("COM_RCL_EXCEPT") == 4
+           and abs(param.get_param_float("MPC_XY_VEL_MAX") - 10.0) < 1e-6, seconds=time.monotonic() - started)
+    started = time.monotonic()
+    try:
+        param.set_param_float("NO_SUCH_PARAM", 1.0)
+        refused = "accepted"
+    except ParamError as exc:
+        refused = exc.result.name
+    report("param_unknown", result=refused, seconds=time.monotonic() - started)
     action.set_takeoff_altitude(8.0)
     action.arm()
     report("arm", ok=wait(lambda: telemetry.armed(), 5))
@@ -52,6 +75,11 @@ def main() -> int:
     action.goto_location(lat, lon, alt, 0.0)
     report("goto", ok=wait(lambda: abs(telemetry.position().latitude_deg - lat) < 3e-6
                            and abs(telemetry.position().longitude_deg - lon) < 3e-6, 30))
+    action.do_orbit(6.0, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, lat, lon, alt)
+    time.sleep(3.0)  # the vehicle flies out to the circle
+    report("orbit", ok=wait(lambda: telemetry.flight_mode().name == "POSCTL", 5),
+           away_m=distance_m(telemetry.position(), lat, lon))
+    action.goto_location(lat, lon, alt, 0.0)
     plan = MissionPlan([MissionItem(latitude_deg=wp_lat, longitude_deg=wp_lon, relative_altitude_m=10.0,
                                     speed_m_s=6.0, is_fly_through=False, loiter_time_s=0.0),
                         MissionItem(latitude_deg=lat, longitude_deg=lon, relative_altitude_m=10.0, speed_m_s=6.0,

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +37,15 @@ def test_mavproxy_sets_a_parameter_arms_takes_off_and_flies_a_mission(tmp_path: 
                                   "--nowait", "--default-modules=link,arm,mode,cmdlong,ftp,param,wp",
                                   f"--state-basedir={tmp_path}"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                  stderr=subprocess.STDOUT, text=True)
-        assert proxy.stdin is not None
+        assert proxy.stdin is not None and proxy.stdout is not None
+        lines: list[tuple[float, str]] = []
+        """What MAVProxy printed, with the monotonic time each line came."""
+
+        def read(stream: object) -> None:
+            for line in stream:  # type: ignore[attr-defined]
+                lines.append((time.monotonic(), line))
+        reader = threading.Thread(target=read, args=(proxy.stdout,), daemon=True)
+        reader.start()
 
         def type_in(line: str) -> None:
             proxy.stdin.write(line + "\n")  # type: ignore[union-attr]
@@ -55,7 +65,15 @@ def test_mavproxy_sets_a_parameter_arms_takes_off_and_flies_a_mission(tmp_path: 
             assert np.allclose(bench.position(), (10, 5, 0), atol=0.15)
         finally:
             proxy.terminate()
-            output, _ = proxy.communicate(timeout=20)
+            proxy.stdin.close()  # type: ignore[union-attr]
+            proxy.wait(timeout=20)
+            reader.join(10)
+    output = "".join(line for _, line in lines)
+
+    def first(text: str) -> float:
+        return next(t for t, line in lines if text in line)
+    # from seeing the vehicle to every parameter in under 3 s: no FTP attempt to wait out first
+    assert first(f"Received {len(SPECS)} parameters") - first("Detected vehicle 1:1") < 3.0, output
     for line in ("Detected vehicle 1:1", f"Received {len(SPECS)} parameters", "COMPONENT_ARM_DISARM: ACCEPTED",
                  "NAV_TAKEOFF: ACCEPTED", "Got MISSION_ACK: TYPE_MISSION: ACCEPTED", "MISSION_START: ACCEPTED"):
         assert line in output, output

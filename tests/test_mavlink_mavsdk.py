@@ -1,4 +1,5 @@
-"""MAVSDK (the real tool) flies a simulated vehicle: connect, health, arm, takeoff, goto, mission, hold, RTL."""
+"""MAVSDK (the real tool) flies a simulated vehicle: connect, health, params, arm, takeoff, goto, orbit, mission,
+hold, RTL."""
 
 from __future__ import annotations
 
@@ -30,7 +31,14 @@ def test_mavsdk_arms_takes_off_goes_to_a_point_and_returns() -> None:
                              capture_output=True, text=True, timeout=150)
         steps = {s["step"]: s for s in (json.loads(line) for line in gcs.stdout.splitlines() if line.startswith("{"))}
         assert "done" in steps, gcs.stdout + gcs.stderr[-3000:]
-        for step in ("connected", "health", "arm", "takeoff", "goto", "mission_download", "mission", "hold", "rtl"):
+        for step in ("connected", "health", "params_set", "arm", "takeoff", "goto", "orbit", "mission_download",
+                     "mission", "hold", "rtl"):
             assert steps[step]["ok"], (step, gcs.stdout)
+        # the parameters PX4 setup scripts set are taken; one the vehicle does not have is refused at once (PX4's
+        # PARAM_ERROR), not after MAVSDK's timeout
+        assert steps["params_set"]["seconds"] < 3.0
+        assert steps["param_unknown"]["result"] != "TIMEOUT" and steps["param_unknown"]["seconds"] < 1.5, gcs.stdout
+        # MAVSDK's do_orbit: Orbit is POSCTL's sub mode, so MAVSDK shows POSCTL; the vehicle is on the 6 m circle
+        assert abs(steps["orbit"]["away_m"] - 6.0) < 1.5, gcs.stdout
         assert steps["flight_mode"]["mode"] == "HOLD"
         assert np.linalg.norm(bench.position()[:2]) < 0.2
