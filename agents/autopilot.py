@@ -47,9 +47,10 @@ from agents.status import StatusChanges
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.errors import ScenarioError
+from utsim.geo import GeoOrigin
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY, MESSAGE_REQUEST, MESSAGE_STATUS
 from utsim.scenario import GotoStation, Scenario, SetAltitude, SetSpeed, Uav
-from utsim.scenario.model import GeoOrigin, Malfunction, MessageRules, Station
+from utsim.scenario.model import Malfunction, MessageRules, Station
 from utsim.scenario.radio import request_action
 
 if TYPE_CHECKING:

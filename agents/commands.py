@@ -46,7 +46,8 @@ from agents.nav import (
 )
 from agents.params import Params
 from utsim import geo
-from utsim.scenario.model import GeoOrigin, Station
+from utsim.geo import GeoOrigin
+from utsim.scenario.model import Station
 
 if TYPE_CHECKING:
     from agents.mission import MissionItem

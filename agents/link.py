@@ -7,6 +7,7 @@ host's loop reads; delivery batches go into the Deliveries store.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 from collections.abc import Callable
@@ -69,11 +70,11 @@ class HostLink:
         self.deliveries = deliveries
         self.incoming: queue.Queue[Incoming] = queue.Queue()
         self._token: participant.Alive | None = None
-        self._subscribers: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None]] = [
-            zconfig.subscriber(session, keys.state, self._on_state),
-            zconfig.subscriber(session, keys.end, self._on_end),
-            zconfig.subscriber(session, keys.deliveries_for(name), self._on_delivery),
-        ]
+        self._subscribers = contextlib.ExitStack()
+        """What close() undeclares, after the token."""
+        for key, callback in ((keys.state, self._on_state), (keys.end, self._on_end),
+                              (keys.deliveries_for(name), self._on_delivery)):
+            self._subscribers.enter_context(zconfig.subscriber(session, key, callback))
         self.world = participant.WorldWatch(session, keys, self._on_world_gone, lease_s, world_wait_s,
                                             guard.allow_jump if guard is not None else None)
         self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake, lease_s)
@@ -126,17 +127,15 @@ class HostLink:
                 return
             inject(sysid, list(frames.frames))
 
-        self._subscribers.append(self.session.declare_subscriber(self.keys.any_mavlink("in"), on_frames,
-                                                                 allowed_origin=zenoh.Locality.REMOTE))
+        self._subscribers.enter_context(self.session.declare_subscriber(self.keys.any_mavlink("in"), on_frames,
+                                                                        allowed_origin=zenoh.Locality.REMOTE))
 
     def close(self) -> None:
         """Undeclare the token first (the world stops waiting at once), then everything else."""
         if self._token is not None:
             self._token.undeclare()
             self._token = None
-        for subscriber in self._subscribers:
-            subscriber.undeclare()
-        self._subscribers = []
+        self._subscribers.close()
         self.world.undeclare()
         self.media.undeclare()
         self._publisher.undeclare()

@@ -30,50 +30,44 @@ the scheduling cost.
 
 from __future__ import annotations
 
+import argparse
+import cProfile
+import json
+import logging
+import pstats
 import sys
+import tempfile
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
-# Run as a script, this file's folder comes first on sys.path and its name would hide the
-# `medium` package it measures.
-HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+import numpy as np
 
-import argparse  # noqa: E402
-import cProfile  # noqa: E402
-import json  # noqa: E402
-import logging  # noqa: E402
-import pstats  # noqa: E402
-import tempfile  # noqa: E402
-import time  # noqa: E402
-from collections import defaultdict  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from typing import Any  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from agents.autopilot import Autopilots  # noqa: E402
-from agents.avoidance.attach import attach as attach_algorithms  # noqa: E402
-from agents.deliveries import Deliveries  # noqa: E402
-from agents.host import AgentHost, AgentHostConfig  # noqa: E402
-from agents.link import HostLink  # noqa: E402
-from medium.channel import Channel  # noqa: E402
-from medium.service import Medium, MediumConfig  # noqa: E402
-from recorder.mcap_file import McapRecording  # noqa: E402
-from recorder.pipeline import Pipeline, Received  # noqa: E402
-from utsim.bench import at_least, machine  # noqa: E402
-from utsim.clock import s_to_ns  # noqa: E402
-from utsim.errors import UtsimError  # noqa: E402
-from utsim.foxglove import VisualLayer  # noqa: E402
-from utsim.garbage import DropCounter  # noqa: E402
-from utsim.keys import Keys  # noqa: E402
-from utsim.logs import scenario_of  # noqa: E402
-from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame  # noqa: E402
-from utsim.recording import iter_raw, read_metadata  # noqa: E402
-from utsim.scenario import Scenario  # noqa: E402
-from utsim.seal import RunSeal  # noqa: E402
-from utsim.wire import first_tick  # noqa: E402
-from utsim.zconfig import ZenohOptions, open_session  # noqa: E402
+from agents.autopilot import Autopilots
+from agents.avoidance.attach import attach as attach_algorithms
+from agents.deliveries import Deliveries
+from agents.host import AgentHost, AgentHostConfig
+from agents.link import HostLink
+from cli.bench import at_least, machine
+from medium.channel import Channel
+from medium.service import Medium, MediumConfig
+from readers.logs import scenario_of
+from recorder.mcap_file import McapRecording
+from recorder.pipeline import Pipeline, Received
+from utsim.clock import s_to_ns
+from utsim.errors import UtsimError
+from utsim.foxglove import VisualLayer
+from utsim.garbage import DropCounter
+from utsim.keys import Keys
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame
+from utsim.recording import iter_raw, read_metadata
+from utsim.scenario import Scenario
+from utsim.seal import RunSeal
+from utsim.wire import first_tick
+from utsim.zconfig import ZenohOptions, open_session
 
 log = logging.getLogger("benchmarks.services")
 MEDIUM_NAME = "medium"

@@ -26,8 +26,8 @@ import sys
 import time
 from importlib.metadata import version
 
+from cli.bench import at_least, machine
 from utsim import zconfig
-from utsim.bench import at_least, machine
 
 KEY = "utsim-transport-bench/sample"
 SETTLE_S = 2.0

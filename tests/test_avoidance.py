@@ -277,8 +277,8 @@ def test_the_flight_time_overhead_of_a_run_in_which_no_uav_finished_is_none_not_
                                                                                      no_orphans: list[str]) -> None:
     from conftest import BASIC
 
+    from cli.sweep import flight_times
     from utsim.scenario import load
-    from utsim.sweep import flight_times
 
     run_id = rid("overhead-none")
     no_orphans.append(run_id)

@@ -1,4 +1,4 @@
-"""benchmarks/medium.py smoke: its deliveries are the neighbours an independent k-d tree finds."""
+"""benchmarks/medium_delivery.py smoke: its deliveries are the neighbours an independent k-d tree finds."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from conftest import ROOT
 from scipy.spatial import cKDTree
 
-SCRIPT = ROOT / "benchmarks" / "medium.py"
+SCRIPT = ROOT / "benchmarks" / "medium_delivery.py"
 UAVS = 300
 TX_RANGE_M = 100.0
 KEYS = {"uavs", "side_m", "hosts", "fading", "slot_capacity", "repeat", "machine", "ranges"}

@@ -13,9 +13,9 @@ from conftest import BASIC, ROOT, rid, start_argv, utsim
 from netns import Host, hosts_on_bridge, link, two_hosts
 from test_run_e2e import _payloads
 
+from readers.summary import summarize
 from utsim.proto.utsim_pb2 import RefusedSample
 from utsim.recording import decoded
-from utsim.summary import summarize
 
 PY = [sys.executable, "-m", "utsim"]
 

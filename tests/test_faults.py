@@ -19,11 +19,11 @@ import pytest
 import zenoh
 from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
 
+from readers.summary import summarize
 from utsim.clock import Inbox
 from utsim.keys import Keys
 from utsim.messages import LOST, EventKind, StateFrame
 from utsim.recording import decoded, is_complete
-from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
 
 

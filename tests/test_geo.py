@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from utsim import geo
-from utsim.scenario.model import GeoOrigin
+from utsim.geo import GeoOrigin
 
 ORIGIN = GeoOrigin()
 

@@ -43,7 +43,7 @@ def test_the_core_install_carries_no_extra_test_or_ground_control_package() -> N
 def test_a_command_whose_extra_is_missing_names_the_extra_to_install(missing: str, args: list[str],
                                                                      extra: str) -> None:
     program = (f"import sys; sys.modules[{missing!r}] = None\n"  # as if the package were not installed
-               f"from utsim.cli import main\nsys.exit(main({args!r}))")
+               f"from cli.main import main\nsys.exit(main({args!r}))")
     done = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, cwd=ROOT, timeout=60)
     assert done.returncode == 2, done.stderr
     assert f"needs the {missing} package: pip install 'utsim[{extra}]'" in done.stderr
@@ -63,7 +63,7 @@ def _commands(parser, path=()):  # type: ignore[no-untyped-def]
 def test_every_command_says_what_it_does_and_every_option_has_help() -> None:
     import argparse
 
-    from utsim.cli import parser
+    from cli.main import parser
 
     missing = []
     for path, command in _commands(parser()):

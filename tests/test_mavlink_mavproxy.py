@@ -19,7 +19,7 @@ from mavsim import Bench, until
 
 from agents.params import SPECS
 from utsim import geo
-from utsim.scenario.model import GeoOrigin
+from utsim.geo import GeoOrigin
 
 pytest.importorskip("MAVProxy", reason="MAVProxy is not installed (pip install '.[gcs]')")
 

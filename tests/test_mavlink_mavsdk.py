@@ -14,7 +14,7 @@ from helpers import uav
 from mavsim import Bench
 
 from utsim import geo
-from utsim.scenario.model import GeoOrigin
+from utsim.geo import GeoOrigin
 
 pytest.importorskip("mavsdk", reason="mavsdk-python is not installed")
 

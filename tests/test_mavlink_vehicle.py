@@ -26,7 +26,8 @@ from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, ORBIT_MODE, RTL_MODE, TAKEOFF_MODE
 from agents.params import INT32, REAL32, SPECS, encode_value
 from utsim import geo, messages
-from utsim.scenario.model import GeoOrigin, Source, Station
+from utsim.geo import GeoOrigin
+from utsim.scenario.model import Source, Station
 
 ORIGIN = GeoOrigin()
 

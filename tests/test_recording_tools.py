@@ -17,10 +17,13 @@ from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
+from cli.run import RunOptions, run
+from readers import logs
+from readers.replay import ReplayConfig, describe, replay
+from readers.report import SWEEP_COLUMNS, report
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.service import RecorderConfig
 from recorder.service import main as recorder_main
-from utsim import logs
 from utsim.errors import RunError
 from utsim.foxglove import UAV_GEOJSON, UAV_POINTS, VisualLayer, to_geodetic
 from utsim.keys import Keys
@@ -36,9 +39,6 @@ from utsim.messages import (
     StateFrame,
 )
 from utsim.recording import is_complete, iter_raw, read_attachments, read_metadata
-from utsim.replay import ReplayConfig, describe, replay
-from utsim.report import SWEEP_COLUMNS, report
-from utsim.run import RunOptions, run
 from utsim.scenario import GeoOrigin
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 
@@ -299,7 +299,7 @@ def test_report_of_a_sweep_plots_its_columns(tmp_path: Path) -> None:
 
 
 def test_report_of_a_paper3_sweep_marks_the_papers_points_and_tables_the_means(tmp_path: Path) -> None:
-    from utsim.sweep import COLUMNS
+    from cli.sweep import COLUMNS
 
     rows = [{"uavs": n, "avoid": avoid, "seed": seed, "collided": c, "percent_collided": 100 * c / n,
              "periodic_messages": 10 * n, "sent_messages": 11 * n, "received_messages": n * n,
@@ -424,7 +424,7 @@ def test_a_replay_knows_where_the_recording_ends_and_says_so_in_its_progress(run
 
 
 def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
-    from utsim.replay import ReplayClock
+    from readers.replay import ReplayClock
 
     clock = ReplayClock(2.0)
     clock.start(10 * 10**9)
@@ -443,11 +443,11 @@ def test_the_replay_clock_pauses_and_changes_speed_from_where_it_is() -> None:
 
 def test_a_replay_that_fell_behind_goes_on_at_its_speed_rather_than_in_a_burst(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    import utsim.replay
-    from utsim.replay import ReplayClock
+    import readers.replay
+    from readers.replay import ReplayClock
 
     wall = [100.0]
-    monkeypatch.setattr(utsim.replay.time, "monotonic", lambda: wall[0])
+    monkeypatch.setattr(readers.replay.time, "monotonic", lambda: wall[0])
     clock = ReplayClock(2.0)
     clock.start(0)
     step_ns = 20_000_000
@@ -599,7 +599,7 @@ def test_logs_on_a_terminal_show_how_far_into_the_recording_they_are(run_dir: Pa
 
 def test_report_figures_stay_readable_for_busy_uavs_many_uavs_and_all_zero_data(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from utsim import report as r
+    from readers import report as r
 
     captured: list[Any] = []
     real_save = r._save
@@ -651,7 +651,7 @@ def test_the_logs_keep_only_the_frames_of_the_last_sim_seconds_while_they_read(r
                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
     """`derive` works out each medium tick's misses a sim second after it and lets older frames go, so its memory
     does not grow with the recording's length (the basic run: 280 frames at 0.1 s)."""
-    import utsim.logs as logs_module
+    import readers.logs as logs_module
 
     kept: list[int] = []
     classify = logs_module._missed

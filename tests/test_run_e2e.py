@@ -262,7 +262,7 @@ def test_a_port_taken_before_its_service_binds_it_starts_the_services_again(
     """Another program may take a picked port before the service binds it: the run starts again elsewhere."""
     import socket
 
-    import utsim.run as run_module
+    import cli.run as run_module
     from utsim.zconfig import free_port
 
     with socket.socket() as holder:

@@ -28,6 +28,7 @@ from cryptography import x509
 from pymavlink.dialects.v20 import common as mav
 from test_distributed import _assert_same_payloads
 
+from cli.security import fleet_split, write_run_configs
 from utsim import geo, participant
 from utsim.errors import UtsimError
 from utsim.keys import Keys
@@ -35,7 +36,6 @@ from utsim.messages import MOTORS, POWERED, AgentStep, JoinReply, StateFrame
 from utsim.recording import decoded
 from utsim.scenario import load
 from utsim.seal import RunSeal, from_join
-from utsim.security import fleet_split, write_run_configs
 from utsim.zconfig import ZenohOptions, free_port, make_config
 
 HOSTS = ["agents-a", "agents-b"]

@@ -456,7 +456,7 @@ def _frames_for(ws, seconds: float) -> list:  # type: ignore[no-untyped-def]
 
 def test_a_plain_utsim_view_finds_the_run_going_on_on_this_machine(tmp_path: Path, no_orphans: list[str],
                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
-    from utsim import local_runs
+    from cli import local_runs
 
     monkeypatch.setenv("XDG_RUNTIME_DIR", str(tmp_path / "runtime"))  # this test's runs only, and its children's
     run_id = rid("view-local")

@@ -142,7 +142,7 @@ _TRAIL_COLOURS = tuple(_rgba((*c[:3], 0.6)) for c in _PALETTE)
 
 
 def _stamp(msg: Message, sim_ns: int) -> None:
-    msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(sim_ns), 1_000_000_000)  # type: ignore[attr-defined]
+    msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(sim_ns), 1_000_000_000)
 
 
 def _yaw_corners(obj_position: tuple[float, float, float], half: tuple[float, float, float],

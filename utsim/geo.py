@@ -21,11 +21,21 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 from typing import Any, TypeAlias
 
 import numpy as np
 
-from utsim.scenario.model import GeoOrigin
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    """The geodetic point of the world frame's origin (WGS-84): local metres map to lat/lon/alt from here."""
+
+    lat_deg: float = 47.397742
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+    """Altitude above mean sea level of the ground at the origin (PX4 SITL's default home)."""
+
 
 A_M = 6378137.0
 """WGS-84 semi-major axis, metres."""

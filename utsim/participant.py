@@ -40,7 +40,7 @@ def join(session: zenoh.Session, keys: Keys, role: str, name: str, *, share_inde
                 continue
             if not answer.accepted:
                 raise JoinError(f"world refused {participant(role, name)}: {answer.error}")
-            return answer  # type: ignore[return-value]
+            return answer
         if time.monotonic() > deadline:
             raise JoinError(f"no world answered on {key} within {timeout_s:.0f} s")
         time.sleep(0.2)

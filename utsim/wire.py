@@ -155,7 +155,7 @@ class _Repeats:
             values = self._keep(self._decoded, key, _decode_varints(data))
         return values.copy()  # callers may change what they get
 
-    def _recall(self, table: dict, key: bytes) -> Any:
+    def _recall(self, table: dict[bytes, Any], key: bytes) -> Any:
         """The entry of `key`, made the newest (what repeats every tick is never the one dropped)."""
         with self._lock:
             value = table.pop(key, None)
@@ -163,7 +163,7 @@ class _Repeats:
                 table[key] = value
             return value
 
-    def _keep(self, table: dict, key: bytes, value: Any) -> Any:
+    def _keep(self, table: dict[bytes, Any], key: bytes, value: Any) -> Any:
         with self._lock:
             while len(table) >= self.KEEP:
                 del table[next(iter(table))]

@@ -127,7 +127,7 @@ class RunFeed:
                     self._dropped_batches += 1
                 self._pending.append(raw)
 
-    def subscribe(self, session: zenoh.Session) -> list[zenoh.Subscriber]:
+    def subscribe(self, session: zenoh.Session) -> list[zenoh.Subscriber[None]]:
         """Subscribers for state frames, world and agent events, medium steps and deliveries, the run's end."""
         k = self.keys
         exprs = (k.state, k.end, k.events, f"{k.prefix}/agents/*/events", f"{k.prefix}/medium/*/step",
@@ -184,7 +184,7 @@ class RunFeed:
             self.frames_seen += 1
         if end is not None:
             try:
-                self.ended = parse(RunEnd, end)  # type: ignore[assignment]
+                self.ended = parse(RunEnd, end)
             except WireError as exc:
                 self._drops.drop(self.keys.end, str(exc))
         now_ns = self._last_frame_ns
@@ -196,8 +196,8 @@ class RunFeed:
         sim_ns = raw.sim_ns or 0
         if parts[-1] == "events":
             batch = parse(EventBatch, raw.data)
-            for ev in batch.events:  # type: ignore[attr-defined]
-                entry: dict[str, object] = {"t": batch.sim_time_ns / NS, "t_ns": int(batch.sim_time_ns),  # type: ignore[attr-defined]
+            for ev in batch.events:
+                entry: dict[str, object] = {"t": batch.sim_time_ns / NS, "t_ns": int(batch.sim_time_ns),
                                             "kind": event_name(ev.kind),
                                             "uav": ev.uav, "name": ev.uav_name, "other": ev.other,
                                             "detail": ev.detail}

@@ -211,8 +211,8 @@ class Viewer:
         if update.new_events:
             self._page.send_text({"type": "events", "events": update.new_events[-50:]}, keep=True)
         if update.ended is not None:
-            self._page.send_text({"type": "end", "reason": update.ended.reason,  # type: ignore[attr-defined]
-                                  "t": update.ended.sim_time_ns / 1e9})  # type: ignore[attr-defined]
+            self._page.send_text({"type": "end", "reason": update.ended.reason,
+                                  "t": update.ended.sim_time_ns / 1e9})
         if now_s >= self._next_detail_s and self._last is not None:
             self._next_detail_s = now_s + DETAIL_PERIOD_S
             self._details(self._last)

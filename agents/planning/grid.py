@@ -107,7 +107,7 @@ class Grid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.occupied.shape  # type: ignore[return-value]
+        return self.occupied.shape
 
     def cell(self, xy: np.ndarray) -> tuple[int, int]:
         i, j = np.clip(np.rint((np.asarray(xy[:2]) - self.origin) / self.cell_m).astype(int), 0,

@@ -1,5 +1,6 @@
 """The scenario model: UTSim XML parsed once into frozen dataclasses."""
 
+from utsim.geo import GeoOrigin
 from utsim.scenario.actions import (
                                     Action,
                                     GotoStation,
@@ -17,7 +18,7 @@ from utsim.scenario.actions import (
                                     parse_action,
 )
 from utsim.scenario.loader import load, loads
-from utsim.scenario.model import GeoOrigin, PassiveObject, Scenario, Source, Station, Uav, UavType
+from utsim.scenario.model import PassiveObject, Scenario, Source, Station, Uav, UavType
 from utsim.scenario.writer import dumps
 
 __all__ = [

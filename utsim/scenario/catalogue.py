@@ -92,7 +92,7 @@ def parse_type(reader: Reader, el: etree._Element, known: dict[str, UavType]) ->
             field_name = KEYS[key.lower()]
             values[field_name] = numeric(kinds[field_name], reader.number(item, f"<{key}>"), reader, item, key,
                                          field_name)
-    result = base.overridden(values)  # type: ignore[arg-type]
+    result = base.overridden(values)
     if result.mass_kg <= 0:
         raise reader.error(el, f"uavType {name!r}: mass must be positive")
     return result
@@ -145,4 +145,4 @@ def overrides(reader: Reader, data: etree._Element | None, base: UavType) -> Uav
         values[field_name] = value
     if values.get("mass_kg", 1.0) == 0:
         raise reader.error(data, "uavData mass must be positive")
-    return base.overridden(values)  # type: ignore[arg-type]
+    return base.overridden(values)

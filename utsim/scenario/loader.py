@@ -22,6 +22,7 @@ from typing import cast
 from lxml import etree
 
 from utsim.errors import ScenarioError
+from utsim.geo import GeoOrigin
 from utsim.scenario import catalogue, radio
 from utsim.scenario.actions import (
     Action,
@@ -39,7 +40,6 @@ from utsim.scenario.frames import matrix_to_quat, unity_euler_to_matrix, unity_s
 from utsim.scenario.model import (
     AlgorithmRef,
     Area,
-    GeoOrigin,
     PassiveObject,
     Radio,
     RadioSite,
@@ -89,7 +89,7 @@ class _Scene:
             raise r.error(r.child(el, "name"), f"name {name!r} already used at line {self.names[name]}")
         self.names[name] = el.sourceline
         position_el = r.child(el, "position")
-        position = unity_to_world(r.vector(position_el, "<position>"))  # type: ignore[arg-type]
+        position = unity_to_world(r.vector(position_el, "<position>"))
         if kind == "uavObjectState" and self.area is not None and not self.area.contains(position):
             raise r.error(position_el, f"{name} is outside the area (file coordinates {r.vector(position_el, '')})")
         rotation = r.optional_vector(el, "rotation", ZERO)
@@ -116,7 +116,7 @@ class _Scene:
             if kind == "movingObjectState":
                 shape = MOVING_SHAPES[shape]
                 waypoints = tuple(unity_to_world(r.vector(w, "<waypoint>"))
-                                  for w in children(r.child(el, "waypoints"), "waypoint"))  # type: ignore[arg-type]
+                                  for w in children(r.child(el, "waypoints"), "waypoint"))
                 speed = r.optional_number(el, "speed", 0.0)
             self.objects.append(PassiveObject(
                 name=name, shape=shape, position=position, half_extents=half_extents(shape, scale),
@@ -200,8 +200,8 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
                                   reader.optional_number(origin, "altitude", GeoOrigin().alt_m))
     area = reader.child(env, "area")
     if area is not None:
-        a = unity_to_world(reader.vector(reader.child(area, "min"), "<area><min>"))  # type: ignore[arg-type]
-        b = unity_to_world(reader.vector(reader.child(area, "max"), "<area><max>"))  # type: ignore[arg-type]
+        a = unity_to_world(reader.vector(reader.child(area, "min"), "<area><min>"))
+        b = unity_to_world(reader.vector(reader.child(area, "max"), "<area><max>"))
         low = (min(a[0], b[0]), min(a[1], b[1]), min(a[2], b[2]))
         high = (max(a[0], b[0]), max(a[1], b[1]), max(a[2], b[2]))
         if any(lo == hi for lo, hi in zip(low, high)):

@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
+from utsim.geo import GeoOrigin
+
 if TYPE_CHECKING:
     from utsim.scenario.actions import Action
 
@@ -136,16 +138,6 @@ class PassiveObject:
     @property
     def moving(self) -> bool:
         return bool(self.waypoints) and self.speed_mps > 0
-
-
-@dataclass(frozen=True)
-class GeoOrigin:
-    """The geodetic point of the world frame's origin (WGS-84): local metres map to lat/lon/alt from here."""
-
-    lat_deg: float = 47.397742
-    lon_deg: float = 8.545594
-    alt_m: float = 488.0
-    """Altitude above mean sea level of the ground at the origin (PX4 SITL's default home)."""
 
 
 @dataclass(frozen=True)

@@ -9,18 +9,9 @@ from __future__ import annotations
 
 from lxml import etree
 
+from utsim.geo import GeoOrigin
 from utsim.scenario.catalogue import BUILTIN, SPELLING
-from utsim.scenario.model import (
-    AlgorithmRef,
-    GeoOrigin,
-    MessageRules,
-    PassiveObject,
-    Radio,
-    Scenario,
-    UavType,
-    Vec,
-    Weather,
-)
+from utsim.scenario.model import AlgorithmRef, MessageRules, PassiveObject, Radio, Scenario, UavType, Vec, Weather
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"

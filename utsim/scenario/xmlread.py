@@ -90,7 +90,7 @@ class Reader:
         return default if node is None else self.number(node, f"<{name}>")
 
     def vector(self, el: etree._Element, what: str) -> Vec:
-        x, y, z = (self.coordinate(self.child(el, axis), f"{what} {axis}") for axis in "xyz")  # type: ignore[arg-type]
+        x, y, z = (self.coordinate(self.child(el, axis), f"{what} {axis}") for axis in "xyz")
         return (x, y, z)
 
     def coordinate(self, el: etree._Element, what: str) -> float:

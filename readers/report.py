@@ -1,7 +1,7 @@
 """`utsim report RUN_DIR_OR_SWEEP_CSV --out DIR`: the paper's figures as PNGs and an index.html.
 
 For a run directory (``run.mcap`` and ``summary.json`` as `utsim run` leaves them) the
-logs are derived from the recording (:mod:`utsim.logs`, written to ``DIR/logs``) and
+logs are derived from the recording (:mod:`readers.logs`, written to ``DIR/logs``) and
 plotted:
 
 * ``timeline_<uav>.png``: every event and message of one UAV over time (paper Figure 8);
@@ -49,11 +49,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
+from readers.logs import COLUMNS, Logs, derive, scenario_of  # noqa: E402
+from readers.summary import sweep_row  # noqa: E402, F401  (a sweep CSV's row, from a summary)
 from utsim.errors import UtsimError  # noqa: E402
-from utsim.logs import COLUMNS, Logs, derive, scenario_of  # noqa: E402
 from utsim.recording import decoded  # noqa: E402
 from utsim.scenario import Scenario  # noqa: E402
-from utsim.summary import sweep_row  # noqa: E402, F401  (a sweep CSV's row, from a summary)
 
 SWEEP_COLUMNS = ("uavs", "collided", "percent_collided", "periodic_messages", "total_messages")
 MAX_TIMELINES = 20

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import zenoh
 
+from cli.extras import require
 from utsim import zconfig
 from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, RunError, UtsimError
-from utsim.extras import require
 
 log = logging.getLogger("utsim")
 
@@ -148,8 +148,8 @@ def _out_folder(path: str, what: str) -> Path:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     require("bench")
-    from utsim.bench import BenchCase
-    from utsim.bench import main as bench_main
+    from cli.bench import BenchCase
+    from cli.bench import main as bench_main
 
     if (args.uavs is None) == (args.scenario is None):
         raise RunError("utsim bench needs --uavs N (a generated fleet) or --scenario FILE, one of the two")
@@ -159,7 +159,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from utsim.run import RunOptions, run
+    from cli.run import RunOptions, run
 
     viewed = args.view is not None or args.foxglove_port is not None
     if viewed:
@@ -176,7 +176,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _connect_to_a_local_run(args: argparse.Namespace) -> None:
     """No endpoint given: connect to the run `utsim run` has going on this machine (the one, or --run-id's)."""
-    from utsim import local_runs
+    from cli import local_runs
 
     runs = [r for r in local_runs.running() if args.run_id in (None, r.run_id)]
     if len(runs) == 1:
@@ -319,8 +319,8 @@ def _cmd_recover(args: argparse.Namespace) -> int:
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from utsim.replay import ReplayConfig
-    from utsim.replay import main as replay_main
+    from readers.replay import ReplayConfig
+    from readers.replay import main as replay_main
 
     config = ReplayConfig(path=args.recording, speed=args.speed, start_s=args.start, end_s=args.end,
                           topics=tuple(args.topics), loop=args.loop, run_id=args.run_id,
@@ -330,7 +330,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
 
 def _cmd_logs(args: argparse.Namespace) -> int:
-    from utsim.logs import write_logs
+    from readers.logs import write_logs
 
     logs = write_logs(args.recording, _out_folder(args.out, "logs"))
     print(f"utsim logs: {len(logs.tables)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
@@ -339,7 +339,7 @@ def _cmd_logs(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     require("report")
-    from utsim.report import report
+    from readers.report import report
 
     figures = report(args.source, _out_folder(args.out, "the report's figures"))
     print(f"utsim report: {len(figures)} figures and index.html in {args.out}", file=sys.stderr)
@@ -348,7 +348,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_secure_config(args: argparse.Namespace) -> int:
     require("secure")
-    from utsim import security
+    from cli import security
     from utsim.scenario import load
 
     def names(text: str) -> list[str]:
@@ -461,8 +461,8 @@ def _zstd_level_option(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
+    from cli.sweep import SweepOptions, sweep
     from utsim.scenario.generate import PAPER3_FLEETS
-    from utsim.sweep import SweepOptions, sweep
 
     if args.uavs is None and args.preset != "paper3":
         raise UtsimError("--uavs N1,N2,... is needed (only --preset paper3 has the paper's fleet sizes)")

@@ -46,16 +46,16 @@ from typing import Any
 
 import numpy as np
 
+from readers.progress import ProgressLine, duration
+from readers.summary import sweep_row
 from utsim.errors import RunError, UtsimError
 from utsim.messages import EventBatch, EventKind
-from utsim.progress import ProgressLine, duration
 from utsim.recording import records
 from utsim.scenario import Scenario, dumps
 from utsim.scenario.actions import Move, SetSpeed
 from utsim.scenario.catalogue import BUILTIN
 from utsim.scenario.generate import PAPER3_FLEETS, PAPER3_UAV_SIZE_M, paper3_scenario, random_scenario, sized
 from utsim.scenario.model import AlgorithmRef, Source
-from utsim.summary import sweep_row
 
 log = logging.getLogger(__name__)
 

@@ -24,14 +24,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
 
-from utsim import local_runs
+from cli import local_runs
+from readers.progress import ProgressLine, duration
+from readers.summary import summarize
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
-from utsim.progress import ProgressLine, duration
 from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.estimate import estimated_s
 from utsim.scenario.model import AlgorithmRef, Source
-from utsim.summary import summarize
 from utsim.zconfig import ZenohOptions, free_port, lease_for, loopback_endpoint
 
 log = logging.getLogger(__name__)

@@ -23,8 +23,8 @@ from typing import Any
 
 import psutil
 
+from cli.run import Child, RunOptions, run
 from utsim.errors import RunError
-from utsim.run import Child, RunOptions, run
 from utsim.scenario import dumps, load
 from utsim.scenario.generate import density_area_m, random_scenario
 

@@ -23,6 +23,7 @@ liveliness tokens before the first sample.
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
 import logging
 import os
@@ -214,11 +215,12 @@ class Replay:
         self._state = publisher(session, keys.replay_state, keys.message_type(keys.replay_state))
         self._state_sent = 0.0
         self.seal = RunSeal.new()
-        self._decls: list[zenoh.Queryable[None] | zenoh.Subscriber[None]] = [
-            session.declare_queryable(keys.join, self._on_join),
-            session.liveliness().declare_subscriber(keys.any_alive, self._on_alive, history=True),
-            session.declare_subscriber(keys.replay_control, self._on_control),
-        ]
+        self._declared = contextlib.ExitStack()
+        """What close() undeclares."""
+        self._declared.enter_context(session.declare_queryable(keys.join, self._on_join))
+        self._declared.enter_context(session.liveliness().declare_subscriber(keys.any_alive, self._on_alive,
+                                                                             history=True))
+        self._declared.enter_context(session.declare_subscriber(keys.replay_control, self._on_control))
 
     def _on_control(self, sample: zenoh.Sample) -> None:
         try:
@@ -292,8 +294,7 @@ class Replay:
         self._state.undeclare()
         for pub in self._publishers.values():
             pub.undeclare()
-        for decl in self._decls:
-            decl.undeclare()
+        self._declared.close()
 
 
 def replay(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,

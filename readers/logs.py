@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from readers.progress import reading
 from utsim.errors import UtsimError
 from utsim.messages import (
     COLLIDED,
@@ -79,7 +80,6 @@ from utsim.messages import (
     frame_rows,
     uav_counts,
 )
-from utsim.progress import reading
 from utsim.recording import read_attachments, records
 from utsim.scenario import Scenario, loads
 from utsim.spatial import FAST_TREE, row_norm
@@ -236,7 +236,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 if event.kind == EventKind.EVENT_COLLIDED:
                     speed = 0.0
                     # the frame of the tick before: in the collision's own frame the UAV has stopped
-                    before = frames.get(int(msg.tick) - 1)  # type: ignore[union-attr]
+                    before = frames.get(int(msg.tick) - 1)
                     if before is not None:
                         rows = np.flatnonzero(before.ids == event.uav)
                         if rows.size:
@@ -259,7 +259,7 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                     entry.faded += faded
                     entry.congested += congested
                     entry.beyond_reach += int(msg.dropped[i]) - faded - congested  # type: ignore[union-attr]
-            medium_ticks.append((record.log_time_ns, msg.tick, msg))  # type: ignore[union-attr]
+            medium_ticks.append((record.log_time_ns, msg.tick, msg))
         elif record.type_name == "DeliveryBatch":
             carried = list(msg.messages)  # type: ignore[union-attr]
             for receiver, index in zip(msg.receivers.tolist(), msg.message_index.tolist()):  # type: ignore[union-attr]

@@ -1,6 +1,6 @@
 """Deliveries per second of the medium's per-tick function, at the paper's third-scenario density.
 
-    .venv/bin/python benchmarks/medium.py --uavs 10000 --tx-range 50,100,200 \\
+    .venv/bin/python benchmarks/medium_delivery.py --uavs 10000 --tx-range 50,100,200 \\
         [--fading disk|logDistance] [--slot-capacity K] [--hosts H] [--repeat R] [--json]
 
 N UAVs spread over a square of side sqrt(N / 1500) km (1,500 per km2, as in the paper's
@@ -21,35 +21,27 @@ object with the figures.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
 
-# Run as a script, this file's folder comes first on sys.path and its name would hide the
-# `medium` package it measures.
-HERE = Path(__file__).resolve().parent
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]
+import numpy as np
+from scipy.spatial import cKDTree
 
-import argparse  # noqa: E402
-import dataclasses  # noqa: E402
-import json  # noqa: E402
-import os  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
-from typing import Any  # noqa: E402
-
-import numpy as np  # noqa: E402
-from scipy.spatial import cKDTree  # noqa: E402
-
-from agents.broadcast import PeriodicBroadcaster  # noqa: E402
-from agents.fleet import Fleet  # noqa: E402
-from medium.channel import Channel  # noqa: E402
-from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id  # noqa: E402
-from medium.latency import Held  # noqa: E402
-from utsim.bench import at_least, machine  # noqa: E402
-from utsim.messages import AIRBORNE, POWERED, AgentStep, StateFrame, Transmissions  # noqa: E402
-from utsim.scenario import Scenario  # noqa: E402
-from utsim.scenario.generate import density_area_m, random_scenario  # noqa: E402
+from agents.broadcast import PeriodicBroadcaster
+from agents.fleet import Fleet
+from cli.bench import at_least, machine
+from medium.channel import Channel
+from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
+from medium.latency import Held
+from utsim.messages import AIRBORNE, POWERED, AgentStep, StateFrame, Transmissions
+from utsim.scenario import Scenario
+from utsim.scenario.generate import density_area_m, random_scenario
 
 DENSITY_PER_KM2 = 1500.0
 ALTITUDE_BAND_M = (30.0, 60.0)
