@@ -26,13 +26,13 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents import offboard
+from agents.airframes import Airframes, owned_uavs
 from agents.announce import Announcements
 from agents.autodisarm import AutoDisarm
 from agents.battery import Battery
 from agents.broadcast import PeriodicBroadcaster
 from agents.commands import CommandHandler
 from agents.errors import AgentError
-from agents.fleet import Fleet, owned_uavs
 from agents.guidance import GuidanceGains, heading, landing, orbiting, toward
 from agents.malfunction import Malfunctions
 from agents.mission import Missions
@@ -97,7 +97,7 @@ class Command:
 class Autopilots:
     """N simulated autopilots flying their UTSim plans, rows sorted by UAV id."""
 
-    def __init__(self, fleet: Fleet, actions: Sequence[Sequence[object]], powered: np.ndarray,
+    def __init__(self, fleet: Airframes, actions: Sequence[Sequence[object]], powered: np.ndarray,
                  periodic_period_ns: int, gains: Gains = Gains(), origin: GeoOrigin = GeoOrigin(),
                  stations: Sequence[Station] = (), radio: AgentRadio | None = None) -> None:
         self.fleet = fleet
@@ -162,7 +162,7 @@ class Autopilots:
                  radio: AgentRadio | None = None) -> Autopilots:
         """Autopilots for `uavs` (any order: rows come out sorted by id; `radio` rows as given, in id order)."""
         ordered = sorted(uavs, key=lambda u: u.id)
-        fleet = Fleet.of(ordered)
+        fleet = Airframes.of(ordered)
         if radio is not None and radio.sensing_range_m is None:
             radio = replace(radio, sensing_range_m=np.array([u.type.sensing_range_m for u in ordered]))
         return cls(fleet, [u.actions for u in ordered], np.array([u.powered for u in ordered], dtype=bool),

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.fleet import Fleet
+from agents.airframes import Airframes
 from utsim.spatial import row_norm
 
 
 class Battery:
     """(N,) state of charge, 0..1, one row per UAV of `fleet`."""
 
-    def __init__(self, fleet: Fleet, charge: np.ndarray | None = None) -> None:
+    def __init__(self, fleet: Airframes, charge: np.ndarray | None = None) -> None:
         self.fleet = fleet
         self.charge = np.ones(fleet.size) if charge is None else np.clip(charge, 0.0, 1.0).astype(float)
         """(N,) float64 state of charge, 0..1."""

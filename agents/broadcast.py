@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.airframes import Airframes
 from agents.errors import AgentError
-from agents.fleet import Fleet
 from utsim import messages
 from utsim.proto.utsim_pb2 import MESSAGE_PERIODIC
 from utsim.spatial import row_norm
@@ -28,7 +28,7 @@ def period_in_ticks(period_ns: int, step_ns: int) -> int:
 class PeriodicBroadcaster:
     """Decides when the periodic broadcast is due and builds its messages."""
 
-    def __init__(self, fleet: Fleet, period_ns: int) -> None:
+    def __init__(self, fleet: Airframes, period_ns: int) -> None:
         if period_ns <= 0:
             raise AgentError(f"periodic period must be positive, got {period_ns} ns")
         self.fleet = fleet

@@ -14,6 +14,7 @@ It returns 0 on RunEnd and 130 on SIGINT/SIGTERM, after undeclaring everything.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import time
@@ -27,19 +28,16 @@ from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
-from utsim import messages, participant, scenario, seal, zconfig
+from utsim import messages, participant, seal, zconfig
 from utsim.clock import DEFAULT_STEP_NS, OVERTAKEN_FRAMES_WAIT_S, TickGuard
 from utsim.errors import WireError
-from utsim.keys import Keys, check_name
-from utsim.signals import sigterm_as_interrupt
+from utsim.service import Joined, ended_after_goodbye, participate
 from utsim.stats import StageTimer
 
 log = logging.getLogger(__name__)
 
 EXIT_OK = 0
-EXIT_INTERRUPTED = 130
 EXIT_WORLD_GONE = 1
-WORLD_GONE_GRACE_S = 2.0
 POLL_S = 0.5
 """How often the loop wakes while idle (so interrupts are seen promptly)."""
 IDLE_POLL_S = 0.05
@@ -117,8 +115,7 @@ class AgentHost:
                          int(self.autopilots.received.counts.sum()))
                 return EXIT_OK
             if isinstance(incoming, WorldGone):
-                late = self.link.next(WORLD_GONE_GRACE_S)  # a RunEnd may trail the world's goodbye
-                if isinstance(late, RunEnded):
+                if ended_after_goodbye(self.link.next, lambda late: isinstance(late, RunEnded)):
                     return EXIT_OK
                 log.error("the world is gone; agent host %s stops after %d ticks", self.config.name,
                           self.ticks_served)
@@ -202,55 +199,38 @@ def participant_name(name: str) -> str:
 
 
 def main(config: AgentHostConfig, zenoh_options: zconfig.ZenohOptions) -> int:
-    """Run an agent host until the run ends (0) or it is interrupted (130).
-
-    Raises JoinError when no world admits it within join_timeout_s, ScenarioError
-    when the world's scenario does not load, AgentError when it is given a UAV the
-    scenario lacks.
+    """Run an agent host until the run ends (0) or it is interrupted (130); a failure raises (utsim.service):
+    JoinError when no world admits it within join_timeout_s, ScenarioError when the world's scenario does not
+    load, AgentError when it is given a UAV the scenario lacks.
     """
-    keys = Keys(config.run_id)
-    check_name("agent host name", config.name)
-    try:
-        with sigterm_as_interrupt():
-            return _run(config, keys, zenoh_options)
-    except KeyboardInterrupt:
-        log.info("agent host %s interrupted", config.name)
-        return EXIT_INTERRUPTED
-
-
-def _run(config: AgentHostConfig, keys: Keys, zenoh_options: zconfig.ZenohOptions) -> int:
-    session = zconfig.open_session(zenoh_options)
-    link: HostLink | None = None
-    endpoints: MavlinkEndpoints | None = None
-    try:
-        reply = participant.join(session, keys, ROLE, config.name, share_index=config.share_index,
-                                 share_count=config.share_count, timeout_s=config.join_timeout_s)
-        config = replace(config, wait_timeout_s=participant.input_wait_s(reply, config.wait_timeout_s))
-        loaded = scenario.loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
+    def serve(joined: Joined) -> int:
+        reply, loaded = joined.reply, joined.scenario
+        served = replace(config, wait_timeout_s=participant.input_wait_s(reply, config.wait_timeout_s))
         autopilots = Autopilots.for_scenario(loaded, list(reply.owned_ids), seed=int(reply.seed),
                                              site_ids=list(reply.owned_sites))
         attach_algorithms(autopilots, loaded, reply.scenario_dir or None, int(reply.seed), config.avoid)
-        if config.mavlink.enabled:
-            endpoints = MavlinkEndpoints(autopilots, config.mavlink, [u.name for u in loaded.uavs])
-            ports = endpoints.ports([u.name for u in loaded.uavs])
-            log.info("mavlink endpoints: %s", json.dumps(ports))
-            if config.mavlink_ports_file:
-                Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
-        deliveries = Deliveries()
-        guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
-        link = HostLink(session, keys, config.name, deliveries, seal.from_join(reply.run_key), guard,
-                        zenoh_options.link_lease_s, participant.world_wait_s(reply, config.join_timeout_s))
-        if endpoints is not None:
-            link.subscribe_mavlink(endpoints.inject)
-        link.declare_alive()
-        log.info("agent host %s joined run %s: %d UAVs of %s (%s)", config.name, config.run_id,
-                 autopilots.ids.size, loaded.name, "lockstep" if reply.lockstep else "real time")
-        return AgentHost(config, autopilots, link, deliveries, reply.step_ns, endpoints).serve()
-    finally:
-        if endpoints is not None:
-            endpoints.close()
-        if link is not None:
-            link.close()
-        session.close()
+        with contextlib.ExitStack() as closing:
+            endpoints: MavlinkEndpoints | None = None
+            if config.mavlink.enabled:
+                endpoints = closing.enter_context(
+                    contextlib.closing(MavlinkEndpoints(autopilots, config.mavlink, [u.name for u in loaded.uavs])))
+                ports = endpoints.ports([u.name for u in loaded.uavs])
+                log.info("mavlink endpoints: %s", json.dumps(ports))
+                if config.mavlink_ports_file:
+                    Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
+            deliveries = Deliveries()
+            guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
+            link = HostLink(joined.session, joined.keys, config.name, deliveries, seal.from_join(reply.run_key),
+                            guard, zenoh_options.link_lease_s, participant.world_wait_s(reply, config.join_timeout_s))
+            closing.callback(link.close)  # closed first: its token tells the world at once
+            if endpoints is not None:
+                link.subscribe_mavlink(endpoints.inject)
+            link.declare_alive()
+            log.info("agent host %s joined run %s: %d UAVs of %s (%s)", config.name, config.run_id,
+                     autopilots.ids.size, loaded.name, "lockstep" if reply.lockstep else "real time")
+            return AgentHost(served, autopilots, link, deliveries, reply.step_ns, endpoints).serve()
+
+    return participate(ROLE, config.name, config.run_id, zenoh_options, serve, join_timeout_s=config.join_timeout_s,
+                       share_index=config.share_index, share_count=config.share_count)
 
 

@@ -10,7 +10,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from agents.fleet import Fleet
+from agents.airframes import Airframes
 from utsim import messages
 from utsim.spatial import row_norm
 
@@ -93,7 +93,7 @@ DISARM_TEXT = {DISARMED_BY_COMMAND: "Disarmed by external command", DISARMED_BY_
 class Nav:
     """Per-UAV navigation state; every array has one row per UAV of `fleet`."""
 
-    def __init__(self, fleet: Fleet, powered: np.ndarray, cruise_mps: np.ndarray) -> None:
+    def __init__(self, fleet: Airframes, powered: np.ndarray, cruise_mps: np.ndarray) -> None:
         n = fleet.size
         self.fleet = fleet
         self.mode = np.full(n, Mode.IDLE, dtype=np.uint8)

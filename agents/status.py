@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.airframes import Airframes
 from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
-from agents.fleet import Fleet
 from agents.rows import Observation
 from utsim.clock import s_to_ns
 from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED
@@ -34,7 +34,7 @@ _REASON_TEXTS = np.array([",".join(name for bit, name in enumerate(_REASONS) if 
 class StatusChanges:
     """Decides, for N UAVs, which send a status message this tick and why."""
 
-    def __init__(self, fleet: Fleet, rules: MessageRules, sensing_range_m: np.ndarray) -> None:
+    def __init__(self, fleet: Airframes, rules: MessageRules, sensing_range_m: np.ndarray) -> None:
         self.fleet = fleet
         self.rules = rules
         self.sensing_range_m = np.asarray(sensing_range_m, float)

@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from agents.airframes import Airframes
 from agents.broadcast import PeriodicBroadcaster
-from agents.fleet import Fleet
 from cli.bench import at_least, machine
 from medium.channel import Channel
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id
@@ -89,7 +89,7 @@ def workload(uavs: int, hosts: int, tx_range_m: float, fading: str, slot_capacit
     names = [f"agents-{i}" for i in range(hosts)] if hosts > 1 else ["agents"]
     steps = []
     for name, rows in zip(names, np.array_split(np.arange(n), hosts), strict=True):
-        fleet = Fleet.of([scenario.uavs[r] for r in rows])
+        fleet = Airframes.of([scenario.uavs[r] for r in rows])
         sent = PeriodicBroadcaster(fleet, PERIOD_NS).messages(
             np.ones(rows.size, bool), tick, tick * STEP_NS, position[rows], velocity[rows], battery[rows])
         steps.append(AgentStep(tick, name, ids[rows], np.zeros((rows.size, 3), np.float32),

@@ -18,6 +18,7 @@ import zenoh
 from cli.extras import require
 from utsim import zconfig
 from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, RunError, UtsimError
+from utsim.service import EXIT_INTERRUPTED
 
 log = logging.getLogger("utsim")
 
@@ -721,4 +722,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"utsim {args.command}: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED

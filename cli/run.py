@@ -32,6 +32,8 @@ from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.estimate import estimated_s
 from utsim.scenario.model import AlgorithmRef, Source
+from utsim.service import EXIT_INTERRUPTED
+from utsim.signals import handled
 from utsim.zconfig import ZenohOptions, free_port, lease_for, loopback_endpoint
 
 log = logging.getLogger(__name__)
@@ -227,45 +229,43 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
                                    out, options.log_level))
         return endpoints[0]
 
-    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     children: list[Child] = []
     announced: Path | None = None
     started = time.monotonic()
     interrupted = None
-    try:
-        world_endpoint = start_all()
-        announced = local_runs.announce(run_id, world_endpoint)
-        print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view)", file=sys.stderr)
-        restarts = 0
-        line = _RunProgress(out / "logs" / "progress.json", options.until_s or estimated_s(scenario))
-        while True:
-            _watch_run(children, options, out, hosts, watch, line)
-            taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
-            if not taken or restarts == START_ATTEMPTS - 1:
-                break
-            # another program took a port between our pick and the service's bind; nothing has run yet
-            restarts += 1
-            _stop(children)
+    with handled(_on_signal):
+        try:
             world_endpoint = start_all()
             announced = local_runs.announce(run_id, world_endpoint)
-            print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
-                  f"the world on {world_endpoint}", file=sys.stderr)
-        deadline = time.monotonic() + STOP_GRACE_S
-        for child in children[1:]:
-            if _kept(child, options):
-                continue
-            try:
-                child.process.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-    except _Stop as stop:
-        interrupted = str(stop)
-        log.warning("%s: stopping every process", interrupted)
-    finally:
-        local_runs.withdraw(announced)
-        _stop([c for c in children if interrupted or not _kept(c, options)])
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+            print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view)", file=sys.stderr)
+            restarts = 0
+            line = _RunProgress(out / "logs" / "progress.json", options.until_s or estimated_s(scenario))
+            while True:
+                _watch_run(children, options, out, hosts, watch, line)
+                taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
+                if not taken or restarts == START_ATTEMPTS - 1:
+                    break
+                # another program took a port between our pick and the service's bind; nothing has run yet
+                restarts += 1
+                _stop(children)
+                world_endpoint = start_all()
+                announced = local_runs.announce(run_id, world_endpoint)
+                print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
+                      f"the world on {world_endpoint}", file=sys.stderr)
+            deadline = time.monotonic() + STOP_GRACE_S
+            for child in children[1:]:
+                if _kept(child, options):
+                    continue
+                try:
+                    child.process.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        except _Stop as stop:
+            interrupted = str(stop)
+            log.warning("%s: stopping every process", interrupted)
+        finally:
+            local_runs.withdraw(announced)
+            _stop([c for c in children if interrupted or not _kept(c, options)])
     wall_s = time.monotonic() - started
     kept = [c for c in children if _kept(c, options)]
     try:
@@ -286,16 +286,14 @@ def _hold_view(viewer: Child, options: RunOptions) -> None:
     """The run is over; its view stays up, showing the end, until SIGINT or SIGTERM (or it exits)."""
     print(f"utsim run: the view stays on http://127.0.0.1:{options.view_port or 8080}/ showing the end of the run; "
           "Ctrl-C closes it", file=sys.stderr)
-    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        while viewer.process.poll() is None:
-            time.sleep(0.2)
-    except _Stop:
-        pass
-    finally:
-        _stop([viewer])
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with handled(_on_signal):
+        try:
+            while viewer.process.poll() is None:
+                time.sleep(0.2)
+        except _Stop:
+            pass
+        finally:
+            _stop([viewer])
 
 
 def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mcap_path: Path,
@@ -326,7 +324,7 @@ def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mca
         summary["mavlink"] = _mavlink_ports(out, 0) or []
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if interrupted:
-        return 130
+        return EXIT_INTERRUPTED
     if failed:
         for child in failed:
             print(f"utsim run: {child.role} exited with code {child.process.returncode}; "

@@ -56,6 +56,7 @@ from utsim.scenario.actions import Move, SetSpeed
 from utsim.scenario.catalogue import BUILTIN
 from utsim.scenario.generate import PAPER3_FLEETS, PAPER3_UAV_SIZE_M, paper3_scenario, random_scenario, sized
 from utsim.scenario.model import AlgorithmRef, Source
+from utsim.signals import handled
 
 log = logging.getLogger(__name__)
 
@@ -258,41 +259,37 @@ def sweep(options: SweepOptions) -> list[dict[str, Any]]:
     finished: dict[int, dict[str, Any]] = {}
     failed: list[str] = []
     write_csv(csv_path, [])
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = {sig: signal.signal(sig, _on_signal) for sig in (signal.SIGINT, signal.SIGTERM)} if in_main else {}
     pool = ThreadPoolExecutor(max_workers=max(1, jobs))
     line = ProgressLine("utsim sweep: ")
     started = time.monotonic()
     line.show(f"0/{len(specs)} runs done", force=True)
-    try:
-        futures = {pool.submit(_run_one, s, options, tag, runs): i for i, s in enumerate(specs)}
-        for future in as_completed(futures):
-            try:
-                row = future.result()
-            except RunError as exc:
-                log.error("sweep: %s", exc)
-                failed.append(str(exc))
-                continue
-            if row is not None:
-                finished[futures[future]] = row
-                write_csv(csv_path, [finished[i] for i in sorted(finished)])
-            done = len(finished) + len(failed)
-            elapsed = time.monotonic() - started
-            line.show(f"{done}/{len(specs)} runs done ({len(failed)} failed) in {duration(elapsed)}, "
-                      f"about {duration(elapsed / done * (len(specs) - done))} left", force=True)
-    except _Interrupted as stop:
-        for sig in previous:  # already stopping: a second signal changes nothing
-            signal.signal(sig, signal.SIG_IGN)
-        log.warning("sweep: %s: stopping the runs in progress; %d finished runs are in %s", stop, len(finished),
-                    csv_path)
-        runs.stop_all()
-        pool.shutdown(wait=True, cancel_futures=True)
-        raise KeyboardInterrupt from None
-    finally:
-        line.end()
-        pool.shutdown(wait=True, cancel_futures=True)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with handled(_on_signal):
+        try:
+            futures = {pool.submit(_run_one, s, options, tag, runs): i for i, s in enumerate(specs)}
+            for future in as_completed(futures):
+                try:
+                    row = future.result()
+                except RunError as exc:
+                    log.error("sweep: %s", exc)
+                    failed.append(str(exc))
+                    continue
+                if row is not None:
+                    finished[futures[future]] = row
+                    write_csv(csv_path, [finished[i] for i in sorted(finished)])
+                done = len(finished) + len(failed)
+                elapsed = time.monotonic() - started
+                line.show(f"{done}/{len(specs)} runs done ({len(failed)} failed) in {duration(elapsed)}, "
+                          f"about {duration(elapsed / done * (len(specs) - done))} left", force=True)
+        except _Interrupted as stop:
+            with handled(signal.SIG_IGN):  # already stopping: a second signal changes nothing
+                log.warning("sweep: %s: stopping the runs in progress; %d finished runs are in %s", stop,
+                            len(finished), csv_path)
+                runs.stop_all()
+                pool.shutdown(wait=True, cancel_futures=True)
+            raise KeyboardInterrupt from None
+        finally:
+            line.end()
+            pool.shutdown(wait=True, cancel_futures=True)
     rows = [finished[i] for i in sorted(finished)]
     if failed:
         raise RunError(f"{len(failed)} of {len(specs)} sweep runs failed (the others are in sweep.csv): {failed[0]}")

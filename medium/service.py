@@ -25,24 +25,22 @@ from medium.delivery import HostMap, Sites, TickOutput, deliver, gather, tx_rang
 from medium.latency import Held
 from medium.range import ReachModel
 from utsim.clock import OVERTAKEN_FRAMES_WAIT_S, TickGuard, s_to_ns
-from utsim.errors import JoinError, ListenerTaken, UtsimError, WireError
+from utsim.errors import UtsimError, WireError
 from utsim.garbage import DropCounter
-from utsim.keys import Keys, check_name
+from utsim.keys import Keys
 from utsim.messages import AgentStep, RunEnd, StateFrame, parse
-from utsim.participant import Presence, WorldWatch, declare_alive, input_wait_s, join, world_wait_s
-from utsim.scenario import Scenario, loads
+from utsim.participant import Presence, WorldWatch, declare_alive, input_wait_s, world_wait_s
+from utsim.scenario import Scenario
 from utsim.seal import RunSeal, from_join
-from utsim.signals import sigterm_as_interrupt
+from utsim.service import EXIT_INTERRUPTED, Joined, ended_after_goodbye, participate
 from utsim.stats import StageTimer
-from utsim.zconfig import LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
+from utsim.zconfig import LEASE_S, ZenohOptions, cached_publisher, subscriber
 
 log = logging.getLogger(__name__)
 
 ROLE = "medium"
 POLL_S = 0.2
-WORLD_GONE_GRACE_S = 2.0
 """How often the serving loop looks at its stop event, seconds."""
-EXIT_INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
@@ -173,11 +171,7 @@ class Medium:
                         return 1
                     continue
                 if isinstance(item, _WorldGone):
-                    try:  # a RunEnd may trail the world's goodbye
-                        late = self._frames.get(timeout=WORLD_GONE_GRACE_S)
-                    except queue.Empty:
-                        late = None
-                    if isinstance(late, _End):
+                    if ended_after_goodbye(self._next, lambda late: isinstance(late, _End)):
                         return 0
                     log.error("medium %s: the world is gone after %d ticks", self._config.name, self.ticks_handled)
                     return 1
@@ -216,6 +210,13 @@ class Medium:
                 return
             if isinstance(item, StateFrame):
                 self.handle(item)
+
+    def _next(self, timeout_s: float) -> object | None:
+        """The next frame, end or goodbye within `timeout_s`; None if none came."""
+        try:
+            return self._frames.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
 
     def handle(self, frame: StateFrame) -> TickOutput | None:
         """Deliver the transmissions due on `frame` and publish the tick's answers."""
@@ -283,47 +284,22 @@ class Medium:
 
 def main(config: MediumConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
          model: ReachModel | None = None) -> int:
-    """Run the medium until RunEnd (0), an interrupt or `stop` (130), or a failure (1).
-
-    Raises JoinError when no world admits it within join_timeout_s.
+    """Run the medium until RunEnd (0), an interrupt or `stop` (130); a failure raises (utsim.service).
 
     `stop` lets an embedding program (or a test) end the service from another thread;
     `model` replaces the range stage of the scenario's channel.
     """
-    try:
-        check_name("medium name", config.name)
-        keys = Keys(config.run_id)
-    except UtsimError as exc:
-        log.error("%s", exc)
-        return 1
-    with sigterm_as_interrupt():
-        try:
-            session = open_session(zenoh_options)
-        except ListenerTaken:
-            raise  # its own exit code: `utsim run` starts the services again on other ports
-        except UtsimError as exc:
-            log.error("%s", exc)
-            return 1
-        try:
-            reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
-            config = replace(config, wait_timeout_s=input_wait_s(reply, config.wait_timeout_s))
-            scenario = loads(reply.scenario_xml, reply.scenario_name or "<scenario>")
-            if reply.step_ns:  # the run's tick, as the world says (it may override the file's control period)
-                scenario = replace(scenario, control_period_s=reply.step_ns / 1e9)
-            log.info("medium %s joined run %s: scenario %s, %d UAVs", config.name, config.run_id,
-                     scenario.name, len(scenario.uavs))
-            channel = Channel.for_scenario(scenario, seed=int(reply.seed))
-            if model is not None:
-                channel = replace(channel, reach_model=model)
-            return Medium(session, keys, config, scenario, channel, from_join(reply.run_key), reply.lockstep,
-                          zenoh_options.link_lease_s, world_wait_s(reply, config.join_timeout_s)).serve(stop)
-        except KeyboardInterrupt:
-            log.info("medium %s interrupted", config.name)
-            return EXIT_INTERRUPTED
-        except JoinError:
-            raise  # one line and exit code 2 at the command line, as for an agent host
-        except UtsimError as exc:
-            log.error("medium %s: %s", config.name, exc)
-            return 1
-        finally:
-            session.close()
+    def serve(joined: Joined) -> int:
+        reply, scenario = joined.reply, joined.scenario
+        served = replace(config, wait_timeout_s=input_wait_s(reply, config.wait_timeout_s))
+        if reply.step_ns:  # the run's tick, as the world says (it may override the file's control period)
+            scenario = replace(scenario, control_period_s=reply.step_ns / 1e9)
+        log.info("medium %s joined run %s: scenario %s, %d UAVs", config.name, config.run_id, scenario.name,
+                 len(scenario.uavs))
+        channel = Channel.for_scenario(scenario, seed=int(reply.seed))
+        if model is not None:
+            channel = replace(channel, reach_model=model)
+        return Medium(joined.session, joined.keys, served, scenario, channel, from_join(reply.run_key),
+                      reply.lockstep, zenoh_options.link_lease_s, world_wait_s(reply, config.join_timeout_s)).serve(stop)
+
+    return participate(ROLE, config.name, config.run_id, zenoh_options, serve, join_timeout_s=config.join_timeout_s)

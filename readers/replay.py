@@ -40,6 +40,7 @@ from utsim.keys import PROTO_PACKAGE, ROOT, Keys
 from utsim.messages import JoinReply, JoinRequest, ReplayControl, parse
 from utsim.recording import end_time_ns, iter_raw, read_attachments, read_metadata
 from utsim.seal import RunSeal
+from utsim.service import EXIT_INTERRUPTED
 from utsim.zconfig import ZenohOptions, open_session, publisher, sim_time_attachment
 
 log = logging.getLogger(__name__)
@@ -377,6 +378,6 @@ def main(config: ReplayConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     try:
         stats = replay(config, zenoh_options, stop=stop, progress=progress)
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
     log.info("replayed %d samples (%d pass(es)) up to t=%.2f s", stats.published, stats.loops, stats.last_sim_ns / NS)
     return 0

@@ -34,23 +34,21 @@ import zenoh
 from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
 from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
-from utsim.errors import JoinError, ListenerTaken, UtsimError
+from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.garbage import DropCounter
-from utsim.keys import BEAT, Keys, check_name
+from utsim.keys import BEAT, Keys
 from utsim.messages import JoinReply, RecorderStep
-from utsim.participant import WorldWatch, declare_alive, join, world_wait_s
+from utsim.participant import WorldWatch, declare_alive, world_wait_s
 from utsim.recording import parts, read_metadata
-from utsim.scenario import loads
 from utsim.seal import RunSeal, from_join
-from utsim.signals import sigterm_as_interrupt
-from utsim.zconfig import LEASE_S, ZenohOptions, attachment_bytes, cached_publisher, open_session, subscriber
+from utsim.service import EXIT_INTERRUPTED, Joined, participate
+from utsim.zconfig import LEASE_S, ZenohOptions, attachment_bytes, cached_publisher, subscriber
 
 log = logging.getLogger(__name__)
 
 ROLE = "recorder"
 POLL_S = 0.2
-EXIT_INTERRUPTED = 130
 OWN_STEPS_KEPT = 16
 
 
@@ -249,55 +247,33 @@ def out_path(path: str | Path, run_id: str, fingerprint: str) -> Path:
 
 
 def main(config: RecorderConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None) -> int:
-    """Record a run until RunEnd (0), an interrupt or `stop` (130), or a failure to start (1).
-
-    Raises JoinError when no world admits it within join_timeout_s (no file is made).
+    """Record a run until RunEnd (0), an interrupt or `stop` (130); a failure raises (utsim.service), and no world
+    admitting it within join_timeout_s makes no file.
 
     `stop` lets an embedding program (or a test) end the recorder from another thread;
     the file is finished in every case.
     """
-    try:
-        check_name("recorder name", config.name)
-        keys = Keys(config.run_id)
-    except UtsimError as exc:
-        log.error("%s", exc)
-        return 1
-    with sigterm_as_interrupt():
-        try:
-            session = open_session(zenoh_options)
-        except ListenerTaken:
-            raise  # its own exit code: `utsim run` starts the services again on other ports
-        except UtsimError as exc:
-            log.error("%s", exc)
-            return 1
-        recording: McapRecording | None = None
+    def serve(joined: Joined) -> int:
+        reply = joined.reply
+        seal = from_join(reply.run_key)
+        out = out_path(config.out_path, joined.keys.run_id, seal.fingerprint)  # in the run only once it has a file
+        recording = McapRecording.create(out, library=f"utsim-recorder/{_version('utsim')}",
+                                         zstd_level=config.zstd_level)
         serving = False
         try:
-            reply = join(session, keys, ROLE, config.name, timeout_s=config.join_timeout_s)
-            seal = from_join(reply.run_key)
-            out = out_path(config.out_path, keys.run_id, seal.fingerprint)  # in the run only once it has a file
-            recording = McapRecording.create(out, library=f"utsim-recorder/{_version('utsim')}",
-                                             zstd_level=config.zstd_level)
-            config = dataclasses.replace(config, out_path=str(out))
-            recording.add_metadata(RUN_METADATA, run_metadata(config, reply, recording.zstd_level))
+            served = dataclasses.replace(config, out_path=str(out))
+            recording.add_metadata(RUN_METADATA, run_metadata(served, reply, recording.zstd_level))
             recording.add_attachment(reply.scenario_name or "scenario.xml", SCENARIO_MEDIA_TYPE,
                                      bytes(reply.scenario_xml), create_time_ns=time.time_ns())
-            scenario = loads(bytes(reply.scenario_xml), reply.scenario_name or "scenario.xml")  # parsed once
+            scenario = joined.scenario
             guard = TickGuard(reply.step_ns, len(scenario.uavs), reply.lockstep)
-            recorder = Recorder(session, keys, config, recording, seal,
+            recorder = Recorder(joined.session, joined.keys, served, recording, seal,
                                 VisualLayer(scenario) if config.visual else None, guard, zenoh_options.link_lease_s,
                                 world_wait_s(reply, config.join_timeout_s))
             serving = True  # from here on the writer thread owns (and finishes) the file
             return recorder.serve(stop)
-        except KeyboardInterrupt:
-            log.info("recorder %s interrupted", config.name)
-            return EXIT_INTERRUPTED
-        except JoinError:
-            raise  # one line and exit code 2 at the command line, as for an agent host
-        except (UtsimError, OSError) as exc:
-            log.error("recorder %s: %s", config.name, exc)
-            return 1
         finally:
-            if recording is not None and not serving and not recording.finished:
+            if not serving and not recording.finished:
                 recording.finish()
-            session.close()
+
+    return participate(ROLE, config.name, config.run_id, zenoh_options, serve, join_timeout_s=config.join_timeout_s)

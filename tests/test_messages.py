@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from helpers import DT_S, PointMassWorld
 
+from agents.airframes import Airframes
 from agents.autopilot import Autopilots
-from agents.fleet import Fleet
 from agents.malfunction import Malfunctions
 from agents.requests import Outbox
 from agents.status import StatusChanges
@@ -100,8 +100,8 @@ def test_requests_a_uav_cannot_obey_are_refused_with_the_reason(text: str, reaso
     assert len(acks) == 1 and not acks[0].accepted and reason in acks[0].text
 
 
-def _fleet(n: int) -> Fleet:
-    return Fleet.of([Uav(i, f"u{i}", UavType(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (), Source("t", 1))
+def _fleet(n: int) -> Airframes:
+    return Airframes.of([Uav(i, f"u{i}", UavType(), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (), Source("t", 1))
                      for i in range(1, n + 1)])
 
 

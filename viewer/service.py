@@ -16,7 +16,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from types import FrameType
 from typing import Any
 
 import numpy as np
@@ -28,6 +27,8 @@ from utsim.keys import ROOT, Keys
 from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame, parse
 from utsim.participant import WORLD, join
 from utsim.scenario import Scenario, load, loads
+from utsim.service import EXIT_INTERRUPTED
+from utsim.signals import Caught
 from utsim.zconfig import ZenohOptions, open_session, publisher
 from viewer.errors import ViewerError
 from viewer.feed import RunFeed, Update
@@ -36,7 +37,6 @@ from viewer.web import PageServer
 
 log = logging.getLogger(__name__)
 
-EXIT_INTERRUPTED = 130
 DETAIL_PERIOD_S = 0.25
 END_LINGER_S = 1.0
 """After the run's end, how long the last frames keep going out before an exit-on-end view stops."""
@@ -231,29 +231,6 @@ class Viewer:
         return min(SLICE_S, self._throttle.wait_s(now_s))
 
 
-class _Signals:
-    """SIGTERM (and SIGINT) set an event instead of raising, so the loop ends between updates."""
-
-    def __init__(self) -> None:
-        self.stop = threading.Event()
-        self.signal: int | None = None
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._previous[sig] = signal.signal(sig, self._on)
-        return self
-
-    def _on(self, signum: int, frame: FrameType | None) -> None:
-        self.signal = signum
-        self.stop.set()
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-
-
 def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
          on_ready: Any | None = None) -> int:
     """Serve the view until an interrupt or `stop` (0 after SIGTERM or `stop`, 130 after Ctrl-C), or the run's
@@ -264,7 +241,8 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     except UtsimError as exc:
         log.error("%s", exc)
         return 1
-    with _Signals() as signals:
+    signals = Caught()
+    with signals.handling():
         try:
             session = open_session(zenoh_options)
         except ListenerTaken:
@@ -325,7 +303,7 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             session.close()
 
 
-def _serve(viewer: Viewer, config: ViewerConfig, signals: _Signals, stop: threading.Event | None) -> int:
+def _serve(viewer: Viewer, config: ViewerConfig, signals: Caught, stop: threading.Event | None) -> int:
     end_at: float | None = None
     while True:
         now = time.monotonic()

@@ -45,6 +45,7 @@ from utsim.neighbours import NeighbourList
 from utsim.participant import TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
+from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.zconfig import EVENT_CACHE, LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
@@ -599,7 +600,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         return 0
     except KeyboardInterrupt:
         log.info("interrupted")
-        return 130
+        return EXIT_INTERRUPTED
     finally:
         scene.close()
         session.close()

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.airframes import owned_uavs
 from agents.autopilot import Autopilots
 from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load
 from agents.avoidance.runner import AvoidanceRunner
-from agents.fleet import owned_uavs
 from agents.planning.route import Routes
 from utsim.scenario import Scenario
 from utsim.scenario.model import AlgorithmRef, Source

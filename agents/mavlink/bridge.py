@@ -22,6 +22,7 @@ from utsim import zconfig
 from utsim.errors import UtsimError
 from utsim.keys import Keys
 from utsim.proto.utsim_pb2 import MavlinkFrames
+from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import sigterm_as_interrupt
 
 log = logging.getLogger(__name__)
@@ -174,7 +175,7 @@ def main(config: BridgeConfig, zenoh_options: zconfig.ZenohOptions) -> int:
         with sigterm_as_interrupt():
             return bridge.serve()
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
     finally:
         bridge.close()
         session.close()

@@ -1,4 +1,4 @@
-"""Static per-UAV parameters of the UAVs one host flies, as struct-of-arrays.
+"""The airframes of the UAVs one host flies: their static parameters, as struct-of-arrays.
 
 Every array has one row per owned UAV, rows sorted by UAV id. The values come from
 the scenario's UAV types (with their ``uavData`` overrides) and never change during
@@ -16,11 +16,11 @@ from agents.errors import AgentError
 from utsim.scenario import Scenario, Uav, UavType
 from utsim.scenario.model import GRAVITY_MPS2
 
-__all__ = ["GRAVITY_MPS2", "Fleet", "owned_uavs"]
+__all__ = ["GRAVITY_MPS2", "Airframes", "owned_uavs"]
 
 
 @dataclass(frozen=True)
-class Fleet:
+class Airframes:
     """Parameters of N UAVs; every field is an (N,) array, rows sorted by id."""
 
     ids: np.ndarray             # (N,) uint32 UAV ids, ascending
@@ -45,7 +45,7 @@ class Fleet:
         return self.mass_kg * GRAVITY_MPS2
 
     @classmethod
-    def of(cls, uavs: Sequence[Uav]) -> Fleet:
+    def of(cls, uavs: Sequence[Uav]) -> Airframes:
         """The parameters of `uavs` (any order; rows come out sorted by id)."""
         ordered = sorted(uavs, key=lambda u: u.id)
 
