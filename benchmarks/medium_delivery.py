@@ -31,7 +31,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from agents.airframes import Airframes
 from agents.broadcast import PeriodicBroadcaster
@@ -150,7 +150,7 @@ def measure(work: Workload, repeat: int, idle_repeat: int) -> dict[str, Any]:
 
     tx = float(scenario.uavs[0].type.tx_range_m)
     pos = frame.position.astype(np.float64)
-    within = cKDTree(pos).query_ball_point(pos, r=tx, return_length=True) - 1
+    within = KDTree(pos).query_ball_point(pos, r=tx, return_length=True) - 1
     deliver_ms, encode_ms, idle_ms = _best_ms(deliver_s), _best_ms(encode_s), _best_ms(idle_s)
     tick_ms = deliver_ms + encode_ms
     return {

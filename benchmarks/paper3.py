@@ -38,7 +38,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -91,7 +91,7 @@ def first_contacts(flights: Flights, size_m: float) -> tuple[np.ndarray, np.ndar
     # closer than half the two lengths plus the size
     mid = flights.start + reach / 2
     half = np.linalg.norm(reach, axis=1) / 2
-    pairs = cKDTree(mid).query_pairs(2 * float(half.max()) + size_m, output_type="ndarray")
+    pairs = KDTree(mid).query_pairs(2 * float(half.max()) + size_m, output_type="ndarray")
     a, b = pairs[:, 0], pairs[:, 1]
     near = np.linalg.norm(mid[a] - mid[b], axis=1) < half[a] + half[b] + size_m
     a, b = a[near], b[near]

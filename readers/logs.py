@@ -63,7 +63,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from readers.progress import reading
 from utsim.errors import UtsimError
@@ -377,14 +377,14 @@ def _within_reach(position: np.ndarray, origin: np.ndarray, reach: np.ndarray,
     rows: list[np.ndarray] = [np.zeros(0, np.int64)]
     if not position.size:
         return msgs[0], rows[0]
-    tree = cKDTree(position, **FAST_TREE)
+    tree = KDTree(position, **FAST_TREE)
     for r in np.unique(reach[chosen]):
         which = np.flatnonzero(chosen & (reach == r))
         if not np.isfinite(r):  # no range known: every UAV is a candidate
             msgs.append(np.repeat(which, len(position)))
             rows.append(np.tile(np.arange(len(position)), which.size))
             continue
-        close = cKDTree(origin[which], **FAST_TREE).sparse_distance_matrix(tree, r, output_type="ndarray")
+        close = KDTree(origin[which], **FAST_TREE).sparse_distance_matrix(tree, r, output_type="ndarray")
         msgs.append(which[close["i"]])
         rows.append(close["j"].astype(np.int64))
     return np.concatenate(msgs), np.concatenate(rows)

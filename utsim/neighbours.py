@@ -17,7 +17,7 @@ from where it was at the query at any step of the period's path.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from utsim.spatial import FAST_TREE, row_norm
 
@@ -132,7 +132,7 @@ def _pairs(position: np.ndarray, rows: np.ndarray, radius_m: float) -> tuple[np.
     """Rows (a, b), a < b, of the pairs of `rows` within `radius_m`, ordered by (a, b)."""
     if rows.size < 2 or radius_m <= 0:
         return _NO_PAIRS, _NO_PAIRS
-    pairs = cKDTree(position[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")
+    pairs = KDTree(position[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")
     if not pairs.size:
         return _NO_PAIRS, _NO_PAIRS
     a, b = rows[pairs[:, 0]], rows[pairs[:, 1]]

@@ -7,8 +7,9 @@ the same queries (the same pairs; only their order differs, and callers sort).
 
 import numpy as np
 
-FAST_TREE = {"balanced_tree": False, "compact_nodes": False}
-"""Keyword arguments for cKDTree built for a single tick's queries."""
+FAST_TREE = {"leafsize": 16, "balanced_tree": False, "compact_nodes": False}
+"""Keyword arguments for a scipy.spatial.KDTree built for a single tick's queries (leaves of 16
+points, as cKDTree's default was: KDTree's own default of 10 builds a different tree)."""
 
 
 def row_norm(v: np.ndarray) -> np.ndarray:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from utsim.scenario import Scenario
 from world.scene import Scene
@@ -24,7 +24,7 @@ def start_warnings(scenario: Scenario) -> list[str]:
             scene.close()
         out += [f"{scenario.uavs[row].name} starts inside {scenario.objects[int(inside[row])].name}: "
                 "it collides at t=0" for row in np.flatnonzero(inside >= 0)]
-    pairs = cKDTree(position).query_pairs(2 * float(radius.max()), output_type="ndarray")
+    pairs = KDTree(position).query_pairs(2 * float(radius.max()), output_type="ndarray")
     for a, b in pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))].tolist() if pairs.size else []:
         gap = float(np.linalg.norm(position[a] - position[b]))
         if gap < radius[a] + radius[b]:

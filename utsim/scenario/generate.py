@@ -12,7 +12,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from utsim.errors import UtsimError
 from utsim.scenario.actions import Move, SetSpeed
@@ -54,7 +54,7 @@ def _spread_points(rng: np.random.Generator, n: int, half_m: float, min_gap_m: f
     """(n, 2) points uniform in the square, redrawn until no two are closer than `min_gap_m`."""
     points = rng.uniform(-half_m, half_m, size=(n, 2))
     for _ in range(100):
-        pairs = cKDTree(points).query_pairs(min_gap_m, output_type="ndarray")
+        pairs = KDTree(points).query_pairs(min_gap_m, output_type="ndarray")
         if pairs.size == 0:
             return points
         redo = np.unique(pairs[:, 1])
