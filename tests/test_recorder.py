@@ -157,6 +157,26 @@ def test_every_utsim_message_has_a_schema() -> None:
     assert {"utsim.v1.StateFrame", "utsim.v1.RunEnd", "utsim.v1.DeliveryBatch"} <= set(message_names())
 
 
+
+def test_every_schema_holds_each_file_once_after_its_imports_as_mcap_protobuf_writes_it() -> None:
+    from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
+    from foxglove_schemas_protobuf.LocationFix_pb2 import LocationFix
+    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    from utsim.proto import utsim_pb2
+    from utsim.schemas import descriptor_set_of, file_descriptor_set
+
+    assert file_descriptor_set() == build_file_descriptor_set(utsim_pb2.RunEnd).SerializeToString()
+    for message_class in (SceneUpdate, GeoJSON, LocationFix, PointCloud):  # the visual layer's (utsim.foxglove)
+        data = descriptor_set_of(message_class)
+        assert data == build_file_descriptor_set(message_class).SerializeToString()
+        files = descriptor_pb2.FileDescriptorSet.FromString(data).file
+        names = [f.name for f in files]
+        assert len(set(names)) == len(names) and names[-1] == message_class.DESCRIPTOR.file.name
+        assert all(set(f.dependency) <= set(names[:i]) for i, f in enumerate(files))
+
 def test_a_topic_cannot_change_type() -> None:
     recording = McapRecording(io.BytesIO())
     recording.write(KEYS.state, "utsim.v1.StateFrame", 0, 0, frame(0).encode())

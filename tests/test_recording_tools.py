@@ -586,6 +586,50 @@ def test_a_foreign_schemas_files_may_come_in_any_order_and_a_broken_one_is_a_cle
         schema_class(Schema(id=3, name=name, encoding="protobuf", data=b"\xff\xff\xff"))
 
 
+
+def _file(name: str, message: str, imports: tuple[str, ...] = ()) -> Any:
+    from google.protobuf import descriptor_pb2
+
+    proto = descriptor_pb2.FileDescriptorProto(name=name, package="cyc", dependency=list(imports))
+    proto.message_type.add(name=message)
+    return proto
+
+
+@pytest.mark.parametrize(("files", "error"), [
+    ((_file("a.proto", "A", ("b.proto",)), _file("b.proto", "B", ("a.proto",))),
+     "a.proto -> b.proto -> a.proto is an import cycle"),
+    ((_file("a.proto", "A", ("a.proto",)),), "a.proto -> a.proto is an import cycle"),
+    ((_file("a.proto", "A"), _file("a.proto", "A")), "2 file descriptors for a.proto"),
+    ((_file("a.proto", "Other"),), "missing that schema"),
+])
+def test_a_foreign_schema_in_a_cycle_holding_a_file_twice_or_without_its_type_is_a_clear_error(
+        files: tuple[Any, ...], error: str) -> None:
+    from google.protobuf import descriptor_pb2
+    from mcap.records import Schema
+
+    from utsim.recording import RecordingReadError, schema_class
+
+    data = descriptor_pb2.FileDescriptorSet(file=files).SerializeToString()
+    with pytest.raises(RecordingReadError, match=error):
+        schema_class(Schema(id=1, name="cyc.A", encoding="protobuf", data=data))
+
+
+def test_a_foreign_schema_gives_the_class_mcaps_protobuf_decoder_gives() -> None:
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+    from mcap.records import Schema
+
+    from utsim.recording import schema_class
+
+    schema = Schema(id=1, name="foxglove.SceneUpdate", encoding="protobuf", data=_descriptor_set(SceneUpdate, True))
+    decoder = DecoderFactory().decoder_for("protobuf", schema)
+    assert decoder is not None
+    update = SceneUpdate()
+    update.entities.add(id="uav 1").cubes.add().size.x = 2.0
+    ours, theirs = schema_class(schema).FromString(update.SerializeToString()), decoder(update.SerializeToString())
+    assert ours.DESCRIPTOR.full_name == theirs.DESCRIPTOR.full_name == "foxglove.SceneUpdate"
+    assert ours.SerializeToString() == theirs.SerializeToString() == update.SerializeToString()
+    assert ours.entities[0].id == "uav 1" and ours.entities[0].cubes[0].size.x == 2.0
+
 def test_logs_on_a_terminal_show_how_far_into_the_recording_they_are(run_dir: Path, tmp_path: Path) -> None:
     from conftest import on_a_terminal
 

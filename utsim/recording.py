@@ -7,7 +7,10 @@ to its last whole chunk (messages in file order).
 Struct-of-arrays messages come back as the records of :mod:`utsim.messages`
 (StateFrame, AgentStep, MediumStep, DeliveryBatch), the other UTSim messages as the
 generated protobuf classes; a message type UTSim does not know is decoded with the
-protobuf schema stored in the file.
+protobuf schema stored in the file, its class built by mcap's protobuf decoder
+(``mcap_protobuf.decoder.DecoderFactory``, files in any order), as MCAP tools build it.
+Only the schema's imports are checked here first, so that a set missing an import or
+importing in a cycle is named as such (the decoder reports either as a file "not loaded").
 """
 
 from __future__ import annotations
@@ -17,24 +20,25 @@ import io
 import logging
 import os
 import struct
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import IO, Any, TypeAlias, TypeVar
 
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf import descriptor_pb2
 from google.protobuf.message import DecodeError, Message
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Metadata, Schema
 from mcap.records import Message as McapMessage
 from mcap.stream_reader import StreamReader
+from mcap_protobuf.decoder import DecoderFactory
 
 from utsim.errors import UtsimError
 from utsim.keys import PROTO_PACKAGE
 from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, parse
-from utsim.schemas import SCHEMA_ENCODING, generated_class
+from utsim.schemas import MESSAGE_ENCODING, SCHEMA_ENCODING, generated_class
 
 log = logging.getLogger(__name__)
 
@@ -96,35 +100,40 @@ def schema_class(schema: Schema) -> type[Message]:
 def _class_from(descriptor_set: bytes, name: str) -> type[Message]:
     """The class of `name` from a FileDescriptorSet, its files in any order (MCAP asks for none)."""
     try:
-        files = {f.name: f for f in descriptor_pb2.FileDescriptorSet.FromString(descriptor_set).file}
+        files = descriptor_pb2.FileDescriptorSet.FromString(descriptor_set).file
     except DecodeError as exc:
         raise RecordingReadError(f"the schema of {name} is not a FileDescriptorSet: {exc}") from None
-    pool = descriptor_pool.DescriptorPool()
-    added: set[str] = set()
+    _check_imports(name, {f.name: f.dependency for f in files})
+    schema = Schema(id=0, name=name, encoding=SCHEMA_ENCODING, data=descriptor_set)
+    try:
+        decoder = DecoderFactory().decoder_for(MESSAGE_ENCODING, schema)
+    except (McapError, TypeError, KeyError, ValueError) as exc:  # McapError: no such type, a file held twice
+        raise RecordingReadError(f"the schema of {name}: {exc}") from None
+    if decoder is None:
+        raise RecordingReadError(f"the schema of {name} is not protobuf")
+    return type(decoder(b""))  # the decoder parses into the class it built
 
-    def add(file_name: str, path: tuple[str, ...]) -> None:
-        if file_name in added:
+
+def _check_imports(name: str, imports: Mapping[str, Sequence[str]]) -> None:
+    """RecordingReadError unless every file of the schema of `name` is there for the files importing it, without a cycle.
+
+    `imports` holds the imports of every file of the set, by file name.
+    """
+    checked: set[str] = set()
+
+    def check(file_name: str, path: tuple[str, ...]) -> None:
+        if file_name in checked:
             return
         if file_name in path:
             raise RecordingReadError(f"the schema of {name}: {' -> '.join((*path, file_name))} is an import cycle")
-        proto = files.get(file_name)
-        if proto is None:
+        if file_name not in imports:
             raise RecordingReadError(f"the schema of {name}: {path[-1]} imports {file_name}, which it does not hold")
-        for dependency in proto.dependency:
-            add(dependency, (*path, file_name))
-        try:
-            pool.Add(proto)
-        except (TypeError, KeyError, ValueError) as exc:
-            raise RecordingReadError(f"the schema of {name}: {file_name} does not build: {exc}") from None
-        added.add(file_name)
+        for dependency in imports[file_name]:
+            check(dependency, (*path, file_name))
+        checked.add(file_name)
 
-    for file_name in files:
-        add(file_name, ())
-    try:
-        descriptor = pool.FindMessageTypeByName(name)
-    except KeyError:
-        raise RecordingReadError(f"the schema of {name} does not define it") from None
-    return message_factory.GetMessageClass(descriptor)
+    for file_name in imports:
+        check(file_name, ())
 
 
 def is_complete(stream: IO[bytes]) -> bool:

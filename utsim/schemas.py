@@ -3,17 +3,18 @@
 Every channel's schema is encoding ``protobuf``, named by the full message name
 (``utsim.v1.StateFrame``), with data a serialized ``FileDescriptorSet`` holding
 ``utsim/proto/utsim.proto`` and its imports, so any MCAP tool (Foxglove, mcap's
-protobuf decoder) can decode the messages from the file alone.
+protobuf decoder) can decode the messages from the file alone. The set is the one
+``mcap_protobuf`` (mcap's protobuf support) writes: each file after its imports, each
+file once.
 """
 
 from __future__ import annotations
 
 from functools import cache
 
-from google.protobuf import descriptor_pb2
-from google.protobuf.descriptor import FileDescriptor
 from google.protobuf.message import Message
 from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap_protobuf.schema import build_file_descriptor_set
 
 from utsim.keys import PROTO_PACKAGE
 from utsim.proto import utsim_pb2
@@ -22,31 +23,15 @@ MESSAGE_ENCODING = MessageEncoding.Protobuf
 SCHEMA_ENCODING = SchemaEncoding.Protobuf
 
 
-def _add_file(out: descriptor_pb2.FileDescriptorSet, fd: FileDescriptor, seen: set[str]) -> None:
-    """Add `fd` after its dependencies (the order descriptor pools want)."""
-    if fd.name in seen:
-        return
-    seen.add(fd.name)
-    for dep in fd.dependencies:
-        _add_file(out, dep, seen)
-    proto = descriptor_pb2.FileDescriptorProto()
-    fd.CopyToProto(proto)
-    out.file.append(proto)
-
-
 @cache
 def file_descriptor_set() -> bytes:
     """The serialized FileDescriptorSet of utsim.proto (the data of every UTSim schema)."""
-    out = descriptor_pb2.FileDescriptorSet()
-    _add_file(out, utsim_pb2.DESCRIPTOR, set())
-    return out.SerializeToString()
+    return descriptor_set_of(utsim_pb2.StateFrame)  # any message of utsim.proto: the set is its file's
 
 
 def descriptor_set_of(message_class: type[Message]) -> bytes:
     """The serialized FileDescriptorSet of any generated protobuf class (e.g. Foxglove's well-known schemas)."""
-    out = descriptor_pb2.FileDescriptorSet()
-    _add_file(out, message_class.DESCRIPTOR.file, set())
-    return out.SerializeToString()
+    return build_file_descriptor_set(message_class).SerializeToString()
 
 
 def message_names() -> tuple[str, ...]:
