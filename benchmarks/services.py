@@ -301,14 +301,12 @@ def recorder(inputs: Inputs) -> Replay:
 
 
 def world(inputs: Inputs) -> Replay:
-    from utsim.scenario import dumps
+    from world.core import Simulation
     from world.fleet import Fleet
     from world.participants import Registry
     from world.scene import Scene
-    from world.service import World, WorldConfig
 
     scenario = inputs.scenario
-    session = open_session(ZenohOptions())  # no endpoints: its frames go nowhere
     hosts = list(inputs.hosts)
     state: dict[str, Any] = {}
 
@@ -323,18 +321,18 @@ def world(inputs: Inputs) -> Replay:
         registry = Registry(fleet.size, len(scenario.radio_sites))
         for i, host in enumerate(hosts):
             registry.admit("agents", host, i, len(hosts))
-        config = WorldConfig(scenario_path="", run_id=inputs.run_id, seed=inputs.seed)
-        state.update(scene=scene, world=World(config, scenario, dumps(scenario), Keys(inputs.run_id), session,
-                                              fleet, scene, registry))
+        state.update(scene=scene, registry=registry, sim=Simulation(scenario, fleet, scene, inputs.seed))
 
     def work(tick: int) -> bytes:
-        w = state["world"]
+        sim = state["sim"]
         answers = {f"agents/{step.host}": step for step in (AgentStep.decode(d, transmissions=False)
                                                              for d in inputs.steps.get(tick, ()))}
-        w.take_answers(answers)
-        w.physics(tick + 1)
-        w.publish_tick(tick + 1, sorted(answers))
-        return _state_of(w.fleet.position, w.fleet.status)
+        sim.take_answers(answers, state["registry"].owned_rows)
+        sim.physics(tick + 1)
+        sim.frame(tick + 1, sorted(answers)).encode()  # what the service publishes
+        sim.sense()
+        sim.take_events(tick + 1)
+        return _state_of(sim.fleet.position, sim.fleet.status)
 
     def recorded(tick: int) -> bytes | None:
         if tick + 1 >= len(inputs.frames):
@@ -342,11 +340,7 @@ def world(inputs: Inputs) -> Replay:
         frame = StateFrame.decode(inputs.frames[tick + 1])
         return _state_of(frame.position, frame.status)
 
-    def close() -> None:
-        close_scene()
-        session.close()
-
-    return Replay(range(len(inputs.frames) - 1), setup, work, recorded, close)
+    return Replay(range(len(inputs.frames) - 1), setup, work, recorded, close_scene)
 
 
 def _state_of(position: np.ndarray, status: np.ndarray) -> bytes:

@@ -14,7 +14,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -26,22 +25,15 @@ from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
 from utsim.keys import Keys, participant
 from utsim.messages import (
-    AIRBORNE,
-    COLLIDED,
     LOST,
-    POWERED,
     AgentStep,
-    EventBatch,
     EventKind,
     JoinReply,
     JoinRequest,
     RecorderStep,
     RunEnd,
-    StateFrame,
-    Vec3,
     parse,
 )
-from utsim.neighbours import NeighbourList
 from utsim.participant import TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
@@ -49,26 +41,12 @@ from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.zconfig import EVENT_CACHE, LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
-from world import collisions
-from world.events import status_events
+from world.core import Simulation
 from world.fleet import Fleet
-from world.flight import Flight
-from world.moving import Movers
 from world.participants import LAGGED_ROLES, Member, Registry
 from world.scene import Scene
-from world.sensing import Sensing
-from world.weather import Wind
 
 log = logging.getLogger(__name__)
-
-DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
-"""Plain ints: a protobuf enum's attributes are looked up through Python code, and sensing emits hundreds a tick."""
-
-NEIGHBOUR_SKIN_S = 0.2
-"""The neighbour list's least skin, in seconds of flight at the fastest UAV type's top speed."""
-NEIGHBOUR_SKIN_PERIODS = 4
-"""The skin is at least this many control periods of flight at top speed: the list then holds over a
-whole period's path and lasts a few periods before it is built again."""
 
 LEAVE_WAIT_S = 2.0
 """After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
@@ -123,29 +101,20 @@ class World:
     answers: Inbox[AgentStep | bytes] = field(default_factory=Inbox)
     """Each participant's answer per tick: an agent host's AgentStep (decoded in the callback), else the payload."""
     garbage: DropCounter = field(default_factory=lambda: DropCounter(log))
-    foreign_commands: int = 0
-    """Commands refused because the sender does not fly that UAV."""
     recorder_final: dict[str, bool] = field(default_factory=dict)
-    step_ns: int = 0
-    """The control period: sim time between two frames (one tick), ns."""
-    physics_step_ns: int = 0
-    seed: int = 0
     timer: StageTimer = field(default_factory=StageTimer)
     seal: RunSeal = field(default_factory=RunSeal.new)
     """The run's secret: given to each participant admitted, it seals every sample of the run (utsim.seal)."""
 
     def __post_init__(self) -> None:
-        self.physics_step_ns = s_to_ns(self.scenario.step_s)
-        self.substeps = self.scenario.substeps
-        self.step_ns = self.substeps * self.physics_step_ns
         self.seed = self.config.seed if self.config.seed is not None else self.scenario.seed
+        self.sim = Simulation(self.scenario, self.fleet, self.scene, self.seed, self.timer)
+        """The vehicles, scene, collisions, sensing and their events: what a tick steps (world.core)."""
+        self.step_ns = self.sim.step_ns
+        """The control period: sim time between two frames (one tick), ns."""
         self._state = cached_publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
         self._events = cached_publisher(self.session, self.keys.events, "utsim.v1.EventBatch", EVENT_CACHE)
         self._end = cached_publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
-        self._pending = EventBatch()
-        """The events of the next batch, built in place (a list of Events copied in costs twice as much)."""
-        self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        """Per agent host: (its rows, the rows its last AgentStep named, which of those it owns)."""
         self._heard: dict[str, float] = {}
         """Wall time (monotonic) each participant last answered, or joined."""
         self._link_heard: dict[str, float] = {}
@@ -154,24 +123,10 @@ class World:
         """Participants whose token went while they were talking, given TOKEN_GRACE_S to come back."""
         self._ended = False
         """The RunEnd is out: from now on a token that goes is a participant that left."""
-        self._lost_unshown = False
-        """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
         self._recorder_gone_at: float | None = None
         """Real time: when the world found a recorder gone (monotonic), None while every recorder is there."""
         self._recorders_needed = sum(n for role, n in self.config.expect if role == "recorder")
         """How many recorders the run must have (`--expect recorder:N`)."""
-        self.wind = Wind(self.scenario.weather, self.seed, self.scenario.step_s)
-        self.flight = Flight(self.fleet, self.scenario.step_s, self.wind)
-        self.movers = Movers(self.scenario.objects)
-        self.sensing = Sensing(self.fleet.names, np.array([u.type.sensing_range_m for u in self.scenario.uavs]),
-                               self.scene)
-        f = self.fleet
-        contact = 2.0 * float(f.radius_m.max()) if f.size else 0.0
-        top_speed = max((u.type.max_speed_mps for u in self.scenario.uavs), default=0.0)
-        skin_s = max(NEIGHBOUR_SKIN_S, NEIGHBOUR_SKIN_PERIODS * self.scenario.control_period_s)
-        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(skin_s * top_speed, 1.0), contact)
-        """Pairs for collisions (contacts along the period, before the frame) and sensing (after it); the
-        skin is what the fastest type flies in `skin_s`."""
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -185,7 +140,7 @@ class World:
             member = self.registry.admit(request.role, request.name, request.share_index, request.share_count)
             reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
                               scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
-                              physics_step_ns=self.physics_step_ns,
+                              physics_step_ns=self.sim.physics_step_ns,
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
                               scenario_dir=str(Path(self.scenario.path).resolve().parent),
@@ -263,42 +218,20 @@ class World:
     # --- the tick loop -------------------------------------------------------------------
 
     def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "", at_ns: int = 0) -> None:
-        """An event for the next batch; `at_ns`: when it happened, if before the batch's time."""
-        if uav_row is None:
-            self._pending.events.add(kind=kind, other=other, detail=detail)
-        else:
-            self.emit_rows([kind], [uav_row], [other], [detail])
-            self._pending.events[-1].sim_time_ns = at_ns
-
-    def emit_rows(self, kinds: list[int], rows: list[int], others: list[str], details: list[str]) -> None:
-        """One event per row, about that UAV where it is now (the fleet's columns read once for all)."""
-        f = self.fleet
-        add = self._pending.events.add
-        for kind, row, uav, (x, y, z), other, detail in zip(kinds, rows, f.ids[rows].tolist(),
-                                                             f.position[rows].tolist(), others, details):
-            add(kind=kind, uav=uav, uav_name=f.names[row], other=other, detail=detail, position=Vec3(x=x, y=y, z=z))
+        self.sim.emit(kind, uav_row, other, detail, at_ns)
 
     def sim_time_ns(self, tick: int) -> int:
         return tick * self.step_ns
 
     def publish_events(self, tick: int) -> None:
-        batch = self._pending
-        if batch.events:
-            batch.tick = tick
-            batch.sim_time_ns = sim_ns = self.sim_time_ns(tick)
-            self.seal.put(self._events, sim_ns, batch.SerializeToString())
-            self._pending = EventBatch()
+        batch = self.sim.take_events(tick)
+        if batch is not None:
+            self.seal.put(self._events, batch.sim_time_ns, batch.SerializeToString())
 
     def publish_frame(self, tick: int, answered: list[str]) -> None:
         """The tick's state frame (`publish_tick` publishes its events after it)."""
-        sim_ns = self.sim_time_ns(tick)
-        f = self.fleet
-        frame = StateFrame(tick=tick, sim_time_ns=sim_ns, step_ns=self.step_ns, lockstep=not self.config.realtime,
-                           answered=tuple(answered), ids=f.ids, position=f.position, velocity=f.velocity,
-                           status=f.status, battery=f.battery, yaw=f.yaw_rad, thrust=f.thrust_mean_n,
-                           physics_step_ns=self.physics_step_ns)
-        self.seal.put(self._state, sim_ns, frame.encode())
-        self._lost_unshown = False
+        frame = self.sim.frame(tick, answered, lockstep=not self.config.realtime)
+        self.seal.put(self._state, frame.sim_time_ns, frame.encode())
 
     def wait_for_start(self) -> None:
         deadline = time.monotonic() + self.config.start_timeout_s
@@ -332,10 +265,7 @@ class World:
         self.registry.lose(member.key)
         self.emit(EventKind.EVENT_PARTICIPANT_LOST, other=member.key, detail=why)
         log.warning("%s lost: %s", member.key, why)
-        rows = self.registry.owned_rows(member.key)
-        if rows.size:
-            self.fleet.mark_lost(rows)
-            self._lost_unshown = True
+        self.sim.mark_lost(self.registry.owned_rows(member.key))
 
     def collect(self, tick: int) -> dict[str, AgentStep | bytes]:
         """The answers to `tick` of every live participant; silent ones and those whose token went are lost."""
@@ -363,94 +293,18 @@ class World:
         self.answers.forget_through(tick - 1)  # lagged roles are tracked by their newest tick alone
         return have
 
-    def apply_answers(self, answers: dict[str, AgentStep | bytes]) -> None:
-        for who, step in sorted(answers.items()):
-            if not isinstance(step, AgentStep):
-                continue
-            rows = step.ids.astype(np.int64) - 1
-            mine = self._owned_mask(who, rows)
-            if not mine.all():
-                self.foreign_commands += int((~mine).sum())
-                log.warning("%s sent commands for %d UAVs it does not fly", who, int((~mine).sum()))
-            self.fleet.apply_commands(rows[mine], step.velocity[mine], step.yaw[mine], step.flags[mine],
-                                      step.battery[mine])
-
-    def _owned_mask(self, who: str, rows: np.ndarray) -> np.ndarray:
-        """(K,) bool: which of `rows` the participant `who` flies (the last answer's, while its rows stay the same)."""
-        owned = self.registry.owned_rows(who)
-        last = self._owned_checks.get(who)
-        if last is not None and np.array_equal(last[0], owned) and np.array_equal(last[1], rows):
-            return last[2]
-        mine = np.isin(rows, owned)
-        self._owned_checks[who] = (owned, rows, mine)
-        return mine
-
     def take_answers(self, answers: dict[str, AgentStep | bytes]) -> None:
         """The tick's commands applied, and the status changes they make as events."""
-        before = self.fleet.status.copy()
-        with self.timer.stage("commands"):
-            self.apply_answers(answers)
-        for kind, row in status_events(before, self.fleet.status):
-            self.emit(kind, row)
-
-    def physics(self, next_tick: int) -> None:
-        """One control period to `next_tick`: the vehicles fly its physics steps, collisions along all of them.
-
-        What each UAV senses at the new positions is left to `publish_tick`: it changes
-        nothing in the frame, so it runs once the frame is out, while the agents work on it.
-        """
-        f = self.fleet
-        start_ns = self.sim_time_ns(next_tick - 1)
-        before = f.status.copy()
-        with self.timer.stage("physics"):
-            path = self.flight.fly(self.substeps)
-        with self.timer.stage("neighbours"):
-            pairs = self.neighbours.contact_candidates(path.position, np.flatnonzero(path.moving))
-        with self.timer.stage("collisions"):
-            place = partial(self._place_movers, start_ns) if len(self.movers) else None
-            hits = collisions.detect(self.scene, f.names, f.radius_m, path, pairs, place)
-        for hit in hits:
-            row = hit.row
-            if f.status[row] & COLLIDED:
-                continue
-            f.status[row] |= COLLIDED
-            f.position[row] = path.position[hit.step + 1, row]  # it stops where the step that hit ended
-            f.stop(np.array([row]))
-            if f.position[row, 2] > 0.0:
-                f.status[row] |= AIRBORNE
-            else:
-                f.status[row] &= ~np.uint32(AIRBORNE)
-            self.emit(EventKind.EVENT_COLLIDED, row, other=hit.other,
-                      at_ns=start_ns + (hit.step + 1) * self.physics_step_ns)
-        for kind, row in status_events(before, f.status):
-            self.emit(kind, row)
-
-    def _place_movers(self, start_ns: int, step: int) -> None:
-        """The moving objects where they are at the end of physics step `step` of the period from `start_ns`."""
-        when_s = ns_to_s(start_ns + (step + 1) * self.physics_step_ns)
-        self.scene.move_to(self.movers.indexes, self.movers.positions(when_s))
+        self.sim.take_answers(answers, self.registry.owned_rows)
 
     def publish_tick(self, tick: int, answered: list[str], sense: bool = True) -> None:
         """StateFrame `tick`, then (`sense`: after a physics step) what the UAVs sense, then the events."""
         with self.timer.stage("publish"):
             self.publish_frame(tick, answered)
         if sense:
-            self.sense()
+            self.sim.sense()
         with self.timer.stage("publish"):
             self.publish_events(tick)
-
-    def sense(self) -> None:
-        """Detections and losses of sight among the UAVs flying now (as events)."""
-        f = self.fleet
-        with self.timer.stage("sensing"):
-            flying = f.flying
-            # the UAVs that collided this tick have left the sky: only those still flying sense or are sensed,
-            # and a powered-off UAV's sensors are off (it is sensed, it senses nothing)
-            near = self.neighbours.pairs(f.position, np.flatnonzero(flying))
-            changes = self.sensing.update(f.position, flying, near, (f.status & POWERED) != 0)
-        entered = changes.entered.tolist()
-        self.emit_rows(np.where(changes.entered, DETECTED, OUT_OF_RANGE).tolist(), changes.rows.tolist(), changes.others,
-                       [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
 
     def recorder_lost(self) -> bool:
         """Whether fewer recorders than the run expects (`--expect recorder:N`) are in it, and none came back in time.
@@ -480,13 +334,13 @@ class World:
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
             return "until"
-        if self.fleet.done.all() and not self._lost_unshown:  # a host lost now: its UAVs' next frame shows them LOST
+        if self.sim.all_done():
             return "all UAVs done"
         return None
 
     def run(self) -> RunEnd:
         self.wait_for_start()
-        self._pending.events.sort(key=lambda e: (e.kind, e.other))  # joins arrive in any order; record them in one
+        self.sim.sort_pending()
         self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = next_progress = time.monotonic()
@@ -503,7 +357,7 @@ class World:
             if self.recorder_lost():  # after the membership: its participant_lost event is for the one coming back
                 reason = RECORDER_LOST
                 break
-            self.physics(tick + 1)
+            self.sim.physics(tick + 1)
             tick += 1
             if self.config.realtime:
                 due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
@@ -574,7 +428,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     try:
         registry = Registry(fleet.size, len(scenario.radio_sites))
         world = World(config, scenario, xml, keys, session, fleet, scene, registry)
-        _start_inside_objects(world)
+        world.sim.start_inside_objects()
         handles: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | zenoh.Queryable[None]
                       | Alive] = [
             subscriber(session, keys.any_step, world.on_step),
@@ -604,14 +458,3 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     finally:
         scene.close()
         session.close()
-
-
-def _start_inside_objects(world: World) -> None:
-    """A UAV placed inside an object starts collided (the scenario author is told in the log)."""
-    f = world.fleet
-    inside = world.scene.inside(f.position, float(f.radius_m.max()) if f.size else 0.0)
-    for row in np.flatnonzero(inside >= 0):
-        name = world.scenario.objects[int(inside[row])].name
-        log.warning("%s starts inside %s", f.names[row], name)
-        f.status[row] |= COLLIDED
-        world.emit(EventKind.EVENT_COLLIDED, int(row), other=name, detail="placed inside the object")
