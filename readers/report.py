@@ -42,18 +42,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Polygon
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
-
-from readers.logs import COLUMNS, Logs, derive, scenario_of  # noqa: E402
-from readers.summary import sweep_row  # noqa: E402, F401  (a sweep CSV's row, from a summary)
-from utsim.errors import UtsimError  # noqa: E402
-from utsim.recording import decoded  # noqa: E402
-from utsim.scenario import Scenario  # noqa: E402
+from readers.logs import COLUMNS, Logs, derive, scenario_of
+from readers.summary import sweep_row  # noqa: F401  (a sweep CSV's row, from a summary)
+from utsim.errors import UtsimError
+from utsim.recording import decoded
+from utsim.scenario import Scenario
 
 SWEEP_COLUMNS = ("uavs", "collided", "percent_collided", "periodic_messages", "total_messages")
 MAX_TIMELINES = 20
@@ -71,10 +68,9 @@ class ReportError(UtsimError):
     """Input a report cannot be made from."""
 
 
-def _save(fig: Any, path: Path) -> Path:
+def _save(fig: Figure, path: Path) -> Path:
     fig.tight_layout()
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
 
 
@@ -97,7 +93,8 @@ def plot_timeline(uav: str, rows: Sequence[Sequence[Any]], path: Path) -> Series
     for time_s, event, *_ in rows:
         series.setdefault(event, []).append(float(time_s))
     kinds = [k for k in EVENT_ORDER if k in series] + sorted(set(series) - set(EVENT_ORDER))
-    fig, ax = plt.subplots(figsize=(10, 1.2 + 0.45 * max(len(kinds), 1)))
+    fig = Figure(figsize=(10, 1.2 + 0.45 * max(len(kinds), 1)))
+    ax = fig.subplots()
     for y, kind in enumerate(kinds):
         ax.scatter(series[kind], [y] * len(series[kind]), s=36, marker="|" if kind in ("sent", "received") else "o",
                    color=EVENT_COLOURS.get(kind, "tab:orange"), linewidths=2, zorder=3)
@@ -132,7 +129,8 @@ def plot_periodic(messages: Sequence[Sequence[Any]], period_s: float, path: Path
     last = float(times.max()) if times.size else 0.0
     bins = np.arange(0.0, (math.floor(last / period_s) + 2) * period_s, period_s)
     counts, _ = np.histogram(times, bins=bins)
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = Figure(figsize=(8, 4))
+    ax = fig.subplots()
     ax.plot(bins[:-1], counts, marker="o", drawstyle="steps-post")
     ax.set_xlabel("sim time (s)")
     ax.set_ylim(bottom=0)
@@ -148,7 +146,8 @@ def plot_active(active: Sequence[Sequence[Any]], path: Path) -> Series:
     t = [float(r[0]) for r in active]
     columns = COLUMNS["active_uavs"][1:]
     drawn: Series = {"time_s": t}
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig = Figure(figsize=(8, 3.5))
+    ax = fig.subplots()
     for name in ("active", "airborne", "on_ground"):
         drawn[name] = [int(r[1 + columns.index(name)]) for r in active]
         ax.plot(t, drawn[name], drawstyle="steps-post", label=name.replace("_", " "))
@@ -166,7 +165,8 @@ def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | Non
     """Top-down map: each UAV's (K, 2) x/y track and the footprints of the passive objects."""
     from utsim.foxglove import _yaw_corners
 
-    fig, ax = plt.subplots(figsize=(7, 7))
+    fig = Figure(figsize=(7, 7))
+    ax = fig.subplots()
     objects = scenario.objects if scenario else ()
     for obj in objects:
         ring = _yaw_corners(obj.position, obj.half_extents, obj.orientation)
@@ -298,7 +298,8 @@ def is_paper3(path: str | os.PathLike[str]) -> bool:
 def _by_algorithm(groups: Mapping[str, Mapping[str, list[float]]], column: str, ylabel: str, title: str,
                   path: Path, stated: Mapping[int, float] | None, from_zero: bool = True) -> Series:
     """One line per algorithm (means over seeds, bars from least to greatest), the paper's points marked."""
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.subplots()
     drawn: Series = {}
     for avoid, series in groups.items():
         y = np.asarray(series[column])
@@ -323,7 +324,8 @@ def _by_algorithm(groups: Mapping[str, Mapping[str, list[float]]], column: str, 
 def _messages(groups: Mapping[str, Mapping[str, list[float]]], path: Path) -> Series:
     """Figure 14: periodic (update), received and total messages by fleet size, per algorithm; on linear
     axes as the paper draws it, and on logarithmic ones, beside lines growing as N and as N^2."""
-    fig, (linear, logs) = plt.subplots(1, 2, figsize=(12, 4.5))
+    fig = Figure(figsize=(12, 4.5))
+    linear, logs = fig.subplots(1, 2)
     drawn: Series = {}
     lines = (("periodic_messages", "periodic update messages", "o", "-"),
              ("received_messages", "received messages", "^", ":"),
