@@ -49,10 +49,13 @@ _level: ContextVar[int | None] = ContextVar("utsim_zstd_level", default=None)
 class _LeveledZstandard:
     """Stands in for the zstandard module inside mcap's writer.
 
-    mcap's writer compresses each chunk with ``zstandard.compress`` at zstd's default
-    level and has no setting for it. This compresses at the level of the McapRecording
-    that is writing (set around each of its calls into the writer), and as before for
-    any other writer in the process.
+    mcap's writer (1.6) compresses each chunk with ``zstandard.compress`` at zstd's
+    default level and has no setting for it: no level argument, no compression hook,
+    and the compressing sits in its private ``__finalize_chunk`` with the rest of the
+    chunk's writing, which a subclass could replace only by copying it. This compresses
+    at the level of the McapRecording that is writing (a ContextVar set around each of
+    its calls into the writer, so only in that thread or task), and exactly as before
+    for any other writer in the process, one writing at the same time included.
     """
 
     def __getattr__(self, name: str) -> Any:

@@ -10,18 +10,23 @@ import signal
 import subprocess
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 import zenoh
+import zstandard
 from conftest import chunks_at_level, rid, utsim
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
+from mcap.records import Chunk
+from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 from mcap_protobuf.decoder import DecoderFactory
 
+from recorder import mcap_file
 from recorder.mcap_file import McapRecording, RecordingError
 from recorder.pipeline import Pipeline, Received
 from recorder.service import RecorderConfig, main, out_path
@@ -214,6 +219,86 @@ def test_the_zstd_level_is_the_recordings_own(tmp_path: Path) -> None:
     with pytest.raises(RecordingError, match="zstd level 0"):
         McapRecording(io.BytesIO(), zstd_level=0)
 
+
+
+def _wordy(n: int) -> list[bytes]:
+    """`n` payloads of about 5 kB that a higher zstd level packs tighter."""
+    rng = np.random.default_rng(3)
+    words = [b"alpha", b"beta", b"gamma", b"delta", b"uav", b"move", b"x12", b"y50"]
+    return [b" ".join(rng.choice(words, 800)) for _ in range(n)]
+
+
+def _plain_mcap(data: list[bytes]) -> bytes:
+    """`data` written by mcap's own Writer, as another library of the process would write it."""
+    out = io.BytesIO()
+    writer = Writer(out, chunk_size=64 * 1024)
+    writer.start()
+    channel = writer.register_channel("t", "raw", writer.register_schema("s", "", b""))
+    for i, payload in enumerate(data):
+        writer.add_message(channel, i, payload, i)
+    writer.finish()
+    return out.getvalue()
+
+
+class _Meanwhile(io.BytesIO):
+    """An output that, at its first write once armed, runs `other` to the end in another thread.
+
+    Armed before a call of the recording that closes a chunk, that write comes from inside
+    the call, while the recording's level is set (`level_then`).
+    """
+
+    def __init__(self, other: Callable[[], None]) -> None:
+        super().__init__()
+        self.other = other
+        self.armed = False
+        self.level_then: int | None = None
+
+    def write(self, data: Any) -> int:
+        if self.armed:
+            self.armed = False
+            self.level_then = mcap_file._level.get()
+            thread = threading.Thread(target=self.other)
+            thread.start()
+            thread.join(TIMEOUT_S)
+        return super().write(data)
+
+
+def _chunks(data: bytes) -> list[bytes]:
+    """The decompressed contents of every chunk of the MCAP `data`, in file order."""
+    chunks = [r for r in StreamReader(io.BytesIO(data), emit_chunks=True).records if isinstance(r, Chunk)]
+    return [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) for c in chunks]
+
+
+def test_two_levels_hold_the_same_records_and_a_plain_writer_at_the_same_time_keeps_zstds_default(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr("recorder.mcap_file.FLUSH_INTERVAL_S", float("inf"))  # chunks closed by size alone
+    data = _wordy(40)
+    alone = _plain_mcap(data)
+    files: dict[tuple[int, int], bytes] = {}
+    plain: list[bytes] = []
+    for level, attempt in ((1, 0), (19, 0), (19, 1)):
+        out = _Meanwhile(lambda: plain.append(_plain_mcap(data)))  # another thread's writer, inside our call
+        recording = McapRecording(out, chunk_size=64 * 1024, library="test", zstd_level=level)
+        other = io.BytesIO()
+        interleaved = Writer(other, chunk_size=16 * 1024)  # this thread's, between our calls
+        interleaved.start()
+        channel = interleaved.register_channel("t", "raw", interleaved.register_schema("s", "", b""))
+        for i, payload in enumerate(data):
+            recording.write(KEYS.state, "utsim.v1.StateFrame", i, 0, payload)
+            interleaved.add_message(channel, i, payload, i)
+        out.armed = True
+        recording.finish()
+        interleaved.finish()
+        assert out.level_then == level
+        files[level, attempt] = out.getvalue()
+        assert len(_chunks(other.getvalue())) > 3 and chunks_at_level(other.getvalue(), 3)
+    assert files[19, 0] == files[19, 1]  # the same input at the same level: the same bytes
+    fast, tight = files[1, 0], files[19, 0]
+    assert len(_chunks(fast)) > 1 and _chunks(fast) == _chunks(tight)  # the same records, chunk by chunk
+    assert chunks_at_level(fast, 1) and chunks_at_level(tight, 19) and len(tight) <= len(fast)
+    with io.BytesIO(tight) as stream:
+        assert [m.data for _, _, m in make_reader(stream).iter_messages()] == data
+    assert len(plain) == 3 and all(p == alone for p in plain) and chunks_at_level(alone, 3)
 
 def test_reading_helpers_decode_typed_records(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
