@@ -53,10 +53,16 @@ class Phase(IntEnum):
 
 
 # PX4 custom modes (px4_custom_mode.h): main mode in bits 16..23, sub mode in bits 24..31.
+# The numbers are pymavlink.mavutil's PX4_CUSTOM_MAIN_MODE_* and PX4_CUSTOM_SUB_MODE_AUTO_*
+# (tests/test_mavlink_numbers.py holds them equal), not imported from there: mavutil is the only
+# pymavlink module that has them, and importing it loads its MAVLink 1 dialect (about 8 MB and
+# 50 ms in every agent process) and sets MAVLINK_DIALECT in the environment children inherit.
 PX4_MAIN_MANUAL, PX4_MAIN_ALTCTL, PX4_MAIN_POSCTL, PX4_MAIN_AUTO = 1, 2, 3, 4
 PX4_MAIN_ACRO, PX4_MAIN_OFFBOARD, PX4_MAIN_STABILIZED = 5, 6, 7
 PX4_AUTO_READY, PX4_AUTO_TAKEOFF, PX4_AUTO_LOITER, PX4_AUTO_MISSION = 1, 2, 3, 4
 PX4_AUTO_RTL, PX4_AUTO_LAND = 5, 6
+PX4_POSCTL_ORBIT = 1
+"""PX4's POSCTL sub mode ORBIT (PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT): pymavlink has no POSCTL sub modes."""
 
 
 def px4_mode(main: int, sub: int = 0) -> int:
@@ -70,7 +76,7 @@ MISSION_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_MISSION)
 RTL_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_RTL)
 LAND_MODE = px4_mode(PX4_MAIN_AUTO, PX4_AUTO_LAND)
 POSCTL_MODE = px4_mode(PX4_MAIN_POSCTL)
-ORBIT_MODE = px4_mode(PX4_MAIN_POSCTL, 1)
+ORBIT_MODE = px4_mode(PX4_MAIN_POSCTL, PX4_POSCTL_ORBIT)
 """PX4's Orbit (POSCTL main mode, ORBIT sub mode): entered by DO_ORBIT only, as in PX4."""
 OFFBOARD_MODE = px4_mode(PX4_MAIN_OFFBOARD)
 KNOWN_MODES = (HOLD_MODE, TAKEOFF_MODE, MISSION_MODE, RTL_MODE, LAND_MODE, POSCTL_MODE, OFFBOARD_MODE)

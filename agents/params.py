@@ -15,9 +15,10 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mav
 
-REAL32 = 9   # MAV_PARAM_TYPE_REAL32
-INT32 = 6    # MAV_PARAM_TYPE_INT32
+REAL32: int = mav.MAV_PARAM_TYPE_REAL32
+INT32: int = mav.MAV_PARAM_TYPE_INT32
 
 
 @dataclass(frozen=True)
