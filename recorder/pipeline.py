@@ -135,11 +135,6 @@ class Pipeline:
         self._end: tuple[RunEnd, Received, int] | None = None
         self._end_deadline = 0.0
 
-    @property
-    def unknown_keys(self) -> dict[str, int]:
-        """Samples not written because UTSim defines no type for their key, by key."""
-        return dict(self._unknown)
-
     def run(self, inbox: queue.Queue[Received], stop: threading.Event) -> Outcome:
         """Consume `inbox` until the run ends (and its answers are in) or `stop` is set."""
         while True:

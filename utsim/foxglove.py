@@ -283,10 +283,6 @@ class VisualLayer:
         self._trail[:, self._trail_len] = frame.position
         self._trail_len += 1
 
-    def trails(self) -> dict[int, np.ndarray]:
-        """(K, 3) trajectory so far (down-sampled) of each UAV id."""
-        return {int(i): self._trail[row, :self._trail_len].copy() for row, i in enumerate(self._trail_ids)}
-
     def uav_scene(self, sim_ns: int, frame: StateFrame) -> SceneUpdate:
         update = SceneUpdate()
         for row, (uav_id, state, (x, y, z)) in enumerate(zip(frame.ids.tolist(), states(frame.status).tolist(),

@@ -85,14 +85,6 @@ def repeated_strings(field: int, texts: Iterable[str]) -> bytes:
     return bytes(out)
 
 
-def repeated_messages(field: int, encoded: Iterable[bytes]) -> bytes:
-    tag = _tag(field, LEN)
-    out = bytearray()
-    for data in encoded:
-        out += tag + varint(len(data)) + data
-    return bytes(out)
-
-
 def packed_float(field: int, values: np.ndarray) -> bytes:
     """A packed repeated float field from any float array (flattened, as float32)."""
     data = np.ascontiguousarray(values, dtype=_F32).tobytes()

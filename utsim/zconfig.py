@@ -12,7 +12,7 @@ import argparse
 import json
 import random
 import socket
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import zenoh
@@ -258,7 +258,3 @@ def subscriber(session: zenoh.Session, key_expr: str,
 
 def _encoding(type_name: str | None) -> zenoh.Encoding | None:
     return zenoh.Encoding(f"application/protobuf;{type_name}") if type_name else None
-
-
-def endpoints(values: Sequence[str]) -> tuple[str, ...]:
-    return tuple(v for v in values if v)

@@ -62,8 +62,3 @@ def matrix_to_quat(m: np.ndarray) -> Quat:
         s = math.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2
         w, x, y, z = (m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s
     return (float(x), float(y), float(z), float(w))
-
-
-def unity_yaw_to_world(yaw_deg: float) -> float:
-    """Heading about the up axis: Unity's positive yaw turns clockwise seen from above."""
-    return -math.radians(yaw_deg)

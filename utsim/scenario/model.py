@@ -372,6 +372,3 @@ class Scenario:
 
     def site(self, site_id: int) -> RadioSite:
         return self.radio_sites[site_id - len(self.uavs) - 1]
-
-    def uav_named(self, name: str) -> Uav | None:
-        return next((u for u in self.uavs if u.name == name), None)
