@@ -333,8 +333,8 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_logs(args: argparse.Namespace) -> int:
     from readers.logs import write_logs
 
-    logs = write_logs(args.recording, _out_folder(args.out, "logs"))
-    print(f"utsim logs: {len(logs.tables)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
+    written = write_logs(args.recording, _out_folder(args.out, "logs"))
+    print(f"utsim logs: {len(written.counts)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
     return 0
 
 

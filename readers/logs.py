@@ -60,7 +60,7 @@ from collections import defaultdict, deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from scipy.spatial import KDTree
@@ -142,25 +142,57 @@ class Logs:
     uav_names: dict[int, str] = field(default_factory=dict)
 
     def columns(self, table: str) -> tuple[str, ...]:
-        return COLUMNS["uav" if table.startswith("uav/") else table]
+        return columns_of(table)
+
+    def rows(self, table: str, rows: list[Row]) -> None:
+        """More rows of `table`, after those it has (the sink :func:`derive` fills)."""
+        self.tables.setdefault(table, []).extend(rows)
 
     def write(self, out_dir: str | os.PathLike[str]) -> list[Path]:
         """Write every table as CSV and JSON Lines under `out_dir`; returns the CSV paths."""
-        out = Path(out_dir)
-        written = []
+        files = LogFiles(out_dir)
         for table, rows in self.tables.items():
-            columns = self.columns(table)
-            csv_path = out / f"{table}.csv"
+            files.rows(table, rows)
+        return list(files.paths())
+
+
+def columns_of(table: str) -> tuple[str, ...]:
+    return COLUMNS["uav" if table.startswith("uav/") else table]
+
+
+class LogFiles:
+    """Tables written under `out_dir` as they come, each as ``NAME.csv`` and ``NAME.jsonl`` (the sink of
+    :func:`write_logs`): a file is opened to append each batch of rows, so ten thousand UAVs' logs need no
+    ten thousand open files, and nothing is held once written."""
+
+    def __init__(self, out_dir: str | os.PathLike[str]) -> None:
+        self.out = Path(out_dir)
+        self.counts: dict[str, int] = {}
+        """Rows written, by table."""
+
+    def rows(self, table: str, rows: list[Row]) -> None:
+        columns = columns_of(table)
+        csv_path, jsonl_path = self.out / f"{table}.csv", self.out / f"{table}.jsonl"
+        first = table not in self.counts
+        if first:
             csv_path.parent.mkdir(parents=True, exist_ok=True)
-            with open(csv_path, "w", newline="") as stream:
-                writer = csv.writer(stream)
+        with open(csv_path, "w" if first else "a", newline="") as stream:
+            writer = csv.writer(stream)
+            if first:
                 writer.writerow(columns)
-                writer.writerows(rows)
-            with open(out / f"{table}.jsonl", "w") as stream:
-                for row in rows:
-                    stream.write(json.dumps(dict(zip(columns, row))) + "\n")
-            written.append(csv_path)
-        return written
+            writer.writerows(rows)
+        with open(jsonl_path, "w" if first else "a") as stream:
+            stream.writelines(json.dumps(dict(zip(columns, row))) + "\n" for row in rows)
+        self.counts[table] = self.counts.get(table, 0) + len(rows)
+
+    def paths(self) -> Iterable[Path]:
+        return (self.out / f"{table}.csv" for table in self.counts)
+
+
+class Sink(Protocol):
+    """Where :func:`derive` puts each table's rows, in order, a batch at a time."""
+
+    def rows(self, table: str, rows: list[Row]) -> None: ...
 
 
 @dataclass
@@ -178,32 +210,46 @@ class _Sent:
     """The addressee of a unicast (request, ack, relay); 0 for a broadcast."""
 
 
-def derive(path: str | os.PathLike[str]) -> Logs:
-    """Every log of the recording at `path` (one pass over it)."""
+def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
+    """Every log of the recording at `path` (one pass over it), into `sink` as the reading goes, or into the
+    Logs returned (their `tables` stay empty when a sink is given; `uav_names` is filled either way).
+
+    A row is handed over once no earlier row of its table can still come: a sim second and a half after its
+    time (a medium tick's misses are worked out CLASSIFY_AFTER_NS after it, other rows come within
+    ROW_LATENESS_NS), in the order the whole table sorted at once would have, so what is held is a few
+    seconds of rows, never the run's.
+    """
     scenario = scenario_of(path)
     names = {u.id: u.name for u in scenario.uavs} if scenario else {}
     tx_range = {u.id: u.type.tx_range_m for u in scenario.uavs} if scenario else {}
     sites = {s.id: s for s in scenario.radio_sites} if scenario else {}
-    site_rows: dict[int, list[Row]] = defaultdict(list)
+    logs = Logs()
+    out: Sink = sink if sink is not None else logs
 
     def name(uav_id: int) -> str:
         site = sites.get(int(uav_id))
         return site.name if site else names.get(int(uav_id), f"uav{int(uav_id)}")
 
+    site_rows: dict[int, list[Row]] = defaultdict(list)   # sites are few: their tables are written at the end
+    uav_rows: dict[int, list[Row]] = defaultdict(list)    # rows not handed over yet, by UAV
+
     def rows_of(party: int) -> list[Row]:
         return site_rows[party] if party in sites else uav_rows[party]
 
-    sent: dict[int, _Sent] = {}
-    uav_rows: dict[int, list[Row]] = defaultdict(list)
+    sent: dict[int, _Sent] = {}   # messages whose row is not handed over yet, by msg_id
     active: list[Row] = []
     collisions: list[Row] = []
     delivered: list[Row] = []
-    got: dict[int, set[int]] = defaultdict(set)
+    missed: list[Row] = []
+    got: dict[int, set[int]] = defaultdict(set)   # receivers of each message whose misses are not worked out yet
     medium_ticks: deque[tuple[int, int, Any]] = deque()   # (log time, tick, MediumStep) not classified yet
     frames: dict[int, StateFrame] = {}  # the last FRAMES_KEPT_NS of sim time's
-    missed: list[Row] = []
     origin = {i: np.array(s.radio_position) for i, s in sites.items()}
     tx_range.update({i: s.range_m for i, s in sites.items()})
+    uav_ids = sorted(set(names) - set(sites))
+    for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions"):
+        out.rows(table, [])  # every table, also one without rows
+    logs.uav_names = {i: name(i) for i in uav_ids}
 
     def classify(through_ns: float) -> None:
         """The misses of every medium tick up to `through_ns`, whose deliveries have all been read; the frames
@@ -213,10 +259,36 @@ def derive(path: str | os.PathLike[str]) -> Logs:
             due.append(medium_ticks.popleft())
         if due:
             missed.extend(_missed(due, frames, sent, got, tx_range, name, origin))
+            for _, _, step in due:
+                for msg_id in step.msg_ids.tolist():
+                    got.pop(msg_id, None)
         oldest = medium_ticks[0][0] if medium_ticks else through_ns
         for tick in [k for k, f in frames.items() if f.sim_time_ns < min(oldest, through_ns) - FRAMES_KEPT_NS]:
             del frames[tick]
 
+    def hand_over(before_s: float) -> None:
+        """Every row whose time is before `before_s`, in each table's order."""
+        nonlocal delivered, missed, active, collisions
+        done = [e for e in sent.values() if e.time_s < before_s]
+        for e in done:
+            del sent[e.msg_id]
+            got.pop(e.msg_id, None)  # (a delivery held past its tick's classification)
+        out.rows("messages", sorted(((e.time_s, e.msg_id, e.kind, name(e.sender), e.priority, e.delivered, e.faded,
+                                      e.congested, e.beyond_reach) for e in done), key=lambda r: (r[0], r[1])))
+        (d_due, delivered), (m_due, missed) = _split(delivered, before_s), _split(missed, before_s)
+        out.rows("communication", sorted(d_due + m_due, key=lambda r: (r[0], r[1], r[4])))
+        for uav_id in sorted(uav_rows):
+            due, uav_rows[uav_id] = _split(uav_rows[uav_id], before_s)
+            if due:
+                out.rows(f"uav/{name(uav_id)}", sorted(due))  # samples of one time arrive in any order
+            if not uav_rows[uav_id]:
+                del uav_rows[uav_id]
+        due, active = _split(active, before_s)
+        out.rows("active_uavs", due)
+        due, collisions = _split(collisions, before_s)
+        out.rows("collisions", sorted(due))
+
+    handed_ns = 0
     for record in reading(records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]),
                           path):
         t = seconds(record.log_time_ns)
@@ -226,6 +298,9 @@ def derive(path: str | os.PathLike[str]) -> Logs:
             active.append((t, *uav_counts(msg.status).values()))
             frames[msg.tick] = msg
             classify(msg.sim_time_ns - CLASSIFY_AFTER_NS)
+            if msg.sim_time_ns - handed_ns >= HAND_OVER_EVERY_NS:
+                handed_ns = msg.sim_time_ns
+                hand_over(seconds(msg.sim_time_ns - CLASSIFY_AFTER_NS - ROW_LATENESS_NS))
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
@@ -271,24 +346,22 @@ def derive(path: str | os.PathLike[str]) -> Logs:
                 rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
 
     classify(float("inf"))
-    communication = delivered + missed
-    communication.sort(key=lambda r: (r[0], r[1], r[4]))
-    logs = Logs(uav_names={i: name(i) for i in (names or {})})
-    logs.tables["messages"] = sorted(((s.time_s, s.msg_id, s.kind, name(s.sender), s.priority, s.delivered, s.faded,
-                                       s.congested, s.beyond_reach) for s in sent.values()), key=lambda r: (r[0], r[1]))
-    logs.tables["communication"] = communication
-    ids = sorted((set(names) | set(uav_rows)) - set(sites))
-    for uav_id in ids:
-        logs.uav_names[uav_id] = name(uav_id)
-        # whole rows: samples of one time arrive (and are recorded) in any order, the log has one
-        logs.tables[f"uav/{name(uav_id)}"] = sorted(uav_rows.get(uav_id, []))
-    logs.tables["active_uavs"] = active
-    logs.tables["collisions"] = sorted(collisions)
+    for uav_id in uav_rows:
+        logs.uav_names.setdefault(uav_id, name(uav_id))
+    hand_over(float("inf"))
     for table, site_kind in (("satellite", "satellite"), ("ground_stations", "groundStation")):
-        logs.tables[table] = sorted(((r[0], sites[i].name, *r[1:]) for i, rows in site_rows.items()
-                                     if sites[i].kind == site_kind for r in rows),
-                                    key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:]))
+        out.rows(table, sorted(((r[0], sites[i].name, *r[1:]) for i, rows in site_rows.items()
+                                if sites[i].kind == site_kind for r in rows),
+                               key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:])))
     return logs
+
+
+def _split(rows: list[Row], before_s: float) -> tuple[list[Row], list[Row]]:
+    """(the rows whose time is before `before_s`, the others), each in the order it had."""
+    due = [r for r in rows if r[0] < before_s]
+    if not due:
+        return due, rows
+    return due, [r for r in rows if r[0] >= before_s]
 
 
 def _detail(kind: str, m: Any) -> str:
@@ -306,6 +379,11 @@ CLASSIFY_AFTER_NS = 1_000_000_000
 own log time) have all been read by then."""
 FRAMES_KEPT_NS = 1_000_000_000
 """How far back of the oldest tick still to classify frames are kept (a collision's speed is the frame before)."""
+ROW_LATENESS_NS = 500_000_000
+"""A row is handed over CLASSIFY_AFTER_NS and this long (sim time) after its own time: no earlier row of its
+table can come later (misses come CLASSIFY_AFTER_NS after their tick, a sample's rows within a tick of its time)."""
+HAND_OVER_EVERY_NS = 250_000_000
+"""How often (sim time) the rows old enough are handed over."""
 
 
 def _missed(medium_ticks: Iterable[tuple[int, int, Any]], frames: dict[int, StateFrame], sent: dict[int, _Sent],
@@ -393,8 +471,9 @@ def _within_reach(position: np.ndarray, origin: np.ndarray, reach: np.ndarray,
 _LINK_OUTCOMES: dict[int, str] = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}
 
 
-def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> Logs:
-    """Derive every log of a recording and write it under `out_dir`."""
-    logs = derive(mcap_path)
-    logs.write(out_dir)
-    return logs
+def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> LogFiles:
+    """Derive every log of a recording and write it under `out_dir` as it is derived (a few sim seconds of rows
+    held at a time); what was written is in the returned LogFiles' `counts`."""
+    files = LogFiles(out_dir)
+    derive(mcap_path, files)
+    return files

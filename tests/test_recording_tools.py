@@ -709,3 +709,38 @@ def test_the_logs_keep_only_the_frames_of_the_last_sim_seconds_while_they_read(r
     assert len(kept) > 100 and max(kept) <= 25  # about two sim seconds of frames, never all 280
     monkeypatch.setattr(logs_module, "CLASSIFY_AFTER_NS", 10**15)  # everything at the end, all frames kept
     assert logs_module.derive(run_dir / "run.mcap").tables == whole.tables
+
+
+def test_the_logs_are_written_while_the_recording_is_read_holding_seconds_of_rows_not_the_run(
+        run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """`utsim logs` hands each row over once no earlier one can come, so the rows held stay a few sim seconds'
+    worth whatever the recording's length; the files are those of the whole tables sorted at once."""
+    import readers.logs as logs_module
+
+    held: list[int] = []
+    split = logs_module._split
+
+    def counting(rows, before_s):  # type: ignore[no-untyped-def]
+        held.append(len(rows))
+        return split(rows, before_s)
+
+    batches: list[tuple[str, int]] = []
+
+    class Counted(logs_module.LogFiles):
+        def rows(self, table: str, rows: list[tuple[object, ...]]) -> None:
+            batches.append((table, len(rows)))
+            super().rows(table, rows)
+
+    monkeypatch.setattr(logs_module, "_split", counting)
+    written = Counted(tmp_path / "streamed")
+    logs_module.derive(run_dir / "run.mcap", written)
+    whole = logs_module.derive(run_dir / "run.mcap")
+    whole.write(tmp_path / "whole")
+    files = sorted(p.relative_to(tmp_path / "whole") for p in (tmp_path / "whole").rglob("*.*"))
+    assert files == sorted(p.relative_to(tmp_path / "streamed") for p in (tmp_path / "streamed").rglob("*.*"))
+    for file in files:
+        assert (tmp_path / "streamed" / file).read_bytes() == (tmp_path / "whole" / file).read_bytes(), file
+    total = len(whole.tables["active_uavs"])  # one row a frame: 280
+    assert total == 280 and written.counts["active_uavs"] == total
+    assert sum(1 for table, n in batches if table == "active_uavs" and n) > 20  # handed over as it went
+    assert max(held) < total / 10  # about two of the run's 28 sim seconds held at a time
