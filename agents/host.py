@@ -18,14 +18,14 @@ import contextlib
 import json
 import logging
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 from agents.autopilot import Autopilots
 from agents.avoidance.attach import attach as attach_algorithms
+from agents.config import AgentHostConfig
 from agents.deliveries import Deliveries, media_of
 from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
-from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
 from agents.rows import FrameRows
 from utsim import messages, participant, seal, zconfig
@@ -42,29 +42,6 @@ POLL_S = 0.5
 """How often the loop wakes while idle (so interrupts are seen promptly)."""
 IDLE_POLL_S = 0.05
 """With MAVLink endpoints: how often ground-station input is read while no frame comes."""
-
-
-@dataclass(frozen=True)
-class AgentHostConfig:
-    """Who the host is in the run and how patient it is."""
-
-    run_id: str
-    name: str = "agents"
-    share_index: int = 0
-    share_count: int = 0
-    """Fly share `share_index` of `share_count` of the fleet; 0: all UAVs not yet taken."""
-    join_timeout_s: float = 30.0
-    wait_timeout_s: float = 10.0
-    """How long to wait for a lockstep input (a medium's deliveries) before going on without it, when the
-    world does not say (its answer timeout)."""
-    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
-    """Which UAVs are MAVLink vehicles, and where they send (default: none)."""
-    mavlink_ports_file: str | None = None
-    """Write the MAVLink endpoints (JSON) here once they are open (`utsim run` reads it)."""
-    stats_path: str | None = None
-    """Where to write the per-stage timing of the tick loop (JSON) at the end."""
-    avoid: str | None = None
-    """A sense-and-avoid algorithm (registered name) instead of the scenario's <avoidance>."""
 
 
 class AgentHost:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import zenoh
 
+from cli import services
 from cli.extras import require
 from utsim import zconfig
 from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, RunError, UtsimError
@@ -170,7 +171,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                           control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
                           run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
-                          mavlink_args=tuple(_mavlink_args(args)),
+                          mavlink=services.mavlink_config(args),
                           view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level,
                           replace=args.force, keep_view=viewed and sys.stderr.isatty()))
 
@@ -190,16 +191,11 @@ def _connect_to_a_local_run(args: argparse.Namespace) -> None:
 
 def _cmd_view(args: argparse.Namespace) -> int:
     require("view", "", ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
-    from viewer.service import ViewerConfig
     from viewer.service import main as view_main
 
     if not args.connect and not args.listen and not args.zenoh_config:
         _connect_to_a_local_run(args)
-
-    config = ViewerConfig(run_id=args.run_id, host=args.host, port=args.port, foxglove_port=args.foxglove_port,
-                          max_rate_hz=args.rate, scenario_path=args.scenario, join_timeout_s=args.join_timeout,
-                          exit_on_end=args.exit_on_end)
-    return view_main(config, zconfig.options_from_args(args))
+    return view_main(services.viewer_config(args), zconfig.options_from_args(args))
 
 
 def _view_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -241,24 +237,6 @@ def _mavlink_options(parser: argparse.ArgumentParser) -> None:
                        help="MAVLink 2 signing: 64 hex digits, or a passphrase (SHA-256, as MAVProxy)")
 
 
-def _mavlink_args(args: argparse.Namespace) -> list[str]:
-    out = ["--mavlink", args.mavlink, "--mavlink-target", args.mavlink_target, "--mavlink-bind", args.mavlink_bind,
-           "--mavlink-base-port", str(args.mavlink_base_port), "--mavlink-gcs-port", str(args.mavlink_gcs_port)]
-    if args.mavlink_server is not None:
-        out += ["--mavlink-server", str(args.mavlink_server)]
-    if args.mavlink_key is not None:
-        out += ["--mavlink-key", args.mavlink_key]
-    return out if args.mavlink.strip().lower() != "none" else []
-
-
-def _mavlink_config(args: argparse.Namespace):  # type: ignore[no-untyped-def]
-    from agents.mavlink.config import MavlinkConfig, signing_key
-
-    return MavlinkConfig(select=args.mavlink, target_host=args.mavlink_target, server_port=args.mavlink_server,
-                         bind_host=args.mavlink_bind, base_port=args.mavlink_base_port, gcs_port=args.mavlink_gcs_port,
-                         key=signing_key(args.mavlink_key) if args.mavlink_key else None)
-
-
 def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
     from agents.mavlink.bridge import BridgeConfig
     from agents.mavlink.bridge import main as bridge_main
@@ -269,44 +247,27 @@ def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
 
 
 def _cmd_world(args: argparse.Namespace) -> int:
-    from world.service import WorldConfig
     from world.service import main as world_main
 
-    config = WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
-                         control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
-                         expect=tuple(args.expect), answer_timeout_s=args.timeout,
-                         start_timeout_s=args.start_timeout, stats_path=args.stats, progress_path=args.progress)
-    return world_main(config, zconfig.options_from_args(args))
+    return world_main(services.world_config(args), zconfig.options_from_args(args))
 
 
 def _cmd_agents(args: argparse.Namespace) -> int:
-    from agents.host import AgentHostConfig
     from agents.host import main as agents_main
 
-    index, count = args.share or (0, 0)
-    config = AgentHostConfig(run_id=args.run_id, name=args.name, share_index=index, share_count=count,
-                             join_timeout_s=args.join_timeout, mavlink=_mavlink_config(args),
-                             mavlink_ports_file=args.mavlink_ports_file, stats_path=args.stats, avoid=args.avoid)
-    return agents_main(config, zconfig.options_from_args(args))
+    return agents_main(services.agents_config(args), zconfig.options_from_args(args))
 
 
 def _cmd_medium(args: argparse.Namespace) -> int:
-    from medium.service import MediumConfig
     from medium.service import main as medium_main
 
-    config = MediumConfig(run_id=args.run_id, name=args.name, join_timeout_s=args.join_timeout,
-                          stats_path=args.stats)
-    return medium_main(config, zconfig.options_from_args(args))
+    return medium_main(services.medium_config(args), zconfig.options_from_args(args))
 
 
 def _cmd_recorder(args: argparse.Namespace) -> int:
-    from recorder.service import RecorderConfig
     from recorder.service import main as recorder_main
 
-    config = RecorderConfig(run_id=args.run_id, out_path=args.out, name=args.name,
-                            join_timeout_s=args.join_timeout, command_line=tuple(sys.argv), stats_path=args.stats,
-                            **({"zstd_level": args.zstd_level} if args.zstd_level is not None else {}))
-    return recorder_main(config, zconfig.options_from_args(args))
+    return recorder_main(services.recorder_config(args), zconfig.options_from_args(args))
 
 
 def _cmd_recover(args: argparse.Namespace) -> int:

@@ -20,13 +20,17 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
 
-from cli import local_runs
+from agents.config import AgentHostConfig
+from agents.mavlink.config import MavlinkConfig
+from cli import local_runs, services
+from medium.config import MediumConfig
 from readers.progress import ProgressLine, duration
 from readers.summary import summarize
+from recorder.config import RecorderConfig
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
@@ -35,6 +39,8 @@ from utsim.scenario.model import AlgorithmRef, Source
 from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import handled
 from utsim.zconfig import ZenohOptions, free_port, lease_for, loopback_endpoint
+from viewer.config import ViewerConfig
+from world.config import WorldConfig
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +63,8 @@ class RunOptions:
     log_level: str = "INFO"
     agent_hosts: int = 1
     """Agent host processes sharing the fleet (host i of K flies the UAVs with (id - 1) % K == i)."""
-    mavlink_args: tuple[str, ...] = ()
+    mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
+    """The vehicles that get a MAVLink endpoint, and where they send (default: none)."""
     """`--mavlink ...` options for the agent host (empty: no MAVLink endpoints)."""
     avoid: str | None = None
     """Sense-and-avoid algorithm name for every agent host, instead of the scenario's <avoidance>."""
@@ -183,34 +190,33 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         raise RunError(f"cannot write the run to {out}: {exc.strerror or exc}") from None
     mcap_path = out / "run.mcap"
     run_id = options.run_id or _run_id(scenario.name)
-    pacing: list[str] = []
-    if options.seed is not None:
-        pacing += ["--seed", str(options.seed)]
-    if options.until_s is not None:
-        pacing += ["--until", str(options.until_s)]
-    if options.control_period_s is not None:
-        pacing += ["--control-period", repr(options.control_period_s)]
-    if options.realtime:
-        pacing += ["--speed", str(options.speed)]
-    pacing += ["--timeout", str(options.answer_timeout_s)]
-
     hosts = options.agent_hosts
-    avoid = ["--avoid", options.avoid] if options.avoid else []
-    agents = [("agents", ["agents", "--run-id", run_id, *avoid, *_mavlink_agent_args(options, out, "agents")])] \
-        if hosts == 1 else [
-        (f"agents-{i}", ["agents", "--run-id", run_id, "--name", f"agents-{i}", "--share", f"{i}/{hosts}", *avoid,
-                         *_mavlink_agent_args(options, out, f"agents-{i}")])
-        for i in range(hosts)]
+
+    def stats(role: str) -> str:
+        return str(out / "logs" / f"{role}.stats.json")
+
+    def host(name: str, share: tuple[int, int]) -> list[str]:
+        ports_file = out / "logs" / f"mavlink-{name}.json"  # it writes its endpoints there
+        ports_file.unlink(missing_ok=True)
+        return services.agents_args(AgentHostConfig(
+            run_id=run_id, name=name, share_index=share[0], share_count=share[1], mavlink=options.mavlink,
+            mavlink_ports_file=str(ports_file) if options.mavlink.enabled else None, stats_path=stats(name),
+            avoid=options.avoid))
+
+    world = WorldConfig(scenario_path=str(Path(options.scenario).resolve()), run_id=run_id, seed=options.seed,
+                        until_s=options.until_s, control_period_s=options.control_period_s, realtime=options.realtime,
+                        speed=options.speed, expect=(("agents", hosts), ("medium", 1), ("recorder", 1)),
+                        answer_timeout_s=options.answer_timeout_s, stats_path=stats("world"),
+                        progress_path=str(out / "logs" / "progress.json"))
+    recorder = RecorderConfig(run_id=run_id, out_path=str(mcap_path), stats_path=stats("recorder"),
+                              zstd_level=RecorderConfig.zstd_level if options.zstd_level is None else options.zstd_level)
     specs = [
-        ("world", ["world", str(Path(options.scenario).resolve()), "--run-id", run_id,
-                   "--expect", f"agents:{hosts}", "--expect", "medium:1", "--expect", "recorder:1", *pacing,
-                   "--progress", str(out / "logs" / "progress.json")]),
-        ("medium", ["medium", "--run-id", run_id]),
-        *agents,
-        ("recorder", ["recorder", "--run-id", run_id, "--out", str(mcap_path),
-                      *(["--zstd-level", str(options.zstd_level)] if options.zstd_level is not None else [])]),
+        ("world", services.world_args(world)),
+        ("medium", services.medium_args(MediumConfig(run_id=run_id, stats_path=stats("medium")))),
+        *([("agents", host("agents", (0, 0)))] if hosts == 1 else
+          [(f"agents-{i}", host(f"agents-{i}", (i, hosts))) for i in range(hosts)]),
+        ("recorder", services.recorder_args(recorder)),
     ]
-    specs = [(role, [*args, "--stats", str(out / "logs" / f"{role}.stats.json")]) for role, args in specs]
     if options.view_port is not None or options.view_foxglove_port is not None:
         specs.insert(len(specs) - 1, ("viewer", _viewer_args(options, run_id)))  # the recorder stays last
 
@@ -320,7 +326,7 @@ def _finish(options: RunOptions, scenario: Scenario, run_id: str, out: Path, mca
     if interrupted:
         summary["interrupted"] = interrupted
         summary["end_reason"] = summary["end_reason"] or f"interrupted ({interrupted})"
-    if options.mavlink_args:
+    if options.mavlink.enabled:
         summary["mavlink"] = _mavlink_ports(out, 0) or []
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if interrupted:
@@ -376,7 +382,7 @@ def _watch_run(children: list[Child], options: RunOptions, out: Path, hosts: int
     """Until the world exits or another service but the recorder fails: print the MAVLink ports once they are
     known, and the progress line."""
     world = children[0]
-    mavlink_pending = bool(options.mavlink_args)
+    mavlink_pending = options.mavlink.enabled
     mavlink_deadline = time.monotonic() + MAVLINK_PORTS_WAIT_S
     while world.process.poll() is None:
         if mavlink_pending and ((ports := _mavlink_ports(out, hosts)) is not None or
@@ -412,15 +418,12 @@ def _check_view_ports(options: RunOptions) -> None:
 
 def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
     """`utsim view` for this run: a passive consumer that stops when the run ends."""
-    args = ["view", "--run-id", run_id, *([] if options.keep_view else ["--exit-on-end"]),
-            "--port", str(options.view_port or 8080),
-            "--scenario", str(Path(options.scenario).resolve())]
-    if options.view_foxglove_port is not None:
-        args += ["--foxglove-port", str(options.view_foxglove_port)]
-    page = f"http://127.0.0.1:{options.view_port or 8080}/"
+    config = ViewerConfig(run_id=run_id, port=options.view_port or 8080, foxglove_port=options.view_foxglove_port,
+                          scenario_path=str(Path(options.scenario).resolve()), exit_on_end=not options.keep_view)
+    page = f"http://127.0.0.1:{config.port}/"
     fox = f", Foxglove live on ws://127.0.0.1:{options.view_foxglove_port}" if options.view_foxglove_port else ""
     print(f"utsim run: live view on {page}{fox}", file=sys.stderr)
-    return args
+    return services.viewer_args(config)
 
 
 def _check_algorithms(scenario: Scenario, options: RunOptions) -> None:
@@ -440,19 +443,7 @@ def _check_mavlink(scenario: Scenario, options: RunOptions) -> None:
     """The vehicles `--mavlink` names must be the scenario's (AgentError), checked before any process starts."""
     from agents.mavlink.config import selected
 
-    args = list(options.mavlink_args)
-    if "--mavlink" in args[:-1]:
-        selected(args[args.index("--mavlink") + 1], [uav.name for uav in scenario.uavs])
-
-
-def _mavlink_agent_args(options: RunOptions, out: Path, host: str) -> list[str]:
-    """The agent host `host`'s MAVLink options; it writes its endpoints to logs/mavlink-<host>.json."""
-    if not options.mavlink_args:
-        return []
-    ports_file = out / "logs" / f"mavlink-{host}.json"
-    if ports_file.exists():
-        ports_file.unlink()
-    return [*options.mavlink_args, "--mavlink-ports-file", str(ports_file)]
+    selected(options.mavlink.select, [uav.name for uav in scenario.uavs])
 
 
 def _mavlink_ports(out: Path, hosts: int) -> list[dict[str, object]] | None:

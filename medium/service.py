@@ -14,13 +14,14 @@ import logging
 import queue
 import threading
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import numpy as np
 import zenoh
 
 from medium.arrivals import StepArrivals
 from medium.channel import Channel
+from medium.config import MediumConfig
 from medium.delivery import HostMap, Sites, TickOutput, deliver, gather, tx_ranges_by_id
 from medium.latency import Held
 from medium.range import ReachModel
@@ -41,19 +42,6 @@ log = logging.getLogger(__name__)
 ROLE = "medium"
 POLL_S = 0.2
 """How often the serving loop looks at its stop event, seconds."""
-
-
-@dataclass(frozen=True)
-class MediumConfig:
-    run_id: str
-    name: str = "medium"
-    join_timeout_s: float = 30.0
-    """How long to keep asking the world to admit us, seconds."""
-    wait_timeout_s: float = 10.0
-    """Lockstep: how long to wait on frame k for the AgentSteps k-1 it lists, seconds, when the world does
-    not say (its answer timeout)."""
-    stats_path: str | None = None
-    """Where to write the per-stage timing (JSON) at the end."""
 
 
 class _WorldGone:

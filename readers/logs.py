@@ -382,7 +382,7 @@ FRAMES_KEPT_NS = 1_000_000_000
 ROW_LATENESS_NS = 500_000_000
 """A row is handed over CLASSIFY_AFTER_NS and this long (sim time) after its own time: no earlier row of its
 table can come later (misses come CLASSIFY_AFTER_NS after their tick, a sample's rows within a tick of its time)."""
-HAND_OVER_EVERY_NS = 250_000_000
+HAND_OVER_EVERY_NS = 1_000_000_000
 """How often (sim time) the rows old enough are handed over."""
 
 

@@ -25,15 +25,15 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 import zenoh
 
-from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, ZSTD_LEVEL, McapRecording
+from recorder.config import RecorderConfig
+from recorder.mcap_file import RUN_METADATA, SCENARIO_MEDIA_TYPE, McapRecording
 from recorder.pipeline import Outcome, Pipeline, Received
-from utsim.clock import RECORDER_STEP_EVERY_TICKS, TickGuard
+from utsim.clock import TickGuard
 from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.garbage import DropCounter
@@ -50,30 +50,6 @@ log = logging.getLogger(__name__)
 ROLE = "recorder"
 POLL_S = 0.2
 OWN_STEPS_KEPT = 16
-
-
-@dataclass(frozen=True)
-class RecorderConfig:
-    run_id: str
-    out_path: str
-    """The .mcap file to write (parent folders are made)."""
-    name: str = "recorder"
-    join_timeout_s: float = 30.0
-    """How long to keep asking the world to admit us, seconds."""
-    end_timeout_s: float = 10.0
-    """After RunEnd, how long to wait for the final answers it lists, seconds."""
-    command_line: tuple[str, ...] = ()
-    """The command that started the run, for the metadata (default: this process's argv)."""
-    visual: bool = True
-    """Write the Foxglove visual layer (:mod:`utsim.foxglove`)."""
-    max_backlog: int = 1_000_000
-    """Samples waiting for the writer beyond which new samples are dropped (and counted)."""
-    stats_path: str | None = None
-    """Where to write the per-stage timing (JSON) at the end."""
-    zstd_level: int = ZSTD_LEVEL
-    """Chunk compression level (1-22): higher is smaller and slower."""
-    announce_every: int = RECORDER_STEP_EVERY_TICKS
-    """Lockstep: ticks between RecorderSteps (the first frame and the last are always announced; real time: each)."""
 
 
 def _version(package: str) -> str:

@@ -15,7 +15,6 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,6 +29,7 @@ from utsim.scenario import Scenario, load, loads
 from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import Caught
 from utsim.zconfig import ZenohOptions, open_session, publisher
+from viewer.config import ViewerConfig
 from viewer.errors import ViewerError
 from viewer.feed import RunFeed, Update
 from viewer.frames import Counters, Headings, Throttle, encode_frame, scene_json
@@ -44,27 +44,6 @@ SLICE_S = 0.05
 
 _BITS = ((POWERED, "powered"), (AIRBORNE, "airborne"), (COLLIDED, "collided"), (LOST, "lost"),
          (PLAN_DONE, "plan_done"), (EMERGENCY, "emergency"))
-
-
-@dataclass(frozen=True)
-class ViewerConfig:
-    run_id: str | None = None
-    """The run to watch (default: the one run found on the network)."""
-    host: str = "127.0.0.1"
-    port: int = 8080
-    """Web page port (0: any free port, logged)."""
-    foxglove_port: int | None = None
-    """Also serve Foxglove's WebSocket protocol on this port (None: no)."""
-    max_rate_hz: float = 15.0
-    """Frames per wall second to the page at most, whatever the tick rate."""
-    scenario_path: str | None = None
-    """Read the scene from this file instead of asking the run for it."""
-    join_timeout_s: float = 60.0
-    """How long to look for the run and its scenario, seconds."""
-    exit_on_end: bool = False
-    """Stop when the run ends (as `utsim run --view` does)."""
-    name: str | None = None
-    """Name in the join request (default: viewer-<random>)."""
 
 
 def discover_run(session: zenoh.Session, timeout_s: float, stopping: Callable[[], bool] = lambda: False) -> str | None:

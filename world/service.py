@@ -20,7 +20,7 @@ import numpy as np
 import zenoh
 
 from utsim import wire
-from utsim.clock import RECORDER_LAG_TICKS, Inbox, ns_to_s, s_to_ns
+from utsim.clock import Inbox, ns_to_s, s_to_ns
 from utsim.errors import JoinError, UtsimError, WireError
 from utsim.garbage import DropCounter
 from utsim.keys import Keys, participant
@@ -40,7 +40,8 @@ from utsim.seal import RunSeal
 from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import EVENT_CACHE, LEASE_S, ZenohOptions, cached_publisher, open_session, subscriber
+from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, open_session, subscriber
+from world.config import WorldConfig
 from world.core import Simulation
 from world.fleet import Fleet
 from world.participants import LAGGED_ROLES, Member, Registry
@@ -57,33 +58,6 @@ RECORDER_LOST = "recorder lost"
 """The end reason of a run whose recorder went and did not come back within the answer timeout."""
 TOKEN_GONE = "its liveliness token disappeared"
 """Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    scenario_path: str
-    run_id: str
-    seed: int | None = None
-    """Overrides the scenario's seed."""
-    until_s: float | None = None
-    control_period_s: float | None = None
-    """Overrides the scenario's control period (a whole number of physics steps)."""
-    realtime: bool = False
-    speed: float = 1.0
-    """Real-time pacing factor: sim seconds per wall second."""
-    expect: tuple[tuple[str, int], ...] = ()
-    """(role, count) that must have joined before the first tick."""
-    start_timeout_s: float = 60.0
-    answer_timeout_s: float = 5.0
-    recorder_lag_ticks: int = RECORDER_LAG_TICKS
-    end_timeout_s: float = 15.0
-    stats_path: str | None = None
-    """Where to write the per-stage timing of the tick loop (JSON) at the end."""
-    progress_path: str | None = None
-    """Where to keep the run's progress (JSON: tick, sim_time_s, wall_s, uavs, done), rewritten every second."""
-    link_lease_s: float = LEASE_S
-    """The zenoh link lease (`--lease`): a participant's token that goes after half of it in silence is
-    a cut link, not a participant that left (utsim.participant.fell_silent)."""
 
 
 @dataclass
