@@ -38,6 +38,7 @@ import json
 import math
 import os
 import re
+from array import array
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -46,7 +47,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
-from readers.logs import COLUMNS, Logs, derive, scenario_of
+from readers.logs import COLUMNS, LogFiles, Row, derive, scenario_of
 from readers.summary import sweep_row  # noqa: F401  (a sweep CSV's row, from a summary)
 from utsim.errors import UtsimError
 from utsim.recording import decoded
@@ -123,9 +124,12 @@ def plot_timeline(uav: str, rows: Sequence[Sequence[Any]], path: Path) -> Series
     return series
 
 
-def plot_periodic(messages: Sequence[Sequence[Any]], period_s: float, path: Path) -> Series:
-    """Figure 10: periodic messages transmitted in each period [k*p, (k+1)*p). Returns {"start_s", "count"}."""
-    times = np.array([float(r[0]) for r in messages if r[2] == "periodic"])
+def plot_periodic(messages: Sequence[Sequence[Any]] | np.ndarray, period_s: float, path: Path) -> Series:
+    """Figure 10: periodic messages transmitted in each period [k*p, (k+1)*p). Returns {"start_s", "count"}.
+
+    `messages`: the messages log's rows, or (an array) the times of its periodic messages alone."""
+    times = messages if isinstance(messages, np.ndarray) else \
+        np.array([float(r[0]) for r in messages if r[2] == "periodic"])
     last = float(times.max()) if times.size else 0.0
     bins = np.arange(0.0, (math.floor(last / period_s) + 2) * period_s, period_s)
     counts, _ = np.histogram(times, bins=bins)
@@ -206,6 +210,27 @@ def tracks(mcap_path: str | os.PathLike[str], names: Mapping[int, str], max_uavs
     return {names.get(i, f"uav{i}"): np.array(p) for i, p in sorted(points.items())}
 
 
+class _Drawn(LogFiles):
+    """The logs written under a folder as they come, keeping only what the run's figures draw: the timelines
+    of the first MAX_TIMELINES UAVs, the active-UAVs log and the times of the periodic messages (8 bytes each),
+    so a report of ten thousand UAVs holds no more than `utsim logs` does."""
+
+    def __init__(self, out_dir: Path) -> None:
+        super().__init__(out_dir)
+        self.timelines: dict[str, list[Row]] = {}
+        self.active: list[Row] = []
+        self.periodic = array("d")
+
+    def rows(self, table: str, rows: list[Row]) -> None:
+        if table.startswith("uav/") and (table in self.timelines or len(self.timelines) < MAX_TIMELINES):
+            self.timelines.setdefault(table, []).extend(rows)
+        elif table == "active_uavs":
+            self.active.extend(rows)
+        elif table == "messages":
+            self.periodic.extend(float(r[0]) for r in rows if r[2] == "periodic")
+        super().rows(table, rows)
+
+
 def run_report(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> dict[str, Series]:
     """Every figure of one run; returns {png file name: plotted series}."""
     run = Path(run_dir)
@@ -214,20 +239,19 @@ def run_report(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
         raise ReportError(f"{run}: no run.mcap (give a run directory, its run.mcap, or a sweep CSV)")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    logs: Logs = derive(mcap_path)
-    logs.write(out / "logs")
+    drawn = _Drawn(out / "logs")
+    uav_names = derive(mcap_path, drawn).uav_names  # the logs written as they are derived, as `utsim logs` does
     scenario = scenario_of(mcap_path)
     period = scenario.periodic_period_s if scenario else 5.0
     figures: dict[str, Series] = {}
-    uav_tables = [t for t in logs.tables if t.startswith("uav/")]
+    uav_tables = [t for t in drawn.counts if t.startswith("uav/")]
     for table in uav_tables[:MAX_TIMELINES]:
         name = table.removeprefix("uav/")
         file = f"timeline_{_slug(name)}.png"
-        figures[file] = plot_timeline(name, logs.tables[table], out / file)
-    figures["periodic.png"] = plot_periodic(logs.tables["messages"], period, out / "periodic.png")
-    figures["active.png"] = plot_active(logs.tables["active_uavs"], out / "active.png")
-    figures["trajectories.png"] = plot_trajectories(tracks(mcap_path, logs.uav_names), scenario,
-                                                    out / "trajectories.png")
+        figures[file] = plot_timeline(name, drawn.timelines[table], out / file)
+    figures["periodic.png"] = plot_periodic(np.frombuffer(drawn.periodic, np.float64), period, out / "periodic.png")
+    figures["active.png"] = plot_active(drawn.active, out / "active.png")
+    figures["trajectories.png"] = plot_trajectories(tracks(mcap_path, uav_names), scenario, out / "trajectories.png")
     summary_path = run / "summary.json" if run.is_dir() else run.parent / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     if len(uav_tables) > MAX_TIMELINES:
