@@ -5,7 +5,7 @@ ground truth an agent host receives (every UAV of the run in each StateFrame, an
 scenario's moving objects) into what a real on-board sensor would report. Per look:
 
 1. candidates: every UAV of the frame and every moving object whose centre lies within the
-   looking UAV's range (``scipy.spatial.cKDTree`` trees of lookers and targets: one
+   looking UAV's range (``scipy.spatial.KDTree`` trees of lookers and targets: one
    sparse distance query up to the longest range, then each row's own range);
 2. field of view: the angle between the direction of flight and the line of sight is at most
    half the FOV (a UAV slower than ``HEADING_MIN_SPEED_MPS`` looks all around);
@@ -24,7 +24,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from utsim.scenario.model import PassiveObject, UavType
 from utsim.scenario.moving import WaypointLoops
@@ -122,8 +122,8 @@ class SensorModel:
         reach = float(ranges.max())
         if reach <= 0:
             return Sensed.empty()
-        pairs = cKDTree(position, **FAST_TREE).sparse_distance_matrix(
-            cKDTree(target_position, **FAST_TREE), reach, output_type="ndarray")
+        pairs = KDTree(position, **FAST_TREE).sparse_distance_matrix(
+            KDTree(target_position, **FAST_TREE), reach, output_type="ndarray")
         row, target = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
         order = np.lexsort((target, row))
         row, target = row[order], target[order]

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 from utsim.spatial import FAST_TREE
 
@@ -141,7 +141,7 @@ def _broadcast_keys(pos: np.ndarray, active: np.ndarray, sender: np.ndarray, bca
     every pair of receivers: 0.9 against 0.3 ms.
     """
     active_rows = np.flatnonzero(active)
-    receivers: cKDTree | None = None
+    receivers: KDTree | None = None
     keys: list[np.ndarray] = []
     for r in np.unique(reach_m) if reach_m.min() < reach_m.max() else reach_m[:1]:
         group = bcast[reach_m == r]
@@ -152,8 +152,8 @@ def _broadcast_keys(pos: np.ndarray, active: np.ndarray, sender: np.ndarray, bca
             keys.append(_self_joined(pos, active, is_sender, sender[group], group, radius_m, n_rows))
             continue
         if receivers is None:
-            receivers = cKDTree(pos[active_rows], **FAST_TREE)
-        pairs = cKDTree(pos[sender[group]], **FAST_TREE).sparse_distance_matrix(
+            receivers = KDTree(pos[active_rows], **FAST_TREE)
+        pairs = KDTree(pos[sender[group]], **FAST_TREE).sparse_distance_matrix(
             receivers, radius_m, output_type="ndarray")
         keys.append(group[pairs["i"]] * n_rows + active_rows[pairs["j"]])
     return keys
@@ -167,7 +167,7 @@ def _self_joined(pos: np.ndarray, active: np.ndarray, is_sender: np.ndarray, src
     then receiver), and each message takes its sender's run of them.
     """
     rows = np.flatnonzero(active | is_sender)
-    pairs = rows[cKDTree(pos[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")]
+    pairs = rows[KDTree(pos[rows], **FAST_TREE).query_pairs(radius_m, output_type="ndarray")]
     src = np.concatenate([pairs[:, 0], pairs[:, 1]])
     dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
     hears = is_sender[src] & active[dst]

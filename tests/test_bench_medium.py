@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import ROOT
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 
 SCRIPT = ROOT / "benchmarks" / "medium_delivery.py"
 UAVS = 300
@@ -22,7 +22,7 @@ RANGE_KEYS = {"tx_range_m", "messages_per_tick", "neighbours_per_uav", "deliveri
 
 def neighbours_in_range(positions_m: np.ndarray, range_m: float) -> np.ndarray:
     """(N,) other UAVs within `range_m` of each UAV, from the unordered pairs of a k-d tree."""
-    pairs = cKDTree(positions_m.astype(np.float64)).query_pairs(range_m, output_type="ndarray")
+    pairs = KDTree(positions_m.astype(np.float64)).query_pairs(range_m, output_type="ndarray")
     return np.bincount(pairs.ravel(), minlength=len(positions_m))
 
 
