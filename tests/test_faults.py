@@ -34,11 +34,15 @@ class ByHand:
         self.out, self.run_id = out, run_id
         self.world_ep = loopback_endpoint(free_port())
         self.world_log = out / "world.log"
+        self.progress = out / "progress.json"
 
     def world(self, *args: str, expect_hosts: int = 1) -> subprocess.Popen[bytes]:
         expect = ["--expect", f"agents:{expect_hosts}", "--expect", "medium", "--expect", "recorder"]
-        return start(["world", str(BASIC), "--run-id", self.run_id, "--listen", self.world_ep, *args, *expect],
-                     self.world_log)
+        return start(["world", str(BASIC), "--run-id", self.run_id, "--listen", self.world_ep,
+                      "--progress", str(self.progress), *args, *expect], self.world_log)
+
+    def sim_s(self) -> float:
+        return sim_time_s(self.progress)
 
     def service(self, role: str, log: str, *args: str) -> subprocess.Popen[bytes]:
         return start([role, "--run-id", self.run_id, *args, "--connect", self.world_ep], self.out / f"{log}.log")
@@ -65,6 +69,22 @@ def kill_leftovers(procs: list[subprocess.Popen[bytes]]) -> None:
         p.wait()
 
 
+def sim_time_s(progress: Path) -> float:
+    """The run's sim time as the world's progress file says (rewritten every wall second); 0 before the first."""
+    try:
+        return float(json.loads(progress.read_text())["sim_time_s"])
+    except (OSError, ValueError, KeyError):
+        return 0.0
+
+
+def until_sim(progress: Path, sim_s: float, timeout_s: float = 60.0) -> None:
+    """Wait until the run has flown to `sim_s` (its progress file says so)."""
+    deadline = time.monotonic() + timeout_s
+    while sim_time_s(progress) < sim_s:
+        assert time.monotonic() < deadline, f"the run never reached t={sim_s} s"
+        time.sleep(0.05)
+
+
 def wait_for(path: Path, text: str, count: int = 1, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
     while not path.exists() or path.read_text(errors="replace").count(text) < count:
@@ -82,11 +102,11 @@ def test_a_restarted_medium_rejoins_and_messages_in_between_count_as_lost(tmp_pa
     others = run.others()
     try:
         wait_for(world_log, "joined", 3)
-        time.sleep(1.5)  # let the run go a few simulated seconds past the first periodic broadcast
+        until_sim(run.progress, 6.0)  # a second past the first periodic broadcast
         others[0].send_signal(signal.SIGKILL)
         others[0].wait()
         wait_for(world_log, "medium/medium lost")
-        time.sleep(2.0)  # messages sent while no medium runs
+        until_sim(run.progress, run.sim_s() + 6.0)  # more periodic broadcasts while no medium runs
         others.append(run.service("medium", "medium-2"))
         assert world.wait(120) == 0
         assert all(p.wait(30) == 0 for p in others[1:])
@@ -112,7 +132,7 @@ def test_a_killed_recorder_ends_the_run_after_the_timeout_and_its_file_is_recove
                              "--speed", "2", "--timeout", "2"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     wait_for(out / "logs" / "world.log", "joined", 3)
-    time.sleep(3.0)  # a few chunks' worth of wall time recorded
+    until_sim(out / "logs" / "progress.json", 6.0)  # a few chunks' worth recorded
     recorders = [p for p in processes_mentioning(run_id) if "recorder" in p.cmdline()]
     assert len(recorders) == 1
     os.kill(recorders[0].pid, signal.SIGKILL)
@@ -155,7 +175,7 @@ def test_a_restarted_agent_host_re_attaches_and_its_uavs_fly_on(tmp_path: Path, 
     procs = run.others(hosts=2)  # medium, agents-a, agents-b, recorder
     try:
         wait_for(world_log, "joined", 4)
-        time.sleep(2.0)  # agents-b flies UAV 2 for a few simulated seconds
+        until_sim(run.progress, 4.0)  # agents-b flies UAV 2 for a few simulated seconds
         procs[2].send_signal(signal.SIGKILL)
         procs[2].wait()
         wait_for(world_log, "agents/agents-b lost")
@@ -262,7 +282,7 @@ def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finishe
     procs = run.others()
     try:
         wait_for(world_log, "joined", 3)
-        time.sleep(2.0)  # a couple of simulated seconds
+        until_sim(run.progress, 2.0)  # a couple of simulated seconds
         world.send_signal(signal.SIGKILL)
         world.wait()
         codes = [p.wait(30) for p in procs]
@@ -271,4 +291,4 @@ def test_when_the_world_dies_every_participant_ends_and_the_recording_is_finishe
     assert codes == [1, 1, 1]
     with open(tmp_path / "run.mcap", "rb") as stream:
         assert is_complete(stream)
-    assert len(list(decoded(tmp_path / "run.mcap", "StateFrame"))) >= 15  # about 20 in the two seconds at x1
+    assert len(list(decoded(tmp_path / "run.mcap", "StateFrame"))) >= 15  # the 20 of those two sim seconds, less what the recorder had not yet written
