@@ -169,7 +169,10 @@ def test_interrupt_stops_every_child_and_keeps_the_recording(tmp_path: Path, sig
                and (tmp_path / "run.mcap").exists()):
         assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read() if proc.stderr else ""
         time.sleep(0.1)
-    time.sleep(2.0)  # let a couple of simulated seconds be recorded
+    progress = tmp_path / "logs" / "progress.json"
+    while not progress.exists() or json.loads(progress.read_text() or "{}").get("sim_time_s", 0) < 2.0:
+        assert proc.poll() is None and time.monotonic() < deadline, "the run never reached t=2 s"
+        time.sleep(0.05)  # a couple of simulated seconds recorded (the progress file is replaced whole)
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err

@@ -155,8 +155,11 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
     synced = threading.Semaphore(0)
     probe = sub_side.declare_subscriber(keys.end, lambda s: synced.release())
     try:
-        time.sleep(0.5)  # let the subscriptions reach the publisher's session
         state = publisher(pub_side, keys.state)
+        deadline = time.monotonic() + 10
+        while not state.matching_status.matching:  # the feed's subscriptions have reached the publisher's session
+            assert time.monotonic() < deadline, "the feed never subscribed"
+            time.sleep(0.01)
         for tick in range(1, 101):
             state.put(frame_of(3, tick).encode(), attachment=sim_time_attachment(tick * STEP_NS))
         msgs = [UavMessage(msg_id=(1 << 32) | k, kind=1, sender=1) for k in range(3)]
