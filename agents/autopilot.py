@@ -447,7 +447,7 @@ class Autopilots:
         if orbit.any():
             desired[orbit], yaw = orbiting(ahead[orbit], nav.orbit_center[orbit], nav.orbit_radius_m[orbit],
                                            nav.orbit_speed_mps[orbit], nav.cruise_mps[orbit], nav.orbit_yaw[orbit],
-                                           g.approach_gain_per_s)
+                                           nav.orbit_heading[orbit], g.approach_gain_per_s)
             nav.yaw_target[orbit] = np.where(np.isnan(yaw), nav.yaw_target[orbit], yaw)
         desired[~_STEERED[nav.mode] & ~land & ~velocity & ~orbit] = 0.0
         if self.avoidance is not None:

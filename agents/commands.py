@@ -104,6 +104,7 @@ class MissionControl(Protocol):
     def has_mission(self, row: int, first: int | None = None) -> bool: ...
     def show_plan(self, row: int, items: list[MissionItem]) -> None: ...
     def follow(self, row: int, seq: int) -> None: ...
+    def abandon_plan(self, row: int) -> None: ...
     plan_shown: list[bool]
     items: list[list[MissionItem]]
 
@@ -488,25 +489,27 @@ class CommandHandler:
             center[2] = self.altitude_z(row, cmd.z, mav.MAV_FRAME_GLOBAL)  # MAV_FRAME_GLOBAL_RELATIVE_ALT)
         if not 0.0 <= center[2] <= nav.fleet.max_elevation_m[row]:
             return DENIED
-        clockwise, radius = bool(nav.orbit_speed_mps[row] > 0), float(nav.orbit_radius_m[row])
+        signed = float(nav.orbit_radius_m[row])
         if finite(cmd.p1) and cmd.p1 != 0:
-            clockwise, radius = cmd.p1 > 0, abs(cmd.p1)
-        speed = cmd.p2 if finite(cmd.p2) else abs(float(nav.orbit_speed_mps[row]))
-        radius = min(max(radius, 1.0), self.params.get(row, "MC_ORBIT_RAD_MAX"))
+            signed = cmd.p1
+        speed = cmd.p2 if finite(cmd.p2) else float(nav.orbit_speed_mps[row])
+        if speed < 0:  # as PX4: a negative speed flies the other way
+            signed, speed = -signed, -speed
+        radius = min(max(abs(signed), 1.0), self.params.get(row, "MC_ORBIT_RAD_MAX"))
         most = min(self.params.get(row, "MPC_XY_VEL_MAX"), float(nav.fleet.max_speed_mps[row]),
                    math.sqrt(self.params.get(row, "MPC_ACC_HOR") * radius))
-        velocity = math.copysign(min(abs(speed), most), speed) * (1.0 if clockwise else -1.0)
         if finite(cmd.p3):
             if not 0 <= cmd.p3 <= 4:
                 return DENIED
             nav.orbit_yaw[row] = int(cmd.p3)
         nav.orbit_center[row] = center
-        nav.orbit_radius_m[row], nav.orbit_speed_mps[row] = radius, velocity
+        nav.orbit_radius_m[row], nav.orbit_speed_mps[row] = math.copysign(radius, signed), min(speed, most)
+        nav.orbit_heading[row] = nav.yaw[row]
         nav.target[row] = center
         nav.mode[row] = Mode.ORBIT
         nav.until[row] = Until.NOTHING
         nav.phase[row] = Phase.NONE
-        nav.yaw_target[row] = nav.yaw[row]  # held where the behaviour sets no heading (each tick otherwise)
+        nav.yaw_target[row] = nav.yaw[row]  # kept where the behaviour sets none (uncontrolled)
         self._show(row, ORBIT_MODE)
         return ACCEPTED
 

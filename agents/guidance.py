@@ -66,32 +66,36 @@ ORBIT_ACCEPT_M = 2.0
 """An orbiting UAV farther than this from its circle first flies to it (PX4's orbit acceptance radius)."""
 ORBIT_ALT_ACCEPT_M = 0.8
 """... or farther than this from its altitude (PX4's NAV_MC_ALT_RAD)."""
-FACE_CENTER, FACE_ALONG = 0, 3
-"""ORBIT_YAW_BEHAVIOUR values whose heading guidance sets each tick (the others keep the first heading)."""
+FACE_CENTER, KEEP_FIRST, FACE_ALONG = 0, 1, 3
+"""ORBIT_YAW_BEHAVIOUR values whose heading guidance sets (the others leave the heading as it is)."""
 
 
 def orbiting(position: np.ndarray, center: np.ndarray, radius_m: np.ndarray, speed_mps: np.ndarray,
-             cruise_mps: np.ndarray, yaw_mode: np.ndarray, gain_per_s: float) -> tuple[np.ndarray, np.ndarray]:
+             cruise_mps: np.ndarray, yaw_mode: np.ndarray, first_rad: np.ndarray,
+             gain_per_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(K, 3) desired velocity and (K,) heading (NaN: keep the one set) of K UAVs orbiting `center` (K, 3).
 
     As PX4's FlightTaskOrbit: off the circle a UAV flies to its nearest point at cruise speed, facing the
-    centre; on it, it flies along it at `speed_mps` (positive clockwise seen from above), pulled back onto
-    `radius_m` by the radial error (1/s), holding the centre's altitude, and faces as `yaw_mode` says.
+    centre; on it, it flies along it at `speed_mps`, clockwise seen from above where `radius_m` is positive,
+    pulled back onto the radius by the radial error (1/s), holding the centre's altitude, and faces as
+    `yaw_mode` says (KEEP_FIRST: `first_rad`, its heading when the orbit was commanded).
     """
     rel = position[:, :2] - center[:, :2]
     distance = np.hypot(rel[:, 0], rel[:, 1])
     unit = np.divide(rel, distance[:, None], out=np.tile([1.0, 0.0], (len(rel), 1)), where=distance[:, None] > 1e-6)
-    error = radius_m - distance
+    radius = np.abs(radius_m)
+    error = radius - distance
     nearest = center.copy()
-    nearest[:, :2] += unit * radius_m[:, None]
+    nearest[:, :2] += unit * radius[:, None]
     velocity = toward(position, nearest, cruise_mps, gain_per_s)
-    tangent = np.stack([unit[:, 1], -unit[:, 0]], axis=1) * speed_mps[:, None]
+    tangent = np.stack([unit[:, 1], -unit[:, 0]], axis=1) * (speed_mps * np.sign(radius_m))[:, None]
     on = (np.abs(error) <= ORBIT_ACCEPT_M) & (np.abs(position[:, 2] - center[:, 2]) <= ORBIT_ALT_ACCEPT_M)
     velocity[on, :2] = tangent[on] + error[on, None] * unit[on]
     velocity[on, 2] = np.clip(gain_per_s * (center[on, 2] - position[on, 2]), -cruise_mps[on], cruise_mps[on])
     face = np.arctan2(-rel[:, 1], -rel[:, 0])
     along = np.arctan2(tangent[:, 1], tangent[:, 0])
-    yaw = np.where(~on | (yaw_mode == FACE_CENTER), face, np.where(yaw_mode == FACE_ALONG, along, np.nan))
+    held = np.where(yaw_mode == KEEP_FIRST, first_rad, np.nan)
+    yaw = np.where(~on | (yaw_mode == FACE_CENTER), face, np.where(yaw_mode == FACE_ALONG, along, held))
     return velocity, yaw
 
 

@@ -110,6 +110,16 @@ class Missions:
             if self.nav.flight_mode[row] == MISSION_MODE:
                 self.nav.flight_mode[row] = HOLD_MODE
 
+    def abandon_plan(self, row: int) -> None:
+        """The plan shown is given up before its end: its items stay the mission, paused where it was (nothing is
+        reported reached), and a leg it was flying in Mission mode shows as Hold."""
+        if not self.plan_shown[row]:
+            return
+        self.plan_shown[row] = False
+        self.changed.append(row)
+        if self.nav.flight_mode[row] == MISSION_MODE:
+            self.nav.flight_mode[row] = HOLD_MODE
+
     def flown(self, row: int) -> bool:
         """Whether row flies its mission now: an uploaded one, or the plan it shows."""
         driver = self.nav.driver[row]
@@ -144,8 +154,12 @@ class Missions:
     def set_current(self, row: int, seq: int) -> int:
         if not 0 <= seq < len(self.items[row]):
             return DENIED
-        if self.plan_shown[row] and self.nav.driver[row] == Driver.PLAN and self.nav.armed[row]:
-            return self.start(row, seq)  # a jump in the plan shown: the rest is flown as a mission from there
+        if self.plan_shown[row] and self.nav.driver[row] == Driver.PLAN:
+            if self.nav.armed[row]:
+                return self.start(row, seq)  # a jump in the plan shown: the rest is flown as a mission from there
+            # disarmed: the plan stops here, its items the mission to fly from `seq` once armed (Mission mode)
+            self.plan_shown[row] = False
+            self.nav.driver[row] = Driver.OPERATOR
         self._set(row, seq)
         if self.nav.driver[row] == Driver.MISSION:
             self._run(row)

@@ -119,12 +119,15 @@ class Nav:
         self.orbit_center = np.zeros((n, 3))
         """(N, 3) metres, world frame: the centre of the circle flown in Mode.ORBIT, at its altitude."""
         self.orbit_radius_m = np.ones(n)
+        """(N,) metres, MAVLink's sign: positive flies the circle clockwise seen from above, negative
+        counterclockwise."""
         self.orbit_speed_mps = np.ones(n)
-        """(N,) m/s along the circle: positive clockwise seen from above, negative counterclockwise (MAVLink's
-        sign of the radius)."""
+        """(N,) m/s along the circle (0 or more)."""
         self.orbit_yaw = np.zeros(n, dtype=np.uint8)
-        """(N,) ORBIT_YAW_BEHAVIOUR: 0 face the centre, 1 keep the first heading, 2 and 4 uncontrolled (kept),
-        3 face along the circle."""
+        """(N,) ORBIT_YAW_BEHAVIOUR: 0 face the centre, 1 keep the heading it had when commanded, 2 and 4
+        uncontrolled (kept), 3 face along the circle."""
+        self.orbit_heading = np.zeros(n)
+        """(N,) radians counterclockwise from east: the heading when the orbit was commanded (behaviour 1)."""
         self.powered = powered.astype(bool).copy()
         """(N,) the autopilot and motors have power."""
         self.armed = np.zeros(n, dtype=bool)

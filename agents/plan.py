@@ -152,8 +152,6 @@ class Plan:
         """
         nav, handler = self.nav, self.handler
         driver = Driver(nav.driver[row])
-        if isinstance(action, (GotoStation, SetHeading)):
-            self._shown_past(row)  # the rest of the plan, as shown, is not flown
         match action:
             case SetSpeed(speed_mps=speed):
                 cmd = Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0)
@@ -167,6 +165,7 @@ class Plan:
                     return False
                 if handler.handle(row, commands[0], Driver.PLAN, note) != ACCEPTED:
                     return False
+                self._abandon_shown(row)  # the rest of the plan, as shown, is not flown
                 self.next_index[row] = self.length[row]  # the rest of the plan is given up
                 self.pending[row] = list(commands[1:])
                 self.has_pending[row] = bool(self.pending[row])
@@ -181,6 +180,7 @@ class Plan:
                             return False
                     elif handler.handle(row, cmd, Driver.OPERATOR, note) != ACCEPTED:
                         return False
+                self._abandon_shown(row)
                 nav.driver[row] = Driver.OPERATOR
                 return True
         return False
@@ -342,6 +342,12 @@ class Plan:
         missions = self.handler.missions
         if missions is not None:
             missions.follow(row, seq)
+
+    def _abandon_shown(self, row: int) -> None:
+        """A request took the UAV from its plan: the plan is no longer shown, and none of its items is reached."""
+        missions = self.handler.missions
+        if self.first_item.pop(row, None) is not None and missions is not None:
+            missions.abandon_plan(row)
 
     def _shown_past(self, row: int) -> None:
         """The plan goes past what its mission shows (its end, a setHeading, a request that ends it)."""

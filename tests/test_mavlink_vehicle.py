@@ -1126,3 +1126,65 @@ def test_do_orbit_circles_the_centre_at_its_radius_speed_and_direction_facing_as
         bench.sent()
         step_for(bench, 1.0)
         assert of("ORBIT_EXECUTION_STATUS", bench.sent()) == []
+
+
+def test_a_request_refused_or_taken_and_a_jump_while_disarmed_leave_the_shown_plan_truthful() -> None:
+    """A gotoStation request that cannot be flown changes nothing shown; a setHeading taken ends the plan shown
+    without reporting its items reached; MISSION_SET_CURRENT on the ground stops the plan there, and arming
+    flies the rest as a mission from that item."""
+    from utsim.scenario import GotoStation, SetHeading
+    from utsim.scenario import Source as Src
+    with Bench([uav(1, (0, 0, 0), PLAN)], threaded=False) as bench:
+        nav, missions, plan = bench.pilots.nav, bench.pilots.missions, bench.pilots.plan
+        step_until(bench, lambda: bench.position()[0] > 3.0)
+        missions.reached.clear()
+        assert not plan.request(0, GotoStation("gotoStation nowhere", Src("t", 1), "nowhere"), "test")
+        assert missions.plan_shown[0] and missions.reached == [] and nav.flight_mode[0] == MISSION_MODE
+        assert plan.request(0, SetHeading("setHeading 90", Src("t", 1), 90.0), "test")
+        assert not missions.plan_shown[0] and missions.reached == [] and nav.flight_mode[0] == OFFBOARD_MODE
+        assert missions.current[0] == 2  # paused at the leg it was flying
+
+    with Bench([uav(1, (0, 0, 0), ["wait 30", *PLAN])], threaded=False) as bench:
+        nav, missions = bench.pilots.nav, bench.pilots.missions
+        step_for(bench, 1.0)
+        bench.send(mav.MAVLink_mission_set_current_message(1, 1, 3))  # the first move
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        step_for(bench, 0.2)
+        assert nav.flight_mode[0] == MISSION_MODE and missions.current[0] == 3 and nav.armed[0]
+        step_until(bench, lambda: not nav.airborne[0] and bench.position()[0] > 9.0)  # move, altitude, wait, land
+        assert [m.seq for m in of("MISSION_ITEM_REACHED", bench.sent())] == [3, 4, 5, 6]
+
+
+def test_do_orbit_keeps_the_first_heading_and_its_direction_through_a_stop() -> None:
+    """Yaw behaviour 1 holds the heading the vehicle had when the orbit was commanded, not the one it flew in on;
+    a speed of 0 keeps the orbit's direction for the next command that gives none."""
+    with Bench([uav(1, (0, 0, 0))], threaded=False) as bench:
+        nav = bench.pilots.nav
+        bench.step()
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, NAN, NAN, NAN, 498.0))
+        step_until(bench, lambda: bench.position()[2] > 9.5)
+        lat, lon, alt = geodetic(0, 0, 10)
+        bench.send(mav.MAVLink_command_int_message(1, 1, mav.MAV_FRAME_GLOBAL, mav.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0,
+                                                   0, math.radians(30), round(lat * 1e7), round(lon * 1e7), alt))
+        step_for(bench, 4.0)
+        first = float(bench.world.fleet.yaw_rad[0])  # facing 30 degrees east of north
+        assert math.remainder(first - math.radians(60), 2 * math.pi) == pytest.approx(0, abs=0.05)
+        bench.send(orbit(-6, 2, 1, (15, 0, 10)))
+        step_for(bench, 20.0)
+        headings = []
+        for _ in range(100):
+            bench.step()
+            headings.append(math.remainder(float(bench.world.fleet.yaw_rad[0]) - first, 2 * math.pi))
+        assert max(abs(h) for h in headings) < 0.05
+        bench.send(orbit(NAN, 0, NAN, (15, 0, 10)))
+        step_for(bench, 2.0)
+        bench.send(mav.MAVLink_command_long_message(1, 1, mav.MAV_CMD_DO_ORBIT, 0, NAN, 2, NAN, NAN, NAN, NAN, NAN))
+        step_for(bench, 5.0)
+        angles = []
+        for _ in range(100):
+            bench.step()
+            rel = bench.position()[:2] - (15, 0)
+            angles.append(math.atan2(rel[1], rel[0]))
+        assert np.median(np.diff(np.unwrap(angles))) > 0  # still counterclockwise
+        assert nav.orbit_radius_m[0] == -6.0

@@ -199,8 +199,8 @@ class Telemetry:
         if nav.mode[row] != Mode.ORBIT:
             return None
         lat, lon, alt = self._geodetic(nav.orbit_center[row])
-        radius = math.copysign(float(nav.orbit_radius_m[row]), float(nav.orbit_speed_mps[row]))
-        return mav.MAVLink_orbit_execution_status_message(int(nav.now_ns // 1000), radius, mav.MAV_FRAME_GLOBAL,
+        return mav.MAVLink_orbit_execution_status_message(int(nav.now_ns // 1000), float(nav.orbit_radius_m[row]),
+                                                          mav.MAV_FRAME_GLOBAL,
                                                           lat, lon, alt)
 
     def gps_raw(self) -> mav.MAVLink_message:
