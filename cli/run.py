@@ -65,7 +65,6 @@ class RunOptions:
     """Agent host processes sharing the fleet (host i of K flies the UAVs with (id - 1) % K == i)."""
     mavlink: MavlinkConfig = field(default_factory=MavlinkConfig)
     """The vehicles that get a MAVLink endpoint, and where they send (default: none)."""
-    """`--mavlink ...` options for the agent host (empty: no MAVLink endpoints)."""
     avoid: str | None = None
     """Sense-and-avoid algorithm name for every agent host, instead of the scenario's <avoidance>."""
     view_port: int | None = None
@@ -196,8 +195,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         return str(out / "logs" / f"{role}.stats.json")
 
     def host(name: str, share: tuple[int, int]) -> list[str]:
-        ports_file = out / "logs" / f"mavlink-{name}.json"  # it writes its endpoints there
-        ports_file.unlink(missing_ok=True)
+        ports_file = out / "logs" / f"mavlink-{name}.json"  # it writes its endpoints there (start_all clears it)
         return services.agents_args(AgentHostConfig(
             run_id=run_id, name=name, share_index=share[0], share_count=share[1], mavlink=options.mavlink,
             mavlink_ports_file=str(ports_file) if options.mavlink.enabled else None, stats_path=stats(name),

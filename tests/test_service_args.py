@@ -3,7 +3,7 @@ passes a child process is read back as the configuration it meant, for defaults 
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import MISSING, Field, fields, replace
 
 import pytest
 
@@ -53,6 +53,29 @@ def test_a_services_command_line_reads_back_as_the_configuration_it_was_made_fro
     if isinstance(config, RecorderConfig):
         read = replace(read, command_line=())  # the recorder keeps its own process's command line
     assert read == config, args
+
+
+NOT_OPTIONS = {
+    WorldConfig: {"recorder_lag_ticks", "end_timeout_s", "link_lease_s"},  # constants; the lease is zenoh's --lease
+    AgentHostConfig: {"wait_timeout_s"},        # the world's answer timeout, given in its join reply
+    MediumConfig: {"wait_timeout_s"},           # likewise
+    RecorderConfig: {"end_timeout_s", "command_line", "visual", "max_backlog", "announce_every"},
+    ViewerConfig: {"name"},                     # a view names itself
+}
+"""Each service config's fields that are not command-line options, and why."""
+
+
+def _default(f: Field[object]) -> object:
+    return f.default_factory() if f.default_factory is not MISSING else f.default
+
+
+@pytest.mark.parametrize("config_type", list(NOT_OPTIONS), ids=lambda t: t.__name__)
+def test_every_field_of_a_services_config_is_an_option_the_round_trip_sets_or_is_said_not_to_be(
+        config_type: type) -> None:
+    everything = max((c for c, _, _ in CASES if type(c) is config_type),
+                     key=lambda c: sum(getattr(c, f.name) != _default(f) for f in fields(c)))
+    unset = {f.name for f in fields(everything) if getattr(everything, f.name) == _default(f)}
+    assert unset == NOT_OPTIONS[config_type], "a new field needs an option here (or a reason in NOT_OPTIONS)"
 
 
 def test_no_vehicles_means_no_mavlink_options_and_default_values_are_left_out() -> None:

@@ -67,7 +67,10 @@ def participate(role: str, name: str, run_id: str, zenoh_options: ZenohOptions, 
     keys = Keys(run_id)
     try:
         with sigterm_as_interrupt():
-            session = open_session(zenoh_options)
+            try:
+                session = open_session(zenoh_options)
+            except OSError as exc:
+                raise ServiceError(f"{what}: {exc}") from exc
             try:
                 reply = join(session, keys, role, name, share_index=share_index, share_count=share_count,
                              timeout_s=join_timeout_s)

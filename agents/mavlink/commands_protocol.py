@@ -14,8 +14,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import Cmd
-from agents.mavlink.mission_protocol import GLOBAL_INT_FRAMES
-from agents.mavlink.protocol import Handler, Send, sender
+from agents.mavlink.protocol import GLOBAL_INT_FRAMES, Handler, Send, sender
 from agents.mavlink.streams import STREAM_COMMANDS, Streams
 from agents.mavlink.udp import Address
 from agents.nav import Driver

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mav
 
 from agents.commands import ACCEPTED
-from agents.mavlink.protocol import Handler, Send, sender, statustext
+from agents.mavlink.protocol import GLOBAL_INT_FRAMES, Handler, Send, sender, statustext
 from agents.mavlink.udp import Address
 from agents.mission import MissionItem
 
@@ -35,10 +35,6 @@ UPLOAD_RETRY_S = 0.5
 """Wall seconds without the next MISSION_ITEM_INT before the request is sent again."""
 UPLOAD_RETRIES = 5
 MAX_MISSION_ITEMS = 1000
-GLOBAL_INT_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
-                     mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
-"""Frames whose x, y are latitude and longitude (degrees x 1e7 in the _INT messages)."""
 
 
 @dataclass

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.mavlink.protocol import Handler, Send, text
+from agents.mavlink.protocol import Handler, Send, sender, text
 from agents.mavlink.udp import Address
 from agents.params import INDEX, SPECS, decode_value, encode_value
 
@@ -43,7 +43,7 @@ class ParamProtocol:
                                                len(SPECS), index)
 
     def _error(self, msg: mav.MAVLink_message, addr: Address, name: str, index: int) -> None:
-        self.send(mav.MAVLink_param_error_message(msg.get_srcSystem(), msg.get_srcComponent(), name.encode(),
+        self.send(mav.MAVLink_param_error_message(*sender(msg), name.encode(),
                                                   index if name == "" else -1, mav.MAV_PARAM_ERROR_DOES_NOT_EXIST),
                   addr)
 

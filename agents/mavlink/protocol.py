@@ -18,6 +18,10 @@ Send = Callable[[mav.MAVLink_message, Address | None], None]
 """Send a message to one peer (an address), or to every peer (None)."""
 Handler = Callable[[mav.MAVLink_message, Address], None]
 """Takes one received message and the address it came from."""
+GLOBAL_INT_FRAMES = (mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                     mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                     mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+"""Frames whose x, y are latitude and longitude (degrees x 1e7 in the _INT messages)."""
 
 
 def sender(msg: mav.MAVLink_message) -> tuple[int, int]:
