@@ -66,6 +66,7 @@ import numpy as np
 from scipy.spatial import KDTree
 
 from readers.progress import reading
+from utsim.clock import s_to_ns
 from utsim.errors import UtsimError
 from utsim.messages import (
     COLLIDED,
@@ -230,8 +231,8 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
         site = sites.get(int(uav_id))
         return site.name if site else names.get(int(uav_id), f"uav{int(uav_id)}")
 
-    site_rows: dict[int, list[Row]] = defaultdict(list)   # sites are few: their tables are written at the end
-    uav_rows: dict[int, list[Row]] = defaultdict(list)    # rows not handed over yet, by UAV
+    site_rows: dict[int, list[Row]] = defaultdict(list)   # rows not handed over yet, by site
+    uav_rows: dict[int, list[Row]] = defaultdict(list)    # and by UAV
 
     def rows_of(party: int) -> list[Row]:
         return site_rows[party] if party in sites else uav_rows[party]
@@ -247,8 +248,15 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
     origin = {i: np.array(s.radio_position) for i, s in sites.items()}
     tx_range.update({i: s.range_m for i, s in sites.items()})
     uav_ids = sorted(set(names) - set(sites))
-    for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions"):
+    site_tables = (("satellite", "satellite"), ("ground_stations", "groundStation"))
+    for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions",
+                  *(t for t, _ in site_tables)):
         out.rows(table, [])  # every table, also one without rows
+    # a delivery may be held past its tick by the channel's latency: its rows come that much later
+    radio = scenario.radio if scenario else None
+    farthest_km = max([*tx_range.values(), 0.0]) / 1000.0
+    held_ns = s_to_ns(radio.latency_s + radio.latency_per_km_s * farthest_km) if radio else 0
+    lag_ns = CLASSIFY_AFTER_NS + ROW_LATENESS_NS + held_ns
     logs.uav_names = {i: name(i) for i in uav_ids}
 
     def classify(through_ns: float) -> None:
@@ -287,6 +295,13 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
         out.rows("active_uavs", due)
         due, collisions = _split(collisions, before_s)
         out.rows("collisions", sorted(due))
+        for table, site_kind in site_tables:
+            due = []
+            for i in [i for i in site_rows if sites[i].kind == site_kind]:
+                rows, site_rows[i] = _split(site_rows[i], before_s)
+                due += [(r[0], sites[i].name, *r[1:]) for r in rows]
+            # emergencies first among rows of one time, as a site handles them first
+            out.rows(table, sorted(due, key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:])))
 
     handed_ns = 0
     for record in reading(records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]),
@@ -300,7 +315,7 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
             classify(msg.sim_time_ns - CLASSIFY_AFTER_NS)
             if msg.sim_time_ns - handed_ns >= HAND_OVER_EVERY_NS:
                 handed_ns = msg.sim_time_ns
-                hand_over(seconds(msg.sim_time_ns - CLASSIFY_AFTER_NS - ROW_LATENESS_NS))
+                hand_over(seconds(msg.sim_time_ns - lag_ns))
         elif record.type_name == "EventBatch":
             for event in msg.events:  # type: ignore[union-attr]
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
@@ -349,10 +364,6 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
     for uav_id in uav_rows:
         logs.uav_names.setdefault(uav_id, name(uav_id))
     hand_over(float("inf"))
-    for table, site_kind in (("satellite", "satellite"), ("ground_stations", "groundStation")):
-        out.rows(table, sorted(((r[0], sites[i].name, *r[1:]) for i, rows in site_rows.items()
-                                if sites[i].kind == site_kind for r in rows),
-                               key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:])))
     return logs
 
 
@@ -380,8 +391,9 @@ own log time) have all been read by then."""
 FRAMES_KEPT_NS = 1_000_000_000
 """How far back of the oldest tick still to classify frames are kept (a collision's speed is the frame before)."""
 ROW_LATENESS_NS = 500_000_000
-"""A row is handed over CLASSIFY_AFTER_NS and this long (sim time) after its own time: no earlier row of its
-table can come later (misses come CLASSIFY_AFTER_NS after their tick, a sample's rows within a tick of its time)."""
+"""A row is handed over CLASSIFY_AFTER_NS, this long and the channel's longest latency (sim time) after its own
+time: no earlier row of its table can come later (misses come CLASSIFY_AFTER_NS after their tick, a sample's rows
+within a tick of its time, a held delivery its latency after its tick)."""
 HAND_OVER_EVERY_NS = 1_000_000_000
 """How often (sim time) the rows old enough are handed over."""
 

@@ -734,6 +734,9 @@ def test_the_logs_are_written_while_the_recording_is_read_holding_seconds_of_row
     monkeypatch.setattr(logs_module, "_split", counting)
     written = Counted(tmp_path / "streamed")
     logs_module.derive(run_dir / "run.mcap", written)
+    most_held = max(held)
+    monkeypatch.setattr(logs_module, "HAND_OVER_EVERY_NS", 10**15)  # the oracle: every table sorted once, at the end
+    monkeypatch.setattr(logs_module, "CLASSIFY_AFTER_NS", 10**15)
     whole = logs_module.derive(run_dir / "run.mcap")
     whole.write(tmp_path / "whole")
     files = sorted(p.relative_to(tmp_path / "whole") for p in (tmp_path / "whole").rglob("*.*"))
@@ -743,4 +746,4 @@ def test_the_logs_are_written_while_the_recording_is_read_holding_seconds_of_row
     total = len(whole.tables["active_uavs"])  # one row a frame: 280
     assert total == 280 and written.counts["active_uavs"] == total
     assert sum(1 for table, n in batches if table == "active_uavs" and n) > 20  # handed over as it went
-    assert max(held) < total / 10  # about two of the run's 28 sim seconds held at a time
+    assert most_held < total / 10  # about two of the run's 28 sim seconds held at a time
