@@ -113,10 +113,9 @@ def test_unknown_and_impossible_commands_are_answered_once() -> None:
             junk.sendto(bytes(range(256)), ("127.0.0.1", port))
         assert command(gcs, 42425) == mav.MAV_RESULT_UNSUPPORTED
         until(lambda: bench.endpoints.counters()["garbage"] >= 1)
-        acks = []
-        while (m := gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3)) is not None:
-            acks.append(m)
-        assert acks == []  # exactly one ack each, none extra
+        # exactly one ack each, none extra: the next ack on the link is the next command's (acks keep their order)
+        gcs.mav.command_long_send(1, 1, 42426, 0, 0, 0, 0, 0, 0, 0, 0)
+        assert wait_for(gcs, "COMMAND_ACK").command == 42426
 
 
 def test_params_list_read_and_set_change_behaviour() -> None:
@@ -274,9 +273,11 @@ def test_mission_upload_download_and_flight_reach_every_item_once() -> None:
         assert reached == list(range(len(items)))
         assert np.allclose(bench.position(), (0, 15, 0), atol=0.15)
         assert bench.pilots.nav.cruise_mps[0] == 8.0
-        assert gcs.recv_match(type="MISSION_ITEM_REACHED", blocking=True, timeout=0.5) is None
         gcs.mav.mission_clear_all_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
-        assert wait_for(gcs, "MISSION_ACK").type == mav.MAV_MISSION_ACCEPTED
+        after = []  # what came before the clear's ack: an item reached twice would be among it
+        while (m := wait_for(gcs, ["MISSION_ITEM_REACHED", "MISSION_ACK"])).get_type() != "MISSION_ACK":
+            after.append(m.seq)
+        assert after == [] and m.type == mav.MAV_MISSION_ACCEPTED
         gcs.mav.mission_request_list_send(1, 1, mav.MAV_MISSION_TYPE_MISSION)
         assert wait_for(gcs, "MISSION_COUNT").count == 0
 

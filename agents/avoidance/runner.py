@@ -73,7 +73,7 @@ class AvoidanceRunner:
     def correct(self, desired: np.ndarray, position: np.ndarray, velocity: np.ndarray, nav: Nav,
                 received: ReceivedTable, sim_time_ns: int) -> np.ndarray:
         """(N, 3) m/s: `desired` plus the algorithm's correction on the active rows, capped at max speed."""
-        active = nav.flying() & (np.isin(nav.mode, POSITION_MODES) | (nav.mode == Mode.VELOCITY))
+        active = nav.flying() & (np.isin(nav.mode, POSITION_MODES) | (nav.mode == Mode.VELOCITY) | (nav.mode == Mode.ORBIT))
         if self.next_call_ns is None or sim_time_ns >= self.next_call_ns:
             self.next_call_ns = sim_time_ns + self.period_ns
             self._call(desired, position, velocity, nav, received, sim_time_ns, active)
