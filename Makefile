@@ -4,7 +4,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 CORE := $(VENV)/.installed-core
 
-.PHONY: demo test lint install proto clean netns-tools browser-tools
+.PHONY: demo test test-loaded lint install proto clean netns-tools browser-tools
 
 $(BIN)/python:
 	@command -v $(PYTHON) >/dev/null 2>&1 || { echo "need $(PYTHON) on PATH (or run: make PYTHON=/path/to/python3.11)"; exit 1; }
@@ -42,6 +42,13 @@ browser-tools:
 
 test: lint netns-tools browser-tools
 	$(BIN)/python -m pytest -q tests
+
+# The suite on a busy machine: two CPU-bound processes beside it for its whole length (stopped with it). A test
+# that fails here waits on wall time where it should wait on sim time or an event.
+test-loaded: lint netns-tools browser-tools
+	@pids=""; for i in 1 2; do sh -c 'while :; do :; done' & pids="$$pids $$!"; done; \
+		trap 'kill $$pids 2>/dev/null' EXIT INT TERM; \
+		$(BIN)/python -m pytest -q tests
 
 # pyflakes, pycodestyle, bugbear, pyupgrade and import order, then the types (pyproject.toml [tool.ruff], [tool.mypy])
 lint: $(STAMP)
