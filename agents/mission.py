@@ -80,7 +80,7 @@ class Missions:
         """A ground station's mission replaces row's; one being flown (or the plan shown) stops, and the UAV
         holds once its running leg ends."""
         nav = self.nav
-        flying = nav.driver[row] == Driver.MISSION or (self.plan_shown[row] and nav.driver[row] == Driver.PLAN)
+        flying = self.flying(row)
         self.items[row] = list(items)
         self.plan_shown[row] = False
         self._set(row, 0)
@@ -120,7 +120,7 @@ class Missions:
         if self.nav.flight_mode[row] == MISSION_MODE:
             self.nav.flight_mode[row] = HOLD_MODE
 
-    def flown(self, row: int) -> bool:
+    def flying(self, row: int) -> bool:
         """Whether row flies its mission now: an uploaded one, or the plan it shows."""
         driver = self.nav.driver[row]
         return bool(driver == Driver.MISSION or (driver == Driver.PLAN and self.plan_shown[row]))

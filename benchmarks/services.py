@@ -48,12 +48,14 @@ import numpy as np
 
 from agents.autopilot import Autopilots
 from agents.avoidance.attach import attach as attach_algorithms
+from agents.config import AgentHostConfig
 from agents.deliveries import Deliveries
-from agents.host import AgentHost, AgentHostConfig
+from agents.host import AgentHost
 from agents.link import HostLink
 from cli.bench import at_least, machine
 from medium.channel import Channel
-from medium.service import Medium, MediumConfig
+from medium.config import MediumConfig
+from medium.service import Medium
 from readers.logs import scenario_of
 from recorder.mcap_file import McapRecording
 from recorder.pipeline import Pipeline, Received
@@ -331,7 +333,9 @@ def world(inputs: Inputs) -> Replay:
         sim.physics(tick + 1)
         sim.frame(tick + 1, sorted(answers)).encode()  # what the service publishes
         sim.sense()
-        sim.take_events(tick + 1)
+        batch = sim.take_events(tick + 1)
+        if batch is not None:
+            batch.SerializeToString()  # what the service publishes (sealing aside)
         return _state_of(sim.fleet.position, sim.fleet.status)
 
     def recorded(tick: int) -> bytes | None:

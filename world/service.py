@@ -1,9 +1,10 @@
-"""The world service: sim time, the scene, the vehicles and their inner loop, collisions; the lockstep barrier.
+"""The world service: the participants, their answers, the lockstep barrier and the publishing around the
+world's simulation (world.core: the scene, the vehicles and their inner loop, collisions, sensing).
 
 ``main(config, zenoh_options)`` runs one scenario to its end and returns the exit code.
-One tick is one control period: the answers to frame k are taken, the vehicles fly the
-period's physics steps on them (world.flight), collisions are tested along every step
-(world.collisions), and frame k+1 goes out. See docs/protocol.md for the tick protocol.
+One tick is one control period: the answers to frame k are collected, the simulation takes
+them and flies the period's physics steps, and frame k+1 goes out, then what the UAVs sense
+and the tick's events. See docs/protocol.md for the tick protocol.
 """
 
 from __future__ import annotations
@@ -195,7 +196,7 @@ class World:
         self.sim.emit(kind, uav_row, other, detail, at_ns)
 
     def sim_time_ns(self, tick: int) -> int:
-        return tick * self.step_ns
+        return self.sim.sim_time_ns(tick)
 
     def publish_events(self, tick: int) -> None:
         batch = self.sim.take_events(tick)

@@ -264,7 +264,7 @@ class Telemetry:
         seq = min(missions.current[row], max(total - 1, 0))
         state = (mav.MISSION_STATE_NO_MISSION if total == 0 else
                  mav.MISSION_STATE_COMPLETE if missions.current[row] >= total else
-                 mav.MISSION_STATE_ACTIVE if missions.flown(row) else mav.MISSION_STATE_PAUSED)
+                 mav.MISSION_STATE_ACTIVE if missions.flying(row) else mav.MISSION_STATE_PAUSED)
         return mav.MAVLink_mission_current_message(seq, total, state, 0)
 
     def autopilot_version(self) -> mav.MAVLink_message:
