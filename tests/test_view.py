@@ -536,7 +536,7 @@ def _page_fed(tmp_path: Path, scenario: Scenario, frame: StateFrame,
 
 
 def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
-    """10,000 UAVs published at 50 Hz: the page gets at most the view's rate, draws every marker, and draws fast."""
+    """10,000 UAVs published at 50 Hz: the page gets at most the view's rate and draws every marker."""
     from utsim.scenario.generate import random_scenario
 
     n = 10_000
@@ -552,9 +552,7 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         time.sleep(3.0)
         got = driver.execute_script(f"return {view}.received()") - first
         assert 5 <= got <= 3 * 10 + 2  # down-sampled server-side to the view's 10 Hz, not the 50 Hz of the run
-        assert driver.execute_script(f"return {view}.drawnMarkers()") == n
-        draw_ms = driver.execute_script(f"return {view}.drawMs()")
-        assert draw_ms < 100, f"one draw of 10,000 UAVs took {draw_ms:.0f} ms"
+        assert driver.execute_script(f"return {view}.drawnMarkers()") == n  # (how fast: benchmarks/view_draw.py)
         driver.save_screenshot(str(tmp_path / "view-10k.png"))
 
 
