@@ -191,9 +191,7 @@ def test_a_topic_cannot_change_type() -> None:
 
 def test_the_zstd_level_is_the_recordings_own(tmp_path: Path) -> None:
     """mcap's writer has no level setting: ours reaches its chunks, and leaves other writers at zstd's default."""
-    rng = np.random.default_rng(3)
-    words = [b"alpha", b"beta", b"gamma", b"delta", b"uav", b"move", b"x12", b"y50"]
-    data = [b" ".join(rng.choice(words, 800)) for _ in range(40)]  # level 19 packs it tighter than level 1
+    data = _wordy(40)  # level 19 packs it tighter than level 1
     sizes = {}
     for level in (1, 19):
         path = tmp_path / f"level{level}.mcap"
@@ -208,14 +206,8 @@ def test_the_zstd_level_is_the_recordings_own(tmp_path: Path) -> None:
         sizes[level] = path.stat().st_size
     assert sizes[19] < 0.8 * sizes[1]
 
-    out = io.BytesIO()  # a plain mcap writer in the same process: zstd's default level, as before
-    writer = Writer(out, chunk_size=64 * 1024)
-    writer.start()
-    channel = writer.register_channel("t", "raw", writer.register_schema("s", "", b""))
-    for i, payload in enumerate(data):
-        writer.add_message(channel, i, payload, i)
-    writer.finish()
-    assert chunks_at_level(out.getvalue(), 3)  # zstandard.compress's level
+    # a plain mcap writer in the same process: zstd's default level, as before
+    assert chunks_at_level(_plain_mcap(data), 3)  # zstandard.compress's level
     with pytest.raises(RecordingError, match="zstd level 0"):
         McapRecording(io.BytesIO(), zstd_level=0)
 

@@ -85,8 +85,6 @@ class World:
         self.seed = self.config.seed if self.config.seed is not None else self.scenario.seed
         self.sim = Simulation(self.scenario, self.fleet, self.scene, self.seed, self.timer)
         """The vehicles, scene, collisions, sensing and their events: what a tick steps (world.core)."""
-        self.step_ns = self.sim.step_ns
-        """The control period: sim time between two frames (one tick), ns."""
         self._state = cached_publisher(self.session, self.keys.state, "utsim.v1.StateFrame")
         self._events = cached_publisher(self.session, self.keys.events, "utsim.v1.EventBatch", EVENT_CACHE)
         self._end = cached_publisher(self.session, self.keys.end, "utsim.v1.RunEnd")
@@ -114,7 +112,7 @@ class World:
                                 f"{query.key_expr}: each participant asks on {self.keys.join_as('<role>', '<name>')}")
             member = self.registry.admit(request.role, request.name, request.share_index, request.share_count)
             reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=Path(self.scenario.path).name,
-                              scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.step_ns,
+                              scenario_xml=self.scenario_xml, seed=self.seed, step_ns=self.sim.step_ns,
                               physics_step_ns=self.sim.physics_step_ns,
                               lockstep=not self.config.realtime, owned_ids=member.owned.tolist(),
                               owned_sites=member.sites.tolist(),
@@ -192,9 +190,6 @@ class World:
 
     # --- the tick loop -------------------------------------------------------------------
 
-    def emit(self, kind: int, uav_row: int | None = None, other: str = "", detail: str = "", at_ns: int = 0) -> None:
-        self.sim.emit(kind, uav_row, other, detail, at_ns)
-
     def sim_time_ns(self, tick: int) -> int:
         return self.sim.sim_time_ns(tick)
 
@@ -227,7 +222,7 @@ class World:
         appeared, vanished = self.registry.changes()
         for member in appeared:
             self._heard[member.key] = time.monotonic()
-            self.emit(EventKind.EVENT_PARTICIPANT_JOINED, other=member.key)
+            self.sim.emit(EventKind.EVENT_PARTICIPANT_JOINED, other=member.key)
             log.info("%s joined", member.key)
             rows = self.registry.owned_rows(member.key)
             if rows.size and (self.fleet.status[rows] & LOST).any():
@@ -238,7 +233,7 @@ class World:
 
     def lose(self, member: Member, why: str) -> None:
         self.registry.lose(member.key)
-        self.emit(EventKind.EVENT_PARTICIPANT_LOST, other=member.key, detail=why)
+        self.sim.emit(EventKind.EVENT_PARTICIPANT_LOST, other=member.key, detail=why)
         log.warning("%s lost: %s", member.key, why)
         self.sim.mark_lost(self.registry.owned_rows(member.key))
 
@@ -316,7 +311,7 @@ class World:
     def run(self) -> RunEnd:
         self.wait_for_start()
         self.sim.sort_pending()
-        self.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
+        self.sim.emit(EventKind.EVENT_RUN_STARTED, detail=f"seed={self.seed}")
         tick = 0
         started = next_progress = time.monotonic()
         self.publish_tick(tick, [], sense=False)
