@@ -172,9 +172,11 @@ class LogFiles:
         """Rows written, by table."""
 
     def rows(self, table: str, rows: list[Row]) -> None:
+        first = table not in self.counts
+        if not rows and not first:
+            return  # nothing to add: the files stay closed
         columns = columns_of(table)
         csv_path, jsonl_path = self.out / f"{table}.csv", self.out / f"{table}.jsonl"
-        first = table not in self.counts
         if first:
             csv_path.parent.mkdir(parents=True, exist_ok=True)
         with open(csv_path, "w" if first else "a", newline="") as stream:
