@@ -16,8 +16,8 @@ from world.fleet import Fleet
 from world.scene import Scene
 
 
-def simulation() -> Simulation:
-    uavs = (uav(1, (0, 0, 10)), uav(2, (20, 0, 10)), uav(3, (0, 40, 10)))
+def simulation(third_powered: bool = True) -> Simulation:
+    uavs = (uav(1, (0, 0, 10)), uav(2, (20, 0, 10)), uav(3, (0, 40, 10), powered=third_powered))
     scenario = Scenario(path="head-on.xml", name="head-on", uavs=uavs, objects=())
     fleet = Fleet.from_scenario(scenario)
     return Simulation(scenario, fleet, Scene(scenario.objects, inflate_m=float(fleet.radius_m.max())), seed=1)
@@ -69,3 +69,16 @@ def test_a_run_whose_last_uavs_are_lost_is_not_done_until_a_frame_has_shown_them
     assert sim.fleet.done.all() and not sim.all_done()  # done, but no frame has shown UAV 3 lost yet
     frame = sim.frame(1, [])
     assert frame.status[2] & LOST and sim.all_done()
+
+
+def test_uavs_that_start_in_the_air_hover_until_their_host_first_answers() -> None:
+    """A real-time world does not wait for a host: one whose first answers are late (or cut off) must
+    not see its UAVs fall meanwhile. An airborne powered UAV hovers, one without power does not."""
+    sim = simulation(third_powered=False)
+    for tick in range(50):  # a second of nothing from any host
+        sim.take_answers({}, lambda who: np.array([], dtype=np.int64))
+        sim.physics(tick + 1)
+    frame = sim.frame(50, [])
+    assert np.allclose(frame.position[:2], [(0, 0, 10), (20, 0, 10)], atol=0.05)
+    assert frame.position[2][2] < 9.0  # unpowered: it falls
+    assert (frame.status[:2] & MOTORS).all() and not frame.status[2] & (MOTORS | POWERED)

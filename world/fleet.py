@@ -64,6 +64,9 @@ class Fleet:
         position = np.array([u.position for u in uavs], dtype=np.float64).reshape(n, 3)
         status = np.where(position[:, 2] > 0.0, AIRBORNE, 0).astype(np.uint32)
         status |= np.array([POWERED if u.powered else 0 for u in uavs], dtype=np.uint32)
+        # One that starts in the air with power hovers until its autopilot's first answer says otherwise
+        # (the autopilot arms it at once): a host late for the first ticks does not drop it.
+        status |= np.where((status & (AIRBORNE | POWERED)) == (AIRBORNE | POWERED), MOTORS, 0).astype(np.uint32)
         return cls(
             ids=np.arange(1, n + 1, dtype=np.uint32),
             names=tuple(u.name for u in uavs),
