@@ -106,6 +106,26 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
+def _shared_fleet_run(a: Host, b: Host, run_id: str, tmp_path: Path,
+                      *world_args: str) -> list[subprocess.Popen[bytes]]:
+    """World, medium, recorder and agents-0 on host a, agents-1 on host b, sharing the fleet; a 30 s lease.
+    Each one's log is `tmp_path/<name>.log`, the recording `tmp_path/run.mcap`."""
+    world_ep = a.endpoint(7447)
+    common = ["--run-id", run_id, "--lease", "30"]
+    argv = {
+        "world": a.command([*PY, "world", str(BASIC), *common, "--seed", "1", "--listen", world_ep,
+                            "--expect", "agents:2", "--expect", "medium", "--expect", "recorder", *world_args]),
+        "medium": a.command([*PY, "medium", *common, "--connect", world_ep, "--listen", a.endpoint(7448)]),
+        "recorder": a.command([*PY, "recorder", *common, "--out", str(tmp_path / "run.mcap"),
+                               "--connect", world_ep, "--listen", a.endpoint(7449)]),
+        "agents-0": a.command([*PY, "agents", *common, "--name", "agents-0", "--share", "0/2",
+                               "--connect", world_ep, "--listen", a.endpoint(7450)]),
+        "agents-1": b.command([*PY, "agents", *common, "--name", "agents-1", "--share", "1/2",
+                               "--connect", world_ep, "--listen", b.endpoint(7451)]),
+    }
+    return [start_argv(command, tmp_path / f"{name}.log") for name, command in argv.items()]
+
+
 def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_uavs_fly_on(
         tmp_path: Path, no_orphans: list[str]) -> None:
     """Two agent hosts sharing the fleet, one on a host of its own whose link is cut for longer than the
@@ -118,21 +138,7 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
     no_orphans.append(run_id)
     world_log, far_log = tmp_path / "world.log", tmp_path / "agents-1.log"
     with hosts_on_bridge("ur", 2, subnet="10.231.10") as (a, b):
-        world_ep = a.endpoint(7447)
-        common = ["--run-id", run_id, "--lease", "30"]
-        argv = {
-            "world": a.command([*PY, "world", str(BASIC), *common, "--seed", "1", "--listen", world_ep, "--speed", "2",
-                                "--timeout", "4", "--expect", "agents:2", "--expect", "medium",
-                                "--expect", "recorder"]),
-            "medium": a.command([*PY, "medium", *common, "--connect", world_ep, "--listen", a.endpoint(7448)]),
-            "recorder": a.command([*PY, "recorder", *common, "--out", str(tmp_path / "run.mcap"),
-                                   "--connect", world_ep, "--listen", a.endpoint(7449)]),
-            "agents-0": a.command([*PY, "agents", *common, "--name", "agents-0", "--share", "0/2",
-                                   "--connect", world_ep, "--listen", a.endpoint(7450)]),
-            "agents-1": b.command([*PY, "agents", *common, "--name", "agents-1", "--share", "1/2",
-                                   "--connect", world_ep, "--listen", b.endpoint(7451)]),
-        }
-        procs = [start_argv(command, tmp_path / f"{name}.log") for name, command in argv.items()]
+        procs = _shared_fleet_run(a, b, run_id, tmp_path, "--speed", "2", "--timeout", "4")
         try:
             _until_joined(world_log, 4, procs[0])
             link(b, up=False)
@@ -152,6 +158,36 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
     assert "uav 2: plan done" in far_log.read_text()
     [(_, end)] = decoded(tmp_path / "run.mcap", "RunEnd")
     assert end.reason == "all UAVs done"
+
+
+def test_an_agent_host_cut_off_when_the_run_ends_gets_its_run_end_once_its_link_comes_back(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    """A real-time run at x4 to t=20 s: agents-1's link is cut at about t=12 s and comes back 4 s (wall)
+    after the run has ended, within the 12 s timeout. The world stays for it; it fetches the RunEnd and
+    ends like the others, exit code 0."""
+    run_id = rid("endcut")
+    no_orphans.append(run_id)
+    world_log = tmp_path / "world.log"
+    with hosts_on_bridge("ue", 2, subnet="10.231.11") as (a, b):
+        procs = _shared_fleet_run(a, b, run_id, tmp_path, "--speed", "4", "--timeout", "12", "--until", "20")
+        try:
+            _until_joined(world_log, 4, procs[0])
+            time.sleep(3.0)
+            link(b, up=False)
+            while "run ended" not in world_log.read_text():
+                assert procs[0].poll() is None, world_log.read_text()[-3000:]
+                time.sleep(0.05)
+            time.sleep(4.0)  # the world's own end is long past: only the wait for a cut-off host holds it
+            still_there = procs[0].poll() is None
+            link(b, up=True)
+            codes = [p.wait(60) for p in procs]
+        finally:
+            _stop(procs)
+    logs = world_log.read_text()
+    far = (tmp_path / "agents-1.log").read_text()
+    assert still_there and codes == [0, 0, 0, 0, 0], (logs[-3000:], far[-3000:])
+    assert "for agents/agents-1, cut off at the end of the run" in logs and "lost" not in logs, logs[-3000:]
+    assert "run ended at tick 200 (until)" in far, far[-3000:]
 
 
 WATCH_TICK = """

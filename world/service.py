@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -35,7 +36,7 @@ from utsim.messages import (
     RunEnd,
     parse,
 )
-from utsim.participant import TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
+from utsim.participant import BEAT_S, TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
 from utsim.service import EXIT_INTERRUPTED
@@ -52,6 +53,8 @@ log = logging.getLogger(__name__)
 
 LEAVE_WAIT_S = 2.0
 """After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
+END_SILENCE_S = 3 * BEAT_S
+"""A participant not heard for this long when the run ends is cut off, not leaving (it beats every BEAT_S)."""
 PROGRESS_EVERY_S = 1.0
 """Wall seconds between two rewrites of the progress file."""
 
@@ -137,7 +140,8 @@ class World:
                 leaving.cancel()
             self.registry.liveliness(who, True)
         elif self._ended:
-            self._left(who)
+            if not self._fell_silent_at_end(who):  # one cut off is waited for (`wait_for_leaving`)
+                self._left(who)
         elif fell_silent(self._link_heard.get(who, self._heard.get(who)), self.config.link_lease_s):
             if self.registry.is_alive(who):  # its answer, or the timeout, decides; a new link may bring it back
                 log.warning("%s's link closed after %.1f s of silence: waiting for it up to the answer timeout "
@@ -364,10 +368,39 @@ class World:
             log.warning("cannot write the progress file %s: %s", path, exc.strerror or exc)
             self.config = replace(self.config, progress_path=None)
 
+    def _fell_silent_at_end(self, who: str) -> bool:
+        """Whether `who` has been silent (no beat, no answer) for longer than its beats allow: cut off."""
+        heard = self._link_heard.get(who, self._heard.get(who))
+        return heard is not None and time.monotonic() - heard > END_SILENCE_S
+
     def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
-        """Stay until every participant's token has gone (bounded): closing at once could drop the RunEnd."""
+        """Stay until every participant has left (bounded): closing at once could drop the RunEnd.
+
+        One that leaves goes within `timeout_s`. One cut off after the run ended (silent, its token
+        there or gone with its link) is waited for until the answer timeout has passed since it was
+        last heard; once heard again, it has `timeout_s` to fetch the RunEnd from the cache and leave."""
         staying = {m.key for m in self.registry.alive()}
-        _within(timeout_s, lambda: staying <= self.registry.token_gone())
+        since = time.monotonic()
+        back_at: dict[str, float] = {}
+        """When each one found cut off was heard again."""
+
+        def waited_for(who: str) -> bool:
+            if who in self.registry.token_gone():
+                return False
+            now = time.monotonic()
+            if self._fell_silent_at_end(who):
+                if who not in back_at:
+                    log.warning("waiting up to the answer timeout (%g s) for %s, cut off at the end of the run",
+                                self.config.answer_timeout_s, who)
+                back_at[who] = math.inf
+                return now - self._link_heard.get(who, self._heard[who]) < self.config.answer_timeout_s
+            if who in back_at:
+                if back_at[who] == math.inf:
+                    back_at[who] = now
+                return now - back_at[who] < timeout_s
+            return now - since < timeout_s
+
+        _within(self.config.answer_timeout_s + 2 * timeout_s, lambda: not any([waited_for(w) for w in staying]))
 
     def wait_for_recorders(self) -> None:
         recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
