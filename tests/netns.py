@@ -13,6 +13,12 @@ def _ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, timeout=30)
 
 
+CUT_TOLERANT_TCP = {"net.ipv4.tcp_rto_max_ms": "1000", "net.ipv4.tcp_retries2": "100"}
+"""TCP as the README asks of machines whose links may be cut: a retransmission at least every second (a link
+back carries traffic again within a second), and 100 of them before TCP gives a connection up (zenoh's lease
+closes a link first)."""
+
+
 @dataclass(frozen=True)
 class Host:
     namespace: str
@@ -27,8 +33,10 @@ class Host:
 
 
 @contextmanager
-def two_hosts(tag: str, subnet: str = "10.231.7") -> Iterator[tuple[Host, Host]]:
-    """Namespaces `<tag>-a` (subnet.1) and `<tag>-b` (subnet.2) on one veth link; both removed afterwards."""
+def two_hosts(tag: str, subnet: str = "10.231.7",
+              sysctls: dict[str, str] | None = None) -> Iterator[tuple[Host, Host]]:
+    """Namespaces `<tag>-a` (subnet.1) and `<tag>-b` (subnet.2) on one veth link; both removed afterwards.
+    `sysctls` are set in both (e.g. CUT_TOLERANT_TCP)."""
     suffix = f"{os.getpid() % 100000}"
     names = (f"{tag}a{suffix}", f"{tag}b{suffix}")
     veth = (f"va{suffix}", f"vb{suffix}")
@@ -37,6 +45,9 @@ def two_hosts(tag: str, subnet: str = "10.231.7") -> Iterator[tuple[Host, Host]]
         for ns in names:
             _ip("netns", "add", ns)
             _ip("-n", ns, "link", "set", "lo", "up")
+            for name, value in (sysctls or {}).items():
+                subprocess.run(["ip", "netns", "exec", ns, "sysctl", "-qw", f"{name}={value}"],
+                               check=True, capture_output=True, timeout=30)
         _ip("link", "add", veth[0], "netns", names[0], "type", "veth", "peer", "name", veth[1], "netns", names[1])
         for host, dev in zip(hosts, veth):
             _ip("-n", host.namespace, "addr", "add", f"{host.address}/24", "dev", dev)

@@ -10,12 +10,13 @@ from pathlib import Path
 
 import pytest
 from conftest import BASIC, ROOT, rid, start_argv, utsim
-from netns import Host, hosts_on_bridge, link, two_hosts
+from netns import CUT_TOLERANT_TCP, Host, hosts_on_bridge, link, two_hosts
 from test_run_e2e import _payloads
 
 from readers.summary import summarize
 from utsim.proto.utsim_pb2 import RefusedSample
 from utsim.recording import decoded
+from utsim.zconfig import lease_for
 
 PY = [sys.executable, "-m", "utsim"]
 
@@ -29,18 +30,21 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return local / "run.mcap"
 
 
-def _split_run(a: Host, b: Host, run_id: str, tmp_path: Path, *world_args: str) -> list[subprocess.Popen[bytes]]:
-    """World, medium and recorder on host a, the agent host on host b, all linked by zenoh TCP endpoints."""
+def _split_run(a: Host, b: Host, run_id: str, tmp_path: Path, *world_args: str,
+               lease_s: float | None = None) -> list[subprocess.Popen[bytes]]:
+    """World, medium and recorder on host a, the agent host on host b, all linked by zenoh TCP endpoints
+    (every one with `--lease lease_s` when given)."""
     world_ep = a.endpoint(7447)
+    common = ["--run-id", run_id, *(["--lease", f"{lease_s:g}"] if lease_s is not None else [])]
     return [
-        start_argv(a.command([*PY, "world", str(BASIC), "--run-id", run_id, "--seed", "1", "--listen", world_ep,
+        start_argv(a.command([*PY, "world", str(BASIC), *common, "--seed", "1", "--listen", world_ep,
                               "--expect", "agents:1", "--expect", "medium", "--expect", "recorder", *world_args]),
                    tmp_path / "world.log"),
-        start_argv(a.command([*PY, "medium", "--run-id", run_id, "--connect", world_ep,
+        start_argv(a.command([*PY, "medium", *common, "--connect", world_ep,
                               "--listen", a.endpoint(7448)]), tmp_path / "medium.log"),
-        start_argv(a.command([*PY, "recorder", "--run-id", run_id, "--out", str(tmp_path / "run.mcap"),
+        start_argv(a.command([*PY, "recorder", *common, "--out", str(tmp_path / "run.mcap"),
                               "--connect", world_ep, "--listen", a.endpoint(7449)]), tmp_path / "recorder.log"),
-        start_argv(b.command([*PY, "agents", "--run-id", run_id, "--connect", world_ep,
+        start_argv(b.command([*PY, "agents", *common, "--connect", world_ep,
                               "--listen", b.endpoint(7450)]), tmp_path / "agents.log"),
     ]
 
@@ -81,16 +85,18 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
-@pytest.mark.parametrize("cut_s", [10.0])  # 35 s: see the README's fault table (one run in four loses a delivery)
+@pytest.mark.parametrize(("cut_s", "timeout_s"), [(7.0, 10.0), (35.0, 40.0)])
 def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str],
-                                                                    reference: Path, cut_s: float) -> None:
-    """The agent host's link cut for 10 s (about zenoh's lease: TCP or a new link bridges it) and for 35 s
-    (the old link closed, a new one opened, what it lost fetched again), both within the 40 s timeout."""
+                                                                    reference: Path, cut_s: float,
+                                                                    timeout_s: float) -> None:
+    """The agent host's link cut for 7 s with a 10 s timeout and for 35 s with a 40 s one, every service
+    given the lease `utsim run` gives (longer than the timeout), on hosts whose TCP is set as the README
+    asks (CUT_TOLERANT_TCP): the link lives through the cut and TCP resumes it within a second."""
     run_id = rid("cut-link")
     no_orphans.append(run_id)
     world_log = tmp_path / "world.log"
-    with two_hosts("uc", subnet="10.231.8") as (a, b):
-        procs = _split_run(a, b, run_id, tmp_path, "--timeout", "40")
+    with two_hosts("uc", subnet="10.231.8", sysctls=CUT_TOLERANT_TCP) as (a, b):
+        procs = _split_run(a, b, run_id, tmp_path, "--timeout", f"{timeout_s:g}", lease_s=lease_for(timeout_s))
         try:
             _until_joined(world_log, 3, procs[0])
             link(b, up=False)

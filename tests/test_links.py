@@ -106,10 +106,10 @@ def test_after_a_cut_a_lockstep_frame_may_skip_ticks_once() -> None:
     assert "already at tick 9" in (guard.frame(8, 8 * STEP_NS, STEP_NS, True, ids) or "")  # never back
 
 
-def test_the_lease_outlasts_a_closing_links_stall_and_is_a_third_of_a_long_timeout() -> None:
+def test_the_lease_outlasts_a_closing_links_stall_and_the_timeout() -> None:
     assert LEASE_S > LINGER_STALL_S
-    assert lease_for(5.0) == lease_for(36.0) == LEASE_S
-    assert lease_for(120.0) == pytest.approx(40.0)
+    assert lease_for(2.0) == LEASE_S
+    assert lease_for(10.0) == pytest.approx(15.0) and lease_for(120.0) == pytest.approx(125.0)
     config = make_config(ZenohOptions(lease_s=20.0))
     assert json.loads(config.get_json("transport/link/tx/lease")) == 20_000
     assert json.loads(make_config(ZenohOptions()).get_json("transport/link/tx/lease")) == LEASE_S * 1000

@@ -66,22 +66,25 @@ LEASE_S = 12.0
 """The link lease every service uses unless told (zenoh's own is 10 s): a link silent this long is
 closed (and its liveliness tokens go). Longer than LINGER_STALL_S, so that while one link's close
 holds a process up, its other links (to the services beside it) live on."""
+LEASE_OVER_TIMEOUT_S = 5.0
+"""How much longer than the answer timeout `lease_for`'s lease is: a link back just before the timeout
+carries traffic again (within a second, `lease_for`) before its lease would close it."""
 RECONNECT_S = 1.0
 """How often a closed link to a --connect endpoint is tried again (zenoh's default backs off to 4 s)."""
 
 
 def lease_for(timeout_s: float) -> float:
-    """The link lease for a run whose world waits `timeout_s` for an answer.
+    """The link lease for a run whose world waits `timeout_s` for an answer: longer than the timeout.
 
-    A cut shorter than the lease is bridged by TCP, whose retransmissions back off
-    exponentially: traffic resumes up to about the cut's length again after the link comes
-    back. A cut longer than the lease closes the link (holding up both ends for
-    LINGER_STALL_S), a fresh one is opened within RECONNECT_S of the link's return, and
-    what was lost with the old one is fetched from the publishers' caches
-    (`cached_publisher`, `subscriber`). So the lease is a third of the timeout, and never
-    under LEASE_S: a cut resumes within the timeout when the timeout is 36 s or more.
+    A cut shorter than the lease keeps its link: TCP retransmits what was sent into it once
+    the link is back, and nothing is lost or fetched again. Its retransmissions back off up
+    to `net.ipv4.tcp_rto_max_ms` (Linux; 120 s unless set): with it at 1000 ms traffic
+    resumes within a second of the link's return, so every cut that ends within the timeout
+    resumes unchanged, whatever the timeout. A link cut longer than the lease is closed (a
+    fresh one opened when it returns, what the old one lost fetched from the publishers'
+    caches), and its close holds up both ends for LINGER_STALL_S: hence never under LEASE_S.
     """
-    return max(LEASE_S, timeout_s / 3)
+    return max(LEASE_S, timeout_s + LEASE_OVER_TIMEOUT_S)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -96,8 +99,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="zenoh JSON5 configuration file (TLS, credentials, access control)")
     group.add_argument("--lease", type=float, default=None, metavar="S",
                        help=f"seconds a silent link lives before it is closed and opened again (default "
-                            f"{LEASE_S:g}; give every service of a run the same: `utsim run` gives a third of "
-                            "--timeout, at least the default)")
+                            f"{LEASE_S:g}; give every service of a run the same: `utsim run` gives --timeout "
+                            f"plus {LEASE_OVER_TIMEOUT_S:g} s, at least the default)")
 
 
 def options_from_args(args: argparse.Namespace) -> ZenohOptions:
