@@ -11,6 +11,7 @@ import contextlib
 import json
 import shutil
 import signal
+import socket
 import struct
 import subprocess
 import sys
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from conftest import BASIC, ROOT, rid, start
+from conftest import BASIC, ROOT, rid, start, utsim
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from websockets.sync.client import connect
 
@@ -688,3 +689,19 @@ def test_a_replays_next_loop_starts_the_views_events_and_messages_over() -> None
         assert [e["kind"] for e in first.new_events] == ["took_off"]
         assert len(feed.uav_events(2)) == 1  # once, not once per loop
         assert [m["dir"] for m in feed.uav_messages(2)] == ["received"]  # and its delivery kept, once
+
+
+def test_a_view_that_cannot_start_says_why_in_one_line_with_exit_code_2_like_every_service(tmp_path: Path) -> None:
+    """Its page port taken, or its scenario file missing: one line naming what, exit code 2."""
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        done = utsim(["view", "--run-id", rid("noview"), "--port", str(port), "--listen", "tcp/127.0.0.1:0"],
+                     timeout_s=60)
+    assert done.returncode == 2 and f"utsim view: cannot serve on http://127.0.0.1:{port}/" in done.stderr, done.stderr
+    assert "Traceback" not in done.stderr
+    missing = tmp_path / "missing.xml"
+    done = utsim(["view", "--run-id", rid("noview"), "--scenario", str(missing), "--port", "0",
+                  "--listen", "tcp/127.0.0.1:0"], timeout_s=60)
+    assert done.returncode == 2 and f"utsim view: {missing}: no such file" in done.stderr, done.stderr

@@ -8,6 +8,7 @@ decodes only the newest StateFrame, at most `max_rate_hz` times a wall second.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import secrets
@@ -20,15 +21,15 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from utsim.errors import ListenerTaken, UtsimError, WireError
+from utsim.errors import UtsimError, WireError
 from utsim.foxglove import STATE_NAMES, states
 from utsim.keys import ROOT, Keys
 from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame, parse
 from utsim.participant import WORLD, join
 from utsim.scenario import Scenario, load, loads
-from utsim.service import EXIT_INTERRUPTED
+from utsim.service import EXIT_INTERRUPTED, service_session
 from utsim.signals import Caught
-from utsim.zconfig import ZenohOptions, open_session, publisher
+from utsim.zconfig import ZenohOptions, publisher
 from viewer.config import ViewerConfig
 from viewer.errors import ViewerError
 from viewer.feed import RunFeed, Update
@@ -213,73 +214,49 @@ class Viewer:
 def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.Event | None = None,
          on_ready: Any | None = None) -> int:
     """Serve the view until an interrupt or `stop` (0 after SIGTERM or `stop`, 130 after Ctrl-C), or the run's
-    end with `exit_on_end` (0); 1 when it cannot start. `on_ready(page_url, foxglove_port)` is called once serving.
+    end with `exit_on_end` (0); a failure is raised (utsim.service). `on_ready(page_url, foxglove_port)` is
+    called once serving.
     """
-    try:
-        scenario = load(config.scenario_path) if config.scenario_path else None
-    except UtsimError as exc:
-        log.error("%s", exc)
-        return 1
+    scenario = load(config.scenario_path) if config.scenario_path else None
     signals = Caught()
-    with signals.handling():
-        try:
-            session = open_session(zenoh_options)
-        except ListenerTaken:
-            raise  # its own exit code: `utsim run` starts the services again on other ports
-        except UtsimError as exc:
-            log.error("%s", exc)
-            return 1
-        page: PageServer | None = None
+    with signals.handling(), service_session("view", zenoh_options) as session, contextlib.ExitStack() as parts:
+        page = PageServer(config.host, config.port)
+        page.start()
+        parts.callback(page.stop)
         live = None
-        declarations: list[Any] = []
-        try:
-            page = PageServer(config.host, config.port)
-            page.start()
-            if config.foxglove_port is not None:
-                from viewer.foxglove_live import FoxgloveLive
-                try:
-                    live = FoxgloveLive(scenario, config.host, config.foxglove_port)
-                except RuntimeError as exc:
-                    raise ViewerError(f"cannot serve Foxglove on {config.host}:{config.foxglove_port}: {exc}") \
-                        from exc
-            log.info("view on %s%s", page.url, f" (Foxglove ws://{config.host}:{live.port})" if live else "")
-            if on_ready is not None:
-                on_ready(page.url, live.port if live else None)
-            run_id = config.run_id or discover_run(
-                session, config.join_timeout_s, lambda: signals.stop.is_set() or (stop is not None and stop.is_set()))
-            if run_id is None:
-                log.info("view stopped by %s while looking for a run", signal.Signals(signals.signal or 15).name)
-                return EXIT_INTERRUPTED if signals.signal == signal.SIGINT else 0
-            keys = Keys(run_id)
-            viewer = Viewer(session, keys, config, page, live)
-            declarations += viewer.feed.subscribe(session)
-            declarations.append(session.liveliness().declare_subscriber(keys.alive(*WORLD), viewer.on_world_token,
-                                                                        history=True))
-            declarations.append(session.declare_subscriber(keys.replay_state, viewer.on_replay_state))
-            page.on_control = viewer.control
-            if scenario is not None:
-                viewer.set_scenario(scenario, None)
-            else:
-                viewer.set_scenario(None, None)
-                name = config.name or f"viewer-{secrets.token_hex(3)}"
-                threading.Thread(target=viewer.fetch_scenario, args=(name, config.join_timeout_s),
-                                 name="viewer-join", daemon=True).start()
-            log.info("watching run %s", run_id)
+        if config.foxglove_port is not None:
+            from viewer.foxglove_live import FoxgloveLive
             try:
-                return _serve(viewer, config, signals, stop)
-            finally:
-                viewer.close()
-        except (UtsimError, OSError) as exc:
-            log.error("view: %s", exc)
-            return 1
-        finally:
-            for decl in declarations:
-                decl.undeclare()
-            if live is not None:
-                live.close()
-            if page is not None:
-                page.stop()
-            session.close()
+                live = FoxgloveLive(scenario, config.host, config.foxglove_port)
+            except RuntimeError as exc:
+                raise ViewerError(f"cannot serve Foxglove on {config.host}:{config.foxglove_port}: {exc}") from exc
+            parts.callback(live.close)
+        log.info("view on %s%s", page.url, f" (Foxglove ws://{config.host}:{live.port})" if live else "")
+        if on_ready is not None:
+            on_ready(page.url, live.port if live else None)
+        run_id = config.run_id or discover_run(
+            session, config.join_timeout_s, lambda: signals.stop.is_set() or (stop is not None and stop.is_set()))
+        if run_id is None:
+            log.info("view stopped by %s while looking for a run", signal.Signals(signals.signal or 15).name)
+            return EXIT_INTERRUPTED if signals.signal == signal.SIGINT else 0
+        keys = Keys(run_id)
+        viewer = Viewer(session, keys, config, page, live)
+        for declaration in viewer.feed.subscribe(session):
+            parts.enter_context(declaration)
+        parts.enter_context(session.liveliness().declare_subscriber(keys.alive(*WORLD), viewer.on_world_token,
+                                                                    history=True))
+        parts.enter_context(session.declare_subscriber(keys.replay_state, viewer.on_replay_state))
+        parts.callback(viewer.close)
+        page.on_control = viewer.control
+        if scenario is not None:
+            viewer.set_scenario(scenario, None)
+        else:
+            viewer.set_scenario(None, None)
+            name = config.name or f"viewer-{secrets.token_hex(3)}"
+            threading.Thread(target=viewer.fetch_scenario, args=(name, config.join_timeout_s),
+                             name="viewer-join", daemon=True).start()
+        log.info("watching run %s", run_id)
+        return _serve(viewer, config, signals, stop)
 
 
 def _serve(viewer: Viewer, config: ViewerConfig, signals: Caught, stop: threading.Event | None) -> int:

@@ -39,10 +39,10 @@ from utsim.messages import (
 from utsim.participant import BEAT_S, TOKEN_GRACE_S, WORLD, Alive, declare_alive, fell_silent
 from utsim.scenario import Scenario, dumps, load
 from utsim.seal import RunSeal
-from utsim.service import EXIT_INTERRUPTED
+from utsim.service import EXIT_INTERRUPTED, service_session
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, open_session, subscriber
+from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, subscriber
 from world.config import WorldConfig
 from world.core import Simulation
 from world.fleet import Fleet
@@ -427,30 +427,29 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     fleet = Fleet.from_scenario(scenario)
     radius = float(fleet.radius_m.max()) if fleet.size else 0.0
     scene = Scene(scenario.objects, inflate_m=radius)
-    session = open_session(zenoh_options)
     try:
-        registry = Registry(fleet.size, len(scenario.radio_sites))
-        world = World(config, scenario, xml, keys, session, fleet, scene, registry)
-        world.sim.start_inside_objects()
-        handles: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | zenoh.Queryable[None]
-                      | Alive] = [
-            subscriber(session, keys.any_step, world.on_step),
-            session.declare_subscriber(keys.any_beat(), world.on_beat),
-            session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
-            session.declare_queryable(keys.join, world.on_join),
-            declare_alive(session, keys, *WORLD),
-        ]
-        log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
-                 config.run_id)
-        with sigterm_as_interrupt():
+        with sigterm_as_interrupt(), service_session("world", zenoh_options) as session:
+            registry = Registry(fleet.size, len(scenario.radio_sites))
+            world = World(config, scenario, xml, keys, session, fleet, scene, registry)
+            world.sim.start_inside_objects()
+            handles: list[zenoh.ext.AdvancedSubscriber[None] | zenoh.Subscriber[None] | zenoh.Queryable[None]
+                          | Alive] = [
+                subscriber(session, keys.any_step, world.on_step),
+                session.declare_subscriber(keys.any_beat(), world.on_beat),
+                session.liveliness().declare_subscriber(keys.any_alive, world.on_alive, history=True),
+                session.declare_queryable(keys.join, world.on_join),
+                declare_alive(session, keys, *WORLD),
+            ]
+            log.info("world of %s: %d UAVs, %d objects, run %s", scenario.name, fleet.size, len(scenario.objects),
+                     config.run_id)
             try:
                 end = world.run()
                 world.wait_for_recorders()
                 world.wait_for_leaving()
             finally:
                 world.timer.write(config.stats_path)
-        for handle in handles:
-            handle.undeclare()
+            for handle in handles:
+                handle.undeclare()
         if end.reason == RECORDER_LOST:
             log.error("the run ended unrecorded from where %s went", ", ".join(registry.missing("recorder")))
             return 1
@@ -460,4 +459,3 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         return EXIT_INTERRUPTED
     finally:
         scene.close()
-        session.close()
