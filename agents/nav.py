@@ -11,7 +11,8 @@ from enum import IntEnum
 import numpy as np
 
 from agents.airframes import Airframes
-from utsim import messages
+from utsim import geo, messages
+from utsim.geo import GeoOrigin
 from utsim.spatial import row_norm
 
 ARRIVE_DISTANCE_M = 0.3
@@ -155,6 +156,7 @@ class Nav:
         """(N, 3) newtons: the mean thrust of the last period, as the world reports it."""
         self.airborne = np.zeros(n, dtype=bool)
         self.now_ns = 0
+        self._geodetic: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -170,6 +172,14 @@ class Nav:
             self.thrust = thrust
         self.airborne = (status & messages.AIRBORNE) != 0
         self.now_ns = now_ns
+        self._geodetic = None
+
+    def geodetic(self, origin: GeoOrigin) -> np.ndarray:
+        """(N, 3) latitude, longitude (degrees) and altitude (metres AMSL) of the observed positions, worked out
+        for every row at once, once per observation (telemetry asks for them row by row)."""
+        if self._geodetic is None:
+            self._geodetic = np.stack(geo.enu_to_geodetic(origin, self.position.reshape(-1, 3)), axis=-1)
+        return self._geodetic
 
     def ended(self) -> np.ndarray:
         """(N,) bool: rows whose running command is over at the observed tick."""

@@ -49,7 +49,7 @@ def test_enu_ned_swap() -> None:
     assert geo.ned_to_enu(geo.enu_to_ned(np.array([[1.0, 2.0, 3.0]]))) .tolist() == [[1.0, 2.0, 3.0]]
 
 
-def test_one_point_gives_what_the_arrays_give() -> None:
+def test_one_point_keeps_its_shape_gives_what_the_arrays_give_and_goes_back() -> None:
     rng = np.random.default_rng(2)
     enu = rng.uniform(-50_000, 50_000, size=(200, 3))
     enu[:, 2] = rng.uniform(-100, 5000, size=200)

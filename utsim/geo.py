@@ -10,17 +10,14 @@ near the origin:
 
 Altitudes are treated as WGS-84 ellipsoid heights; the geoid separation is taken as
 zero (MAVLink's "AMSL" is then the same number), which is what SITL simulators do.
-All functions take and return float64 numpy arrays: positions (N, 3), or (3,). One point
-(a (3,) position, or scalar latitude, longitude and altitude) takes a plain-float path of
-the same formulas, a few microseconds instead of a few dozen numpy calls: commands and
-mission items are converted one at a time. The two paths agree to about 1e-14 degrees and
-1e-10 m, not bit for bit (the sums are grouped differently, and math's sine is not numpy's).
+All functions take and return float64 numpy arrays: positions (..., 3), or scalar latitudes,
+longitudes and altitudes. One point costs a few dozen microseconds (numpy's per-call cost), so
+what is converted every tick is converted for every UAV at once (`agents.nav.Nav.geodetic`).
 """
 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any, TypeAlias
 
@@ -102,72 +99,18 @@ def _frame(origin: GeoOrigin) -> tuple[np.ndarray, np.ndarray]:
     return base, rotation
 
 
-@functools.lru_cache(maxsize=64)
-def _frame_floats(origin: GeoOrigin) -> tuple[tuple[float, float, float], tuple[tuple[float, ...], ...]]:
-    base, rotation = _frame(origin)
-    return tuple(base.tolist()), tuple(tuple(row) for row in rotation.tolist())
-
-
 def enu_to_geodetic(origin: GeoOrigin, enu_m: np.ndarray) -> tuple[Values, Values, Values]:
     """Latitude, longitude (degrees), altitude (metres AMSL) of (..., 3) world-frame points."""
-    enu = np.asarray(enu_m, dtype=float)
-    if enu.shape == (3,):
-        lat, lon, alt = _enu_to_geodetic_point(origin, *enu.tolist())
-        return np.float64(lat), np.float64(lon), np.float64(alt)
     base, rotation = _frame(origin)
-    return ecef_to_geodetic(base + enu @ rotation)
+    return ecef_to_geodetic(base + np.asarray(enu_m, dtype=float) @ rotation)
 
 
 def geodetic_to_enu(origin: GeoOrigin, lat_deg: Values, lon_deg: Values, alt_m: Values) -> np.ndarray:
     """(..., 3) world-frame metres of latitude, longitude (degrees) and altitude (metres AMSL)."""
-    if np.ndim(lat_deg) == np.ndim(lon_deg) == np.ndim(alt_m) == 0:
-        return np.array(_geodetic_to_enu_point(origin, float(lat_deg), float(lon_deg), float(alt_m)))
     base, rotation = _frame(origin)
     offset = geodetic_to_ecef(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float)) - base
     enu: np.ndarray = offset @ rotation.T
     return enu
-
-
-# -- one point, in plain floats: the formulas above (to rounding) -----------------------------------
-
-def _geodetic_to_ecef_point(lat_deg: float, lon_deg: float, alt_m: float) -> tuple[float, float, float]:
-    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
-    sin_lat, cos_lat = math.sin(lat), math.cos(lat)
-    n = A_M / math.sqrt(1.0 - E2 * sin_lat**2)
-    return (n + alt_m) * cos_lat * math.cos(lon), (n + alt_m) * cos_lat * math.sin(lon), \
-        (n * (1.0 - E2) + alt_m) * sin_lat
-
-
-def _ecef_to_geodetic_point(x: float, y: float, z: float) -> tuple[float, float, float]:
-    p = math.hypot(x, y)
-    lon = math.atan2(y, x)
-    theta = math.atan2(z * A_M, p * B_M)
-    lat = math.atan2(z + EP2 * B_M * math.sin(theta) ** 3, p - E2 * A_M * math.cos(theta) ** 3)
-    for _ in range(3):
-        n = A_M / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
-        cos_lat = math.cos(lat)
-        h = p / max(cos_lat, 1e-12) - n if abs(cos_lat) > 1e-9 else abs(z) - B_M
-        lat = math.atan2(z, p * (1.0 - E2 * n / (n + h)))
-    n = A_M / math.sqrt(1.0 - E2 * math.sin(lat) ** 2)
-    cos_lat = math.cos(lat)
-    h = p / max(abs(cos_lat), 1e-12) - n if abs(cos_lat) > 1e-9 else abs(z) - B_M
-    return math.degrees(lat), math.degrees(lon), h
-
-
-def _enu_to_geodetic_point(origin: GeoOrigin, e: float, n: float, u: float) -> tuple[float, float, float]:
-    (bx, by, bz), (east, north, up) = _frame_floats(origin)
-    return _ecef_to_geodetic_point(bx + e * east[0] + n * north[0] + u * up[0],
-                                   by + e * east[1] + n * north[1] + u * up[1],
-                                   bz + e * east[2] + n * north[2] + u * up[2])
-
-
-def _geodetic_to_enu_point(origin: GeoOrigin, lat_deg: float, lon_deg: float,
-                           alt_m: float) -> tuple[float, float, float]:
-    (bx, by, bz), rows = _frame_floats(origin)
-    x, y, z = _geodetic_to_ecef_point(lat_deg, lon_deg, alt_m)
-    dx, dy, dz = x - bx, y - by, z - bz
-    e, n, u = (r[0] * dx + r[1] * dy + r[2] * dz for r in rows)
-    return e, n, u
 
 
 def enu_to_ned(enu: np.ndarray) -> np.ndarray:

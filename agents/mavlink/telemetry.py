@@ -89,8 +89,14 @@ class Telemetry:
         return int(self.pilots.nav.now_ns // 1_000_000) & 0xFFFFFFFF
 
     def _geodetic(self, point: np.ndarray) -> tuple[int, int, float]:
+        """Latitude and longitude in 1e-7 degrees, altitude in metres AMSL, of a world-frame point."""
         lat, lon, alt = geo.enu_to_geodetic(self.pilots.handler.origin, point)
         return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt)
+
+    def _here(self) -> tuple[int, int, float]:
+        """`_geodetic` of the vehicle's observed position (every vehicle's worked out at once, once a tick)."""
+        lat, lon, alt = self.pilots.nav.geodetic(self.pilots.handler.origin)[self.row].tolist()
+        return int(round(lat * 1e7)), int(round(lon * 1e7)), alt
 
     def _yaw_cdeg(self) -> int:
         """The vehicle's heading, centidegrees clockwise from north (0..35999)."""
@@ -131,7 +137,7 @@ class Telemetry:
 
     def global_position(self) -> mav.MAVLink_message:
         nav, row = self.pilots.nav, self.row
-        lat, lon, alt = self._geodetic(nav.position[row])
+        lat, lon, alt = self._here()
         ned = geo.enu_to_ned(nav.velocity[row])
         rel = nav.position[row, 2] - nav.home[row, 2]
         return mav.MAVLink_global_position_int_message(
@@ -168,7 +174,7 @@ class Telemetry:
         nav, row = self.pilots.nav, self.row
         v = nav.velocity[row]
         ground = math.hypot(float(v[0]), float(v[1]))
-        _, _, alt = self._geodetic(nav.position[row])
+        _, _, alt = self._here()
         # throttle: thrust over the most the type has, as a share (hovering takes 1 / maxThrustPerWeight of it)
         most = float(nav.fleet.max_thrust_n[row])
         thrust = float(np.linalg.norm(nav.thrust[row]))
@@ -184,7 +190,7 @@ class Telemetry:
 
     def altitude(self) -> mav.MAVLink_message:
         nav, row = self.pilots.nav, self.row
-        _, _, amsl = self._geodetic(nav.position[row])
+        _, _, amsl = self._here()
         z = float(nav.position[row, 2])
         relative = z - float(nav.home[row, 2])
         return mav.MAVLink_altitude_message(int(nav.now_ns // 1000), amsl, amsl, z, relative, float("nan"), z)
@@ -205,7 +211,7 @@ class Telemetry:
 
     def gps_raw(self) -> mav.MAVLink_message:
         nav, row = self.pilots.nav, self.row
-        lat, lon, alt = self._geodetic(nav.position[row])
+        lat, lon, alt = self._here()
         speed = math.hypot(nav.velocity[row, 0], nav.velocity[row, 1])
         return mav.MAVLink_gps_raw_int_message(
             int(nav.now_ns // 1000), mav.GPS_FIX_TYPE_3D_FIX, lat, lon, int(round(alt * 1000)), 80, 120,
