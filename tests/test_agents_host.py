@@ -204,12 +204,19 @@ def test_the_host_stops_waiting_for_the_deliveries_of_a_medium_whose_token_goes(
             if tick == 0:
                 world.relay(tick, step)
         world.publish_frame(3, answered)
-        with pytest.raises(queue.Empty):
-            world.steps.get(timeout=0.5)  # it waits for the medium while the medium is there
-        gone_at = time.monotonic()
-        medium.undeclare()
-        assert world.steps.get(timeout=10)[0].tick == 3
-        assert time.monotonic() - gone_at < 5.0
+        gone_at: list[float] = []
+
+        def leave() -> None:
+            gone_at.append(time.monotonic())
+            medium.undeclare()
+
+        leaving = threading.Timer(0.5, leave)
+        leaving.start()
+        step = world.steps.get(timeout=10)[0]
+        answered_at = time.monotonic()
+        leaving.join()
+        assert step.tick == 3
+        assert gone_at[0] <= answered_at < gone_at[0] + 5.0  # it waited while the medium was there, not after
         host.end(3)
     assert host.result == {"code": 0}
 

@@ -168,17 +168,21 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
 
 def test_an_agent_host_cut_off_when_the_run_ends_gets_its_run_end_once_its_link_comes_back(
         tmp_path: Path, no_orphans: list[str]) -> None:
-    """A real-time run at x4 to t=20 s: agents-1's link is cut at about t=12 s and comes back 4 s (wall)
+    """A real-time run at x4 to t=20 s: agents-1's link is cut at t=12..16 s and comes back 4 s (wall)
     after the run has ended, within the 12 s timeout. The world stays for it; it fetches the RunEnd and
     ends like the others, exit code 0."""
     run_id = rid("endcut")
     no_orphans.append(run_id)
     world_log = tmp_path / "world.log"
     with hosts_on_bridge("ue", 2, subnet="10.231.11") as (a, b):
-        procs = _shared_fleet_run(a, b, run_id, tmp_path, "--speed", "4", "--timeout", "12", "--until", "20")
+        progress = tmp_path / "progress.json"
+        procs = _shared_fleet_run(a, b, run_id, tmp_path, "--speed", "4", "--timeout", "12", "--until", "20",
+                                  "--progress", str(progress))
         try:
             _until_joined(world_log, 4, procs[0])
-            time.sleep(3.0)
+            while not progress.exists() or json.loads(progress.read_text() or "{}").get("sim_time_s", 0) < 12.0:
+                assert procs[0].poll() is None, world_log.read_text()[-3000:]
+                time.sleep(0.05)  # (the progress file is replaced whole, once a wall second)
             link(b, up=False)
             while "run ended" not in world_log.read_text():
                 assert procs[0].poll() is None, world_log.read_text()[-3000:]

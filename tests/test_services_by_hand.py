@@ -6,6 +6,7 @@ liveliness token goes, records the loss, and the run goes on to its end with the
 
 from __future__ import annotations
 
+import json
 import signal
 import time
 from pathlib import Path
@@ -30,7 +31,8 @@ def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orph
     eps = [loopback_endpoint(free_port()) for _ in range(4)]
     procs = {
         "world": start(["world", str(BASIC), "--run-id", run_id, "--listen", world_ep, "--timeout", "1",
-                        "--expect", "agents:2", "--expect", "medium", "--expect", "recorder", "--speed", "4"],
+                        "--expect", "agents:2", "--expect", "medium", "--expect", "recorder", "--speed", "4",
+                        "--progress", str(tmp_path / "progress.json")],
                        tmp_path / "world.log"),
         "medium": start(["medium", "--run-id", run_id, "--connect", world_ep, "--listen", eps[0]],
                         tmp_path / "medium.log"),
@@ -47,7 +49,10 @@ def test_lost_agent_host_is_recorded_and_the_run_goes_on(tmp_path: Path, no_orph
                 (tmp_path / "world.log").read_text().count("joined") < 4:
             assert time.monotonic() < deadline and procs["world"].poll() is None
             time.sleep(0.1)
-        time.sleep(1.0)  # a few simulated seconds with both hosts
+        progress = tmp_path / "progress.json"
+        while not progress.exists() or json.loads(progress.read_text() or "{}").get("sim_time_s", 0) < 3.0:
+            assert time.monotonic() < deadline and procs["world"].poll() is None  # a few seconds with both hosts
+            time.sleep(0.05)
         for role, proc in procs.items():  # each service runs zenoh's receiving on two threads, the rest on one
             threads = thread_names(proc.pid)
             runtimes = sorted({t.split("-")[0] for t in threads if t.split("-")[0] in ("app", "rx", "tx", "net", "acc")})

@@ -49,6 +49,7 @@ from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_sessi
 from viewer.feed import RunFeed
 from viewer.foxglove_live import FoxgloveLive
 from viewer.frames import HEADER_BYTES, Counters, Headings, Throttle, decode_frame, encode_frame, scene_json
+from viewer.service import END_LINGER_S
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMEDRIVER = "/usr/bin/chromedriver"
@@ -176,8 +177,7 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
                             events=[Event(kind=EventKind.EVENT_TOOK_OFF, uav=2, uav_name="drone 2")])
         pub_side.put(keys.events, events.SerializeToString(), attachment=sim_time_attachment(100 * STEP_NS))
         pub_side.put(keys.end, b"")
-        assert synced.acquire(timeout=10)
-        time.sleep(0.2)
+        assert synced.acquire(timeout=10)  # one link, in order: every sample before the end has been taken in
         update = feed.collect()
         assert update.frame is not None and update.frame.tick == 100  # the newest one, not all 100
         assert update.messages_per_s == 5.0
@@ -189,7 +189,6 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
         state.put(frame_of(4, 101).encode(), attachment=sim_time_attachment(101 * STEP_NS))  # not the run's fleet
         pub_side.put(keys.end, b"")
         assert synced.acquire(timeout=10)
-        time.sleep(0.2)
         assert feed.collect().frame is None
     finally:
         probe.undeclare()
@@ -549,10 +548,9 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         view = "window.utsimView"
         _until("a 10,000-UAV frame", lambda: driver.execute_script(
             f"const f = {view}.lastFrame(); return f && f.n === {n} && {view}.scene().uavs.ids.length === {n}"), 60)
-        first = driver.execute_script(f"return {view}.received()")
-        time.sleep(3.0)
-        got = driver.execute_script(f"return {view}.received()") - first
-        assert 5 <= got <= 3 * 10 + 2  # down-sampled server-side to the view's 10 Hz, not the 50 Hz of the run
+        first, since = driver.execute_script(f"return {view}.received()"), time.monotonic()
+        _until("20 frames more", lambda: driver.execute_script(f"return {view}.received()") - first >= 20, 30)
+        assert time.monotonic() - since >= 1.5  # down-sampled server-side to the view's 10 Hz (50 Hz: 0.4 s)
         assert driver.execute_script(f"return {view}.drawnMarkers()") == n  # (how fast: benchmarks/view_draw.py)
         driver.save_screenshot(str(tmp_path / "view-10k.png"))
 
@@ -633,7 +631,7 @@ def test_on_a_terminal_the_runs_view_stays_up_after_the_run_until_ctrl_c(tmp_pat
     try:
         _until("the run to end and its view to stay", lambda: b"showing the end of the run" in shown, 90, run)
         assert (tmp_path / "out" / "summary.json").is_file() and _page_up(port)
-        time.sleep(2.0)  # well past the 1 s an unattended view lingers
+        time.sleep(2 * END_LINGER_S)  # well past when an unattended view would have stopped
         assert run.poll() is None and _page_up(port)
         os.killpg(run.pid, signal.SIGINT)  # Ctrl-C
         assert run.wait(30) == 0

@@ -376,9 +376,10 @@ class World:
     def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
         """Stay until every participant has left (bounded): closing at once could drop the RunEnd.
 
-        One that leaves goes within `timeout_s`. One cut off after the run ended (silent, its token
-        there or gone with its link) is waited for until the answer timeout has passed since it was
-        last heard; once heard again, it has `timeout_s` to fetch the RunEnd from the cache and leave."""
+        One that leaves goes within `timeout_s` (it is waited for long enough to tell one cut off just
+        before the end, not yet silent for END_SILENCE_S). One cut off when the run ended (silent, its
+        token there or gone with its link) is waited for until the answer timeout has passed since it
+        was last heard; once heard again, it has `timeout_s` to fetch the RunEnd from the cache and leave."""
         staying = {m.key for m in self.registry.alive()}
         since = time.monotonic()
         back_at: dict[str, float] = {}
@@ -398,9 +399,10 @@ class World:
                 if back_at[who] == math.inf:
                     back_at[who] = now
                 return now - back_at[who] < timeout_s
-            return now - since < timeout_s
+            return now - since < max(timeout_s, END_SILENCE_S + BEAT_S)  # (one cut just before the end shows)
 
-        _within(self.config.answer_timeout_s + 2 * timeout_s, lambda: not any([waited_for(w) for w in staying]))
+        _within(self.config.answer_timeout_s + END_SILENCE_S + 2 * timeout_s,
+                lambda: not any([waited_for(w) for w in staying]))
 
     def wait_for_recorders(self) -> None:
         recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
