@@ -16,35 +16,18 @@ import argparse
 import json
 import statistics
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from utsim.keys import Keys
 from utsim.messages import AIRBORNE, POWERED, StateFrame
 from utsim.scenario import dumps
 from utsim.scenario.generate import random_scenario
-from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
-from viewer.config import ViewerConfig
-from viewer.service import main as view_main
+from viewer import browser
 
-CHROMIUM, CHROMEDRIVER = "/usr/bin/chromium", "/usr/bin/chromedriver"
 STEP_NS = 20_000_000
-
-
-def _chrome() -> Any:
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
-                 "--disable-extensions", "--window-size=1280,800"):
-        options.add_argument(flag)
-    return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
 
 
 def measure(uavs: int, seconds: float) -> dict[str, Any]:
@@ -55,61 +38,33 @@ def measure(uavs: int, seconds: float) -> dict[str, Any]:
                        position=rng.uniform(-500, 500, (uavs, 3)).astype(np.float32),
                        velocity=rng.uniform(-5, 5, (uavs, 3)).astype(np.float32),
                        status=np.full(uavs, POWERED | AIRBORNE, np.uint32), battery=np.ones(uavs, np.float32))
-    folder = tempfile.TemporaryDirectory()
-    path = Path(folder.name) / "fleet.xml"
-    path.write_bytes(dumps(scenario))
-    keys = Keys(f"view-draw-{uavs}")
-    endpoint = loopback_endpoint(free_port())
-    session = open_session(ZenohOptions(listen=(endpoint,)))
-    stop, ready = threading.Event(), threading.Event()
-    urls: list[str] = []
-    config = ViewerConfig(run_id=keys.run_id, port=0, max_rate_hz=10.0, scenario_path=str(path))
-    viewer = threading.Thread(target=view_main, args=(config, ZenohOptions(connect=(endpoint,))),
-                              kwargs={"stop": stop, "on_ready": lambda url, _: (urls.append(url), ready.set())})
 
-    def feed() -> None:
-        pub = publisher(session, keys.state)
-        while not stop.is_set():
-            frame.tick += 1
-            frame.sim_time_ns = frame.tick * STEP_NS
-            frame.position[:, :2] += frame.velocity[:, :2] * 0.02
-            pub.put(frame.encode(), attachment=sim_time_attachment(frame.sim_time_ns))
-            time.sleep(0.02)
-        pub.undeclare()
+    def fly(frame: StateFrame) -> None:
+        frame.position[:, :2] += frame.velocity[:, :2] * 0.02
 
-    feeder = threading.Thread(target=feed)
-    driver = None
-    viewer.start()
-    try:
-        if not ready.wait(30):
-            raise RuntimeError("the view did not start")
-        feeder.start()
-        driver = _chrome()
-        driver.get(urls[0])
-        view = "window.utsimView"
-        deadline = time.monotonic() + 60
-        while not driver.execute_script(f"const f = {view}.lastFrame(); return f && f.n === {uavs}"):
-            if time.monotonic() > deadline:
-                raise RuntimeError("the page never drew a full frame")
-            time.sleep(0.1)
-        first, started = driver.execute_script(f"return {view}.received()"), time.monotonic()
-        draws = []
-        while time.monotonic() - started < seconds:
-            time.sleep(0.1)
-            draws.append(float(driver.execute_script(f"return {view}.drawMs()")))
-        received = driver.execute_script(f"return {view}.received()") - first
-        return {"uavs": uavs, "seconds": seconds, "frames_per_s": round(received / (time.monotonic() - started), 2),
-                "draw_ms_median": round(statistics.median(draws), 1), "draw_ms_max": round(max(draws), 1),
-                "markers": int(driver.execute_script(f"return {view}.drawnMarkers()"))}
-    finally:
-        if driver is not None:
-            driver.quit()
-        stop.set()
-        if feeder.is_alive():
-            feeder.join(10)
-        viewer.join(20)
-        session.close()
-        folder.cleanup()
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "fleet.xml"
+        path.write_bytes(dumps(scenario))
+        with browser.fed_page(path, frame, fly, run_id=f"view-draw-{uavs}") as driver:
+            return _measured(driver, uavs, seconds)
+
+
+def _measured(driver: Any, uavs: int, seconds: float) -> dict[str, Any]:
+    view = "window.utsimView"
+    deadline = time.monotonic() + 60
+    while not driver.execute_script(f"const f = {view}.lastFrame(); return f && f.n === {uavs}"):
+        if time.monotonic() > deadline:
+            raise RuntimeError("the page never drew a full frame")
+        time.sleep(0.1)
+    first, started = driver.execute_script(f"return {view}.received()"), time.monotonic()
+    draws = []
+    while time.monotonic() - started < seconds:
+        time.sleep(0.1)
+        draws.append(float(driver.execute_script(f"return {view}.drawMs()")))
+    received = driver.execute_script(f"return {view}.received()") - first
+    return {"uavs": uavs, "seconds": seconds, "frames_per_s": round(received / (time.monotonic() - started), 2),
+            "draw_ms_median": round(statistics.median(draws), 1), "draw_ms_max": round(max(draws), 1),
+            "markers": int(driver.execute_script(f"return {view}.drawnMarkers()"))}
 
 
 def main() -> int:

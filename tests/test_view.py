@@ -46,13 +46,12 @@ from utsim.messages import (
 from utsim.recording import decoded
 from utsim.scenario import Scenario, load
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
+from viewer import browser
 from viewer.feed import RunFeed
 from viewer.foxglove_live import FoxgloveLive
 from viewer.frames import HEADER_BYTES, Counters, Headings, Throttle, decode_frame, encode_frame, scene_json
 from viewer.service import END_LINGER_S
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMEDRIVER = "/usr/bin/chromedriver"
 STEP_NS = 20_000_000
 FOXGLOVE_SUBPROTOCOLS = ["foxglove.websocket.v1", "foxglove.sdk.v1"]
 
@@ -251,22 +250,15 @@ def test_foxglove_live_advertises_the_visual_layer_and_sends_it() -> None:
 
 # --- the page, end to end --------------------------------------------------------------------------
 
-def _chrome():  # type: ignore[no-untyped-def]
-    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not Path(p).exists()]
-    if missing:
-        pytest.fail(f"the live-view test needs Debian's chromium and chromium-driver ({', '.join(missing)} missing): "
-                    "run `make browser-tools` (as root: apt-get install -y chromium chromium-driver)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
+def _need_browser() -> None:
+    if browser.missing():
+        pytest.fail(f"the live-view test needs Debian's chromium and chromium-driver ({', '.join(browser.missing())} "
+                    "missing): run `make browser-tools` (as root: apt-get install -y chromium chromium-driver)")
 
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                 "--disable-background-networking", "--no-first-run", "--disable-extensions",
-                 "--window-size=1280,800"):
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
-    return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)
+
+def _chrome():  # type: ignore[no-untyped-def]
+    _need_browser()
+    return browser.chrome()
 
 
 def _until(what: str, check, timeout_s: float = 30.0, proc: subprocess.Popen | None = None):  # type: ignore[no-untyped-def]
@@ -300,7 +292,7 @@ def _stop(proc: subprocess.Popen) -> None:  # type: ignore[type-arg]
 
 
 def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no_orphans: list[str]) -> None:
-    if not shutil.which("chromium") and not Path(CHROMIUM).exists():
+    if not shutil.which("chromium") and not browser.CHROMIUM.exists():
         pytest.fail("chromium is missing: run `make browser-tools`")
     scenario = load(BASIC)
     run_id = rid("view-e2e")
@@ -486,53 +478,16 @@ def test_a_plain_utsim_view_finds_the_run_going_on_on_this_machine(tmp_path: Pat
 def _page_fed(tmp_path: Path, scenario: Scenario, frame: StateFrame,
               move: Callable[[StateFrame], None] = lambda frame: None):  # type: ignore[no-untyped-def]
     """A `utsim view` of `scenario` in a thread and headless Chromium on its page, fed `frame` at 50 Hz
-    (`move` changes it before each put); yields the browser driver."""
+    (`move` changes it before each put); yields the browser driver. The page logs no error meanwhile."""
     from utsim.scenario import dumps
-    from viewer.service import ViewerConfig
-    from viewer.service import main as view_main
 
+    _need_browser()
     scenario_path = tmp_path / "fleet.xml"
     scenario_path.write_bytes(dumps(scenario))
-    keys = Keys(rid("view-fed"))
-    endpoint = loopback_endpoint(free_port())
-    session = open_session(ZenohOptions(listen=(endpoint,)))
-    stop, ready = threading.Event(), threading.Event()
-    urls: list[str] = []
-    config = ViewerConfig(run_id=keys.run_id, port=0, max_rate_hz=10.0, scenario_path=str(scenario_path))
-    viewer = threading.Thread(target=view_main, args=(config, ZenohOptions(connect=(endpoint,))),
-                              kwargs={"stop": stop, "on_ready": lambda url, _: (urls.append(url), ready.set())})
-
-    def publish() -> None:
-        pub = publisher(session, keys.state)
-        tick = 0
-        while not stop.is_set():
-            tick += 1
-            frame.tick, frame.sim_time_ns = tick, tick * STEP_NS
-            move(frame)
-            pub.put(frame.encode(), attachment=sim_time_attachment(frame.sim_time_ns))
-            time.sleep(0.02)
-        pub.undeclare()
-
-    feeder = threading.Thread(target=publish)
-    driver = None
-    viewer.start()
-    try:
-        assert ready.wait(20)
-        feeder.start()
-        driver = _chrome()
-        driver.get(urls[0])
+    with browser.fed_page(scenario_path, frame, move, run_id=rid("view-fed")) as driver:
         yield driver
         errors = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
         assert not errors, errors
-    finally:
-        if driver is not None:
-            driver.quit()
-        stop.set()
-        if feeder.is_alive():
-            feeder.join(10)
-        viewer.join(20)
-        session.close()
-    assert not viewer.is_alive()
 
 
 def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
