@@ -2,25 +2,21 @@
 
 from __future__ import annotations
 
-import queue
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
-import zenoh
 from conftest import rid, utsim
+from fake_world import TIMEOUT_S, FakeWorld, Service
 
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, active_mask, deliver, rows_of
 from medium.range import BROADCAST, NOWHERE, reach
 from medium.service import MediumConfig, main
-from utsim.keys import Keys
 from utsim.messages import (
     AIRBORNE,
     COLLIDED,
@@ -28,21 +24,15 @@ from utsim.messages import (
     POWERED,
     AgentStep,
     DeliveryBatch,
-    JoinReply,
-    JoinRequest,
     MediumStep,
     RunEnd,
     StateFrame,
     Transmissions,
     UavMessage,
-    parse,
 )
-from utsim.seal import RunSeal
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
 ON = POWERED | AIRBORNE
-TIMEOUT_S = 10.0
 
 # ---------------------------------------------------------------------------------------------
 # The range filter, as a table. Three UAVs on the x axis at 0, 30 and 100 m unless a case says
@@ -193,73 +183,6 @@ def test_deliver_without_messages_still_answers_every_host() -> None:
 
 # ---------------------------------------------------------------------------------------------
 # The service over zenoh, against a fake world in this test.
-
-class FakeWorld:
-    """A zenoh peer that answers the join queryable and publishes what the test tells it to."""
-
-    def __init__(self, run_id: str, lockstep: bool = True) -> None:
-        self.keys = Keys(run_id)
-        self.lockstep = lockstep
-        self.endpoint = loopback_endpoint(free_port())
-        self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
-        self.seal = RunSeal.new()
-        self.joined: queue.Queue[str] = queue.Queue()
-        self.alive: queue.Queue[str] = queue.Queue()
-        self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
-            self.session.declare_queryable(self.keys.join, self._on_join),
-            self.session.liveliness().declare_subscriber(self.keys.any_alive, self._on_alive, history=True),
-        ]
-
-    def _on_join(self, query: zenoh.Query) -> None:
-        request = parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
-        reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
-                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=20_000_000, lockstep=self.lockstep,
-                          run_key=self.seal.secret)
-        query.reply(query.key_expr, reply.SerializeToString())
-        self.joined.put(f"{request.role}/{request.name}")  # type: ignore[attr-defined]
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            self.alive.put("/".join(self.keys.relative(str(sample.key_expr))[1:]))
-
-    def wait_alive(self, who: str) -> None:
-        while True:
-            if self.alive.get(timeout=TIMEOUT_S) == who:
-                return
-
-    def listen(self, key: str) -> queue.Queue[zenoh.Sample]:
-        q: queue.Queue[zenoh.Sample] = queue.Queue()
-        self._decls.append(self.session.declare_subscriber(key, q.put))
-        return q
-
-    def put(self, key: str, payload: bytes, sim_time_ns: int) -> None:
-        """A sample sealed for the run, as the world and the agent hosts send them."""
-        self.session.put(key, payload, attachment=self.seal.attachment(key, sim_time_ns, payload))
-
-    def close(self) -> None:
-        for decl in self._decls:
-            decl.undeclare()
-        self.session.close()
-
-
-class Service:
-    """A service main() running in a thread, stopped for sure at teardown."""
-
-    def __init__(self, target: object, *args: object) -> None:
-        self.stop = threading.Event()
-        self.result: queue.Queue[int] = queue.Queue()
-        self.thread = threading.Thread(target=lambda: self.result.put(target(*args, stop=self.stop)),  # type: ignore[operator]
-                                       daemon=True)
-        self.thread.start()
-
-    def exit_code(self) -> int:
-        return self.result.get(timeout=TIMEOUT_S)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(TIMEOUT_S)
-        assert not self.thread.is_alive()
-
 
 @pytest.fixture()
 def world(request: pytest.FixtureRequest) -> Iterator[FakeWorld]:

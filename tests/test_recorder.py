@@ -19,6 +19,7 @@ import pytest
 import zenoh
 import zstandard
 from conftest import chunks_at_level, rid, utsim
+from fake_world import SCENARIO, STEP_NS, TIMEOUT_S, FakeWorld, Service
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -38,8 +39,6 @@ from utsim.messages import (
     AgentStep,
     Event,
     EventBatch,
-    JoinReply,
-    JoinRequest,
     MediumStep,
     RecorderStep,
     RunEnd,
@@ -50,11 +49,8 @@ from utsim.messages import (
 from utsim.recording import RecordingReadError, is_complete, iter_messages, read_attachments, read_metadata
 from utsim.schemas import message_names
 from utsim.seal import RunSeal
-from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, read_sim_time, sim_time_attachment
+from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, read_sim_time, sim_time_attachment
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
-TIMEOUT_S = 10.0
-STEP_NS = 20_000_000
 KEYS = Keys("rec")
 
 
@@ -339,69 +335,6 @@ def test_reading_something_else_than_mcap_fails(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 # The service over zenoh, against a fake world in this test.
 
-class FakeWorld:
-    """A zenoh peer that answers the join queryable and publishes what the test tells it to."""
-
-    def __init__(self, run_id: str) -> None:
-        self.keys = Keys(run_id)
-        self.endpoint = loopback_endpoint(free_port())
-        self.session = open_session(ZenohOptions(listen=(self.endpoint,)))
-        self.seal = RunSeal.new()
-        self.alive: queue.Queue[str] = queue.Queue()
-        self._decls: list[zenoh.Subscriber[None] | zenoh.Queryable[None]] = [
-            self.session.declare_queryable(self.keys.join, self._on_join),
-            self.session.liveliness().declare_subscriber(self.keys.any_alive, self._on_alive, history=True),
-        ]
-
-    def _on_join(self, query: zenoh.Query) -> None:
-        parse(JoinRequest, query.payload.to_bytes() if query.payload else b"")
-        reply = JoinReply(accepted=True, run_id=self.keys.run_id, scenario_name=SCENARIO.name,
-                          scenario_xml=SCENARIO.read_bytes(), seed=1, step_ns=STEP_NS, lockstep=True,
-                          run_key=self.seal.secret)
-        query.reply(query.key_expr, reply.SerializeToString())
-
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            self.alive.put("/".join(self.keys.relative(str(sample.key_expr))[1:]))
-
-    def wait_alive(self, who: str) -> None:
-        while self.alive.get(timeout=TIMEOUT_S) != who:
-            pass
-
-    def listen(self, key: str) -> queue.Queue[zenoh.Sample]:
-        q: queue.Queue[zenoh.Sample] = queue.Queue()
-        self._decls.append(self.session.declare_subscriber(key, q.put))
-        return q
-
-    def put(self, key: str, payload: bytes, sim_time_ns: int) -> None:
-        """A sample sealed for the run, as the world and the participants send them."""
-        self.session.put(key, payload, attachment=self.seal.attachment(key, sim_time_ns, payload))
-
-    def close(self) -> None:
-        for decl in self._decls:
-            decl.undeclare()
-        self.session.close()
-
-
-class Service:
-    """A service main() running in a thread, stopped for sure at teardown."""
-
-    def __init__(self, config: RecorderConfig, options: ZenohOptions) -> None:
-        self.stop = threading.Event()
-        self.result: queue.Queue[int] = queue.Queue()
-        self.thread = threading.Thread(target=lambda: self.result.put(main(config, options, stop=self.stop)),
-                                       daemon=True)
-        self.thread.start()
-
-    def exit_code(self) -> int:
-        return self.result.get(timeout=TIMEOUT_S)
-
-    def close(self) -> None:
-        self.stop.set()
-        self.thread.join(TIMEOUT_S)
-        assert not self.thread.is_alive()
-
-
 @pytest.fixture()
 def world(request: pytest.FixtureRequest) -> Iterator[FakeWorld]:
     w = FakeWorld(f"rec-{request.node.name[-24:]}")
@@ -473,7 +406,7 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
     keys = world.keys
     out = tmp_path / "runs" / "run.mcap"
     steps = recorder_steps(world)
-    service = Service(RecorderConfig(run_id=keys.run_id, out_path=str(out), end_timeout_s=TIMEOUT_S,
+    service = Service(main, RecorderConfig(run_id=keys.run_id, out_path=str(out), end_timeout_s=TIMEOUT_S,
                                      command_line=("utsim", "run", "basic.xml"), announce_every=1),
                       ZenohOptions(connect=(world.endpoint,)))
     try:
@@ -549,7 +482,7 @@ def test_recorder_service_records_a_run_and_stops_on_run_end(world: FakeWorld, t
 def test_recorder_service_finishes_the_file_when_stopped(world: FakeWorld, tmp_path: Path) -> None:
     out = tmp_path / "stopped.mcap"
     steps = recorder_steps(world)
-    service = Service(RecorderConfig(run_id=world.keys.run_id, out_path=str(out)),
+    service = Service(main, RecorderConfig(run_id=world.keys.run_id, out_path=str(out)),
                       ZenohOptions(connect=(world.endpoint,)))
     try:
         world.wait_alive("recorder/recorder")
