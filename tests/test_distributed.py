@@ -85,11 +85,11 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
-@pytest.mark.parametrize(("cut_s", "timeout_s"), [(7.0, 10.0), (35.0, 40.0)])
+@pytest.mark.parametrize(("cut_s", "timeout_s"), [(10.0, 15.0), (35.0, 40.0)])
 def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str],
                                                                     reference: Path, cut_s: float,
                                                                     timeout_s: float) -> None:
-    """The agent host's link cut for 7 s with a 10 s timeout and for 35 s with a 40 s one, every service
+    """The agent host's link cut for 10 s with a 15 s timeout and for 35 s with a 40 s one, every service
     given the lease `utsim run` gives (longer than the timeout), on hosts whose TCP is set as the README
     asks (CUT_TOLERANT_TCP): the link lives through the cut and TCP resumes it within a second."""
     run_id = rid("cut-link")
