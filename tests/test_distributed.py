@@ -137,7 +137,8 @@ def test_an_agent_host_cut_off_past_the_timeout_is_lost_then_comes_back_and_its_
     """Two agent hosts sharing the fleet, one on a host of its own whose link is cut for longer than the
     world's timeout (a real-time run at x2, a lease longer than the cut): it is lost, its UAV stops, and
     when the link comes back it answers again, is taken back under its name and its UAV flies its plan
-    to the end. (A cut past the lease, whose token goes and comes back, is in the test above.)"""
+    to the end. (A cut past the lease closes the link and its tokens go: what the world and the host do
+    then is tested in tests/test_links.py, and a host whose token goes and comes back in test_faults.py.)"""
     from utsim.messages import LOST
 
     run_id = rid("rejoin")
