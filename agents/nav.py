@@ -156,7 +156,7 @@ class Nav:
         """(N, 3) newtons: the mean thrust of the last period, as the world reports it."""
         self.airborne = np.zeros(n, dtype=bool)
         self.now_ns = 0
-        self._geodetic: np.ndarray | None = None
+        self._geodetic: tuple[GeoOrigin, np.ndarray] | None = None
 
     @property
     def size(self) -> int:
@@ -177,9 +177,9 @@ class Nav:
     def geodetic(self, origin: GeoOrigin) -> np.ndarray:
         """(N, 3) latitude, longitude (degrees) and altitude (metres AMSL) of the observed positions, worked out
         for every row at once, once per observation (telemetry asks for them row by row)."""
-        if self._geodetic is None:
-            self._geodetic = np.stack(geo.enu_to_geodetic(origin, self.position.reshape(-1, 3)), axis=-1)
-        return self._geodetic
+        if self._geodetic is None or self._geodetic[0] != origin:
+            self._geodetic = origin, np.stack(geo.enu_to_geodetic(origin, self.position.reshape(-1, 3)), axis=-1)
+        return self._geodetic[1]
 
     def ended(self) -> np.ndarray:
         """(N,) bool: rows whose running command is over at the observed tick."""

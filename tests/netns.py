@@ -13,10 +13,16 @@ def _ip(*args: str) -> None:
     subprocess.run(["ip", *args], check=True, capture_output=True, timeout=30)
 
 
-CUT_TOLERANT_TCP = {"net.ipv4.tcp_rto_max_ms": "1000", "net.ipv4.tcp_retries2": "100"}
+def _sysctl(namespace: str, sysctls: dict[str, str] | None) -> None:
+    for name, value in (sysctls or {}).items():
+        subprocess.run(["ip", "netns", "exec", namespace, "sysctl", "-qw", f"{name}={value}"],
+                       check=True, capture_output=True, timeout=30)
+
+
+CUT_TOLERANT_TCP = {"net.ipv4.tcp_rto_max_ms": "1000", "net.ipv4.tcp_retries2": "120"}
 """TCP as the README asks of machines whose links may be cut: a retransmission at least every second (a link
-back carries traffic again within a second), and 100 of them before TCP gives a connection up (zenoh's lease
-closes a link first)."""
+back carries traffic again within a second), and 120 of them (about two minutes) before TCP gives a
+connection up (zenoh's lease, the timeout plus 5 s, closes a link first)."""
 
 
 @dataclass(frozen=True)
@@ -45,9 +51,7 @@ def two_hosts(tag: str, subnet: str = "10.231.7",
         for ns in names:
             _ip("netns", "add", ns)
             _ip("-n", ns, "link", "set", "lo", "up")
-            for name, value in (sysctls or {}).items():
-                subprocess.run(["ip", "netns", "exec", ns, "sysctl", "-qw", f"{name}={value}"],
-                               check=True, capture_output=True, timeout=30)
+            _sysctl(ns, sysctls)
         _ip("link", "add", veth[0], "netns", names[0], "type", "veth", "peer", "name", veth[1], "netns", names[1])
         for host, dev in zip(hosts, veth):
             _ip("-n", host.namespace, "addr", "add", f"{host.address}/24", "dev", dev)
@@ -59,8 +63,10 @@ def two_hosts(tag: str, subnet: str = "10.231.7",
 
 
 @contextmanager
-def hosts_on_bridge(tag: str, count: int, subnet: str = "10.231.9") -> Iterator[tuple[Host, ...]]:
-    """`count` namespaces (subnet.1, .2, ...) each linked by veth to one bridge in a switch namespace of its own."""
+def hosts_on_bridge(tag: str, count: int, subnet: str = "10.231.9",
+                    sysctls: dict[str, str] | None = None) -> Iterator[tuple[Host, ...]]:
+    """`count` namespaces (subnet.1, .2, ...) each linked by veth to one bridge in a switch namespace of its own;
+    `sysctls` are set in each host (e.g. CUT_TOLERANT_TCP)."""
     suffix = f"{os.getpid() % 100000}"
     switch = f"{tag}s{suffix}"
     names = [f"{tag}{i}{suffix}" for i in range(count)]
@@ -69,6 +75,8 @@ def hosts_on_bridge(tag: str, count: int, subnet: str = "10.231.9") -> Iterator[
         for ns in (switch, *names):
             _ip("netns", "add", ns)
             _ip("-n", ns, "link", "set", "lo", "up")
+        for ns in names:
+            _sysctl(ns, sysctls)
         _ip("-n", switch, "link", "add", "br0", "type", "bridge")
         _ip("-n", switch, "link", "set", "br0", "up")
         for i, host in enumerate(hosts):

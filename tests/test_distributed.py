@@ -108,7 +108,7 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
             _stop(procs)
     logs = {name: (tmp_path / f"{name}.log").read_text() for name in ("world", "medium", "agents", "recorder")}
     assert stalled and codes == [0, 0, 0, 0], logs
-    assert "lost" not in logs["world"]
+    assert "lost" not in logs["world"] and "link closed" not in logs["world"]  # TCP resumed the one link
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
@@ -175,7 +175,7 @@ def test_an_agent_host_cut_off_when_the_run_ends_gets_its_run_end_once_its_link_
     run_id = rid("endcut")
     no_orphans.append(run_id)
     world_log = tmp_path / "world.log"
-    with hosts_on_bridge("ue", 2, subnet="10.231.11") as (a, b):
+    with hosts_on_bridge("ue", 2, subnet="10.231.11", sysctls=CUT_TOLERANT_TCP) as (a, b):
         progress = tmp_path / "progress.json"
         procs = _shared_fleet_run(a, b, run_id, tmp_path, "--speed", "4", "--timeout", "12", "--until", "20",
                                   "--progress", str(progress))

@@ -31,6 +31,7 @@ from utsim.zconfig import (
     options_from_args,
     subscriber,
 )
+from world.participants import Departures
 
 STEP_NS = 100_000_000
 
@@ -188,3 +189,31 @@ def test_a_token_gone_right_after_a_beat_is_a_participant_that_left_even_in_a_lo
         hosts.undeclare()
         watching.close()
         host_side.close()
+
+
+def test_after_the_end_the_world_waits_for_one_cut_off_up_to_the_timeout_and_for_one_leaving_briefly() -> None:
+    """`Departures` at an end at t=100 s, with 3 s of silence for a cut, 4 s to leave and a 12 s answer timeout."""
+    end = 100.0
+
+    def fresh() -> Departures:
+        return Departures(since=end, leave_s=4.0, silence_s=3.0, answer_timeout_s=12.0)
+
+    left = fresh()
+    assert not left.waiting_for("a", end + 0.1, end, gone=True)  # its token went: it left
+    healthy = fresh()  # beating, but not gone (yet)
+    assert healthy.waiting_for("a", end + 3.9, end + 3.5, gone=False)
+    assert not healthy.waiting_for("a", end + 4.1, end + 4.0, gone=False) and not healthy.cut
+    cut = fresh()  # silent since 5 s before the end
+    assert cut.waiting_for("a", end, end - 5.0, gone=False) and cut.cut == {"a"}
+    assert cut.waiting_for("a", end + 6.9, end - 5.0, gone=False)  # longer than a leaver is waited for
+    assert not cut.waiting_for("a", end + 7.1, end - 5.0, gone=False)  # the timeout since it was last heard
+    back = fresh()
+    assert back.waiting_for("a", end + 1.0, end - 5.0, gone=False)
+    assert back.waiting_for("a", end + 8.0, end + 8.0, gone=False)  # heard again at 108 s, past a leaver's 4 s
+    assert back.waiting_for("a", end + 11.9, end + 11.0, gone=False)
+    assert not back.waiting_for("a", end + 12.1, end + 12.0, gone=False)  # 4 s to fetch its RunEnd and leave
+    assert not back.waiting_for("a", end + 12.2, end + 12.0, gone=True)
+    late = fresh()  # cut 1 s before the end: not silent yet when it ends, cut off once it has been
+    assert late.waiting_for("a", end + 1.0, end - 1.0, gone=False) and not late.cut
+    assert late.waiting_for("a", end + 5.0, end - 1.0, gone=False) and late.cut == {"a"}
+    assert not late.waiting_for("a", end + 11.1, end - 1.0, gone=False)

@@ -10,8 +10,8 @@ near the origin:
 
 Altitudes are treated as WGS-84 ellipsoid heights; the geoid separation is taken as
 zero (MAVLink's "AMSL" is then the same number), which is what SITL simulators do.
-All functions take and return float64 numpy arrays: positions (..., 3), or scalar latitudes,
-longitudes and altitudes. One point costs a few dozen microseconds (numpy's per-call cost), so
+All functions take and return float64 numpy arrays: positions (..., 3), and latitudes, longitudes
+and altitudes (...,); one point's are 0-d (`float()` of each is a number). One point costs a few dozen microseconds (numpy's per-call cost), so
 what is converted every tick is converted for every UAV at once (`agents.nav.Nav.geodetic`).
 """
 

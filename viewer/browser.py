@@ -16,6 +16,7 @@ from utsim.keys import Keys
 from utsim.messages import StateFrame
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
 from viewer.config import ViewerConfig
+from viewer.errors import ViewerError
 from viewer.service import main as view_main
 
 CHROMIUM, CHROMEDRIVER = Path("/usr/bin/chromium"), Path("/usr/bin/chromedriver")
@@ -58,8 +59,16 @@ def fed_page(scenario_path: Path, frame: StateFrame, move: Callable[[StateFrame]
         urls.append(url)
         ready.set()
 
-    viewer = threading.Thread(target=view_main, args=(config, ZenohOptions(connect=(endpoint,))),
-                              kwargs={"stop": stop, "on_ready": on_ready})
+    failed: list[BaseException] = []
+
+    def serve() -> None:
+        try:
+            view_main(config, ZenohOptions(connect=(endpoint,)), stop=stop, on_ready=on_ready)
+        except BaseException as exc:  # handed to the caller's thread
+            failed.append(exc)
+            ready.set()
+
+    viewer = threading.Thread(target=serve, name="view")
 
     def feed() -> None:
         pub = publisher(session, keys.state)
@@ -75,8 +84,9 @@ def fed_page(scenario_path: Path, frame: StateFrame, move: Callable[[StateFrame]
     driver = None
     viewer.start()
     try:
-        if not ready.wait(30):
-            raise RuntimeError("the view did not start within 30 s")
+        if not ready.wait(30) or failed:
+            raise ViewerError(f"the view did not start within 30 s{f': {failed[0]}' if failed else ''}") \
+                from (failed[0] if failed else None)
         feeder.start()
         driver = chrome()
         driver.get(urls[0])
@@ -90,4 +100,6 @@ def fed_page(scenario_path: Path, frame: StateFrame, move: Callable[[StateFrame]
         viewer.join(20)
         session.close()
     if viewer.is_alive():
-        raise RuntimeError("the view did not stop within 20 s")
+        raise ViewerError("the view did not stop within 20 s")
+    if failed:
+        raise ViewerError(f"the view failed: {failed[0]}") from failed[0]

@@ -221,8 +221,8 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
     signals = Caught()
     with signals.handling(), service_session("view", zenoh_options) as session, contextlib.ExitStack() as parts:
         page = PageServer(config.host, config.port)
-        page.start()
         parts.callback(page.stop)
+        page.start()
         live = None
         if config.foxglove_port is not None:
             from viewer.foxglove_live import FoxgloveLive
@@ -241,12 +241,12 @@ def main(config: ViewerConfig, zenoh_options: ZenohOptions, *, stop: threading.E
             return EXIT_INTERRUPTED if signals.signal == signal.SIGINT else 0
         keys = Keys(run_id)
         viewer = Viewer(session, keys, config, page, live)
+        parts.callback(viewer.close)
         for declaration in viewer.feed.subscribe(session):
             parts.enter_context(declaration)
         parts.enter_context(session.liveliness().declare_subscriber(keys.alive(*WORLD), viewer.on_world_token,
                                                                     history=True))
         parts.enter_context(session.declare_subscriber(keys.replay_state, viewer.on_replay_state))
-        parts.callback(viewer.close)
         page.on_control = viewer.control
         if scenario is not None:
             viewer.set_scenario(scenario, None)

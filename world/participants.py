@@ -150,3 +150,35 @@ class Registry:
         with self._lock:
             member = self._members.get(key)
             return member.owned.astype(np.int64) - 1 if member is not None else np.zeros(0, np.int64)
+
+
+@dataclass
+class Departures:
+    """Whom the world still waits for after the RunEnd, decided from times alone (`World.wait_for_leaving`).
+
+    A participant that leaves goes within `leave_s` of `since` (the end). One silent for more than
+    `silence_s` (it beats far more often) is cut off: it is waited for until `answer_timeout_s` has
+    passed since it was last heard, so that a link back in time brings it its RunEnd; once heard
+    again, it has `leave_s` more to fetch the RunEnd and leave. Times are `time.monotonic()` seconds.
+    """
+
+    since: float
+    leave_s: float
+    silence_s: float
+    answer_timeout_s: float
+    cut: set[str] = field(default_factory=set)
+    """Those found cut off since the end (whether heard again or not)."""
+    back_at: dict[str, float] = field(default_factory=dict)
+    """When each one cut off was heard again."""
+
+    def waiting_for(self, who: str, now: float, last_heard: float | None, gone: bool) -> bool:
+        """Whether the world still waits for `who` at `now` (`gone`: its token went and it counts as left)."""
+        if gone:
+            return False
+        if last_heard is not None and now - last_heard > self.silence_s:
+            self.cut.add(who)
+            self.back_at.pop(who, None)
+            return now - last_heard < self.answer_timeout_s
+        if who in self.cut:
+            return now - self.back_at.setdefault(who, now) < self.leave_s
+        return now - self.since < self.leave_s

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -42,19 +41,20 @@ from utsim.seal import RunSeal
 from utsim.service import EXIT_INTERRUPTED, service_session
 from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
-from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, subscriber
+from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, lease_for, subscriber
 from world.config import WorldConfig
 from world.core import Simulation
 from world.fleet import Fleet
-from world.participants import LAGGED_ROLES, Member, Registry
+from world.participants import LAGGED_ROLES, Departures, Member, Registry
 from world.scene import Scene
 
 log = logging.getLogger(__name__)
 
-LEAVE_WAIT_S = 2.0
-"""After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd)."""
 END_SILENCE_S = 3 * BEAT_S
 """A participant not heard for this long when the run ends is cut off, not leaving (it beats every BEAT_S)."""
+LEAVE_WAIT_S = END_SILENCE_S + BEAT_S
+"""After RunEnd, how long the world stays for the participants to leave (each leaves once it has the RunEnd):
+long enough to tell one cut off just before the end, not yet silent for END_SILENCE_S."""
 PROGRESS_EVERY_S = 1.0
 """Wall seconds between two rewrites of the progress file."""
 
@@ -142,11 +142,10 @@ class World:
         elif self._ended:
             if not self._fell_silent_at_end(who):  # one cut off is waited for (`wait_for_leaving`)
                 self._left(who)
-        elif fell_silent(self._link_heard.get(who, self._heard.get(who)), self.config.link_lease_s):
-            if self.registry.is_alive(who):  # its answer, or the timeout, decides; a new link may bring it back
+        elif fell_silent(heard := self._last_heard(who), self.config.link_lease_s):
+            if self.registry.is_alive(who) and heard is not None:  # its answer, or the timeout, decides
                 log.warning("%s's link closed after %.1f s of silence: waiting for it up to the answer timeout "
-                            "(%g s)", who, time.monotonic() - self._link_heard.get(who, self._heard[who]),
-                            self.config.answer_timeout_s)
+                            "(%g s)", who, time.monotonic() - heard, self.config.answer_timeout_s)
         elif who not in self._leaving:
             timer = self._leaving[who] = threading.Timer(TOKEN_GRACE_S, self._grace_over, (who,))
             timer.daemon = True
@@ -368,40 +367,34 @@ class World:
             log.warning("cannot write the progress file %s: %s", path, exc.strerror or exc)
             self.config = replace(self.config, progress_path=None)
 
+    def _last_heard(self, who: str) -> float | None:
+        """When `who` was last heard (its beat, its answer, or its join), None if never."""
+        times = [t for t in (self._link_heard.get(who), self._heard.get(who)) if t is not None]
+        return max(times) if times else None
+
     def _fell_silent_at_end(self, who: str) -> bool:
         """Whether `who` has been silent (no beat, no answer) for longer than its beats allow: cut off."""
-        heard = self._link_heard.get(who, self._heard.get(who))
+        heard = self._last_heard(who)
         return heard is not None and time.monotonic() - heard > END_SILENCE_S
 
-    def wait_for_leaving(self, timeout_s: float = LEAVE_WAIT_S) -> None:
-        """Stay until every participant has left (bounded): closing at once could drop the RunEnd.
-
-        One that leaves goes within `timeout_s` (it is waited for long enough to tell one cut off just
-        before the end, not yet silent for END_SILENCE_S). One cut off when the run ended (silent, its
-        token there or gone with its link) is waited for until the answer timeout has passed since it
-        was last heard; once heard again, it has `timeout_s` to fetch the RunEnd from the cache and leave."""
-        staying = {m.key for m in self.registry.alive()}
-        since = time.monotonic()
-        back_at: dict[str, float] = {}
-        """When each one found cut off was heard again."""
+    def wait_for_leaving(self) -> None:
+        """Stay until every participant has left, or been waited for long enough (`Departures`): closing at once
+        could drop the RunEnd, and one cut off when the run ended fetches it from the cache once its link is back.
+        """
+        staying = sorted(m.key for m in self.registry.alive())
+        departures = Departures(since=time.monotonic(), leave_s=LEAVE_WAIT_S, silence_s=END_SILENCE_S,
+                                answer_timeout_s=self.config.answer_timeout_s)
 
         def waited_for(who: str) -> bool:
-            if who in self.registry.token_gone():
-                return False
-            now = time.monotonic()
-            if self._fell_silent_at_end(who):
-                if who not in back_at:
-                    log.warning("waiting up to the answer timeout (%g s) for %s, cut off at the end of the run",
-                                self.config.answer_timeout_s, who)
-                back_at[who] = math.inf
-                return now - self._link_heard.get(who, self._heard[who]) < self.config.answer_timeout_s
-            if who in back_at:
-                if back_at[who] == math.inf:
-                    back_at[who] = now
-                return now - back_at[who] < timeout_s
-            return now - since < max(timeout_s, END_SILENCE_S + BEAT_S)  # (one cut just before the end shows)
+            known = who in departures.cut
+            waiting = departures.waiting_for(who, time.monotonic(), self._last_heard(who),
+                                             who in self.registry.token_gone())
+            if who in departures.cut and not known:
+                log.warning("waiting up to the answer timeout (%g s) for %s, cut off at the end of the run",
+                            self.config.answer_timeout_s, who)
+            return waiting
 
-        _within(self.config.answer_timeout_s + END_SILENCE_S + 2 * timeout_s,
+        _within(self.config.answer_timeout_s + END_SILENCE_S + 2 * LEAVE_WAIT_S,
                 lambda: not any([waited_for(w) for w in staying]))
 
     def wait_for_recorders(self) -> None:
@@ -423,6 +416,10 @@ def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
     """Run the world for one scenario; returns 0 when the run reached its end."""
     config = replace(config, link_lease_s=zenoh_options.link_lease_s)
+    if config.link_lease_s <= config.answer_timeout_s:
+        log.warning("the link lease (%g s) is not longer than --timeout (%g s): a link cut for longer than the lease "
+                    "is closed and may lose what it held; give every service of the run --lease %g (utsim run does)",
+                    config.link_lease_s, config.answer_timeout_s, lease_for(config.answer_timeout_s))
     scenario = load(config.scenario_path).with_control_period(config.control_period_s)
     xml = dumps(scenario)  # self-contained: catalogue types inline, so other machines need no files
     keys = Keys(config.run_id)
