@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -85,31 +86,42 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
     _assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
-@pytest.mark.parametrize(("cut_s", "timeout_s"), [(10.0, 15.0), (35.0, 40.0)])
+CUTS = ((10.0, 15.0), (35.0, 40.0))
+"""The cut-link test's cuts and answer timeouts, seconds."""
+
+
 def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str],
-                                                                    reference: Path, cut_s: float,
-                                                                    timeout_s: float) -> None:
-    """The agent host's link cut for 10 s with a 15 s timeout and for 35 s with a 40 s one, every service
-    given the lease `utsim run` gives (longer than the timeout), on hosts whose TCP is set as the README
-    asks (CUT_TOLERANT_TCP): the link lives through the cut and TCP resumes it within a second."""
-    run_id = rid("cut-link")
-    no_orphans.append(run_id)
-    world_log = tmp_path / "world.log"
-    with two_hosts("uc", subnet="10.231.8", sysctls=CUT_TOLERANT_TCP) as (a, b):
-        procs = _split_run(a, b, run_id, tmp_path, "--timeout", f"{timeout_s:g}", lease_s=lease_for(timeout_s))
-        try:
-            _until_joined(world_log, 3, procs[0])
+                                                                    reference: Path) -> None:
+    """Two runs at once, each on two hosts of its own: the agent host's link cut for 10 s with a 15 s timeout
+    in one and for 35 s with a 40 s one in the other, every service given the lease `utsim run` gives (longer
+    than the timeout), on hosts whose TCP is set as the README asks (CUT_TOLERANT_TCP): each link lives
+    through its cut and TCP resumes it within a second; each recording is the one-machine run's."""
+    with contextlib.ExitStack() as stack:
+        runs = []
+        for i, (cut_s, timeout_s) in enumerate(CUTS):
+            run_id = rid(f"cut-link-{cut_s:g}")
+            no_orphans.append(run_id)
+            folder = tmp_path / f"cut-{cut_s:g}"
+            folder.mkdir()
+            a, b = stack.enter_context(two_hosts(f"u{i}c", subnet=f"10.231.{8 + 4 * i}", sysctls=CUT_TOLERANT_TCP))
+            procs = _split_run(a, b, run_id, folder, "--timeout", f"{timeout_s:g}", lease_s=lease_for(timeout_s))
+            stack.callback(_stop, procs)
+            runs.append((cut_s, b, folder, procs))
+        for _, _, folder, procs in runs:
+            _until_joined(folder / "world.log", 3, procs[0])
+        for _, b, _, _ in runs:
             link(b, up=False)
-            time.sleep(cut_s)  # the outage itself is what is tested: wall seconds without the agent host
-            stalled = all(p.poll() is None for p in procs)
+        cut_at, stalled = time.monotonic(), {}
+        for cut_s, b, _, procs in runs:  # the shorter cut first
+            time.sleep(max(0.0, cut_at + cut_s - time.monotonic()))  # the outage itself is what is tested
+            stalled[cut_s] = all(p.poll() is None for p in procs)
             link(b, up=True)
-            codes = [p.wait(180) for p in procs]
-        finally:
-            _stop(procs)
-    logs = {name: (tmp_path / f"{name}.log").read_text() for name in ("world", "medium", "agents", "recorder")}
-    assert stalled and codes == [0, 0, 0, 0], logs
-    assert "lost" not in logs["world"] and "link closed" not in logs["world"]  # TCP resumed the one link
-    _assert_same_payloads(reference, tmp_path / "run.mcap")
+        codes = {cut_s: [p.wait(180) for p in procs] for cut_s, _, _, procs in runs}
+    for cut_s, _, folder, _ in runs:
+        logs = {name: (folder / f"{name}.log").read_text() for name in ("world", "medium", "agents", "recorder")}
+        assert stalled[cut_s] and codes[cut_s] == [0, 0, 0, 0], (cut_s, logs)
+        assert "lost" not in logs["world"] and "link closed" not in logs["world"], cut_s  # TCP resumed the link
+        _assert_same_payloads(reference, folder / "run.mcap")
 
 
 def _shared_fleet_run(a: Host, b: Host, run_id: str, tmp_path: Path,
