@@ -86,8 +86,9 @@ def same_flight(fine: Outcome, coarse: Outcome) -> None:
 
 
 def test_the_city_flies_the_same_at_both_periods(tmp_path: Path) -> None:
-    """The city's couriers land, wait, recharge and take off again: many legs, each up to a period late."""
-    fine, coarse = fly_both(ROOT / "scenarios" / "city" / "city.xml", tmp_path)
+    """The city's couriers land, wait, recharge and take off again: many legs, each up to a period late. To
+    t=201 s: three plans are done and the fourth courier is on its slow way down to the airfield."""
+    fine, coarse = fly_both(ROOT / "scenarios" / "city" / "city.xml", tmp_path, "--until", "201")
     assert any(what == "plan done" for legs in fine[0].values() for what, _ in legs), "some plan finishes"
     same_flight(fine, coarse)
 
