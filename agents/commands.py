@@ -77,9 +77,15 @@ NEVER_NS = -(1 << 62)
 """A sim time long before any run: of a setpoint never received."""
 
 
+WORLD_FRAME = 256
+"""Not a MAVLink frame (theirs are a byte): a command's x, y, z in world-frame metres (x east, y north, z up).
+The scripted plan's own commands are given so: they need no round trip through WGS-84."""
+
+
 @dataclass(frozen=True)
 class Cmd:
-    """A MAV_CMD with its seven parameters; x, y, z are latitude, longitude (degrees) and altitude."""
+    """A MAV_CMD with its seven parameters; x, y, z are latitude, longitude (degrees) and altitude, or metres in
+    WORLD_FRAME."""
 
     command: int
     p1: float = NAN
@@ -247,6 +253,9 @@ class CommandHandler:
         nav = self.nav
         here = nav.target[row] if int(nav.mode[row]) in (Mode.HOLD, Mode.MOVE, Mode.TAKEOFF) else nav.position[row]
         point = here.copy()
+        if cmd.frame == WORLD_FRAME:
+            point[:] = [v if finite(v) else p for v, p in zip((cmd.x, cmd.y, cmd.z), point.tolist())]
+            return point
         if finite(cmd.z):
             point[2] = self.altitude_z(row, cmd.z, cmd.frame)
         if finite(cmd.x) and finite(cmd.y) and not (cmd.x == 0.0 and cmd.y == 0.0):
@@ -377,7 +386,8 @@ class CommandHandler:
         nav = self.nav
         if not nav.powered[row]:
             return DENIED
-        xy = self.world_point(row, Cmd(cmd.command, x=cmd.x, y=cmd.y))[:2] if finite(cmd.x) else nav.position[row, :2]
+        xy = self.world_point(row, Cmd(cmd.command, x=cmd.x, y=cmd.y, frame=cmd.frame))[:2] if finite(cmd.x) \
+            else nav.position[row, :2]
         if not nav.airborne[row]:
             xy = nav.position[row, :2]
         self._land_at(row, xy)

@@ -37,7 +37,7 @@ from collections.abc import Sequence
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, Cmd, CommandHandler
+from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, WORLD_FRAME, Cmd, CommandHandler
 from agents.errors import AgentError
 from agents.mission import MissionItem
 from agents.nav import ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode, Phase, Until
@@ -234,9 +234,8 @@ class Plan:
                     return None
                 sx, sy, sz = station.position
                 z = max(float(nav.position[row, 2]), sz + STATION_CLEARANCE_M)
-                lat, lon, _ = geo.enu_to_geodetic(handler.origin, np.array([sx, sy, sz]))
                 return arm + [self._reposition(row, np.array([sx, sy, z]), action),
-                              Cmd(mav.MAV_CMD_NAV_LAND, x=float(lat), y=float(lon))]
+                              Cmd(mav.MAV_CMD_NAV_LAND, x=sx, y=sy, frame=WORLD_FRAME)]
             case SetAltitude(altitude_m=altitude):
                 return arm + [Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(self._capped(row, altitude,
                                                                                                action)))]
@@ -263,9 +262,8 @@ class Plan:
         return min(max(z, 0.0), top)
 
     def _reposition(self, row: int, target: np.ndarray, action: Action) -> Cmd:
-        target[2] = self._capped(row, float(target[2]), action)
-        lat, lon, alt = geo.enu_to_geodetic(self.handler.origin, target)
-        return Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, x=float(lat), y=float(lon), z=float(alt))
+        x, y, z = target.tolist()
+        return Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, x=x, y=y, z=self._capped(row, z, action), frame=WORLD_FRAME)
 
     # -- the plan shown as a mission -----------------------------------------------------------
 

@@ -37,6 +37,36 @@ def test_the_plan_issues_mav_commands_through_the_handler(monkeypatch: pytest.Mo
     assert not pilots.nav.armed[0]
 
 
+def test_a_scripted_plan_flies_to_its_world_points_as_given_with_no_round_trip_through_wgs84(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The plan's moves and station flights are commands in world metres: the targets flown to are the
+    scenario's numbers exactly, and nothing is converted to latitude and longitude and back (50 us a point)."""
+    from utsim import geo
+
+    def refused(*args: object) -> None:
+        raise AssertionError("a scripted plan converted a point through WGS-84")
+
+    monkeypatch.setattr(geo, "enu_to_geodetic", refused)
+    monkeypatch.setattr(geo, "geodetic_to_enu", refused)
+    craft = uav(1, (0, 0, 10), ["move x0.1 y12.3 z-7.7", "gotoStation pad"])
+    pilots = pilots_for([craft], (PAD,))
+    targets: list[tuple[float, ...]] = []
+    handle = pilots.handler.handle
+
+    def handled(row: int, cmd: Cmd, driver: int, note: str = "") -> int:
+        result = handle(row, cmd, driver)
+        if cmd.command == mav.MAV_CMD_DO_REPOSITION:
+            targets.append(tuple(pilots.nav.target[row].tolist()))
+        return result
+
+    monkeypatch.setattr(pilots.handler, "handle", handled)
+    world = PointMassWorld([craft])
+    fly(pilots, world, 40)
+    assert len(targets) == 2 and targets[0] == (0.1, -7.7, 12.3)  # bit for bit
+    assert targets[1][:2] == PAD.position[:2] and targets[1][2] > PAD.position[2]  # over the pad, then down
+    assert np.allclose(world.position[0], PAD.position, atol=0.1)
+
+
 def test_goto_station_flies_there_lands_and_recharges() -> None:
     craft = uav(1, (0, 0, 10), ["gotoStation pad", "recharge"], kind=UavType(battery_wh=1.0))
     pilots = pilots_for([craft], (PAD,))
