@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import json
 import logging
+import os
 import re
 import secrets
 import shutil
@@ -46,6 +47,8 @@ log = logging.getLogger(__name__)
 
 STOP_GRACE_S = 10.0
 _PR_SET_PDEATHSIG = 1
+ORPHANED_EXIT = 143
+"""A child's exit code when `utsim run` died before the child could exec (as if SIGTERM had reached it)."""
 
 
 @dataclass(frozen=True)
@@ -115,12 +118,21 @@ def _run_id(scenario_name: str) -> str:
     return f"{stem}-{secrets.token_hex(3)}"
 
 
-def _die_with_parent() -> None:
-    """In the child, before exec: get SIGTERM if `utsim run` itself dies (Linux prctl PR_SET_PDEATHSIG)."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
+def dies_with(parent_pid: int) -> Callable[[], None]:
+    """What a child runs before exec: get SIGTERM once `parent_pid` dies (Linux prctl PR_SET_PDEATHSIG).
+
+    A parent that dies between the fork and the prctl sends no signal, so the child then checks that
+    it is still the parent's and, if not, exits at once instead of becoming an orphan.
+    """
+    def before_exec() -> None:
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() != parent_pid:
+            os._exit(ORPHANED_EXIT)
+
+    return before_exec
 
 
 def _start(role: str, args: list[str], out: Path, log_level: str) -> Child:
@@ -128,7 +140,7 @@ def _start(role: str, args: list[str], out: Path, log_level: str) -> Child:
     stream = open(log_path, "wb")
     command = [sys.executable, "-m", "utsim", "--log-level", log_level, *args]
     process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
-                               start_new_session=True, preexec_fn=_die_with_parent)
+                               start_new_session=True, preexec_fn=dies_with(os.getpid()))
     stream.close()
     log.debug("started %s (pid %d): %s", role, process.pid, " ".join(command))
     return Child(role, process, log_path)

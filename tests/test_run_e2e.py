@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -203,20 +204,39 @@ def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: lis
 
 
 def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: list[str]) -> None:
+    """Killed once its run has started (its three participants have joined the world: all four services
+    are running their own code), `utsim run` leaves nothing behind."""
     run_id = rid("e2e-sigkill")
     no_orphans.append(run_id)
     proc = subprocess.Popen([sys.executable, "-m", "utsim", "run", str(BASIC), "--out", str(tmp_path),
                              "--run-id", run_id, "--speed", "1"], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    world_log = tmp_path / "logs" / "world.log"
     deadline = time.monotonic() + 60
-    while len(processes_mentioning(run_id)) < 5:  # utsim run and its four services
-        assert proc.poll() is None and time.monotonic() < deadline
-        time.sleep(0.1)
+    while not world_log.exists() or world_log.read_text().count(" joined") < 3:
+        assert proc.poll() is None and time.monotonic() < deadline, "the run never started"
+        time.sleep(0.05)
     proc.kill()
     proc.wait()
     deadline = time.monotonic() + 30
-    while processes_mentioning(run_id) and time.monotonic() < deadline:
+    while left := processes_mentioning(run_id):
+        assert time.monotonic() < deadline, [p.cmdline() for p in left]
         time.sleep(0.1)
+
+
+def test_a_child_whose_utsim_run_died_before_it_could_exec_exits_at_once() -> None:
+    """The fork of a service can outlive `utsim run` killed before the service set its parent-death signal
+    (a kill between fork and exec): the child sees it is no longer the parent's and exits, never orphaned."""
+    from cli.run import ORPHANED_EXIT, dies_with
+
+    parent = subprocess.Popen([sys.executable, "-c", "pass"])  # a pid that is not the child's parent
+    parent.wait()
+    orphan = subprocess.run([sys.executable, "-c", "print('ran')"], preexec_fn=dies_with(parent.pid),
+                            capture_output=True, text=True, timeout=30)
+    assert (orphan.returncode, orphan.stdout) == (ORPHANED_EXIT, "")
+    kept = subprocess.run([sys.executable, "-c", "print('ran')"], preexec_fn=dies_with(os.getpid()),
+                          capture_output=True, text=True, timeout=30)
+    assert (kept.returncode, kept.stdout) == (0, "ran\n")
 
 
 def test_every_command_reaching_an_autopilot_is_recorded(basic_run: Path) -> None:
