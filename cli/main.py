@@ -169,7 +169,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 ("websockets", *(("foxglove",) if args.foxglove_port is not None else ())))
     return run(RunOptions(scenario=args.scenario, out_dir=args.out, seed=args.seed, until_s=args.until,
                           control_period_s=args.control_period, realtime=args.realtime or args.speed is not None, speed=args.speed or 1.0,
-                          run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
+                          pace=args.pace, run_id=args.run_id, answer_timeout_s=args.timeout, log_level=args.log_level,
                           agent_hosts=args.agent_hosts, avoid=args.avoid,
                           mavlink=services.mavlink_config(args),
                           view_port=args.view, view_foxglove_port=args.foxglove_port, zstd_level=args.zstd_level,
@@ -486,6 +486,9 @@ def _pacing(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--realtime", action="store_true", help="pace ticks to the wall clock")
     parser.add_argument("--speed", type=_positive, default=None, metavar="X",
                         help="real-time pacing at X sim seconds per wall second (implies --realtime)")
+    parser.add_argument("--pace", type=_positive, default=None, metavar="X",
+                        help="lockstep still, but no faster than X sim seconds per wall second: a run watched "
+                             "at a human pace records what an unpaced one does")
     parser.add_argument("--timeout", type=_positive, default=5.0, metavar="SECONDS",
                         help="declare a participant lost after this long without an answer (default 5)")
 
@@ -529,6 +532,8 @@ def parse(argv: Sequence[str] | None = None) -> argparse.Namespace:
     args, unknown = top.parse_known_args(argv)
     if unknown:
         _command_parser(top, args).error(f"unrecognized arguments: {' '.join(unknown)}")
+    if getattr(args, "pace", None) is not None and (args.realtime or args.speed is not None):
+        _command_parser(top, args).error("--pace paces a lockstep run: give it without --realtime and --speed")
     return args
 
 

@@ -61,6 +61,8 @@ class RunOptions:
     """Overrides the scenario's control period."""
     realtime: bool = False
     speed: float = 1.0
+    pace: float | None = None
+    """A lockstep run held to at most this many sim seconds per wall second."""
     run_id: str | None = None
     answer_timeout_s: float = 5.0
     log_level: str = "INFO"
@@ -215,7 +217,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
 
     world = WorldConfig(scenario_path=str(Path(options.scenario).resolve()), run_id=run_id, seed=options.seed,
                         until_s=options.until_s, control_period_s=options.control_period_s, realtime=options.realtime,
-                        speed=options.speed, expect=(("agents", hosts), ("medium", 1), ("recorder", 1)),
+                        speed=options.speed, pace=options.pace, expect=(("agents", hosts), ("medium", 1), ("recorder", 1)),
                         answer_timeout_s=options.answer_timeout_s, stats_path=stats("world"),
                         progress_path=str(out / "logs" / "progress.json"))
     recorder = RecorderConfig(run_id=run_id, out_path=str(mcap_path), stats_path=stats("recorder"),

@@ -39,7 +39,7 @@ def _options(config: object, options: list[tuple[str, str]]) -> list[str]:
 def world_config(args: argparse.Namespace) -> WorldConfig:
     return WorldConfig(scenario_path=args.scenario, run_id=args.run_id, seed=args.seed, until_s=args.until,
                        control_period_s=args.control_period, realtime=args.realtime or args.speed is not None,
-                       speed=args.speed or 1.0, expect=tuple(args.expect), answer_timeout_s=args.timeout,
+                       speed=args.speed or 1.0, pace=args.pace, expect=tuple(args.expect), answer_timeout_s=args.timeout,
                        start_timeout_s=args.start_timeout, stats_path=args.stats, progress_path=args.progress)
 
 
@@ -49,7 +49,8 @@ def world_args(config: WorldConfig) -> list[str]:
         out += ["--expect", f"{role}:{count}"]
     out += _options(config, [("seed", "--seed"), ("until_s", "--until"), ("control_period_s", "--control-period"),
                              ("answer_timeout_s", "--timeout"), ("start_timeout_s", "--start-timeout"),
-                             ("stats_path", "--stats"), ("progress_path", "--progress")])
+                             ("stats_path", "--stats"), ("progress_path", "--progress"),
+                             ("pace", "--pace")])
     if config.realtime:
         out += ["--speed", repr(config.speed)]
     return out

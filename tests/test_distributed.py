@@ -88,14 +88,18 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
 
 CUTS = ((10.0, 15.0), (35.0, 40.0))
 """The cut-link test's cuts and answer timeouts, seconds."""
+PACE = 4.0
+"""The cut-link runs' pace: the 28 s plan lasts 7 s of wall time, so the cut made just after the joins
+falls inside the plan however fast the machine (unpaced it would be over in under a second)."""
 
 
 def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Path, no_orphans: list[str],
                                                                     reference: Path) -> None:
     """Two runs at once, each on two hosts of its own: the agent host's link cut for 10 s with a 15 s timeout
     in one and for 35 s with a 40 s one in the other, every service given the lease `utsim run` gives (longer
-    than the timeout), on hosts whose TCP is set as the README asks (CUT_TOLERANT_TCP): each link lives
-    through its cut and TCP resumes it within a second; each recording is the one-machine run's."""
+    than the timeout), on hosts whose TCP is set as the README asks (CUT_TOLERANT_TCP), each run paced
+    (PACE) so that the cut falls inside its plan: each link lives through its cut and TCP resumes it within
+    a second; each recording is the one-machine (unpaced) run's."""
     with contextlib.ExitStack() as stack:
         runs = []
         for i, (cut_s, timeout_s) in enumerate(CUTS):
@@ -104,7 +108,8 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
             folder = tmp_path / f"cut-{cut_s:g}"
             folder.mkdir()
             a, b = stack.enter_context(two_hosts(f"u{i}c", subnet=f"10.231.{8 + 4 * i}", sysctls=CUT_TOLERANT_TCP))
-            procs = _split_run(a, b, run_id, folder, "--timeout", f"{timeout_s:g}", lease_s=lease_for(timeout_s))
+            procs = _split_run(a, b, run_id, folder, "--timeout", f"{timeout_s:g}", "--pace", f"{PACE:g}",
+                               lease_s=lease_for(timeout_s))
             stack.callback(_stop, procs)
             runs.append((cut_s, b, folder, procs))
         for _, _, folder, procs in runs:

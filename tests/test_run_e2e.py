@@ -203,6 +203,19 @@ def test_real_time_pacing_follows_the_wall_clock(tmp_path: Path, no_orphans: lis
     assert summary["realtime_factor"] == pytest.approx(6.0 / summary["ticking_wall_s"], rel=0.01)
 
 
+def test_a_paced_lockstep_run_is_held_to_its_pace_and_records_what_an_unpaced_one_does(
+        basic_run: Path, tmp_path: Path, no_orphans: list[str]) -> None:
+    no_orphans.append(rid("e2e-paced"))
+    result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", rid("e2e-paced"),
+                    "--pace", "4", "--until", "6"])
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["end_reason"] == "until" and summary["ticking_wall_s"] >= 1.4  # 6 sim s at 4x at most
+    paced = [r.data for r in records(tmp_path / "run.mcap", ["StateFrame"])]
+    unpaced = [r.data for r in records(basic_run / "run.mcap", ["StateFrame"])][:len(paced)]
+    assert len(paced) == 61 and paced == unpaced  # ticks 0..60, byte for byte
+
+
 def test_utsim_run_killed_takes_its_children_along(tmp_path: Path, no_orphans: list[str]) -> None:
     """Killed once its run has started (its three participants have joined the world: all four services
     are running their own code), `utsim run` leaves nothing behind."""

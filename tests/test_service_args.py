@@ -25,6 +25,7 @@ CASES = [
                  stats_path="/o/world.stats.json", progress_path="/o/progress.json"),
      services.world_args, services.world_config),
     (WorldConfig("/s/basic.xml", "r1", realtime=True), services.world_args, services.world_config),
+    (WorldConfig("/s/basic.xml", "r1", pace=4.0), services.world_args, services.world_config),
     (AgentHostConfig("r1"), services.agents_args, services.agents_config),
     (AgentHostConfig("r1", name="agents-1", share_index=1, share_count=3, join_timeout_s=12.0,
                      mavlink=MavlinkConfig(select="0,2-3", target_host="10.0.0.2", base_port=14640, gcs_port=14650,
@@ -72,9 +73,9 @@ def _default(f: Field[object]) -> object:
 @pytest.mark.parametrize("config_type", list(NOT_OPTIONS), ids=lambda t: t.__name__)
 def test_every_field_of_a_services_config_is_an_option_the_round_trip_sets_or_is_said_not_to_be(
         config_type: type) -> None:
-    everything = max((c for c, _, _ in CASES if type(c) is config_type),
-                     key=lambda c: sum(getattr(c, f.name) != _default(f) for f in fields(c)))
-    unset = {f.name for f in fields(everything) if getattr(everything, f.name) == _default(f)}
+    cases = [c for c, _, _ in CASES if type(c) is config_type]  # options that exclude each other: several cases
+    set_somewhere = {f.name for c in cases for f in fields(c) if getattr(c, f.name) != _default(f)}
+    unset = {f.name for f in fields(config_type)} - set_somewhere
     assert unset == NOT_OPTIONS[config_type], "a new field needs an option here (or a reason in NOT_OPTIONS)"
 
 

@@ -20,6 +20,9 @@ class WorldConfig:
     realtime: bool = False
     speed: float = 1.0
     """Real-time pacing factor: sim seconds per wall second."""
+    pace: float | None = None
+    """A lockstep run no faster than this many sim seconds per wall second (None: as fast as the answers
+    come). Pacing never changes what a lockstep run records; real time (`realtime`) has its own `speed`."""
     expect: tuple[tuple[str, int], ...] = ()
     """(role, count) that must have joined before the first tick."""
     start_timeout_s: float = 60.0
@@ -33,3 +36,8 @@ class WorldConfig:
     link_lease_s: float = LEASE_S
     """The zenoh link lease (`--lease`): a participant's token that goes after half of it in silence is
     a cut link, not a participant that left (utsim.participant.fell_silent)."""
+
+    @property
+    def paced_speed(self) -> float | None:
+        """Sim seconds per wall second the ticks are held to (real time's speed, or a lockstep run's pace)."""
+        return self.speed if self.realtime else self.pace

@@ -332,8 +332,8 @@ class World:
                 break
             self.sim.physics(tick + 1)
             tick += 1
-            if self.config.realtime:
-                due = started + ns_to_s(self.sim_time_ns(tick)) / self.config.speed
+            if (speed := self.config.paced_speed) is not None:
+                due = started + ns_to_s(self.sim_time_ns(tick)) / speed
                 delay = due - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)
