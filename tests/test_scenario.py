@@ -6,7 +6,20 @@ from pathlib import Path
 import pytest
 
 from utsim.errors import ScenarioError
-from utsim.scenario import Land, Move, PowerOff, PowerOn, SetSpeed, Source, TakeOff, Wait, load, loads, parse_action
+from utsim.scenario import (
+    Land,
+    Move,
+    PowerOff,
+    PowerOn,
+    SetSpeed,
+    Source,
+    TakeOff,
+    Wait,
+    dumps,
+    load,
+    loads,
+    parse_action,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 BASIC = ROOT / "scenarios" / "paper" / "basic.xml"
@@ -174,7 +187,25 @@ MALFORMED = [
     (_env(b'<uavType name="big"><mass>0</mass></uavType>'), b"<mass>0", "minExclusive"),
     (_env(b'<uavType><mass>2</mass></uavType>'), b"<uavType>", "name"),
     (_env(b"<wind>3</wind>"), b"<wind>", "not expected"),
+    (_env(b"<separation><horizontal>0</horizontal></separation>"), b"<horizontal>", "minExclusive"),
+    (_env(b"<separation><lookahead>-1</lookahead></separation>"), b"<lookahead>", "minInclusive"),
+    (_env(b"<separation>\n<horizontal>20</horizontal>\n<nmacHorizontal>25</nmacHorizontal></separation>"),
+     b"<nmacHorizontal>", "<nmacHorizontal> 25 m is larger than <horizontal> 20 m"),
+    (_env(b"<separation><nmacVertical>9</nmacVertical></separation>"), b"<nmacVertical>",
+     "<nmacVertical> 9 m is larger than <vertical> 7.62 m"),
+    (_env(b"<separation><ceiling>9</ceiling></separation>"), b"<ceiling>", "not expected"),
 ]
+
+
+def test_the_separation_volumes_read_back_as_written_and_default_as_documented() -> None:
+    from utsim.scenario.model import Separation
+
+    scenario = loads(_env(b"<separation><horizontal>50</horizontal><vertical>15</vertical>"
+                          b"<nmacHorizontal>5</nmacHorizontal><lookahead>0</lookahead></separation>"), "s.xml")
+    assert scenario.separation == Separation(horizontal_m=50.0, vertical_m=15.0, nmac_horizontal_m=5.0,
+                                             lookahead_s=0.0)
+    assert loads(dumps(scenario), "again.xml") == scenario
+    assert loads(PAPER_EXAMPLE, "example.xml").separation == Separation(32.0, 7.62, 10.0, 4.57, 15.0, 1.0)
 
 
 @pytest.mark.parametrize("data, marker, message", MALFORMED)

@@ -44,6 +44,7 @@ from utsim.scenario.model import (
     Radio,
     RadioSite,
     Scenario,
+    Separation,
     Station,
     Uav,
     UavType,
@@ -160,7 +161,8 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
         raise reader.error(found[1], f"only one <environment> per scenario (the first is at line {found[0].sourceline})")
     env = found[0] if found else None
     if env is not None:
-        for name in ("origin", "area", "weather", "medium", "messages", "uavTypes", "periodicMessagePeriod",
+        for name in ("origin", "area", "weather", "medium", "messages", "separation", "uavTypes",
+                     "periodicMessagePeriod",
                      "physicsStep", "controlPeriod", "seed", "avoidance", "planner"):
             repeated = children(env, name)
             if len(repeated) > 1:
@@ -213,6 +215,9 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
                                  reader.optional_number(weather, "gust", 0.0),
                                  reader.optional_number(weather, "rain", 0.0))
     out["messages"] = radio.message_rules(reader, reader.child(env, "messages"))
+    separation = reader.child(env, "separation")
+    if separation is not None:
+        out["separation"] = _separation(reader, separation)
     medium = reader.child(env, "medium")
     if medium is not None:
         d = Radio()
@@ -231,6 +236,27 @@ def _settings(reader: Reader, env: etree._Element | None) -> dict[str, object]:
             decode_rate_per_s=decode_rate,
             latency_s=reader.optional_number(medium, "latency", d.latency_s),
             latency_per_km_s=reader.optional_number(medium, "latencyPerKm", d.latency_per_km_s))
+    return out
+
+
+_SEPARATION_TAGS = (("horizontal_m", "horizontal"), ("vertical_m", "vertical"),
+                    ("nmac_horizontal_m", "nmacHorizontal"), ("nmac_vertical_m", "nmacVertical"),
+                    ("lookahead_s", "lookahead"), ("conflict_period_s", "conflictPeriod"))
+"""Separation's fields and their elements in <separation>."""
+
+
+def _separation(reader: Reader, el: etree._Element) -> Separation:
+    """<separation>: the safety metrics' volumes; the NMAC volume must lie inside the separation one."""
+    d = Separation()
+    values = {key: reader.optional_number(el, tag, getattr(d, key)) for key, tag in _SEPARATION_TAGS}
+    out = Separation(**values)
+    for small, large in (("nmac_horizontal_m", "horizontal_m"), ("nmac_vertical_m", "vertical_m")):
+        if getattr(out, small) > getattr(out, large):
+            tags = dict(_SEPARATION_TAGS)
+            given = reader.child(el, tags[small])
+            raise reader.error(el if given is None else given,
+                               f"<{tags[small]}> {getattr(out, small):g} m is larger than <{tags[large]}> "
+                               f"{getattr(out, large):g} m: the NMAC volume lies inside the separation one")
     return out
 
 

@@ -232,6 +232,31 @@ class Weather:
 
 
 @dataclass(frozen=True)
+class Separation:
+    """The volumes and look-ahead of the world's safety metrics (docs/safety.md).
+
+    A pair of airborne UAVs has lost separation while it is closer than `horizontal_m`
+    horizontally and `vertical_m` vertically at once (centre to centre), a near mid-air
+    collision (NMAC) while inside the smaller NMAC volume, and is in conflict while, at
+    its current velocities, it would lose separation within `lookahead_s` (0: conflicts
+    are not detected).
+    """
+
+    horizontal_m: float = 32.0
+    """Metropolis 2's drone-to-drone minimum in its BlueSky simulations of Vienna (0.0172786 NM)."""
+    vertical_m: float = 7.62
+    """25 ft, Metropolis 2's vertical minimum."""
+    nmac_horizontal_m: float = 10.0
+    """A few body lengths of a small multirotor, a third of the horizontal minimum."""
+    nmac_vertical_m: float = 4.57
+    """15 ft, the vertical extent of the small-UAS NMAC (Weinert et al. 2018, ASTM F3442)."""
+    lookahead_s: float = 15.0
+    """The look-ahead of state-based conflict detection (BlueSky's is 300 s, for airliners)."""
+    conflict_period_s: float = 1.0
+    """How often conflicts are detected (BlueSky's asas_dt); losses of separation are found every physics step."""
+
+
+@dataclass(frozen=True)
 class Radio:
     """The communication medium's models (see medium/fading.py, congestion.py, latency.py)."""
 
@@ -330,6 +355,7 @@ class Scenario:
     malfunctions: tuple[Malfunction, ...] = ()
     weather: Weather = field(default_factory=Weather)
     radio: Radio = field(default_factory=Radio)
+    separation: Separation = field(default_factory=Separation)
     area: Area | None = None
     """None: unbounded."""
     uav_types: tuple[UavType, ...] = ()

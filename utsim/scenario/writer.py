@@ -11,7 +11,17 @@ from lxml import etree
 
 from utsim.geo import GeoOrigin
 from utsim.scenario.catalogue import BUILTIN, SPELLING
-from utsim.scenario.model import AlgorithmRef, MessageRules, PassiveObject, Radio, Scenario, UavType, Vec, Weather
+from utsim.scenario.model import (
+    AlgorithmRef,
+    MessageRules,
+    PassiveObject,
+    Radio,
+    Scenario,
+    Separation,
+    UavType,
+    Vec,
+    Weather,
+)
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"
@@ -84,6 +94,13 @@ def _environment(root: etree._Element, s: Scenario) -> None:
                            ("statusMinInterval", m.status_min_interval_s), ("requestTimeout", m.request_timeout_s)):
             _sub(rules, tag, _num(value))
         _sub(rules, "requestRetries", str(m.request_retries))
+    if s.separation != Separation():
+        separation = _sub(env, "separation")
+        sep = s.separation
+        for tag, value in (("horizontal", sep.horizontal_m), ("vertical", sep.vertical_m),
+                           ("nmacHorizontal", sep.nmac_horizontal_m), ("nmacVertical", sep.nmac_vertical_m),
+                           ("lookahead", sep.lookahead_s), ("conflictPeriod", sep.conflict_period_s)):
+            _sub(separation, tag, _num(value))
     for fault in s.malfunctions:
         el = _sub(env, "malfunction", fault.what)
         if fault.uav:
