@@ -294,7 +294,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 def _cmd_logs(args: argparse.Namespace) -> int:
     from readers.logs import write_logs
 
-    written = write_logs(args.recording, _out_folder(args.out, "logs"))
+    if args.trajectory_period < 0:
+        raise UtsimError(f"--trajectory-period must not be negative, got {args.trajectory_period:g}")
+    written = write_logs(args.recording, _out_folder(args.out, "logs"), args.trajectory_period)
     print(f"utsim logs: {len(written.counts)} logs (CSV and JSON Lines) in {args.out}", file=sys.stderr)
     return 0
 
@@ -392,6 +394,8 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("logs", help="the paper's logs (CSV and JSON Lines) derived from a recording")
     p.add_argument("recording", metavar="RUN.mcap", help="the recording to derive the logs from")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the logs (made if missing)")
+    p.add_argument("--trajectory-period", type=float, default=1.0, metavar="SECONDS",
+                   help="sim time between two rows of a UAV in trajectories.csv (default 1; 0: no trajectories)")
     p.set_defaults(handler=_cmd_logs)
 
     p = sub.add_parser("report", help="the paper's figures (PNG) and an index.html, from a run or a sweep CSV")

@@ -22,7 +22,23 @@ satellite              time_s, satellite, event, other, detail                  
                                                                                     sent, relayed
 ground_stations        time_s, station, event, other, detail                        what each ground station
                                                                                     received, sent, requested
+los                    start_s, end_s, duration_s, uav, other, min_distance_m,      EVENT_LOS_START/END (one row
+                       severity, nmac, open_at_end                                  per pair's loss of separation)
+conflicts              start_s, end_s, duration_s, uav, other, predicted_cpa_m,     EVENT_CONFLICT_START/END
+                       time_to_los_s, lost_separation, open_at_end
+trajectories           time_s, uav, x_m, y_m, z_m, vx_mps, vy_mps, vz_mps, state,   the StateFrames, every
+                       battery                                                      `trajectory_period_s` (1 s)
 =====================  ===========================================================  ==============================
+
+The safety tables (readers/safety.py, docs/safety.md): ``los`` and ``conflicts`` hold one
+row per interval of a pair (``uav`` the lower id), in the order they started;
+``min_distance_m`` is the least horizontal distance during the loss of separation,
+``severity`` 1 - that / the horizontal minimum, ``nmac`` whether a near mid-air collision
+of the pair began during it; a conflict's ``lost_separation`` says whether the pair lost
+separation while it was in conflict. ``open_at_end`` marks what was still going on when
+the run (or the recording) ended. Trajectory ``state`` is ``collided``, ``lost``,
+``airborne`` or ``on_ground``; positions and velocities are in the world frame (metres,
+z up).
 
 A message's receivers: ``delivered`` reached it; ``faded`` (in reach, lost to fading) and
 ``congested`` (in reach, no capacity left in the slot) did not; ``beyond_reach`` counts every
@@ -57,7 +73,7 @@ import json
 import logging
 import os
 from collections import defaultdict, deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -66,6 +82,7 @@ import numpy as np
 from scipy.spatial import KDTree
 
 from readers.progress import reading
+from readers.safety import CONFLICT_COLUMNS, LOS_COLUMNS, PAIR_EVENTS, Interval, SafetyTally, pair_events
 from utsim.clock import s_to_ns
 from utsim.errors import UtsimError
 from utsim.messages import (
@@ -97,7 +114,12 @@ COLUMNS: dict[str, tuple[str, ...]] = {
     "collisions": ("time_s", "uav", "other", "speed_mps"),
     "satellite": ("time_s", "satellite", "event", "other", "detail"),
     "ground_stations": ("time_s", "station", "event", "other", "detail"),
+    "los": LOS_COLUMNS,
+    "conflicts": CONFLICT_COLUMNS,
+    "trajectories": ("time_s", "uav", "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps", "state", "battery"),
 }
+TRAJECTORY_PERIOD_S = 1.0
+"""Sim seconds between two trajectory rows of a UAV (the default of `utsim logs --trajectory-period`)."""
 
 UAV_EVENTS = {
     EventKind.EVENT_DETECTED: "detected",
@@ -213,14 +235,16 @@ class _Sent:
     """The addressee of a unicast (request, ack, relay); 0 for a broadcast."""
 
 
-def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
+def derive(path: str | os.PathLike[str], sink: Sink | None = None,
+           trajectory_period_s: float = TRAJECTORY_PERIOD_S) -> Logs:
     """Every log of the recording at `path` (one pass over it), into `sink` as the reading goes, or into the
     Logs returned (their `tables` stay empty when a sink is given; `uav_names` is filled either way).
 
     A row is handed over once no earlier row of its table can still come: a sim second and a half after its
     time (a medium tick's misses are worked out CLASSIFY_AFTER_NS after it, other rows come within
     ROW_LATENESS_NS), in the order the whole table sorted at once would have, so what is held is a few
-    seconds of rows, never the run's.
+    seconds of rows, never the run's. Trajectory rows are one per UAV every `trajectory_period_s` of sim time
+    (0: none); the safety tables, far shorter, are written at the end, in the order their intervals started.
     """
     scenario = scenario_of(path)
     names = {u.id: u.name for u in scenario.uavs} if scenario else {}
@@ -242,6 +266,10 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
     sent: dict[int, _Sent] = {}   # messages whose row is not handed over yet, by msg_id
     active: list[Row] = []
     collisions: list[Row] = []
+    trajectories: list[Row] = []
+    safety = SafetyTally()
+    trajectory_ns = s_to_ns(trajectory_period_s) if trajectory_period_s > 0 else 0
+    next_trajectory_ns = 0
     delivered: list[Row] = []
     missed: list[Row] = []
     got: dict[int, set[int]] = defaultdict(set)   # receivers of each message whose misses are not worked out yet
@@ -252,7 +280,7 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
     uav_ids = sorted(set(names) - set(sites))
     site_tables = (("satellite", "satellite"), ("ground_stations", "groundStation"))
     for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions",
-                  *(t for t, _ in site_tables)):
+                  *(t for t, _ in site_tables), "los", "conflicts", *(("trajectories",) if trajectory_ns else ())):
         out.rows(table, [])  # every table, also one without rows
     # a delivery may be held past its tick by the channel's latency: its rows come that much later
     radio = scenario.radio if scenario else None
@@ -278,7 +306,7 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
 
     def hand_over(before_s: float) -> None:
         """Every row whose time is before `before_s`, in each table's order."""
-        nonlocal delivered, missed, active, collisions
+        nonlocal delivered, missed, active, collisions, trajectories
         done = [e for e in sent.values() if e.time_s < before_s]
         for e in done:
             del sent[e.msg_id]
@@ -297,6 +325,8 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
         out.rows("active_uavs", due)
         due, collisions = _split(collisions, before_s)
         out.rows("collisions", sorted(due))
+        due, trajectories = _split(trajectories, before_s)
+        out.rows("trajectories", due)
         for table, site_kind in site_tables:
             due = []
             for i in [i for i in site_rows if sites[i].kind == site_kind]:
@@ -313,13 +343,23 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
         if record.type_name == "StateFrame":
             assert isinstance(msg, StateFrame)
             active.append((t, *uav_counts(msg.status).values()))
+            if trajectory_ns and msg.sim_time_ns >= next_trajectory_ns:
+                next_trajectory_ns = (msg.sim_time_ns // trajectory_ns + 1) * trajectory_ns
+                trajectories += _trajectory_rows(t, msg, name)
             frames[msg.tick] = msg
             classify(msg.sim_time_ns - CLASSIFY_AFTER_NS)
             if msg.sim_time_ns - handed_ns >= HAND_OVER_EVERY_NS:
                 handed_ns = msg.sim_time_ns
                 hand_over(seconds(msg.sim_time_ns - lag_ns))
         elif record.type_name == "EventBatch":
+            for row in pair_events(msg):
+                _pair_rows(row, safety, rows_of, name)
             for event in msg.events:  # type: ignore[union-attr]
+                if event.kind == EventKind.EVENT_MIN_SEPARATION:
+                    safety.least(event.uav, event.distance_m)
+                    when = seconds(event.sim_time_ns) if event.sim_time_ns else t
+                    rows_of(event.uav).append((when, "min_separation", event.other, f"{event.distance_m:.2f} m"))
+                    continue
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
                 if kind is None or not event.uav:
                     continue
@@ -363,10 +403,57 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None) -> Logs:
                 rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
 
     classify(float("inf"))
+    last = max(frames.values(), key=lambda f: f.sim_time_ns, default=None)
+    safety.close(last.sim_time_ns if last is not None else 0)
+    intervals = sorted(safety.done, key=lambda i: (i.start_ns, i.a, i.b))
+    out.rows("los", [_los_row(i, name) for i in intervals if i.what == "los"])
+    out.rows("conflicts", [_conflict_row(i, name) for i in intervals if i.what == "conflict"])
     for uav_id in uav_rows:
         logs.uav_names.setdefault(uav_id, name(uav_id))
     hand_over(float("inf"))
     return logs
+
+
+_STATES = ((COLLIDED, "collided"), (LOST, "lost"))
+
+
+def _trajectory_rows(t: float, frame: StateFrame, name: Callable[[int], str]) -> list[Row]:
+    """One row per UAV of `frame`, in id order."""
+    p, v = np.round(frame.position.astype(float), 3), np.round(frame.velocity.astype(float), 3)
+    state = np.where(p[:, 2] > 0.0, "airborne", "on_ground").astype(object)
+    for bit, word in reversed(_STATES):
+        state[(frame.status & bit) != 0] = word
+    battery = np.round(frame.battery.astype(float), 4)
+    return [(t, name(i), *pi, *vi, s, b) for i, pi, vi, s, b in zip(frame.ids.tolist(), p.tolist(), v.tolist(),
+                                                                     state.tolist(), battery.tolist())]
+
+
+def _pair_rows(row: tuple[int, int, int, int, float, float, float, bool], safety: SafetyTally,
+               rows_of: Callable[[int], list[Row]], name: Callable[[int], str]) -> None:
+    """A pair event into the tally and into both UAVs' logs."""
+    safety.add(*row)
+    kind, uav, other, at_ns, distance_m, severity, time_to_los_s, _ = row
+    what = PAIR_EVENTS[kind]
+    detail = ""
+    if what in ("los_end", "nmac_end"):
+        detail = f"{distance_m:.2f} m" + (f", severity {severity:.3f}" if what == "los_end" else "")
+    elif what == "conflict_start":
+        detail = f"in {time_to_los_s:.1f} s, closest {distance_m:.2f} m"
+    when = seconds(at_ns)
+    rows_of(uav).append((when, what, name(other), detail))
+    rows_of(other).append((when, what, name(uav), detail))
+
+
+def _los_row(i: Interval, name: Callable[[int], str]) -> Row:
+    end_ns = i.end_ns if i.end_ns is not None else i.start_ns
+    return (seconds(i.start_ns), seconds(end_ns), seconds(i.duration_ns), name(i.a), name(i.b),
+            round(i.distance_m, 3), round(i.severity, 4), int(i.nmac), int(i.open_at_end))
+
+
+def _conflict_row(i: Interval, name: Callable[[int], str]) -> Row:
+    end_ns = i.end_ns if i.end_ns is not None else i.start_ns
+    return (seconds(i.start_ns), seconds(end_ns), seconds(i.duration_ns), name(i.a), name(i.b),
+            round(i.distance_m, 3), round(i.time_to_los_s, 2), int(i.nmac), int(i.open_at_end))
 
 
 def _split(rows: list[Row], before_s: float) -> tuple[list[Row], list[Row]]:
@@ -485,9 +572,10 @@ def _within_reach(position: np.ndarray, origin: np.ndarray, reach: np.ndarray,
 _LINK_OUTCOMES: dict[int, str] = {LinkOutcome.LINK_FADED: "faded", LinkOutcome.LINK_CONGESTED: "congested"}
 
 
-def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> LogFiles:
+def write_logs(mcap_path: str | os.PathLike[str], out_dir: str | os.PathLike[str],
+               trajectory_period_s: float = TRAJECTORY_PERIOD_S) -> LogFiles:
     """Derive every log of a recording and write it under `out_dir` as it is derived (a few sim seconds of rows
     held at a time); what was written is in the returned LogFiles' `counts`."""
     files = LogFiles(out_dir)
-    derive(mcap_path, files)
+    derive(mcap_path, files, trajectory_period_s)
     return files

@@ -8,7 +8,8 @@ plotted:
 * ``periodic.png``: periodic messages transmitted per period, over time (Figure 10;
   the period is the scenario's ``periodic_period_s``);
 * ``active.png``: active UAVs over time, with those airborne and on the ground (the active-UAVs log);
-* ``trajectories.png``: top-down x/y tracks of the UAVs over the buildings' footprints.
+* ``trajectories.png``: top-down x/y tracks of the UAVs over the buildings' footprints, collisions as red
+  crosses and losses of separation as dashed lines between the pair where they began.
 
 A sweep CSV (one row per run of one scenario at different fleet sizes) has at least the columns
 
@@ -58,6 +59,8 @@ MAX_TIMELINES = 20
 """A run's report draws the timelines of its first MAX_TIMELINES UAVs (index.html says when there are more)."""
 MAX_LEGEND = 12
 """The trajectories' legend names at most this many UAVs."""
+MAX_LOSS_MARKS = 500
+"""The trajectories mark at most this many losses of separation (the first ones), so a dense run stays readable."""
 LABEL_GAP = 0.04
 """A timeline row labels its events at most once per this share of the time axis."""
 DPI = 110
@@ -82,10 +85,13 @@ def _slug(name: str) -> str:
 # --- one run ---------------------------------------------------------------------------
 
 EVENT_ORDER = ("sent", "received", "detected", "out_of_range", "took_off", "landed", "powered_on", "powered_off",
-               "plan_done", "emergency", "collided")
+               "plan_done", "emergency", "collided", "conflict_start", "conflict_end", "los_start", "los_end",
+               "nmac_start", "nmac_end", "min_separation")
 EVENT_COLOURS = {"sent": "tab:blue", "received": "tab:green", "detected": "tab:purple", "out_of_range": "tab:gray",
                  "collided": "tab:red", "emergency": "gold", "landed": "tab:brown", "took_off": "tab:cyan",
-                 "plan_done": "black", "powered_on": "tab:olive", "powered_off": "tab:pink"}
+                 "plan_done": "black", "powered_on": "tab:olive", "powered_off": "tab:pink",
+                 "conflict_start": "goldenrod", "conflict_end": "goldenrod", "los_start": "darkorange",
+                 "los_end": "darkorange", "nmac_start": "darkred", "nmac_end": "darkred", "min_separation": "black"}
 
 
 def plot_timeline(uav: str, rows: Sequence[Sequence[Any]], path: Path) -> Series:
@@ -101,7 +107,7 @@ def plot_timeline(uav: str, rows: Sequence[Sequence[Any]], path: Path) -> Series
                    color=EVENT_COLOURS.get(kind, "tab:orange"), linewidths=2, zorder=3)
     labels: dict[tuple[float, str], list[str]] = {}
     for time_s, event, other, *_ in rows:
-        if event in ("detected", "out_of_range", "collided", "received") and other:
+        if event in ("detected", "out_of_range", "collided", "received", "los_start", "nmac_start") and other:
             names = labels.setdefault((float(time_s), event), [])
             if str(other) not in names:
                 names.append(str(other))
@@ -165,8 +171,10 @@ def plot_active(active: Sequence[Sequence[Any]], path: Path) -> Series:
     return drawn
 
 
-def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | None, path: Path) -> Series:
-    """Top-down map: each UAV's (K, 2) x/y track and the footprints of the passive objects."""
+def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | None, path: Path,
+                      collisions: Sequence[np.ndarray] = (), losses: Sequence[np.ndarray] = ()) -> Series:
+    """Top-down map: each UAV's (K, 2) x/y track, the footprints of the passive objects, each collision ((2,) x/y,
+    a red cross) and each loss of separation where it began ((2, 2): the two UAVs then, joined by a dashed line)."""
     from utsim.foxglove import _yaw_corners
 
     fig = Figure(figsize=(7, 7))
@@ -185,20 +193,29 @@ def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | Non
         (line,) = ax.plot(track[:, 0], track[:, 1], label=name)
         ax.plot(track[0, 0], track[0, 1], "o", color=line.get_color())
         ax.plot(track[-1, 0], track[-1, 1], "x", color=line.get_color())
+    for i, pair in enumerate(losses):
+        ax.plot(pair[:, 0], pair[:, 1], "--", color="black", linewidth=1.2,
+                label="loss of separation" if i == 0 else None)
+    if len(collisions):
+        at = np.array(collisions)
+        ax.plot(at[:, 0], at[:, 1], "X", color="red", markeredgecolor="black", markersize=10, label="collision")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x east (m)")
     ax.set_ylabel("y north (m)")
     ax.set_title("Trajectories (o start, x end)" if len(tracks) <= MAX_LEGEND
                  else f"Trajectories of {len(tracks)} UAVs (o start, x end)")
-    if 0 < len(tracks) <= MAX_LEGEND:  # a legend of more names would run off the figure
-        ax.legend(fontsize=8, loc="best")
+    if 0 < len(tracks) <= MAX_LEGEND or len(collisions) or len(losses):  # more names would run off the figure
+        handles, labels = ax.get_legend_handles_labels()
+        kept = [(h, lab) for h, lab in zip(handles, labels)
+                if len(tracks) <= MAX_LEGEND or lab in ("collision", "loss of separation")]
+        ax.legend(*zip(*kept), fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     _save(fig, path)
     return {name: track.copy() for name, track in tracks.items()}
 
 
 def tracks(mcap_path: str | os.PathLike[str], names: Mapping[int, str], max_uavs: int = 200) -> dict[str, np.ndarray]:
-    """(K, 2) x/y of each UAV from its StateFrames, one point every 0.2 s of sim time."""
+    """(K, 3) sim time (s), x and y of each UAV from its StateFrames, one point every 0.2 s of sim time."""
     points: dict[int, list[np.ndarray]] = {}
     next_ns = 0
     for log_ns, frame in decoded(mcap_path, "StateFrame"):
@@ -206,8 +223,28 @@ def tracks(mcap_path: str | os.PathLike[str], names: Mapping[int, str], max_uavs
             continue
         next_ns = log_ns + 200_000_000
         for row, uav_id in enumerate(frame.ids[:max_uavs].tolist()):
-            points.setdefault(uav_id, []).append(frame.position[row, :2].astype(np.float64))
+            points.setdefault(uav_id, []).append(np.array([log_ns / 1e9, *frame.position[row, :2]], np.float64))
     return {names.get(i, f"uav{i}"): np.array(p) for i, p in sorted(points.items())}
+
+
+def _where(track: np.ndarray | None, t_s: float) -> np.ndarray | None:
+    """(2,) x/y of a (K, 3) track at its last point not after `t_s` (None: no track)."""
+    if track is None or not len(track):
+        return None
+    return track[max(0, int(np.searchsorted(track[:, 0], t_s, side="right")) - 1), 1:]
+
+
+def marks(tracks_s: Mapping[str, np.ndarray], collisions: Sequence[Row],
+          losses: Sequence[Row]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Where the collisions (rows of the collisions log) and the losses of separation (rows of the los log)
+    happened, on the tracks drawn: ((2,) x/y each, (2, 2) the pair's x/y each)."""
+    hits = [p for t, uav, *_ in collisions if (p := _where(tracks_s.get(uav), float(t))) is not None]
+    pairs = []
+    for start_s, _, _, uav, other, *_ in losses:
+        a, b = _where(tracks_s.get(uav), float(start_s)), _where(tracks_s.get(other), float(start_s))
+        if a is not None and b is not None:
+            pairs.append(np.array([a, b]))
+    return hits, pairs
 
 
 class _Drawn(LogFiles):
@@ -220,6 +257,8 @@ class _Drawn(LogFiles):
         self.timelines: dict[str, list[Row]] = {}
         self.active: list[Row] = []
         self.periodic = array("d")
+        self.collisions: list[Row] = []
+        self.losses: list[Row] = []
 
     def rows(self, table: str, rows: list[Row]) -> None:
         if table.startswith("uav/") and (table in self.timelines or len(self.timelines) < MAX_TIMELINES):
@@ -228,6 +267,10 @@ class _Drawn(LogFiles):
             self.active.extend(rows)
         elif table == "messages":
             self.periodic.extend(float(r[0]) for r in rows if r[2] == "periodic")
+        elif table == "collisions":
+            self.collisions.extend(rows)
+        elif table == "los" and len(self.losses) < MAX_LOSS_MARKS:
+            self.losses.extend(rows[:MAX_LOSS_MARKS - len(self.losses)])
         super().rows(table, rows)
 
 
@@ -251,7 +294,10 @@ def run_report(run_dir: str | os.PathLike[str], out_dir: str | os.PathLike[str])
         figures[file] = plot_timeline(name, drawn.timelines[table], out / file)
     figures["periodic.png"] = plot_periodic(np.frombuffer(drawn.periodic, np.float64), period, out / "periodic.png")
     figures["active.png"] = plot_active(drawn.active, out / "active.png")
-    figures["trajectories.png"] = plot_trajectories(tracks(mcap_path, uav_names), scenario, out / "trajectories.png")
+    timed = tracks(mcap_path, uav_names)
+    hits, losses = marks(timed, drawn.collisions, drawn.losses)
+    figures["trajectories.png"] = plot_trajectories({name: t[:, 1:] for name, t in timed.items()}, scenario,
+                                                    out / "trajectories.png", hits, losses)
     summary_path = run / "summary.json" if run.is_dir() else run.parent / "summary.json"
     summary = json.loads(summary_path.read_text()) if summary_path.is_file() else {}
     if len(uav_tables) > MAX_TIMELINES:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from readers.safety import SafetyTally, pair_events
 from utsim.messages import (
     KIND_NAMES,
     UAV_COUNTS,
@@ -47,6 +48,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     gaps: list[list[float]] = []
     """[first, last] sim time of each run of frames not recorded (a recorder gone meanwhile)."""
     step_ns = 0
+    safety = SafetyTally()
     for record in records(mcap_path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "RunEnd",
                                       "RefusedSample"]):
         if record.type_name == "RefusedSample":
@@ -61,11 +63,16 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
                 gaps.append([missed_ns[0] / 1e9, missed_ns[1] / 1e9])
             last_frame = record
         elif record.type_name == "EventBatch":
-            for event in record.decode_as(EventBatch).events:
+            batch = record.decode_as(EventBatch)
+            for row in pair_events(batch):
+                safety.add(*row)
+            for event in batch.events:
                 if event.kind == EventKind.EVENT_COLLIDED:
                     collided.add(event.uav)
                 elif event.kind == EventKind.EVENT_PARTICIPANT_LOST:
                     lost_participants.append(event.other)
+                elif event.kind == EventKind.EVENT_MIN_SEPARATION:
+                    safety.least(event.uav, event.distance_m)
         elif record.type_name == "AgentStep":
             tx = record.decode_as(AgentStep).transmissions
             for kind, count in zip(*np.unique(tx.kind, return_counts=True)):
@@ -92,6 +99,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
     last_tick = end_tick if end_tick is not None else (frame.tick if frame else 0)
     unhandled = [tick for msg_id, tick in transmitted.items() if msg_id not in handled]
     sent_at_end = sum(tick >= last_tick for tick in unhandled)  # sent in the last tick: no medium tick came after
+    safety.close(frame.sim_time_ns if frame else 0)
     return {
         "uavs": uavs,
         "collided": len(collided),
@@ -114,6 +122,7 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             "sent_at_end": sent_at_end,
             **{name: int(sent.get(name, 0)) for name in KIND_NAMES.values()},
         },
+        "safety": safety.totals(),
         "refused_samples": refused,
         "unrecorded_s": gaps,
         "final_positions": {int(i): [round(float(v), 3) for v in p]

@@ -523,6 +523,41 @@ def test_a_collision_is_logged_at_its_physics_step_with_the_speed_of_the_frame_b
     assert float(crash["time_s"]) == 0.015
 
 
+def test_the_first_scenarios_losses_of_separation_are_in_its_logs_summary_and_trajectories(
+        run_dir: Path, logs_dir: Path, tmp_path: Path) -> None:
+    """Drone 1 passes drones 2 and 3 within the default 32 m (5 m above and below it): two losses of
+    separation, each foreseen by a conflict, in los.csv, conflicts.csv, both UAVs' logs and summary.json; the
+    trajectories are sampled once a second from the frames; the report marks both where they began."""
+    los, conflicts = read_csv(logs_dir / "los.csv"), read_csv(logs_dir / "conflicts.csv")
+    assert [(r["uav"], r["other"]) for r in los] == [("drone 1", "drone 2"), ("drone 1", "drone 3")]
+    assert all(0 < float(r["min_distance_m"]) < 32 and float(r["severity"]) == pytest.approx(
+        1 - float(r["min_distance_m"]) / 32, abs=1e-3) and r["open_at_end"] == "0" for r in los)
+    assert [(r["uav"], r["other"], r["lost_separation"]) for r in conflicts] == [
+        ("drone 1", "drone 2", "1"), ("drone 1", "drone 3", "1")]
+    assert all(float(c["start_s"]) < float(r["start_s"]) for c, r in zip(conflicts, los))  # foreseen
+    safety = json.loads((run_dir / "summary.json").read_text())["safety"]
+    assert safety["los"] == 2 and safety["los_time_s"] == pytest.approx(sum(float(r["duration_s"]) for r in los),
+                                                                         abs=0.01)
+    assert safety["los_severity_max"] == pytest.approx(max(float(r["severity"]) for r in los), abs=1e-3)
+    assert safety["conflicts"] == 2 and safety["nmac"] == 0 and safety["los_uavs"] == 3
+    two = read_csv(logs_dir / "uav" / "drone 2.csv")
+    assert [r["other"] for r in two if r["event"] == "los_start"] == ["drone 1"]  # in the other UAV's log too
+    rows = read_csv(logs_dir / "trajectories.csv")
+    assert {r["uav"] for r in rows} == {"drone 1", "drone 2", "drone 3"}
+    assert sorted({float(r["time_s"]) for r in rows})[:3] == [0.0, 1.0, 2.0]
+    final = json.loads((run_dir / "summary.json").read_text())["final_positions"]
+    last = [r for r in rows if r["uav"] == "drone 1"][-1]
+    assert np.allclose([float(last["x_m"]), float(last["y_m"])], final["1"][:2], atol=1.0)
+    from readers.report import marks, tracks
+
+    timed = tracks(run_dir / "run.mcap", {1: "drone 1", 2: "drone 2", 3: "drone 3"})
+    hits, losses = marks(timed, [], [tuple(r.values()) for r in los])
+    assert not hits and len(losses) == 2
+    start = float(los[0]["start_s"])
+    gap = float(np.hypot(*(losses[0][0] - losses[0][1])))
+    assert gap < 32 + 0.2 * 10, (start, gap)  # the pair where it began (the track's sample just before)
+
+
 def test_logs_do_not_depend_on_the_order_samples_of_one_time_were_recorded_in(tmp_path: Path) -> None:
     keys = Keys("order")
     world_events = EventBatch(tick=1, sim_time_ns=STEP_NS, events=[

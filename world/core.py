@@ -26,13 +26,14 @@ from utsim.messages import AIRBORNE, COLLIDED, POWERED, AgentStep, EventBatch, E
 from utsim.neighbours import NeighbourList
 from utsim.scenario import Scenario
 from utsim.stats import StageTimer
-from world import collisions
+from world import collisions, separation
 from world.events import status_events
 from world.fleet import Fleet
 from world.flight import Flight
 from world.moving import Movers
 from world.scene import Scene
 from world.sensing import Sensing
+from world.separation import SeparationMonitor, Transitions
 from world.weather import Wind
 
 log = logging.getLogger(__name__)
@@ -74,6 +75,10 @@ class Simulation:
         self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(skin_s * top_speed, 1.0), contact)
         """Pairs for collisions (contacts along the period, before the frame) and sensing (after it); the
         skin is what the fastest type flies in `skin_s`."""
+        self.separation = SeparationMonitor(scenario.separation, fleet.size, self.physics_step_ns,
+                                            max(skin_s * top_speed, 1.0))
+        """Losses of separation, NMACs and conflicts (the safety metrics), along the same path."""
+        separation.warm_up()
         self.foreign_commands = 0
         """Commands refused because the sender does not fly that UAV."""
         self.lost_unshown = False
@@ -111,7 +116,7 @@ class Simulation:
     def take_events(self, tick: int) -> EventBatch | None:
         """The events since the last batch, as tick `tick`'s batch; None if there were none."""
         batch = self._pending
-        if not batch.events:
+        if not batch.events and not batch.pairs.kind:
             return None
         batch.tick = tick
         batch.sim_time_ns = self.sim_time_ns(tick)
@@ -163,7 +168,9 @@ class Simulation:
         with self.timer.stage("collisions"):
             place = partial(self._place_movers, start_ns) if len(self.movers) else None
             hits = collisions.detect(self.scene, f.names, f.radius_m, path, pairs, place)
+        counted = path.moving[None, :] & (path.position[1:, :, 2] > 0.0)  # (M, N): airborne and flying
         for hit in hits:
+            counted[hit.step + 1:, hit.row] = False  # a collided UAV counts up to the step that hit
             row = hit.row
             if f.status[row] & COLLIDED:
                 continue
@@ -178,6 +185,40 @@ class Simulation:
                       at_ns=start_ns + (hit.step + 1) * self.physics_step_ns)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
+        with self.timer.stage("separation"):
+            safety = [self.separation.along(path.position, counted, start_ns)]
+            end_ns = self.sim_time_ns(next_tick)
+            if self.separation.conflicts_due(end_ns):
+                now = f.flying & (f.position[:, 2] > 0.0)
+                safety.append(self.separation.detect_conflicts(f.position, f.velocity, now, end_ns))
+            self.emit_pairs(Transitions.joined(safety))
+
+    def emit_pairs(self, t: Transitions) -> None:
+        """The safety metrics' starts and ends, as columns of the next batch's PairEvents."""
+        if not len(t):
+            return
+        pairs, ids = self._pending.pairs, self.fleet.ids
+        pairs.kind.extend(t.kind.tolist())
+        pairs.uav.extend(ids[t.a].tolist())
+        pairs.other_uav.extend(ids[t.b].tolist())
+        pairs.sim_time_ns.extend(t.at_ns.tolist())
+        pairs.distance_m.extend(t.distance_m.tolist())
+        pairs.severity.extend(t.severity.tolist())
+        pairs.time_to_los_s.extend(t.time_to_los_s.tolist())
+        pairs.open_at_end.extend(t.open_at_end.tolist())
+
+    def finish(self, tick: int) -> None:
+        """At the run's end: what is still open (losses of separation, NMACs, conflicts) ends now, and each
+        UAV that came within reach of another gets its least separation of the run (EVENT_MIN_SEPARATION)."""
+        f = self.fleet
+        self.emit_pairs(self.separation.finish(self.sim_time_ns(tick)))
+        least, nearest = self.separation.least_m, self.separation.nearest
+        for row in np.flatnonzero(np.isfinite(least)).tolist():
+            other = int(nearest[row])
+            self.emit_rows([EventKind.EVENT_MIN_SEPARATION], [row], [f.names[other]], [""])
+            event = self._pending.events[-1]
+            event.distance_m, event.other_uav = float(least[row]), int(f.ids[other])
+            event.sim_time_ns = self.sim_time_ns(tick)
 
     def _place_movers(self, start_ns: int, step: int) -> None:
         """The moving objects where they are at the end of physics step `step` of the period from `start_ns`."""

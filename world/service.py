@@ -344,6 +344,7 @@ class World:
         if self.config.progress_path:
             self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
+        self.sim.finish(tick)  # the safety metrics still open end with the run
         self.publish_events(tick)
         self._ended = True  # from now on participants leave: a token that goes is gone
         for who, timer in list(self._leaving.items()):

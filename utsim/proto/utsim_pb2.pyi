@@ -53,6 +53,13 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     EVENT_REQUEST: _ClassVar[EventKind]
     EVENT_EMERGENCY: _ClassVar[EventKind]
     EVENT_AVOIDANCE: _ClassVar[EventKind]
+    EVENT_LOS_START: _ClassVar[EventKind]
+    EVENT_LOS_END: _ClassVar[EventKind]
+    EVENT_NMAC_START: _ClassVar[EventKind]
+    EVENT_NMAC_END: _ClassVar[EventKind]
+    EVENT_CONFLICT_START: _ClassVar[EventKind]
+    EVENT_CONFLICT_END: _ClassVar[EventKind]
+    EVENT_MIN_SEPARATION: _ClassVar[EventKind]
 STATUS_NONE: StatusBit
 STATUS_POWERED: StatusBit
 STATUS_AIRBORNE: StatusBit
@@ -88,6 +95,13 @@ EVENT_COMMAND: EventKind
 EVENT_REQUEST: EventKind
 EVENT_EMERGENCY: EventKind
 EVENT_AVOIDANCE: EventKind
+EVENT_LOS_START: EventKind
+EVENT_LOS_END: EventKind
+EVENT_NMAC_START: EventKind
+EVENT_NMAC_END: EventKind
+EVENT_CONFLICT_START: EventKind
+EVENT_CONFLICT_END: EventKind
+EVENT_MIN_SEPARATION: EventKind
 
 class Vec3(_message.Message):
     __slots__ = ("x", "y", "z")
@@ -274,7 +288,7 @@ class DeliveryBatch(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., host: _Optional[str] = ..., receivers: _Optional[_Iterable[int]] = ..., message_index: _Optional[_Iterable[int]] = ..., messages: _Optional[_Iterable[_Union[UavMessage, _Mapping]]] = ..., carried: _Optional[_Union[Transmissions, _Mapping]] = ...) -> None: ...
 
 class Event(_message.Message):
-    __slots__ = ("kind", "uav", "uav_name", "other", "detail", "position", "sim_time_ns")
+    __slots__ = ("kind", "uav", "uav_name", "other", "detail", "position", "sim_time_ns", "distance_m", "other_uav")
     KIND_FIELD_NUMBER: _ClassVar[int]
     UAV_FIELD_NUMBER: _ClassVar[int]
     UAV_NAME_FIELD_NUMBER: _ClassVar[int]
@@ -282,6 +296,8 @@ class Event(_message.Message):
     DETAIL_FIELD_NUMBER: _ClassVar[int]
     POSITION_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    DISTANCE_M_FIELD_NUMBER: _ClassVar[int]
+    OTHER_UAV_FIELD_NUMBER: _ClassVar[int]
     kind: EventKind
     uav: int
     uav_name: str
@@ -289,17 +305,41 @@ class Event(_message.Message):
     detail: str
     position: Vec3
     sim_time_ns: int
-    def __init__(self, kind: _Optional[_Union[EventKind, str]] = ..., uav: _Optional[int] = ..., uav_name: _Optional[str] = ..., other: _Optional[str] = ..., detail: _Optional[str] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., sim_time_ns: _Optional[int] = ...) -> None: ...
+    distance_m: float
+    other_uav: int
+    def __init__(self, kind: _Optional[_Union[EventKind, str]] = ..., uav: _Optional[int] = ..., uav_name: _Optional[str] = ..., other: _Optional[str] = ..., detail: _Optional[str] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., sim_time_ns: _Optional[int] = ..., distance_m: _Optional[float] = ..., other_uav: _Optional[int] = ...) -> None: ...
+
+class PairEvents(_message.Message):
+    __slots__ = ("kind", "uav", "other_uav", "sim_time_ns", "distance_m", "severity", "time_to_los_s", "open_at_end")
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    UAV_FIELD_NUMBER: _ClassVar[int]
+    OTHER_UAV_FIELD_NUMBER: _ClassVar[int]
+    SIM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
+    DISTANCE_M_FIELD_NUMBER: _ClassVar[int]
+    SEVERITY_FIELD_NUMBER: _ClassVar[int]
+    TIME_TO_LOS_S_FIELD_NUMBER: _ClassVar[int]
+    OPEN_AT_END_FIELD_NUMBER: _ClassVar[int]
+    kind: _containers.RepeatedScalarFieldContainer[EventKind]
+    uav: _containers.RepeatedScalarFieldContainer[int]
+    other_uav: _containers.RepeatedScalarFieldContainer[int]
+    sim_time_ns: _containers.RepeatedScalarFieldContainer[int]
+    distance_m: _containers.RepeatedScalarFieldContainer[float]
+    severity: _containers.RepeatedScalarFieldContainer[float]
+    time_to_los_s: _containers.RepeatedScalarFieldContainer[float]
+    open_at_end: _containers.RepeatedScalarFieldContainer[bool]
+    def __init__(self, kind: _Optional[_Iterable[_Union[EventKind, str]]] = ..., uav: _Optional[_Iterable[int]] = ..., other_uav: _Optional[_Iterable[int]] = ..., sim_time_ns: _Optional[_Iterable[int]] = ..., distance_m: _Optional[_Iterable[float]] = ..., severity: _Optional[_Iterable[float]] = ..., time_to_los_s: _Optional[_Iterable[float]] = ..., open_at_end: _Optional[_Iterable[bool]] = ...) -> None: ...
 
 class EventBatch(_message.Message):
-    __slots__ = ("tick", "sim_time_ns", "events")
+    __slots__ = ("tick", "sim_time_ns", "events", "pairs")
     TICK_FIELD_NUMBER: _ClassVar[int]
     SIM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
     EVENTS_FIELD_NUMBER: _ClassVar[int]
+    PAIRS_FIELD_NUMBER: _ClassVar[int]
     tick: int
     sim_time_ns: int
     events: _containers.RepeatedCompositeFieldContainer[Event]
-    def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., events: _Optional[_Iterable[_Union[Event, _Mapping]]] = ...) -> None: ...
+    pairs: PairEvents
+    def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., events: _Optional[_Iterable[_Union[Event, _Mapping]]] = ..., pairs: _Optional[_Union[PairEvents, _Mapping]] = ...) -> None: ...
 
 class RecorderStep(_message.Message):
     __slots__ = ("tick", "name", "final", "messages_written")
