@@ -480,6 +480,33 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
     p.set_defaults(handler=_cmd_sweep)
 
 
+def _cmd_study_run(args: argparse.Namespace) -> int:
+    from cli.studies.cases import plan
+    from cli.studies.local import run_plan
+    from cli.studies.study_file import read_study
+
+    outcome = run_plan(plan(read_study(args.study)), args.out, jobs=args.jobs, force=args.force,
+                       log_level=args.log_level)
+    print(f"utsim study: {len(outcome.rows)} cases ({outcome.ran} run now, {outcome.kept} finished before, "
+          f"{outcome.failed} failed) -> {Path(args.out) / 'results.csv'}, summary.csv", file=sys.stderr)
+    return 1 if outcome.failed else 0
+
+
+def _study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("study", help="many runs of one scenario family over factors (docs/studies.md)")
+    kinds = p.add_subparsers(dest="kind", required=True)
+    run = kinds.add_parser("run", help="run a study file's cases not finished yet, on this machine, into "
+                                       "results.csv and summary.csv")
+    run.add_argument("study", metavar="STUDY.toml", help="the study file")
+    run.add_argument("--out", required=True, metavar="DIR",
+                     help="results.csv, summary.csv, study.toml, study.json and one folder per case (cases/<id>)")
+    run.add_argument("--jobs", type=_count, default=None, metavar="J",
+                     help="cases at once (default: cores / 2, at least 1)")
+    run.add_argument("--force", action="store_true",
+                     help="clear DIR's study outputs first and run every case (needed when DIR holds another study)")
+    run.set_defaults(handler=_cmd_study_run)
+
+
 def _pacing(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=_seed, default=None, help="random seed (default: the scenario's)")
     parser.add_argument("--control-period", type=float, default=None, metavar="SECONDS",
@@ -650,6 +677,7 @@ def parser() -> argparse.ArgumentParser:
         p.set_defaults(handler=handler)
     _tools(sub)
     _sweep_parser(sub)
+    _study_parser(sub)
     _secure(sub)
     bridge = sub.add_parser("mavlink-bridge",
                             help="turn a run's MAVLink streams on zenoh into UDP endpoints on this machine")
