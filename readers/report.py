@@ -49,6 +49,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Polygon
 
 from readers.logs import COLUMNS, LogFiles, Row, derive, scenario_of
+from readers.study_report import is_study, study_report
 from readers.summary import sweep_row  # noqa: F401  (a sweep CSV's row, from a summary)
 from utsim.errors import UtsimError
 from utsim.recording import decoded
@@ -514,10 +515,16 @@ def _index(out: Path, title: str, figures: Mapping[str, Series], summary: Mappin
 
 
 def report(source: str | os.PathLike[str], out_dir: str | os.PathLike[str]) -> dict[str, Series]:
-    """A run directory (or its run.mcap) or a sweep CSV, into PNGs and index.html under `out_dir`."""
+    """A run directory (or its run.mcap), a study folder or a sweep CSV, into PNGs and index.html under `out_dir`."""
     src = Path(source)
     if not src.exists():
         raise ReportError(f"{src}: no such file or directory")
     if src.is_file() and src.suffix.lower() == ".csv":
         return sweep_report(src, out_dir)
+    if is_study(src):
+        figures, table = study_report(src, out_dir)
+        cases = max(0, sum(1 for _ in open(src / "results.csv")) - 1)
+        _index(Path(out_dir), f"UTSim study {src.name}", figures,
+               {"cases": cases, "points": "mean and 95 % Student t interval over the seeds (table.csv)"}, table)
+        return figures
     return run_report(src, out_dir)

@@ -145,6 +145,30 @@ def test_the_scene_holds_buildings_uavs_and_ranges_of_the_first_scenario() -> No
 
 # --- the zenoh feed --------------------------------------------------------------------------------
 
+def test_the_feed_lists_a_loss_of_separation_with_both_uavs_but_not_in_the_runs_events() -> None:
+    from viewer.feed import Raw
+
+    keys = Keys("pairs")
+    feed = RunFeed(keys)
+    batch = EventBatch(tick=10, sim_time_ns=10 * STEP_NS)
+    for kind, ns, distance in ((EventKind.EVENT_LOS_START, 7 * STEP_NS, 0.0),
+                               (EventKind.EVENT_LOS_END, 9 * STEP_NS, 12.5)):
+        batch.pairs.kind.append(kind)
+        batch.pairs.uav.append(2)
+        batch.pairs.other_uav.append(3)
+        batch.pairs.sim_time_ns.append(ns)
+        batch.pairs.distance_m.append(distance)
+        batch.pairs.severity.append(0.6 if distance else 0.0)
+        batch.pairs.time_to_los_s.append(0.0)
+        batch.pairs.open_at_end.append(False)
+    new: list[dict[str, object]] = []
+    feed._decode(Raw(keys.events, 10 * STEP_NS, batch.SerializeToString(), 0), new)
+    assert new == []  # hundreds a second in a dense fleet: kept out of the run's list
+    for me, them in ((2, "3"), (3, "2")):
+        assert [(e["kind"], e["other"], e["detail"]) for e in feed.uav_events(me)] == [
+            ("los_start", them, ""), ("los_end", them, "12.50 m")]
+
+
 def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
     keys = Keys(rid("view-feed"))
     endpoint = loopback_endpoint(free_port())

@@ -204,6 +204,7 @@ class RunFeed:
                 new_events.append(entry)
                 if ev.uav:
                     self.events.setdefault(int(ev.uav), collections.deque(maxlen=EVENTS_PER_UAV)).append(entry)
+            self._pair_events(batch)
         elif parts[0] == "medium" and parts[-1] == "step":
             step = MediumStep.decode(raw.data)
             self._sent.append((sim_ns, int(step.msg_ids.size)))
@@ -219,6 +220,20 @@ class RunFeed:
                 self.messages.append((sim_ns, int(sent.sender[index]), receiver, KIND_NAMES.get(kind, str(kind)),
                                       int(sent.msg_id[index])))
                 self._messages_added += 1
+
+    def _pair_events(self, batch: EventBatch) -> None:
+        """The batch's losses of separation, NMACs and conflicts, into both UAVs' own event lists (not the run's
+        list: a dense fleet makes hundreds a second)."""
+        p = batch.pairs
+        for kind, a, b, at_ns, distance_m, time_to_los_s in zip(p.kind, p.uav, p.other_uav, p.sim_time_ns,
+                                                                 p.distance_m, p.time_to_los_s):
+            name = event_name(kind)
+            detail = (f"in {time_to_los_s:.1f} s" if kind == EventKind.EVENT_CONFLICT_START
+                      else f"{distance_m:.2f} m" if name.endswith("_end") and distance_m else "")
+            for me, them in ((a, b), (b, a)):
+                entry: dict[str, object] = {"t": at_ns / NS, "t_ns": int(at_ns), "kind": name, "uav": int(me),
+                                            "name": "", "other": str(them), "detail": detail}
+                self.events.setdefault(int(me), collections.deque(maxlen=EVENTS_PER_UAV)).append(entry)
 
     def _recent_arcs(self, now_ns: int) -> np.ndarray:
         while self._arcs and self._arcs[0][0] < now_ns - ARC_WINDOW_NS:
