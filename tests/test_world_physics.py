@@ -328,10 +328,10 @@ def test_the_inner_loop_gives_no_more_thrust_than_the_type_can() -> None:
 def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> None:
     """Kept candidates, measured each tick, equal an N x N search while UAVs wander, land and take off."""
     rng = np.random.default_rng(7)
-    n, radius, skin, contact = 60, 12.0, 3.0, 6.0
+    n, radius, skin, contact, band = 60, 12.0, 3.0, 6.0, 9.0
     position = rng.uniform(0, 80, (n, 3))
     velocity = rng.normal(0, 4, (n, 3))
-    near = NeighbourList(radius, skin, contact)
+    near = NeighbourList(radius, skin, contact, (band,))
     for tick in range(300):
         position += velocity * 0.02
         velocity += rng.normal(0, 0.5, (n, 3))
@@ -351,4 +351,11 @@ def test_neighbour_list_gives_every_tick_the_pairs_of_a_brute_force_search() -> 
         c, e = np.nonzero(np.triu(np.ones((n, n), bool), 1))
         keep = np.isin(c, rows) & np.isin(e, rows) & (gap <= contact)
         assert set(zip(c[keep].tolist(), e[keep].tolist())) <= set(zip(a.tolist(), b.tolist()))
+        # and those of a wider band (the separation reach), from the same query, in (a, b) order
+        wide_a, wide_b = near.band_candidates(path, rows, band)
+        keep = np.isin(c, rows) & np.isin(e, rows) & (gap <= band)
+        assert set(zip(c[keep].tolist(), e[keep].tolist())) <= set(zip(wide_a.tolist(), wide_b.tolist()))
+        assert list(wide_a * n + wide_b) == sorted(wide_a * n + wide_b)
     assert 1 < near.queries < 150  # candidates were reused, and renewed as UAVs moved
+    with pytest.raises(ValueError, match="not a band"):
+        near.band_candidates(path, rows, 7.0)

@@ -45,17 +45,22 @@ class Neighbours:
 
 
 class NeighbourList:
-    """The tick's `Neighbours` within `radius_m` (and within `contact_m`), from candidates kept across ticks.
+    """The tick's `Neighbours` within `radius_m`, and the candidates of closer bands, kept across ticks.
 
     `skin_m`: how much farther than the radius the candidates reach. A wider skin means
-    fewer queries and more candidates to measure each tick.
+    fewer queries and more candidates to measure each tick. `contact_m` and each of `bands_m`
+    (each at most the radius) is a band whose candidates are kept apart at each query, for
+    `band_candidates` along a period's path: the world's collisions (contact) and its safety
+    metrics (the separation reach) share the one query, and the test of whether the list still
+    holds for a path is made once per path.
     """
 
-    def __init__(self, radius_m: float, skin_m: float, contact_m: float = 0.0) -> None:
+    def __init__(self, radius_m: float, skin_m: float, contact_m: float = 0.0, bands_m: tuple[float, ...] = ()) -> None:
         if skin_m <= 0:
             raise ValueError(f"neighbour list skin must be positive, got {skin_m} m")
-        if contact_m > radius_m:
-            raise ValueError(f"contact distance {contact_m} m is beyond the list's radius {radius_m} m")
+        for band in (contact_m, *bands_m):
+            if band > radius_m:
+                raise ValueError(f"band {band} m is beyond the list's radius {radius_m} m")
         self.radius_m = radius_m
         self.skin_m = skin_m
         self.contact_m = contact_m
@@ -64,8 +69,12 @@ class NeighbourList:
         self._at: np.ndarray | None = None
         """(N, 3) positions when the candidates were found."""
         self._a = self._b = _NO_PAIRS
-        self._contact_a = self._contact_b = _NO_PAIRS
-        """The candidates within contact_m plus the skin when they were found: the only ones that can touch."""
+        self._bands: dict[float, tuple[np.ndarray, np.ndarray]] = {r: (_NO_PAIRS, _NO_PAIRS)
+                                                                   for r in (contact_m, *bands_m) if r > 0}
+        """Per band radius: the candidates within it plus the skin when they were found: the only ones that can
+        come within it before the next query."""
+        self._checked: tuple[np.ndarray, float] | None = None
+        """The last path tested against the skin, and how far its farthest UAV strayed (inf: not known)."""
 
     def pairs(self, position: np.ndarray, rows: np.ndarray) -> Neighbours:
         """The pairs of `rows` closer than `radius_m` at `position` ((N, 3) metres)."""
@@ -75,40 +84,55 @@ class NeighbourList:
         return _measured(position, rows, self._a, self._b, self.radius_m)
 
     def contact_candidates(self, path: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(a, b): every pair of `rows` that can come within `contact_m` anywhere along `path`.
+        """(a, b): every pair of `rows` that can come within `contact_m` anywhere along `path`."""
+        return self.band_candidates(path, rows, self.contact_m)
 
-        path: (M + 1, N, 3) metres, the positions at the start of a period and after each of its steps.
+    def band_candidates(self, path: np.ndarray, rows: np.ndarray, band_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(a, b) in (a, b) order: every pair of `rows` that can come within `band_m` (a band of the list)
+        anywhere along `path`.
+
+        path: (M + 1, N, 3) metres, the positions at the start of a period and after each of its steps; a
+        new array each period (the test of the skin is kept for the path last given, by identity).
         """
-        if rows.size < 2 or self.contact_m <= 0:
+        if rows.size < 2 or band_m <= 0:
             return _NO_PAIRS, _NO_PAIRS
+        if band_m not in self._bands:
+            raise ValueError(f"{band_m} m is not a band of this neighbour list ({sorted(self._bands)})")
         if self._strays(path):
             self._refresh(path[0], force=True)
+            self._checked = None
             if self._strays(path):  # faster than the skin allows: an exact query over the period's travel
                 moved = np.sqrt(np.einsum("mni,mni->mn", path - path[0], path - path[0])).max()
-                a, b = _pairs(path[0], rows, self.contact_m + 2.0 * float(moved))
-                return a, b
+                return _pairs(path[0], rows, band_m + 2.0 * float(moved))
+        a, b = self._bands[band_m]
         member = np.zeros(path.shape[1], bool)
         member[rows] = True
-        both = member[self._contact_a] & member[self._contact_b]
-        return self._contact_a[both], self._contact_b[both]
+        both = member[a] & member[b]
+        return a[both], b[both]
 
     def _strays(self, path: np.ndarray) -> bool:
-        """Whether some UAV is more than half the skin from where the list was built, at some point of `path`."""
+        """Whether some UAV is more than half the skin from where the list was built, at some point of `path`
+        (worked out once per path and list)."""
         if self._at is None or self._at.shape != path.shape[1:]:
             return True
-        moved = path - self._at[None]
-        return bool(np.einsum("mni,mni->mn", moved, moved).max() > (0.5 * self.skin_m) ** 2)
+        if self._checked is None or self._checked[0] is not path:
+            moved = path - self._at[None]
+            self._checked = (path, float(np.einsum("mni,mni->mn", moved, moved).max()))
+        return self._checked[1] > (0.5 * self.skin_m) ** 2
 
     def _refresh(self, position: np.ndarray, force: bool = False) -> None:
         if not force and not self._stale(position):
             return
         self._at = position.copy()
+        self._checked = None
         self._a, self._b = _pairs(position, np.arange(len(position)), self.radius_m + self.skin_m)
         self.queries += 1
-        # neither end moves more than half the skin before the next query: a pair in contact
-        # then was within contact + skin now (with a margin for rounding)
-        near = _distance(position, self._a, self._b) <= self.contact_m + self.skin_m + 1e-6
-        self._contact_a, self._contact_b = self._a[near], self._b[near]
+        # neither end moves more than half the skin before the next query: a pair within a band then was
+        # within the band plus the skin now (with a margin for rounding)
+        distance = _distance(position, self._a, self._b)
+        for band in self._bands:
+            near = distance <= band + self.skin_m + 1e-6
+            self._bands[band] = (self._a[near], self._b[near])
 
     def _stale(self, position: np.ndarray) -> bool:
         if self._at is None or self._at.shape != position.shape:

@@ -72,11 +72,14 @@ class Simulation:
         contact = 2.0 * float(fleet.radius_m.max()) if fleet.size else 0.0
         top_speed = max((u.type.max_speed_mps for u in scenario.uavs), default=0.0)
         skin_s = max(NEIGHBOUR_SKIN_S, NEIGHBOUR_SKIN_PERIODS * scenario.control_period_s)
-        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact), max(skin_s * top_speed, 1.0), contact)
-        """Pairs for collisions (contacts along the period, before the frame) and sensing (after it); the
-        skin is what the fastest type flies in `skin_s`."""
+        separation_m = separation.reach_m(scenario.separation)
+        self.neighbours = NeighbourList(max(self.sensing.reach_m, contact, separation_m), max(skin_s * top_speed, 1.0),
+                                        contact, (separation_m,))
+        """Pairs for collisions (contacts along the period, before the frame), the safety metrics (the pairs
+        that can come within the separation reach along it) and sensing (after it); the skin is what the
+        fastest type flies in `skin_s`."""
         self.separation = SeparationMonitor(scenario.separation, fleet.size, self.physics_step_ns,
-                                            max(skin_s * top_speed, 1.0))
+                                            candidates=self.neighbours)
         """Losses of separation, NMACs and conflicts (the safety metrics), along the same path."""
         separation.warm_up()
         self.foreign_commands = 0

@@ -108,19 +108,18 @@ class _OpenSet:
     keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     least_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
-    def find(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(is open, index into the set) of each of `keys` (index meaningless where not open)."""
-        if not self.keys.size:
-            return np.zeros(keys.size, bool), np.zeros(keys.size, np.int64)
-        index = np.minimum(np.searchsorted(self.keys, keys), self.keys.size - 1)
-        return self.keys[index] == keys, index
-
 
 def _present(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """(K,) bool: which of `keys` are in `sorted_keys` (a sorted array without repeats)."""
     if not sorted_keys.size:
         return np.zeros(keys.size, bool)
     return sorted_keys[np.minimum(np.searchsorted(sorted_keys, keys), sorted_keys.size - 1)] == keys
+
+
+def reach_m(minima: Separation) -> float:
+    """How close a pair must come to lose separation (and so to count for the least separation): the
+    diagonal of the minima's cylinder's half-section, sqrt(R_h^2 + R_v^2), metres."""
+    return math.hypot(minima.horizontal_m, minima.vertical_m)
 
 
 @dataclass
@@ -135,6 +134,9 @@ class SeparationMonitor:
     size: int
     physics_step_ns: int
     skin_m: float = 1.0
+    candidates: NeighbourList | None = None
+    """The neighbour list the candidates come from, with the separation reach as a band (the world's own,
+    shared with its collisions and sensing); None: one of its own."""
     los: _OpenSet = field(default_factory=_OpenSet)
     nmac: _OpenSet = field(default_factory=_OpenSet)
     conflicts: _OpenSet = field(default_factory=_OpenSet)
@@ -145,8 +147,9 @@ class SeparationMonitor:
 
     def __post_init__(self) -> None:
         m = self.minima
-        self.reach_m = math.hypot(m.horizontal_m, m.vertical_m)
-        self.candidates = NeighbourList(self.reach_m, max(self.skin_m, 1e-3), self.reach_m)
+        self.reach_m = reach_m(m)
+        if self.candidates is None:
+            self.candidates = NeighbourList(self.reach_m, max(self.skin_m, 1e-3), bands_m=(self.reach_m,))
         self.least_m = np.full(self.size, np.inf)
         self.nearest = np.full(self.size, -1, np.int64)
         self.conflict_period_ns = max(1, round(m.conflict_period_s * 1e9))
@@ -164,64 +167,30 @@ class SeparationMonitor:
         counted: (M, N) bool, whether each UAV counts at the end of each step (airborne, flying).
         """
         rows = np.flatnonzero(counted.any(axis=0))
-        a, b = self.candidates.contact_candidates(path_m, rows) if rows.size > 1 else (_NO_PAIRS, _NO_PAIRS)
+        assert self.candidates is not None
+        a, b = self.candidates.band_candidates(path_m, rows, self.reach_m)
         keys = self.pair_keys(a, b)  # sorted: the candidates come in (a, b) order
-        parts = [self._gone(self.los, keys, "los", start_ns), self._gone(self.nmac, keys, "nmac", start_ns)]
-        (was_los, at_los), (was_nmac, at_nmac) = self.los.find(keys), self.nmac.find(keys)
         m = self.minima
         room = _TRANSITIONS_ROOM
         while True:  # room for the usual transitions; in the rare period with more, once more with room for all
-            out_pair, out_step, out_kind = (np.zeros(room, np.int64) for _ in range(3))
+            out = np.zeros((4, room), np.int64)  # kind, a, b, step
             out_least = np.zeros(room)
-            tail_los, tail_nmac, least3 = (np.full(a.size, np.inf) for _ in range(3))
-            found = _pair_steps(path_m, counted, a, b, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m,
-                                m.nmac_vertical_m, was_los, was_nmac, out_pair, out_step, out_kind, out_least,
-                                tail_los, tail_nmac, least3)
+            open_keys = np.zeros((2, keys.size), np.int64)
+            open_least = np.zeros((2, keys.size))
+            found, n_los, n_nmac = _advance(
+                path_m, counted, a, b, keys, self.size, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m,
+                m.nmac_vertical_m, self.los.keys, self.los.least_m, self.nmac.keys, self.nmac.least_m,
+                out, out_least, open_keys, open_least, self.least_m, self.nearest)
             if found <= room:
                 break
             room = found
-        pair, step, kind, least = out_pair[:found], out_step[:found], out_kind[:found], out_least[:found]
-        for table, was, at, tail, start, end in ((self.los, was_los, at_los, tail_los, LOS_START, LOS_END),
-                                                 (self.nmac, was_nmac, at_nmac, tail_nmac, NMAC_START, NMAC_END)):
-            mine = (kind == start) | (kind == end)
-            p, s, k, d = pair[mine], step[mine], kind[mine], least[mine]
-            still = np.isfinite(tail)
-            if not p.size:  # nothing began or ended: the open stay open, their least lowered by the period's
-                table.keys = keys[still]
-                table.least_m = np.minimum(tail[still], table.least_m[at[still]]) if table.least_m.size else tail[still]
-                continue
-            # a pair's first transition in the period, when it was open before, is the end of the interval the
-            # set holds: its least distance so far counts too
-            first = np.zeros(p.size, bool)
-            first[np.unique(p, return_index=True)[1]] = True
-            carried = first & (k == end) & was[p]
-            d = d.copy()
-            d[carried] = np.minimum(d[carried], table.least_m[at[p[carried]]])
-            # open at the period's end: the candidates with a tail; their least is the tail, and the set's
-            # for those whose interval began before the period (no start of theirs in it)
-            restarted = np.zeros(a.size, bool)
-            restarted[p[k == start]] = True
-            new_least = tail[still].copy()
-            keep = still & was & ~restarted
-            new_least[keep[still]] = np.minimum(new_least[keep[still]], table.least_m[at[keep]])
-            table.keys, table.least_m = keys[still], new_least
-            at_ns = start_ns + (s + 1) * self.physics_step_ns
-            severity = np.where(k == LOS_END, np.clip(1.0 - d / m.horizontal_m, 0.0, 1.0), 0.0)
-            parts.append(Transitions.of(k, a[p], b[p], at_ns, s, np.where(k == end, d, 0.0), severity))
-        self._least(a, b, least3)
-        return Transitions.joined(parts)
-
-    def _gone(self, table: _OpenSet, keys: np.ndarray, what: str, start_ns: int) -> Transitions:
-        """Open pairs that are no longer candidates (one of them stopped counting before the period): ended at its
-        first step, and taken out of `table`."""
-        if not table.keys.size:
-            return Transitions()
-        gone = ~_present(keys, table.keys)
-        if not gone.any():
-            return Transitions()
-        ended = self._ends(what, table.keys[gone], table.least_m[gone], start_ns + self.physics_step_ns, 0)
-        table.keys, table.least_m = table.keys[~gone], table.least_m[~gone]
-        return ended
+        self.los = _OpenSet(open_keys[0, :n_los].copy(), open_least[0, :n_los].copy())
+        self.nmac = _OpenSet(open_keys[1, :n_nmac].copy(), open_least[1, :n_nmac].copy())
+        kind, step, least = out[0, :found], out[3, :found], out_least[:found]
+        severity = np.where(kind == LOS_END, np.clip(1.0 - least / m.horizontal_m, 0.0, 1.0), 0.0)
+        return Transitions.joined([Transitions.of(kind, out[1, :found], out[2, :found],
+                                                  start_ns + (step + 1) * self.physics_step_ns, step, least,
+                                                  severity)])
 
     def _ends(self, what: str, keys: np.ndarray, least_m: np.ndarray, at_ns: int, step: int,
               open_at_end: bool = False) -> Transitions:
@@ -229,20 +198,6 @@ class SeparationMonitor:
         severity = np.clip(1.0 - least_m / self.minima.horizontal_m, 0.0, 1.0) if what == "los" else 0.0
         return Transitions.of(kind, keys // self.size, keys % self.size, at_ns, step, least_m, severity,
                               open_at_end=open_at_end)
-
-    def _least(self, a: np.ndarray, b: np.ndarray, least3: np.ndarray) -> None:
-        """Each UAV's least separation, updated with the period's pairs (only those closer than one end's least)."""
-        closer = (least3 < self.least_m[a]) | (least3 < self.least_m[b])
-        if not closer.any():
-            return
-        a, b, d = a[closer], b[closer], least3[closer]
-        for mine, theirs in ((a, b), (b, a)):
-            order = np.lexsort((theirs, d))  # per UAV its least distance, the lower row on a tie
-            first = np.unique(mine[order], return_index=True)[1]
-            rows, best, other = mine[order][first], d[order][first], theirs[order][first]
-            better = best < self.least_m[rows]
-            self.least_m[rows[better]] = best[better]
-            self.nearest[rows[better]] = other[better]
 
     # --- conflicts -----------------------------------------------------------------------------
 
@@ -354,32 +309,79 @@ def _state_based(p: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray, r_h
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the compiled loops now, not in the first tick."""
-    none = np.zeros(0, np.int64)
-    _state_based(np.zeros((0, 3)), np.zeros((0, 3)), none, none, 1.0, 1.0, np.zeros(0), np.zeros(0), np.zeros(0))
-    _pair_steps(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, 1.0, 1.0, 1.0, 1.0,
-                np.zeros(0, np.bool_), np.zeros(0, np.bool_), none.copy(), none.copy(), none.copy(), np.zeros(0),
-                np.zeros(0), np.zeros(0), np.zeros(0))
+    none, nowhere = np.zeros(0, np.int64), np.zeros(0)
+    _state_based(np.zeros((0, 3)), np.zeros((0, 3)), none, none, 1.0, 1.0, nowhere, nowhere.copy(), nowhere.copy())
+    _advance(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, none, 0, 1.0, 1.0, 1.0, 1.0, none,
+             nowhere, none, nowhere, np.zeros((4, 0), np.int64), nowhere, np.zeros((2, 0), np.int64),
+             np.zeros((2, 0)), nowhere, none)
 
 
 @njit(cache=True)
-def _pair_steps(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, r_h: float, r_v: float,
-                n_h: float, n_v: float, was_los: np.ndarray, was_nmac: np.ndarray, out_pair: np.ndarray,
-                out_step: np.ndarray, out_kind: np.ndarray, out_least: np.ndarray, tail_los: np.ndarray,
-                tail_nmac: np.ndarray, least3: np.ndarray) -> int:  # pragma: no cover - compiled
-    """Every candidate pair at every step end: its LoS and NMAC transitions, least distances.
+def _walk_open(table_keys: np.ndarray, table_least: np.ndarray, at: int, key: int, end_kind: int, size: int,
+               out: np.ndarray, out_least: np.ndarray, found: int) -> tuple[int, int, bool, float]:
+    """The open set's keys below `key` (open, no longer candidates) ended at step 0; whether `key` is open and
+    its least so far. Returns (its new position in the set, transitions found, open, least)."""
+    while at < table_keys.shape[0] and table_keys[at] < key:
+        gone = table_keys[at]
+        if found < out.shape[1]:
+            out[0, found], out[1, found], out[2, found], out[3, found] = end_kind, gone // size, gone % size, 0
+            out_least[found] = table_least[at]
+        found += 1
+        at += 1
+    if at < table_keys.shape[0] and table_keys[at] == key:
+        return at + 1, found, True, table_least[at]
+    return at, found, False, np.inf
 
-    Writes each transition's (pair, step, kind, least horizontal distance since it started or since
-    the period's start) into the out_ arrays, as many as they hold, pair by pair and step by step, and
-    returns how many there were; tail_los / tail_nmac (P,): the least horizontal distance since the last
-    start (or the period's start) of a LoS / NMAC still open at the end (inf: none); least3 (P,): the least
-    centre-to-centre distance while both counted (inf: none).
+
+@njit(cache=True)
+def _transition(out: np.ndarray, out_least: np.ndarray, found: int, kind: int, i: int, j: int, s: int,
+                least: float) -> int:
+    """One transition into the out arrays, if they have room; the count of transitions so far."""
+    if found < out.shape[1]:
+        out[0, found], out[1, found], out[2, found], out[3, found] = kind, i, j, s
+        out_least[found] = least
+    return found + 1
+
+
+@njit(cache=True)
+def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, keys: np.ndarray, size: int,
+             r_h: float, r_v: float, n_h: float, n_v: float, los_keys: np.ndarray, los_least: np.ndarray,
+             nmac_keys: np.ndarray, nmac_least: np.ndarray, out: np.ndarray, out_least: np.ndarray,
+             open_keys: np.ndarray, open_least: np.ndarray, least_m: np.ndarray,
+             nearest: np.ndarray) -> tuple[int, int, int]:  # pragma: no cover - compiled
+    """One period of the LoS and NMAC bookkeeping, every candidate pair at every step end.
+
+    In: the period's path (M + 1, N, 3) and counted (M, N); the candidates a < b and their sorted keys
+    (a * size + b); the open LoS and NMAC sets (sorted keys, least horizontal distance so far). Out: the
+    transitions (out rows kind, a, b, step; out_least the least horizontal distance of each end, 0 for a
+    start; as many as they hold, and the count of all is returned), the open sets at the period's end
+    (open_keys / open_least rows 0 LoS, 1 NMAC, and their sizes), and each UAV's least separation
+    (least_m, nearest, lowered in place: a strictly closer pair only, so the lower row wins a tie).
+    An open pair that is no longer a candidate (one of the two stopped counting) ends at step 0.
+
+    The sets are walked beside the candidates (both sorted by key), so the work is one pass over each.
     """
     steps = path.shape[0] - 1
     found = 0
-    for p in range(a.shape[0]):
+    n_los = n_nmac = 0
+    at_los = at_nmac = 0
+    last = np.iinfo(np.int64).max
+    for p in range(a.shape[0] + 1):
+        key = keys[p] if p < a.shape[0] else last
+        los = nmac = False
+        carried_los = carried_nmac = np.inf
+        # (the calls only when the set has a key at or below this one: an array passed to a call costs a
+        # reference count each way, which at every pair would be most of the loop's time)
+        if at_los < los_keys.shape[0] and los_keys[at_los] <= key:
+            at_los, found, los, carried_los = _walk_open(los_keys, los_least, at_los, key, LOS_END, size, out,
+                                                         out_least, found)
+        if at_nmac < nmac_keys.shape[0] and nmac_keys[at_nmac] <= key:
+            at_nmac, found, nmac, carried_nmac = _walk_open(nmac_keys, nmac_least, at_nmac, key, NMAC_END, size,
+                                                            out, out_least, found)
+        if p == a.shape[0]:
+            break
         i, j = a[p], b[p]
-        los, nmac = was_los[p], was_nmac[p]
-        cur_los, cur_nmac, best3 = np.inf, np.inf, np.inf
+        cur_los = cur_nmac = best3 = np.inf
         for s in range(steps):
             ok = counted[s, i] and counted[s, j]
             x0 = path[s, i, 0] - path[s, j, 0]
@@ -390,42 +392,48 @@ def _pair_steps(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndar
             z1 = path[s + 1, i, 2] - path[s + 1, j, 2]
             dh = math.sqrt(x1 * x1 + y1 * y1)
             dz = abs(z1)
+            if not (ok or los or nmac):
+                continue  # neither counts nor is inside: nothing changes in this step
             # the least horizontal and 3-D distances within the step (linear relative motion)
             mx, my, mz = x1 - x0, y1 - y0, z1 - z0
             mh = mx * mx + my * my
             th = 0.0 if mh <= 0.0 else min(1.0, max(0.0, -(x0 * mx + y0 * my) / mh))
             within_h = math.sqrt((x0 + th * mx) ** 2 + (y0 + th * my) ** 2)
-            m3 = mh + mz * mz
-            t3 = 0.0 if m3 <= 0.0 else min(1.0, max(0.0, -(x0 * mx + y0 * my + z0 * mz) / m3))
-            within3 = math.sqrt((x0 + t3 * mx) ** 2 + (y0 + t3 * my) ** 2 + (z0 + t3 * mz) ** 2)
-            started = s == 0 or (counted[s - 1, i] and counted[s - 1, j])
-            if ok and started:
-                best3 = min(best3, within3)
-            elif ok:
-                best3 = min(best3, math.sqrt(dh * dh + dz * dz))
-            for which in range(2):
-                limit_h, limit_v = (r_h, r_v) if which == 0 else (n_h, n_v)
-                inside = ok and dh < limit_h and dz < limit_v
-                before = los if which == 0 else nmac
-                cur = cur_los if which == 0 else cur_nmac
-                if inside:
-                    cur = min(cur, within_h if before else dh)
-                if inside != before:
-                    if found < out_pair.shape[0]:
-                        out_pair[found], out_step[found] = p, s
-                        if which == 0:
-                            out_kind[found] = LOS_START if inside else LOS_END
-                        else:
-                            out_kind[found] = NMAC_START if inside else NMAC_END
-                        out_least[found] = cur if not inside else 0.0
-                    found += 1
-                    if not inside:
-                        cur = np.inf
-                if which == 0:
-                    los, cur_los = inside, cur
+            if ok:
+                if s == 0 or (counted[s - 1, i] and counted[s - 1, j]):
+                    m3 = mh + mz * mz
+                    t3 = 0.0 if m3 <= 0.0 else min(1.0, max(0.0, -(x0 * mx + y0 * my + z0 * mz) / m3))
+                    best3 = min(best3, math.sqrt((x0 + t3 * mx) ** 2 + (y0 + t3 * my) ** 2 + (z0 + t3 * mz) ** 2))
                 else:
-                    nmac, cur_nmac = inside, cur
-        tail_los[p] = cur_los if los else np.inf
-        tail_nmac[p] = cur_nmac if nmac else np.inf
-        least3[p] = best3
-    return found
+                    best3 = min(best3, math.sqrt(dh * dh + dz * dz))
+            now = ok and dh < r_h and dz < r_v
+            if now:
+                cur_los = min(cur_los, within_h if los else dh)
+            if now != los:
+                found = _transition(out, out_least, found, LOS_START if now else LOS_END, i, j, s,
+                                    0.0 if now else min(cur_los, carried_los))
+                carried_los = np.inf
+                if not now:
+                    cur_los = np.inf
+                los = now
+            now = ok and dh < n_h and dz < n_v
+            if now:
+                cur_nmac = min(cur_nmac, within_h if nmac else dh)
+            if now != nmac:
+                found = _transition(out, out_least, found, NMAC_START if now else NMAC_END, i, j, s,
+                                    0.0 if now else min(cur_nmac, carried_nmac))
+                carried_nmac = np.inf
+                if not now:
+                    cur_nmac = np.inf
+                nmac = now
+        if los:
+            open_keys[0, n_los], open_least[0, n_los] = key, min(cur_los, carried_los)
+            n_los += 1
+        if nmac:
+            open_keys[1, n_nmac], open_least[1, n_nmac] = key, min(cur_nmac, carried_nmac)
+            n_nmac += 1
+        if best3 < least_m[i]:
+            least_m[i], nearest[i] = best3, j
+        if best3 < least_m[j]:
+            least_m[j], nearest[j] = best3, i
+    return found, n_los, n_nmac
