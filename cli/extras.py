@@ -2,8 +2,8 @@
 
 The core (`pip install utsim`, what `make demo` installs) runs scenarios and records them;
 ``report`` (matplotlib) draws figures, ``view`` (websockets, foxglove-sdk) serves the live view,
-``secure`` (cryptography) writes TLS configurations, ``bench`` (psutil) measures, and ``all``
-is every one of them.
+``secure`` (cryptography) writes TLS configurations, ``bench`` (psutil) measures, ``cluster``
+(dask.distributed) runs a study's cases on a Dask cluster, and ``all`` is every one of them.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import importlib
 from utsim.errors import UtsimError
 
 EXTRAS = {"report": ("matplotlib",), "view": ("websockets", "foxglove"), "secure": ("cryptography",),
-          "bench": ("psutil",)}
+          "bench": ("psutil",), "cluster": ("distributed",)}
 """Each extra and the modules it brings (pyproject.toml's [project.optional-dependencies])."""
 
 

@@ -482,11 +482,29 @@ def _sweep_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
 
 def _cmd_study_run(args: argparse.Namespace) -> int:
     from cli.studies.cases import plan
-    from cli.studies.local import run_plan
     from cli.studies.study_file import read_study
 
-    outcome = run_plan(plan(read_study(args.study)), args.out, jobs=args.jobs, force=args.force,
-                       log_level=args.log_level)
+    if args.scheduler is None:
+        from cli.studies.local import run_plan
+
+        for given, option in ((args.recordings, "--recordings"), (args.worker_dir, "--worker-dir")):
+            if given is not None:
+                raise UtsimError(f"{option} is for a study on a Dask cluster (--scheduler); on this machine every "
+                                 "case is in DIR/cases/<id>")
+        outcome = run_plan(plan(read_study(args.study)), args.out, jobs=args.jobs, force=args.force,
+                           log_level=args.log_level)
+    else:
+        if args.jobs is not None:
+            raise UtsimError("--jobs is for a study on this machine: on a Dask cluster each worker runs as many "
+                             "cases at once as it has threads (dask worker --nthreads)")
+        require("cluster", "--scheduler")
+        from cli.studies.cluster import run_plan_on_cluster
+        from cli.studies.worker import DEFAULT_WORKER_DIR, FETCH
+
+        outcome = run_plan_on_cluster(plan(read_study(args.study)), args.out, args.scheduler,
+                                      recordings=args.recordings or FETCH,
+                                      worker_dir=args.worker_dir or DEFAULT_WORKER_DIR, force=args.force,
+                                      log_level=args.log_level)
     print(f"utsim study: {len(outcome.rows)} cases ({outcome.ran} run now, {outcome.kept} finished before, "
           f"{outcome.failed} failed) -> {Path(args.out) / 'results.csv'}, summary.csv", file=sys.stderr)
     return 1 if outcome.failed else 0
@@ -495,8 +513,8 @@ def _cmd_study_run(args: argparse.Namespace) -> int:
 def _study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("study", help="many runs of one scenario family over factors (docs/studies.md)")
     kinds = p.add_subparsers(dest="kind", required=True)
-    run = kinds.add_parser("run", help="run a study file's cases not finished yet, on this machine, into "
-                                       "results.csv and summary.csv")
+    run = kinds.add_parser("run", help="run a study file's cases not finished yet, on this machine or a Dask "
+                                       "cluster, into results.csv and summary.csv")
     run.add_argument("study", metavar="STUDY.toml", help="the study file")
     run.add_argument("--out", required=True, metavar="DIR",
                      help="results.csv, summary.csv, study.toml, study.json and one folder per case (cases/<id>)")
@@ -504,6 +522,15 @@ def _study_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type
                      help="cases at once (default: cores / 2, at least 1)")
     run.add_argument("--force", action="store_true",
                      help="clear DIR's study outputs first and run every case (needed when DIR holds another study)")
+    run.add_argument("--scheduler", default=None, metavar="tcp://HOST:8786",
+                     help="run the cases on this Dask distributed cluster, one case whole on one worker (needs "
+                          "pip install 'utsim[cluster]'; docs/studies.md)")
+    run.add_argument("--recordings", choices=("fetch", "keep"), default=None,
+                     help="with --scheduler: fetch each case's folder into DIR/cases/<id> (default), or keep it on "
+                          "its worker (the row's recording column says HOST:PATH)")
+    run.add_argument("--worker-dir", default=None, metavar="DIR",
+                     help="with --scheduler: where each worker runs its cases, DIR/<study name>/ (default "
+                          "~/utsim-studies, in the worker's home)")
     run.set_defaults(handler=_cmd_study_run)
 
 

@@ -124,13 +124,18 @@ def dies_with(parent_pid: int) -> Callable[[], None]:
     """What a child runs before exec: get SIGTERM once `parent_pid` dies (Linux prctl PR_SET_PDEATHSIG).
 
     A parent that dies between the fork and the prctl sends no signal, so the child then checks that
-    it is still the parent's and, if not, exits at once instead of becoming an orphan.
+    it is still the parent's and, if not, exits at once instead of becoming an orphan. The C function
+    is looked up here, in the parent: between fork and exec a child of a threaded process (a Dask
+    worker) should do no more than call it.
     """
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        prctl = None
+
     def before_exec() -> None:
-        try:
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-        except (OSError, AttributeError):
-            pass
+        if prctl is not None:
+            prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
         if os.getppid() != parent_pid:
             os._exit(ORPHANED_EXIT)
 

@@ -11,7 +11,7 @@ import pytest
 from conftest import ROOT
 
 HEAVY = ("matplotlib", "websockets", "foxglove-sdk", "cryptography", "psutil", "pytest", "mavsdk", "mavproxy",
-         "selenium", "hypothesis", "opencv", "vtk")
+         "selenium", "hypothesis", "opencv", "vtk", "dask", "distributed")
 
 
 def _name(requirement: str) -> str:
@@ -25,7 +25,8 @@ def test_the_core_install_carries_no_extra_test_or_ground_control_package() -> N
     extras = project["optional-dependencies"]
     assert {_name(r) for r in extras["report"]} == {"matplotlib"}
     assert {_name(r) for r in extras["view"]} == {"websockets", "foxglove-sdk"}
-    assert extras["all"] == ["utsim[report,view,secure,bench]"] and "utsim[all]" in extras["test"]
+    assert extras["all"] == ["utsim[report,view,secure,bench,cluster]"] and "utsim[all]" in extras["test"]
+    assert {_name(r) for r in extras["cluster"]} == {"dask"}
     # make demo installs the core alone; make test everything
     makefile = (ROOT / "Makefile").read_text()
     assert re.search(r"^demo: \$\(CORE\)$", makefile, re.M)

@@ -2,7 +2,9 @@
 
 Each run is started in a process group of its own, so Ctrl-C at a terminal reaches only
 the study; the study then stops every run in progress with SIGTERM to its group (`utsim
-run` stops its services and keeps its recording) and starts no other.
+run` stops its services and keeps its recording) and starts no other. A run also gets
+SIGTERM when the process that started it dies, even by SIGKILL (cli.run.dies_with): a
+study, or a Dask worker, killed leaves no run behind.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import threading
 from pathlib import Path
 from types import FrameType
 
+from cli.run import dies_with
 from utsim.errors import RunError
 
 RUN_TIMEOUT_S = 6 * 3600.0
@@ -34,8 +37,11 @@ class Runs:
         with self._lock, open(log_path, "wb") as stream:
             if self.stopping.is_set():
                 return None
+            # PR_SET_PDEATHSIG follows the thread that forks, not the process: the run gets SIGTERM when this
+            # thread ends. This thread then waits for the run (processes.run): a local runner's pool thread or a
+            # Dask worker's executor thread, both long-lived, so the signal comes only when the process dies.
             proc = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=stream, stderr=subprocess.STDOUT,
-                                    start_new_session=True)
+                                    start_new_session=True, preexec_fn=dies_with(os.getpid()))
             self._live.add(proc)
             return proc
 
@@ -55,6 +61,12 @@ class Runs:
             self.stopping.set()
             for proc in self._live:
                 signal_group(proc, signal.SIGTERM)
+
+    def kill_all(self) -> None:
+        """SIGKILL to every run still in progress (one that outlived its SIGTERM's grace period)."""
+        with self._lock:
+            for proc in self._live:
+                signal_group(proc, signal.SIGKILL)
 
 
 def signal_group(proc: subprocess.Popen[bytes], signum: int) -> None:
