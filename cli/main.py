@@ -398,8 +398,9 @@ def _tools(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="sim time between two rows of a UAV in trajectories.csv (default 1; 0: no trajectories)")
     p.set_defaults(handler=_cmd_logs)
 
-    p = sub.add_parser("report", help="the paper's figures (PNG) and an index.html, from a run or a sweep CSV")
-    p.add_argument("source", metavar="RUN_DIR_OR_SWEEP_CSV", help="a run's folder (or its run.mcap), or a sweep.csv")
+    p = sub.add_parser("report", help="the paper's figures (PNG) and an index.html, from a run, a study or a sweep CSV")
+    p.add_argument("source", metavar="RUN_OR_STUDY_DIR_OR_SWEEP_CSV",
+                   help="a run's folder (or its run.mcap), a study's folder (utsim study run --out), or a sweep.csv")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the figures and index.html (made if missing)")
     p.set_defaults(handler=_cmd_report)
 

@@ -38,10 +38,11 @@ PAIR_EVENTS = {**{k: f"{v}_start" for k, v in _STARTS.items()}, **{k: f"{v}_end"
 
 def pair_events(batch: Any) -> Iterator[tuple[int, int, int, int, float, float, float, bool]]:
     """(kind, uav, other_uav, sim ns, distance m, severity, time to LoS s, open at end) of an EventBatch's
-    PairEvents, row by row."""
+    PairEvents, row by row; a row of a kind that is no pair event's is left out, and columns of unequal
+    length end with the shortest."""
     p = batch.pairs
-    return zip(p.kind, p.uav, p.other_uav, p.sim_time_ns, p.distance_m, p.severity, p.time_to_los_s,
-               p.open_at_end)
+    return (row for row in zip(p.kind, p.uav, p.other_uav, p.sim_time_ns, p.distance_m, p.severity,
+                               p.time_to_los_s, p.open_at_end) if row[0] in PAIR_EVENTS)
 
 
 @dataclass

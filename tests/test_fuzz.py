@@ -131,10 +131,14 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
                         np.array([256, 2], np.uint32), np.array([1, 3], np.uint32), np.array([2, 0], np.uint32),
                         np.array([0, 9], np.uint32), np.array([3, 3], np.uint64))
     batch = DeliveryBatch(5, "h", np.array([2, 3], np.uint32), np.array([0, 0], np.uint32), [msg])
+    pairs = pb.PairEvents(kind=[pb.EVENT_LOS_START, pb.EVENT_LOS_END], uav=[1, 1], other_uav=[2, 2],
+                          sim_time_ns=[20_000_000, 60_000_000], distance_m=[0.0, 12.5], severity=[0.0, 0.6],
+                          time_to_los_s=[0.0, 0.0], open_at_end=[False, True])
     small = {
         "UavMessage": msg, "Vec3": Vec3(x=1.5, y=-2, z=3),
         "Event": Event(kind=pb.EVENT_COLLIDED, uav=2, other="tree", detail="x"),
-        "EventBatch": EventBatch(events=[Event(kind=pb.EVENT_LANDED, uav=1)]),
+        "EventBatch": EventBatch(events=[Event(kind=pb.EVENT_LANDED, uav=1)], pairs=pairs),
+        "PairEvents": pairs,
         "RecorderStep": RecorderStep(), "RunEnd": RunEnd(sim_time_ns=5, reason="done"),
         "JoinRequest": JoinRequest(role="agents", name="a", share_index=1, share_count=2),
         "JoinReply": JoinReply(accepted=True, owned_ids=[1, 2], scenario_xml=b"<a/>"),

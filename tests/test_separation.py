@@ -304,3 +304,17 @@ def test_the_worlds_counts_equal_a_brute_force_reference_on_a_random_200_uav_run
             (in_conflict.add if kind == CONFLICT_START else in_conflict.discard)((i, j))
         assert in_conflict == expected, at_ns
     assert max(len(c) for _, c in conflict_checks) > 10
+
+
+def test_a_pair_row_of_another_kind_or_ragged_columns_is_left_out_not_a_crash() -> None:
+    batch = EventBatch()
+    p = batch.pairs
+    p.kind.extend([EventKind.EVENT_LOS_START, EventKind.EVENT_COLLIDED, EventKind.EVENT_LOS_END])
+    p.uav.extend([1, 1, 1])
+    p.other_uav.extend([2, 2, 2])
+    p.sim_time_ns.extend([1, 2, 3])
+    p.distance_m.extend([0.0, 0.0, 5.0])
+    p.severity.extend([0.0, 0.0])  # one short: the last row has no severity
+    p.time_to_los_s.extend([0.0, 0.0, 0.0])
+    p.open_at_end.extend([False, False, False])
+    assert [(k, u, o) for k, u, o, *_ in pair_events(batch)] == [(EventKind.EVENT_LOS_START, 1, 2)]

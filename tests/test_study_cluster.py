@@ -3,7 +3,6 @@ host of its own (network namespaces on one bridge), the client beside the schedu
 
 from __future__ import annotations
 
-import csv
 import os
 import pty
 import re
@@ -13,13 +12,14 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import psutil
 import pytest
 from conftest import BASIC, ROOT, start_argv, utsim
 from netns import Host, hosts_on_bridge, unavailable
+from test_study import rows, wait_for, write
 
 from cli.studies.cases import plan
 from cli.studies.study_file import read_study
@@ -45,25 +45,6 @@ until_s = 6
 SIX = STUDY.format(seeds="[1, 2, 3]", speeds="[3, 5]")
 STOPPED_WITHIN_S = 40.0
 """A run told to stop (SIGTERM: it stops its services, 10 s grace each) has ended within this long."""
-
-
-def write(folder: Path, text: str, name: str = "study.toml") -> Path:
-    path = folder / name
-    path.write_text(text)
-    return path
-
-
-def rows(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as stream:
-        return list(csv.DictReader(stream))
-
-
-def wait_for(what: str, done: Callable[[], bool], timeout_s: float = 120.0) -> None:
-    """Poll `done` until it holds; fail naming `what` when it does not within `timeout_s`."""
-    deadline = time.monotonic() + timeout_s
-    while not done():
-        assert time.monotonic() < deadline, f"waited {timeout_s:.0f} s for {what}"
-        time.sleep(0.1)
 
 
 def text(path: Path) -> str:
