@@ -86,12 +86,13 @@ CHECK_WARNINGS_SHOWN = 20
 
 def _cmd_check(args: argparse.Namespace) -> int:
     from utsim.scenario import load
+    from utsim.scenario.airspace import plan_warnings
     from utsim.scenario.estimate import describe
     from world.starts import start_warnings
 
     scenario = load(args.scenario)
     print(describe(scenario))
-    warnings = start_warnings(scenario)
+    warnings = start_warnings(scenario) + plan_warnings(scenario)
     for line in warnings[:CHECK_WARNINGS_SHOWN]:
         print(f"warning: {args.scenario}: {line}", file=sys.stderr)
     if len(warnings) > CHECK_WARNINGS_SHOWN:

@@ -72,5 +72,11 @@ def describe(scenario: Scenario) -> str:
         f"control period {scenario.control_period_s:g} s, seed {scenario.seed}")
     if wind or weather.gust_mps or weather.rain_mm_per_h:
         text += f"; wind {wind:.1f} m/s, gusts {weather.gust_mps:g} m/s, rain {weather.rain_mm_per_h:g} mm/h"
+    air = scenario.airspace
+    if air.zones or air.layers or air.corridors:
+        kinds = Counter(z.kind for z in air.zones)
+        text += (f"; airspace: {counted(len(air.zones), 'zone')}"
+                 + (f" ({', '.join(f'{n} {k}' for k, n in kinds.items())})" if kinds else "")
+                 + f", {counted(len(air.layers), 'layer')}, {counted(len(air.corridors), 'corridor')}")
     text += f". Estimated duration about {longest:.0f} s of sim time (longest plan: {who})."
     return text

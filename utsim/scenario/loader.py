@@ -23,7 +23,7 @@ from lxml import etree
 
 from utsim.errors import ScenarioError
 from utsim.geo import GeoOrigin
-from utsim.scenario import catalogue, radio
+from utsim.scenario import airspace, catalogue, radio
 from utsim.scenario.actions import (
     Action,
     GotoStation,
@@ -161,7 +161,7 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
         raise reader.error(found[1], f"only one <environment> per scenario (the first is at line {found[0].sourceline})")
     env = found[0] if found else None
     if env is not None:
-        for name in ("origin", "area", "weather", "medium", "messages", "separation", "uavTypes",
+        for name in ("origin", "area", "weather", "medium", "messages", "separation", "airspace", "uavTypes",
                      "periodicMessagePeriod",
                      "physicsStep", "controlPeriod", "seed", "avoidance", "planner"):
             repeated = children(env, name)
@@ -315,6 +315,9 @@ def parse_tree(root: etree._Element, path: str, base_dir: Path | None) -> Scenar
     settings["control_period_s"] = default_control_period_s(float(settings.get("step_s", Scenario.step_s)))  # type: ignore[arg-type]
     settings.update(_algorithms(reader, env))
     area = settings.get("area")
+    airspace_el = reader.child(env, "airspace") if env is not None else None
+    if airspace_el is not None:
+        settings["airspace"] = airspace.parse(reader, airspace_el, area)  # type: ignore[arg-type]
     scene = _Scene(reader, types, area)  # type: ignore[arg-type]
     for el in children(root, "objectState"):
         scene.add(el)

@@ -231,6 +231,65 @@ class Weather:
     """Rain rate; the medium shortens radio range with it."""
 
 
+ZONE_KINDS = ("no-fly", "restricted", "keep-in")
+"""What a zone is: flights stay out of it, need leave to enter it, or stay inside it."""
+
+
+@dataclass(frozen=True)
+class Zone:
+    """A volume of airspace: a prism over a polygon or a circle (world frame, metres) from `floor_m` to
+    `ceiling_m` above the ground, active from `active_from_s` until `active_until_s` of sim time (None:
+    from the start, to the end)."""
+
+    name: str
+    kind: str
+    """One of ZONE_KINDS."""
+    floor_m: float
+    ceiling_m: float
+    polygon: tuple[tuple[float, float], ...] = ()
+    """(x east, y north) of its corners in order; empty for a circle."""
+    centre: tuple[float, float] | None = None
+    radius_m: float = 0.0
+    active_from_s: float | None = None
+    active_until_s: float | None = None
+    source: Source = field(default=Source("", None), compare=False)
+
+
+@dataclass(frozen=True)
+class Layer:
+    """An altitude band for the flights whose heading lies in a sector: from `from_deg` clockwise to `to_deg`
+    (degrees clockwise from north, 0 to 360; the sector may wrap through north)."""
+
+    floor_m: float
+    ceiling_m: float
+    from_deg: float
+    to_deg: float
+    source: Source = field(default=Source("", None), compare=False)
+
+
+@dataclass(frozen=True)
+class Corridor:
+    """A route of airspace: a polyline (world frame, metres) `width_m` wide, from `floor_m` to `ceiling_m`,
+    flown from its first point to its last (`forward`) or both ways (`both`)."""
+
+    name: str
+    points: tuple[tuple[float, float], ...]
+    width_m: float
+    floor_m: float
+    ceiling_m: float
+    direction: str = "both"
+    source: Source = field(default=Source("", None), compare=False)
+
+
+@dataclass(frozen=True)
+class Airspace:
+    """The scenario's `<airspace>`: its zones, altitude layers and corridors (utsim/scenario/airspace.py)."""
+
+    zones: tuple[Zone, ...] = ()
+    layers: tuple[Layer, ...] = ()
+    corridors: tuple[Corridor, ...] = ()
+
+
 @dataclass(frozen=True)
 class Separation:
     """The volumes and look-ahead of the world's safety metrics (docs/safety.md).
@@ -356,6 +415,7 @@ class Scenario:
     weather: Weather = field(default_factory=Weather)
     radio: Radio = field(default_factory=Radio)
     separation: Separation = field(default_factory=Separation)
+    airspace: Airspace = field(default_factory=Airspace)
     area: Area | None = None
     """None: unbounded."""
     uav_types: tuple[UavType, ...] = ()

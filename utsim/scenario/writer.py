@@ -12,6 +12,7 @@ from lxml import etree
 from utsim.geo import GeoOrigin
 from utsim.scenario.catalogue import BUILTIN, SPELLING
 from utsim.scenario.model import (
+    Airspace,
     AlgorithmRef,
     MessageRules,
     PassiveObject,
@@ -101,6 +102,8 @@ def _environment(root: etree._Element, s: Scenario) -> None:
                            ("nmacHorizontal", sep.nmac_horizontal_m), ("nmacVertical", sep.nmac_vertical_m),
                            ("lookahead", sep.lookahead_s), ("conflictPeriod", sep.conflict_period_s)):
             _sub(separation, tag, _num(value))
+    if s.airspace != Airspace():
+        _airspace(env, s.airspace)
     for fault in s.malfunctions:
         el = _sub(env, "malfunction", fault.what)
         if fault.uav:
@@ -120,6 +123,48 @@ def _environment(root: etree._Element, s: Scenario) -> None:
     for tag, ref in (("avoidance", s.avoidance), ("planner", s.planner)):
         if ref is not None:
             _algorithm(env, tag, ref)
+
+
+def _points(parent: etree._Element, points: tuple[tuple[float, float], ...]) -> None:
+    for x, y in points:
+        point = _sub(parent, "point")
+        point.set("x", _num(x))
+        point.set("z", _num(y))  # the file's horizontal plane is Unity's x, z
+
+
+def _band(el: etree._Element, floor_m: float, ceiling_m: float) -> None:
+    el.set("floor", _num(floor_m))
+    el.set("ceiling", _num(ceiling_m))
+
+
+def _airspace(env: etree._Element, a: Airspace) -> None:
+    el = _sub(env, "airspace")
+    for zone in a.zones:
+        z = _sub(el, "zone")
+        z.set("name", zone.name)
+        z.set("kind", zone.kind)
+        _band(z, zone.floor_m, zone.ceiling_m)
+        for attribute, value in (("from", zone.active_from_s), ("until", zone.active_until_s)):
+            if value is not None:
+                z.set(attribute, _num(value))
+        if zone.centre is not None:
+            circle = _sub(z, "circle")
+            circle.set("x", _num(zone.centre[0]))
+            circle.set("z", _num(zone.centre[1]))
+            circle.set("radius", _num(zone.radius_m))
+        _points(z, zone.polygon)
+    for layer in a.layers:
+        ly = _sub(el, "layer")
+        _band(ly, layer.floor_m, layer.ceiling_m)
+        ly.set("fromHeading", _num(layer.from_deg))
+        ly.set("toHeading", _num(layer.to_deg))
+    for corridor in a.corridors:
+        c = _sub(el, "corridor")
+        c.set("name", corridor.name)
+        c.set("width", _num(corridor.width_m))
+        _band(c, corridor.floor_m, corridor.ceiling_m)
+        c.set("direction", corridor.direction)
+        _points(c, corridor.points)
 
 
 def _algorithm(env: etree._Element, tag: str, ref: AlgorithmRef) -> None:
