@@ -28,6 +28,8 @@ conflicts              start_s, end_s, duration_s, uav, other, predicted_cpa_m, 
                        time_to_los_s, lost_separation, open_at_end
 trajectories           time_s, uav, x_m, y_m, z_m, vx_mps, vy_mps, vz_mps, state,   the StateFrames, every
                        battery                                                      `trajectory_period_s` (1 s)
+zones                  entered_s, left_s, duration_s, uav, zone, kind, why_left     EVENT_ZONE_ENTERED/LEFT (one
+                                                                                    row per stay in a zone)
 =====================  ===========================================================  ==============================
 
 The safety tables (readers/safety.py, docs/safety.md): ``los`` and ``conflicts`` hold one
@@ -82,7 +84,16 @@ import numpy as np
 from scipy.spatial import KDTree
 
 from readers.progress import reading
-from readers.safety import CONFLICT_COLUMNS, LOS_COLUMNS, PAIR_EVENTS, Interval, SafetyTally, pair_events
+from readers.safety import (
+    CONFLICT_COLUMNS,
+    LOS_COLUMNS,
+    PAIR_EVENTS,
+    ZONE_COLUMNS,
+    Interval,
+    SafetyTally,
+    Stay,
+    pair_events,
+)
 from utsim.clock import s_to_ns
 from utsim.errors import UtsimError
 from utsim.messages import (
@@ -116,6 +127,7 @@ COLUMNS: dict[str, tuple[str, ...]] = {
     "ground_stations": ("time_s", "station", "event", "other", "detail"),
     "los": LOS_COLUMNS,
     "conflicts": CONFLICT_COLUMNS,
+    "zones": ZONE_COLUMNS,
     "trajectories": ("time_s", "uav", "x_m", "y_m", "z_m", "vx_mps", "vy_mps", "vz_mps", "state", "battery"),
 }
 TRAJECTORY_PERIOD_S = 1.0
@@ -134,6 +146,8 @@ UAV_EVENTS = {
     EventKind.EVENT_EMERGENCY: "emergency",
     EventKind.EVENT_REQUEST: "request",
     EventKind.EVENT_AVOIDANCE: "avoidance",
+    EventKind.EVENT_ZONE_ENTERED: "zone_entered",
+    EventKind.EVENT_ZONE_LEFT: "zone_left",
 }
 SITE_EVENTS = {EventKind.EVENT_REQUEST: "request", EventKind.EVENT_EMERGENCY: "relay"}
 _FIRST = {"emergency": 0}
@@ -280,7 +294,8 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None,
     uav_ids = sorted(set(names) - set(sites))
     site_tables = (("satellite", "satellite"), ("ground_stations", "groundStation"))
     for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions",
-                  *(t for t, _ in site_tables), "los", "conflicts", *(("trajectories",) if trajectory_ns else ())):
+                  *(t for t, _ in site_tables), "los", "conflicts", "zones",
+                  *(("trajectories",) if trajectory_ns else ())):
         out.rows(table, [])  # every table, also one without rows
     # a delivery may be held past its tick by the channel's latency: its rows come that much later
     radio = scenario.radio if scenario else None
@@ -360,6 +375,9 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None,
                     when = seconds(event.sim_time_ns) if event.sim_time_ns else t
                     rows_of(event.uav).append((when, "min_separation", event.other, f"{event.distance_m:.2f} m"))
                     continue
+                if event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
+                    safety.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
+                                event.sim_time_ns or s_to_ns(t))
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
                 if kind is None or not event.uav:
                     continue
@@ -408,6 +426,7 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None,
     intervals = sorted(safety.done, key=lambda i: (i.start_ns, i.a, i.b))
     out.rows("los", [_los_row(i, name) for i in intervals if i.what == "los"])
     out.rows("conflicts", [_conflict_row(i, name) for i in intervals if i.what == "conflict"])
+    out.rows("zones", [_zone_row(s, name) for s in sorted(safety.stays, key=lambda s: (s.start_ns, s.uav, s.zone))])
     for uav_id in uav_rows:
         logs.uav_names.setdefault(uav_id, name(uav_id))
     hand_over(float("inf"))
@@ -448,6 +467,12 @@ def _los_row(i: Interval, name: Callable[[int], str]) -> Row:
     end_ns = i.end_ns if i.end_ns is not None else i.start_ns
     return (seconds(i.start_ns), seconds(end_ns), seconds(i.duration_ns), name(i.a), name(i.b),
             round(i.distance_m, 3), round(i.severity, 4), int(i.nmac), int(i.open_at_end))
+
+
+def _zone_row(stay: Stay, name: Callable[[int], str]) -> Row:
+    end_ns = stay.end_ns if stay.end_ns is not None else stay.start_ns
+    return (seconds(stay.start_ns), seconds(end_ns), seconds(stay.duration_ns), name(stay.uav), stay.zone, stay.kind,
+            stay.why)
 
 
 def _conflict_row(i: Interval, name: Callable[[int], str]) -> Row:

@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.patches import Polygon
+from matplotlib.patches import Circle, Patch, Polygon
 
 from readers.logs import COLUMNS, LogFiles, Row, derive, scenario_of
 from readers.study_report import is_study, study_report
@@ -60,6 +60,8 @@ MAX_TIMELINES = 20
 """A run's report draws the timelines of its first MAX_TIMELINES UAVs (index.html says when there are more)."""
 MAX_LEGEND = 12
 """The trajectories' legend names at most this many UAVs."""
+ZONE_COLOURS = {"no-fly": "red", "restricted": "darkorange", "keep-in": "green"}
+"""How the trajectories draw each kind of zone of the airspace (a keep-in zone as its dashed outline)."""
 MAX_LOSS_MARKS = 500
 """The trajectories mark at most this many losses of separation (the first ones), so a dense run stays readable."""
 LABEL_GAP = 0.04
@@ -185,6 +187,19 @@ def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | Non
         ring = _yaw_corners(obj.position, obj.half_extents, obj.orientation)
         ax.add_patch(Polygon(ring, closed=True, facecolor="0.75", edgecolor="0.35"))
         ax.annotate(obj.name, obj.position[:2], ha="center", va="center", fontsize=7)
+    for zone in scenario.airspace.zones if scenario else ():
+        colour = ZONE_COLOURS.get(zone.kind, "grey")
+        shape: Patch = (Circle(zone.centre, zone.radius_m) if zone.centre is not None
+                        else Polygon(zone.polygon, closed=True))
+        shape.set(facecolor=colour, alpha=0.15 if zone.kind != "keep-in" else 0.0, edgecolor=colour, linewidth=1.5,
+                  linestyle="-" if zone.kind != "keep-in" else "--")
+        ax.add_patch(shape)
+        cx, cy = zone.centre if zone.centre is not None else np.mean(np.asarray(zone.polygon), axis=0)
+        ax.annotate(f"{zone.name} ({zone.kind})", (float(cx), float(cy)), ha="center", va="center", fontsize=7,
+                    color=colour)
+    for corridor in scenario.airspace.corridors if scenario else ():
+        xy = np.asarray(corridor.points)
+        ax.plot(xy[:, 0], xy[:, 1], color="0.5", linewidth=2, alpha=0.5, solid_capstyle="butt")
     for station in scenario.stations if scenario else ():
         ax.plot(*station.position[:2], marker="s", color="tab:green")
         ax.annotate(station.name, station.position[:2], xytext=(4, 4), textcoords="offset points", fontsize=7)

@@ -19,10 +19,15 @@ from typing import Any
 from utsim.messages import EventKind
 
 SAFETY_KEYS = ("los", "los_time_s", "los_severity_mean", "los_severity_max", "los_uavs", "nmac", "nmac_time_s",
-               "conflicts", "conflict_time_s", "min_separation_m", "min_separation_mean_m")
+               "conflicts", "conflict_time_s", "min_separation_m", "min_separation_mean_m", "infringements",
+               "no_fly_entries", "no_fly_time_s", "restricted_entries", "restricted_time_s", "keep_in_exits")
 """summary.json's "safety": counts of LoS (pairs' intervals), their summed duration, mean and largest
 severity, the UAVs in at least one; NMAC count and duration; conflict count and duration; the least
-separation of any UAV and the mean of each UAV's least (over the UAVs that came within reach)."""
+separation of any UAV and the mean of each UAV's least (over the UAVs that came within reach); the airspace's
+infringements (entries into no-fly zones and exits from keep-in zones), the entries into no-fly and restricted
+zones and the time spent inside them, the exits from keep-in zones (an exit made by the zone closing or the run
+ending is none)."""
+ZONE_COLUMNS = ("entered_s", "left_s", "duration_s", "uav", "zone", "kind", "why_left")
 LOS_COLUMNS = ("start_s", "end_s", "duration_s", "uav", "other", "min_distance_m", "severity", "nmac",
                "open_at_end")
 CONFLICT_COLUMNS = ("start_s", "end_s", "duration_s", "uav", "other", "predicted_cpa_m", "time_to_los_s",
@@ -69,6 +74,23 @@ class Interval:
 
 
 @dataclass
+class Stay:
+    """One UAV's time inside one zone of the airspace, sim ns."""
+
+    uav: int
+    zone: str
+    kind: str
+    start_ns: int
+    end_ns: int | None = None
+    why: str = ""
+    """Why it ended, when not by the UAV leaving: 'the zone closed', 'the run ended', 'the recording ended'."""
+
+    @property
+    def duration_ns(self) -> int:
+        return 0 if self.end_ns is None else self.end_ns - self.start_ns
+
+
+@dataclass
 class SafetyTally:
     """The pair events of a recording, read in order (`add`), and what they sum to (`totals`)."""
 
@@ -76,6 +98,21 @@ class SafetyTally:
     open: dict[tuple[str, int, int], Interval] = field(default_factory=dict)
     least_m: dict[int, float] = field(default_factory=dict)
     """Each UAV's least separation (EVENT_MIN_SEPARATION)."""
+    stays: list[Stay] = field(default_factory=list)
+    inside: dict[tuple[int, str], Stay] = field(default_factory=dict)
+
+    def zone(self, entered: bool, uav: int, zone: str, detail: str, at_ns: int) -> Stay | None:
+        """EVENT_ZONE_ENTERED / _LEFT (detail: the zone's kind, then why it ended, if not by leaving); returns the
+        stay it ends, if it ends one."""
+        kind, _, why = detail.partition(", ")
+        if entered:
+            self.inside[(uav, zone)] = Stay(uav, zone, kind, at_ns)
+            return None
+        stay = self.inside.pop((uav, zone), None)
+        if stay is not None:
+            stay.end_ns, stay.why = at_ns, why
+            self.stays.append(stay)
+        return stay
 
     def least(self, uav: int, distance_m: float) -> None:
         """EVENT_MIN_SEPARATION: `uav`'s least separation of the run."""
@@ -111,6 +148,10 @@ class SafetyTally:
             interval.end_ns, interval.open_at_end = max(last_ns, interval.start_ns), True
         self.done += closed
         self.open.clear()
+        for stay in sorted(self.inside.values(), key=lambda s: (s.start_ns, s.uav, s.zone)):
+            stay.end_ns, stay.why = max(last_ns, stay.start_ns), "the recording ended"
+            self.stays.append(stay)
+        self.inside.clear()
         return closed
 
     def totals(self) -> dict[str, Any]:
@@ -118,7 +159,12 @@ class SafetyTally:
         def of(what: str) -> list[Interval]:
             return [i for i in self.done if i.what == what]
 
+        def stays(kind: str) -> list[Stay]:
+            return [s for s in self.stays if s.kind == kind]
+
         los, nmac, conflicts = of("los"), of("nmac"), of("conflict")
+        no_fly, restricted = stays("no-fly"), stays("restricted")
+        keep_in_exits = sum(1 for s in stays("keep-in") if not s.why)
         severities = [i.severity for i in los]
         least = list(self.least_m.values())
         return {
@@ -133,4 +179,10 @@ class SafetyTally:
             "conflict_time_s": round(sum(i.duration_ns for i in conflicts) / 1e9, 3),
             "min_separation_m": round(min(least), 3) if least else None,
             "min_separation_mean_m": round(sum(least) / len(least), 3) if least else None,
+            "infringements": len(no_fly) + keep_in_exits,
+            "no_fly_entries": len(no_fly),
+            "no_fly_time_s": round(sum(s.duration_ns for s in no_fly) / 1e9, 3),
+            "restricted_entries": len(restricted),
+            "restricted_time_s": round(sum(s.duration_ns for s in restricted) / 1e9, 3),
+            "keep_in_exits": keep_in_exits,
         }

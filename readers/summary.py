@@ -73,6 +73,9 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
                     lost_participants.append(event.other)
                 elif event.kind == EventKind.EVENT_MIN_SEPARATION:
                     safety.least(event.uav, event.distance_m)
+                elif event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
+                    safety.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
+                                event.sim_time_ns or record.log_time_ns)
         elif record.type_name == "AgentStep":
             tx = record.decode_as(AgentStep).transmissions
             for kind, count in zip(*np.unique(tx.kind, return_counts=True)):

@@ -1,18 +1,24 @@
 """`<airspace>` in a scenario: zones, altitude layers and corridors read into the world frame, written back,
-every impossible one a one-line FILE:LINE error, and `utsim check` warning of plans that cross a no-fly zone."""
+every impossible one a one-line FILE:LINE error, `utsim check` warning of plans that cross a no-fly zone; the
+world's entries into and exits from the zones, and what the summary and the logs make of them."""
 
 from __future__ import annotations
 
+import csv
+import json
 import re
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
-from conftest import utsim
+from conftest import rid, utsim
 
 from utsim.errors import ScenarioError
 from utsim.scenario import dumps, load, loads
 from utsim.scenario.airspace import inside_polygon, layer_for, polygon_area, segment_enters, self_intersection
 from utsim.scenario.model import Airspace, Corridor, Layer, Zone
+from world.airspace import ZoneMonitor
 
 HEAD = b"""<?xml version="1.0" encoding="utf-8"?>
 <ArrayOfObjectState xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance">
@@ -154,3 +160,70 @@ def test_the_plane_geometry_in_closed_form() -> None:
     assert layer_for(360.0, layers) == layers[0] and layer_for(180.0, layers) == layers[1]  # [from, to)
     assert layer_for(90.0, (Layer(30.0, 40.0, 315.0, 45.0),)) is None                      # a wrapping sector
     assert layer_for(10.0, (Layer(30.0, 40.0, 315.0, 45.0),)) is not None
+
+
+# --- the world sees the zones ----------------------------------------------------------------------------------
+
+STEP_NS = 20_000_000
+
+
+def _fly(zones: tuple[Zone, ...], start: np.ndarray, velocity: np.ndarray, seconds: float,
+         airborne: bool = True) -> list[tuple[float, int, int, bool, str]]:
+    """(time s, row, zone, entered, why) of every change of straight flights fed to the monitor period by period."""
+    monitor = ZoneMonitor(zones, len(start), STEP_NS)
+    out = []
+    for period in range(round(seconds / 0.1)):
+        t = (period * 5 + np.arange(6)) * 0.02
+        path = start[None] + t[:, None, None] * velocity[None]
+        counted = np.full((5, len(start)), airborne)
+        for c in monitor.along(path, counted, period * 5 * STEP_NS):
+            out.append(((period * 5 + c.step + 1) * 0.02, c.row, c.zone, c.entered, c.why))
+    out += [(seconds, c.row, c.zone, c.entered, c.why) for c in monitor.finish()]
+    return out
+
+
+def test_a_uav_crossing_a_zone_enters_and_leaves_at_the_closed_form_times_within_a_physics_step() -> None:
+    """From x = -100 at 5 m/s through a 20 m square from x = -10 to 10: in over (90 / 5, 110 / 5] = 18 s to 22 s;
+    through a 10 m circle at x = 100: 38 s to 42 s; one UAV above the ceiling never enters."""
+    square = Zone("square", "no-fly", 0.0, 60.0, ((-10.0, -10.0), (10.0, -10.0), (10.0, 10.0), (-10.0, 10.0)))
+    circle = Zone("circle", "restricted", 0.0, 60.0, centre=(100.0, 0.0), radius_m=10.0)
+    start = np.array([[-100.0, 0.0, 50.0], [-100.0, 0.0, 70.0]])
+    changes = _fly((square, circle), start, np.array([[5.0, 0.0, 0.0], [5.0, 0.0, 0.0]]), 50.0)
+    assert [(row, zone, entered) for _, row, zone, entered, _ in changes] == [
+        (0, 0, True), (0, 0, False), (0, 1, True), (0, 1, False)]
+    for (t, *_), exact in zip(changes, (18.0, 22.0, 38.0, 42.0)):
+        assert exact <= t <= exact + 0.02 + 1e-9
+
+
+def test_a_zone_counts_only_in_its_window_and_a_stay_open_at_the_end_ends_with_the_run() -> None:
+    zone = Zone("later", "no-fly", 0.0, 60.0, ((-10.0, -10.0), (10.0, -10.0), (10.0, 10.0), (-10.0, 10.0)),
+                active_from_s=2.0, active_until_s=4.0)
+    changes = _fly((zone,), np.array([[0.0, 0.0, 50.0]]), np.zeros((1, 3)), 5.0)  # hovering inside it
+    assert [(round(t, 2), entered, why) for t, _, _, entered, why in changes] == [
+        (2.0, True, ""), (4.0, False, "the zone closed")]
+    assert [why for *_, why in _fly((replace(zone, active_until_s=None),), np.array([[0.0, 0.0, 50.0]]),
+                                    np.zeros((1, 3)), 5.0)] == ["", "the run ended"]
+    assert _fly((zone,), np.array([[0.0, 0.0, 50.0]]), np.zeros((1, 3)), 5.0, airborne=False) == []  # on the ground
+
+
+def test_a_run_through_a_no_fly_zone_is_an_infringement_in_its_summary_logs_and_uav_log(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    no_orphans.append(rid("zones"))
+    always = HOSPITAL.replace(b' from="60" until="600"', b"")
+    path = tmp_path / "through.xml"
+    path.write_bytes(scenario_bytes(always))
+    done = utsim(["run", str(path), "--out", str(tmp_path / "run"), "--until", "60", "--run-id", rid("zones")])
+    assert done.returncode == 0, done.stderr
+    safety = json.loads((tmp_path / "run" / "summary.json").read_text())["safety"]
+    assert (safety["infringements"], safety["no_fly_entries"]) == (1, 1)
+    logs = utsim(["logs", str(tmp_path / "run" / "run.mcap"), "--out", str(tmp_path / "logs")])
+    assert logs.returncode == 0, logs.stderr
+    with open(tmp_path / "logs" / "zones.csv", newline="") as stream:
+        [stay] = list(csv.DictReader(stream))
+    assert (stay["uav"], stay["zone"], stay["kind"], stay["why_left"]) == ("drone 1", "hospital", "no-fly", "")
+    # 100 m across at about 5 m/s once at cruise: about 20 s inside
+    assert 19.0 < float(stay["duration_s"]) < 21.0 and safety["no_fly_time_s"] == pytest.approx(
+        float(stay["duration_s"]), abs=0.01)
+    with open(tmp_path / "logs" / "uav" / "drone 1.csv", newline="") as stream:
+        events = [(r["event"], r["other"]) for r in csv.DictReader(stream) if r["event"].startswith("zone")]
+    assert events == [("zone_entered", "hospital"), ("zone_left", "hospital")]

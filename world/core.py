@@ -27,6 +27,7 @@ from utsim.neighbours import NeighbourList
 from utsim.scenario import Scenario
 from utsim.stats import StageTimer
 from world import collisions, separation
+from world.airspace import ZoneChange, ZoneMonitor
 from world.events import status_events
 from world.fleet import Fleet
 from world.flight import Flight
@@ -81,6 +82,8 @@ class Simulation:
         self.separation = SeparationMonitor(scenario.separation, fleet.size, self.physics_step_ns,
                                             candidates=self.neighbours)
         """Losses of separation, NMACs and conflicts (the safety metrics), along the same path."""
+        self.zones = ZoneMonitor(scenario.airspace.zones, fleet.size, self.physics_step_ns)
+        """Which UAV is inside which zone of the airspace, along the same path."""
         separation.warm_up()
         self.foreign_commands = 0
         """Commands refused because the sender does not fly that UAV."""
@@ -195,6 +198,16 @@ class Simulation:
                 now = f.flying & (f.position[:, 2] > 0.0)
                 safety.append(self.separation.detect_conflicts(f.position, f.velocity, now, end_ns))
             self.emit_pairs(Transitions.joined(safety))
+        with self.timer.stage("airspace"):
+            for change in self.zones.along(path.position, counted, start_ns):
+                self.emit_zone(change, start_ns + (change.step + 1) * self.physics_step_ns)
+
+    def emit_zone(self, change: ZoneChange, at_ns: int) -> None:
+        """A UAV's entry into (or exit from) a zone of the airspace, at `at_ns`."""
+        zone = self.zones.zones[change.zone]
+        kind = EventKind.EVENT_ZONE_ENTERED if change.entered else EventKind.EVENT_ZONE_LEFT
+        self.emit(kind, change.row, other=zone.name, detail=zone.kind + (f", {change.why}" if change.why else ""),
+                  at_ns=at_ns)
 
     def emit_pairs(self, t: Transitions) -> None:
         """The safety metrics' starts and ends, as columns of the next batch's PairEvents."""
@@ -211,10 +224,13 @@ class Simulation:
         pairs.open_at_end.extend(t.open_at_end.tolist())
 
     def finish(self, tick: int) -> None:
-        """At the run's end: what is still open (losses of separation, NMACs, conflicts) ends now, and each
+        """At the run's end: what is still open (losses of separation, NMACs, conflicts, UAVs inside zones) ends
+        now, and each
         UAV that came within reach of another gets its least separation of the run (EVENT_MIN_SEPARATION)."""
         f = self.fleet
         self.emit_pairs(self.separation.finish(self.sim_time_ns(tick)))
+        for change in self.zones.finish():
+            self.emit_zone(change, self.sim_time_ns(tick))
         least, nearest = self.separation.least_m, self.separation.nearest
         for row in np.flatnonzero(np.isfinite(least)).tolist():
             other = int(nearest[row])

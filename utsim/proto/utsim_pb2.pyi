@@ -60,6 +60,8 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     EVENT_CONFLICT_START: _ClassVar[EventKind]
     EVENT_CONFLICT_END: _ClassVar[EventKind]
     EVENT_MIN_SEPARATION: _ClassVar[EventKind]
+    EVENT_ZONE_ENTERED: _ClassVar[EventKind]
+    EVENT_ZONE_LEFT: _ClassVar[EventKind]
 STATUS_NONE: StatusBit
 STATUS_POWERED: StatusBit
 STATUS_AIRBORNE: StatusBit
@@ -102,6 +104,8 @@ EVENT_NMAC_END: EventKind
 EVENT_CONFLICT_START: EventKind
 EVENT_CONFLICT_END: EventKind
 EVENT_MIN_SEPARATION: EventKind
+EVENT_ZONE_ENTERED: EventKind
+EVENT_ZONE_LEFT: EventKind
 
 class Vec3(_message.Message):
     __slots__ = ("x", "y", "z")
