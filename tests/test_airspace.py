@@ -227,3 +227,25 @@ def test_a_run_through_a_no_fly_zone_is_an_infringement_in_its_summary_logs_and_
     with open(tmp_path / "logs" / "uav" / "drone 1.csv", newline="") as stream:
         events = [(r["event"], r["other"]) for r in csv.DictReader(stream) if r["event"].startswith("zone")]
     assert events == [("zone_entered", "hospital"), ("zone_left", "hospital")]
+
+
+def test_the_recordings_scene_holds_each_zone_as_its_prism_and_each_corridor_as_its_line() -> None:
+    """Foxglove's 3-D panel: the floor and ceiling outlines of each zone, the edges between, coloured by kind."""
+    import math as m
+
+    from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+
+    from utsim.foxglove import CIRCLE_SIDES, SCENE_STATIC, VisualLayer
+
+    scenario = load(Path(__file__).resolve().parents[1] / "scenarios" / "airspace" / "zones.xml")
+    [static] = [v for v in VisualLayer(scenario).static(0) if v.topic == SCENE_STATIC]
+    update = SceneUpdate.FromString(static.data)
+    entities = {e.id: e for e in update.entities}
+    assert {"zone/hospital", "zone/stadium", "corridor/east"} <= set(entities)
+    floor, ceiling, _ = entities["zone/hospital"].lines
+    assert [(p.x, p.y, p.z) for p in floor.points] == [(-50, -50, 0), (50, -50, 0), (50, 50, 0), (-50, 50, 0)]
+    assert {p.z for p in ceiling.points} == {120.0}
+    ring = entities["zone/stadium"].lines[0].points
+    assert len(ring) == CIRCLE_SIDES and all(abs(m.hypot(p.x - 300, p.y - 300) - 40) < 1e-9 for p in ring)
+    [line] = entities["corridor/east"].lines
+    assert [(p.x, p.y, p.z) for p in line.points] == [(-400, 100, 55), (400, 100, 55)] and line.thickness == 20

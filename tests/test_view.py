@@ -534,6 +534,25 @@ def test_the_page_stays_smooth_at_10000_uavs(tmp_path: Path) -> None:
         driver.save_screenshot(str(tmp_path / "view-10k.png"))
 
 
+def test_the_map_draws_the_airspace_zones_active_or_not_and_its_corridors(tmp_path: Path) -> None:
+    scenario = load(ROOT / "scenarios" / "airspace" / "zones.xml")
+    scene = scene_json(scenario, "r1")
+    hospital, stadium = scene["zones"]
+    assert (hospital["name"], hospital["kind"], hospital["from_s"], hospital["until_s"]) == ("hospital", "no-fly",
+                                                                                            60.0, 600.0)
+    assert hospital["polygon"] == [[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]]
+    assert (stadium["centre"], stadium["radius_m"]) == ([300.0, 300.0], 40.0)
+    assert scene["corridors"] == [{"name": "east", "points": [[-400.0, 100.0], [400.0, 100.0]], "width_m": 20.0,
+                                   "direction": "forward"}]
+    frame = frame_of(1)
+    frame.status[:] = POWERED | AIRBORNE
+    with _page_fed(tmp_path, scenario, frame) as driver:  # sim time from 0: the hospital is not active yet
+        view = "window.utsimView"
+        _until("the frame on the page", lambda: driver.execute_script(
+            f"const f = {view}.lastFrame(); return f && f.n === 1"), 60)
+        assert driver.execute_script(f"return {view}.drawnZones()") == {"active": 1, "inactive": 1, "corridors": 1}
+
+
 def test_uavs_at_the_areas_corners_and_edges_are_drawn_with_their_labels_on_the_map(tmp_path: Path) -> None:
     from dataclasses import replace
 

@@ -81,6 +81,10 @@ LOST_RGBA = (1.0, 0.55, 0.0, 1.0)
 EMERGENCY_RGBA = (1.0, 0.85, 0.0, 1.0)
 BUILDING = (0.62, 0.60, 0.56, 0.85)
 STATION = (0.15, 0.70, 0.30, 0.9)
+ZONE_RGBA = {"no-fly": (0.86, 0.16, 0.16, 0.9), "restricted": (0.9, 0.5, 0.08, 0.9), "keep-in": (0.16, 0.6, 0.24, 0.9)}
+"""The airspace's zones in the scene, by kind (as the report and the view colour them)."""
+CIRCLE_SIDES = 48
+"""A circular zone's outline is a polygon of this many sides."""
 STATE_NAMES = ("landed", "flying", "collided", "lost", "emergency")
 _PALETTE = np.array([LANDED, FLYING, COLLIDED_RGBA, LOST_RGBA, EMERGENCY_RGBA], np.float32)
 
@@ -242,10 +246,46 @@ class VisualLayer:
             cyl.size.z = 0.2
             cyl.color.CopyFrom(_rgba(STATION))
             self._label(entity, station.name, (sx, sy, sz + 2.0), _rgba(STATION))
+        self._airspace(update, sim_ns)
         out = [_message(SCENE_STATIC, update)] if update.entities else []
         if self._scenario.objects:
             out.append(_message(MAP_OBJECTS, self.objects_geojson()))
         return out
+
+    def _airspace(self, update: SceneUpdate, sim_ns: int) -> None:
+        """Each zone as the outline of its prism (floor, ceiling and the edges between, coloured by kind), each
+        corridor as its centre line halfway up its band."""
+        assert self._scenario is not None
+        for zone in self._scenario.airspace.zones:
+            entity = update.entities.add(frame_id=FRAME_ID, id=f"zone/{zone.name}", frame_locked=True)
+            _stamp(entity, sim_ns)
+            colour = _rgba(ZONE_RGBA.get(zone.kind, (0.5, 0.5, 0.5, 0.9)))
+            ring = (list(zone.polygon) if zone.centre is None else
+                    [(zone.centre[0] + zone.radius_m * math.cos(a), zone.centre[1] + zone.radius_m * math.sin(a))
+                     for a in np.linspace(0.0, 2.0 * math.pi, CIRCLE_SIDES, endpoint=False).tolist()])
+            for z in (zone.floor_m, zone.ceiling_m):
+                loop = entity.lines.add(type=LinePrimitive.LINE_LOOP, thickness=2.0, scale_invariant=True)
+                loop.pose.orientation.w = 1.0
+                for x, y in ring:
+                    loop.points.add(x=x, y=y, z=z)
+                loop.color.CopyFrom(colour)
+            edges = entity.lines.add(type=LinePrimitive.LINE_LIST, thickness=1.0, scale_invariant=True)
+            edges.pose.orientation.w = 1.0
+            for x, y in ring[:: max(1, len(ring) // 8)]:
+                edges.points.add(x=x, y=y, z=zone.floor_m)
+                edges.points.add(x=x, y=y, z=zone.ceiling_m)
+            edges.color.CopyFrom(colour)
+            x, y = ring[0]
+            self._label(entity, f"{zone.name} ({zone.kind})", (x, y, zone.ceiling_m + 2.0), colour)
+        for corridor in self._scenario.airspace.corridors:
+            entity = update.entities.add(frame_id=FRAME_ID, id=f"corridor/{corridor.name}", frame_locked=True)
+            _stamp(entity, sim_ns)
+            line = entity.lines.add(type=LinePrimitive.LINE_STRIP, thickness=corridor.width_m, scale_invariant=False)
+            line.pose.orientation.w = 1.0
+            middle = 0.5 * (corridor.floor_m + corridor.ceiling_m)
+            for x, y in corridor.points:
+                line.points.add(x=x, y=y, z=middle)
+            line.color.CopyFrom(_rgba((0.45, 0.45, 0.45, 0.35)))
 
     def objects_geojson(self) -> GeoJSON:
         assert self._scenario is not None

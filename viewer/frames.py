@@ -177,11 +177,12 @@ def _yaw(quat: tuple[float, float, float, float]) -> float:
 
 
 def scene_json(scenario: Scenario | None, run_id: str) -> dict[str, Any]:
-    """The static scene the page draws under the UAVs: area, objects, stations, radio sites, UAV names and ranges."""
+    """The static scene the page draws under the UAVs: area, objects, stations, radio sites, the airspace's zones
+    and corridors, UAV names and ranges."""
     scene: dict[str, Any] = {
         "type": "scene", "run_id": run_id,
         "states": list(STATE_NAMES), "colours": [_hex(_RGBA_BY_STATE[s]) for s in STATE_NAMES],
-        "name": "", "bounds": None, "objects": [], "stations": [], "sites": [],
+        "name": "", "bounds": None, "objects": [], "stations": [], "sites": [], "zones": [], "corridors": [],
         "uavs": {"ids": [], "names": [], "types": [], "sensing_m": [], "tx_m": []},
     }
     if scenario is None:
@@ -202,6 +203,18 @@ def scene_json(scenario: Scenario | None, run_id: str) -> dict[str, Any]:
         x, y, _ = site.radio_position
         scene["sites"].append({"id": site.id, "name": site.name, "kind": site.kind, "x": x, "y": y,
                                "range_m": site.range_m})
+    for zone in scenario.airspace.zones:
+        scene["zones"].append({"name": zone.name, "kind": zone.kind, "floor_m": zone.floor_m,
+                               "ceiling_m": zone.ceiling_m, "polygon": [list(p) for p in zone.polygon],
+                               "centre": list(zone.centre) if zone.centre is not None else None,
+                               "radius_m": zone.radius_m, "from_s": zone.active_from_s, "until_s": zone.active_until_s})
+        if zone.centre is not None:
+            (cx, cy), r = zone.centre, zone.radius_m
+            points += [(cx - r, cy - r), (cx + r, cy + r)]
+        points += list(zone.polygon)
+    for corridor in scenario.airspace.corridors:
+        scene["corridors"].append({"name": corridor.name, "points": [list(p) for p in corridor.points],
+                                   "width_m": corridor.width_m, "direction": corridor.direction})
     uavs = scene["uavs"]
     for uav in scenario.uavs:
         uavs["ids"].append(uav.id)

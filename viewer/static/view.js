@@ -221,7 +221,39 @@
     ctx.fillText(`grid ${step} m`, 8, h - 8);
   }
 
+  const ZONE_COLOURS = { "no-fly": "220,40,40", "restricted": "230,130,20", "keep-in": "40,150,60" };
+
+  function zoneActive(z, t) {
+    return (z.from_s === null || t >= z.from_s) && (z.until_s === null || t < z.until_s);
+  }
+
+  let zonesDrawn = { active: 0, inactive: 0, corridors: 0 };
+  function drawAirspace() {
+    const t = shown ? shown.t : 0;
+    zonesDrawn = { active: 0, inactive: 0, corridors: (scene.corridors || []).length };
+    for (const c of scene.corridors || []) {
+      ctx.strokeStyle = "rgba(120,120,120,0.25)"; ctx.lineWidth = Math.max(2, c.width_m * scale); ctx.lineCap = "butt";
+      ctx.beginPath(); c.points.forEach(([x, y], i) => (i ? ctx.lineTo(sx(x), sy(y)) : ctx.moveTo(sx(x), sy(y))));
+      ctx.stroke(); ctx.lineWidth = 1;
+    }
+    for (const z of scene.zones || []) {
+      const rgb = ZONE_COLOURS[z.kind] || "120,120,120", on = zoneActive(z, t);
+      zonesDrawn[on ? "active" : "inactive"] += 1;
+      ctx.fillStyle = `rgba(${rgb},${on && z.kind !== "keep-in" ? 0.15 : 0})`;
+      ctx.strokeStyle = `rgba(${rgb},${on ? 0.9 : 0.3})`;
+      ctx.setLineDash(on ? (z.kind === "keep-in" ? [6, 4] : []) : [2, 4]);
+      ctx.beginPath();
+      if (z.centre) ctx.arc(sx(z.centre[0]), sy(z.centre[1]), z.radius_m * scale, 0, 2 * Math.PI);
+      else { z.polygon.forEach(([x, y], i) => (i ? ctx.lineTo(sx(x), sy(y)) : ctx.moveTo(sx(x), sy(y)))); ctx.closePath(); }
+      ctx.fill(); ctx.stroke(); ctx.setLineDash([]);
+      const [lx, ly] = z.centre || z.polygon[0];
+      ctx.fillStyle = `rgb(${rgb})`; ctx.font = "11px system-ui";
+      ctx.fillText(`${z.name} (${z.kind}${on ? "" : ", inactive"})`, sx(lx) + 4, sy(ly) - 4);
+    }
+  }
+
   function drawScene() {
+    drawAirspace();
     for (const o of scene.objects) {
       ctx.fillStyle = "rgba(158,153,143,0.85)"; ctx.strokeStyle = "#6d6a63";
       ctx.beginPath();
@@ -515,6 +547,7 @@
   const api = {
     socket: null,
     drawnMarkers: () => drawn,
+    drawnZones: () => zonesDrawn,
     drawnLabels: () => labels,
     labelBoxes: () => labelBoxes.slice(),
     size: () => ({ w: canvas.clientWidth, h: canvas.clientHeight }),
