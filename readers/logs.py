@@ -367,17 +367,14 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None,
                 handed_ns = msg.sim_time_ns
                 hand_over(seconds(msg.sim_time_ns - lag_ns))
         elif record.type_name == "EventBatch":
+            safety.take(msg, record.log_time_ns)
             for row in pair_events(msg):
-                _pair_rows(row, safety, rows_of, name)
+                _pair_rows(row, rows_of, name)
             for event in msg.events:  # type: ignore[union-attr]
                 if event.kind == EventKind.EVENT_MIN_SEPARATION:
-                    safety.least(event.uav, event.distance_m)
                     when = seconds(event.sim_time_ns) if event.sim_time_ns else t
                     rows_of(event.uav).append((when, "min_separation", event.other, f"{event.distance_m:.2f} m"))
                     continue
-                if event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
-                    safety.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
-                                event.sim_time_ns or s_to_ns(t))
                 kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
                 if kind is None or not event.uav:
                     continue
@@ -447,10 +444,9 @@ def _trajectory_rows(t: float, frame: StateFrame, name: Callable[[int], str]) ->
                                                                      state.tolist(), battery.tolist())]
 
 
-def _pair_rows(row: tuple[int, int, int, int, float, float, float, bool], safety: SafetyTally,
-               rows_of: Callable[[int], list[Row]], name: Callable[[int], str]) -> None:
-    """A pair event into the tally and into both UAVs' logs."""
-    safety.add(*row)
+def _pair_rows(row: tuple[int, int, int, int, float, float, float, bool], rows_of: Callable[[int], list[Row]],
+               name: Callable[[int], str]) -> None:
+    """A pair event into both UAVs' logs."""
     kind, uav, other, at_ns, distance_m, severity, time_to_los_s, _ = row
     what = PAIR_EVENTS[kind]
     detail = ""

@@ -114,6 +114,18 @@ class SafetyTally:
             self.stays.append(stay)
         return stay
 
+    def take(self, batch: Any, batch_ns: int) -> None:
+        """Every safety event of an EventBatch recorded at `batch_ns` (the pair columns, the least separations,
+        the zones' entries and exits): the one way summary.json and the logs read them."""
+        for row in pair_events(batch):
+            self.add(*row)
+        for event in batch.events:
+            if event.kind == EventKind.EVENT_MIN_SEPARATION:
+                self.least(event.uav, event.distance_m)
+            elif event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
+                self.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
+                          event.sim_time_ns or batch_ns)
+
     def least(self, uav: int, distance_m: float) -> None:
         """EVENT_MIN_SEPARATION: `uav`'s least separation of the run."""
         self.least_m[uav] = distance_m

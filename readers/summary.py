@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from readers.safety import SafetyTally, pair_events
+from readers.safety import SafetyTally
 from utsim.messages import (
     KIND_NAMES,
     UAV_COUNTS,
@@ -64,18 +64,12 @@ def summarize(mcap_path: str | Path, wall_time_s: float) -> dict[str, Any]:
             last_frame = record
         elif record.type_name == "EventBatch":
             batch = record.decode_as(EventBatch)
-            for row in pair_events(batch):
-                safety.add(*row)
+            safety.take(batch, record.log_time_ns)
             for event in batch.events:
                 if event.kind == EventKind.EVENT_COLLIDED:
                     collided.add(event.uav)
                 elif event.kind == EventKind.EVENT_PARTICIPANT_LOST:
                     lost_participants.append(event.other)
-                elif event.kind == EventKind.EVENT_MIN_SEPARATION:
-                    safety.least(event.uav, event.distance_m)
-                elif event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
-                    safety.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
-                                event.sim_time_ns or record.log_time_ns)
         elif record.type_name == "AgentStep":
             tx = record.decode_as(AgentStep).transmissions
             for kind, count in zip(*np.unique(tx.kind, return_counts=True)):
