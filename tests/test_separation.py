@@ -175,6 +175,7 @@ def test_the_world_records_each_pair_event_with_both_uavs_and_its_distances() ->
     for tick in range(300):
         sim.take_answers(_answer(tick, np.array([(5, 0, 0), (-5, 0, 0), (0, 0, 0)], float)), lambda _: owned)
         sim.physics(tick + 1)
+        sim.sense()  # the period's safety metrics come with sensing, once the frame is out
         batch = sim.take_events(tick + 1)
         pairs += _pairs(batch)
         events += list(batch.events) if batch is not None else []
@@ -270,6 +271,7 @@ def test_the_worlds_counts_equal_a_brute_force_reference_on_a_random_200_uav_run
             velocity = np.column_stack([rng.uniform(-6, 6, n), rng.uniform(-6, 6, n), rng.uniform(-1, 1, n)])
         sim.take_answers(_answer(tick, velocity), lambda _: owned)
         sim.physics(tick + 1)
+        sim.sense()  # the period's safety metrics come with sensing, once the frame is out
         if (tick + 1) % 10 == 0:  # a conflict check happened at this frame: what the reference says then
             f = sim.fleet
             conflict_checks.append((sim.sim_time_ns(tick + 1), _conflicts_reference(

@@ -9,7 +9,7 @@ steps a Simulation alone:
     sim.take_answers({"agents/h": step}, owned)   # the AgentSteps of one tick
     sim.physics(tick + 1)                         # one control period; collisions along it
     frame = sim.frame(tick + 1, ["agents/h"])     # the StateFrame
-    sim.sense()                                   # what each UAV senses now (events)
+    sim.sense()                                   # what each UAV senses now, the period's safety metrics (events)
     batch = sim.take_events(tick + 1)             # the tick's EventBatch, if any
 """
 
@@ -84,6 +84,8 @@ class Simulation:
         """Losses of separation, NMACs and conflicts (the safety metrics), along the same path."""
         self.zones = ZoneMonitor(scenario.airspace.zones, fleet.size, self.physics_step_ns)
         """Which UAV is inside which zone of the airspace, along the same path."""
+        self._period: tuple[np.ndarray, np.ndarray, int, int] | None = None
+        """The last period's path, who counted at each step, its start and end (ns), until `sense` has looked."""
         separation.warm_up()
         self.foreign_commands = 0
         """Commands refused because the sender does not fly that UAV."""
@@ -191,15 +193,23 @@ class Simulation:
                       at_ns=start_ns + (hit.step + 1) * self.physics_step_ns)
         for kind, row in status_events(before, f.status):
             self.emit(kind, row)
+        self._period = (path.position, counted, start_ns, self.sim_time_ns(next_tick))
+
+    def _observe_period(self) -> None:
+        """The last period's safety metrics and zone crossings (nothing in the frame depends on them: `sense`
+        runs them once the frame is out, off the lockstep's critical path)."""
+        if self._period is None:
+            return
+        (position, counted, start_ns, end_ns), self._period = self._period, None
+        f = self.fleet
         with self.timer.stage("separation"):
-            safety = [self.separation.along(path.position, counted, start_ns)]
-            end_ns = self.sim_time_ns(next_tick)
+            safety = [self.separation.along(position, counted, start_ns)]
             if self.separation.conflicts_due(end_ns):
                 now = f.flying & (f.position[:, 2] > 0.0)
                 safety.append(self.separation.detect_conflicts(f.position, f.velocity, now, end_ns))
             self.emit_pairs(Transitions.joined(safety))
         with self.timer.stage("airspace"):
-            for change in self.zones.along(path.position, counted, start_ns):
+            for change in self.zones.along(position, counted, start_ns):
                 self.emit_zone(change, start_ns + (change.step + 1) * self.physics_step_ns)
 
     def emit_zone(self, change: ZoneChange, at_ns: int) -> None:
@@ -225,19 +235,20 @@ class Simulation:
 
     def finish(self, tick: int) -> None:
         """At the run's end: what is still open (losses of separation, NMACs, conflicts, UAVs inside zones) ends
-        now, and each
-        UAV that came within reach of another gets its least separation of the run (EVENT_MIN_SEPARATION)."""
-        f = self.fleet
-        self.emit_pairs(self.separation.finish(self.sim_time_ns(tick)))
+        now, and each UAV that came within reach of another gets its least separation of the run
+        (EVENT_MIN_SEPARATION, the nearest UAV then as `other`)."""
+        self._observe_period()
+        f, end_ns = self.fleet, self.sim_time_ns(tick)
+        self.emit_pairs(self.separation.finish(end_ns))
         for change in self.zones.finish():
-            self.emit_zone(change, self.sim_time_ns(tick))
-        least, nearest = self.separation.least_m, self.separation.nearest
-        for row in np.flatnonzero(np.isfinite(least)).tolist():
-            other = int(nearest[row])
-            self.emit_rows([EventKind.EVENT_MIN_SEPARATION], [row], [f.names[other]], [""])
-            event = self._pending.events[-1]
-            event.distance_m, event.other_uav = float(least[row]), int(f.ids[other])
-            event.sim_time_ns = self.sim_time_ns(tick)
+            self.emit_zone(change, end_ns)
+        rows = np.flatnonzero(np.isfinite(self.separation.least_m))
+        nearest = self.separation.nearest[rows]
+        self.emit_rows([EventKind.EVENT_MIN_SEPARATION] * rows.size, rows.tolist(), [f.names[n] for n in nearest.tolist()],
+                       [""] * rows.size)
+        events = self._pending.events[len(self._pending.events) - rows.size:]
+        for event, least_m, other in zip(events, self.separation.least_m[rows].tolist(), f.ids[nearest].tolist()):
+            event.distance_m, event.other_uav, event.sim_time_ns = least_m, other, end_ns
 
     def _place_movers(self, start_ns: int, step: int) -> None:
         """The moving objects where they are at the end of physics step `step` of the period from `start_ns`."""
@@ -254,7 +265,8 @@ class Simulation:
                           physics_step_ns=self.physics_step_ns)
 
     def sense(self) -> None:
-        """Detections and losses of sight among the UAVs flying now (as events)."""
+        """Detections and losses of sight among the UAVs flying now (as events), then the last period's safety
+        metrics and zone crossings."""
         f = self.fleet
         with self.timer.stage("sensing"):
             flying = f.flying
@@ -265,6 +277,7 @@ class Simulation:
         entered = changes.entered.tolist()
         self.emit_rows(np.where(changes.entered, DETECTED, OUT_OF_RANGE).tolist(), changes.rows.tolist(), changes.others,
                        [f"{d:.2f} m" if e else "" for d, e in zip(changes.distance_m.tolist(), entered)])
+        self._observe_period()
 
     # --- the run around it -------------------------------------------------------------------
 

@@ -406,6 +406,9 @@ def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray
                     best3 = min(best3, math.sqrt((x0 + t3 * mx) ** 2 + (y0 + t3 * my) ** 2 + (z0 + t3 * mz) ** 2))
                 else:
                     best3 = min(best3, math.sqrt(dh * dh + dz * dz))
+            # the LoS volume, then the NMAC one, written out twice: a helper taking the out arrays costs a reference
+            # count each way at every pair and step (it made the loop six times slower), and scalar locals keep
+            # each kind's state in registers
             now = ok and dh < r_h and dz < r_v
             if now:
                 cur_los = min(cur_los, within_h if los else dh)
