@@ -138,6 +138,24 @@ def test_state_based_detection_matches_its_closed_form_on_a_table_of_encounters(
     assert t_in[0] < 0 < t_out[0]  # hovering 5 m apart: inside now and for ever
 
 
+@pytest.mark.parametrize("cells_per_uav", [4, 0], ids=["grid", "k-d tree"])
+def test_conflicts_from_the_grid_and_from_the_k_d_tree_equal_the_pair_by_pair_reference(
+        cells_per_uav: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    # 0 cells per UAV: the wide-sky path (pairs from a k-d tree) on the same fleet the grid takes
+    monkeypatch.setattr("world.separation._GRID_CELLS_PER_UAV", cells_per_uav)
+    rng = np.random.default_rng(11)
+    n = 300
+    position = np.column_stack([rng.uniform(0, 600, n), rng.uniform(0, 600, n), rng.uniform(40, 60, n)])
+    velocity = np.column_stack([rng.uniform(-8, 8, n), rng.uniform(-8, 8, n), rng.uniform(-1, 1, n)])
+    velocity[:20] = 0.0  # some hover: no horizontal motion, no vertical motion
+    counted = rng.random(n) > 0.1
+    monitor = SeparationMonitor(MINIMA, n, STEP_NS)
+    events = monitor.detect_conflicts(position, velocity, counted, 10 * PERIOD_NS)
+    found = set(zip(events.a.tolist(), events.b.tolist(), strict=True))
+    assert found == _conflicts_reference(position, velocity, counted, MINIMA)
+    assert len(found) > 50
+
+
 def test_what_is_open_at_the_end_of_the_run_ends_then() -> None:
     start = np.array([[0.0, 0.0, 50.0], [20.0, 0.0, 50.0]])
     events, monitor = fly(start, np.zeros((2, 3)), 3.0, conflicts=True)

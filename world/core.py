@@ -203,11 +203,12 @@ class Simulation:
         (position, counted, start_ns, end_ns), self._period = self._period, None
         f = self.fleet
         with self.timer.stage("separation"):
-            safety = [self.separation.along(position, counted, start_ns)]
+            safety = self.separation.along(position, counted, start_ns)
             if self.separation.conflicts_due(end_ns):
                 now = f.flying & (f.position[:, 2] > 0.0)
-                safety.append(self.separation.detect_conflicts(f.position, f.velocity, now, end_ns))
-            self.emit_pairs(Transitions.joined(safety))
+                safety = Transitions.joined([safety, self.separation.detect_conflicts(f.position, f.velocity, now,
+                                                                                      end_ns)])
+            self.emit_pairs(safety)
         with self.timer.stage("airspace"):
             for change in self.zones.along(position, counted, start_ns):
                 self.emit_zone(change, start_ns + (change.step + 1) * self.physics_step_ns)

@@ -20,12 +20,14 @@ that has lost separation and is not leaving it is in conflict too, as in BlueSky
 
 A UAV is counted while it is airborne (above the ground), not collided and not lost; one
 that collides in a step counts up to that step. Candidates come from a neighbour list (the
-pairs within the separation reach plus a skin) and, for conflicts, from one k-d tree query
-of the midpoints of the look-ahead's straight paths, never N x N.
+pairs within the separation reach plus a skin) and, for conflicts, from a grid of the
+midpoints of the look-ahead's straight paths (cells the size of the query; a k-d tree when
+the sky is much wider than the fleet), never N x N.
 
-The per-pair, per-step work runs in one compiled loop (numba) and the bookkeeping is
-vectorized: what is open is a sorted array of pair keys, and the starts and ends come out
-as columns (`Transitions`), which the world puts in its EventBatch as they are.
+The per-pair, per-step work and the conflicts' detection run in compiled loops (numba) and
+the bookkeeping is vectorized: what is open is a sorted array of pair keys, and the starts
+and ends come out as columns (`Transitions`), which the world puts in its EventBatch as
+they are.
 """
 
 from __future__ import annotations
@@ -45,10 +47,11 @@ from utsim.spatial import FAST_TREE
 LOS_START, LOS_END = int(EventKind.EVENT_LOS_START), int(EventKind.EVENT_LOS_END)
 NMAC_START, NMAC_END = int(EventKind.EVENT_NMAC_START), int(EventKind.EVENT_NMAC_END)
 CONFLICT_START, CONFLICT_END = int(EventKind.EVENT_CONFLICT_START), int(EventKind.EVENT_CONFLICT_END)
-STARTS = frozenset({LOS_START, NMAC_START, CONFLICT_START})
 _TRANSITIONS_ROOM = 1024
 """Transitions a period's compiled loop has room for at first (it counts them all, and says when more came)."""
 _NO_PAIRS = np.zeros(0, np.int64)
+_GRID_CELLS_PER_UAV = 4
+"""The conflicts' grid is used while it has at most this many cells per UAV (else a k-d tree gives the pairs)."""
 
 
 @dataclass
@@ -82,11 +85,13 @@ class Transitions:
         n = a.size
 
         def col(value: np.ndarray | float, dtype: type) -> np.ndarray:
-            return np.broadcast_to(np.asarray(value, dtype), (n,)).copy()
+            if isinstance(value, np.ndarray):
+                return value.astype(dtype, copy=False)
+            return np.full(n, value, dtype)
 
-        return cls(col(kind, np.int64), a.astype(np.int64), b.astype(np.int64), col(at_ns, np.int64),
-                   col(step, np.int64), col(distance_m, float), col(severity, float), col(time_to_los_s, float),
-                   col(open_at_end, bool))
+        return cls(col(kind, np.int64), a.astype(np.int64, copy=False), b.astype(np.int64, copy=False),
+                   col(at_ns, np.int64), col(step, np.int64), col(distance_m, float), col(severity, float),
+                   col(time_to_los_s, float), col(open_at_end, bool))
 
     @classmethod
     def joined(cls, parts: list[Transitions]) -> Transitions:
@@ -96,7 +101,7 @@ class Transitions:
             return cls()
         names = ("kind", "a", "b", "at_ns", "step", "distance_m", "severity", "time_to_los_s", "open_at_end")
         out = cls(*(np.concatenate([getattr(p, n) for p in parts]) for n in names))
-        is_start = np.isin(out.kind, list(STARTS))
+        is_start = (out.kind == LOS_START) | (out.kind == NMAC_START) | (out.kind == CONFLICT_START)
         order = np.lexsort((out.kind, out.b, out.a, is_start, out.at_ns))
         return cls(*(getattr(out, n)[order] for n in names))
 
@@ -107,6 +112,27 @@ class _OpenSet:
 
     keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     least_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def carried(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """For sorted candidate `keys`: (K,) whether each is open, (K,) its least so far (inf: not open), and
+        the open pairs that are not among them (their keys and least)."""
+        inside, least = np.zeros(keys.size, np.bool_), np.full(keys.size, np.inf)
+        gone = np.ones(self.keys.size, np.bool_)
+        _merge(self.keys, self.least_m, keys, inside, least, gone)
+        return inside, least, (self.keys[gone], self.least_m[gone])
+
+
+@njit(cache=True)
+def _merge(open_keys: np.ndarray, open_least: np.ndarray, keys: np.ndarray, inside: np.ndarray, least: np.ndarray,
+           gone: np.ndarray) -> None:  # pragma: no cover - compiled
+    """`_OpenSet.carried` in one pass over both sorted key arrays."""
+    at = 0
+    for k in range(keys.shape[0]):
+        while at < open_keys.shape[0] and open_keys[at] < keys[k]:
+            at += 1
+        if at < open_keys.shape[0] and open_keys[at] == keys[k]:
+            inside[k], least[k], gone[at] = True, open_least[at], False
+            at += 1
 
 
 def _present(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
@@ -154,6 +180,7 @@ class SeparationMonitor:
         self.nearest = np.full(self.size, -1, np.int64)
         self.conflict_period_ns = max(1, round(m.conflict_period_s * 1e9))
         self.next_conflict_ns = self.conflict_period_ns  # the first look at the end of the first conflict period
+        self._conflict_candidates = 0  # pairs within the conflicts' query at the last look
 
     def pair_keys(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return a * self.size + b
@@ -171,26 +198,32 @@ class SeparationMonitor:
         a, b = self.candidates.band_candidates(path_m, rows, self.reach_m)
         keys = self.pair_keys(a, b)  # sorted: the candidates come in (a, b) order
         m = self.minima
+        # what was open going in: each candidate's state and least so far; an open pair that is no longer a
+        # candidate (one of the two stopped counting) ends at the period's first step
+        los_in, los_carried, los_gone = self.los.carried(keys)
+        nmac_in, nmac_carried, nmac_gone = self.nmac.carried(keys)
+        los_out, nmac_out = np.zeros(keys.size, np.bool_), np.zeros(keys.size, np.bool_)
+        los_least, nmac_least = np.zeros(keys.size), np.zeros(keys.size)
         room = _TRANSITIONS_ROOM
         while True:  # room for the usual transitions; in the rare period with more, once more with room for all
             out = np.zeros((4, room), np.int64)  # kind, a, b, step
             out_least = np.zeros(room)
-            open_keys = np.zeros((2, keys.size), np.int64)
-            open_least = np.zeros((2, keys.size))
-            found, n_los, n_nmac = _advance(
-                path_m, counted, a, b, keys, self.size, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m,
-                m.nmac_vertical_m, self.los.keys, self.los.least_m, self.nmac.keys, self.nmac.least_m,
-                out, out_least, open_keys, open_least, self.least_m, self.nearest)
+            found = _advance(path_m, counted, a, b, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m,
+                             m.nmac_vertical_m, los_in, los_carried, nmac_in, nmac_carried, out, out_least,
+                             los_out, los_least, nmac_out, nmac_least, self.least_m, self.nearest)
             if found <= room:
                 break
             room = found
-        self.los = _OpenSet(open_keys[0, :n_los].copy(), open_least[0, :n_los].copy())
-        self.nmac = _OpenSet(open_keys[1, :n_nmac].copy(), open_least[1, :n_nmac].copy())
+        self.los = _OpenSet(keys[los_out], los_least[los_out])
+        self.nmac = _OpenSet(keys[nmac_out], nmac_least[nmac_out])
         kind, step, least = out[0, :found], out[3, :found], out_least[:found]
         severity = np.where(kind == LOS_END, np.clip(1.0 - least / m.horizontal_m, 0.0, 1.0), 0.0)
-        return Transitions.joined([Transitions.of(kind, out[1, :found], out[2, :found],
-                                                  start_ns + (step + 1) * self.physics_step_ns, step, least,
-                                                  severity)])
+        parts = [Transitions.of(kind, out[1, :found], out[2, :found], start_ns + (step + 1) * self.physics_step_ns,
+                                step, least, severity)]
+        for what, (gone, gone_least) in (("los", los_gone), ("nmac", nmac_gone)):
+            if gone.size:
+                parts.append(self._ends(what, gone, gone_least, start_ns + self.physics_step_ns, 0))
+        return Transitions.joined(parts)
 
     def _ends(self, what: str, keys: np.ndarray, least_m: np.ndarray, at_ns: int, step: int,
               open_at_end: bool = False) -> Transitions:
@@ -233,16 +266,35 @@ class SeparationMonitor:
         # over the look-ahead each UAV stays within |v| t / 2 of its path's midpoint: a pair whose midpoints are
         # farther apart than the two half-lengths and the minimum cannot lose separation within it
         middle = p[rows, :2] + 0.5 * t * v[rows, :2]
-        found = KDTree(middle, **FAST_TREE).query_pairs(m.horizontal_m + t * float(speed.max()),
-                                                          output_type="ndarray")
-        if not found.size:
-            return _NO_PAIRS, _NO_PAIRS, none, none
-        a, b = rows[found[:, 0]], rows[found[:, 1]]
-        a, b = np.minimum(a, b), np.maximum(a, b)
-        t_in, t_out, dcpa = np.empty(a.size), np.empty(a.size), np.empty(a.size)
-        _state_based(p, v, a, b, m.horizontal_m, m.vertical_m, t_in, t_out, dcpa)
-        hit = np.flatnonzero((t_in <= t_out) & (t_out > 0.0) & (t_in < t))
-        a, b, dcpa, t_in = a[hit], b[hit], dcpa[hit], t_in[hit]
+        radius = m.horizontal_m + t * float(speed.max())
+        low = middle.min(axis=0)
+        cells = np.floor((middle - low) / radius).astype(np.int64)
+        nx, ny = (int(c) + 1 for c in cells.max(axis=0))
+        if nx * ny <= _GRID_CELLS_PER_UAV * rows.size:
+            # a grid of cells the query's size: each pair is tried once, from the cell of its first UAV to its own
+            # and the four neighbours after it, and the detection is done there, with no pair list in between
+            cell = cells[:, 0] * ny + cells[:, 1]
+            order = np.argsort(cell, kind="stable")
+            starts = np.searchsorted(cell[order], np.arange(nx * ny + 1))
+            room = max(_TRANSITIONS_ROOM, 8 * rows.size, self._conflict_candidates + self._conflict_candidates // 4)
+            while True:  # room for the candidates of the last look and a quarter more; if short, once more
+                out, out_m = np.empty((2, room), np.int64), np.empty((2, room))  # written before read
+                found = _grid_conflicts(middle[order], rows[order], cells[order], starts, ny, radius, p, v,
+                                        m.horizontal_m, m.vertical_m, t, out, out_m)
+                if found >= 0:
+                    break
+                room = self._conflict_candidates = -found
+            a, b, dcpa, t_in = out[0, :found], out[1, :found], out_m[0, :found], out_m[1, :found]
+        else:  # a sky much wider than the query (few UAVs far apart): the pairs from a k-d tree
+            pairs = KDTree(middle, **FAST_TREE).query_pairs(radius, output_type="ndarray")
+            if not pairs.size:
+                return _NO_PAIRS, _NO_PAIRS, none, none
+            a, b = rows[pairs[:, 0]], rows[pairs[:, 1]]
+            a, b = np.minimum(a, b), np.maximum(a, b)
+            t_in, t_out, dcpa = np.empty(a.size), np.empty(a.size), np.empty(a.size)
+            _state_based(p, v, a, b, m.horizontal_m, m.vertical_m, t_in, t_out, dcpa)
+            hit = np.flatnonzero((t_in <= t_out) & (t_out > 0.0) & (t_in < t))
+            a, b, dcpa, t_in = a[hit], b[hit], dcpa[hit], t_in[hit]
         order = np.argsort(a * self.size + b)
         return a[order], b[order], dcpa[order], t_in[order]
 
@@ -285,52 +337,100 @@ def _state_based(p: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray, r_h
     """
     for k in range(a.shape[0]):
         i, j = a[k], b[k]
-        dx, dy, dz = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2]
-        du, dw, dvz = v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2]
-        v2 = du * du + dw * dw
-        if v2 > 1e-12:
-            t_cpa = -(dx * du + dy * dw) / v2
-            d2 = max(dx * dx + dy * dy - t_cpa * t_cpa * v2, 0.0)
-            if d2 < r_h * r_h:
-                half = math.sqrt((r_h * r_h - d2) / v2)
-                h_in, h_out = t_cpa - half, t_cpa + half
-            else:
-                h_in, h_out = np.inf, -np.inf
+        t_in[k], t_out[k], dcpa[k] = _pair_state(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2],
+                                                 v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], r_h, r_v)
+
+
+@njit(cache=True, error_model="numpy")
+def _pair_state(dx: float, dy: float, dz: float, du: float, dw: float, dvz: float, r_h: float,
+                r_v: float) -> tuple[float, float, float]:  # pragma: no cover - compiled
+    """(t_in, t_out, dcpa) of one pair's relative position (dx, dy, dz) and velocity (du, dw, dvz): scalars only,
+    so the call is inlined and costs nothing."""
+    v2 = du * du + dw * dw
+    if v2 > 1e-12:
+        t_cpa = -(dx * du + dy * dw) / v2
+        d2 = max(dx * dx + dy * dy - t_cpa * t_cpa * v2, 0.0)
+        if d2 < r_h * r_h:
+            half = math.sqrt((r_h * r_h - d2) / v2)
+            h_in, h_out = t_cpa - half, t_cpa + half
         else:
-            d2 = dx * dx + dy * dy
-            h_in, h_out = (-np.inf, np.inf) if d2 < r_h * r_h else (np.inf, -np.inf)
-        if abs(dvz) > 1e-9:
-            c1, c2 = (-dz - r_v) / dvz, (-dz + r_v) / dvz
-            v_in, v_out = min(c1, c2), max(c1, c2)
-        else:
-            v_in, v_out = (-np.inf, np.inf) if abs(dz) < r_v else (np.inf, -np.inf)
-        t_in[k], t_out[k], dcpa[k] = max(h_in, v_in), min(h_out, v_out), math.sqrt(d2)
+            h_in, h_out = np.inf, -np.inf
+    else:
+        d2 = dx * dx + dy * dy
+        h_in, h_out = (-np.inf, np.inf) if d2 < r_h * r_h else (np.inf, -np.inf)
+    if abs(dvz) > 1e-9:
+        c1, c2 = (-dz - r_v) / dvz, (-dz + r_v) / dvz
+        v_in, v_out = min(c1, c2), max(c1, c2)
+    else:
+        v_in, v_out = (-np.inf, np.inf) if abs(dz) < r_v else (np.inf, -np.inf)
+    return max(h_in, v_in), min(h_out, v_out), math.sqrt(d2)
+
+
+@njit(cache=True, error_model="numpy")
+def _grid_conflicts(middle: np.ndarray, rows: np.ndarray, cells: np.ndarray, starts: np.ndarray, ny: int,
+                    radius: float, p: np.ndarray, v: np.ndarray, r_h: float, r_v: float, lookahead: float,
+                    pairs: np.ndarray, out_m: np.ndarray) -> int:  # pragma: no cover - compiled
+    """The pairs in conflict among `rows`, sorted by grid cell (`cells` (K, 2) their cells' indices, `starts` each
+    cell's first position, cells numbered x * ny + y), whose look-ahead midpoints `middle` are within `radius`.
+
+    Out: rows a < b (`pairs` rows 0, 1) and the closest approach and time to LoS (`out_m` rows 0, 1); returns
+    how many, or minus the count of candidates if `pairs` had too little room for them.
+
+    Three passes, each without a branch it cannot predict (a branch taken one time in three, at every
+    pair, cost more than the arithmetic): the pairs within the radius, from each cell to its own and the
+    four neighbours after it; those that can be in conflict, by tests without a division (apart
+    horizontally and not closing, or closing to a miss wider than the minimum, (|d|^2 - R^2) |w|^2 >=
+    (d . w)^2, or apart vertically and not closing); then the state-based detection of those left.
+    """
+    r2 = radius * radius
+    nx = (starts.shape[0] - 1) // ny
+    room = pairs.shape[1]
+    n = 0
+    for k in range(rows.shape[0]):
+        cx, cy = cells[k, 0], cells[k, 1]
+        here_x, here_y, row = middle[k, 0], middle[k, 1], rows[k]
+        for o in range(5):  # the cell itself, (0, 1), then (1, -1), (1, 0), (1, 1)
+            x, y = (cx, cy + o) if o < 2 else (cx + 1, cy + o - 3)
+            if x >= nx or y < 0 or y >= ny:
+                continue
+            c = x * ny + y
+            for q in range(k + 1 if o == 0 else starts[c], starts[c + 1]):
+                ex, ey = here_x - middle[q, 0], here_y - middle[q, 1]
+                if n < room:
+                    pairs[0, n], pairs[1, n] = min(row, rows[q]), max(row, rows[q])
+                n += ex * ex + ey * ey <= r2
+    if n > room:
+        return -n
+    kept = 0
+    for c in range(n):
+        i, j = pairs[0, c], pairs[1, c]
+        dx, dy, du, dw = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], v[i, 0] - v[j, 0], v[i, 1] - v[j, 1]
+        dz, dvz = p[i, 2] - p[j, 2], v[i, 2] - v[j, 2]
+        closing, apart_sq = dx * du + dy * dw, dx * dx + dy * dy - r_h * r_h
+        never = (apart_sq >= 0.0) & ((closing >= 0.0) | (apart_sq * (du * du + dw * dw) >= closing * closing))
+        never |= (abs(dz) >= r_v) & (dz * dvz >= 0.0)
+        pairs[0, kept], pairs[1, kept] = i, j
+        kept += not never
+    found = 0
+    for c in range(kept):
+        i, j = pairs[0, c], pairs[1, c]
+        t_in, t_out, dcpa = _pair_state(p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2],
+                                        v[i, 0] - v[j, 0], v[i, 1] - v[j, 1], v[i, 2] - v[j, 2], r_h, r_v)
+        pairs[0, found], pairs[1, found], out_m[0, found], out_m[1, found] = i, j, dcpa, t_in
+        found += (t_in <= t_out) & (t_out > 0.0) & (t_in < lookahead)
+    return found
 
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the compiled loops now, not in the first tick."""
     none, nowhere = np.zeros(0, np.int64), np.zeros(0)
     _state_based(np.zeros((0, 3)), np.zeros((0, 3)), none, none, 1.0, 1.0, nowhere, nowhere.copy(), nowhere.copy())
-    _advance(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, none, 0, 1.0, 1.0, 1.0, 1.0, none,
-             nowhere, none, nowhere, np.zeros((4, 0), np.int64), nowhere, np.zeros((2, 0), np.int64),
-             np.zeros((2, 0)), nowhere, none)
-
-
-@njit(cache=True)
-def _walk_open(table_keys: np.ndarray, table_least: np.ndarray, at: int, key: int, end_kind: int, size: int,
-               out: np.ndarray, out_least: np.ndarray, found: int) -> tuple[int, int, bool, float]:
-    """The open set's keys below `key` (open, no longer candidates) ended at step 0; whether `key` is open and
-    its least so far. Returns (its new position in the set, transitions found, open, least)."""
-    while at < table_keys.shape[0] and table_keys[at] < key:
-        gone = table_keys[at]
-        if found < out.shape[1]:
-            out[0, found], out[1, found], out[2, found], out[3, found] = end_kind, gone // size, gone % size, 0
-            out_least[found] = table_least[at]
-        found += 1
-        at += 1
-    if at < table_keys.shape[0] and table_keys[at] == key:
-        return at + 1, found, True, table_least[at]
-    return at, found, False, np.inf
+    flags = np.zeros(0, np.bool_)
+    _grid_conflicts(np.zeros((0, 2)), none, np.zeros((0, 2), np.int64), np.zeros(2, np.int64), 1, 1.0,
+                    np.zeros((0, 3)), np.zeros((0, 3)), 1.0, 1.0, 1.0, np.zeros((2, 0), np.int64), np.zeros((2, 0)))
+    _merge(none, nowhere, none, flags, nowhere, flags)
+    _advance(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, 1.0, 1.0, 1.0, 1.0, flags, nowhere,
+             flags, nowhere, np.zeros((4, 0), np.int64), nowhere, flags, nowhere, flags, nowhere, nowhere, none)
 
 
 @njit(cache=True)
@@ -344,99 +444,105 @@ def _transition(out: np.ndarray, out_least: np.ndarray, found: int, kind: int, i
 
 
 @njit(cache=True)
-def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, keys: np.ndarray, size: int,
-             r_h: float, r_v: float, n_h: float, n_v: float, los_keys: np.ndarray, los_least: np.ndarray,
-             nmac_keys: np.ndarray, nmac_least: np.ndarray, out: np.ndarray, out_least: np.ndarray,
-             open_keys: np.ndarray, open_least: np.ndarray, least_m: np.ndarray,
-             nearest: np.ndarray) -> tuple[int, int, int]:  # pragma: no cover - compiled
+def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, r_h: float, r_v: float,
+             n_h: float, n_v: float, los_in: np.ndarray, los_carried: np.ndarray, nmac_in: np.ndarray,
+             nmac_carried: np.ndarray, out: np.ndarray, out_least: np.ndarray, los_out: np.ndarray,
+             los_least: np.ndarray, nmac_out: np.ndarray, nmac_least: np.ndarray, least_m: np.ndarray,
+             nearest: np.ndarray) -> int:  # pragma: no cover - compiled
     """One period of the LoS and NMAC bookkeeping, every candidate pair at every step end.
 
-    In: the period's path (M + 1, N, 3) and counted (M, N); the candidates a < b and their sorted keys
-    (a * size + b); the open LoS and NMAC sets (sorted keys, least horizontal distance so far). Out: the
+    In: the period's path (M + 1, N, 3) and counted (M, N); the candidates a < b; for each, whether it was
+    in a LoS and an NMAC going in and its least horizontal distance so far (`*_in`, `*_carried`). Out: the
     transitions (out rows kind, a, b, step; out_least the least horizontal distance of each end, 0 for a
-    start; as many as they hold, and the count of all is returned), the open sets at the period's end
-    (open_keys / open_least rows 0 LoS, 1 NMAC, and their sizes), and each UAV's least separation
-    (least_m, nearest, lowered in place: a strictly closer pair only, so the lower row wins a tie).
-    An open pair that is no longer a candidate (one of the two stopped counting) ends at step 0.
+    start; as many as they hold, and the count of all is returned), each candidate's state at the period's
+    end and its least so far (`*_out`, `*_least`), and each UAV's least separation (least_m, nearest,
+    lowered in place: a strictly closer pair only, so the lower row wins a tie).
 
-    The sets are walked beside the candidates (both sorted by key), so the work is one pass over each.
+    Distances are kept squared, and a step's closest approach is its nearer end unless the pair passes
+    its closest point inside the step (the relative position turns from closing to opening), the one case
+    that takes a division. A pair in neither volume that starts farther apart than the reach plus what both
+    fly in the period, and farther than both ends' least so far, is left alone: nothing of it can change.
+    (No call in the loop but at a transition: an array passed to a call costs a reference count each way,
+    which at every pair would be most of the loop's time.)
     """
     steps = path.shape[0] - 1
+    n_uavs = path.shape[1]
+    moved = np.zeros(n_uavs)  # each UAV's farthest from where it started the period, metres
+    for u in range(n_uavs):
+        far = 0.0
+        for s in range(1, steps + 1):
+            fx, fy, fz = path[s, u, 0] - path[0, u, 0], path[s, u, 1] - path[0, u, 1], path[s, u, 2] - path[0, u, 2]
+            far = max(far, fx * fx + fy * fy + fz * fz)
+        moved[u] = math.sqrt(far)
+    reach = max(math.hypot(r_h, r_v), math.hypot(n_h, n_v))
+    r_h2, r_v2, n_h2, n_v2 = r_h * r_h, r_v * r_v, n_h * n_h, n_v * n_v
     found = 0
-    n_los = n_nmac = 0
-    at_los = at_nmac = 0
-    last = np.iinfo(np.int64).max
-    for p in range(a.shape[0] + 1):
-        key = keys[p] if p < a.shape[0] else last
-        los = nmac = False
-        carried_los = carried_nmac = np.inf
-        # (the calls only when the set has a key at or below this one: an array passed to a call costs a
-        # reference count each way, which at every pair would be most of the loop's time)
-        if at_los < los_keys.shape[0] and los_keys[at_los] <= key:
-            at_los, found, los, carried_los = _walk_open(los_keys, los_least, at_los, key, LOS_END, size, out,
-                                                         out_least, found)
-        if at_nmac < nmac_keys.shape[0] and nmac_keys[at_nmac] <= key:
-            at_nmac, found, nmac, carried_nmac = _walk_open(nmac_keys, nmac_least, at_nmac, key, NMAC_END, size,
-                                                            out, out_least, found)
-        if p == a.shape[0]:
-            break
+    for p in range(a.shape[0]):
         i, j = a[p], b[p]
-        cur_los = cur_nmac = best3 = np.inf
+        los, nmac = los_in[p], nmac_in[p]
+        carried_los, carried_nmac = los_carried[p], nmac_carried[p]
+        x0 = path[0, i, 0] - path[0, j, 0]
+        y0 = path[0, i, 1] - path[0, j, 1]
+        z0 = path[0, i, 2] - path[0, j, 2]
+        h0 = x0 * x0 + y0 * y0
+        d0 = h0 + z0 * z0
+        if not (los or nmac):
+            apart = math.sqrt(d0) - moved[i] - moved[j] - 1e-6
+            if apart > reach and apart > least_m[i] and apart > least_m[j]:
+                continue
+        cur_los = cur_nmac = best3 = np.inf  # squared
         for s in range(steps):
-            ok = counted[s, i] and counted[s, j]
-            x0 = path[s, i, 0] - path[s, j, 0]
-            y0 = path[s, i, 1] - path[s, j, 1]
-            z0 = path[s, i, 2] - path[s, j, 2]
             x1 = path[s + 1, i, 0] - path[s + 1, j, 0]
             y1 = path[s + 1, i, 1] - path[s + 1, j, 1]
             z1 = path[s + 1, i, 2] - path[s + 1, j, 2]
-            dh = math.sqrt(x1 * x1 + y1 * y1)
-            dz = abs(z1)
-            if not (ok or los or nmac):
-                continue  # neither counts nor is inside: nothing changes in this step
-            # the least horizontal and 3-D distances within the step (linear relative motion)
-            mx, my, mz = x1 - x0, y1 - y0, z1 - z0
-            mh = mx * mx + my * my
-            th = 0.0 if mh <= 0.0 else min(1.0, max(0.0, -(x0 * mx + y0 * my) / mh))
-            within_h = math.sqrt((x0 + th * mx) ** 2 + (y0 + th * my) ** 2)
-            if ok:
-                if s == 0 or (counted[s - 1, i] and counted[s - 1, j]):
-                    m3 = mh + mz * mz
-                    t3 = 0.0 if m3 <= 0.0 else min(1.0, max(0.0, -(x0 * mx + y0 * my + z0 * mz) / m3))
-                    best3 = min(best3, math.sqrt((x0 + t3 * mx) ** 2 + (y0 + t3 * my) ** 2 + (z0 + t3 * mz) ** 2))
+            h1 = x1 * x1 + y1 * y1
+            d1 = h1 + z1 * z1
+            ok = counted[s, i] and counted[s, j]
+            if ok or los or nmac:
+                mx, my, mz = x1 - x0, y1 - y0, z1 - z0
+                e0, e1 = x0 * mx + y0 * my, x1 * mx + y1 * my
+                if e0 < 0.0 < e1:  # horizontally nearest inside the step (linear relative motion)
+                    within_h = max(h0 - e0 * e0 / (mx * mx + my * my), 0.0)
                 else:
-                    best3 = min(best3, math.sqrt(dh * dh + dz * dz))
-            # the LoS volume, then the NMAC one, written out twice: a helper taking the out arrays costs a reference
-            # count each way at every pair and step (it made the loop six times slower), and scalar locals keep
-            # each kind's state in registers
-            now = ok and dh < r_h and dz < r_v
-            if now:
-                cur_los = min(cur_los, within_h if los else dh)
-            if now != los:
-                found = _transition(out, out_least, found, LOS_START if now else LOS_END, i, j, s,
-                                    0.0 if now else min(cur_los, carried_los))
-                carried_los = np.inf
-                if not now:
-                    cur_los = np.inf
-                los = now
-            now = ok and dh < n_h and dz < n_v
-            if now:
-                cur_nmac = min(cur_nmac, within_h if nmac else dh)
-            if now != nmac:
-                found = _transition(out, out_least, found, NMAC_START if now else NMAC_END, i, j, s,
-                                    0.0 if now else min(cur_nmac, carried_nmac))
-                carried_nmac = np.inf
-                if not now:
-                    cur_nmac = np.inf
-                nmac = now
-        if los:
-            open_keys[0, n_los], open_least[0, n_los] = key, min(cur_los, carried_los)
-            n_los += 1
-        if nmac:
-            open_keys[1, n_nmac], open_least[1, n_nmac] = key, min(cur_nmac, carried_nmac)
-            n_nmac += 1
-        if best3 < least_m[i]:
-            least_m[i], nearest[i] = best3, j
-        if best3 < least_m[j]:
-            least_m[j], nearest[j] = best3, i
-    return found, n_los, n_nmac
+                    within_h = min(h0, h1)
+                if ok:
+                    if s == 0 or (counted[s - 1, i] and counted[s - 1, j]):
+                        f0, f1 = e0 + z0 * mz, e1 + z1 * mz
+                        if f0 < 0.0 < f1:
+                            best3 = min(best3, max(d0 - f0 * f0 / (mx * mx + my * my + mz * mz), 0.0))
+                        else:
+                            best3 = min(best3, d0, d1)
+                    else:
+                        best3 = min(best3, d1)
+                # the LoS volume, then the NMAC one, written out twice (scalar locals keep each kind's state in
+                # registers)
+                inside_v = z1 * z1
+                now = ok and h1 < r_h2 and inside_v < r_v2
+                if now:
+                    cur_los = min(cur_los, within_h if los else h1)
+                if now != los:
+                    found = _transition(out, out_least, found, LOS_START if now else LOS_END, i, j, s,
+                                        0.0 if now else min(math.sqrt(cur_los), carried_los))
+                    carried_los = np.inf
+                    if not now:
+                        cur_los = np.inf
+                    los = now
+                now = ok and h1 < n_h2 and inside_v < n_v2
+                if now:
+                    cur_nmac = min(cur_nmac, within_h if nmac else h1)
+                if now != nmac:
+                    found = _transition(out, out_least, found, NMAC_START if now else NMAC_END, i, j, s,
+                                        0.0 if now else min(math.sqrt(cur_nmac), carried_nmac))
+                    carried_nmac = np.inf
+                    if not now:
+                        cur_nmac = np.inf
+                    nmac = now
+            x0, y0, z0, h0, d0 = x1, y1, z1, h1, d1
+        los_out[p], los_least[p] = los, min(math.sqrt(cur_los), carried_los)
+        nmac_out[p], nmac_least[p] = nmac, min(math.sqrt(cur_nmac), carried_nmac)
+        nearest_m = math.sqrt(best3)
+        if nearest_m < least_m[i]:
+            least_m[i], nearest[i] = nearest_m, j
+        if nearest_m < least_m[j]:
+            least_m[j], nearest[j] = nearest_m, i
+    return found
