@@ -5,29 +5,26 @@ their velocity setpoints (the velocity controller) is part of the vehicle, in th
 The host keeps its fleet as struct-of-arrays (one numpy row per UAV) and runs the
 per-tick loop (one tick: one control period) vectorized; per-UAV Python runs only when a UAV's command starts or
 ends, or a MAVLink message arrives. Scenario command lists, missions and ground
-stations all steer through the same ``commands.CommandHandler``.
+stations all steer through the same ``core.commands.CommandHandler``.
 
-==================  ===========================================================
-module              holds
-==================  ===========================================================
-``fleet``           static per-UAV parameters (mass, thrust, drag, battery ...)
-``nav``             navigation state (mode, target, armed, PX4 flight mode ...)
-``commands``        the one command handler: MAV_CMD in, navigation state out
-``params``          the autopilot parameters (PX4 names) that change behaviour
-``plan``            the UTSim command lists, issued as MAV_CMD commands
-``mission``         uploaded MAVLink missions, flown through the command handler
-``mavlink``         MAVLink 2 endpoints (UDP, signing, telemetry, protocol, bridge)
-``guidance``        the velocity and heading setpoints toward the current target
-``battery``         state of charge, drained by the thrust the world reports
-``offboard``        the offboard loss failsafe (COM_OF_LOSS_T, COM_OBL_RC_ACT)
-``broadcast``       periodic status messages
-``received``        what each UAV has heard (counts, last message per sender)
-``rows``            picking the host's UAV rows out of a StateFrame by id
-``autopilot``       the per-tick step tying the above together (no zenoh)
-``deliveries``      delivery batches waiting to be consumed, per medium and tick
-``link``            the zenoh side: subscriptions, the frame queue, publishing
-``host``            ``AgentHostConfig`` and ``main``: join, serve ticks, end
-==================  ===========================================================
+=================  ============================================================
+package / module   holds
+=================  ============================================================
+``core``           the autopilot core: airframes, battery, parameters, navigation
+                   state, guidance, the command handler, missions, command lists
+``safety``         failsafes: offboard loss, automatic disarming, malfunctions
+``comms``          the paper's messages (periodic, status change, requests), what
+                   each UAV heard, the run's inputs (frames, deliveries), the
+                   zenoh link, STATUSTEXT announcements, the data-link failsafe
+``avoidance``      pluggable sense-and-avoid, and the sensors it sees through
+``planning``       path planning around the scene's obstacles
+``autopilot``      the per-tick step tying the above together (no zenoh)
+``attach``         giving the autopilots the scenario's avoidance and planner
+``mavlink``        MAVLink 2 endpoints (UDP, signing, telemetry, protocol, bridge)
+``config``         what ``utsim agents`` reads from its command line
+``host``           ``main``: join, serve ticks, end
+=================  ============================================================
 
+Each layer imports only those listed above it (tests/test_layers.py checks it).
 Nothing here imports ``world``, ``medium`` or ``recorder``: only ``utsim``.
 """

@@ -10,7 +10,7 @@ the command's next leg, then the plan or the mission issues the next command);
 guidance turns each UAV's mode and target into a velocity and heading setpoint, the
 battery drains by the thrust the world reports for the last period (or charges at a
 station), the battery failsafe fires where the charge is critical, the offboard loss
-failsafe where a ground station's setpoints stopped (agents.offboard), and the
+failsafe where a ground station's setpoints stopped (agents.safety.offboard), and the
 periodic broadcast goes out when due.
 """
 
@@ -25,25 +25,25 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents import offboard
-from agents.airframes import Airframes, owned_uavs
-from agents.announce import Announcements
-from agents.autodisarm import AutoDisarm
-from agents.battery import Battery
-from agents.broadcast import PeriodicBroadcaster
-from agents.commands import CommandHandler
+from agents.comms.announce import Announcements
+from agents.comms.broadcast import PeriodicBroadcaster
+from agents.comms.received import ReceivedTable
+from agents.comms.requests import Answers, Radio, ack_message, message
+from agents.comms.rows import Observation, lookup
+from agents.comms.sites import RadioSites
+from agents.comms.status import StatusChanges
+from agents.core.airframes import Airframes, owned_uavs
+from agents.core.battery import Battery
+from agents.core.commands import CommandHandler
+from agents.core.guidance import GuidanceGains, heading, landing, orbiting, toward
+from agents.core.mission import Missions
+from agents.core.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
+from agents.core.params import Params
+from agents.core.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
-from agents.guidance import GuidanceGains, heading, landing, orbiting, toward
-from agents.malfunction import Malfunctions
-from agents.mission import Missions
-from agents.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
-from agents.params import Params
-from agents.plan import DEFAULT_CRUISE_MPS, Plan
-from agents.received import ReceivedTable
-from agents.requests import Answers, Radio, ack_message, message
-from agents.rows import Observation, lookup
-from agents.sites import RadioSites
-from agents.status import StatusChanges
+from agents.safety import offboard
+from agents.safety.autodisarm import AutoDisarm
+from agents.safety.malfunction import Malfunctions
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.errors import ScenarioError
@@ -118,7 +118,7 @@ class Autopilots:
         """(row, reason) of emergencies not yet transmitted."""
         self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
         """(row, MAV_SEVERITY, text) for the MAVLink side's STATUSTEXT (which empties it), the last 100:
-        emergencies once transmitted, the offboard loss failsafe's switches, and (agents.announce)
+        emergencies once transmitted, the offboard loss failsafe's switches, and (agents.comms.announce)
         arming, disarming, takeoff, landing, return and the end of a mission."""
         self.announcements = Announcements(self.nav, self.missions.finished)
         self.started = False

@@ -21,13 +21,13 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from agents.attach import attach as attach_algorithms
 from agents.autopilot import Autopilots
-from agents.avoidance.attach import attach as attach_algorithms
+from agents.comms.deliveries import Deliveries, media_of
+from agents.comms.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
+from agents.comms.rows import FrameRows
 from agents.config import AgentHostConfig
-from agents.deliveries import Deliveries, media_of
-from agents.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.mavlink.endpoints import MavlinkEndpoints
-from agents.rows import FrameRows
 from utsim import messages, participant, seal, zconfig
 from utsim.clock import DEFAULT_STEP_NS, OVERTAKEN_FRAMES_WAIT_S, TickGuard
 from utsim.errors import WireError

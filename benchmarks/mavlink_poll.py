@@ -21,7 +21,7 @@ from agents.autopilot import Autopilots  # noqa: E402
 from agents.mavlink.config import MavlinkConfig  # noqa: E402
 from agents.mavlink.endpoints import MavlinkEndpoints  # noqa: E402
 from utsim.scenario import Uav, UavType  # noqa: E402
-from utsim.scenario.model import Source  # noqa: E402
+from utsim.scenario.values import Source  # noqa: E402
 from utsim.zconfig import free_port  # noqa: E402
 
 

@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import KDTree
 
-from agents.airframes import Airframes
-from agents.broadcast import PeriodicBroadcaster
+from agents.comms.broadcast import PeriodicBroadcaster
+from agents.core.airframes import Airframes
 from cli.bench import at_least, machine
 from medium.channel import Channel
 from medium.delivery import HostMap, TickOutput, deliver, gather, tx_ranges_by_id

@@ -46,12 +46,12 @@ from typing import Any
 
 import numpy as np
 
+from agents.attach import attach as attach_algorithms
 from agents.autopilot import Autopilots
-from agents.avoidance.attach import attach as attach_algorithms
+from agents.comms.deliveries import Deliveries
+from agents.comms.link import HostLink
 from agents.config import AgentHostConfig
-from agents.deliveries import Deliveries
 from agents.host import AgentHost
-from agents.link import HostLink
 from cli.bench import at_least, machine
 from medium.channel import Channel
 from medium.config import MediumConfig

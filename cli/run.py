@@ -36,7 +36,8 @@ from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
 from utsim.scenario.estimate import estimated_s
-from utsim.scenario.model import AlgorithmRef, Source
+from utsim.scenario.model import AlgorithmRef
+from utsim.scenario.values import Source
 from utsim.service import EXIT_INTERRUPTED
 from utsim.signals import handled
 from utsim.zconfig import ZenohOptions, free_port, lease_for, loopback_endpoint

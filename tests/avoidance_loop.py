@@ -10,10 +10,11 @@ from helpers import PointMassWorld
 from agents.autopilot import Autopilots
 from agents.avoidance.registry import AVOIDANCE_GROUP, load
 from agents.avoidance.runner import AvoidanceRunner
-from agents.rows import Observation
+from agents.comms.rows import Observation
 from utsim import messages
 from utsim.scenario import Uav, UavType, parse_action
-from utsim.scenario.model import AlgorithmRef, PassiveObject, Source
+from utsim.scenario.model import AlgorithmRef, PassiveObject
+from utsim.scenario.values import Source
 
 STEP_NS = 20_000_000
 DT_S = STEP_NS * 1e-9

@@ -13,10 +13,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from agents.autopilot import Autopilots, Command
-from agents.rows import Observation
+from agents.comms.rows import Observation
 from utsim import messages
 from utsim.scenario import Uav, UavType, parse_action
-from utsim.scenario.model import Source
+from utsim.scenario.values import Source
 from world.fleet import Fleet as WorldFleet
 from world.flight import Flight
 

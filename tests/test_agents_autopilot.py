@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from helpers import DT_S, STEP_NS, TICKS_PER_S, PointMassWorld, autopilots, first_tick, fly, uav
 
-from agents.plan import Mode
+from agents.core.plan import Mode
 from utsim import messages
 from utsim.scenario import UavType
-from utsim.scenario.model import GRAVITY_MPS2
+from utsim.scenario.values import GRAVITY_MPS2
 from world.control import ControlGains, clip_thrust
 
 

@@ -8,8 +8,8 @@ from helpers import SOURCE, TICKS_PER_S, PointMassWorld, fly, uav
 from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots
-from agents.commands import Cmd
-from agents.nav import LAND_MODE, OFFBOARD_MODE, RTL_MODE, Mode
+from agents.core.cmd import Cmd
+from agents.core.nav import LAND_MODE, OFFBOARD_MODE, RTL_MODE, Mode
 from utsim import messages
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY
 from utsim.scenario import Action, UavType

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.deliveries import Deliveries, media_of
-from agents.received import ReceivedTable
-from agents.rows import FrameRows
+from agents.comms.deliveries import Deliveries, media_of
+from agents.comms.received import ReceivedTable
+from agents.comms.rows import FrameRows
 from utsim import messages
 from utsim.errors import UtsimError
 

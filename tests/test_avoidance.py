@@ -21,7 +21,8 @@ from agents.planning.grid import blocked, inflate  # noqa: E402
 from agents.planning.route import Routes  # noqa: E402
 from utsim.errors import ScenarioError  # noqa: E402
 from utsim.messages import EventKind  # noqa: E402
-from utsim.scenario.model import AlgorithmRef, PassiveObject, Source  # noqa: E402
+from utsim.scenario.model import AlgorithmRef, PassiveObject  # noqa: E402
+from utsim.scenario.values import Source
 
 DATA = Path(__file__).parent / "data" / "avoidance"
 WEST, EAST = (-40.0, 0.0, 30.0), (40.0, 0.0, 30.0)

@@ -16,7 +16,7 @@ from utsim.errors import ScenarioError
 from utsim.messages import MOTORS, POWERED
 from utsim.neighbours import NeighbourList
 from utsim.scenario import Uav, UavType, loads
-from utsim.scenario.model import Source
+from utsim.scenario.values import Source
 from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight

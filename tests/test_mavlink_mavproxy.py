@@ -17,7 +17,7 @@ import pytest
 from helpers import uav
 from mavsim import Bench, until
 
-from agents.params import SPECS
+from agents.core.params import SPECS
 from utsim import geo
 from utsim.geo import GeoOrigin
 

@@ -6,7 +6,7 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
-from agents import nav, params
+from agents.core import nav, params
 
 
 def test_parameter_types_are_mavlinks() -> None:

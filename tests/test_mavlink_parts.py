@@ -11,14 +11,14 @@ from helpers import PointMassWorld, uav
 from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots
-from agents.commands import Cmd
+from agents.core.cmd import Cmd
+from agents.core.params import INDEX, REAL32, SPECS
 from agents.mavlink.commands_protocol import UNSET_INT, CommandProtocol
 from agents.mavlink.mission_protocol import UPLOAD_RETRIES, UPLOAD_RETRY_S, MissionProtocol
 from agents.mavlink.params_protocol import ParamProtocol
 from agents.mavlink.streams import Streams
 from agents.mavlink.telemetry import Telemetry
 from agents.mavlink.udp import Address
-from agents.params import INDEX, REAL32, SPECS
 from utsim import geo
 
 GCS: Address = ("10.0.0.9", 14550)

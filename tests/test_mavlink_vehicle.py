@@ -18,16 +18,17 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots
-from agents.commands import CMD_RECHARGE
+from agents.core.cmd import CMD_RECHARGE
+from agents.core.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, ORBIT_MODE, RTL_MODE, TAKEOFF_MODE
+from agents.core.params import INT32, REAL32, SPECS, encode_value
 from agents.errors import AgentError
 from agents.mavlink import ftp
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
-from agents.nav import HOLD_MODE, LAND_MODE, MISSION_MODE, OFFBOARD_MODE, ORBIT_MODE, RTL_MODE, TAKEOFF_MODE
-from agents.params import INT32, REAL32, SPECS, encode_value
 from utsim import geo, messages
 from utsim.geo import GeoOrigin
-from utsim.scenario.model import Source, Station
+from utsim.scenario.model import Station
+from utsim.scenario.values import Source
 
 ORIGIN = GeoOrigin()
 

@@ -8,18 +8,19 @@ import numpy as np
 import pytest
 from helpers import DT_S, PointMassWorld
 
-from agents.airframes import Airframes
 from agents.autopilot import Autopilots
-from agents.malfunction import Malfunctions
-from agents.requests import Outbox
-from agents.status import StatusChanges
+from agents.comms.requests import Outbox
+from agents.comms.status import StatusChanges
+from agents.core.airframes import Airframes
+from agents.safety.malfunction import Malfunctions
 from medium.channel import Channel
 from medium.delivery import HostMap, Sites, deliver
 from utsim import messages
 from utsim.errors import ScenarioError
 from utsim.messages import POWERED, AgentStep, MessageKind, StateFrame, Transmissions, UavMessage
 from utsim.scenario import load, loads
-from utsim.scenario.model import Malfunction, MessageRules, Source, Uav, UavType
+from utsim.scenario.model import Malfunction, MessageRules, Uav, UavType
+from utsim.scenario.values import Source
 from utsim.scenario.writer import dumps
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -106,7 +107,7 @@ def _fleet(n: int) -> Airframes:
 
 
 def _obs(t_s: float, position: np.ndarray, velocity: np.ndarray):
-    from agents.rows import Observation
+    from agents.comms.rows import Observation
 
     n = len(position)
     status = np.full(n, POWERED | messages.AIRBORNE, np.uint32)

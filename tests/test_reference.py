@@ -18,7 +18,7 @@ import numpy as np
 from utsim.messages import AIRBORNE, MOTORS, POWERED
 from utsim.scenario import Uav, UavType
 from utsim.scenario.generate import random_scenario
-from utsim.scenario.model import GRAVITY_MPS2, Source
+from utsim.scenario.values import GRAVITY_MPS2, Source
 from world.control import ControlGains
 from world.fleet import Fleet as WorldFleet
 from world.flight import Flight

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from agents.sensors import SensorModel, SensorParams
+from agents.avoidance.sensors import SensorModel, SensorParams
 from utsim.scenario.model import UavType
 
 

@@ -6,7 +6,8 @@ import pytest
 from utsim.messages import AIRBORNE, MOTORS, POWERED
 from utsim.neighbours import NeighbourList
 from utsim.scenario import PassiveObject, Source
-from utsim.scenario.model import GRAVITY_MPS2, Weather
+from utsim.scenario.model import Weather
+from utsim.scenario.values import GRAVITY_MPS2
 from world import collisions
 from world.fleet import Fleet
 from world.flight import Flight, Path

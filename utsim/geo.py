@@ -12,7 +12,7 @@ Altitudes are treated as WGS-84 ellipsoid heights; the geoid separation is taken
 zero (MAVLink's "AMSL" is then the same number), which is what SITL simulators do.
 All functions take and return float64 numpy arrays: positions (..., 3), and latitudes, longitudes
 and altitudes (...,); one point's are 0-d (`float()` of each is a number). One point costs a few dozen microseconds (numpy's per-call cost), so
-what is converted every tick is converted for every UAV at once (`agents.nav.Nav.geodetic`).
+what is converted every tick is converted for every UAV at once (`agents.core.nav.Nav.geodetic`).
 """
 
 from __future__ import annotations

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from utsim.messages import AIRBORNE
-from utsim.scenario.model import GRAVITY_MPS2
+from utsim.scenario.values import GRAVITY_MPS2
 from world.control import ControlGains, clip_thrust
 from world.fleet import Fleet, wrap_angle
 from world.weather import Wind

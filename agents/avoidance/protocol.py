@@ -18,8 +18,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from agents.received import ReceivedTable
-from agents.sensors import Sensed
+from agents.avoidance.sensors import Sensed
+from agents.comms.received import ReceivedTable
 from utsim.scenario.model import PassiveObject
 
 
@@ -47,9 +47,9 @@ class Situation:
 
     own: OwnState
     sensed: Sensed
-    """What the UAVs' non-cooperative sensors report (agents.sensors)."""
+    """What the UAVs' non-cooperative sensors report (agents.avoidance.sensors)."""
     received: ReceivedTable
-    """Cooperative traffic: the last message each UAV heard from every sender (agents.received)."""
+    """Cooperative traffic: the last message each UAV heard from every sender (agents.comms.received)."""
     goal: np.ndarray
     """(N, 3) metres: each UAV's navigation target (the point held or flown to)."""
     desired_velocity: np.ndarray

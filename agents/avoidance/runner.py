@@ -16,10 +16,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from agents.avoidance.protocol import Advisory, Avoidance, Correction, OwnState, Situation
+from agents.avoidance.sensors import OBJECT_ID_BASE, MovingObjects, Sensed, SensorModel
+from agents.comms.received import ReceivedTable
+from agents.core.nav import POSITION_MODES, Mode, Nav
 from agents.errors import AgentError
-from agents.nav import POSITION_MODES, Mode, Nav
-from agents.received import ReceivedTable
-from agents.sensors import OBJECT_ID_BASE, MovingObjects, Sensed, SensorModel
 from utsim import messages
 from utsim.scenario.model import PassiveObject, Uav
 

@@ -10,5 +10,5 @@ module          holds
 ``endpoints``   all of a host's vehicles: poll, stream, report ports
 ==============  ===========================================================
 
-Commands go to the same ``agents.commands.CommandHandler`` the scenario plans use.
+Commands go to the same ``agents.core.commands.CommandHandler`` the scenario plans use.
 """

@@ -13,11 +13,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import Cmd
+from agents.core.cmd import Cmd
+from agents.core.nav import Driver
 from agents.mavlink.protocol import GLOBAL_INT_FRAMES, Handler, Send, sender
 from agents.mavlink.streams import STREAM_COMMANDS, Streams
 from agents.mavlink.udp import Address
-from agents.nav import Driver
 from utsim import geo
 
 if TYPE_CHECKING:

@@ -20,10 +20,9 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED
+from agents.core.cmd import ACCEPTED, MissionItem
 from agents.mavlink.protocol import GLOBAL_INT_FRAMES, Handler, Send, sender, statustext
 from agents.mavlink.udp import Address
-from agents.mission import MissionItem
 
 if TYPE_CHECKING:
     from agents.autopilot import Autopilots

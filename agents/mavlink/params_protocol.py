@@ -12,9 +12,9 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mav
 
+from agents.core.params import INDEX, SPECS, decode_value, encode_value
 from agents.mavlink.protocol import Handler, Send, sender, text
 from agents.mavlink.udp import Address
-from agents.params import INDEX, SPECS, decode_value, encode_value
 
 if TYPE_CHECKING:
     from agents.autopilot import Autopilots

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, DENIED, Cmd, finite
+from agents.core.cmd import ACCEPTED, DENIED, Cmd, finite
 from agents.mavlink.telemetry import DEFAULT_INTERVALS_S, Telemetry
 
 STREAM_COMMANDS = (mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAV_CMD_GET_MESSAGE_INTERVAL, mav.MAV_CMD_REQUEST_MESSAGE,

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.nav import Mode
+from agents.core.nav import Mode
 from utsim import geo
 
 if TYPE_CHECKING:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.datalink import DataLink
+from agents.comms.datalink import DataLink
 from agents.mavlink import ftp
 from agents.mavlink.commands_protocol import CommandProtocol
 from agents.mavlink.mission_protocol import MissionProtocol

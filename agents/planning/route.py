@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from agents.avoidance.protocol import Planner
-from agents.nav import Mode, Nav
+from agents.core.nav import Mode, Nav
 from agents.planning.grid import inflate, segment_blocked
 from utsim import messages
 from utsim.scenario.model import PassiveObject

@@ -17,7 +17,8 @@ from cli.studies import values
 from cli.studies.values import ValueRejected
 from utsim.errors import ScenarioError
 from utsim.scenario import Scenario, SetSpeed
-from utsim.scenario.model import AlgorithmRef, Source
+from utsim.scenario.model import AlgorithmRef
+from utsim.scenario.values import Source
 
 V = TypeVar("V", int, float, str)
 STUDY_SOURCE = Source("<study>", None)

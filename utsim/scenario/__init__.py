@@ -18,7 +18,8 @@ from utsim.scenario.actions import (
                                     parse_action,
 )
 from utsim.scenario.loader import load, loads
-from utsim.scenario.model import PassiveObject, Scenario, Source, Station, Uav, UavType
+from utsim.scenario.model import PassiveObject, Scenario, Station, Uav, UavType
+from utsim.scenario.values import Source
 from utsim.scenario.writer import dumps
 
 __all__ = [

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 from utsim.errors import ScenarioError
 from utsim.scenario.frames import unity_to_world
-from utsim.scenario.model import Source, Vec, coordinate_problem
+from utsim.scenario.values import Source, Vec, coordinate_problem
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ from collections.abc import Sequence
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import Airspace, Area, Corridor, Layer, Scenario, Source, Zone
+from utsim.scenario.model import Airspace, Area, Corridor, Layer, Scenario, Zone
+from utsim.scenario.values import Source
 from utsim.scenario.xmlread import Reader, children
 
 Point = tuple[float, float]

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from utsim.scenario.model import Quat, Vec
+from utsim.scenario.values import Quat, Vec
 
 _SWAP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
 

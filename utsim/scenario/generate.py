@@ -17,7 +17,8 @@ from scipy.spatial import KDTree
 from utsim.errors import UtsimError
 from utsim.scenario.actions import Move, SetSpeed
 from utsim.scenario.catalogue import BUILTIN
-from utsim.scenario.model import Area, Scenario, Source, Uav, UavType
+from utsim.scenario.model import Area, Scenario, Uav, UavType
+from utsim.scenario.values import Source
 
 GENERATED = Source("<generated>", None)
 

@@ -48,10 +48,10 @@ from utsim.scenario.model import (
     Station,
     Uav,
     UavType,
-    Vec,
     Weather,
     default_control_period_s,
 )
+from utsim.scenario.values import Vec
 from utsim.scenario.xmlread import XSI_TYPE, Reader, children, parse_xml
 
 SHAPES = ("Cube", "Cylinder", "Sphere")

@@ -14,7 +14,8 @@ from lxml import etree
 
 from utsim.errors import ScenarioError
 from utsim.scenario.actions import Action, GotoStation, SetAltitude, SetHeading, SetSpeed, parse_action
-from utsim.scenario.model import Malfunction, MessageRules, ScriptItem, Source
+from utsim.scenario.model import Malfunction, MessageRules, ScriptItem
+from utsim.scenario.values import Source
 from utsim.scenario.xmlread import Reader, children, local
 
 REQUESTABLE = (SetAltitude, SetSpeed, SetHeading, GotoStation)

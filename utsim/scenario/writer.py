@@ -20,9 +20,9 @@ from utsim.scenario.model import (
     Scenario,
     Separation,
     UavType,
-    Vec,
     Weather,
 )
+from utsim.scenario.values import Vec
 
 XSI = "http://www.w3.org/2001/XMLSchema-instance"
 XSD = "http://www.w3.org/2001/XMLSchema"

@@ -9,7 +9,7 @@ from pathlib import Path
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import Source, Vec, coordinate_problem
+from utsim.scenario.values import Source, Vec, coordinate_problem
 
 XSI_TYPE = "{http://www.w3.org/2001/XMLSchema-instance}type"
 DATA_DIR = Path(__file__).resolve().parent.parent / "data"

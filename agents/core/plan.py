@@ -1,7 +1,7 @@
 """The flight plan: each UAV runs its UTSim command list, as a ground station would.
 
 Every action becomes the MAV_CMD commands a ground station would send for it, and
-they go through the same :class:`agents.commands.CommandHandler` the MAVLink
+they go through the same :class:`agents.core.commands.CommandHandler` the MAVLink
 endpoints use. The plan only sequences: when a UAV's lasting command ends (checked
 for every UAV at once by ``Nav.ended``) it issues that UAV's next commands.
 
@@ -37,10 +37,19 @@ from collections.abc import Sequence
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, WORLD_FRAME, Cmd, CommandHandler
+from agents.core.cmd import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, WORLD_FRAME, Cmd, MissionItem
+from agents.core.commands import CommandHandler
+from agents.core.nav import (
+    ARRIVE_DISTANCE_M,
+    ARRIVE_SPEED_MPS,
+    OFFBOARD_MODE,
+    POSITION_MODES,
+    Driver,
+    Mode,
+    Phase,
+    Until,
+)
 from agents.errors import AgentError
-from agents.mission import MissionItem
-from agents.nav import ARRIVE_DISTANCE_M, ARRIVE_SPEED_MPS, OFFBOARD_MODE, POSITION_MODES, Driver, Mode, Phase, Until
 from utsim import geo
 from utsim.scenario import (
     Action,

@@ -1,6 +1,6 @@
 """The navigation state of N autopilots, struct-of-arrays, and the PX4 flight modes it reports.
 
-Commands (:mod:`agents.commands`) write this state; guidance reads it every tick;
+Commands (:mod:`agents.core.commands`) write this state; guidance reads it every tick;
 the end of a lasting command is detected for every UAV at once (:meth:`Nav.ended`).
 """
 
@@ -10,7 +10,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from agents.airframes import Airframes
+from agents.core.airframes import Airframes
 from utsim import geo, messages
 from utsim.geo import GeoOrigin
 from utsim.spatial import row_norm

@@ -32,9 +32,9 @@ import logging
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import CommandHandler
-from agents.failsafe import Action, act
-from agents.nav import OFFBOARD_MODE
+from agents.core.commands import CommandHandler
+from agents.core.nav import OFFBOARD_MODE
+from agents.safety.failsafe import Action, act
 
 log = logging.getLogger(__name__)
 

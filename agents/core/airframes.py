@@ -14,7 +14,7 @@ import numpy as np
 
 from agents.errors import AgentError
 from utsim.scenario import Scenario, Uav, UavType
-from utsim.scenario.model import GRAVITY_MPS2
+from utsim.scenario.values import GRAVITY_MPS2
 
 __all__ = ["GRAVITY_MPS2", "Airframes", "owned_uavs"]
 

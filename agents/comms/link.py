@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import zenoh
 from google.protobuf.message import DecodeError
 
-from agents.deliveries import MEDIUM_ROLE, Deliveries
+from agents.comms.deliveries import MEDIUM_ROLE, Deliveries
 from utsim import messages, participant, zconfig
 from utsim.clock import TickGuard
 from utsim.errors import UtsimError

@@ -1,7 +1,7 @@
 """Uploaded missions and their execution, through the same command handler as everything else.
 
 Each UAV holds one mission (a list of MISSION_ITEM_INT records). Flying it issues,
-item by item, the MAV_CMD commands of the item to :class:`agents.commands.CommandHandler`:
+item by item, the MAV_CMD commands of the item to :class:`agents.core.commands.CommandHandler`:
 
 ====================  ===================================================================
 NAV_TAKEOFF           NAV_TAKEOFF to the item's altitude
@@ -26,31 +26,14 @@ the mission being flown in Mission mode, as PX4 shows one. An upload replaces it
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, DENIED, Cmd, CommandHandler
-from agents.nav import HOLD_MODE, MISSION_MODE, Driver, Phase, Until
+from agents.core.cmd import ACCEPTED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL, DENIED, Cmd, MissionItem
+from agents.core.commands import CommandHandler
+from agents.core.nav import HOLD_MODE, MISSION_MODE, Driver, Phase, Until
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    seq: int
-    frame: int
-    command: int
-    p1: float
-    p2: float
-    p3: float
-    p4: float
-    x: float
-    """Latitude, degrees (MISSION_ITEM_INT x / 1e7)."""
-    y: float
-    """Longitude, degrees."""
-    z: float
-    autocontinue: int = 1
 
 
 FLOWN = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_LAND,

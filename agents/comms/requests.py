@@ -17,7 +17,7 @@ from typing import cast
 
 import numpy as np
 
-from agents.broadcast import HOVER_SPEED_MPS
+from agents.comms.broadcast import HOVER_SPEED_MPS
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.proto.utsim_pb2 import MESSAGE_ACK, MESSAGE_REQUEST

@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.nav import DISARM_TEXT, MISSION_MODE, RTL_MODE, Nav
+from agents.core.nav import DISARM_TEXT, MISSION_MODE, RTL_MODE, Nav
 
 INFO = mav.MAV_SEVERITY_INFO
 CRITICAL = mav.MAV_SEVERITY_CRITICAL

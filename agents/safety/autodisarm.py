@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.commands import CommandHandler
-from agents.nav import DISARMED_BY_LANDING, DISARMED_BY_PREFLIGHT, Mode, Nav
-from agents.params import Params
+from agents.core.commands import CommandHandler
+from agents.core.nav import DISARMED_BY_LANDING, DISARMED_BY_PREFLIGHT, Mode, Nav
+from agents.core.params import Params
 
 
 class AutoDisarm:

@@ -3,7 +3,7 @@
 Sites have ids after the UAVs' and take part in the medium like UAVs: a ground station
 hears the UAVs within its range and reaches them; a satellite reaches every UAV in its
 footprint. Each runs its scenario script: requests to one UAV (retried until
-acknowledged, see agents/requests.py) and advisory broadcasts. What a site receives is
+acknowledged, see agents/comms/requests.py) and advisory broadcasts. What a site receives is
 handled emergencies first; a satellite relays every emergency it hears to each ground
 station. What they hear is in the recording (the medium's deliveries to their ids);
 their own doings (requests sent, answered, given up; emergencies relayed) are events.
@@ -17,7 +17,7 @@ from typing import cast
 
 import numpy as np
 
-from agents.requests import Outbox, Radio, message, request_message
+from agents.comms.requests import Outbox, Radio, message, request_message
 from utsim import messages
 from utsim.clock import s_to_ns
 from utsim.proto.utsim_pb2 import MESSAGE_ACK, MESSAGE_ADVISORY, MESSAGE_EMERGENCY

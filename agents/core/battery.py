@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.airframes import Airframes
+from agents.core.airframes import Airframes
 from utsim.spatial import row_norm
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.rows import lookup
+from agents.comms.rows import lookup
 from utsim import messages
 from utsim.errors import UtsimError
 

@@ -7,13 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.airframes import owned_uavs
 from agents.autopilot import Autopilots
 from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load
 from agents.avoidance.runner import AvoidanceRunner
+from agents.core.airframes import owned_uavs
 from agents.planning.route import Routes
 from utsim.scenario import Scenario
-from utsim.scenario.model import AlgorithmRef, Source
+from utsim.scenario.model import AlgorithmRef
+from utsim.scenario.values import Source
 
 log = logging.getLogger(__name__)
 

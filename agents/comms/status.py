@@ -14,9 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.airframes import Airframes
-from agents.broadcast import HOVER_SPEED_MPS, period_in_ticks
-from agents.rows import Observation
+from agents.comms.broadcast import HOVER_SPEED_MPS, period_in_ticks
+from agents.comms.rows import Observation
+from agents.core.airframes import Airframes
 from utsim.clock import s_to_ns
 from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED
 from utsim.neighbours import NeighbourList

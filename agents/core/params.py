@@ -50,10 +50,10 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OF_LOSS_T", 1.0, REAL32, 0.0, 60.0),
     # Seconds without an offboard setpoint after which OFFBOARD is lost (and may not be entered in flight).
     ParamSpec("COM_OBL_RC_ACT", 0, INT32, 0, 7),
-    # The mode OFFBOARD is left for (agents.offboard): 0 position, 1 altitude, 2 manual (all three hold
+    # The mode OFFBOARD is left for (agents.safety.offboard): 0 position, 1 altitude, 2 manual (all three hold
     # here, without RC), 3 return, 4 land, 5 hold, 6 terminate, 7 disarm.
     ParamSpec("NAV_DLL_ACT", 0, INT32, 0, 6),
-    # The data-link loss failsafe (agents.datalink): 0 disabled, 1 hold, 2 return, 3 land, 5 terminate, 6 disarm.
+    # The data-link loss failsafe (agents.comms.datalink): 0 disabled, 1 hold, 2 return, 3 land, 5 terminate, 6 disarm.
     ParamSpec("COM_DL_LOSS_T", 10, INT32, 5, 300),
     # Seconds without a ground station's heartbeat after which the data link is lost.
     ParamSpec("NAV_RCL_ACT", 2, INT32, 0, 6),

@@ -11,8 +11,9 @@ from enum import Enum
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import ACCEPTED, FORCE_DISARM_MAGIC, Cmd, CommandHandler
-from agents.nav import HOLD_MODE, Driver
+from agents.core.cmd import ACCEPTED, FORCE_DISARM_MAGIC, Cmd
+from agents.core.commands import CommandHandler
+from agents.core.nav import HOLD_MODE, Driver
 
 
 class Action(Enum):

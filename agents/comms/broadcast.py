@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.airframes import Airframes
+from agents.core.airframes import Airframes
 from agents.errors import AgentError
 from utsim import messages
 from utsim.proto.utsim_pb2 import MESSAGE_PERIODIC

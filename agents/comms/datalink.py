@@ -27,8 +27,8 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mav
 
-from agents.commands import CommandHandler
-from agents.failsafe import Action, act
+from agents.core.commands import CommandHandler
+from agents.safety.failsafe import Action, act
 
 log = logging.getLogger(__name__)
 

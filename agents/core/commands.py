@@ -1,8 +1,8 @@
 """The one command handler: MAV_CMD commands in, navigation state changed, a MAV_RESULT out.
 
 Everything that steers a UAV comes through :meth:`CommandHandler.handle`: the
-scenario's command lists (``agents.plan`` turns each UTSim action into the MAV_CMD
-commands a ground station would send), uploaded missions (``agents.mission``) and
+scenario's command lists (``agents.core.plan`` turns each UTSim action into the MAV_CMD
+commands a ground station would send), uploaded missions (``agents.core.mission``) and
 COMMAND_LONG / COMMAND_INT / SET_MODE / SET_POSITION_TARGET_* from ground-control
 software (``agents.mavlink``). Per-UAV Python runs only when a command arrives or a
 lasting command ends (:meth:`CommandHandler.finish`).
@@ -19,14 +19,28 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
-from agents.battery import Battery
-from agents.nav import (
+from agents.core.battery import Battery
+from agents.core.cmd import (
+    ACCEPTED,
+    CMD_POWER,
+    CMD_RECHARGE,
+    CMD_REFUEL,
+    DENIED,
+    FORCE_DISARM_MAGIC,
+    NEVER_NS,
+    TEMPORARILY_REJECTED,
+    UNSUPPORTED,
+    WORLD_FRAME,
+    Cmd,
+    MissionItem,
+    finite,
+)
+from agents.core.nav import (
     DISARMED_BY_COMMAND,
     DISARMED_BY_LANDING,
     HOLD_MODE,
@@ -44,26 +58,13 @@ from agents.nav import (
     Phase,
     Until,
 )
-from agents.params import Params
+from agents.core.params import Params
 from utsim import geo
 from utsim.geo import GeoOrigin
 from utsim.scenario.model import Station
 
-if TYPE_CHECKING:
-    from agents.mission import MissionItem
-
 log = logging.getLogger(__name__)
 
-ACCEPTED = mav.MAV_RESULT_ACCEPTED
-TEMPORARILY_REJECTED = mav.MAV_RESULT_TEMPORARILY_REJECTED
-DENIED = mav.MAV_RESULT_DENIED
-UNSUPPORTED = mav.MAV_RESULT_UNSUPPORTED
-FAILED = mav.MAV_RESULT_FAILED
-
-CMD_POWER = mav.MAV_CMD_USER_1
-CMD_RECHARGE = mav.MAV_CMD_USER_2
-CMD_REFUEL = mav.MAV_CMD_USER_3
-FORCE_DISARM_MAGIC = 21196.0
 STATION_RADIUS_M = 2.0
 """A UAV recharges or refuels at a station only if it landed within this horizontal distance."""
 
@@ -72,38 +73,8 @@ TERRAIN_FRAMES = (mav.MAV_FRAME_GLOBAL_TERRAIN_ALT, mav.MAV_FRAME_GLOBAL_TERRAIN
 NAV_COMMANDS = (mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_RETURN_TO_LAUNCH,
                 mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_DO_SET_MODE, mav.MAV_CMD_NAV_LOITER_TIME,
                 mav.MAV_CMD_MISSION_START, mav.MAV_CMD_DO_ORBIT)
-NAN = float("nan")
-NEVER_NS = -(1 << 62)
-"""A sim time long before any run: of a setpoint never received."""
-
-
-WORLD_FRAME = 256
-"""Not a MAVLink frame (theirs are a byte): a command's x, y, z in world-frame metres (x east, y north, z up).
-The scripted plan's own commands are given so: they need no round trip through WGS-84."""
-
-
-@dataclass(frozen=True)
-class Cmd:
-    """A MAV_CMD with its seven parameters; x, y, z are latitude, longitude (degrees) and altitude, or metres in
-    WORLD_FRAME."""
-
-    command: int
-    p1: float = NAN
-    p2: float = NAN
-    p3: float = NAN
-    p4: float = NAN
-    x: float = NAN
-    y: float = NAN
-    z: float = NAN
-    frame: int = mav.MAV_FRAME_GLOBAL
-
-
-def finite(value: float) -> bool:
-    return value is not None and math.isfinite(value)
-
-
 class MissionControl(Protocol):
-    """What the handler needs of the mission executor (agents.mission.Missions)."""
+    """What the handler needs of the mission executor (agents.core.mission.Missions)."""
 
     def start(self, row: int, first: int | None = None) -> int: ...
     def set_current(self, row: int, seq: int) -> int: ...
