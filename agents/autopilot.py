@@ -402,7 +402,7 @@ class Autopilots:
             return False, f"{action.altitude_m:g} m is outside 0..{fleet.max_elevation_m[row]:g} m, its elevation range"
         if isinstance(action, SetSpeed) and action.speed_mps > fleet.max_speed_mps[row]:
             return False, f"{action.speed_mps:g} m/s is above its maximum speed {fleet.max_speed_mps[row]:g} m/s"
-        if isinstance(action, GotoStation) and not any(s.name == action.station for s in self.handler.stations):
+        if isinstance(action, GotoStation) and not any(s.name == action.station for s in self.handler.power.stations):
             return False, f"no station {action.station!r}"
         if not self.plan.request(row, action, f"request from {self._name(request.sender)}: {request.text}"):
             return False, "the autopilot refused it"

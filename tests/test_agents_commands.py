@@ -138,7 +138,7 @@ def test_commands_that_cannot_be_obeyed_are_refused() -> None:
     pilots.step(world.observe())
     h = pilots.handler
     assert h.handle(0, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) == mav.MAV_RESULT_DENIED
-    too_high = h.amsl(pilots.fleet.max_elevation_m[1] + 1)
+    too_high = h.frames.amsl(pilots.fleet.max_elevation_m[1] + 1)
     assert h.handle(0, Cmd(mav.MAV_CMD_NAV_TAKEOFF)) == mav.MAV_RESULT_DENIED  # not powered
     assert h.handle(1, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=too_high)) == mav.MAV_RESULT_DENIED  # disarmed
     assert h.handle(1, Cmd(mav.MAV_CMD_NAV_RETURN_TO_LAUNCH)) == mav.MAV_RESULT_DENIED

@@ -195,3 +195,39 @@ class Nav:
         """(N,) bool: rows whose motors push."""
         flying: np.ndarray = self.powered & self.armed & ~self.collided & (self.mode != Mode.IDLE)
         return flying
+
+    # --- what a command sets a row to do ------------------------------------------------------
+
+    def go(self, row: int, point: np.ndarray, mode: Mode) -> None:
+        """Fly to `point` (world frame) in `mode` until arrived, facing the way it flies (unless a command then
+        gives a heading)."""
+        self.target[row] = point
+        self.mode[row] = mode
+        self.until[row] = Until.ARRIVED
+        self.yaw_target[row] = np.nan
+
+    def hold(self, row: int) -> None:
+        """Hold where it is."""
+        self.target[row] = self.position[row]
+        self.mode[row] = Mode.HOLD
+        self.until[row] = Until.NOTHING
+
+    def land_at(self, row: int, xy: np.ndarray) -> None:
+        """Descend to the ground under `xy` (world frame) until grounded."""
+        self.target[row] = (xy[0], xy[1], 0.0)
+        self.mode[row] = Mode.LAND if self.armed[row] else Mode.IDLE
+        self.until[row] = Until.GROUNDED
+
+    def fly_velocity(self, row: int, v: np.ndarray) -> None:
+        """Fly the velocity `v` (world frame, m/s) until told otherwise."""
+        self.mode[row] = Mode.VELOCITY
+        self.velocity_target[row] = v
+        self.until[row] = Until.NOTHING
+
+    def disarm(self, row: int, reason: int) -> None:
+        """Motors stopped (DISARMED_BY_* `reason`): nothing running, no leg of any command left."""
+        self.armed[row] = False
+        self.disarmed_by[row] = reason
+        self.mode[row] = Mode.IDLE
+        self.until[row] = Until.NOTHING
+        self.phase[row] = Phase.NONE

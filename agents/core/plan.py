@@ -166,7 +166,7 @@ class Plan:
                 cmd = Cmd(mav.MAV_CMD_DO_CHANGE_SPEED, 1.0, speed, -1.0)
                 return handler.handle(row, cmd, driver, note) == ACCEPTED
             case SetAltitude(altitude_m=altitude):
-                cmd = Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(altitude))
+                cmd = Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.frames.amsl(altitude))
                 return handler.handle(row, cmd, driver, note) == ACCEPTED
             case GotoStation():
                 commands = self._commands(row, action) or []  # (ARM,) DO_REPOSITION above it, NAV_LAND
@@ -185,7 +185,7 @@ class Plan:
                     return False
                 for cmd in commands:
                     if cmd.command == SETPOINT_VELOCITY:
-                        if not handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True):
+                        if not handler.setpoints.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True):
                             return False
                     elif handler.handle(row, cmd, Driver.OPERATOR, note) != ACCEPTED:
                         return False
@@ -198,7 +198,7 @@ class Plan:
         """Send one command; True if it lasts (the row then waits for its end)."""
         nav = self.nav
         if cmd.command == SETPOINT_VELOCITY:  # setHeading, before the switch to OFFBOARD (which needs it)
-            self.handler.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True)
+            self.handler.setpoints.set_velocity(row, np.array([cmd.x, cmd.y, cmd.z]), planned=True)
             return False
         if cmd.command in ITEM_COMMANDS and row in self.first_item:
             self._follow(row, int(self.next_item[row]))
@@ -231,13 +231,13 @@ class Plan:
                 return arm + [self._reposition(row, np.asarray(target, dtype=float), action)]
             case TakeOff(altitude_m=altitude):
                 top = float(nav.fleet.max_elevation_m[row])
-                return arm + [Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=handler.amsl(min(max(altitude, 0.0), top)))]
+                return arm + [Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=handler.frames.amsl(min(max(altitude, 0.0), top)))]
             case Land():
                 return [Cmd(mav.MAV_CMD_NAV_LAND)]
             case Wait(seconds=seconds):
                 return [Cmd(mav.MAV_CMD_NAV_LOITER_TIME, seconds)]
             case GotoStation(station=name):
-                station = next((s for s in handler.stations if s.name == name), None)
+                station = next((s for s in handler.power.stations if s.name == name), None)
                 if not station:
                     log.warning("uav %d: %s: no station %r here: skipped (%s)", uav, action.text, name, action.source)
                     return None
@@ -246,7 +246,7 @@ class Plan:
                 return arm + [self._reposition(row, np.array([sx, sy, z]), action),
                               Cmd(mav.MAV_CMD_NAV_LAND, x=sx, y=sy, frame=WORLD_FRAME)]
             case SetAltitude(altitude_m=altitude):
-                return arm + [Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.amsl(self._capped(row, altitude,
+                return arm + [Cmd(mav.MAV_CMD_DO_REPOSITION, -1.0, z=handler.frames.amsl(self._capped(row, altitude,
                                                                                                action)))]
             case SetHeading(heading_deg=heading):
                 rad = np.radians(heading)
@@ -337,7 +337,7 @@ class Plan:
                     here[2] = min(max(altitude, 0.0), top)
                     add(mav.MAV_CMD_NAV_WAYPOINT, here)
                 case GotoStation(station=name):
-                    station = next((s for s in handler.stations if s.name == name), None)
+                    station = next((s for s in handler.power.stations if s.name == name), None)
                     if station is not None:
                         sx, sy, sz = station.position
                         add(mav.MAV_CMD_NAV_WAYPOINT, np.array([sx, sy, max(here[2], sz + STATION_CLEARANCE_M)]))

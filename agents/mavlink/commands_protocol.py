@@ -84,19 +84,19 @@ class CommandProtocol:
             return
         handler = self.pilots.handler
         if not msg.type_mask & POSITION_IGNORED:  # local NED about the world origin
-            handler.set_position(self.row, geo.ned_to_enu(np.array([msg.x, msg.y, msg.z])))
+            handler.setpoints.set_position(self.row, geo.ned_to_enu(np.array([msg.x, msg.y, msg.z])))
         elif not msg.type_mask & VELOCITY_IGNORED:
-            handler.set_velocity(self.row, geo.ned_to_enu(np.array([msg.vx, msg.vy, msg.vz])))
+            handler.setpoints.set_velocity(self.row, geo.ned_to_enu(np.array([msg.vx, msg.vy, msg.vz])))
         self._note_offboard()
 
     def on_position_target_global(self, msg: mav.MAVLink_message, addr: Address) -> None:
         handler = self.pilots.handler
         if not msg.type_mask & POSITION_IGNORED:
-            point = handler.world_point(self.row, Cmd(mav.MAV_CMD_DO_REPOSITION, x=msg.lat_int / 1e7,
+            point = handler.frames.world_point(self.row, Cmd(mav.MAV_CMD_DO_REPOSITION, x=msg.lat_int / 1e7,
                                                       y=msg.lon_int / 1e7, z=msg.alt, frame=msg.coordinate_frame))
-            handler.set_position(self.row, point)
+            handler.setpoints.set_position(self.row, point)
         elif not msg.type_mask & VELOCITY_IGNORED:
-            handler.set_velocity(self.row, geo.ned_to_enu(np.array([msg.vx, msg.vy, msg.vz])))
+            handler.setpoints.set_velocity(self.row, geo.ned_to_enu(np.array([msg.vx, msg.vy, msg.vz])))
         self._note_offboard()
 
     def _note_offboard(self) -> None:

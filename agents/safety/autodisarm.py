@@ -39,6 +39,6 @@ class AutoDisarm:
         limit_s = np.where(self.flew, self.params.column("COM_DISARM_LAND"), self.params.column("COM_DISARM_PRFLT"))
         due = waiting & (limit_s > 0) & (now_ns - self.waiting_since_ns >= limit_s * 1e9)
         for row in np.flatnonzero(due).tolist():
-            self.handler.disarm(row, DISARMED_BY_LANDING if self.flew[row] else DISARMED_BY_PREFLIGHT)
+            self.handler.nav.disarm(row, DISARMED_BY_LANDING if self.flew[row] else DISARMED_BY_PREFLIGHT)
             self.waiting_since_ns[row] = -1
             self.flew[row] = False

@@ -20,7 +20,7 @@ value  PX4                 here
 =====  ==================  ====================================================================
 
 Not modelled: PX4's COM_FAIL_ACT_T delay (hold first, then the action); here the action
-starts at once. The plan's setHeading is no stream (`CommandHandler.planned`) and is
+starts at once. The plan's setHeading is no stream (`Setpoints.planned`) and is
 never lost; a disarmed UAV in OFFBOARD has nothing to lose either, but once armed
 without a setpoint stream it leaves OFFBOARD at once.
 """
@@ -47,8 +47,8 @@ ACTIONS = {3: Action.RETURN, 4: Action.LAND, 6: Action.STOP, 7: Action.STOP}
 def lost(handler: CommandHandler) -> np.ndarray:
     """Rows (ascending) armed in OFFBOARD whose ground station's last setpoint is COM_OF_LOSS_T old or older."""
     nav = handler.nav
-    watched = np.flatnonzero((nav.flight_mode == OFFBOARD_MODE) & nav.armed & ~handler.planned)
-    return watched[handler.setpoint_stale(watched)] if watched.size else watched
+    watched = np.flatnonzero((nav.flight_mode == OFFBOARD_MODE) & nav.armed & ~handler.setpoints.planned)
+    return watched[handler.setpoints.stale(watched)] if watched.size else watched
 
 
 def leave(handler: CommandHandler, row: int) -> tuple[int, str]:
