@@ -38,11 +38,12 @@ from agents.core.commands import CommandHandler
 from agents.core.guidance import GuidanceGains, heading, landing, orbiting, toward
 from agents.core.mission import Missions
 from agents.core.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
-from agents.core.params import Params
+from agents.core.params import INDEX, Params
 from agents.core.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
 from agents.safety import offboard
 from agents.safety.autodisarm import AutoDisarm
+from agents.safety.geofence import Fence, Geofence
 from agents.safety.malfunction import Malfunctions
 from utsim import messages
 from utsim.clock import s_to_ns
@@ -50,7 +51,7 @@ from utsim.errors import ScenarioError
 from utsim.geo import GeoOrigin
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY, MESSAGE_REQUEST, MESSAGE_STATUS
 from utsim.scenario import GotoStation, Scenario, SetAltitude, SetSpeed, Uav
-from utsim.scenario.model import Malfunction, MessageRules, Station
+from utsim.scenario.model import GEOFENCE_ACTIONS, Airspace, Malfunction, MessageRules, Station
 from utsim.scenario.radio import request_action
 
 if TYPE_CHECKING:
@@ -99,7 +100,8 @@ class Autopilots:
 
     def __init__(self, fleet: Airframes, actions: Sequence[Sequence[object]], powered: np.ndarray,
                  periodic_period_ns: int, gains: Gains = Gains(), origin: GeoOrigin = GeoOrigin(),
-                 stations: Sequence[Station] = (), radio: AgentRadio | None = None) -> None:
+                 stations: Sequence[Station] = (), radio: AgentRadio | None = None,
+                 airspace: Airspace = Airspace()) -> None:
         self.fleet = fleet
         self.gains = gains
         self.nav = Nav(fleet, powered, np.full(fleet.size, DEFAULT_CRUISE_MPS))
@@ -114,6 +116,11 @@ class Autopilots:
         self.never_done = self.nav.attended
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.auto_disarm = AutoDisarm(self.nav, self.params, self.handler)
+        self.params.values[:, INDEX["GF_ACTION"]] = GEOFENCE_ACTIONS.index(airspace.geofence)
+        self.geofence = Geofence(self.handler, Fence.of_airspace(airspace.zones, origin))
+        """Each vehicle's geofence (agents.safety.geofence): the scenario's zones until a ground station uploads one."""
+        self.handler.arming_check = self.geofence.arming_refused
+        self.handler.notify = lambda row, severity, text: self.notices.append((row, severity, text))
         self.emergencies: list[tuple[int, str]] = []
         """(row, reason) of emergencies not yet transmitted."""
         self.notices: deque[tuple[int, int, str]] = deque(maxlen=100)
@@ -154,19 +161,19 @@ class Autopilots:
         radio = AgentRadio(scenario.messages, scenario.malfunctions, scenario.seed if seed is None else int(seed),
                            np.array([u.type.sensing_range_m for u in owned]), sites, names, len(scenario.uavs))
         return cls.for_uavs(owned, s_to_ns(scenario.periodic_period_s), gains, scenario.origin, scenario.stations,
-                            radio)
+                            radio, scenario.airspace)
 
     @classmethod
     def for_uavs(cls, uavs: Sequence[Uav], periodic_period_ns: int, gains: Gains = Gains(),
                  origin: GeoOrigin = GeoOrigin(), stations: Sequence[Station] = (),
-                 radio: AgentRadio | None = None) -> Autopilots:
+                 radio: AgentRadio | None = None, airspace: Airspace = Airspace()) -> Autopilots:
         """Autopilots for `uavs` (any order: rows come out sorted by id; `radio` rows as given, in id order)."""
         ordered = sorted(uavs, key=lambda u: u.id)
         fleet = Airframes.of(ordered)
         if radio is not None and radio.sensing_range_m is None:
             radio = replace(radio, sensing_range_m=np.array([u.type.sensing_range_m for u in ordered]))
         return cls(fleet, [u.actions for u in ordered], np.array([u.powered for u in ordered], dtype=bool),
-                   periodic_period_ns, gains, origin, stations, radio)
+                   periodic_period_ns, gains, origin, stations, radio, airspace)
 
     @property
     def site_ids(self) -> np.ndarray:
@@ -268,12 +275,13 @@ class Autopilots:
         charge = self.battery.drain(obs.thrust, nav.powered & ~charging, dt_s)  # what the last period used
         self._failsafe()
         self._offboard_loss()
+        self.notices.extend(self.geofence.check(obs.sim_time_ns))
         self._strike(obs.sim_time_ns)
         desired = self._desired_velocity(obs)
         flying = nav.flying()
         desired[~flying] = 0.0
         yaw = heading(desired, nav.yaw_target, obs.yaw)
-        landed_in_emergency = nav.failsafe & (nav.mode == Mode.IDLE) & ~nav.airborne
+        landed_in_emergency = (nav.failsafe | self.geofence.took) & (nav.mode == Mode.IDLE) & ~nav.airborne
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
                  | np.where(nav.failsafe, messages.EMERGENCY, 0) | np.where(flying, messages.MOTORS, 0)

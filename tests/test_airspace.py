@@ -211,7 +211,7 @@ def test_a_run_through_a_no_fly_zone_is_an_infringement_in_its_summary_logs_and_
     no_orphans.append(rid("zones"))
     always = HOSPITAL.replace(b' from="60" until="600"', b"")
     path = tmp_path / "through.xml"
-    path.write_bytes(scenario_bytes(always))
+    path.write_bytes(scenario_bytes(always).replace(b"<airspace>", b'<airspace geofence="none">'))  # no fence
     done = utsim(["run", str(path), "--out", str(tmp_path / "run"), "--until", "60", "--run-id", rid("zones")])
     assert done.returncode == 0, done.stderr
     safety = json.loads((tmp_path / "run" / "summary.json").read_text())["safety"]
@@ -249,3 +249,26 @@ def test_the_recordings_scene_holds_each_zone_as_its_prism_and_each_corridor_as_
     assert len(ring) == CIRCLE_SIDES and all(abs(m.hypot(p.x - 300, p.y - 300) - 40) < 1e-9 for p in ring)
     [line] = entities["corridor/east"].lines
     assert [(p.x, p.y, p.z) for p in line.points] == [(-400, 100, 55), (400, 100, 55)] and line.thickness == 20
+
+
+def test_with_the_default_geofence_the_scripted_uav_holds_where_it_breached_the_zone(
+        tmp_path: Path, no_orphans: list[str]) -> None:
+    """The scenario's zones are every vehicle's geofence (GF_ACTION hold by default): drone 1 is seen inside at
+    the first 0.2 s check past the edge at x = -50 and holds there until the run ends."""
+    no_orphans.append(rid("fenced"))
+    path = tmp_path / "fenced.xml"
+    path.write_bytes(scenario_bytes(HOSPITAL.replace(b' from="60" until="600"', b"")))
+    done = utsim(["run", str(path), "--out", str(tmp_path / "run"), "--until", "40", "--run-id", rid("fenced")])
+    assert done.returncode == 0, done.stderr
+    logs = utsim(["logs", str(tmp_path / "run" / "run.mcap"), "--out", str(tmp_path / "logs")])
+    assert logs.returncode == 0, logs.stderr
+    with open(tmp_path / "logs" / "zones.csv", newline="") as stream:
+        [stay] = list(csv.DictReader(stream))
+    assert stay["why_left"] == "the run ended"
+    with open(tmp_path / "logs" / "uav" / "drone 1.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r["detail"] for r in rows if "geofence" in r["detail"]] == ["geofence breach: ACCEPTED"]
+    with open(tmp_path / "logs" / "trajectories.csv", newline="") as stream:
+        last = list(csv.DictReader(stream))[-1]
+    # held within a check's flight (1 m) past the edge, braked back to it, and still
+    assert -50.0 <= float(last["x_m"]) <= -48.9 and abs(float(last["vx_mps"])) < 0.05

@@ -59,7 +59,7 @@ def test_heartbeat_identifies_a_px4_quadrotor_standing_by() -> None:
         assert gps.fix_type == 3 and gps.satellites_visible >= 8
         status = wait_for(gcs, "SYS_STATUS")
         assert status.onboard_control_sensors_health & mav.MAV_SYS_STATUS_PREARM_CHECK
-        fence = mav.MAV_SYS_STATUS_GEOFENCE  # no fence, so none breached (MAVProxy reads a clear bit as a breach)
+        fence = mav.MAV_SYS_STATUS_GEOFENCE  # not breached (MAVProxy reads a clear bit as a breach)
         assert not status.onboard_control_sensors_present & fence and status.onboard_control_sensors_health & fence
         assert status.battery_remaining == 100 and status.voltage_battery == 16200
         landed = wait_for(gcs, "EXTENDED_SYS_STATE")
@@ -77,10 +77,10 @@ def test_request_message_autopilot_version_and_message_interval() -> None:
         assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == 0
         version = wait_for(gcs, "AUTOPILOT_VERSION")
         for bit in (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2, mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT,
-                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT, mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT):
+                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT, mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT,
+                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE):
             assert version.capabilities & bit
-        for bit in (mav.MAV_PROTOCOL_CAPABILITY_FTP, mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE,
-                    mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):  # not served: not advertised
+        for bit in (mav.MAV_PROTOCOL_CAPABILITY_FTP, mav.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY):  # not served
             assert not version.capabilities & bit
         assert command(gcs, mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION) == 0
         wait_for(gcs, "HOME_POSITION")

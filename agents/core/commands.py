@@ -95,7 +95,10 @@ class CommandHandler:
         self.power = Power(nav, battery, stations)
         self.moves = Moves(nav, params, self.frames, self._show)
         self.missions: MissionControl | None = None
-        self.on_emergency: Callable[[int, str], None] | None = None
+        self.arming_check: Callable[[int], str | None] = lambda row: None
+        """Why row may not arm now (a geofence breach: PX4's health report), None if it may."""
+        self.notify: Callable[[int, int, str], None] = lambda row, severity, text: None
+        """A STATUSTEXT for the row's ground stations (row, MAV_SEVERITY, text)."""
         self.driver = Driver.OPERATOR
         """Who sent the command being handled."""
         self.journal: list[tuple[int, int, int, int, str]] = []
@@ -201,6 +204,10 @@ class CommandHandler:
                     and not self._can_arm_in(row, int(nav.flight_mode[row])):
                 return DENIED  # (the plan's own arming before its next leg flies that leg's mode)
             if not nav.armed[row]:
+                refused = self.arming_check(row)
+                if refused is not None:  # as PX4's commander: a failed arming check, reported at once
+                    self.notify(row, mav.MAV_SEVERITY_CRITICAL, refused)
+                    return TEMPORARILY_REJECTED
                 nav.armed[row] = True
                 nav.failsafe[row] = False
                 if nav.airborne[row]:

@@ -5,7 +5,8 @@ that change behaviour are read where they act (MIS_TAKEOFF_ALT by takeoff,
 MPC_XY_CRUISE by the cruise speed, RTL_RETURN_ALT by RTL, BAT_* by the battery
 failsafe and the reported voltage, COM_OF_LOSS_T and COM_OBL_RC_ACT by the offboard
 loss failsafe and the switch to OFFBOARD, NAV_DLL_ACT and COM_DL_LOSS_T by the data-link
-loss failsafe, COM_DISARM_LAND and COM_DISARM_PRFLT by the automatic disarming on the ground). A few more are kept only so the setup scripts that set them (RC, speed
+loss failsafe, COM_DISARM_LAND and COM_DISARM_PRFLT by the automatic disarming on the ground, GF_* and
+COM_FAIL_ACT_T by the geofence). A few more are kept only so the setup scripts that set them (RC, speed
 limits) run as they do on PX4.
 """
 
@@ -69,6 +70,24 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_ACC_HOR", 3.0, REAL32, 2.0, 15.0),
     # m/s^2, horizontal acceleration in auto modes: a pause (DO_REPOSITION with no position) stops at the
     # point this braking reaches, as PX4's navigator does.
+    ParamSpec("MPC_ACC_HOR_MAX", 5.0, REAL32, 2.0, 15.0),
+    ParamSpec("MPC_JERK_AUTO", 4.0, REAL32, 1.0, 80.0),
+    ParamSpec("MPC_ACC_UP_MAX", 4.0, REAL32, 2.0, 15.0),
+    ParamSpec("MPC_ACC_DOWN_MAX", 3.0, REAL32, 2.0, 15.0),
+    # m/s^2 and m/s^3: the jerk-limited stop the geofence's prediction (GF_PREDICT) assumes, as PX4's
+    # GeofenceBreachAvoidance computes it.
+    ParamSpec("GF_ACTION", 2, INT32, 0, 5),
+    # The geofence's breach action (agents.safety.geofence): 0 none, 1 warning, 2 hold, 3 return, 4 terminate,
+    # 5 land.
+    ParamSpec("GF_MAX_HOR_DIST", 0.0, REAL32, 0.0, 10000.0),
+    ParamSpec("GF_MAX_VER_DIST", 0.0, REAL32, 0.0, 10000.0),
+    # Metres from home, horizontally and above it, beyond which the fence is breached (0: no limit).
+    ParamSpec("GF_PREDICT", 0, INT32, 0, 1),
+    # 1: test the point the UAV would stop at (braking from its speed), not where it is.
+    ParamSpec("GF_SOURCE", 0, INT32, 0, 1),
+    # Stored: UTSim's position is the estimate and the GPS alike.
+    ParamSpec("COM_FAIL_ACT_T", 5.0, REAL32, 0.0, 25.0),
+    # Seconds a failsafe's Return or Land waits in Hold first (Hold and Terminate do not wait).
     ParamSpec("MC_ORBIT_RAD_MAX", 1000.0, REAL32, 1.0, 10000.0),
     ParamSpec("MC_ORBIT_YAW_MOD", 0, INT32, 0, 4),
     # DO_ORBIT: the largest radius, and the yaw behaviour of an orbit that gives none (ORBIT_YAW_BEHAVIOUR).

@@ -6,8 +6,14 @@ another station's MISSION_COUNT meanwhile is answered MAV_MISSION_ERROR; a reque
 unanswered for UPLOAD_RETRY_S is sent again, UPLOAD_RETRIES times, then the upload is
 cancelled; the last item sent again (the ACK was lost) is acknowledged again. Download:
 MISSION_REQUEST_LIST, MISSION_COUNT, then each MISSION_REQUEST_INT is answered with its item.
-Fence and rally are accepted only empty. Progress goes to every peer: MISSION_ITEM_REACHED
-once per item, MISSION_CURRENT when the current item changes.
+The same protocol carries the geofence (mission_type FENCE), as PX4 takes it: at most
+MAX_FENCE_ITEMS items, polygons (MAV_CMD_NAV_FENCE_POLYGON_VERTEX_*, param1 the vertex count,
+at least 3), circles (MAV_CMD_NAV_FENCE_CIRCLE_*, param1 the radius) and a return point, in the
+global frames (the _INT ones only from MISSION_ITEM_INT); an item that is none of these ends
+the upload with its MISSION_ACK result at once. The fence replaces the vehicle's
+(agents.safety.geofence), a count of 0 or MISSION_CLEAR_ALL empties it, and a download gives
+the items back. Rally points are accepted only empty. Progress goes to every peer:
+MISSION_ITEM_REACHED once per item, MISSION_CURRENT when the current item changes.
 """
 
 from __future__ import annotations
@@ -23,6 +29,14 @@ from pymavlink.dialects.v20 import common as mav
 from agents.core.cmd import ACCEPTED, MissionItem
 from agents.mavlink.protocol import GLOBAL_INT_FRAMES, Handler, Send, sender, statustext
 from agents.mavlink.udp import Address
+from agents.safety.geofence import (
+    CIRCLES,
+    FENCE_FRAMES,
+    FENCE_INT_FRAMES,
+    MAX_FENCE_ITEMS,
+    POLYGONS,
+    fence_of_items,
+)
 
 if TYPE_CHECKING:
     from agents.autopilot import Autopilots
@@ -48,6 +62,8 @@ class Upload:
     items: list[MissionItem] = field(default_factory=list)
     asked_at: float = 0.0
     retries: int = 0
+    int_mode: bool = True
+    """The items come as MISSION_ITEM_INT (as PX4: the last item's message decides)."""
 
 
 class MissionProtocol:
@@ -106,7 +122,7 @@ class MissionProtocol:
 
     def on_count(self, msg: mav.MAVLink_message, addr: Address) -> None:
         kind = getattr(msg, "mission_type", 0)
-        if kind != mav.MAV_MISSION_TYPE_MISSION:
+        if kind not in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_FENCE):
             self._ack(addr, msg, mav.MAV_MISSION_ACCEPTED if msg.count == 0 else mav.MAV_MISSION_UNSUPPORTED, kind)
             return
         up = self.upload
@@ -115,11 +131,14 @@ class MissionProtocol:
             self.send(statustext(mav.MAV_SEVERITY_CRITICAL, "Mission upload busy"), None)
             self._ack(addr, msg, mav.MAV_MISSION_ERROR, kind)
             return
-        if msg.count > MAX_MISSION_ITEMS:
+        if msg.count > (MAX_FENCE_ITEMS if kind == mav.MAV_MISSION_TYPE_FENCE else MAX_MISSION_ITEMS):
             self._ack(addr, msg, mav.MAV_MISSION_NO_SPACE, kind)
             return
         if msg.count == 0:
-            self.pilots.missions.upload(self.row, [])
+            if kind == mav.MAV_MISSION_TYPE_FENCE:
+                self.pilots.geofence.clear(self.row)
+            else:
+                self.pilots.missions.upload(self.row, [])
             self._ack(addr, msg, mav.MAV_MISSION_ACCEPTED, kind)
             return
         self.upload = Upload(addr, *sender(msg), msg.count, kind)
@@ -135,12 +154,12 @@ class MissionProtocol:
     def on_item_int(self, msg: mav.MAVLink_message, addr: Address) -> None:
         global_frame = msg.frame in GLOBAL_INT_FRAMES
         self._item(msg, addr, msg.x / 1e7 if global_frame else float(msg.x),
-                   msg.y / 1e7 if global_frame else float(msg.y))
+                   msg.y / 1e7 if global_frame else float(msg.y), True)
 
     def on_item(self, msg: mav.MAVLink_message, addr: Address) -> None:
-        self._item(msg, addr, float(msg.x), float(msg.y))
+        self._item(msg, addr, float(msg.x), float(msg.y), False)
 
-    def _item(self, msg: mav.MAVLink_message, addr: Address, x: float, y: float) -> None:
+    def _item(self, msg: mav.MAVLink_message, addr: Address, x: float, y: float, int_mode: bool) -> None:
         up = self.upload
         partner = sender(msg)
         if up is None:
@@ -158,34 +177,74 @@ class MissionProtocol:
         if msg.seq != len(up.items):
             self._request_next()  # a duplicate or one out of order: ask again for the one expected
             return
-        up.items.append(MissionItem(msg.seq, msg.frame, msg.command, msg.param1, msg.param2, msg.param3,
-                                    msg.param4, x, y, msg.z, msg.autocontinue))
+        item = MissionItem(msg.seq, msg.frame, msg.command, msg.param1, msg.param2, msg.param3, msg.param4, x, y,
+                           msg.z, msg.autocontinue)
+        up.int_mode = int_mode
+        refused = self._fence_item_problem(item, int_mode) if up.mission_type == mav.MAV_MISSION_TYPE_FENCE else None
+        if refused is not None:  # as PX4: the item's result at once, and the upload ends
+            self.send(statustext(mav.MAV_SEVERITY_CRITICAL, "IGN MISSION_ITEM: Invalid item\t"), None)
+            self.send(mav.MAVLink_mission_ack_message(up.sysid, up.compid, refused, up.mission_type), up.peer)
+            self.upload = None
+            return
+        up.items.append(item)
         up.retries = 0
         if len(up.items) < up.count:
             self._request_next()
             return
-        self.pilots.missions.upload(self.row, up.items)
-        log.info("vehicle %d: mission of %d items uploaded", self.sysid, len(up.items))
-        self.send(mav.MAVLink_mission_ack_message(up.sysid, up.compid, mav.MAV_MISSION_ACCEPTED, up.mission_type),
-                  up.peer)
-        self.upload, self.uploaded = None, up
+        result = self._store(up)
+        self.send(mav.MAVLink_mission_ack_message(up.sysid, up.compid, result, up.mission_type), up.peer)
+        self.upload, self.uploaded = None, (up if result == mav.MAV_MISSION_ACCEPTED else None)
+
+    @staticmethod
+    def _fence_item_problem(item: MissionItem, int_mode: bool) -> int | None:
+        """The MISSION_ACK result PX4 refuses a fence item with (None: taken)."""
+        if item.command not in (*POLYGONS, *CIRCLES, mav.MAV_CMD_NAV_FENCE_RETURN_POINT):
+            return mav.MAV_MISSION_UNSUPPORTED
+        if item.frame not in FENCE_FRAMES + (FENCE_INT_FRAMES if int_mode else ()):
+            return mav.MAV_MISSION_UNSUPPORTED_FRAME
+        if item.command in POLYGONS and int(item.p1 + 0.5) < 3:
+            return mav.MAV_MISSION_ERROR  # PX4's "Fence: too few vertices"
+        return None
+
+    def _store(self, up: Upload) -> int:
+        """The complete upload into the vehicle: its mission, or its fence (with PX4's notes on what it drops)."""
+        if up.mission_type == mav.MAV_MISSION_TYPE_MISSION:
+            self.pilots.missions.upload(self.row, up.items)
+            log.info("vehicle %d: mission of %d items uploaded", self.sysid, len(up.items))
+            return mav.MAV_MISSION_ACCEPTED
+        result, fence = fence_of_items(up.items, self.pilots.handler.origin, up.int_mode)
+        if fence is None:
+            return result
+        for note in self.pilots.geofence.upload(self.row, fence):
+            self.send(statustext(mav.MAV_SEVERITY_CRITICAL, note), None)
+        log.info("vehicle %d: geofence of %d items uploaded", self.sysid, len(up.items))
+        return mav.MAV_MISSION_ACCEPTED
 
     # -- download and the rest -----------------------------------------------------------------
 
+    def _items(self, kind: int) -> list[MissionItem]:
+        """The vehicle's items of `kind`: its mission, its uploaded fence (a scenario's has no items), or none."""
+        if kind == mav.MAV_MISSION_TYPE_MISSION:
+            return self.pilots.missions.items[self.row]
+        if kind == mav.MAV_MISSION_TYPE_FENCE:
+            return list(self.pilots.geofence.fence(self.row).items)
+        return []
+
     def on_request_list(self, msg: mav.MAVLink_message, addr: Address) -> None:
         kind = getattr(msg, "mission_type", 0)
-        count = len(self.pilots.missions.items[self.row]) if kind == mav.MAV_MISSION_TYPE_MISSION else 0
-        self.send(mav.MAVLink_mission_count_message(*sender(msg), count, kind), addr)
+        self.send(mav.MAVLink_mission_count_message(*sender(msg), len(self._items(kind)), kind), addr)
 
     def on_request_int(self, msg: mav.MAVLink_message, addr: Address) -> None:
-        items = self.pilots.missions.items[self.row]
         kind = getattr(msg, "mission_type", 0)
-        if kind != mav.MAV_MISSION_TYPE_MISSION or not 0 <= msg.seq < len(items):
+        items = self._items(kind)
+        if not 0 <= msg.seq < len(items):
             self._ack(addr, msg, mav.MAV_MISSION_INVALID_SEQUENCE, kind)
             return
         it = items[msg.seq]
         global_frame = it.frame in GLOBAL_INT_FRAMES
-        current = int(msg.seq == self.pilots.missions.current[self.row])
+        if kind == mav.MAV_MISSION_TYPE_FENCE:  # as PX4 stores a fence item: param1 only, no autocontinue
+            it = MissionItem(it.seq, it.frame, it.command, it.p1, 0.0, 0.0, 0.0, it.x, it.y, it.z, 0)
+        current = int(kind == mav.MAV_MISSION_TYPE_MISSION and msg.seq == self.pilots.missions.current[self.row])
         self.send(mav.MAVLink_mission_item_int_message(
             *sender(msg), it.seq, it.frame, it.command, current, it.autocontinue, it.p1, it.p2, it.p3, it.p4,
             int(round(it.x * 1e7)) if global_frame else int(it.x),
@@ -198,6 +257,8 @@ class MissionProtocol:
         kind = getattr(msg, "mission_type", 0)
         if kind in (mav.MAV_MISSION_TYPE_MISSION, mav.MAV_MISSION_TYPE_ALL):
             self.pilots.missions.upload(self.row, [])
+        if kind in (mav.MAV_MISSION_TYPE_FENCE, mav.MAV_MISSION_TYPE_ALL):
+            self.pilots.geofence.clear(self.row)
         self._ack(addr, msg, mav.MAV_MISSION_ACCEPTED, kind)
 
     def on_set_current(self, msg: mav.MAVLink_message, addr: Address) -> None:

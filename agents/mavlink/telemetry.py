@@ -46,15 +46,16 @@ SENSORS = (mav.MAV_SYS_STATUS_SENSOR_3D_GYRO | mav.MAV_SYS_STATUS_SENSOR_3D_ACCE
            | mav.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL | mav.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
            | mav.MAV_SYS_STATUS_SENSOR_BATTERY | mav.MAV_SYS_STATUS_PREARM_CHECK)
 HEALTHY = SENSORS | mav.MAV_SYS_STATUS_GEOFENCE
-"""No fence is present (only an empty one is accepted), so none is breached: a clear health bit reads as a
-breach to MAVProxy."""
+"""The health bits while the geofence holds. PX4 sets no geofence bit at all; MAVProxy reads a clear health bit as
+a breach, so the bit is set unless the vehicle is in breach (agents.safety.geofence), when MAVProxy says so."""
 CAPABILITIES = (mav.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT | mav.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
-                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED)
-"""What the vehicle does, and only that: no FTP (every request is NAKed), no geofence or rally points (only
-empty ones are accepted), so ground stations do not offer them; PX4 sets those three as well."""
+                | mav.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | mav.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE)
+"""What the vehicle does, and only that: the geofence, as PX4 (QGroundControl's GeoFence editor needs the bit); no
+FTP (every request is NAKed) and no rally points (only empty ones are accepted), so ground stations do not offer
+them, where PX4 sets those two as well."""
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # reported as PX4 v1.15.0 release
 GPS_SATELLITES = 12
 
@@ -126,7 +127,7 @@ class Telemetry:
             base |= mav.MAV_MODE_FLAG_SAFETY_ARMED
         if nav.collided[row]:
             status = mav.MAV_STATE_FLIGHT_TERMINATION
-        elif nav.failsafe[row]:
+        elif nav.failsafe[row] or self.pilots.geofence.acting[row]:
             status = mav.MAV_STATE_CRITICAL
         elif not nav.powered[row]:
             status = mav.MAV_STATE_POWEROFF
@@ -228,7 +229,8 @@ class Telemetry:
         return int(round(float(self.pilots.battery.charge[self.row]) * 100))
 
     def sys_status(self) -> mav.MAVLink_message:
-        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, HEALTHY, 100, int(self._voltage_v() * 1000), -1,
+        health = HEALTHY & ~mav.MAV_SYS_STATUS_GEOFENCE if self.pilots.geofence.breach[self.row].any() else HEALTHY
+        return mav.MAVLink_sys_status_message(SENSORS, SENSORS, health, 100, int(self._voltage_v() * 1000), -1,
                                               self._remaining(), 0, 0, 0, 0, 0, 0)
 
     def extended_sys_state(self) -> mav.MAVLink_message:

@@ -1,6 +1,6 @@
 """`<airspace>` of a scenario's `<environment>`: zones, altitude layers and corridors, read and checked once.
 
-    <airspace>
+    <airspace geofence="hold">
       <zone name="hospital" kind="no-fly" floor="0" ceiling="120" from="60" until="600">
         <point x="-50" z="-50"/> <point x="50" z="-50"/> <point x="50" z="50"/> <point x="-50" z="50"/>
       </zone>
@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 from lxml import etree
 
 from utsim.errors import ScenarioError
@@ -54,7 +55,7 @@ def parse(reader: Reader, el: etree._Element, area: Area | None) -> Airspace:
                 raise ScenarioError(b.source.path, b.source.line, f"this layer and the one at line {a.source.line} "
                                                                   f"both take heading {shared:g} degrees: give each "
                                                                   "heading one layer")
-    return Airspace(zones, layers, corridors)
+    return Airspace(zones, layers, corridors, el.get("geofence", "hold"))
 
 
 def _source(reader: Reader, el: etree._Element) -> Source:
@@ -199,6 +200,36 @@ def inside_polygon(point: Point, polygon: Sequence[Point]) -> bool:
         if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
             inside = not inside
     return inside
+
+
+def inside(zone: Zone, position_m: np.ndarray) -> np.ndarray:
+    """(...,) bool: which of the (..., 3) positions (world frame, metres) lie in the zone's prism."""
+    x, y, z = position_m[..., 0], position_m[..., 1], position_m[..., 2]
+    out = (z >= zone.floor_m) & (z <= zone.ceiling_m)
+    if zone.centre is not None:
+        return out & ((x - zone.centre[0]) ** 2 + (y - zone.centre[1]) ** 2 < zone.radius_m ** 2)
+    corners = np.asarray(zone.polygon, float)
+    low, high = corners.min(axis=0), corners.max(axis=0)
+    out &= (x >= low[0]) & (x <= high[0]) & (y >= low[1]) & (y <= high[1])
+    if not out.any():
+        return out
+    odd = np.zeros(out.shape, bool)
+    for (x0, y0), (x1, y1) in zip(corners, np.roll(corners, -1, axis=0)):
+        if y0 == y1:
+            continue  # a horizontal edge never changes the crossing count
+        crosses = (y0 > y) != (y1 > y)
+        odd ^= crosses & (x < x0 + (y - y0) * (x1 - x0) / (y1 - y0))
+    return out & odd
+
+
+def active(zone: Zone, t_s: np.ndarray) -> np.ndarray:
+    """(M,) bool: whether the zone's window holds at each of the sim times `t_s`."""
+    on = np.ones(t_s.shape, bool)
+    if zone.active_from_s is not None:
+        on &= t_s >= zone.active_from_s
+    if zone.active_until_s is not None:
+        on &= t_s < zone.active_until_s
+    return on
 
 
 def _segment_distance(p: Point, a: Point, b: Point) -> float:

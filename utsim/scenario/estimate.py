@@ -77,6 +77,8 @@ def describe(scenario: Scenario) -> str:
         kinds = Counter(z.kind for z in air.zones)
         text += (f"; airspace: {counted(len(air.zones), 'zone')}"
                  + (f" ({', '.join(f'{n} {k}' for k, n in kinds.items())})" if kinds else "")
-                 + f", {counted(len(air.layers), 'layer')}, {counted(len(air.corridors), 'corridor')}")
+                 + f", {counted(len(air.layers), 'layer')}, {counted(len(air.corridors), 'corridor')}"
+                 + (f"; geofence breach: {air.geofence}" if any(z.kind in ("no-fly", "keep-in") for z in air.zones)
+                    else ""))
     text += f". Estimated duration about {longest:.0f} s of sim time (longest plan: {who})."
     return text

@@ -253,6 +253,10 @@ class Corridor:
     source: Source = field(default=Source("", None), compare=False)
 
 
+GEOFENCE_ACTIONS = ("none", "warning", "hold", "return", "terminate", "land")
+"""PX4's GF_ACTION values 0 to 5, by name."""
+
+
 @dataclass(frozen=True)
 class Airspace:
     """The scenario's `<airspace>`: its zones, altitude layers and corridors (utsim/scenario/airspace.py)."""
@@ -260,6 +264,9 @@ class Airspace:
     zones: tuple[Zone, ...] = ()
     layers: tuple[Layer, ...] = ()
     corridors: tuple[Corridor, ...] = ()
+    geofence: str = "hold"
+    """What every vehicle does when it breaches its geofence (the no-fly and keep-in zones): one of
+    GEOFENCE_ACTIONS, PX4's GF_ACTION by name (its default, hold); a ground station may set GF_ACTION after."""
 
 
 @dataclass(frozen=True)

@@ -139,6 +139,8 @@ def _band(el: etree._Element, floor_m: float, ceiling_m: float) -> None:
 
 def _airspace(env: etree._Element, a: Airspace) -> None:
     el = _sub(env, "airspace")
+    if a.geofence != Airspace().geofence:
+        el.set("geofence", a.geofence)
     for zone in a.zones:
         z = _sub(el, "zone")
         z.set("name", zone.name)
