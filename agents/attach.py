@@ -35,8 +35,10 @@ def attach(autopilots: Autopilots, scenario: Scenario, scenario_dir: str | Path 
         autopilots.avoidance = AvoidanceRunner(algorithm, uavs, ref.describe(), ref.rate_hz, scenario.objects,
                                                scenario.uavs, seed)
         log.info("sense-and-avoid: %s at %.3g Hz", ref.describe(), 1e9 / autopilots.avoidance.period_ns)
-    if scenario.planner is not None:
-        planner = load(scenario.planner, PLANNER_GROUP, scenario_dir)
+    air = scenario.airspace
+    if scenario.planner is not None or air.assign_layers:
+        planner = load(scenario.planner, PLANNER_GROUP, scenario_dir) if scenario.planner is not None else None
+        name = scenario.planner.describe() if scenario.planner is not None else "layers"
         autopilots.routes = Routes(planner, scenario.objects, np.array([u.type.radius_m for u in uavs]),
-                                   [u.name for u in uavs], scenario.planner.describe())
-        log.info("path planning: %s", scenario.planner.describe())
+                                   [u.name for u in uavs], name, air)
+        log.info("path planning: %s%s", name, ", each leg in its heading's layer" if air.assign_layers else "")

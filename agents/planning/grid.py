@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -53,6 +54,13 @@ class Inflated:
         return self.centre - reach, self.centre + reach
 
 
+class Blocker(Protocol):
+    """What blocks a route: an inflated obstacle, or a zone of the airspace (agents.planning.airspace)."""
+
+    def contains(self, points: np.ndarray) -> np.ndarray: ...
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+
 def inflate(obstacles: Sequence[PassiveObject], clearance_m: float) -> list[Inflated]:
     """The static obstacles (moving ones are left to sense-and-avoid), inflated."""
     return [Inflated(o.shape, np.array(o.position, dtype=np.float64), rotation_matrix(o.orientation),
@@ -60,7 +68,7 @@ def inflate(obstacles: Sequence[PassiveObject], clearance_m: float) -> list[Infl
             for o in obstacles if not o.moving]
 
 
-def blocked(inflated: Sequence[Inflated], points: np.ndarray) -> np.ndarray:
+def blocked(inflated: Sequence[Blocker], points: np.ndarray) -> np.ndarray:
     """(K,) bool: points (K, 3) inside any inflated obstacle."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     out = np.zeros(points.shape[0], dtype=bool)
@@ -69,7 +77,7 @@ def blocked(inflated: Sequence[Inflated], points: np.ndarray) -> np.ndarray:
     return out
 
 
-def segment_blocked(inflated: Sequence[Inflated], a: np.ndarray, b: np.ndarray, step_m: float) -> bool:
+def segment_blocked(inflated: Sequence[Blocker], a: np.ndarray, b: np.ndarray, step_m: float) -> bool:
     """Whether the straight segment a -> b ((3,) metres) passes through an inflated obstacle."""
     if not inflated:
         return False
@@ -88,7 +96,7 @@ class Grid:
     occupied: np.ndarray  # (nx, ny) bool
 
     @classmethod
-    def build(cls, inflated: Sequence[Inflated], low: np.ndarray, high: np.ndarray, z_low: float, z_high: float,
+    def build(cls, inflated: Sequence[Blocker], low: np.ndarray, high: np.ndarray, z_low: float, z_high: float,
               cell_m: float, max_cells: int) -> Grid:
         """The cells of the box [low, high] (x, y metres), coarsened until at most `max_cells`."""
         size = np.maximum(np.asarray(high, dtype=float) - low, cell_m)

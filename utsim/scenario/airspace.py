@@ -55,7 +55,8 @@ def parse(reader: Reader, el: etree._Element, area: Area | None) -> Airspace:
                 raise ScenarioError(b.source.path, b.source.line, f"this layer and the one at line {a.source.line} "
                                                                   f"both take heading {shared:g} degrees: give each "
                                                                   "heading one layer")
-    return Airspace(zones, layers, corridors, el.get("geofence", "hold"))
+    return Airspace(zones, layers, corridors, el.get("geofence", "hold"),
+                    el.get("assignLayers", "false") in ("true", "1"))
 
 
 def _source(reader: Reader, el: etree._Element) -> Source:

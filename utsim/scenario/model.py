@@ -267,6 +267,8 @@ class Airspace:
     geofence: str = "hold"
     """What every vehicle does when it breaches its geofence (the no-fly and keep-in zones): one of
     GEOFENCE_ACTIONS, PX4's GF_ACTION by name (its default, hold); a ground station may set GF_ACTION after."""
+    assign_layers: bool = False
+    """Each leg of a flight cruises in the layer of its heading (agents.planning.airspace)."""
 
 
 @dataclass(frozen=True)

@@ -141,6 +141,8 @@ def _airspace(env: etree._Element, a: Airspace) -> None:
     el = _sub(env, "airspace")
     if a.geofence != Airspace().geofence:
         el.set("geofence", a.geofence)
+    if a.assign_layers:
+        el.set("assignLayers", "true")
     for zone in a.zones:
         z = _sub(el, "zone")
         z.set("name", zone.name)
