@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import common as mav
 from agents.comms.announce import Announcements
 from agents.comms.broadcast import PeriodicBroadcaster
 from agents.comms.received import ReceivedTable
+from agents.comms.remote_id import RemoteId
 from agents.comms.requests import Answers, Radio, ack_message, message
 from agents.comms.rows import Observation, lookup
 from agents.comms.sites import RadioSites
@@ -111,6 +112,8 @@ class Autopilots:
         self.plan = Plan(self.handler, actions)  # type: ignore[arg-type]
         self.missions = Missions(self.handler)
         self.broadcaster = PeriodicBroadcaster(fleet, periodic_period_ns)
+        self.remote_id = RemoteId(fleet, self.broadcaster) if airspace.remote_id else None
+        """Broadcast Remote ID at 1 Hz (agents.comms.remote_id), when the scenario asks for it."""
         self.received = ReceivedTable(fleet.ids, (radio or AgentRadio()).uav_count, keeps_traffic=False)
         """Counts what each UAV heard; keeps the traffic once sense-and-avoid needs it (`avoidance` is set)."""
         self.never_done = self.nav.attended
@@ -291,6 +294,9 @@ class Autopilots:
             senders = nav.powered & ~nav.collided
             sent.append(self.broadcaster.messages(senders, obs.tick, obs.sim_time_ns, obs.position, obs.velocity,
                                                   charge))
+        if self.remote_id is not None and self.remote_id.due(obs.sim_time_ns, obs.step_ns):
+            sent.append(self.remote_id.messages(nav.powered & ~nav.collided, obs.tick, obs.sim_time_ns, obs.position,
+                                                obs.velocity, charge, nav.home))
         sent.append(self._status_messages(obs, charge))
         one_by_one = self._emergency_messages(obs) + self._answers(obs)
         if self.sites is not None:

@@ -74,6 +74,7 @@ KIND_NAMES: dict[int, str] = {
     pb.MESSAGE_ACK: "ack",
     pb.MESSAGE_EMERGENCY: "emergency",
     pb.MESSAGE_ADVISORY: "advisory",
+    pb.MESSAGE_REMOTE_ID: "remote_id",
 }
 
 
@@ -139,8 +140,10 @@ _TX_COLUMNS = {  # name: (field number, dtype, values per message)
     "msg_id": (1, _U64, 1), "kind": (2, _U32, 1), "sender": (3, _U32, 1), "receiver": (4, _U32, 1),
     "tick": (5, _U64, 1), "sim_time_ns": (6, _U64, 1), "position": (7, _F32, 3), "direction": (8, _F32, 3),
     "speed_mps": (9, _F32, 1), "priority": (10, _U32, 1), "battery": (11, _F32, 1),
-    "request_id": (13, _U64, 1), "attempt": (14, _U32, 1), "accepted": (15, _U32, 1),
+    "request_id": (13, _U64, 1), "attempt": (14, _U32, 1), "accepted": (15, _U32, 1), "operator": (17, _F32, 3),
 }
+_VECTORS = ("position", "direction", "operator")
+"""The columns of three values per message (Vec3 in a UavMessage record)."""
 _TX_TEXT, _TX_TEXT_OF = 12, 16
 
 
@@ -167,6 +170,7 @@ class Transmissions(Columns):
     request_id: np.ndarray   # (K,) uint64 (requests and acks)
     attempt: np.ndarray      # (K,) uint32 (requests)
     accepted: np.ndarray     # (K,) uint32 0/1 (acks)
+    operator: np.ndarray     # (K, 3) float32 metres, world frame (Remote ID: where its operator is)
     text: np.ndarray         # (K,) object: str, "" for none
 
     @classmethod
@@ -192,8 +196,8 @@ class Transmissions(Columns):
         """Columns of UavMessage records, in their order."""
         msgs = list(msgs)
         cols: dict[str, object] = {name: [getattr(m, name) for m in msgs] for name in _TX_COLUMNS
-                                   if name not in ("position", "direction")}
-        for name in ("position", "direction"):
+                                   if name not in _VECTORS}
+        for name in _VECTORS:
             cols[name] = [(getattr(m, name).x, getattr(m, name).y, getattr(m, name).z) for m in msgs]
         cols["text"] = [m.text for m in msgs]
         return cls.columns(len(msgs), **cols)  # type: ignore[arg-type]
@@ -209,7 +213,7 @@ class Transmissions(Columns):
         return int(self.msg_id.size)
 
     def __getitem__(self, k: int) -> pb.UavMessage:
-        p, d = self.position[k], self.direction[k]
+        p, d, o = self.position[k], self.direction[k], self.operator[k]
         return pb.UavMessage(msg_id=int(self.msg_id[k]), kind=int(self.kind[k]), sender=int(self.sender[k]),  # type: ignore[arg-type]
                              receiver=int(self.receiver[k]), tick=int(self.tick[k]),
                              sim_time_ns=int(self.sim_time_ns[k]),
@@ -218,7 +222,8 @@ class Transmissions(Columns):
                              speed_mps=float(self.speed_mps[k]), priority=int(self.priority[k]),
                              battery=float(self.battery[k]), text=str(self.text[k]),
                              request_id=int(self.request_id[k]), attempt=int(self.attempt[k]),
-                             accepted=bool(self.accepted[k]))
+                             accepted=bool(self.accepted[k]),
+                             operator=pb.Vec3(x=float(o[0]), y=float(o[1]), z=float(o[2])) if o.any() else None)
 
     def __iter__(self) -> Iterator[pb.UavMessage]:
         return (self[k] for k in range(len(self)))

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
+from agents.comms.remote_id import uas_id
 from agents.core.nav import Mode
 from utsim import geo
 
@@ -34,8 +35,12 @@ DEFAULT_INTERVALS_S: dict[int, float] = {
     mav.MAVLINK_MSG_ID_ALTITUDE: 1.0,
     mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: 2.0,
     mav.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 0.2,
+    mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_BASIC_ID: 1.0,
+    mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_LOCATION: 1.0,
+    mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_SYSTEM: 1.0,
 }
-"""Streamed unasked. ATTITUDE_QUATERNION is built too, streamed once a SET_MESSAGE_INTERVAL asks for it."""
+"""Streamed unasked (the OPEN_DRONE_ID_* only when the scenario has Remote ID, ORBIT_EXECUTION_STATUS only in an
+orbit). ATTITUDE_QUATERNION is built too, streamed once a SET_MESSAGE_INTERVAL asks for it."""
 EKF_GOOD = (mav.ESTIMATOR_ATTITUDE | mav.ESTIMATOR_VELOCITY_HORIZ | mav.ESTIMATOR_VELOCITY_VERT
             | mav.ESTIMATOR_POS_HORIZ_REL | mav.ESTIMATOR_POS_HORIZ_ABS | mav.ESTIMATOR_POS_VERT_ABS
             | mav.ESTIMATOR_PRED_POS_HORIZ_REL | mav.ESTIMATOR_PRED_POS_HORIZ_ABS)
@@ -83,6 +88,9 @@ class Telemetry:
             mav.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
             mav.MAVLINK_MSG_ID_ESTIMATOR_STATUS: self.estimator_status,
             mav.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_status,
+            mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_BASIC_ID: self.drone_id_basic,
+            mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_LOCATION: self.drone_id_location,
+            mav.MAVLINK_MSG_ID_OPEN_DRONE_ID_SYSTEM: self.drone_id_system,
         }
 
     @property
@@ -274,6 +282,44 @@ class Telemetry:
                  mav.MISSION_STATE_COMPLETE if missions.current[row] >= total else
                  mav.MISSION_STATE_ACTIVE if missions.flying(row) else mav.MISSION_STATE_PAUSED)
         return mav.MAVLink_mission_current_message(seq, total, state, 0)
+
+    # -- Remote ID (agents.comms.remote_id), as the Open Drone ID messages say it --------------------
+
+    def drone_id_basic(self) -> mav.MAVLink_message | None:
+        if self.pilots.remote_id is None:
+            return None
+        uas = uas_id(int(self.pilots.fleet.ids[self.row])).encode()[:20].ljust(20, b"\0")
+        return mav.MAVLink_open_drone_id_basic_id_message(0, 0, [0] * 20, mav.MAV_ODID_ID_TYPE_SERIAL_NUMBER,
+                                                          mav.MAV_ODID_UA_TYPE_HELICOPTER_OR_MULTIROTOR, list(uas))
+
+    def drone_id_location(self) -> mav.MAVLink_message | None:
+        """Where the vehicle is, as its Remote ID says: course, speeds (cm/s), position, height over take-off,
+        time (seconds after the hour of sim time)."""
+        if self.pilots.remote_id is None:
+            return None
+        nav, row = self.pilots.nav, self.row
+        lat, lon, alt = self._here()
+        v = nav.velocity[row]
+        horizontal = math.hypot(v[0], v[1])
+        status = mav.MAV_ODID_STATUS_AIRBORNE if nav.airborne[row] else mav.MAV_ODID_STATUS_GROUND
+        course = self._heading_cdeg() // 100 if horizontal >= 0.2 else 361  # degrees (361: unknown)
+        height = float(nav.position[row, 2] - nav.home[row, 2])
+        return mav.MAVLink_open_drone_id_location_message(
+            0, 0, [0] * 20, status, course, min(int(round(horizontal * 100)), 25425),
+            max(-6200, min(int(round(float(v[2]) * 100)), 6200)), lat, lon, alt, alt,
+            mav.MAV_ODID_HEIGHT_REF_OVER_TAKEOFF, height, mav.MAV_ODID_HOR_ACC_1_METER, mav.MAV_ODID_VER_ACC_1_METER,
+            mav.MAV_ODID_VER_ACC_1_METER, mav.MAV_ODID_SPEED_ACC_0_3_METERS_PER_SECOND,
+            round((nav.now_ns / 1e9) % 3600.0, 1), mav.MAV_ODID_TIME_ACC_0_1_SECOND)
+
+    def drone_id_system(self) -> mav.MAVLink_message | None:
+        """The operator's place (where the vehicle took off) and the time (whole seconds of sim time)."""
+        if self.pilots.remote_id is None:
+            return None
+        lat, lon, alt = self._geodetic(self.pilots.nav.home[self.row])
+        return mav.MAVLink_open_drone_id_system_message(
+            0, 0, [0] * 20, mav.MAV_ODID_OPERATOR_LOCATION_TYPE_TAKEOFF, mav.MAV_ODID_CLASSIFICATION_TYPE_UNDECLARED,
+            lat, lon, 1, 0, -1000.0, -1000.0, mav.MAV_ODID_CATEGORY_EU_UNDECLARED, mav.MAV_ODID_CLASS_EU_UNDECLARED,
+            alt, int(self.pilots.nav.now_ns // 1_000_000_000))
 
     def autopilot_version(self) -> mav.MAVLink_message:
         sysid = int(self.pilots.fleet.ids[self.row])

@@ -28,6 +28,7 @@ class MessageKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     MESSAGE_ACK: _ClassVar[MessageKind]
     MESSAGE_EMERGENCY: _ClassVar[MessageKind]
     MESSAGE_ADVISORY: _ClassVar[MessageKind]
+    MESSAGE_REMOTE_ID: _ClassVar[MessageKind]
 
 class LinkOutcome(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -78,6 +79,7 @@ MESSAGE_REQUEST: MessageKind
 MESSAGE_ACK: MessageKind
 MESSAGE_EMERGENCY: MessageKind
 MESSAGE_ADVISORY: MessageKind
+MESSAGE_REMOTE_ID: MessageKind
 LINK_UNKNOWN: LinkOutcome
 LINK_FADED: LinkOutcome
 LINK_CONGESTED: LinkOutcome
@@ -174,7 +176,7 @@ class AgentStep(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., host: _Optional[str] = ..., ids: _Optional[_Iterable[int]] = ..., force: _Optional[_Iterable[float]] = ..., flags: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., transmissions: _Optional[_Iterable[_Union[UavMessage, _Mapping]]] = ..., sites: _Optional[_Iterable[int]] = ..., sent: _Optional[_Union[Transmissions, _Mapping]] = ..., velocity: _Optional[_Iterable[float]] = ..., yaw: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class UavMessage(_message.Message):
-    __slots__ = ("msg_id", "kind", "sender", "receiver", "tick", "sim_time_ns", "position", "direction", "speed_mps", "priority", "battery", "text", "request_id", "attempt", "accepted")
+    __slots__ = ("msg_id", "kind", "sender", "receiver", "tick", "sim_time_ns", "position", "direction", "speed_mps", "priority", "battery", "text", "request_id", "attempt", "accepted", "operator")
     MSG_ID_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     SENDER_FIELD_NUMBER: _ClassVar[int]
@@ -190,6 +192,7 @@ class UavMessage(_message.Message):
     REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     ATTEMPT_FIELD_NUMBER: _ClassVar[int]
     ACCEPTED_FIELD_NUMBER: _ClassVar[int]
+    OPERATOR_FIELD_NUMBER: _ClassVar[int]
     msg_id: int
     kind: MessageKind
     sender: int
@@ -205,10 +208,11 @@ class UavMessage(_message.Message):
     request_id: int
     attempt: int
     accepted: bool
-    def __init__(self, msg_id: _Optional[int] = ..., kind: _Optional[_Union[MessageKind, str]] = ..., sender: _Optional[int] = ..., receiver: _Optional[int] = ..., tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., direction: _Optional[_Union[Vec3, _Mapping]] = ..., speed_mps: _Optional[float] = ..., priority: _Optional[int] = ..., battery: _Optional[float] = ..., text: _Optional[str] = ..., request_id: _Optional[int] = ..., attempt: _Optional[int] = ..., accepted: _Optional[bool] = ...) -> None: ...
+    operator: Vec3
+    def __init__(self, msg_id: _Optional[int] = ..., kind: _Optional[_Union[MessageKind, str]] = ..., sender: _Optional[int] = ..., receiver: _Optional[int] = ..., tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., direction: _Optional[_Union[Vec3, _Mapping]] = ..., speed_mps: _Optional[float] = ..., priority: _Optional[int] = ..., battery: _Optional[float] = ..., text: _Optional[str] = ..., request_id: _Optional[int] = ..., attempt: _Optional[int] = ..., accepted: _Optional[bool] = ..., operator: _Optional[_Union[Vec3, _Mapping]] = ...) -> None: ...
 
 class Transmissions(_message.Message):
-    __slots__ = ("msg_id", "kind", "sender", "receiver", "tick", "sim_time_ns", "position", "direction", "speed_mps", "priority", "battery", "text", "request_id", "attempt", "accepted", "text_of")
+    __slots__ = ("msg_id", "kind", "sender", "receiver", "tick", "sim_time_ns", "position", "direction", "speed_mps", "priority", "battery", "text", "request_id", "attempt", "accepted", "text_of", "operator")
     MSG_ID_FIELD_NUMBER: _ClassVar[int]
     KIND_FIELD_NUMBER: _ClassVar[int]
     SENDER_FIELD_NUMBER: _ClassVar[int]
@@ -225,6 +229,7 @@ class Transmissions(_message.Message):
     ATTEMPT_FIELD_NUMBER: _ClassVar[int]
     ACCEPTED_FIELD_NUMBER: _ClassVar[int]
     TEXT_OF_FIELD_NUMBER: _ClassVar[int]
+    OPERATOR_FIELD_NUMBER: _ClassVar[int]
     msg_id: _containers.RepeatedScalarFieldContainer[int]
     kind: _containers.RepeatedScalarFieldContainer[int]
     sender: _containers.RepeatedScalarFieldContainer[int]
@@ -241,7 +246,8 @@ class Transmissions(_message.Message):
     attempt: _containers.RepeatedScalarFieldContainer[int]
     accepted: _containers.RepeatedScalarFieldContainer[bool]
     text_of: _containers.RepeatedScalarFieldContainer[int]
-    def __init__(self, msg_id: _Optional[_Iterable[int]] = ..., kind: _Optional[_Iterable[int]] = ..., sender: _Optional[_Iterable[int]] = ..., receiver: _Optional[_Iterable[int]] = ..., tick: _Optional[_Iterable[int]] = ..., sim_time_ns: _Optional[_Iterable[int]] = ..., position: _Optional[_Iterable[float]] = ..., direction: _Optional[_Iterable[float]] = ..., speed_mps: _Optional[_Iterable[float]] = ..., priority: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., text: _Optional[_Iterable[str]] = ..., request_id: _Optional[_Iterable[int]] = ..., attempt: _Optional[_Iterable[int]] = ..., accepted: _Optional[_Iterable[bool]] = ..., text_of: _Optional[_Iterable[int]] = ...) -> None: ...
+    operator: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, msg_id: _Optional[_Iterable[int]] = ..., kind: _Optional[_Iterable[int]] = ..., sender: _Optional[_Iterable[int]] = ..., receiver: _Optional[_Iterable[int]] = ..., tick: _Optional[_Iterable[int]] = ..., sim_time_ns: _Optional[_Iterable[int]] = ..., position: _Optional[_Iterable[float]] = ..., direction: _Optional[_Iterable[float]] = ..., speed_mps: _Optional[_Iterable[float]] = ..., priority: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., text: _Optional[_Iterable[str]] = ..., request_id: _Optional[_Iterable[int]] = ..., attempt: _Optional[_Iterable[int]] = ..., accepted: _Optional[_Iterable[bool]] = ..., text_of: _Optional[_Iterable[int]] = ..., operator: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class MediumStep(_message.Message):
     __slots__ = ("tick", "name", "msg_ids", "kinds", "senders", "priorities", "delivered", "dropped", "sent_ticks", "faded", "congested", "missed_message", "missed_receiver", "missed_outcome")

@@ -56,7 +56,7 @@ def parse(reader: Reader, el: etree._Element, area: Area | None) -> Airspace:
                                                                   f"both take heading {shared:g} degrees: give each "
                                                                   "heading one layer")
     return Airspace(zones, layers, corridors, el.get("geofence", "hold"),
-                    el.get("assignLayers", "false") in ("true", "1"))
+                    el.get("assignLayers", "false") in ("true", "1"), el.get("remoteId", "false") in ("true", "1"))
 
 
 def _source(reader: Reader, el: etree._Element) -> Source:

@@ -269,6 +269,8 @@ class Airspace:
     GEOFENCE_ACTIONS, PX4's GF_ACTION by name (its default, hold); a ground station may set GF_ACTION after."""
     assign_layers: bool = False
     """Each leg of a flight cruises in the layer of its heading (agents.planning.airspace)."""
+    remote_id: bool = False
+    """Every UAV broadcasts its Remote ID at 1 Hz (agents.comms.remote_id)."""
 
 
 @dataclass(frozen=True)

@@ -143,6 +143,8 @@ def _airspace(env: etree._Element, a: Airspace) -> None:
         el.set("geofence", a.geofence)
     if a.assign_layers:
         el.set("assignLayers", "true")
+    if a.remote_id:
+        el.set("remoteId", "true")
     for zone in a.zones:
         z = _sub(el, "zone")
         z.set("name", zone.name)
