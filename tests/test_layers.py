@@ -2,7 +2,7 @@
 
     cli/                          the `utsim` command: may import everything below
     readers/                      offline readers of a recording: the contract only
-    world/ agents/ medium/ recorder/ viewer/    the services: the contract and themselves
+    world/ agents/ medium/ recorder/ viewer/ uspace/    the services: the contract and themselves
     utsim/                        the contract every service shares: nothing above it
 
 Inside agents/ the same holds for its own layers (AGENTS_LAYERS, lowest first), and no
@@ -20,7 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 CONTRACT = "utsim"
-SERVICES = ("world", "agents", "medium", "recorder", "viewer")
+SERVICES = ("world", "agents", "medium", "recorder", "viewer", "uspace")
 READERS = "readers"
 CLI = "cli"
 FIRST_PARTY = (CONTRACT, *SERVICES, READERS, CLI)

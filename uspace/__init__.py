@@ -1,0 +1,1 @@
+"""UTSim U-space service: flight authorisation by strategic deconfliction of operational intents."""
