@@ -86,3 +86,20 @@ def test_the_least_delay_skips_every_forbidden_interval_and_may_touch_one() -> N
     assert least_delay([(-5.0, 3.0, "x"), (6.5, 9.0, "z"), (2.0, 7.0, "y")], 100.0) == (9.0, "z")
     assert least_delay([(0.0, 5.0, "x")], 100.0) == (0.0, "")  # a window may end as another starts
     assert least_delay([(-1.0, 50.0, "x")], 10.0) == (None, "x")
+
+
+def test_the_vectorized_segment_distances_equal_a_dense_sampling_of_the_segments() -> None:
+    from uspace.deconfliction import _segment_distances
+
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        p, q = rng.uniform(-10, 10, 2), rng.uniform(-10, 10, 2)
+        if rng.random() < 0.2:
+            q = p.copy()  # a point
+        ps, qs = rng.uniform(-10, 10, (20, 2)), rng.uniform(-10, 10, (20, 2))
+        qs[:3] = ps[:3]  # points among them
+        t = np.linspace(0.0, 1.0, 501)[:, None]
+        mine = p + t * (q - p)
+        reference = [np.min(np.hypot(*(mine[:, None, :] - (a + t * (b - a))[None, :, :]).transpose(2, 0, 1)))
+                     for a, b in zip(ps, qs)]
+        assert np.allclose(_segment_distances(p, q, ps, qs), reference, atol=0.05)

@@ -105,48 +105,104 @@ def intent_of_legs(flight: str, points: np.ndarray, speeds_mps: np.ndarray | flo
     return Intent(flight, tuple(volumes), priority, latest_start_s, float(start_s))
 
 
-def _segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray) -> float:
-    """The least horizontal distance between segments p1 q1 and p2 q2 ((2,) metres)."""
-    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
-    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
-    if a <= 1e-12 and e <= 1e-12:
-        return float(np.hypot(*r))
-    if a <= 1e-12:
-        s, t = 0.0, min(max(f / e, 0.0), 1.0)
-    else:
-        c = float(d1 @ r)
-        if e <= 1e-12:
-            s, t = min(max(-c / a, 0.0), 1.0), 0.0
-        else:
-            b = float(d1 @ d2)
-            denom = a * e - b * b
-            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-12 else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                s, t = min(max(-c / a, 0.0), 1.0), 0.0
-            elif t > 1.0:
-                s, t = min(max((b - c) / a, 0.0), 1.0), 1.0
-    return float(np.hypot(*(p1 + d1 * s - (p2 + d2 * t))))
+def _segment_distances(p: np.ndarray, q: np.ndarray, ps: np.ndarray, qs: np.ndarray) -> np.ndarray:
+    """(K,) the least horizontal distances between segment p q ((2,) metres) and each of K segments ps qs (K, 2)."""
+    d1, d2, r = q - p, qs - ps, p - ps
+    a = float(d1 @ d1)
+    e, f, c, b = (d2 * d2).sum(axis=1), (d2 * r).sum(axis=1), r @ d1, d2 @ d1
+    tiny = 1e-12
+    safe_e, safe_a = np.where(e > tiny, e, 1.0), a if a > tiny else 1.0
+    denom = a * e - b * b
+    s = np.where(denom > tiny, np.clip((b * f - c * e) / np.where(denom > tiny, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / safe_e
+    s = np.where(t < 0.0, np.clip(-c / safe_a, 0.0, 1.0), np.where(t > 1.0, np.clip((b - c) / safe_a, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # a point-like segment (either): its nearest point on the other
+    s = np.where(e <= tiny, np.clip(-c / safe_a, 0.0, 1.0), s)
+    t = np.where(e <= tiny, 0.0, t)
+    t = np.where(a <= tiny, np.clip(f / safe_e, 0.0, 1.0), t)
+    s = np.where(a <= tiny, 0.0, s)
+    gap = p + np.outer(s, d1) - (ps + d2 * t[:, None])
+    return np.asarray(np.hypot(gap[:, 0], gap[:, 1]))
 
 
-def meet_in_space(u: Volume4D, w: Volume4D) -> bool:
-    """Whether two volumes' footprints intersect (strictly) and their bands overlap."""
-    if u.ceiling_m <= w.floor_m or w.ceiling_m <= u.floor_m:
-        return False
-    distance = _segment_distance(np.array(u.a[:2]), np.array(u.b[:2]), np.array(w.a[:2]), np.array(w.b[:2]))
-    return distance < u.radius_m + w.radius_m
+CELL_M = 250.0
+"""The side of the index's cells: a volume is filed under every cell its footprint's box touches."""
 
 
-def forbidden_delays(new: Intent, approved: Sequence[Intent]) -> list[tuple[float, float, str]]:
-    """The open intervals of delays of `new` that make one of its volumes overlap, in space and time, one of the
-    `approved` intents' (with the flight it would meet)."""
-    out = []
-    for other in approved:
-        for u in new.volumes:
-            for w in other.volumes:
-                if meet_in_space(u, w):
-                    out.append((w.start_s - u.end_s, w.end_s - u.start_s, other.flight))
-    return out
+class VolumeIndex:
+    """Approved volumes as columns, filed in a grid of CELL_M cells: a new volume is tested (vectorized) against
+    those filed near it, never against every one."""
+
+    def __init__(self) -> None:
+        self._cols = np.zeros((0, 9))
+        """(V, 9) per volume: a x, a y, b x, b y, radius, floor, ceiling, start, end (the first `_size` rows)."""
+        self._size = 0
+        self._owner = np.zeros(0, np.int64)
+        self._cells: dict[tuple[int, int], list[int]] = {}
+        self.flights: list[str] = []
+        self.emergency: list[bool] = []
+        self.live: list[bool] = []
+        self._widest = 0.0
+
+    def add(self, intent: Intent) -> None:
+        owner = len(self.flights)
+        self.flights.append(intent.flight)
+        self.emergency.append(intent.priority >= EMERGENCY)
+        self.live.append(True)
+        rows = np.array([(v.a[0], v.a[1], v.b[0], v.b[1], v.radius_m, v.floor_m, v.ceiling_m, v.start_s, v.end_s)
+                         for v in intent.volumes], dtype=float).reshape(-1, 9)
+        if self._size + len(rows) > len(self._cols):  # room doubles: appends cost O(1) each on average
+            grown = max(2 * len(self._cols), self._size + len(rows), 1024)
+            self._cols = np.vstack([self._cols[:self._size], np.zeros((grown - self._size, 9))])
+            self._owner = np.concatenate([self._owner[:self._size], np.zeros(grown - self._size, np.int64)])
+        first = self._size
+        self._cols[first:first + len(rows)] = rows
+        self._owner[first:first + len(rows)] = owner
+        self._size += len(rows)
+        for k, row in enumerate(rows.tolist(), start=first):
+            for cell in _cells_of(row[0], row[1], row[2], row[3], row[4]):
+                self._cells.setdefault(cell, []).append(k)
+        self._widest = max(self._widest, float(rows[:, 4].max(initial=0.0)))
+
+    def release(self, flight: str) -> None:
+        for k, name in enumerate(self.flights):
+            if name == flight:
+                self.live[k] = False
+
+    def forbidden(self, intent: Intent, most_s: float, emergencies_only: bool = False) -> list[tuple[float, float, str]]:
+        """The open intervals of delays (up to `most_s`) of `intent` that make one of its volumes meet an approved
+        one in space and time, with the flight it would meet."""
+        if not self._size:
+            return []
+        live = np.asarray(self.live)
+        if emergencies_only:
+            live = live & np.asarray(self.emergency)
+        out = []
+        for u in intent.volumes:
+            filed = [self._cells.get(c, ()) for c in _cells_of(*u.a[:2], *u.b[:2], u.radius_m + self._widest)]
+            if not any(filed):
+                continue
+            rows = np.unique(np.fromiter((k for ks in filed for k in ks), np.int64))
+            cols = self._cols[rows]
+            near = live[self._owner[rows]] & (cols[:, 8] > u.start_s) & (cols[:, 7] < u.end_s + most_s)  # d >= 0
+            near &= (cols[:, 5] < u.ceiling_m) & (u.floor_m < cols[:, 6])
+            rows, cols = rows[near], cols[near]
+            if not rows.size:
+                continue
+            gaps = _segment_distances(np.array(u.a[:2]), np.array(u.b[:2]), cols[:, 0:2], cols[:, 2:4])
+            meet = gaps < cols[:, 4] + u.radius_m
+            for k, low, high in zip(rows[meet].tolist(), (cols[meet, 7] - u.end_s).tolist(),
+                                    (cols[meet, 8] - u.start_s).tolist()):
+                out.append((low, high, self.flights[int(self._owner[k])]))
+        return out
+
+
+def _cells_of(ax: float, ay: float, bx: float, by: float, reach: float) -> list[tuple[int, int]]:
+    """The index cells the box around segment a b grown by `reach` touches."""
+    i0, i1 = math.floor((min(ax, bx) - reach) / CELL_M), math.floor((max(ax, bx) + reach) / CELL_M)
+    j0, j1 = math.floor((min(ay, by) - reach) / CELL_M), math.floor((max(ay, by) + reach) / CELL_M)
+    return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
 
 def least_delay(forbidden: Sequence[tuple[float, float, str]], most_s: float) -> tuple[float | None, str]:
@@ -169,25 +225,26 @@ class Authority:
 
     approved: list[Intent] = field(default_factory=list)
     decisions: list[Decision] = field(default_factory=list)
+    index: VolumeIndex = field(default_factory=VolumeIndex)
 
     def decide(self, intent: Intent) -> Decision:
         """Approve (as asked or delayed) or reject `intent`, first come first served; an emergency as asked."""
-        if intent.priority >= EMERGENCY:
-            ahead = [a for a in self.approved if a.priority >= EMERGENCY]
-            forbidden = forbidden_delays(intent, ahead)
-            bumps = tuple(sorted({f for _, _, f in forbidden_delays(intent, self.approved) if
-                                  f not in {a.flight for a in ahead}}))
-        else:
-            forbidden, bumps = forbidden_delays(intent, self.approved), ()
         most = max(intent.latest_start_s - intent.start_s, 0.0)
+        emergency = intent.priority >= EMERGENCY
+        forbidden = self.index.forbidden(intent, most, emergencies_only=emergency)
+        bumps: tuple[str, ...] = ()
+        if emergency:
+            bumps = tuple(sorted({f for low, high, f in self.index.forbidden(intent, 0.0) if low < 0.0 < high}
+                                 - {f for _, _, f in forbidden}))
         delay, pushed = least_delay(forbidden, most)
         if delay is None:
             decision = Decision(intent.flight, False, why=f"no start before {intent.latest_start_s:g} s clears "
-                                                         f"the approved flight {pushed or forbidden[-1][2]}")
+                                                         f"the approved flight {pushed}")
         else:
             later = replace(intent, volumes=tuple(v.later(delay) for v in intent.volumes),
                             start_s=intent.start_s + delay)
             self.approved.append(later)
+            self.index.add(later)
             decision = Decision(intent.flight, True, delay, later, f"after {pushed}" if delay > 0 else "", bumps)
         self.decisions.append(decision)
         return decision
@@ -195,3 +252,4 @@ class Authority:
     def release(self, flight: str) -> None:
         """The flight ended (landed, cancelled): its volumes free the airspace for the intents that come next."""
         self.approved = [a for a in self.approved if a.flight != flight]
+        self.index.release(flight)
