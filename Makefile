@@ -24,6 +24,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	touch $(STAMP) $(CORE)
 
 install: $(STAMP)
+	@if [ -d .git ]; then git config core.hooksPath .githooks; fi
 
 demo: $(CORE)
 	$(BIN)/utsim run scenarios/paper/basic.xml --out runs/basic --force
@@ -51,9 +52,12 @@ test-loaded: lint netns-tools browser-tools
 		$(BIN)/python -m pytest -q tests
 
 # pyflakes, pycodestyle, bugbear, pyupgrade and import order, then the types (pyproject.toml [tool.ruff], [tool.mypy])
+# ruff and mypy, the import layers and cycles (tests/test_layers.py), commit subjects of at most 72 characters
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/mypy
+	$(BIN)/python -m pytest -q -p no:cacheprovider tests/test_layers.py
+	@if [ -d .git ]; then sh .githooks/check-subjects; fi
 
 # Regenerate utsim/proto/utsim_pb2.py from utsim/proto/utsim.proto (needs the dev extra).
 proto: $(BIN)/python

@@ -17,12 +17,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents.autopilot import Autopilots  # noqa: E402
-from agents.mavlink.config import MavlinkConfig  # noqa: E402
-from agents.mavlink.endpoints import MavlinkEndpoints  # noqa: E402
-from utsim.scenario import Uav, UavType  # noqa: E402
-from utsim.scenario.values import Source  # noqa: E402
-from utsim.zconfig import free_port  # noqa: E402
+from agents.autopilot import Autopilots
+from agents.mavlink.config import MavlinkConfig
+from agents.mavlink.endpoints import MavlinkEndpoints
+from utsim.scenario import Uav, UavType
+from utsim.scenario.values import Source
+from utsim.zconfig import free_port
 
 
 def main() -> None:

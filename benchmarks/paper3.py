@@ -42,9 +42,9 @@ from scipy.spatial import KDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from utsim.scenario.actions import Move, SetSpeed  # noqa: E402
-from utsim.scenario.generate import PAPER3_AREA_M, PAPER3_FLEETS, PAPER3_POINTS, PAPER3_UAV_SIZE_M, paper3_scenario  # noqa: E402
-from utsim.scenario.model import Scenario  # noqa: E402
+from utsim.scenario.actions import Move, SetSpeed
+from utsim.scenario.generate import PAPER3_AREA_M, PAPER3_FLEETS, PAPER3_POINTS, PAPER3_UAV_SIZE_M, paper3_scenario
+from utsim.scenario.model import Scenario
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cli.bench import machine  # noqa: E402
-from uspace.deconfliction import Authority, intent_of_legs  # noqa: E402
+from cli.bench import machine
+from uspace.deconfliction import Authority, intent_of_legs
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -73,7 +73,7 @@ class Bench:
                 with self.lock:
                     self.step()
                 time.sleep(TICK_WALL_S)
-        except BaseException as exc:  # noqa: BLE001 - reported by __exit__
+        except BaseException as exc:
             self.error = exc
 
     def step(self) -> int:

@@ -13,8 +13,8 @@ import time
 
 os.environ["MAVLINK20"] = "1"  # signing needs MAVLink 2; pymavlink's connections speak 1 unless told
 
-from pymavlink import mavutil  # noqa: E402
-from pymavlink.dialects.v20 import common as mav  # noqa: E402
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mav
 
 
 def connect(host: str, port: int, key: bytes | None) -> mavutil.mavfile:

@@ -4,24 +4,20 @@ from __future__ import annotations
 
 import csv
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from avoidance_loop import Loop, uav, with_avoidance
+from conftest import rid, utsim
 
-sys.path.insert(0, str(Path(__file__).parent))
-
-from avoidance_loop import Loop, uav, with_avoidance  # noqa: E402
-from conftest import rid, utsim  # noqa: E402
-
-from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load, names  # noqa: E402
-from agents.planning.astar import AStar, PlanningError  # noqa: E402
-from agents.planning.grid import blocked, inflate  # noqa: E402
-from agents.planning.route import Routes  # noqa: E402
-from utsim.errors import ScenarioError  # noqa: E402
-from utsim.messages import EventKind  # noqa: E402
-from utsim.scenario.model import AlgorithmRef, PassiveObject  # noqa: E402
+from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load, names
+from agents.planning.astar import AStar, PlanningError
+from agents.planning.grid import blocked, inflate
+from agents.planning.route import Routes
+from utsim.errors import ScenarioError
+from utsim.messages import EventKind
+from utsim.scenario.model import AlgorithmRef, PassiveObject
 from utsim.scenario.values import Source
 
 DATA = Path(__file__).parent / "data" / "avoidance"

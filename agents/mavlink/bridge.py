@@ -98,7 +98,7 @@ class Bridge:
         try:
             sysid = int(self.keys.relative(str(sample.key_expr))[1])
             frames = MavlinkFrames.FromString(sample.payload.to_bytes())
-        except Exception as exc:  # noqa: BLE001 - malformed input is dropped
+        except Exception as exc:
             log.warning("ignoring %s: %s", sample.key_expr, exc)
             return
         if self.wanted is None or sysid in self.wanted:

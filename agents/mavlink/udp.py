@@ -106,7 +106,7 @@ class UdpLink:
             parser = self._parser(addr)
             try:
                 messages = parser.parse_buffer(data) or []
-            except Exception as exc:  # noqa: BLE001 - pymavlink raises many types on bad input
+            except Exception as exc:
                 self.garbage += 1
                 log.debug("vehicle %d: undecodable datagram from %s: %s", self.sysid, addr, exc)
                 continue

@@ -75,7 +75,7 @@ class Vehicle:
         for msg, addr in self.link.receive(readable):
             try:
                 self.handle(msg, addr)
-            except Exception:  # noqa: BLE001 - a bad message must never stop the host
+            except Exception:
                 self._unhandled += 1
                 log.exception("vehicle %d: %s from %s not handled", self.sysid, msg.get_type(), addr)
         self.missions.retry()
