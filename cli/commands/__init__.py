@@ -1,0 +1,1 @@
+"""The `utsim` commands, one module per group, each adding its own parsers (`register`)."""
