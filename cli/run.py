@@ -190,7 +190,38 @@ def _clear_earlier_run(out: Path, replace: bool) -> None:
 
 
 def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None) -> int:
-    """Run one scenario; returns the process exit code."""
+    """Run one scenario; returns the process exit code. In steps: check what was asked (before any process
+    starts), prepare the run's folder and its services' command lines, start them, wait for the run to end,
+    summarise it."""
+    scenario = _checked(options)
+    launch = _prepared(options, scenario)
+    children: list[Child] = []
+    started = time.monotonic()
+    interrupted = None
+    with handled(_on_signal):
+        try:
+            _started(launch, children, options)
+            _waited(launch, children, options, watch)
+        except _Stop as stop:
+            interrupted = str(stop)
+            log.warning("%s: stopping every process", interrupted)
+        finally:
+            local_runs.withdraw(launch.announced)
+            _stop([c for c in children if interrupted or not _kept(c, options)])
+    wall_s = time.monotonic() - started
+    kept = [c for c in children if _kept(c, options)]
+    try:
+        code = _finish(options, scenario, launch.run_id, launch.out, launch.mcap_path, children, wall_s, interrupted)
+    except BaseException:
+        _stop(kept)  # the run's own error (or Ctrl-C while summarising) first, not after a held view
+        raise
+    if kept and kept[0].process.poll() is None:
+        _hold_view(kept[0], options)
+    return code
+
+
+def _checked(options: RunOptions) -> Scenario:
+    """The scenario, once everything asked of the run is known to be possible (no process started yet)."""
     problem = zstd_level_problem(options.zstd_level) if options.zstd_level is not None else None
     if problem:
         raise RunError(problem)
@@ -201,6 +232,26 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     _check_algorithms(scenario, options)
     _check_mavlink(scenario, options)
     _check_view_ports(options)
+    return scenario
+
+
+@dataclass
+class _Launch:
+    """A run ready to start: its folder, recording, id, each service's role and command line (the recorder last)."""
+
+    out: Path
+    mcap_path: Path
+    run_id: str
+    specs: list[tuple[str, list[str]]]
+    estimate_s: float
+    world_endpoint: str = ""
+    """Where the world of the last start listens."""
+    announced: Path | None = None
+    """Where the run was announced to this machine's `utsim view` (the last start's)."""
+
+
+def _prepared(options: RunOptions, scenario: Scenario) -> _Launch:
+    """The run's folder (an earlier run's outputs cleared, with --force) and its services' command lines."""
     out = Path(options.out_dir)
     _clear_earlier_run(out, options.replace)
     try:
@@ -215,7 +266,7 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
         return str(out / "logs" / f"{role}.stats.json")
 
     def host(name: str, share: tuple[int, int]) -> list[str]:
-        ports_file = out / "logs" / f"mavlink-{name}.json"  # it writes its endpoints there (start_all clears it)
+        ports_file = out / "logs" / f"mavlink-{name}.json"  # it writes its endpoints there (_started clears it)
         return services.agents_args(AgentHostConfig(
             run_id=run_id, name=name, share_index=share[0], share_count=share[1], mavlink=options.mavlink,
             mavlink_ports_file=str(ports_file) if options.mavlink.enabled else None, stats_path=stats(name),
@@ -237,69 +288,53 @@ def run(options: RunOptions, watch: Callable[[list[Child]], None] | None = None)
     ]
     if options.view_port is not None or options.view_foxglove_port is not None:
         specs.insert(len(specs) - 1, ("viewer", _viewer_args(options, run_id)))  # the recorder stays last
+    return _Launch(out, mcap_path, run_id, specs, options.until_s or estimated_s(scenario))
 
-    def start_all() -> str:
-        """Every service into `children` (the one list the clean-up stops, also after a failure part-way),
-        each listening on a port of its own and connected to those started before it; the world's endpoint.
-        What an earlier attempt left (its MAVLink ports, its progress, its recorder's file) is removed first."""
-        children.clear()
-        for stale in [*(out / "logs").glob("mavlink-*.json"), out / "logs" / "progress.json", *parts(mcap_path)]:
-            stale.unlink(missing_ok=True)
-        endpoints = [loopback_endpoint(free_port()) for _ in specs]
-        for index, (role, args) in enumerate(specs):
-            children.append(_start(role, args + ZenohOptions(listen=(endpoints[index],),
-                                                             connect=tuple(endpoints[:index]),
-                                                             lease_s=lease_for(options.answer_timeout_s)).to_args(),
-                                   out, options.log_level))
-        return endpoints[0]
 
-    children: list[Child] = []
-    announced: Path | None = None
-    started = time.monotonic()
-    interrupted = None
-    with handled(_on_signal):
+def _started(launch: _Launch, children: list[Child], options: RunOptions) -> None:
+    """Every service into `children` (the one list the clean-up stops, also after a failure part-way), each
+    listening on a port of its own and connected to those started before it; the run announced to this
+    machine. What an earlier attempt left (its MAVLink ports, its progress, its recorder's file) is removed
+    first."""
+    children.clear()
+    out = launch.out
+    for stale in [*(out / "logs").glob("mavlink-*.json"), out / "logs" / "progress.json", *parts(launch.mcap_path)]:
+        stale.unlink(missing_ok=True)
+    endpoints = [loopback_endpoint(free_port()) for _ in launch.specs]
+    for index, (role, args) in enumerate(launch.specs):
+        children.append(_start(role, args + ZenohOptions(listen=(endpoints[index],), connect=tuple(endpoints[:index]),
+                                                         lease_s=lease_for(options.answer_timeout_s)).to_args(),
+                               out, options.log_level))
+    launch.world_endpoint = endpoints[0]
+    launch.announced = local_runs.announce(launch.run_id, endpoints[0])
+
+
+def _waited(launch: _Launch, children: list[Child], options: RunOptions,
+            watch: Callable[[list[Child]], None] | None) -> None:
+    """Until the run ends: its progress on a terminal, started again (up to START_ATTEMPTS) when another program
+    took a service's port before it bound it; then the services given STOP_GRACE_S to end by themselves."""
+    print(f"utsim run: run {launch.run_id}, world on {launch.world_endpoint} (watch it: utsim view)", file=sys.stderr)
+    restarts = 0
+    line = _RunProgress(launch.out / "logs" / "progress.json", launch.estimate_s)
+    while True:
+        _watch_run(children, options, launch.out, options.agent_hosts, watch, line)
+        taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
+        if not taken or restarts == START_ATTEMPTS - 1:
+            break
+        # another program took a port between our pick and the service's bind; nothing has run yet
+        restarts += 1
+        _stop(children)
+        _started(launch, children, options)
+        print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
+              f"the world on {launch.world_endpoint}", file=sys.stderr)
+    deadline = time.monotonic() + STOP_GRACE_S
+    for child in children[1:]:
+        if _kept(child, options):
+            continue
         try:
-            world_endpoint = start_all()
-            announced = local_runs.announce(run_id, world_endpoint)
-            print(f"utsim run: run {run_id}, world on {world_endpoint} (watch it: utsim view)", file=sys.stderr)
-            restarts = 0
-            line = _RunProgress(out / "logs" / "progress.json", options.until_s or estimated_s(scenario))
-            while True:
-                _watch_run(children, options, out, hosts, watch, line)
-                taken = [c.role for c in children if c.process.poll() == EXIT_LISTENER_TAKEN]
-                if not taken or restarts == START_ATTEMPTS - 1:
-                    break
-                # another program took a port between our pick and the service's bind; nothing has run yet
-                restarts += 1
-                _stop(children)
-                world_endpoint = start_all()
-                announced = local_runs.announce(run_id, world_endpoint)
-                print(f"utsim run: the port of {', '.join(taken)} was taken; started again with "
-                      f"the world on {world_endpoint}", file=sys.stderr)
-            deadline = time.monotonic() + STOP_GRACE_S
-            for child in children[1:]:
-                if _kept(child, options):
-                    continue
-                try:
-                    child.process.wait(max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
-        except _Stop as stop:
-            interrupted = str(stop)
-            log.warning("%s: stopping every process", interrupted)
-        finally:
-            local_runs.withdraw(announced)
-            _stop([c for c in children if interrupted or not _kept(c, options)])
-    wall_s = time.monotonic() - started
-    kept = [c for c in children if _kept(c, options)]
-    try:
-        code = _finish(options, scenario, run_id, out, mcap_path, children, wall_s, interrupted)
-    except BaseException:
-        _stop(kept)  # the run's own error (or Ctrl-C while summarising) first, not after a held view
-        raise
-    if kept and kept[0].process.poll() is None:
-        _hold_view(kept[0], options)
-    return code
+            child.process.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
 
 
 def _kept(child: Child, options: RunOptions) -> bool:
