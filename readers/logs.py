@@ -102,14 +102,18 @@ from utsim.messages import (
     LOST,
     POWERED,
     UAV_COUNTS,
+    AgentStep,
+    DeliveryBatch,
+    EventBatch,
     EventKind,
     LinkOutcome,
+    MediumStep,
     MessageKind,
     StateFrame,
     frame_rows,
     uav_counts,
 )
-from utsim.recording import read_attachments, records
+from utsim.recording import Record, read_attachments, records
 from utsim.scenario import Scenario, loads
 from utsim.spatial import FAST_TREE, row_norm
 
@@ -260,174 +264,204 @@ def derive(path: str | os.PathLike[str], sink: Sink | None = None,
     seconds of rows, never the run's. Trajectory rows are one per UAV every `trajectory_period_s` of sim time
     (0: none); the safety tables, far shorter, are written at the end, in the order their intervals started.
     """
-    scenario = scenario_of(path)
-    names = {u.id: u.name for u in scenario.uavs} if scenario else {}
-    tx_range = {u.id: u.type.tx_range_m for u in scenario.uavs} if scenario else {}
-    sites = {s.id: s for s in scenario.radio_sites} if scenario else {}
-    logs = Logs()
-    out: Sink = sink if sink is not None else logs
+    derivation = _Derivation(path, sink, trajectory_period_s)
+    handlers = derivation.handlers()
+    for record in reading(records(path, list(handlers)), path):
+        handlers[record.type_name](record, seconds(record.log_time_ns))
+    return derivation.finish()
 
-    def name(uav_id: int) -> str:
-        site = sites.get(int(uav_id))
-        return site.name if site else names.get(int(uav_id), f"uav{int(uav_id)}")
 
-    site_rows: dict[int, list[Row]] = defaultdict(list)   # rows not handed over yet, by site
-    uav_rows: dict[int, list[Row]] = defaultdict(list)    # and by UAV
+RecordHandler = Callable[[Record, float], None]
+"""Takes one recorded message and its log time, seconds."""
 
-    def rows_of(party: int) -> list[Row]:
-        return site_rows[party] if party in sites else uav_rows[party]
 
-    sent: dict[int, _Sent] = {}   # messages whose row is not handed over yet, by msg_id
-    active: list[Row] = []
-    collisions: list[Row] = []
-    trajectories: list[Row] = []
-    safety = SafetyTally()
-    trajectory_ns = s_to_ns(trajectory_period_s) if trajectory_period_s > 0 else 0
-    next_trajectory_ns = 0
-    delivered: list[Row] = []
-    missed: list[Row] = []
-    got: dict[int, set[int]] = defaultdict(set)   # receivers of each message whose misses are not worked out yet
-    medium_ticks: deque[tuple[int, int, Any]] = deque()   # (log time, tick, MediumStep) not classified yet
-    frames: dict[int, StateFrame] = {}  # the last FRAMES_KEPT_NS of sim time's
-    origin = {i: np.array(s.radio_position) for i, s in sites.items()}
-    tx_range.update({i: s.range_m for i, s in sites.items()})
-    uav_ids = sorted(set(names) - set(sites))
-    site_tables = (("satellite", "satellite"), ("ground_stations", "groundStation"))
-    for table in ("messages", "communication", *(f"uav/{name(i)}" for i in uav_ids), "active_uavs", "collisions",
-                  *(t for t, _ in site_tables), "los", "conflicts", "zones",
-                  *(("trajectories",) if trajectory_ns else ())):
-        out.rows(table, [])  # every table, also one without rows
-    # a delivery may be held past its tick by the channel's latency: its rows come that much later
-    radio = scenario.radio if scenario else None
-    farthest_km = max([*tx_range.values(), 0.0]) / 1000.0
-    held_ns = s_to_ns(radio.latency_s + radio.latency_per_km_s * farthest_km) if radio else 0
-    lag_ns = CLASSIFY_AFTER_NS + ROW_LATENESS_NS + held_ns
-    logs.uav_names = {i: name(i) for i in uav_ids}
+class _Derivation:
+    """The logs of one recording as its records come: what is held until it can be handed over in order."""
 
-    def classify(through_ns: float) -> None:
+    def __init__(self, path: str | os.PathLike[str], sink: Sink | None, trajectory_period_s: float) -> None:
+        scenario = scenario_of(path)
+        self.names = {u.id: u.name for u in scenario.uavs} if scenario else {}
+        self.tx_range = {u.id: u.type.tx_range_m for u in scenario.uavs} if scenario else {}
+        self.sites = {s.id: s for s in scenario.radio_sites} if scenario else {}
+        self.logs = Logs()
+        self.out: Sink = sink if sink is not None else self.logs
+        self.site_rows: dict[int, list[Row]] = defaultdict(list)   # rows not handed over yet, by site
+        self.uav_rows: dict[int, list[Row]] = defaultdict(list)    # and by UAV
+        self.sent: dict[int, _Sent] = {}   # messages whose row is not handed over yet, by msg_id
+        self.active: list[Row] = []
+        self.collisions: list[Row] = []
+        self.trajectories: list[Row] = []
+        self.safety = SafetyTally()
+        self.trajectory_ns = s_to_ns(trajectory_period_s) if trajectory_period_s > 0 else 0
+        self.next_trajectory_ns = 0
+        self.delivered: list[Row] = []
+        self.missed: list[Row] = []
+        self.got: dict[int, set[int]] = defaultdict(set)  # receivers of each message whose misses are not worked out
+        self.medium_ticks: deque[tuple[int, int, MediumStep]] = deque()  # (log time, tick, step) not classified yet
+        self.frames: dict[int, StateFrame] = {}  # the last FRAMES_KEPT_NS of sim time's
+        self.origin = {i: np.array(s.radio_position) for i, s in self.sites.items()}
+        self.tx_range.update({i: s.range_m for i, s in self.sites.items()})
+        self.uav_ids = sorted(set(self.names) - set(self.sites))
+        self.site_tables = (("satellite", "satellite"), ("ground_stations", "groundStation"))
+        for table in ("messages", "communication", *(f"uav/{self.name(i)}" for i in self.uav_ids), "active_uavs",
+                      "collisions", *(t for t, _ in self.site_tables), "los", "conflicts", "zones",
+                      *(("trajectories",) if self.trajectory_ns else ())):
+            self.out.rows(table, [])  # every table, also one without rows
+        # a delivery may be held past its tick by the channel's latency: its rows come that much later
+        radio = scenario.radio if scenario else None
+        farthest_km = max([*self.tx_range.values(), 0.0]) / 1000.0
+        held_ns = s_to_ns(radio.latency_s + radio.latency_per_km_s * farthest_km) if radio else 0
+        self.lag_ns = CLASSIFY_AFTER_NS + ROW_LATENESS_NS + held_ns
+        self.handed_ns = 0
+        self.logs.uav_names = {i: self.name(i) for i in self.uav_ids}
+
+    def handlers(self) -> dict[str, RecordHandler]:
+        """The recorded types read, each to its handler."""
+        return {"StateFrame": self.on_frame, "EventBatch": self.on_events, "AgentStep": self.on_agent_step,
+                "MediumStep": self.on_medium_step, "DeliveryBatch": self.on_deliveries}
+
+    def name(self, uav_id: int) -> str:
+        site = self.sites.get(int(uav_id))
+        return site.name if site else self.names.get(int(uav_id), f"uav{int(uav_id)}")
+
+    def rows_of(self, party: int) -> list[Row]:
+        return self.site_rows[party] if party in self.sites else self.uav_rows[party]
+
+    # --- the records ------------------------------------------------------------------------
+
+    def on_frame(self, record: Record, t: float) -> None:
+        frame = record.decode_as(StateFrame)
+        self.active.append((t, *uav_counts(frame.status).values()))
+        if self.trajectory_ns and frame.sim_time_ns >= self.next_trajectory_ns:
+            self.next_trajectory_ns = (frame.sim_time_ns // self.trajectory_ns + 1) * self.trajectory_ns
+            self.trajectories += _trajectory_rows(t, frame, self.name)
+        self.frames[frame.tick] = frame
+        self.classify(frame.sim_time_ns - CLASSIFY_AFTER_NS)
+        if frame.sim_time_ns - self.handed_ns >= HAND_OVER_EVERY_NS:
+            self.handed_ns = frame.sim_time_ns
+            self.hand_over(seconds(frame.sim_time_ns - self.lag_ns))
+
+    def on_events(self, record: Record, t: float) -> None:
+        batch = record.decode_as(EventBatch)
+        self.safety.take(batch, record.log_time_ns)
+        for row in pair_events(batch):
+            _pair_rows(row, self.rows_of, self.name)
+        for event in batch.events:
+            if event.kind == EventKind.EVENT_MIN_SEPARATION:
+                when = seconds(event.sim_time_ns) if event.sim_time_ns else t
+                self.rows_of(event.uav).append((when, "min_separation", event.other, f"{event.distance_m:.2f} m"))
+                continue
+            kind = (SITE_EVENTS if event.uav in self.sites else UAV_EVENTS).get(event.kind)
+            if kind is None or not event.uav:
+                continue
+            when = seconds(event.sim_time_ns) if event.sim_time_ns else t  # a collision: its physics step
+            self.rows_of(event.uav).append((when, kind, event.other, event.detail))
+            if event.kind == EventKind.EVENT_COLLIDED:
+                self.collisions.append((when, self.name(event.uav), event.other, self._speed_before(batch, event.uav)))
+
+    def _speed_before(self, batch: EventBatch, uav: int) -> float:
+        """The UAV's speed in the frame of the tick before (in the collision's own frame it has stopped)."""
+        before = self.frames.get(int(batch.tick) - 1)
+        if before is None:
+            return 0.0
+        rows = np.flatnonzero(before.ids == uav)
+        return round(float(np.linalg.norm(before.velocity[rows[0]])), 3) if rows.size else 0.0
+
+    def on_agent_step(self, record: Record, t: float) -> None:
+        for tx in record.decode_as(AgentStep).transmissions:
+            kind = KIND_NAMES.get(tx.kind, "unknown")
+            when = seconds(tx.sim_time_ns) if tx.sim_time_ns else t
+            self.sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority, receiver=tx.receiver)
+            to = self.name(tx.receiver) if tx.receiver else "broadcast"
+            self.rows_of(tx.sender).append((when, "sent", to, _detail(kind, tx)))
+
+    def on_medium_step(self, record: Record, t: float) -> None:
+        step = record.decode_as(MediumStep)
+        for i, msg_id in enumerate(step.msg_ids.tolist()):
+            entry = self.sent.get(msg_id)
+            if entry is not None:
+                faded = int(step.faded[i]) if step.faded.size else 0
+                congested = int(step.congested[i]) if step.congested.size else 0
+                entry.delivered += int(step.delivered[i])
+                entry.faded += faded
+                entry.congested += congested
+                entry.beyond_reach += int(step.dropped[i]) - faded - congested
+        self.medium_ticks.append((record.log_time_ns, step.tick, step))
+
+    def on_deliveries(self, record: Record, t: float) -> None:
+        batch = record.decode_as(DeliveryBatch)
+        carried = list(batch.messages)
+        for receiver, index in zip(batch.receivers.tolist(), batch.message_index.tolist()):
+            m = carried[index]
+            kind = KIND_NAMES.get(m.kind, "unknown")
+            self.delivered.append((t, m.msg_id, kind, self.name(m.sender), self.name(receiver), "delivered"))
+            self.got[m.msg_id].add(int(receiver))
+            what = "emergency" if receiver in self.sites and kind == "emergency" else "received"
+            self.rows_of(receiver).append((t, what, self.name(m.sender), _detail(kind, m)))
+
+    # --- handing rows over ------------------------------------------------------------------
+
+    def classify(self, through_ns: float) -> None:
         """The misses of every medium tick up to `through_ns`, whose deliveries have all been read; the frames
         no tick still to classify (nor a collision's speed) needs are let go."""
         due: list[tuple[int, int, Any]] = []
-        while medium_ticks and medium_ticks[0][0] <= through_ns:
-            due.append(medium_ticks.popleft())
+        while self.medium_ticks and self.medium_ticks[0][0] <= through_ns:
+            due.append(self.medium_ticks.popleft())
         if due:
-            missed.extend(_missed(due, frames, sent, got, tx_range, name, origin))
+            self.missed.extend(_missed(due, self.frames, self.sent, self.got, self.tx_range, self.name, self.origin))
             for _, _, step in due:
                 for msg_id in step.msg_ids.tolist():
-                    got.pop(msg_id, None)
-        oldest = medium_ticks[0][0] if medium_ticks else through_ns
-        for tick in [k for k, f in frames.items() if f.sim_time_ns < min(oldest, through_ns) - FRAMES_KEPT_NS]:
-            del frames[tick]
+                    self.got.pop(msg_id, None)
+        oldest = self.medium_ticks[0][0] if self.medium_ticks else through_ns
+        for tick in [k for k, f in self.frames.items() if f.sim_time_ns < min(oldest, through_ns) - FRAMES_KEPT_NS]:
+            del self.frames[tick]
 
-    def hand_over(before_s: float) -> None:
+    def hand_over(self, before_s: float) -> None:
         """Every row whose time is before `before_s`, in each table's order."""
-        nonlocal delivered, missed, active, collisions, trajectories
-        done = [e for e in sent.values() if e.time_s < before_s]
+        out, name = self.out, self.name
+        done = [e for e in self.sent.values() if e.time_s < before_s]
         for e in done:
-            del sent[e.msg_id]
-            got.pop(e.msg_id, None)  # (a delivery held past its tick's classification)
+            del self.sent[e.msg_id]
+            self.got.pop(e.msg_id, None)  # (a delivery held past its tick's classification)
         out.rows("messages", sorted(((e.time_s, e.msg_id, e.kind, name(e.sender), e.priority, e.delivered, e.faded,
                                       e.congested, e.beyond_reach) for e in done), key=lambda r: (r[0], r[1])))
-        (d_due, delivered), (m_due, missed) = _split(delivered, before_s), _split(missed, before_s)
+        (d_due, self.delivered), (m_due, self.missed) = _split(self.delivered, before_s), _split(self.missed, before_s)
         out.rows("communication", sorted(d_due + m_due, key=lambda r: (r[0], r[1], r[4])))
-        for uav_id in sorted(uav_rows):
-            due, uav_rows[uav_id] = _split(uav_rows[uav_id], before_s)
+        for uav_id in sorted(self.uav_rows):
+            due, self.uav_rows[uav_id] = _split(self.uav_rows[uav_id], before_s)
             if due:
                 out.rows(f"uav/{name(uav_id)}", sorted(due))  # samples of one time arrive in any order
-            if not uav_rows[uav_id]:
-                del uav_rows[uav_id]
-        due, active = _split(active, before_s)
+            if not self.uav_rows[uav_id]:
+                del self.uav_rows[uav_id]
+        due, self.active = _split(self.active, before_s)
         out.rows("active_uavs", due)
-        due, collisions = _split(collisions, before_s)
+        due, self.collisions = _split(self.collisions, before_s)
         out.rows("collisions", sorted(due))
-        due, trajectories = _split(trajectories, before_s)
+        due, self.trajectories = _split(self.trajectories, before_s)
         out.rows("trajectories", due)
-        for table, site_kind in site_tables:
+        for table, site_kind in self.site_tables:
             due = []
-            for i in [i for i in site_rows if sites[i].kind == site_kind]:
-                rows, site_rows[i] = _split(site_rows[i], before_s)
-                due += [(r[0], sites[i].name, *r[1:]) for r in rows]
+            for i in [i for i in self.site_rows if self.sites[i].kind == site_kind]:
+                rows, self.site_rows[i] = _split(self.site_rows[i], before_s)
+                due += [(r[0], self.sites[i].name, *r[1:]) for r in rows]
             # emergencies first among rows of one time, as a site handles them first
             out.rows(table, sorted(due, key=lambda r: (r[0], _FIRST.get(r[2], 1), r[1:])))
 
-    handed_ns = 0
-    for record in reading(records(path, ["StateFrame", "EventBatch", "AgentStep", "MediumStep", "DeliveryBatch"]),
-                          path):
-        t = seconds(record.log_time_ns)
-        msg = record.decode()
-        if record.type_name == "StateFrame":
-            assert isinstance(msg, StateFrame)
-            active.append((t, *uav_counts(msg.status).values()))
-            if trajectory_ns and msg.sim_time_ns >= next_trajectory_ns:
-                next_trajectory_ns = (msg.sim_time_ns // trajectory_ns + 1) * trajectory_ns
-                trajectories += _trajectory_rows(t, msg, name)
-            frames[msg.tick] = msg
-            classify(msg.sim_time_ns - CLASSIFY_AFTER_NS)
-            if msg.sim_time_ns - handed_ns >= HAND_OVER_EVERY_NS:
-                handed_ns = msg.sim_time_ns
-                hand_over(seconds(msg.sim_time_ns - lag_ns))
-        elif record.type_name == "EventBatch":
-            safety.take(msg, record.log_time_ns)
-            for row in pair_events(msg):
-                _pair_rows(row, rows_of, name)
-            for event in msg.events:  # type: ignore[union-attr]
-                if event.kind == EventKind.EVENT_MIN_SEPARATION:
-                    when = seconds(event.sim_time_ns) if event.sim_time_ns else t
-                    rows_of(event.uav).append((when, "min_separation", event.other, f"{event.distance_m:.2f} m"))
-                    continue
-                kind = (SITE_EVENTS if event.uav in sites else UAV_EVENTS).get(event.kind)
-                if kind is None or not event.uav:
-                    continue
-                when = seconds(event.sim_time_ns) if event.sim_time_ns else t  # a collision: its physics step
-                rows_of(event.uav).append((when, kind, event.other, event.detail))
-                if event.kind == EventKind.EVENT_COLLIDED:
-                    speed = 0.0
-                    # the frame of the tick before: in the collision's own frame the UAV has stopped
-                    before = frames.get(int(msg.tick) - 1)
-                    if before is not None:
-                        rows = np.flatnonzero(before.ids == event.uav)
-                        if rows.size:
-                            speed = round(float(np.linalg.norm(before.velocity[rows[0]])), 3)
-                    collisions.append((when, name(event.uav), event.other, speed))
-        elif record.type_name == "AgentStep":
-            for tx in msg.transmissions:  # type: ignore[union-attr]
-                kind = KIND_NAMES.get(tx.kind, "unknown")
-                when = seconds(tx.sim_time_ns) if tx.sim_time_ns else t
-                sent[tx.msg_id] = _Sent(when, tx.msg_id, kind, tx.sender, tx.priority, receiver=tx.receiver)
-                to = name(tx.receiver) if tx.receiver else "broadcast"
-                rows_of(tx.sender).append((when, "sent", to, _detail(kind, tx)))
-        elif record.type_name == "MediumStep":
-            for i, msg_id in enumerate(msg.msg_ids.tolist()):  # type: ignore[union-attr]
-                entry = sent.get(msg_id)
-                if entry is not None:
-                    faded = int(msg.faded[i]) if msg.faded.size else 0  # type: ignore[union-attr]
-                    congested = int(msg.congested[i]) if msg.congested.size else 0  # type: ignore[union-attr]
-                    entry.delivered += int(msg.delivered[i])  # type: ignore[union-attr]
-                    entry.faded += faded
-                    entry.congested += congested
-                    entry.beyond_reach += int(msg.dropped[i]) - faded - congested  # type: ignore[union-attr]
-            medium_ticks.append((record.log_time_ns, msg.tick, msg))
-        elif record.type_name == "DeliveryBatch":
-            carried = list(msg.messages)  # type: ignore[union-attr]
-            for receiver, index in zip(msg.receivers.tolist(), msg.message_index.tolist()):  # type: ignore[union-attr]
-                m = carried[index]
-                kind = KIND_NAMES.get(m.kind, "unknown")
-                delivered.append((t, m.msg_id, kind, name(m.sender), name(receiver), "delivered"))
-                got[m.msg_id].add(int(receiver))
-                what = "emergency" if receiver in sites and kind == "emergency" else "received"
-                rows_of(receiver).append((t, what, name(m.sender), _detail(kind, m)))
-
-    classify(float("inf"))
-    last = max(frames.values(), key=lambda f: f.sim_time_ns, default=None)
-    safety.close(last.sim_time_ns if last is not None else 0)
-    intervals = sorted(safety.done, key=lambda i: (i.start_ns, i.a, i.b))
-    out.rows("los", [_los_row(i, name) for i in intervals if i.what == "los"])
-    out.rows("conflicts", [_conflict_row(i, name) for i in intervals if i.what == "conflict"])
-    out.rows("zones", [_zone_row(s, name) for s in sorted(safety.stays, key=lambda s: (s.start_ns, s.uav, s.zone))])
-    for uav_id in uav_rows:
-        logs.uav_names.setdefault(uav_id, name(uav_id))
-    hand_over(float("inf"))
-    return logs
+    def finish(self) -> Logs:
+        """The rest, once the recording has been read: the last misses, the safety tables, every row held."""
+        self.classify(float("inf"))
+        last = max(self.frames.values(), key=lambda f: f.sim_time_ns, default=None)
+        self.safety.close(last.sim_time_ns if last is not None else 0)
+        intervals = sorted(self.safety.done, key=lambda i: (i.start_ns, i.a, i.b))
+        name = self.name
+        self.out.rows("los", [_los_row(i, name) for i in intervals if i.what == "los"])
+        self.out.rows("conflicts", [_conflict_row(i, name) for i in intervals if i.what == "conflict"])
+        self.out.rows("zones", [_zone_row(s, name) for s in sorted(self.safety.stays,
+                                                                   key=lambda s: (s.start_ns, s.uav, s.zone))])
+        for uav_id in self.uav_rows:
+            self.logs.uav_names.setdefault(uav_id, name(uav_id))
+        self.hand_over(float("inf"))
+        return self.logs
 
 
 _STATES = ((COLLIDED, "collided"), (LOST, "lost"))
