@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from agents.autopilot import Autopilots
-from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load
 from agents.avoidance.runner import AvoidanceRunner
 from agents.core.airframes import owned_uavs
 from agents.planning.route import Routes
+from utsim.plugins import AVOIDANCE_GROUP, PLANNER_GROUP, load
 from utsim.scenario import Scenario
 from utsim.scenario.model import AlgorithmRef
 from utsim.scenario.values import Source

@@ -481,8 +481,8 @@ def _viewer_args(options: RunOptions, run_id: str) -> list[str]:
 
 def _check_algorithms(scenario: Scenario, options: RunOptions) -> None:
     """Find and make the scenario's sense-and-avoid and planner now (ScenarioError), not in the agent hosts."""
-    from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP
-    from agents.avoidance.registry import load as load_algorithm
+    from utsim.plugins import AVOIDANCE_GROUP, PLANNER_GROUP
+    from utsim.plugins import load as load_algorithm
 
     folder = Path(options.scenario).resolve().parent
     avoidance = AlgorithmRef(name=options.avoid, source=Source("--avoid", None)) if options.avoid \

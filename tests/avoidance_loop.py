@@ -8,10 +8,10 @@ import numpy as np
 from helpers import PointMassWorld
 
 from agents.autopilot import Autopilots
-from agents.avoidance.registry import AVOIDANCE_GROUP, load
 from agents.avoidance.runner import AvoidanceRunner
 from agents.comms.rows import Observation
 from utsim import messages
+from utsim.plugins import AVOIDANCE_GROUP, load
 from utsim.scenario import Uav, UavType, parse_action
 from utsim.scenario.model import AlgorithmRef, PassiveObject
 from utsim.scenario.values import Source

@@ -11,12 +11,12 @@ import pytest
 from avoidance_loop import Loop, uav, with_avoidance
 from conftest import rid, utsim
 
-from agents.avoidance.registry import AVOIDANCE_GROUP, PLANNER_GROUP, load, names
 from agents.planning.astar import AStar, PlanningError
 from agents.planning.grid import blocked, inflate
 from agents.planning.route import Routes
 from utsim.errors import ScenarioError
 from utsim.messages import EventKind
+from utsim.plugins import AVOIDANCE_GROUP, PLANNER_GROUP, load, names
 from utsim.scenario.model import AlgorithmRef, PassiveObject
 from utsim.scenario.values import Source
 

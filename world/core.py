@@ -30,7 +30,7 @@ from world import collisions, separation
 from world.airspace import ZoneChange, ZoneMonitor
 from world.events import status_events
 from world.fleet import Fleet
-from world.flight import Flight
+from world.flight import VehicleDynamics, dynamics_of
 from world.moving import Movers
 from world.scene import Scene
 from world.sensing import Sensing
@@ -67,7 +67,8 @@ class Simulation:
         self.step_ns = self.substeps * self.physics_step_ns
         """The control period: sim time between two frames (one tick), ns."""
         self.wind = Wind(scenario.weather, seed, scenario.step_s)
-        self.flight = Flight(fleet, scenario.step_s, self.wind)
+        self.flight: VehicleDynamics = dynamics_of(scenario, fleet, self.wind)
+        """The vehicles' model: the built-in point mass, or the scenario's <dynamics> plug-in."""
         self.movers = Movers(scenario.objects)
         self.sensing = Sensing(fleet.names, np.array([u.type.sensing_range_m for u in scenario.uavs]), scene)
         contact = 2.0 * float(fleet.radius_m.max()) if fleet.size else 0.0

@@ -17,11 +17,15 @@ No zenoh, no scene: a test steps this as the world does.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path as FilePath
+from typing import Protocol
 
 import numpy as np
 from numba import njit
 
+from utsim import plugins
 from utsim.messages import AIRBORNE
+from utsim.scenario.model import Scenario
 from utsim.scenario.values import GRAVITY_MPS2
 from world.control import ControlGains, clip_thrust
 from world.fleet import Fleet, wrap_angle
@@ -45,6 +49,30 @@ class Path:
     @property
     def steps(self) -> int:
         return int(self.impact_mps.shape[0])
+
+
+class VehicleDynamics(Protocol):
+    """A fleet's vehicle model, what moves the vehicles between two frames: this module's `Flight` (the inner loop
+    and a point mass), or a plug-in (a scenario's `<dynamics name="..."/>`, an entry point of group
+    utsim.dynamics, or `<dynamics file="..." class="..."/>`), made as `factory(fleet, step_s, wind, **params)`.
+
+    `fly(substeps)` advances the fleet (world.fleet.Fleet's columns: position, velocity, the AIRBORNE bit of
+    status, thrust_mean_n, yaw_rad) by `substeps` physics steps of `step_s` on its setpoints (setpoint_mps,
+    yaw_setpoint_rad) for the UAVs it flies (`flying`: powered, motors on, not collided), and returns the
+    period's Path, along which the world tests collisions, separation and zones.
+    """
+
+    def fly(self, substeps: int) -> Path: ...
+
+
+def dynamics_of(scenario: Scenario, fleet: Fleet, wind: Wind | None) -> VehicleDynamics:
+    """The vehicle model the scenario names (a plug-in's file relative to the scenario's folder), else `Flight`."""
+    ref = scenario.dynamics
+    if ref is None:
+        return Flight(fleet, scenario.step_s, wind)
+    folder = FilePath(ref.source.path).parent if ref.source.path else None
+    made: VehicleDynamics = plugins.load(ref, plugins.DYNAMICS_GROUP, folder, (fleet, scenario.step_s, wind))
+    return made
 
 
 class Flight:

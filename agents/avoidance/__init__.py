@@ -1,1 +1,1 @@
-"""Pluggable sense-and-avoid: the interface (protocol), how algorithms are found (registry), the built-ins."""
+"""Pluggable sense-and-avoid: the interface (protocol) and the built-ins; they are found by utsim.plugins."""

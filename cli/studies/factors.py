@@ -39,13 +39,13 @@ class Factor(Generic[V]):
 
 
 def _avoidance_names() -> list[str]:
-    from agents.avoidance.registry import AVOIDANCE_GROUP, names
+    from utsim.plugins import AVOIDANCE_GROUP, names
 
     return names(AVOIDANCE_GROUP)
 
 
 def _planner_names() -> list[str]:
-    from agents.avoidance.registry import PLANNER_GROUP, names
+    from utsim.plugins import PLANNER_GROUP, names
 
     return [NO_PLANNER, *names(PLANNER_GROUP)]
 

@@ -163,7 +163,7 @@ def _environment(reader: Reader, root: etree._Element) -> etree._Element | None:
     if env is not None:
         for name in ("origin", "area", "weather", "medium", "messages", "separation", "airspace", "uavTypes",
                      "periodicMessagePeriod",
-                     "physicsStep", "controlPeriod", "seed", "avoidance", "planner"):
+                     "physicsStep", "controlPeriod", "seed", "avoidance", "planner", "dynamics"):
             repeated = children(env, name)
             if len(repeated) > 1:
                 raise reader.error(repeated[1], f"<{name}> given twice in <environment>")
@@ -264,9 +264,10 @@ ALGORITHM_ATTRIBUTES = ("name", "file", "class", "rateHz")
 
 
 def _algorithms(reader: Reader, env: etree._Element | None) -> dict[str, AlgorithmRef]:
-    """<avoidance> and <planner>: a registered name, or a file and the class in it (resolved by the agents)."""
+    """<avoidance>, <planner> and <dynamics>: a registered name, or a file and the class in it (resolved by the
+    agents, and by the world for the dynamics)."""
     out: dict[str, AlgorithmRef] = {}
-    for key, tag in (("avoidance", "avoidance"), ("planner", "planner")):
+    for key, tag in (("avoidance", "avoidance"), ("planner", "planner"), ("dynamics", "dynamics")):
         el = reader.child(env, tag) if env is not None else None
         if el is None:
             continue

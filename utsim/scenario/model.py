@@ -408,6 +408,8 @@ class Scenario:
     """The sense-and-avoid algorithm of the agents (None: none)."""
     planner: AlgorithmRef | None = None
     """The path planner of moves that would cross an obstacle (None: fly straight)."""
+    dynamics: AlgorithmRef | None = None
+    """The vehicles' model (world.flight.VehicleDynamics); None: the built-in point mass."""
 
     def with_control_period(self, period_s: float | None, what: str = "--control-period",
                             line: int | None = None) -> Scenario:

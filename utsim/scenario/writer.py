@@ -120,7 +120,7 @@ def _environment(root: etree._Element, s: Scenario) -> None:
     _sub(env, "physicsStep", _num(s.step_s))
     _sub(env, "controlPeriod", _num(s.control_period_s))
     _sub(env, "seed", str(s.seed))
-    for tag, ref in (("avoidance", s.avoidance), ("planner", s.planner)):
+    for tag, ref in (("avoidance", s.avoidance), ("planner", s.planner), ("dynamics", s.dynamics)):
         if ref is not None:
             _algorithm(env, tag, ref)
 

@@ -1,11 +1,13 @@
-"""Finding algorithms: by name among Python entry points, or from a file the scenario names.
+"""Finding plug-ins: by name among Python entry points, or from a file the scenario names.
 
-Entry-point groups: ``utsim.avoidance`` (sense-and-avoid) and ``utsim.planners``. Each entry
-point names a factory (usually a class); the scenario element's extra attributes are passed
-to it as keyword arguments (numbers and true/false converted), and it returns the algorithm.
-A scenario may instead name ``file="my_avoid.py" class="MyAvoid"``: the file (relative to
-the scenario's folder) is imported as a module of its own and ``MyAvoid`` taken from it;
-a class is instantiated with the parameters, any other callable is the algorithm itself.
+Entry-point groups: ``utsim.avoidance`` (sense-and-avoid), ``utsim.planners`` (path planning)
+and ``utsim.dynamics`` (the vehicles' model). Each entry point names a factory (usually a
+class); the scenario element's extra attributes are passed to it as keyword arguments
+(numbers and true/false converted), after the arguments its group gives every one (the
+dynamics: the fleet, the physics step, the wind), and it returns the plug-in. A scenario may
+instead name ``file="my_avoid.py" class="MyAvoid"``: the file (relative to the scenario's
+folder) is imported as a module of its own and ``MyAvoid`` taken from it; a class is
+instantiated with the parameters, any other callable is the plug-in itself.
 """
 
 from __future__ import annotations
@@ -25,12 +27,17 @@ log = logging.getLogger(__name__)
 
 AVOIDANCE_GROUP = "utsim.avoidance"
 PLANNER_GROUP = "utsim.planners"
+DYNAMICS_GROUP = "utsim.dynamics"
 BUILTINS = {
     AVOIDANCE_GROUP: {"none": "agents.avoidance.none:NoAvoidance", "tcas": "agents.avoidance.tcas:Tcas",
                       "mvp": "agents.avoidance.mvp:Mvp"},
     PLANNER_GROUP: {"astar": "agents.planning.astar:AStar"},
+    DYNAMICS_GROUP: {"pointMass": "world.flight:Flight"},
 }
-"""The built-ins, as pyproject.toml registers them (used as well when the installed metadata is older)."""
+"""The built-ins, as pyproject.toml registers them (used as well when the installed metadata is older); only the
+service that uses a group imports its entries."""
+PROTOCOLS = {AVOIDANCE_GROUP: "Avoidance (docs/avoidance.md)", PLANNER_GROUP: "Planner (docs/avoidance.md)",
+             DYNAMICS_GROUP: "VehicleDynamics (docs/architecture.md)"}
 
 
 def names(group: str) -> list[str]:
@@ -99,27 +106,32 @@ def _from_file(ref: AlgorithmRef, scenario_dir: str | Path | None) -> Any:
     return obj
 
 
-def load(ref: AlgorithmRef, group: str, scenario_dir: str | Path | None = None) -> Any:
-    """The algorithm `ref` names, made; ScenarioError naming the scenario line when it cannot be."""
+def load(ref: AlgorithmRef, group: str, scenario_dir: str | Path | None = None, given: tuple[Any, ...] = ()) -> Any:
+    """The plug-in `ref` names, made (a class: with the `given` arguments of its group, then the scenario's
+    parameters); ScenarioError naming the scenario line when it cannot be."""
     target = _by_name(ref, group) if ref.name else _from_file(ref, scenario_dir)
     params = {k: _param(v) for k, v in ref.params}
     what = ref.describe()
     if inspect.isclass(target):
         try:
-            algorithm = target(**params)
+            algorithm = target(*given, **params)
         except (TypeError, ValueError) as exc:
             raise ScenarioError(ref.source.path, ref.source.line, f"{what}: bad parameters {params}: {exc}") from exc
     elif callable(target):
         if params:
             raise ScenarioError(ref.source.path, ref.source.line,
                                 f"{what} is a plain function: it takes no parameters (given: {', '.join(params)})")
-        algorithm = target
+        algorithm = target(*given) if given else target  # a factory of the group's arguments, or the plug-in
     else:
         raise ScenarioError(ref.source.path, ref.source.line,
                             f"{what} is a {type(target).__name__}, not a class or a callable")
-    if not callable(algorithm):
+    kind = type(algorithm).__name__
+    if group == DYNAMICS_GROUP and not callable(getattr(algorithm, "fly", None)):
+        raise ScenarioError(ref.source.path, ref.source.line, f"{what}: {kind} objects have no fly method, so they do "
+                                                              f"not satisfy the {PROTOCOLS[group]} protocol")
+    if group != DYNAMICS_GROUP and not callable(algorithm):
+        protocol, _, doc = PROTOCOLS.get(group, group).partition(" (")
         raise ScenarioError(ref.source.path, ref.source.line,
-                            f"{what}: {type(algorithm).__name__} objects are not callable, so they do not satisfy "
-                            f"the {'Avoidance' if group == AVOIDANCE_GROUP else 'Planner'} protocol "
-                            f"(docs/avoidance.md: define __call__)")
+                            f"{what}: {kind} objects are not callable, so they do not satisfy the {protocol} protocol "
+                            f"({doc.rstrip(')')}: define __call__)")
     return algorithm
