@@ -29,31 +29,30 @@ from agents.comms.announce import Announcements
 from agents.comms.broadcast import PeriodicBroadcaster
 from agents.comms.received import ReceivedTable
 from agents.comms.remote_id import RemoteId
-from agents.comms.requests import Answers, Radio, ack_message, message
+from agents.comms.requests import Answers, Radio, ack_message, comply, message
 from agents.comms.rows import Observation, lookup
 from agents.comms.sites import RadioSites
 from agents.comms.status import StatusChanges
 from agents.core.airframes import Airframes, owned_uavs
 from agents.core.battery import Battery
 from agents.core.commands import CommandHandler
-from agents.core.guidance import GuidanceGains, heading, landing, orbiting, toward
+from agents.core.guidance import GuidanceGains, desired_velocity, heading
 from agents.core.mission import Missions
-from agents.core.nav import DISARMED_BY_CRASH, POSITION_MODES, Driver, Mode, Nav, Until
+from agents.core.nav import DISARMED_BY_CRASH, Driver, Mode, Nav, Until
 from agents.core.params import INDEX, Params
 from agents.core.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
 from agents.safety import offboard
 from agents.safety.autodisarm import AutoDisarm
+from agents.safety.failsafe import battery_failsafe
 from agents.safety.geofence import Fence, Geofence
 from agents.safety.malfunction import Malfunctions
 from utsim import messages
 from utsim.clock import s_to_ns
-from utsim.errors import ScenarioError
 from utsim.geo import GeoOrigin
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY, MESSAGE_REQUEST, MESSAGE_STATUS
-from utsim.scenario import GotoStation, Scenario, SetAltitude, SetSpeed, Uav
+from utsim.scenario import Scenario, Uav
 from utsim.scenario.model import GEOFENCE_ACTIONS, Airspace, Malfunction, MessageRules, Station
-from utsim.scenario.radio import request_action
 
 if TYPE_CHECKING:
     from agents.avoidance.runner import AvoidanceRunner
@@ -311,28 +310,7 @@ class Autopilots:
 
     def _failsafe(self) -> None:
         """Critical battery: return (or land) per COM_LOW_BAT_ACT, once; emergency charge: land."""
-        nav, params = self.nav, self.params
-        charge = self.battery.charge
-        action = params.column("COM_LOW_BAT_ACT")
-        live = nav.armed & nav.airborne & ~nav.collided
-        critical = live & ~nav.failsafe & (charge <= params.column("BAT_CRIT_THR")) & (action > 0)
-        for row in np.flatnonzero(critical).tolist():
-            nav.failsafe[row] = True
-            nav.driver[row] = Driver.OPERATOR
-            if action[row] == 2:
-                self.handler.land(row)
-                what = "land"
-            else:
-                self.handler.return_to_launch(row)
-                what = "return to launch"
-            reason = f"battery critical ({charge[row]:.0%}): {what}"
-            log.warning("uav %d: %s", self.fleet.ids[row], reason)
-            self.emergencies.append((row, reason))
-        emergency = live & nav.failsafe & (charge <= params.column("BAT_EMERGEN_THR")) & (action == 3) \
-            & (nav.mode != Mode.LAND)
-        for row in np.flatnonzero(emergency).tolist():
-            self.handler.land(row)
-            self.emergencies.append((row, f"battery emergency ({charge[row]:.0%}): land"))
+        self.emergencies += battery_failsafe(self.handler, self.battery.charge)
 
     def _offboard_loss(self) -> None:
         """OFFBOARD without a ground station's setpoint for COM_OF_LOSS_T: the COM_OBL_RC_ACT mode, and a notice."""
@@ -341,28 +319,7 @@ class Autopilots:
 
     def _strike(self, now_ns: int) -> None:
         """Injected malfunctions whose time has come: an emergency, then the scenario's response."""
-        nav = self.nav
-        waiting = []
-        for strike in self.malfunctions.due(now_ns):
-            row, fault = strike.row, strike.malfunction
-            if nav.collided[row]:
-                continue
-            if not (nav.powered[row] and nav.armed[row] and nav.airborne[row]):
-                waiting.append(strike)  # strikes in flight
-                continue
-            what = fault.what or "equipment malfunction"
-            if fault.response != "continue":
-                nav.failsafe[row] = True
-                nav.driver[row] = Driver.OPERATOR
-                if fault.response == "returnToLaunch":
-                    self.handler.return_to_launch(row)
-                else:
-                    self.handler.land(row)
-            reason = f"malfunction: {what}: {fault.response}"
-            log.warning("uav %d: %s", self.fleet.ids[row], reason)
-            self.emergencies.append((row, reason))
-        if waiting:
-            self.malfunctions.defer(waiting)
+        self.emergencies += self.malfunctions.strike(now_ns, self.handler)
 
     def _status_messages(self, obs: Observation, charge: np.ndarray) -> messages.Transmissions:
         rows, texts = self.status.check(obs)
@@ -387,7 +344,7 @@ class Autopilots:
                 continue  # cannot transmit: the sender will retry, then give up
             known = self.answers.known(uid, request)
             if known is None:
-                known = self._decide(row, request)
+                known = comply(self.handler, self.plan, row, request, self._name(request.sender))
                 self.answers.record(uid, request, *known)
                 self.events.append(messages.Event(
                     kind=messages.EventKind.EVENT_COMMAND, uav=uid, uav_name=self._name(uid),
@@ -400,27 +357,6 @@ class Autopilots:
             out.append(ack_message(radio, (uid << 32) | int(self.broadcaster.sequence[row]), request, known[0],
                                    known[1], obs.tick, obs.sim_time_ns))
         return out
-
-    def _decide(self, row: int, request: messages.UavMessage) -> tuple[bool, str]:
-        """Whether UAV `row` complies with `request` (doing it if so), and why not."""
-        nav, fleet = self.nav, self.fleet
-        try:
-            action = request_action(request.text, "request", None)
-        except ScenarioError as exc:
-            return False, f"not understood: {exc.what}"
-        if nav.failsafe[row]:
-            return False, "in an emergency"
-        if not isinstance(action, SetSpeed) and not (nav.armed[row] and nav.airborne[row]):
-            return False, "not flying"
-        if isinstance(action, SetAltitude) and not 0.0 <= action.altitude_m <= fleet.max_elevation_m[row]:
-            return False, f"{action.altitude_m:g} m is outside 0..{fleet.max_elevation_m[row]:g} m, its elevation range"
-        if isinstance(action, SetSpeed) and action.speed_mps > fleet.max_speed_mps[row]:
-            return False, f"{action.speed_mps:g} m/s is above its maximum speed {fleet.max_speed_mps[row]:g} m/s"
-        if isinstance(action, GotoStation) and not any(s.name == action.station for s in self.handler.power.stations):
-            return False, f"no station {action.station!r}"
-        if not self.plan.request(row, action, f"request from {self._name(request.sender)}: {request.text}"):
-            return False, "the autopilot refused it"
-        return True, ""
 
     def _name(self, uid: int) -> str:
         return self.names.get(int(uid), str(uid))
@@ -442,36 +378,16 @@ class Autopilots:
         return out
 
     def _desired_velocity(self, obs: Observation) -> np.ndarray:
-        """(N, 3) m/s: what guidance asks of each UAV in its mode (zero when idle)."""
+        """(N, 3) m/s: what guidance asks of each UAV in its mode (zero when idle), along its planned route and
+        corrected by sense-and-avoid."""
         nav = self.nav
-        g = self.gains.guidance
         if self.routes is not None:
             self.routes.update(nav)
-        # The setpoint is held for the whole control period: steer from where the UAV will be half-way through
-        # it (beyond the one physics step every setpoint is held), so a longer period neither lags nor hurries.
-        ahead = obs.position + obs.velocity * obs.hold_lead_s
-        desired = toward(ahead, nav.target, nav.cruise_mps, g.approach_gain_per_s)
-        land = nav.mode == Mode.LAND
-        if land.any():
-            desired[land] = landing(ahead[land], nav.target[land], self.fleet.max_speed_mps[land], g)
-        velocity = nav.mode == Mode.VELOCITY
-        if velocity.any():
-            desired[velocity] = nav.velocity_target[velocity]
-        orbit = nav.mode == Mode.ORBIT
-        if orbit.any():
-            desired[orbit], yaw = orbiting(ahead[orbit], nav.orbit_center[orbit], nav.orbit_radius_m[orbit],
-                                           nav.orbit_speed_mps[orbit], nav.cruise_mps[orbit], nav.orbit_yaw[orbit],
-                                           nav.orbit_heading[orbit], g.approach_gain_per_s)
-            nav.yaw_target[orbit] = np.where(np.isnan(yaw), nav.yaw_target[orbit], yaw)
-        desired[~_STEERED[nav.mode] & ~land & ~velocity & ~orbit] = 0.0
+        desired = desired_velocity(nav, obs.position, obs.velocity, obs.hold_lead_s, self.gains.guidance)
         if self.avoidance is not None:
             desired = self.avoidance.correct(desired, obs.position, obs.velocity, nav, self.received,
                                              obs.sim_time_ns)
         return desired
-
-
-_STEERED = np.isin(np.arange(len(Mode)), POSITION_MODES)
-"""By mode value: whether guidance steers toward the target (POSITION_MODES)."""
 
 
 def _enum_name(enum: dict[int, object], value: int, prefix: str) -> str:

@@ -18,10 +18,15 @@ from typing import cast
 import numpy as np
 
 from agents.comms.broadcast import HOVER_SPEED_MPS
+from agents.core.commands import CommandHandler
+from agents.core.plan import Plan
 from utsim import messages
 from utsim.clock import s_to_ns
+from utsim.errors import ScenarioError
 from utsim.proto.utsim_pb2 import MESSAGE_ACK, MESSAGE_REQUEST
+from utsim.scenario import GotoStation, SetAltitude, SetSpeed
 from utsim.scenario.model import MessageRules
+from utsim.scenario.radio import request_action
 
 
 @dataclass
@@ -117,3 +122,25 @@ class Answers:
 
     def record(self, target: int, request: messages.UavMessage, accepted: bool, reason: str) -> None:
         self.given[(target, request.sender, request.request_id)] = (accepted, reason)
+
+
+def comply(handler: CommandHandler, plan: Plan, row: int, request: messages.UavMessage, sender: str) -> tuple[bool, str]:
+    """Whether UAV `row` complies with `request` from `sender` (doing it through its plan if so), and why not."""
+    nav, fleet = handler.nav, handler.nav.fleet
+    try:
+        action = request_action(request.text, "request", None)
+    except ScenarioError as exc:
+        return False, f"not understood: {exc.what}"
+    if nav.failsafe[row]:
+        return False, "in an emergency"
+    if not isinstance(action, SetSpeed) and not (nav.armed[row] and nav.airborne[row]):
+        return False, "not flying"
+    if isinstance(action, SetAltitude) and not 0.0 <= action.altitude_m <= fleet.max_elevation_m[row]:
+        return False, f"{action.altitude_m:g} m is outside 0..{fleet.max_elevation_m[row]:g} m, its elevation range"
+    if isinstance(action, SetSpeed) and action.speed_mps > fleet.max_speed_mps[row]:
+        return False, f"{action.speed_mps:g} m/s is above its maximum speed {fleet.max_speed_mps[row]:g} m/s"
+    if isinstance(action, GotoStation) and not any(s.name == action.station for s in handler.power.stations):
+        return False, f"no station {action.station!r}"
+    if not plan.request(row, action, f"request from {sender}: {request.text}"):
+        return False, "the autopilot refused it"
+    return True, ""

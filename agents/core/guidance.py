@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.core.nav import POSITION_MODES, Mode, Nav
 from utsim.spatial import row_norm
 
 
@@ -114,3 +115,31 @@ def heading(desired_mps: np.ndarray, target_rad: np.ndarray, yaw_rad: np.ndarray
     travel = np.where(speed > FACE_TRAVEL_MPS, np.arctan2(desired_mps[:, 1], desired_mps[:, 0]), yaw_rad)
     out: np.ndarray = np.where(np.isnan(target_rad), travel, target_rad)
     return out
+
+
+_STEERED = np.isin(np.arange(len(Mode)), POSITION_MODES)
+"""By mode value: whether guidance steers toward the target (POSITION_MODES)."""
+
+
+def desired_velocity(nav: Nav, position: np.ndarray, velocity: np.ndarray, lead_s: float,
+                     gains: GuidanceGains) -> np.ndarray:
+    """(N, 3) m/s: what guidance asks of each UAV in its mode (zero when idle), from its (N, 3) observed position
+    and velocity. The setpoint is held for the whole control period: it steers from where the UAV will be
+    `lead_s` on (half-way through the period, beyond the one physics step every setpoint is held), so a longer
+    period neither lags nor hurries."""
+    ahead = position + velocity * lead_s
+    desired = toward(ahead, nav.target, nav.cruise_mps, gains.approach_gain_per_s)
+    land = nav.mode == Mode.LAND
+    if land.any():
+        desired[land] = landing(ahead[land], nav.target[land], nav.fleet.max_speed_mps[land], gains)
+    flown = nav.mode == Mode.VELOCITY
+    if flown.any():
+        desired[flown] = nav.velocity_target[flown]
+    orbit = nav.mode == Mode.ORBIT
+    if orbit.any():
+        desired[orbit], yaw = orbiting(ahead[orbit], nav.orbit_center[orbit], nav.orbit_radius_m[orbit],
+                                       nav.orbit_speed_mps[orbit], nav.cruise_mps[orbit], nav.orbit_yaw[orbit],
+                                       nav.orbit_heading[orbit], gains.approach_gain_per_s)
+        nav.yaw_target[orbit] = np.where(np.isnan(yaw), nav.yaw_target[orbit], yaw)
+    desired[~_STEERED[nav.mode] & ~land & ~flown & ~orbit] = 0.0
+    return desired

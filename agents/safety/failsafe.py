@@ -7,13 +7,17 @@ events with the failsafe's note.
 
 from __future__ import annotations
 
+import logging
 from enum import Enum
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.core.cmd import ACCEPTED, FORCE_DISARM_MAGIC, Cmd
 from agents.core.commands import CommandHandler
-from agents.core.nav import HOLD_MODE, Driver
+from agents.core.nav import HOLD_MODE, Driver, Mode
+
+log = logging.getLogger(__name__)
 
 
 class Action(Enum):
@@ -42,3 +46,31 @@ def act(handler: CommandHandler, row: int, action: Action, note: str) -> str:
     if action is not Action.NONE:
         handler.set_mode(row, HOLD_MODE, Driver.OPERATOR, note)
     return action.value
+
+
+def battery_failsafe(handler: CommandHandler, charge: np.ndarray) -> list[tuple[int, str]]:
+    """As PX4's battery failsafe: at BAT_CRIT_THR return to launch (or land, COM_LOW_BAT_ACT 2) once; at
+    BAT_EMERGEN_THR land (COM_LOW_BAT_ACT 3). The (row, reason) of each emergency it raises."""
+    nav, params = handler.nav, handler.params
+    action = params.column("COM_LOW_BAT_ACT")
+    live = nav.armed & nav.airborne & ~nav.collided
+    raised = []
+    critical = live & ~nav.failsafe & (charge <= params.column("BAT_CRIT_THR")) & (action > 0)
+    for row in np.flatnonzero(critical).tolist():
+        nav.failsafe[row] = True
+        nav.driver[row] = Driver.OPERATOR
+        if action[row] == 2:
+            handler.land(row)
+            what = "land"
+        else:
+            handler.return_to_launch(row)
+            what = "return to launch"
+        reason = f"battery critical ({charge[row]:.0%}): {what}"
+        log.warning("uav %d: %s", handler.uid(row), reason)
+        raised.append((row, reason))
+    emergency = live & nav.failsafe & (charge <= params.column("BAT_EMERGEN_THR")) & (action == 3) \
+        & (nav.mode != Mode.LAND)
+    for row in np.flatnonzero(emergency).tolist():
+        handler.land(row)
+        raised.append((row, f"battery emergency ({charge[row]:.0%}): land"))
+    return raised

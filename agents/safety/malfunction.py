@@ -10,13 +10,18 @@ its UAV is on the ground waits until it flies.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from agents.core.commands import CommandHandler
+from agents.core.nav import Driver
 from utsim.clock import s_to_ns
 from utsim.scenario.model import Malfunction
+
+log = logging.getLogger(__name__)
 
 _RNG_TAG = 0x4641554C  # "FAUL"
 
@@ -58,3 +63,30 @@ class Malfunctions:
     def defer(self, strikes: list[Strike]) -> None:
         """Put strikes back, due again at once (their times have passed): for UAVs not flying yet."""
         self.strikes = strikes + self.strikes
+
+    def strike(self, now_ns: int, handler: CommandHandler) -> list[tuple[int, str]]:
+        """The malfunctions due now, on the UAVs in flight (the others wait for their flight): the scenario's
+        response (return to launch, land, or continue) and the (row, reason) of each emergency it raises."""
+        nav = handler.nav
+        waiting, raised = [], []
+        for strike in self.due(now_ns):
+            row, fault = strike.row, strike.malfunction
+            if nav.collided[row]:
+                continue
+            if not (nav.powered[row] and nav.armed[row] and nav.airborne[row]):
+                waiting.append(strike)  # strikes in flight
+                continue
+            what = fault.what or "equipment malfunction"
+            if fault.response != "continue":
+                nav.failsafe[row] = True
+                nav.driver[row] = Driver.OPERATOR
+                if fault.response == "returnToLaunch":
+                    handler.return_to_launch(row)
+                else:
+                    handler.land(row)
+            reason = f"malfunction: {what}: {fault.response}"
+            log.warning("uav %d: %s", handler.uid(row), reason)
+            raised.append((row, reason))
+        if waiting:
+            self.defer(waiting)
+        return raised
