@@ -9,13 +9,18 @@ for its answer is dropped from the barrier at once.
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from utsim.errors import JoinError
 from utsim.keys import ROLES, check_name, participant
+
+log = logging.getLogger(__name__)
 
 LAGGED_ROLES = ("recorder",)
 """Roles the world lets fall behind by a window of ticks instead of waiting every tick."""
@@ -182,3 +187,51 @@ class Departures:
         if who in self.cut:
             return now - self.back_at.setdefault(who, now) < self.leave_s
         return now - self.since < self.leave_s
+
+
+class RecorderWatch:
+    """Whether fewer recorders than the run expects are in it, and none came back in time.
+
+    In lockstep the world waits in `lost`, up to the answer timeout, for one to join again (nothing
+    happens meanwhile, so nothing goes unrecorded: the recorder started again records from the
+    next frame on); in real time it flies on and ends the run once the timeout has passed. An
+    extra recorder, beyond those expected, may come and go.
+    """
+
+    def __init__(self, registry: Registry, needed: int, timeout_s: float, realtime: bool,
+                 refresh: Callable[[], None]) -> None:
+        self.registry = registry
+        self.needed = needed
+        self.timeout_s = timeout_s
+        self.realtime = realtime
+        self.refresh = refresh
+        """Takes in who joined and who went (the world's membership), while it waits."""
+        self.gone_at: float | None = None
+        """Real time: when a recorder was found gone (monotonic), None while every recorder is there."""
+
+    def lost(self) -> bool:
+        if self.registry.count_alive("recorder") >= self.needed:
+            self.gone_at = None
+            return False
+        if self.realtime:
+            now = time.monotonic()
+            self.gone_at = self.gone_at or now
+            return now - self.gone_at > self.timeout_s
+        log.warning("waiting up to %.0f s for %s to come back", self.timeout_s,
+                    ", ".join(self.registry.missing("recorder")) or "a recorder")
+        deadline = time.monotonic() + self.timeout_s
+        while self.registry.count_alive("recorder") < self.needed and time.monotonic() < deadline:
+            time.sleep(0.05)
+            self.refresh()
+        return self.registry.count_alive("recorder") < self.needed
+
+    def wait_final(self, final: dict[str, bool], timeout_s: float) -> None:
+        """Until every recorder in the run has confirmed it holds the run's end (`final`, by recorder), or
+        `timeout_s`."""
+        recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
+        deadline = time.monotonic() + timeout_s
+        while not all(final.get(r) for r in recorders):
+            if time.monotonic() > deadline:
+                log.warning("recorder did not confirm the end within %.0f s", timeout_s)
+                return
+            time.sleep(0.02)

@@ -9,7 +9,6 @@ and the tick's events. See docs/protocol.md for the tick protocol.
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -45,7 +44,8 @@ from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, lease_for
 from world.config import WorldConfig
 from world.core import Simulation
 from world.fleet import Fleet
-from world.participants import LAGGED_ROLES, Departures, Member, Registry
+from world.participants import LAGGED_ROLES, Departures, Member, RecorderWatch, Registry
+from world.progress import ProgressFile
 from world.scene import Scene
 
 log = logging.getLogger(__name__)
@@ -99,10 +99,10 @@ class World:
         """Participants whose token went while they were talking, given TOKEN_GRACE_S to come back."""
         self._ended = False
         """The RunEnd is out: from now on a token that goes is a participant that left."""
-        self._recorder_gone_at: float | None = None
-        """Real time: when the world found a recorder gone (monotonic), None while every recorder is there."""
-        self._recorders_needed = sum(n for role, n in self.config.expect if role == "recorder")
-        """How many recorders the run must have (`--expect recorder:N`)."""
+        self.recorders = RecorderWatch(self.registry, sum(n for role, n in self.config.expect if role == "recorder"),
+                                       self.config.answer_timeout_s, self.config.realtime, self.apply_membership)
+        """Whether the run still has the recorders it must have (`--expect recorder:N`)."""
+        self.progress = ProgressFile(self.config.progress_path)
 
     # --- zenoh callbacks: record, never raise -------------------------------------------
 
@@ -279,31 +279,6 @@ class World:
         with self.timer.stage("publish"):
             self.publish_events(tick)
 
-    def recorder_lost(self) -> bool:
-        """Whether fewer recorders than the run expects (`--expect recorder:N`) are in it, and none came back in time.
-
-        In lockstep the world waits here, up to the answer timeout, for one to join again (nothing
-        happens meanwhile, so nothing goes unrecorded: the recorder started again records from the
-        next frame on); in real time it flies on and ends the run once the timeout has passed. An
-        extra recorder, beyond those expected, may come and go.
-        """
-        needed = self._recorders_needed
-        if self.registry.count_alive("recorder") >= needed:
-            self._recorder_gone_at = None
-            return False
-        timeout_s = self.config.answer_timeout_s
-        if self.config.realtime:
-            now = time.monotonic()
-            self._recorder_gone_at = self._recorder_gone_at or now
-            return now - self._recorder_gone_at > timeout_s
-        log.warning("waiting up to %.0f s for %s to come back", timeout_s,
-                    ", ".join(self.registry.missing("recorder")) or "a recorder")
-        deadline = time.monotonic() + timeout_s
-        while self.registry.count_alive("recorder") < needed and time.monotonic() < deadline:
-            time.sleep(0.05)
-            self.apply_membership()
-        return self.registry.count_alive("recorder") < needed
-
     def end_reason(self, tick: int) -> str | None:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
             return "until"
@@ -327,7 +302,7 @@ class World:
             if reason:
                 break
             self.apply_membership()
-            if self.recorder_lost():  # after the membership: its participant_lost event is for the one coming back
+            if self.recorders.lost():  # after the membership: its participant_lost event is for the one coming back
                 reason = RECORDER_LOST
                 break
             self.sim.physics(tick + 1)
@@ -338,11 +313,10 @@ class World:
                 if delay > 0:
                     time.sleep(delay)
             self.publish_tick(tick, sorted(answers))
-            if self.config.progress_path and time.monotonic() >= next_progress:
+            if time.monotonic() >= next_progress:
                 next_progress = time.monotonic() + PROGRESS_EVERY_S
                 self.write_progress(tick, started)
-        if self.config.progress_path:
-            self.write_progress(tick, started)
+        self.write_progress(tick, started)
         end = RunEnd(tick=tick, sim_time_ns=self.sim_time_ns(tick), reason=reason, answered=sorted(answers))
         self.sim.finish(tick)  # the safety metrics still open end with the run
         self.publish_events(tick)
@@ -355,18 +329,9 @@ class World:
         return end
 
     def write_progress(self, tick: int, started: float) -> None:
-        """The progress file, replaced whole (a reader never sees half of it)."""
-        path = Path(self.config.progress_path or "")
-        progress = {"tick": tick, "sim_time_s": round(ns_to_s(self.sim_time_ns(tick)), 3),
-                    "wall_s": round(time.monotonic() - started, 3), "uavs": self.fleet.size,
-                    "done": int(self.fleet.done.sum())}
-        try:
-            part = path.with_name(path.name + ".part")
-            part.write_text(json.dumps(progress))
-            part.replace(path)
-        except OSError as exc:
-            log.warning("cannot write the progress file %s: %s", path, exc.strerror or exc)
-            self.config = replace(self.config, progress_path=None)
+        self.progress.write({"tick": tick, "sim_time_s": round(ns_to_s(self.sim_time_ns(tick)), 3),
+                             "wall_s": round(time.monotonic() - started, 3), "uavs": self.fleet.size,
+                             "done": int(self.fleet.done.sum())})
 
     def _last_heard(self, who: str) -> float | None:
         """When `who` was last heard (its beat, its answer, or its join), None if never."""
@@ -397,11 +362,6 @@ class World:
 
         _within(self.config.answer_timeout_s + END_SILENCE_S + 2 * LEAVE_WAIT_S,
                 lambda: not any([waited_for(w) for w in staying]))
-
-    def wait_for_recorders(self) -> None:
-        recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
-        if not _within(self.config.end_timeout_s, lambda: all(self.recorder_final.get(r) for r in recorders)):
-            log.warning("recorder did not confirm the end within %.0f s", self.config.end_timeout_s)
 
 
 def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
@@ -444,7 +404,7 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
                      config.run_id)
             try:
                 end = world.run()
-                world.wait_for_recorders()
+                world.recorders.wait_final(world.recorder_final, config.end_timeout_s)
                 world.wait_for_leaving()
             finally:
                 world.timer.write(config.stats_path)
