@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,10 +23,13 @@ from typing import Any
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # the page harness: tests/helpers
+
+from helpers import browser
+
 from utsim.messages import AIRBORNE, POWERED, StateFrame
 from utsim.scenario import dumps
 from utsim.scenario.generate import random_scenario
-from viewer import browser
 
 STEP_NS = 20_000_000
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import rid, utsim
+from helpers.commands import rid, utsim
 
 from utsim.errors import ScenarioError
 from utsim.scenario import dumps, load, loads

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from avoidance_loop import Loop, uav, with_avoidance
-from conftest import rid, utsim
+from helpers.avoidance_loop import Loop, uav, with_avoidance
+from helpers.commands import rid, utsim
 
 from agents.planning.astar import AStar, PlanningError
 from agents.planning.grid import blocked, inflate
@@ -190,7 +190,7 @@ def test_a_missing_plugin_file_fails_before_the_run_naming_the_line(tmp_path: Pa
 def test_sweep_smoke_writes_the_csv_and_the_report_plots_it(tmp_path: Path, no_orphans: list[str]) -> None:
     out = tmp_path / "sweep"
     no_orphans.append(str(out))  # every run's command line names its folder in this test's own directory
-    from conftest import on_a_terminal
+    from helpers.commands import on_a_terminal
 
     code, shown = on_a_terminal(["--log-level", "WARNING", "sweep", "--uavs", "2,4", "--avoid", "none,mvp", "--seeds",
                                  "1", "--jobs", "2", "--area", "50", "--until", "12", "--out", str(out)], timeout_s=200)
@@ -236,7 +236,7 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
     import time
 
     import psutil
-    from conftest import start
+    from helpers.commands import start
 
     out = tmp_path / "sweep"
     sweep = start(["--log-level", "WARNING", "sweep", "--uavs", "2", "--seeds", "2", "--jobs", "1", "--until", "60",
@@ -272,7 +272,7 @@ def test_a_ctrl_c_to_a_sweep_stops_its_runs_and_keeps_the_finished_rows(tmp_path
 
 def test_the_flight_time_overhead_of_a_run_in_which_no_uav_finished_is_none_not_zero(tmp_path: Path,
                                                                                      no_orphans: list[str]) -> None:
-    from conftest import BASIC
+    from helpers.commands import BASIC
 
     from cli.sweep import flight_times
     from utsim.scenario import load

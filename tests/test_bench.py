@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from conftest import BASIC, ROOT, rid, utsim
+from helpers.commands import BASIC, ROOT, rid, utsim
 
 from utsim.recording import decoded
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from helpers.commands import ROOT
 from scipy.spatial import KDTree
 
 SCRIPT = ROOT / "benchmarks" / "medium_delivery.py"

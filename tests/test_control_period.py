@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, utsim
+from helpers.commands import ROOT, utsim
 
 from utsim.errors import ScenarioError
 from utsim.messages import MOTORS, POWERED

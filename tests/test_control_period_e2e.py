@@ -16,7 +16,7 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from conftest import ROOT, rid, start, utsim
+from helpers.commands import ROOT, rid, start, utsim
 
 from utsim.messages import EventKind
 from utsim.recording import decoded

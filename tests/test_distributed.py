@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import BASIC, ROOT, rid, start_argv, utsim
-from netns import CUT_TOLERANT_TCP, Host, hosts_on_bridge, link, two_hosts
-from test_run_e2e import _payloads
+from helpers.commands import BASIC, ROOT, rid, start_argv, utsim
+from helpers.netns import CUT_TOLERANT_TCP, Host, hosts_on_bridge, link, two_hosts
+from helpers.recordings import assert_same_payloads, payloads
 
 from readers.summary import summarize
 from utsim.proto.utsim_pb2 import RefusedSample
@@ -65,13 +65,6 @@ def _stop(procs: list[subprocess.Popen[bytes]]) -> None:
             p.wait()
 
 
-def _assert_same_payloads(reference: Path, recording: Path) -> None:
-    here, there = _payloads(reference), _payloads(recording)
-    assert sorted(here) == sorted(there)
-    for topic in here:
-        assert here[topic] == there[topic], topic
-
-
 def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orphans: list[str],
                                                        reference: Path) -> None:
     run_id = rid("two-hosts")
@@ -83,7 +76,7 @@ def test_agents_on_another_host_give_the_same_recording(tmp_path: Path, no_orpha
         finally:
             _stop(procs)
     assert codes == [0, 0, 0, 0], [(tmp_path / f).read_text()[-2000:] for f in ("world.log", "agents.log")]
-    _assert_same_payloads(reference, tmp_path / "run.mcap")
+    assert_same_payloads(reference, tmp_path / "run.mcap")
 
 
 CUTS = ((10.0, 15.0), (35.0, 40.0))
@@ -126,7 +119,7 @@ def test_a_cut_link_stalls_the_lockstep_run_which_resumes_unchanged(tmp_path: Pa
         logs = {name: (folder / f"{name}.log").read_text() for name in ("world", "medium", "agents", "recorder")}
         assert stalled[cut_s] and codes[cut_s] == [0, 0, 0, 0], (cut_s, logs)
         assert "lost" not in logs["world"] and "link closed" not in logs["world"], cut_s  # TCP resumed the link
-        _assert_same_payloads(reference, folder / "run.mcap")
+        assert_same_payloads(reference, folder / "run.mcap")
 
 
 def _shared_fleet_run(a: Host, b: Host, run_id: str, tmp_path: Path,
@@ -321,7 +314,7 @@ def test_stale_forged_replayed_and_garbage_samples_from_a_third_host_change_noth
     ended = [line for line in logs["world"].splitlines() if "run ended" in line]
     assert len(ended) == 1 and "all UAVs done" in ended[0]
 
-    here, there = _payloads(reference), _payloads(tmp_path / "run.mcap")
+    here, there = payloads(reference), payloads(tmp_path / "run.mcap")
     refused = [RefusedSample.FromString(data) for data in there.pop("recorder/recorder/refused")]
     assert sorted(here) == sorted(there)
     for topic in here:

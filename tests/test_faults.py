@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from conftest import BASIC, ROOT, processes_mentioning, rid, start, utsim
+from helpers.commands import BASIC, ROOT, processes_mentioning, rid, start, utsim
 
 from readers.summary import summarize
 from utsim.clock import Inbox

@@ -8,7 +8,7 @@ import sys
 import tomllib
 
 import pytest
-from conftest import ROOT
+from helpers.commands import ROOT
 
 HEAVY = ("matplotlib", "websockets", "foxglove-sdk", "cryptography", "psutil", "pytest", "mavsdk", "mavproxy",
          "selenium", "hypothesis", "opencv", "vtk", "dask", "distributed")

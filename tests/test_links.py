@@ -11,7 +11,7 @@ from types import SimpleNamespace
 
 import pytest
 import zenoh
-from conftest import rid
+from helpers.commands import rid
 
 import utsim.participant
 from utsim.clock import TickGuard

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 import zenoh
-from conftest import BASIC, ROOT, rid
 from helpers import uav
-from mavsim import Bench, free_udp_port, until, wait_for
+from helpers.commands import BASIC, ROOT, rid
+from helpers.mavsim import Bench, free_udp_port, until, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 

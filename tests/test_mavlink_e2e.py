@@ -11,8 +11,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-from conftest import BASIC, ROOT, rid
-from mavsim import free_udp_port, wait_for
+from helpers.commands import BASIC, ROOT, rid
+from helpers.mavsim import free_udp_port, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import uav
-from mavsim import Bench, until
+from helpers.mavsim import Bench, until
 
 from agents.core.params import SPECS
 from utsim import geo

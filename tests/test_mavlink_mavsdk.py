@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from helpers import uav
-from mavsim import Bench
+from helpers.mavsim import Bench
 
 from utsim import geo
 from utsim.geo import GeoOrigin

@@ -1,6 +1,6 @@
 """MAVLink vehicles against a pymavlink ground station over loopback UDP (no zenoh).
 
-The bench (tests/mavsim.py) steps the autopilots and a point-mass world in a thread;
+The bench (tests/helpers/mavsim.py) steps the autopilots and a point-mass world in a thread;
 the test thread is the ground station.
 """
 
@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 from helpers import uav
-from mavsim import Bench, command, until, wait_for
+from helpers.mavsim import Bench, command, until, wait_for
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 

@@ -10,8 +10,8 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from conftest import rid, utsim
-from fake_world import TIMEOUT_S, FakeWorld, Service
+from helpers.commands import rid, utsim
+from helpers.fake_world import TIMEOUT_S, FakeWorld, Service
 
 from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, active_mask, deliver, rows_of

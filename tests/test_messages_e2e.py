@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, rid, utsim
+from helpers.commands import ROOT, rid, utsim
 
 from utsim.messages import MessageKind
 from utsim.recording import decoded

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, utsim
+from helpers.commands import ROOT, utsim
 from scipy.spatial.distance import pdist
 
 from utsim.scenario import load

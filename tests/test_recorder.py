@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 import zenoh
 import zstandard
-from conftest import chunks_at_level, rid, utsim
-from fake_world import SCENARIO, STEP_NS, TIMEOUT_S, FakeWorld, Service
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from helpers.commands import chunks_at_level, rid, utsim
+from helpers.fake_world import SCENARIO, STEP_NS, TIMEOUT_S, FakeWorld, Service
 from mcap.reader import make_reader
 from mcap.records import Chunk
 from mcap.stream_reader import StreamReader

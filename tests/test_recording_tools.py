@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import BASIC, chunks_at_level, rid, utsim
 from foxglove_schemas_protobuf.GeoJSON_pb2 import GeoJSON
+from helpers.commands import BASIC, chunks_at_level, rid, utsim
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
@@ -414,7 +414,7 @@ def test_a_replay_knows_where_the_recording_ends_and_says_so_in_its_progress(run
     cut = tmp_path / "cut.mcap"
     cut.write_bytes((run_dir / "run.mcap").read_bytes()[:-100])  # no summary: the end is not known
     assert describe(cut).end_ns is None
-    from conftest import on_a_terminal
+    from helpers.commands import on_a_terminal
 
     endpoint = loopback_endpoint(free_port())
     code, shown = on_a_terminal(["replay", str(run_dir / "run.mcap"), "--speed", "50", "--run-id", rid("replay-end"),
@@ -666,7 +666,7 @@ def test_a_foreign_schema_gives_the_class_mcaps_protobuf_decoder_gives() -> None
     assert ours.entities[0].id == "uav 1" and ours.entities[0].cubes[0].size.x == 2.0
 
 def test_logs_on_a_terminal_show_how_far_into_the_recording_they_are(run_dir: Path, tmp_path: Path) -> None:
-    from conftest import on_a_terminal
+    from helpers.commands import on_a_terminal
 
     code, text = on_a_terminal(["logs", str(run_dir / "run.mcap"), "--out", str(tmp_path / "logs")])
     assert code == 0, text

@@ -13,8 +13,8 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from conftest import rid, utsim
 from helpers import PointMassWorld, uav
+from helpers.commands import rid, utsim
 from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots

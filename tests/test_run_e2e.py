@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import BASIC, ROOT, processes_mentioning, rid, utsim
+from helpers.commands import BASIC, ROOT, processes_mentioning, rid, utsim
+from helpers.recordings import payloads
 from mcap.reader import make_reader
 
 from utsim.messages import COLLIDED, EventKind, MessageKind
@@ -91,24 +92,13 @@ def test_recording_is_indexed_mcap_with_schemas(basic_run: Path) -> None:
         assert count == summary.statistics.message_count > 0
 
 
-def _payloads(path: Path) -> dict[str, list[bytes]]:
-    """Simulation payloads per topic (without the run id); recorder progress is timing, not simulation."""
-    out: dict[str, list[bytes]] = {}
-    for record in records(path):
-        if record.type_name == "RecorderStep":
-            continue
-        topic = record.topic.split("/", 2)[2]
-        out.setdefault(topic, []).append(record.data)
-    return out
-
-
 def test_same_seed_gives_identical_payloads(basic_run: Path, tmp_path: Path, no_orphans: list[str]) -> None:
     """Also at another compression level: the level changes the chunks, never what they hold."""
     no_orphans.append(rid("e2e-basic-b"))
     result = utsim(["run", str(BASIC), "--out", str(tmp_path), "--seed", "1", "--run-id", rid("e2e-basic-b"),
                     "--zstd-level", "9"])
     assert result.returncode == 0, result.stderr
-    first, second = _payloads(basic_run / "run.mcap"), _payloads(tmp_path / "run.mcap")
+    first, second = payloads(basic_run / "run.mcap"), payloads(tmp_path / "run.mcap")
     assert sorted(first) == sorted(second)
     for topic in first:
         assert first[topic] == second[topic], topic
@@ -334,7 +324,7 @@ def test_a_service_whose_listen_port_is_taken_exits_with_its_own_code(tmp_path: 
 def test_the_orphan_check_sees_only_this_sessions_processes() -> None:
     import os
 
-    from conftest import SESSION_TAG, processes_mentioning
+    from helpers.commands import SESSION_TAG, processes_mentioning
 
     marker = rid("orphan-check")
     script = "import time; time.sleep(60)"
@@ -353,7 +343,7 @@ def test_the_orphan_check_sees_only_this_sessions_processes() -> None:
 
 
 def test_a_run_on_a_terminal_shows_its_progress_and_is_quiet_in_a_pipe(tmp_path: Path, no_orphans: list[str]) -> None:
-    from conftest import on_a_terminal
+    from helpers.commands import on_a_terminal
 
     run_id = rid("progress")
     no_orphans.append(run_id)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, rid, utsim
+from helpers.commands import ROOT, rid, utsim
 from test_scenario import PAPER_EXAMPLE
 
 from utsim.errors import ScenarioError

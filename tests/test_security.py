@@ -19,14 +19,14 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
-import netns
 import numpy as np
 import pytest
 import zenoh
-from conftest import BASIC, rid, start, start_argv, utsim
 from cryptography import x509
+from helpers import netns
+from helpers.commands import BASIC, rid, start, start_argv, utsim
+from helpers.recordings import assert_same_payloads
 from pymavlink.dialects.v20 import common as mav
-from test_distributed import _assert_same_payloads
 
 from cli.security import fleet_split, write_run_configs
 from utsim import geo, participant
@@ -127,7 +127,7 @@ def test_a_lockstep_run_over_tls_with_certificates_and_acl_records_the_same_as_t
     no_orphans.append(run_id)
     plain = _by_hand_run(tmp_path / "plain", run_id, secure=False)
     secure = _by_hand_run(tmp_path / "secure", run_id, secure=True)
-    _assert_same_payloads(plain, secure)
+    assert_same_payloads(plain, secure)
 
 
 def test_a_plain_tcp_endpoint_with_a_tls_only_config_is_refused_clearly(tmp_path: Path) -> None:

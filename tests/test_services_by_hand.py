@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from conftest import BASIC, rid, start
+from helpers.commands import BASIC, rid, start
 
 from utsim.messages import LOST, EventKind
 from utsim.recording import decoded

@@ -12,7 +12,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import pytest
-from conftest import BASIC, on_a_terminal, start, utsim
+from helpers.commands import BASIC, on_a_terminal, start, utsim
 
 from cli.studies import cases
 from cli.studies.aggregate import summarise

@@ -17,8 +17,8 @@ from pathlib import Path
 
 import psutil
 import pytest
-from conftest import BASIC, ROOT, start_argv, utsim
-from netns import Host, hosts_on_bridge, unavailable
+from helpers.commands import BASIC, ROOT, start_argv, utsim
+from helpers.netns import Host, hosts_on_bridge, unavailable
 from test_study import rows, wait_for, write
 
 from cli.studies.cases import plan

@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import utsim
+from helpers.commands import utsim
 
 from readers.report import report
 from readers.study_report import StudyReportError, lines, study_report, x_factor

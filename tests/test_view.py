@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zenoh
-from conftest import BASIC, ROOT, rid, start, utsim
 from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+from helpers import browser
+from helpers.commands import BASIC, ROOT, rid, start, utsim
 from websockets.sync.client import connect
 
 from utsim.foxglove import SCENE_STATIC, SCENE_UAVS, STATE_NAMES
@@ -46,7 +47,6 @@ from utsim.messages import (
 from utsim.recording import decoded
 from utsim.scenario import Scenario, load
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session, publisher, sim_time_attachment
-from viewer import browser
 from viewer.feed import RunFeed
 from viewer.foxglove_live import FoxgloveLive
 from viewer.frames import HEADER_BYTES, Counters, Headings, Throttle, decode_frame, encode_frame, scene_json
@@ -586,7 +586,7 @@ def test_uavs_at_the_areas_corners_and_edges_are_drawn_with_their_labels_on_the_
 
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 0)])
 def test_the_view_stops_at_once_on_a_signal_while_it_looks_for_a_run(tmp_path: Path, signum: int, code: int) -> None:
-    from conftest import start
+    from helpers.commands import start
 
     port = free_port()
     proc = start(["view", "--port", str(port), "--join-timeout", "60", "--listen", f"tcp/127.0.0.1:{free_port()}"],

@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from helpers import PointMassWorld
 
 from agents.autopilot import Autopilots
 from agents.avoidance.runner import AvoidanceRunner
 from agents.comms.rows import Observation
+from helpers import PointMassWorld
 from utsim import messages
 from utsim.plugins import AVOIDANCE_GROUP, load
 from utsim.scenario import Uav, UavType, parse_action

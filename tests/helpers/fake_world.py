@@ -18,7 +18,7 @@ from utsim.messages import JoinReply, JoinRequest, parse
 from utsim.seal import RunSeal
 from utsim.zconfig import ZenohOptions, free_port, loopback_endpoint, open_session
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "paper" / "basic.xml"
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "basic.xml"
 TIMEOUT_S = 10.0
 STEP_NS = 20_000_000
 

@@ -14,13 +14,13 @@ import time
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from helpers import PointMassWorld
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mav
 
 from agents.autopilot import Autopilots
 from agents.mavlink.config import MavlinkConfig
 from agents.mavlink.endpoints import MavlinkEndpoints
+from helpers import PointMassWorld
 from utsim.scenario import Uav
 from utsim.scenario.model import Station
 
