@@ -178,13 +178,13 @@ def plot_trajectories(tracks: Mapping[str, np.ndarray], scenario: Scenario | Non
                       collisions: Sequence[np.ndarray] = (), losses: Sequence[np.ndarray] = ()) -> Series:
     """Top-down map: each UAV's (K, 2) x/y track, the footprints of the passive objects, each collision ((2,) x/y,
     a red cross) and each loss of separation where it began ((2, 2): the two UAVs then, joined by a dashed line)."""
-    from utsim.foxglove import _yaw_corners
+    from utsim.foxglove import yaw_corners
 
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
     objects = scenario.objects if scenario else ()
     for obj in objects:
-        ring = _yaw_corners(obj.position, obj.half_extents, obj.orientation)
+        ring = yaw_corners(obj.position, obj.half_extents, obj.orientation)
         ax.add_patch(Polygon(ring, closed=True, facecolor="0.75", edgecolor="0.35"))
         ax.annotate(obj.name, obj.position[:2], ha="center", va="center", fontsize=7)
     for zone in scenario.airspace.zones if scenario else ():

@@ -89,7 +89,7 @@ def test_the_least_delay_skips_every_forbidden_interval_and_may_touch_one() -> N
 
 
 def test_the_vectorized_segment_distances_equal_a_dense_sampling_of_the_segments() -> None:
-    from uspace.deconfliction import _segment_distances
+    from uspace.deconfliction import segment_distances
 
     rng = np.random.default_rng(3)
     for _ in range(25):
@@ -102,4 +102,4 @@ def test_the_vectorized_segment_distances_equal_a_dense_sampling_of_the_segments
         mine = p + t * (q - p)
         reference = [np.min(np.hypot(*(mine[:, None, :] - (a + t * (b - a))[None, :, :]).transpose(2, 0, 1)))
                      for a, b in zip(ps, qs)]
-        assert np.allclose(_segment_distances(p, q, ps, qs), reference, atol=0.05)
+        assert np.allclose(segment_distances(p, q, ps, qs), reference, atol=0.05)

@@ -105,7 +105,7 @@ def intent_of_legs(flight: str, points: np.ndarray, speeds_mps: np.ndarray | flo
     return Intent(flight, tuple(volumes), priority, latest_start_s, float(start_s))
 
 
-def _segment_distances(p: np.ndarray, q: np.ndarray, ps: np.ndarray, qs: np.ndarray) -> np.ndarray:
+def segment_distances(p: np.ndarray, q: np.ndarray, ps: np.ndarray, qs: np.ndarray) -> np.ndarray:
     """(K,) the least horizontal distances between segment p q ((2,) metres) and each of K segments ps qs (K, 2)."""
     d1, d2, r = q - p, qs - ps, p - ps
     a = float(d1 @ d1)
@@ -190,7 +190,7 @@ class VolumeIndex:
             rows, cols = rows[near], cols[near]
             if not rows.size:
                 continue
-            gaps = _segment_distances(np.array(u.a[:2]), np.array(u.b[:2]), cols[:, 0:2], cols[:, 2:4])
+            gaps = segment_distances(np.array(u.a[:2]), np.array(u.b[:2]), cols[:, 0:2], cols[:, 2:4])
             meet = gaps < cols[:, 4] + u.radius_m
             for k, low, high in zip(rows[meet].tolist(), (cols[meet, 7] - u.end_s).tolist(),
                                     (cols[meet, 8] - u.start_s).tolist()):

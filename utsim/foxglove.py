@@ -149,7 +149,7 @@ def _stamp(msg: Message, sim_ns: int) -> None:
     msg.timestamp.seconds, msg.timestamp.nanos = divmod(int(sim_ns), 1_000_000_000)
 
 
-def _yaw_corners(obj_position: tuple[float, float, float], half: tuple[float, float, float],
+def yaw_corners(obj_position: tuple[float, float, float], half: tuple[float, float, float],
                  quat: tuple[float, float, float, float]) -> np.ndarray:
     """(5, 2) closed footprint (x, y) of a box rotated by `quat` (x, y, z, w) about z."""
     x, y, z, w = quat
@@ -291,7 +291,7 @@ class VisualLayer:
         assert self._scenario is not None
         features = []
         for obj in self._scenario.objects:
-            ring = _yaw_corners(obj.position, obj.half_extents, obj.orientation)
+            ring = yaw_corners(obj.position, obj.half_extents, obj.orientation)
             geo = to_geodetic(self._origin, np.column_stack([ring, np.zeros(len(ring))]))
             features.append({"type": "Feature", "properties": {"name": obj.name, "height_m": 2 * obj.half_extents[2]},
                              "geometry": {"type": "Polygon",
