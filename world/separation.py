@@ -113,27 +113,6 @@ class _OpenSet:
     keys: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     least_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
-    def carried(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """For sorted candidate `keys`: (K,) whether each is open, (K,) its least so far (inf: not open), and
-        the open pairs that are not among them (their keys and least)."""
-        inside, least = np.zeros(keys.size, np.bool_), np.full(keys.size, np.inf)
-        gone = np.ones(self.keys.size, np.bool_)
-        _merge(self.keys, self.least_m, keys, inside, least, gone)
-        return inside, least, (self.keys[gone], self.least_m[gone])
-
-
-@njit(cache=True)
-def _merge(open_keys: np.ndarray, open_least: np.ndarray, keys: np.ndarray, inside: np.ndarray, least: np.ndarray,
-           gone: np.ndarray) -> None:  # pragma: no cover - compiled
-    """`_OpenSet.carried` in one pass over both sorted key arrays."""
-    at = 0
-    for k in range(keys.shape[0]):
-        while at < open_keys.shape[0] and open_keys[at] < keys[k]:
-            at += 1
-        if at < open_keys.shape[0] and open_keys[at] == keys[k]:
-            inside[k], least[k], gone[at] = True, open_least[at], False
-            at += 1
-
 
 def _present(sorted_keys: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """(K,) bool: which of `keys` are in `sorted_keys` (a sorted array without repeats)."""
@@ -196,34 +175,26 @@ class SeparationMonitor:
         rows = np.flatnonzero(counted.any(axis=0))
         assert self.candidates is not None
         a, b = self.candidates.band_candidates(path_m, rows, self.reach_m)
-        keys = self.pair_keys(a, b)  # sorted: the candidates come in (a, b) order
         m = self.minima
-        # what was open going in: each candidate's state and least so far; an open pair that is no longer a
-        # candidate (one of the two stopped counting) ends at the period's first step
-        los_in, los_carried, los_gone = self.los.carried(keys)
-        nmac_in, nmac_carried, nmac_gone = self.nmac.carried(keys)
-        los_out, nmac_out = np.zeros(keys.size, np.bool_), np.zeros(keys.size, np.bool_)
-        los_least, nmac_least = np.zeros(keys.size), np.zeros(keys.size)
         room = _TRANSITIONS_ROOM
         while True:  # room for the usual transitions; in the rare period with more, once more with room for all
-            out = np.zeros((4, room), np.int64)  # kind, a, b, step
-            out_least = np.zeros(room)
-            found = _advance(path_m, counted, a, b, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m,
-                             m.nmac_vertical_m, los_in, los_carried, nmac_in, nmac_carried, out, out_least,
-                             los_out, los_least, nmac_out, nmac_least, self.least_m, self.nearest)
+            out = np.empty((4, room), np.int64)  # kind, a, b, step (written before read)
+            out_least = np.empty(room)
+            open_keys, open_least = np.empty((2, a.size), np.int64), np.empty((2, a.size))
+            found, n_los, n_nmac = _advance(
+                path_m, counted, a, b, self.size, m.horizontal_m, m.vertical_m, m.nmac_horizontal_m, m.nmac_vertical_m,
+                self.los.keys, self.los.least_m, self.nmac.keys, self.nmac.least_m, out, out_least, open_keys,
+                open_least, self.least_m, self.nearest)
             if found <= room:
                 break
             room = found
-        self.los = _OpenSet(keys[los_out], los_least[los_out])
-        self.nmac = _OpenSet(keys[nmac_out], nmac_least[nmac_out])
+        self.los = _OpenSet(open_keys[0, :n_los].copy(), open_least[0, :n_los].copy())
+        self.nmac = _OpenSet(open_keys[1, :n_nmac].copy(), open_least[1, :n_nmac].copy())
         kind, step, least = out[0, :found], out[3, :found], out_least[:found]
         severity = np.where(kind == LOS_END, np.clip(1.0 - least / m.horizontal_m, 0.0, 1.0), 0.0)
-        parts = [Transitions.of(kind, out[1, :found], out[2, :found], start_ns + (step + 1) * self.physics_step_ns,
-                                step, least, severity)]
-        for what, (gone, gone_least) in (("los", los_gone), ("nmac", nmac_gone)):
-            if gone.size:
-                parts.append(self._ends(what, gone, gone_least, start_ns + self.physics_step_ns, 0))
-        return Transitions.joined(parts)
+        return Transitions.joined([Transitions.of(kind, out[1, :found], out[2, :found],
+                                                  start_ns + (step + 1) * self.physics_step_ns, step, least,
+                                                  severity)])
 
     def _ends(self, what: str, keys: np.ndarray, least_m: np.ndarray, at_ns: int, step: int,
               open_at_end: bool = False) -> Transitions:
@@ -425,12 +396,11 @@ def warm_up() -> None:
     """Compile (or load from numba's cache) the compiled loops now, not in the first tick."""
     none, nowhere = np.zeros(0, np.int64), np.zeros(0)
     _state_based(np.zeros((0, 3)), np.zeros((0, 3)), none, none, 1.0, 1.0, nowhere, nowhere.copy(), nowhere.copy())
-    flags = np.zeros(0, np.bool_)
     _grid_conflicts(np.zeros((0, 2)), none, np.zeros((0, 2), np.int64), np.zeros(2, np.int64), 1, 1.0,
                     np.zeros((0, 3)), np.zeros((0, 3)), 1.0, 1.0, 1.0, np.zeros((2, 0), np.int64), np.zeros((2, 0)))
-    _merge(none, nowhere, none, flags, nowhere, flags)
-    _advance(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, 1.0, 1.0, 1.0, 1.0, flags, nowhere,
-             flags, nowhere, np.zeros((4, 0), np.int64), nowhere, flags, nowhere, flags, nowhere, nowhere, none)
+    _advance(np.zeros((2, 0, 3)), np.zeros((1, 0), np.bool_), none, none, 0, 1.0, 1.0, 1.0, 1.0, none, nowhere, none,
+             nowhere, np.zeros((4, 0), np.int64), nowhere, np.zeros((2, 0), np.int64), np.zeros((2, 0)), nowhere,
+             none)
 
 
 @njit(cache=True)
@@ -444,26 +414,27 @@ def _transition(out: np.ndarray, out_least: np.ndarray, found: int, kind: int, i
 
 
 @njit(cache=True)
-def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, r_h: float, r_v: float,
-             n_h: float, n_v: float, los_in: np.ndarray, los_carried: np.ndarray, nmac_in: np.ndarray,
-             nmac_carried: np.ndarray, out: np.ndarray, out_least: np.ndarray, los_out: np.ndarray,
-             los_least: np.ndarray, nmac_out: np.ndarray, nmac_least: np.ndarray, least_m: np.ndarray,
-             nearest: np.ndarray) -> int:  # pragma: no cover - compiled
+def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray, size: int, r_h: float, r_v: float,
+             n_h: float, n_v: float, los_keys: np.ndarray, los_least: np.ndarray, nmac_keys: np.ndarray,
+             nmac_least: np.ndarray, out: np.ndarray, out_least: np.ndarray, open_keys: np.ndarray,
+             open_least: np.ndarray, least_m: np.ndarray,
+             nearest: np.ndarray) -> tuple[int, int, int]:  # pragma: no cover - compiled
     """One period of the LoS and NMAC bookkeeping, every candidate pair at every step end.
 
-    In: the period's path (M + 1, N, 3) and counted (M, N); the candidates a < b; for each, whether it was
-    in a LoS and an NMAC going in and its least horizontal distance so far (`*_in`, `*_carried`). Out: the
-    transitions (out rows kind, a, b, step; out_least the least horizontal distance of each end, 0 for a
-    start; as many as they hold, and the count of all is returned), each candidate's state at the period's
-    end and its least so far (`*_out`, `*_least`), and each UAV's least separation (least_m, nearest,
-    lowered in place: a strictly closer pair only, so the lower row wins a tie).
+    In: the period's path (M + 1, N, 3) and counted (M, N); the candidates a < b in (a, b) order; the open LoS
+    and NMAC sets (sorted keys a * size + b, least horizontal distance so far). Out: the transitions (out rows
+    kind, a, b, step; out_least the least horizontal distance of each end, 0 for a start; as many as they
+    hold, and the count of all is returned), the open sets at the period's end (open_keys / open_least rows
+    0 LoS, 1 NMAC, and their sizes), and each UAV's least separation (least_m, nearest, lowered in place: a
+    strictly closer pair only, so the lower row wins a tie). An open pair that is no longer a candidate (one
+    of the two stopped counting) ends at step 0.
 
-    Distances are kept squared, and a step's closest approach is its nearer end unless the pair passes
-    its closest point inside the step (the relative position turns from closing to opening), the one case
-    that takes a division. A pair in neither volume that starts farther apart than the reach plus what both
-    fly in the period, and farther than both ends' least so far, is left alone: nothing of it can change.
-    (No call in the loop but at a transition: an array passed to a call costs a reference count each way,
-    which at every pair would be most of the loop's time.)
+    The open sets are walked beside the candidates (both sorted by key), in line: no call in the loop but at
+    a transition (an array passed to a call costs a reference count each way, which at every pair would be
+    most of the loop's time). Distances are kept squared, and a step's closest approach is its nearer end
+    unless the pair passes its closest point inside the step (the relative position turns from closing to
+    opening), the one case that takes a division. A pair in neither volume that starts farther apart than
+    the reach plus what both fly in the period, and farther than both ends' least so far, is left alone.
     """
     steps = path.shape[0] - 1
     n_uavs = path.shape[1]
@@ -476,11 +447,30 @@ def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray
         moved[u] = math.sqrt(far)
     reach = max(math.hypot(r_h, r_v), math.hypot(n_h, n_v))
     r_h2, r_v2, n_h2, n_v2 = r_h * r_h, r_v * r_v, n_h * n_h, n_v * n_v
-    found = 0
-    for p in range(a.shape[0]):
+    found = n_los = n_nmac = at_los = at_nmac = 0
+    last = np.iinfo(np.int64).max
+    for p in range(a.shape[0] + 1):
+        key = a[p] * size + b[p] if p < a.shape[0] else last
+        # the open sets' keys below this one are open pairs no longer candidates: they end at step 0
+        while at_los < los_keys.shape[0] and los_keys[at_los] < key:
+            found = _transition(out, out_least, found, LOS_END, los_keys[at_los] // size, los_keys[at_los] % size,
+                                0, los_least[at_los])
+            at_los += 1
+        while at_nmac < nmac_keys.shape[0] and nmac_keys[at_nmac] < key:
+            found = _transition(out, out_least, found, NMAC_END, nmac_keys[at_nmac] // size,
+                                nmac_keys[at_nmac] % size, 0, nmac_least[at_nmac])
+            at_nmac += 1
+        if p == a.shape[0]:
+            break
+        los = nmac = False
+        carried_los = carried_nmac = np.inf
+        if at_los < los_keys.shape[0] and los_keys[at_los] == key:
+            los, carried_los = True, los_least[at_los]
+            at_los += 1
+        if at_nmac < nmac_keys.shape[0] and nmac_keys[at_nmac] == key:
+            nmac, carried_nmac = True, nmac_least[at_nmac]
+            at_nmac += 1
         i, j = a[p], b[p]
-        los, nmac = los_in[p], nmac_in[p]
-        carried_los, carried_nmac = los_carried[p], nmac_carried[p]
         x0 = path[0, i, 0] - path[0, j, 0]
         y0 = path[0, i, 1] - path[0, j, 1]
         z0 = path[0, i, 2] - path[0, j, 2]
@@ -538,11 +528,15 @@ def _advance(path: np.ndarray, counted: np.ndarray, a: np.ndarray, b: np.ndarray
                         cur_nmac = np.inf
                     nmac = now
             x0, y0, z0, h0, d0 = x1, y1, z1, h1, d1
-        los_out[p], los_least[p] = los, min(math.sqrt(cur_los), carried_los)
-        nmac_out[p], nmac_least[p] = nmac, min(math.sqrt(cur_nmac), carried_nmac)
+        if los:
+            open_keys[0, n_los], open_least[0, n_los] = key, min(math.sqrt(cur_los), carried_los)
+            n_los += 1
+        if nmac:
+            open_keys[1, n_nmac], open_least[1, n_nmac] = key, min(math.sqrt(cur_nmac), carried_nmac)
+            n_nmac += 1
         nearest_m = math.sqrt(best3)
         if nearest_m < least_m[i]:
             least_m[i], nearest[i] = nearest_m, j
         if nearest_m < least_m[j]:
             least_m[j], nearest[j] = nearest_m, i
-    return found
+    return found, n_los, n_nmac
