@@ -268,15 +268,17 @@ class Geofence:
             return []
         before = self.breach[watched].copy()
         self.breach[watched] = self._breaches(watched, now_ns / 1e9)
-        notices = []
         now_s = now_ns / 1e9
-        for k, row in enumerate(watched.tolist()):
-            state = self.breach[row]
-            if state.any() and not before[k].any() and nav.armed[row]:
-                self._act(row, now_ns)
-            if (state != self.reported[row]).any() and now_s - self.reported_s[row] >= REPORT_INTERVAL_S:
-                self.reported[row], self.reported_s[row] = state, now_s
-                notices += [(row, mav.MAV_SEVERITY_CRITICAL, text) for text in self._texts(state)]
+        state = self.breach[watched]
+        # per-row Python only where something happens: a new breach, or a report due
+        new = state.any(axis=1) & ~before.any(axis=1) & nav.armed[watched]
+        due = (state != self.reported[watched]).any(axis=1) & (now_s - self.reported_s[watched] >= REPORT_INTERVAL_S)
+        for row in watched[new].tolist():
+            self._act(row, now_ns)
+        notices = []
+        for row in watched[due].tolist():
+            self.reported[row], self.reported_s[row] = self.breach[row], now_s
+            notices += [(row, mav.MAV_SEVERITY_CRITICAL, text) for text in self._texts(self.breach[row])]
         return notices
 
     def _breaches(self, rows: np.ndarray, t_s: float) -> np.ndarray:
@@ -284,10 +286,13 @@ class Geofence:
         nav, params = self.handler.nav, self.handler.params
         point = self.test_point(rows)
         out = np.zeros((rows.size, 3), bool)
-        for fence in {id(self.fence(r)): self.fence(r) for r in rows.tolist()}.values():
-            mine = np.array([self.fence(r) is fence for r in rows.tolist()])
-            if fence.areas and mine.any():
-                out[mine, 0] = fence.breached(point[mine], t_s)
+        own = np.isin(rows, np.fromiter(self.own, np.int64, len(self.own))) if self.own else np.zeros(rows.size, bool)
+        if self.shared.areas and not own.all():  # the scenario's fence, of every row without its own
+            out[~own, 0] = self.shared.breached(point[~own], t_s)
+        for k in np.flatnonzero(own).tolist():  # a ground station's (a few vehicles at most)
+            fence = self.own[int(rows[k])]
+            if fence.areas:
+                out[k, 0] = fence.breached(point[k:k + 1], t_s)[0]
         home = nav.home[rows]
         far, high = params.column("GF_MAX_HOR_DIST")[rows], params.column("GF_MAX_VER_DIST")[rows]
         out[:, 1] = (far > 0) & (np.hypot(*(point[:, :2] - home[:, :2]).T) >= far)
