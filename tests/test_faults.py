@@ -235,7 +235,7 @@ def test_a_killed_agent_host_is_lost_when_its_token_goes_and_the_last_frame_show
         procs[1].send_signal(signal.SIGKILL)
         procs[1].wait()
         wait_for(world_log, "agents/agents lost: its liveliness token disappeared", timeout_s=10)  # not the 20 s
-        assert world.wait(60) == 0
+        assert world.wait(60) == 1  # no UAV finished: every one was lost with its host
         assert procs[0].wait(30) == 0 and procs[2].wait(30) == 0
     finally:
         session.close()
@@ -249,7 +249,7 @@ def test_a_killed_agent_host_is_lost_when_its_token_goes_and_the_last_frame_show
     assert lost == [(last.tick, "its liveliness token disappeared")]  # recorded with the frame after the loss
     assert (last.status & LOST).tolist() == [LOST, LOST, LOST]
     assert [f.tick for f in frames if (f.status & LOST).any()] == [last.tick]
-    assert (end.tick, end.reason) == (last.tick, "all UAVs done")
+    assert (end.tick, end.reason) == (last.tick, "all UAVs collided or lost (3 lost)")
 
 
 def test_in_real_time_a_silent_participant_is_lost_after_the_timeout(tmp_path: Path, no_orphans: list[str]) -> None:

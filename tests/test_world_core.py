@@ -82,3 +82,15 @@ def test_uavs_that_start_in_the_air_hover_until_their_host_first_answers() -> No
     assert np.allclose(frame.position[:2], [(0, 0, 10), (20, 0, 10)], atol=0.05)
     assert frame.position[2][2] < 9.0  # unpowered: it falls
     assert (frame.status[:2] & MOTORS).all() and not frame.status[2] & (MOTORS | POWERED)
+
+
+def test_the_end_reason_says_how_the_uavs_ended() -> None:
+    sim = simulation()
+    status = sim.fleet.status
+    status[:] = PLAN_DONE
+    assert sim.how_done() == "all UAVs done"
+    status[1] |= COLLIDED
+    assert sim.how_done() == "all UAVs done (2 finished, 1 collided)"
+    status[0] |= LOST
+    status[2] |= LOST
+    assert sim.how_done() == "all UAVs collided or lost (1 collided, 2 lost)"

@@ -22,7 +22,7 @@ from functools import partial
 import numpy as np
 
 from utsim.clock import ns_to_s, s_to_ns
-from utsim.messages import AIRBORNE, COLLIDED, POWERED, AgentStep, EventBatch, EventKind, StateFrame, Vec3
+from utsim.messages import AIRBORNE, COLLIDED, LOST, POWERED, AgentStep, EventBatch, EventKind, StateFrame, Vec3
 from utsim.neighbours import NeighbourList
 from utsim.scenario import Scenario
 from utsim.stats import StageTimer
@@ -38,6 +38,11 @@ from world.separation import SeparationMonitor, Transitions
 from world.weather import Wind
 
 log = logging.getLogger(__name__)
+
+ALL_DONE = "all UAVs done"
+"""The end reason of a run whose every UAV finished its plan (with counts, when some collided or were lost)."""
+ALL_GONE = "all UAVs collided or lost"
+"""The end reason of a run in which no UAV finished its plan: each collided, or its host was lost."""
 
 DETECTED, OUT_OF_RANGE = EventKind.EVENT_DETECTED, EventKind.EVENT_OUT_OF_RANGE
 """Plain ints: a protobuf enum's attributes are looked up through Python code, and sensing emits hundreds a tick."""
@@ -292,6 +297,19 @@ class Simulation:
     def all_done(self) -> bool:
         """Every UAV done, and shown so (a host lost now: its UAVs' next frame shows them LOST)."""
         return bool(self.fleet.done.all()) and not self.lost_unshown
+
+    def how_done(self) -> str:
+        """What the UAVs' ends were, for the run's end reason: ALL_DONE when every one finished its plan; else the
+        counts of those that finished, collided and were lost (ALL_GONE when none finished)."""
+        status = self.fleet.status
+        lost = (status & LOST) != 0
+        collided = ((status & COLLIDED) != 0) & ~lost
+        finished = int((~lost & ~collided).sum())
+        counts = ", ".join(f"{n} {what}" for n, what in ((finished, "finished"), (int(collided.sum()), "collided"),
+                                                          (int(lost.sum()), "lost")) if n)
+        if not collided.any() and not lost.any():
+            return ALL_DONE
+        return f"{ALL_GONE} ({counts})" if finished == 0 else f"{ALL_DONE} ({counts})"
 
     def start_inside_objects(self) -> None:
         """A UAV placed inside an object starts collided (the scenario author is told in the log)."""

@@ -42,7 +42,7 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, lease_for, subscriber
 from world.config import WorldConfig
-from world.core import Simulation
+from world.core import ALL_GONE, Simulation
 from world.fleet import Fleet
 from world.participants import LAGGED_ROLES, Departures, Member, RecorderWatch, Registry
 from world.progress import ProgressFile
@@ -283,7 +283,7 @@ class World:
         if self.config.until_s is not None and self.sim_time_ns(tick) >= s_to_ns(self.config.until_s):
             return "until"
         if self.sim.all_done():
-            return "all UAVs done"
+            return self.sim.how_done()
         return None
 
     def run(self) -> RunEnd:
@@ -412,6 +412,9 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
                 handle.undeclare()
         if end.reason == RECORDER_LOST:
             log.error("the run ended unrecorded from where %s went", ", ".join(registry.missing("recorder")))
+            return 1
+        if end.reason.startswith(ALL_GONE) and "lost" in end.reason:
+            log.error("no UAV finished its plan: %s", end.reason)  # (all collided is an outcome, not a failure)
             return 1
         return 0
     except KeyboardInterrupt:
