@@ -180,27 +180,31 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
     synced = threading.Semaphore(0)
     probe = sub_side.declare_subscriber(keys.end, lambda s: synced.release())
     try:
-        state = publisher(pub_side, keys.state)
-        deadline = time.monotonic() + 10
-        while not state.matching_status.matching:  # the feed's subscriptions have reached the publisher's session
-            assert time.monotonic() < deadline, "the feed never subscribed"
-            time.sleep(0.01)
+        # a reliable, blocking publisher per key, each waited for until the feed's subscription reached it: no
+        # sample is dropped for want of a subscriber known yet, or of room on a loaded machine
+        state, deliveries, medium, world_events, end = (
+            publisher(pub_side, key) for key in (keys.state, keys.deliveries("medium", "agents"),
+                                                 keys.step("medium", "medium"), keys.events, keys.end))
+        wait_until(lambda: all(p.matching_status.matching for p in (state, deliveries, medium, world_events, end)),
+                   10.0, "the feed's and the probe's subscriptions")
         for tick in range(1, 101):
             state.put(frame_of(3, tick).encode(), attachment=sim_time_attachment(tick * STEP_NS))
         msgs = [UavMessage(msg_id=(1 << 32) | k, kind=1, sender=1) for k in range(3)]
         batch = DeliveryBatch(100, "agents", np.array([2, 3, 2], np.uint32), np.array([0, 1, 2], np.uint32), msgs)
-        pub_side.put(keys.deliveries("medium", "agents"), batch.encode(), attachment=sim_time_attachment(100 * STEP_NS))
+        deliveries.put(batch.encode(), attachment=sim_time_attachment(100 * STEP_NS))
         step = MediumStep.empty(100, "medium")
         step.msg_ids = np.arange(5, dtype=np.uint64)
         for name in ("kinds", "senders", "priorities", "delivered", "dropped", "faded", "congested"):
             setattr(step, name, np.ones(5, np.uint32))
         step.sent_ticks = np.full(5, 99, np.uint64)
-        pub_side.put(keys.step("medium", "medium"), step.encode(), attachment=sim_time_attachment(100 * STEP_NS))
+        medium.put(step.encode(), attachment=sim_time_attachment(100 * STEP_NS))
         events = EventBatch(tick=100, sim_time_ns=100 * STEP_NS,
                             events=[Event(kind=EventKind.EVENT_TOOK_OFF, uav=2, uav_name="drone 2")])
-        pub_side.put(keys.events, events.SerializeToString(), attachment=sim_time_attachment(100 * STEP_NS))
-        pub_side.put(keys.end, b"")
-        assert synced.acquire(timeout=10)  # one link, in order: every sample before the end has been taken in
+        world_events.put(events.SerializeToString(), attachment=sim_time_attachment(100 * STEP_NS))
+        end.put(b"")
+        assert synced.acquire(timeout=10)
+        # and what the feed took in, before it decodes it: the last frame and the three other samples
+        wait_until(lambda: feed.backlog() == (100 * STEP_NS, 3), 10.0, "the feed's last frame and three samples")
         update = feed.collect()
         assert update.frame is not None and update.frame.tick == 100  # the newest one, not all 100
         assert update.messages_per_s == 5.0
@@ -210,8 +214,9 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
         assert [m["dir"] for m in feed.uav_messages(1)] == ["sent"] * 3
         assert feed.collect().frame is None  # nothing new
         state.put(frame_of(4, 101).encode(), attachment=sim_time_attachment(101 * STEP_NS))  # not the run's fleet
-        pub_side.put(keys.end, b"")
+        end.put(b"")
         assert synced.acquire(timeout=10)
+        wait_until(lambda: feed.backlog()[0] == 101 * STEP_NS, 10.0, "the foreign frame")
         assert feed.collect().frame is None
     finally:
         probe.undeclare()
@@ -219,6 +224,14 @@ def test_the_feed_keeps_the_newest_frame_and_counts_messages_and_arcs() -> None:
             sub.undeclare()
         sub_side.close()
         pub_side.close()
+
+
+def wait_until(done: Callable[[], bool], timeout_s: float, what: str) -> None:
+    """Look at `done` every 10 ms until it holds; fail naming `what` was waited for after `timeout_s`."""
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        assert time.monotonic() < deadline, f"waited {timeout_s:g} s for {what}"
+        time.sleep(0.01)
 
 
 # --- Foxglove live ---------------------------------------------------------------------------------

@@ -127,6 +127,12 @@ class RunFeed:
                     self._dropped_batches += 1
                 self._pending.append(raw)
 
+    def backlog(self) -> tuple[int | None, int]:
+        """What arrived and `collect` has not decoded yet: the newest frame's sim time (None: no frame) and how many
+        other samples (events, deliveries, medium steps)."""
+        with self._lock:
+            return (self._state.sim_ns if self._state is not None else None), len(self._pending)
+
     def subscribe(self, session: zenoh.Session) -> list[zenoh.Subscriber[None]]:
         """Subscribers for state frames, world and agent events, medium steps and deliveries, the run's end."""
         k = self.keys
