@@ -90,7 +90,10 @@ def test_the_end_reason_says_how_the_uavs_ended() -> None:
     status[:] = PLAN_DONE
     assert sim.how_done() == "all UAVs done"
     status[1] |= COLLIDED
-    assert sim.how_done() == "all UAVs done (2 finished, 1 collided)"
+    assert sim.how_done() == "all UAVs done (2 finished, 1 collided)" and not sim.none_finished_lost
+    status[0] |= COLLIDED
+    status[2] |= COLLIDED
+    assert sim.how_done() == "all UAVs collided or lost (3 collided)" and not sim.none_finished_lost  # an outcome
     status[0] |= LOST
     status[2] |= LOST
-    assert sim.how_done() == "all UAVs collided or lost (1 collided, 2 lost)"
+    assert sim.how_done() == "all UAVs collided or lost (1 collided, 2 lost)" and sim.none_finished_lost

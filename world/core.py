@@ -97,6 +97,8 @@ class Simulation:
         """Commands refused because the sender does not fly that UAV."""
         self.lost_unshown = False
         """UAVs were marked lost after the last frame (the run does not end before a frame shows them)."""
+        self.none_finished_lost = False
+        """The run ended with no UAV done but by collision or loss, and some lost with their hosts (`how_done`)."""
         self._pending = EventBatch()
         """The events of the next batch, built in place (a list of Events copied in costs twice as much)."""
         self._owned_checks: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -307,6 +309,7 @@ class Simulation:
         finished = int((~lost & ~collided).sum())
         counts = ", ".join(f"{n} {what}" for n, what in ((finished, "finished"), (int(collided.sum()), "collided"),
                                                           (int(lost.sum()), "lost")) if n)
+        self.none_finished_lost = finished == 0 and bool(lost.any())
         if not collided.any() and not lost.any():
             return ALL_DONE
         return f"{ALL_GONE} ({counts})" if finished == 0 else f"{ALL_DONE} ({counts})"

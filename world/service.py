@@ -42,7 +42,7 @@ from utsim.signals import sigterm_as_interrupt
 from utsim.stats import StageTimer
 from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, lease_for, subscriber
 from world.config import WorldConfig
-from world.core import ALL_GONE, Simulation
+from world.core import Simulation
 from world.fleet import Fleet
 from world.participants import LAGGED_ROLES, Departures, Member, RecorderWatch, Registry
 from world.progress import ProgressFile
@@ -413,8 +413,8 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
         if end.reason == RECORDER_LOST:
             log.error("the run ended unrecorded from where %s went", ", ".join(registry.missing("recorder")))
             return 1
-        if end.reason.startswith(ALL_GONE) and "lost" in end.reason:
-            log.error("no UAV finished its plan: %s", end.reason)  # (all collided is an outcome, not a failure)
+        if world.sim.none_finished_lost:  # (all collided is an outcome, not a failure)
+            log.error("no UAV finished its plan: %s", end.reason)
             return 1
         return 0
     except KeyboardInterrupt:
