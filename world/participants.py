@@ -229,9 +229,15 @@ class RecorderWatch:
         """Until every recorder in the run has confirmed it holds the run's end (`final`, by recorder), or
         `timeout_s`."""
         recorders = [m.key for m in self.registry.alive() if m.role == "recorder"]
-        deadline = time.monotonic() + timeout_s
-        while not all(final.get(r) for r in recorders):
-            if time.monotonic() > deadline:
-                log.warning("recorder did not confirm the end within %.0f s", timeout_s)
-                return
-            time.sleep(0.02)
+        if not within(timeout_s, lambda: all(final.get(r) for r in recorders)):
+            log.warning("recorder did not confirm the end within %.0f s", timeout_s)
+
+
+def within(timeout_s: float, done: Callable[[], bool]) -> bool:
+    """Look at `done` every 20 ms until it holds (True) or `timeout_s` has passed (False)."""
+    deadline = time.monotonic() + timeout_s
+    while not done():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True

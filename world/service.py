@@ -12,7 +12,6 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -44,7 +43,7 @@ from utsim.zconfig import EVENT_CACHE, ZenohOptions, cached_publisher, lease_for
 from world.config import WorldConfig
 from world.core import Simulation
 from world.fleet import Fleet
-from world.participants import LAGGED_ROLES, Departures, Member, RecorderWatch, Registry
+from world.participants import LAGGED_ROLES, Departures, Member, RecorderWatch, Registry, within
 from world.progress import ProgressFile
 from world.scene import Scene
 
@@ -360,18 +359,8 @@ class World:
                             self.config.answer_timeout_s, who)
             return waiting
 
-        _within(self.config.answer_timeout_s + END_SILENCE_S + 2 * LEAVE_WAIT_S,
+        within(self.config.answer_timeout_s + END_SILENCE_S + 2 * LEAVE_WAIT_S,
                 lambda: not any([waited_for(w) for w in staying]))
-
-
-def _within(timeout_s: float, done: Callable[[], bool]) -> bool:
-    """Look at `done` every 20 ms until it holds (True) or `timeout_s` has passed (False)."""
-    deadline = time.monotonic() + timeout_s
-    while not done():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.02)
-    return True
 
 
 def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
