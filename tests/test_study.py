@@ -7,7 +7,7 @@ import math
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -250,6 +250,62 @@ def test_a_study_run_again_runs_nothing(reference: Path, no_orphans: list[str]) 
     assert "(0 run now, 6 finished before, 0 failed)" in done.stderr
     assert run_log_times(reference) == before and len(before) == 6
     assert (reference / "results.csv").read_text() == table
+
+
+class _OneRowThenWait:
+    """A CaseRunner whose first case ends at once and whose others never do."""
+
+    def __init__(self) -> None:
+        self.cases: list[cases.Case] = []
+        self.stopped = self.closed = False
+
+    def describe(self) -> str:
+        return "in this test"
+
+    def start(self, plan: cases.Plan, folder: object, to_run: Sequence[cases.Case], run_id_stem: str) -> None:
+        self.cases = list(to_run)
+
+    def finished(self, timeout_s: float) -> list[dict[str, object]]:
+        if len(self.cases) == 6:
+            return [{"case_id": self.cases.pop(0).id, "sent_messages": 12, "exit_code": 0, "error": ""}]
+        time.sleep(min(timeout_s, 0.05))
+        return []
+
+    @property
+    def pending(self) -> int:
+        return len(self.cases)
+
+    def running(self) -> str:
+        return f"{len(self.cases)} running"
+
+    def stop(self) -> None:
+        self.stopped = True
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_an_interrupt_while_the_tables_are_written_lets_them_be_written(tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    """SIGINT arriving in the middle of writing summary.csv (say, while scipy.stats is imported for the first
+    time) stops the study after the write, not inside it."""
+    from cli.studies import running
+
+    def summarise_interrupted(rows: list[dict[str, object]], *args: object) -> object:
+        if rows:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)  # the handler runs here, inside the write
+        return summarise(rows, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(running, "summarise", summarise_interrupted)
+    runner = _OneRowThenWait()
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        running.run_cases(plan(read_study(write(tmp_path, SMALL.format(seeds="[1, 2, 3]")))), out, runner)
+    assert runner.stopped and runner.closed
+    assert [r["sent_messages"] for r in rows(out / "results.csv")] == ["12"]
+    written = {r["metric"]: r for r in rows(out / "summary.csv")}
+    assert written["sent_messages"]["n"] == "1" and float(written["sent_messages"]["mean"]) == 12
 
 
 def test_an_interrupted_study_resumes_to_the_results_of_an_uninterrupted_one(reference: Path, tmp_path: Path,

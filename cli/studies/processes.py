@@ -14,7 +14,6 @@ import signal
 import subprocess
 import threading
 from pathlib import Path
-from types import FrameType
 
 from cli.run import dies_with
 from utsim.errors import RunError
@@ -74,15 +73,6 @@ def signal_group(proc: subprocess.Popen[bytes], signum: int) -> None:
         os.killpg(proc.pid, signum)
     except ProcessLookupError:
         pass
-
-
-class Interrupted(KeyboardInterrupt):
-    """SIGINT or SIGTERM reached the study."""
-
-
-def on_signal(signum: int, frame: FrameType | None) -> None:
-    """The handler that turns SIGINT and SIGTERM into Interrupted (utsim.signals.handled installs it)."""
-    raise Interrupted(signal.Signals(signum).name)
 
 
 class TookTooLong(RunError):

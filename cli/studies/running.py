@@ -23,14 +23,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
-from cli.studies import processes
 from cli.studies.aggregate import summarise, summary_columns
 from cli.studies.cases import Case, Plan
 from cli.studies.folder import StudyFolder, csv_text, write_atomically
 from cli.studies.metrics import failed, metric_columns
 from cli.studies.study_file import to_toml
 from readers.progress import ProgressLine, duration
-from utsim.signals import handled
+from utsim.signals import Caught
 
 log = logging.getLogger(__name__)
 
@@ -177,11 +176,12 @@ def run_cases(plan: Plan, out_dir: str | os.PathLike[str], runner: CaseRunner, *
             text += f", {duration(elapsed)} so far, about {duration(elapsed / ran * (len(to_run) - ran))} left"
         return text
 
-    with handled(processes.on_signal):
+    caught = Caught()  # a flag, not an exception: a signal raised mid-import or mid-write would break either
+    with caught.handling():
         try:
             runner.start(plan, folder, to_run, run_id_stem(plan.study.name))
             line.show(progress(), force=True)
-            while runner.pending:
+            while runner.pending and not caught.stop.is_set():
                 done = runner.finished(WAIT_S)
                 for row in done:
                     tables.rows[str(row["case_id"])] = row
@@ -192,12 +192,13 @@ def run_cases(plan: Plan, out_dir: str | os.PathLike[str], runner: CaseRunner, *
                              f" (exit {row['exit_code']}: {row['error']})" if failed(row) else "",
                              row.get("wall_s", "?"))
                 line.show(progress(), force=bool(done))
-        except processes.Interrupted as stop:
-            with handled(signal.SIG_IGN):  # already stopping: a second signal changes nothing
-                log.warning("%s: %s: stopping the runs in progress; %d finished %s are in %s", label, stop,
-                            kept + ran, noun, folder.results)
+            if caught.stop.is_set():  # a second signal while stopping changes nothing
+                log.warning("%s: %s: stopping the runs in progress; %d finished %s are in %s", label,
+                            signal.Signals(caught.signal or signal.SIGINT).name, kept + ran, noun, folder.results)
                 runner.stop()
-            raise KeyboardInterrupt from None
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise
         except BaseException:
             runner.stop()  # a fault of the study itself: no run goes on without it
             raise
