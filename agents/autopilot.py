@@ -33,6 +33,8 @@ from agents.comms.requests import Answers, Radio, ack_message, comply, message
 from agents.comms.rows import Observation, lookup
 from agents.comms.sites import RadioSites
 from agents.comms.status import StatusChanges
+from agents.comms.uspace import FlightAuthorisation, constraints_of
+from agents.comms.uspace import flags as awaiting_flags
 from agents.core.airframes import Airframes, owned_uavs
 from agents.core.battery import Battery
 from agents.core.commands import CommandHandler
@@ -52,7 +54,7 @@ from utsim.clock import s_to_ns
 from utsim.geo import GeoOrigin
 from utsim.proto.utsim_pb2 import MESSAGE_EMERGENCY, MESSAGE_REQUEST, MESSAGE_STATUS
 from utsim.scenario import Scenario, Uav
-from utsim.scenario.model import GEOFENCE_ACTIONS, Airspace, Malfunction, MessageRules, Station
+from utsim.scenario.model import GEOFENCE_ACTIONS, Airspace, Malfunction, MessageRules, Station, Zone
 
 if TYPE_CHECKING:
     from agents.avoidance.runner import AvoidanceRunner
@@ -93,6 +95,8 @@ class Command:
     transmissions: messages.Transmissions
     yaw: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     """(N,) float32 radians: the heading setpoint, counterclockwise from east."""
+    intents: list[messages.OperationalIntent] = field(default_factory=list)
+    """Operational intents submitted (or ended) this tick, for the U-space service."""
 
 
 class Autopilots:
@@ -119,8 +123,17 @@ class Autopilots:
         """(N,) rows that never report PLAN_DONE (vehicles a ground station may fly)."""
         self.auto_disarm = AutoDisarm(self.nav, self.params, self.handler)
         self.params.values[:, INDEX["GF_ACTION"]] = GEOFENCE_ACTIONS.index(airspace.geofence)
-        self.geofence = Geofence(self.handler, Fence.of_airspace(airspace.zones, origin))
-        """Each vehicle's geofence (agents.safety.geofence): the scenario's zones until a ground station uploads one."""
+        self._origin = origin
+        self._static_zones = tuple(z for z in airspace.zones if not z.dynamic)
+        self.constraints: tuple[Zone, ...] = ()
+        """The U-space service's dynamic constraints in force (agents.comms.uspace), for the fence and the planner."""
+        self.geofence = Geofence(self.handler, Fence.of_airspace(self._static_zones, origin))
+        """Each vehicle's geofence (agents.safety.geofence): the scenario's zones (and the U-space service's
+        constraints) until a ground station uploads one."""
+        rules = airspace.uspace
+        self.authorisation = FlightAuthorisation(self.plan, rules, gains.guidance) \
+            if rules is not None and rules.authorisation else None
+        """Flights wait for the U-space service's approval (agents.comms.uspace); None: they need none."""
         self.handler.arming_check = self.geofence.arming_refused
         self.handler.notify = lambda row, severity, text: self.notices.append((row, severity, text))
         self.emergencies: list[tuple[int, str]] = []
@@ -233,6 +246,17 @@ class Autopilots:
             if msg.receiver == batch.receivers[i]:
                 self._requests.append((row, msg))
 
+    def take_uspace(self, step: messages.UspaceStep) -> None:
+        """The U-space service's answer: its decisions on this host's flights, the constraints in force."""
+        if self.authorisation is not None:
+            self.authorisation.take(step)
+        constraints = constraints_of(step)
+        if constraints != self.constraints:
+            self.constraints = constraints
+            self.geofence.shared = Fence.of_airspace((*self._static_zones, *constraints), self._origin)
+            if self.routes is not None:
+                self.routes.constraints = constraints
+
     def observe(self, obs: Observation) -> None:
         """Take in where the UAVs are; on the first call, start every plan."""
         nav = self.nav
@@ -279,6 +303,12 @@ class Autopilots:
         self._offboard_loss()
         self.notices.extend(self.geofence.check(obs.sim_time_ns))
         self._strike(obs.sim_time_ns)
+        intents: list[messages.OperationalIntent] = []
+        if self.authorisation is not None:
+            self.authorisation.step(obs.sim_time_ns / 1e9)
+            self.notices.extend(self.authorisation.notices)
+            self.authorisation.notices.clear()
+            intents = self.authorisation.drain()
         desired = self._desired_velocity(obs)
         flying = nav.flying()
         desired[~flying] = 0.0
@@ -287,7 +317,7 @@ class Autopilots:
         done = (self.plan.done | landed_in_emergency) & ~self.never_done
         flags = (np.where(nav.powered, messages.POWERED, 0) | np.where(done, messages.PLAN_DONE, 0)
                  | np.where(nav.failsafe, messages.EMERGENCY, 0) | np.where(flying, messages.MOTORS, 0)
-                 | np.where(self.never_done, messages.ATTENDED, 0))
+                 | np.where(self.never_done, messages.ATTENDED, 0) | awaiting_flags(self.authorisation, nav.size))
         sent: list[messages.Transmissions] = []
         if self.broadcaster.due(obs.sim_time_ns, obs.step_ns):
             senders = nav.powered & ~nav.collided
@@ -306,7 +336,7 @@ class Autopilots:
             self.auto_disarm.check(obs.sim_time_ns)
             self.notices.extend(self.announcements.check(np.flatnonzero(self.never_done)))
         return Command(desired.astype(np.float32), flags.astype(np.uint32), charge.astype(np.float32),
-                       messages.Transmissions.concatenate(sent), yaw.astype(np.float32))
+                       messages.Transmissions.concatenate(sent), yaw.astype(np.float32), intents)
 
     def _failsafe(self) -> None:
         """Critical battery: return (or land) per COM_LOW_BAT_ACT, once; emergency charge: land."""

@@ -18,12 +18,13 @@ import contextlib
 import json
 import logging
 import time
+from collections.abc import Callable, Collection
 from dataclasses import replace
 from pathlib import Path
 
 from agents.attach import attach as attach_algorithms
 from agents.autopilot import Autopilots
-from agents.comms.deliveries import Deliveries, media_of
+from agents.comms.deliveries import MEDIUM_ROLE, USPACE_ROLE, Deliveries, T, media_of
 from agents.comms.link import ROLE, FrameArrived, HostLink, RunEnded, WorldGone
 from agents.comms.rows import FrameRows
 from agents.config import AgentHostConfig
@@ -48,7 +49,7 @@ class AgentHost:
     """Serves ticks: frames in, steps out, in order, until the run ends."""
 
     def __init__(self, config: AgentHostConfig, autopilots: Autopilots, link: HostLink,
-                 deliveries: Deliveries, step_ns: int = DEFAULT_STEP_NS,
+                 deliveries: Deliveries[messages.DeliveryBatch], step_ns: int = DEFAULT_STEP_NS,
                  endpoints: MavlinkEndpoints | None = None) -> None:
         self.config = config
         self.endpoints = endpoints
@@ -129,9 +130,12 @@ class AgentHost:
             return
         if self.last_tick is None:
             self.deliveries.start(frame.tick)
+            self.link.uspace.start(frame.tick)
         self.timer.tick()
         with self.timer.stage("wait"):
             batches = self._deliveries(frame)
+            for answer in self._uspace(frame):
+                self.take_uspace(answer)
         step = self.step(frame, batches)
         if self.endpoints:
             self.endpoints.stream(frame.sim_time_ns)
@@ -159,16 +163,33 @@ class AgentHost:
                 self.autopilots.avoidance.see(frame.ids, frame.position, frame.velocity, frame.status)
             command = self.autopilots.step(observation)
         return messages.AgentStep(frame.tick, self.config.name, self.autopilots.ids, command.velocity, command.flags,
-                                  command.battery, command.transmissions, self.autopilots.site_ids, command.yaw)
+                                  command.battery, command.transmissions, self.autopilots.site_ids, command.yaw,
+                                  command.intents)
+
+    def take_uspace(self, answer: messages.UspaceStep) -> None:
+        """A U-space service's answer taken in; one that is no answer (a constraint that is no zone) is logged."""
+        try:
+            self.autopilots.take_uspace(answer)
+        except WireError as exc:
+            log.warning("ignoring the U-space answer of tick %d: %s", answer.tick, exc)
 
     def _deliveries(self, frame: messages.StateFrame) -> list[messages.DeliveryBatch]:
+        return self._answers_of(frame, self.deliveries, MEDIUM_ROLE, self.link.media.gone)
+
+    def _uspace(self, frame: messages.StateFrame) -> list[messages.UspaceStep]:
+        return self._answers_of(frame, self.link.uspace, USPACE_ROLE, self.link.services.gone)
+
+    def _answers_of(self, frame: messages.StateFrame, store: Deliveries[T], role: str,
+                    gone: Callable[[], Collection[str]]) -> list[T]:
+        """The answers of tick k-1 of the services of `role` frame k lists, waited for in lockstep when they
+        answered this host (it was in frame k-1)."""
         if frame.tick == 0:
             return []
         if not frame.lockstep:
-            return self.deliveries.available(frame.tick - 1)
+            return store.available(frame.tick - 1)
         delivered_to_me = self.was_answered and self.last_tick == frame.tick - 1
         timeout = self.config.wait_timeout_s if delivered_to_me else None
-        return self.deliveries.lockstep(frame.tick - 1, media_of(frame.answered), timeout, self.link.media.gone)
+        return store.lockstep(frame.tick - 1, media_of(frame.answered, role), timeout, gone)
 
 
 def participant_name(name: str) -> str:
@@ -195,7 +216,7 @@ def main(config: AgentHostConfig, zenoh_options: zconfig.ZenohOptions) -> int:
                 log.info("mavlink endpoints: %s", json.dumps(ports))
                 if config.mavlink_ports_file:
                     Path(config.mavlink_ports_file).write_text(json.dumps(ports, indent=2) + "\n")
-            deliveries = Deliveries()
+            deliveries: Deliveries[messages.DeliveryBatch] = Deliveries()
             guard = TickGuard(reply.step_ns, len(loaded.uavs), reply.lockstep)
             link = HostLink(joined.session, joined.keys, config.name, deliveries, seal.from_join(reply.run_key),
                             guard, zenoh_options.link_lease_s, participant.world_wait_s(reply, config.join_timeout_s))

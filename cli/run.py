@@ -32,6 +32,7 @@ from medium.config import MediumConfig
 from readers.progress import ProgressLine, duration
 from readers.summary import summarize
 from recorder.config import RecorderConfig
+from uspace.config import UspaceConfig
 from utsim.errors import EXIT_LISTENER_TAKEN, RunError, UtsimError
 from utsim.recording import parts, zstd_level_problem
 from utsim.scenario import Scenario, load
@@ -274,7 +275,8 @@ def _prepared(options: RunOptions, scenario: Scenario) -> _Launch:
 
     world = WorldConfig(scenario_path=str(Path(options.scenario).resolve()), run_id=run_id, seed=options.seed,
                         until_s=options.until_s, control_period_s=options.control_period_s, realtime=options.realtime,
-                        speed=options.speed, pace=options.pace, expect=(("agents", hosts), ("medium", 1), ("recorder", 1)),
+                        speed=options.speed, pace=options.pace, expect=(("agents", hosts), ("medium", 1), ("recorder", 1),
+                                                                  *([("uspace", 1)] if scenario.airspace.uspace else [])),
                         answer_timeout_s=options.answer_timeout_s, stats_path=stats("world"),
                         progress_path=str(out / "logs" / "progress.json"))
     recorder = RecorderConfig(run_id=run_id, out_path=str(mcap_path), stats_path=stats("recorder"),
@@ -282,6 +284,8 @@ def _prepared(options: RunOptions, scenario: Scenario) -> _Launch:
     specs = [
         ("world", services.world_args(world)),
         ("medium", services.medium_args(MediumConfig(run_id=run_id, stats_path=stats("medium")))),
+        *([("uspace", services.uspace_args(UspaceConfig(run_id=run_id, stats_path=stats("uspace"))))]
+          if scenario.airspace.uspace is not None else []),
         *([("agents", host("agents", (0, 0)))] if hosts == 1 else
           [(f"agents-{i}", host(f"agents-{i}", (i, hosts))) for i in range(hosts)]),
         ("recorder", services.recorder_args(recorder)),

@@ -1,6 +1,6 @@
 """Each service's configuration and its command line, written once in both directions.
 
-`utsim world|agents|medium|recorder|view` read their options into the service's config
+`utsim world|agents|medium|uspace|recorder|view` read their options into the service's config
 (``*_config(args)``); `utsim run` starts each service as a child process with the command line
 of the config it wants (``*_args(config)``). tests/test_service_args.py holds the two as each
 other's inverse, so the options and what `utsim run` passes cannot drift apart.
@@ -17,6 +17,7 @@ from agents.config import AgentHostConfig
 from agents.mavlink.config import MavlinkConfig, signing_key
 from medium.config import MediumConfig
 from recorder.config import RecorderConfig
+from uspace.config import UspaceConfig
 from viewer.config import ViewerConfig
 from world.config import WorldConfig
 
@@ -96,6 +97,15 @@ def medium_config(args: argparse.Namespace) -> MediumConfig:
 
 def medium_args(config: MediumConfig) -> list[str]:
     return ["medium", "--run-id", config.run_id, *_options(config, [
+        ("name", "--name"), ("join_timeout_s", "--join-timeout"), ("stats_path", "--stats")])]
+
+
+def uspace_config(args: argparse.Namespace) -> UspaceConfig:
+    return UspaceConfig(run_id=args.run_id, name=args.name, join_timeout_s=args.join_timeout, stats_path=args.stats)
+
+
+def uspace_args(config: UspaceConfig) -> list[str]:
+    return ["uspace", "--run-id", config.run_id, *_options(config, [
         ("name", "--name"), ("join_timeout_s", "--join-timeout"), ("stats_path", "--stats")])]
 
 

@@ -152,6 +152,10 @@ UAV_EVENTS = {
     EventKind.EVENT_AVOIDANCE: "avoidance",
     EventKind.EVENT_ZONE_ENTERED: "zone_entered",
     EventKind.EVENT_ZONE_LEFT: "zone_left",
+    EventKind.EVENT_AUTHORISED: "authorised",
+    EventKind.EVENT_REJECTED: "not_authorised",
+    EventKind.EVENT_NONCONFORMING: "nonconforming",
+    EventKind.EVENT_CONFORMING: "conforming",
 }
 SITE_EVENTS = {EventKind.EVENT_REQUEST: "request", EventKind.EVENT_EMERGENCY: "relay"}
 _FIRST = {"emergency": 0}

@@ -27,6 +27,10 @@ separation of any UAV and the mean of each UAV's least (over the UAVs that came 
 infringements (entries into no-fly zones and exits from keep-in zones), the entries into no-fly and restricted
 zones and the time spent inside them, the exits from keep-in zones (an exit made by the zone closing or the run
 ending is none)."""
+USPACE_KEYS = ("flights_authorised", "flights_delayed", "delay_mean_s", "delay_max_s", "flights_rejected",
+               "nonconforming", "nonconforming_time_s")
+"""Added to "safety" when a U-space service decided on flights: flights approved, of them delayed, the mean and
+largest delay over those approved; flights rejected; times a flight left its intent, and the time spent out."""
 ZONE_COLUMNS = ("entered_s", "left_s", "duration_s", "uav", "zone", "kind", "why_left")
 LOS_COLUMNS = ("start_s", "end_s", "duration_s", "uav", "other", "min_distance_m", "severity", "nmac",
                "open_at_end")
@@ -90,6 +94,10 @@ class Stay:
         return 0 if self.end_ns is None else self.end_ns - self.start_ns
 
 
+_USPACE = (EventKind.EVENT_AUTHORISED, EventKind.EVENT_REJECTED, EventKind.EVENT_NONCONFORMING,
+           EventKind.EVENT_CONFORMING)
+
+
 @dataclass
 class SafetyTally:
     """The pair events of a recording, read in order (`add`), and what they sum to (`totals`)."""
@@ -100,6 +108,13 @@ class SafetyTally:
     """Each UAV's least separation (EVENT_MIN_SEPARATION)."""
     stays: list[Stay] = field(default_factory=list)
     inside: dict[tuple[int, str], Stay] = field(default_factory=dict)
+    delays_s: list[float] = field(default_factory=list)
+    """The delay of each flight a U-space service approved."""
+    rejected: int = 0
+    decided: bool = False
+    nonconforming: int = 0
+    out_since: dict[int, int] = field(default_factory=dict)
+    out_ns: int = 0
 
     def zone(self, entered: bool, uav: int, zone: str, detail: str, at_ns: int) -> Stay | None:
         """EVENT_ZONE_ENTERED / _LEFT (detail: the zone's kind, then why it ended, if not by leaving); returns the
@@ -125,6 +140,22 @@ class SafetyTally:
             elif event.kind in (EventKind.EVENT_ZONE_ENTERED, EventKind.EVENT_ZONE_LEFT):
                 self.zone(event.kind == EventKind.EVENT_ZONE_ENTERED, event.uav, event.other, event.detail,
                           event.sim_time_ns or batch_ns)
+            elif event.kind in _USPACE:
+                self.uspace(event.kind, event.uav, event.seconds, batch_ns)
+
+    def uspace(self, kind: int, uav: int, seconds: float, at_ns: int) -> None:
+        """A U-space service's decision on a flight, or a flight leaving its intent or coming back."""
+        if kind == EventKind.EVENT_AUTHORISED:
+            self.decided = True
+            self.delays_s.append(seconds)
+        elif kind == EventKind.EVENT_REJECTED:
+            self.decided = True
+            self.rejected += 1
+        elif kind == EventKind.EVENT_NONCONFORMING:
+            self.nonconforming += 1
+            self.out_since.setdefault(uav, at_ns)
+        elif kind == EventKind.EVENT_CONFORMING and (since := self.out_since.pop(uav, None)) is not None:
+            self.out_ns += at_ns - since
 
     def least(self, uav: int, distance_m: float) -> None:
         """EVENT_MIN_SEPARATION: `uav`'s least separation of the run."""
@@ -164,6 +195,9 @@ class SafetyTally:
             stay.end_ns, stay.why = max(last_ns, stay.start_ns), "the recording ended"
             self.stays.append(stay)
         self.inside.clear()
+        for since in self.out_since.values():
+            self.out_ns += max(last_ns - since, 0)
+        self.out_since.clear()
         return closed
 
     def totals(self) -> dict[str, Any]:
@@ -197,4 +231,17 @@ class SafetyTally:
             "restricted_entries": len(restricted),
             "restricted_time_s": round(sum(s.duration_ns for s in restricted) / 1e9, 3),
             "keep_in_exits": keep_in_exits,
+            **(self._uspace_totals() if self.decided else {}),
+        }
+
+    def _uspace_totals(self) -> dict[str, Any]:
+        delays = self.delays_s
+        return {
+            "flights_authorised": len(delays),
+            "flights_delayed": sum(1 for d in delays if d > 0),
+            "delay_mean_s": round(sum(delays) / len(delays), 3) if delays else None,
+            "delay_max_s": round(max(delays), 3) if delays else None,
+            "flights_rejected": self.rejected,
+            "nonconforming": self.nonconforming,
+            "nonconforming_time_s": round(self.out_ns / 1e9, 3),
         }

@@ -13,10 +13,10 @@ import pytest
 from helpers.commands import rid, utsim
 from helpers.fake_world import TIMEOUT_S, FakeWorld, Service
 
-from medium.arrivals import StepArrivals
 from medium.delivery import HostMap, active_mask, deliver, rows_of
 from medium.range import BROADCAST, NOWHERE, reach
 from medium.service import MediumConfig, main
+from utsim.arrivals import StepArrivals
 from utsim.messages import (
     AIRBORNE,
     COLLIDED,

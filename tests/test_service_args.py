@@ -13,6 +13,7 @@ from cli import services
 from cli.main import parse
 from medium.config import MediumConfig
 from recorder.config import RecorderConfig
+from uspace.config import UspaceConfig
 from viewer.config import ViewerConfig
 from world.config import WorldConfig
 
@@ -37,6 +38,9 @@ CASES = [
     (MediumConfig("r1"), services.medium_args, services.medium_config),
     (MediumConfig("r1", name="m2", join_timeout_s=5.0, stats_path="/o/m.json"), services.medium_args,
      services.medium_config),
+    (UspaceConfig("r1"), services.uspace_args, services.uspace_config),
+    (UspaceConfig("r1", name="u2", join_timeout_s=5.0, stats_path="/o/u.json"), services.uspace_args,
+     services.uspace_config),
     (RecorderConfig("r1", "/o/run.mcap"), services.recorder_args, services.recorder_config),
     (RecorderConfig("r1", "/o/run.mcap", name="rec2", join_timeout_s=7.0, stats_path="/o/r.json", zstd_level=9),
      services.recorder_args, services.recorder_config),

@@ -87,21 +87,37 @@ def intent_of_legs(flight: str, points: np.ndarray, speeds_mps: np.ndarray | flo
     (m/s, one for all or (K,)), starting at `start_s`; every piece at most `piece_s` seconds long."""
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     speeds = np.broadcast_to(np.asarray(speeds_mps, dtype=float), (max(len(points) - 1, 0),))
-    volumes = []
-    t = float(start_s)
+    times = [0.0]
     for (p, q), v in zip(zip(points[:-1], points[1:]), speeds):
         length = float(np.linalg.norm(q - p))
         if v <= 0:
             raise ValueError(f"{flight}: a leg of {length:g} m at {v:g} m/s")
-        duration = length / v
+        times.append(times[-1] + length / v)
+    return intent_of_track(flight, points, np.array(times), start_s, buffer_m, vertical_buffer_m, time_buffer_s,
+                           piece_s, priority, latest_start_s)
+
+
+def intent_of_track(flight: str, points: np.ndarray, times_s: np.ndarray, start_s: float, buffer_m: float,
+                    vertical_buffer_m: float, time_buffer_s: float, piece_s: float = 10.0, priority: int = 0,
+                    latest_start_s: float = math.inf) -> Intent:
+    """The intent of a flight at (K + 1, 3) `points` (world frame) at (K + 1,) `times_s` after `start_s` (rising;
+    a leg of no length is a hover), every piece at most `piece_s` seconds long."""
+    points = np.asarray(points, dtype=float).reshape(-1, 3)
+    times = np.asarray(times_s, dtype=float).reshape(-1)
+    if len(times) != len(points):
+        raise ValueError(f"{flight}: {len(points)} points and {len(times)} times")
+    if len(times) and (not np.isfinite(times).all() or (np.diff(times) < 0).any()):
+        raise ValueError(f"{flight}: its times do not rise")
+    volumes = []
+    for (p, q), (t0, t1) in zip(zip(points[:-1], points[1:]), zip(times[:-1], times[1:])):
+        duration = float(t1 - t0)
         pieces = max(1, math.ceil(duration / piece_s - 1e-9))
         for k in range(pieces):
             a, b = p + (q - p) * (k / pieces), p + (q - p) * ((k + 1) / pieces)
-            t0, t1 = t + duration * k / pieces, t + duration * (k + 1) / pieces
+            s0, s1 = start_s + t0 + duration * k / pieces, start_s + t0 + duration * (k + 1) / pieces
             volumes.append(Volume4D(tuple(a.tolist()), tuple(b.tolist()), float(buffer_m),
                                     min(a[2], b[2]) - vertical_buffer_m, max(a[2], b[2]) + vertical_buffer_m,
-                                    t0 - time_buffer_s, t1 + time_buffer_s))
-        t += duration
+                                    s0 - time_buffer_s, s1 + time_buffer_s))
     return Intent(flight, tuple(volumes), priority, latest_start_s, float(start_s))
 
 

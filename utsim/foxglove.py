@@ -42,7 +42,7 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf.message import Message
 
 from utsim.geo import enu_to_geodetic
-from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, StateFrame
+from utsim.messages import AIRBORNE, AWAITING, COLLIDED, EMERGENCY, LOST, StateFrame
 from utsim.scenario import GeoOrigin, Scenario
 from utsim.schemas import descriptor_set_of
 
@@ -79,20 +79,24 @@ LANDED = (0.55, 0.55, 0.55, 1.0)
 COLLIDED_RGBA = (0.90, 0.10, 0.10, 1.0)
 LOST_RGBA = (1.0, 0.55, 0.0, 1.0)
 EMERGENCY_RGBA = (1.0, 0.85, 0.0, 1.0)
+AWAITING_RGBA = (0.58, 0.35, 0.85, 1.0)
 BUILDING = (0.62, 0.60, 0.56, 0.85)
 STATION = (0.15, 0.70, 0.30, 0.9)
 ZONE_RGBA = {"no-fly": (0.86, 0.16, 0.16, 0.9), "restricted": (0.9, 0.5, 0.08, 0.9), "keep-in": (0.16, 0.6, 0.24, 0.9)}
 """The airspace's zones in the scene, by kind (as the report and the view colour them)."""
 CIRCLE_SIDES = 48
 """A circular zone's outline is a polygon of this many sides."""
-STATE_NAMES = ("landed", "flying", "collided", "lost", "emergency")
-_PALETTE = np.array([LANDED, FLYING, COLLIDED_RGBA, LOST_RGBA, EMERGENCY_RGBA], np.float32)
+STATE_NAMES = ("landed", "flying", "collided", "lost", "emergency", "awaiting")
+"""awaiting: on the ground, waiting for the U-space service to authorise its flight."""
+_PALETTE = np.array([LANDED, FLYING, COLLIDED_RGBA, LOST_RGBA, EMERGENCY_RGBA, AWAITING_RGBA], np.float32)
 
 
 def states(status: np.ndarray) -> np.ndarray:
-    """(N,) index into STATE_NAMES of each UAV's status bits (collided wins over lost over emergency)."""
+    """(N,) index into STATE_NAMES of each UAV's status bits (collided wins over lost over emergency over
+    awaiting)."""
     status = np.asarray(status, np.uint32)
     out = ((status & AIRBORNE) != 0).astype(np.int64)
+    out[(status & AWAITING) != 0] = 5
     out[(status & EMERGENCY) != 0] = 4
     out[(status & LOST) != 0] = 3
     out[(status & COLLIDED) != 0] = 2

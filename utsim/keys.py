@@ -13,6 +13,9 @@ utsim/<run>/agents/<host>/step                  AgentStep              agent hos
 utsim/<run>/agents/<host>/events                EventBatch             agent host (commands)
 utsim/<run>/medium/<name>/step                  MediumStep             medium
 utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
+utsim/<run>/uspace/<name>/step                  UspaceStep             U-space service
+utsim/<run>/uspace/<name>/events                EventBatch             U-space service
+utsim/<run>/uspace/<name>/remote_id             JSON (a query)         U-space service (queryable)
 utsim/<run>/recorder/<name>/step                RecorderStep           recorder
 utsim/<run>/recorder/<name>/refused             RefusedSample          recorder (in its file only)
 utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
@@ -36,7 +39,7 @@ ENCODING_PREFIX = "application/protobuf"
 
 BEAT = "beat"
 """The last chunk of a beat key: `utsim/<run>/<role>/<name>/beat`."""
-ROLES = ("agents", "medium", "recorder")
+ROLES = ("agents", "medium", "recorder", "uspace")
 MAVLINK_DIRECTIONS = ("out", "in")
 
 _NAME = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
@@ -105,6 +108,16 @@ class Keys:
 
     def agent_steps(self) -> str:
         return f"{self.prefix}/agents/*/step"
+
+    def uspace_events(self, name: str) -> str:
+        return f"{self.prefix}/uspace/{name}/events"
+
+    def uspace_remote_id(self, name: str) -> str:
+        """Where the U-space service answers network Remote ID queries (uspace.remote_id)."""
+        return f"{self.prefix}/uspace/{name}/remote_id"
+
+    def uspace_steps(self) -> str:
+        return f"{self.prefix}/uspace/*/step"
 
     def deliveries(self, medium: str, host: str) -> str:
         return f"{self.prefix}/medium/{medium}/deliver/{host}"
@@ -201,6 +214,10 @@ def _type_of(parts: list[str]) -> str | None:
             return "MediumStep"
         case ["medium", _, "deliver", _]:
             return "DeliveryBatch"
+        case ["uspace", _, "step"]:
+            return "UspaceStep"
+        case ["uspace", _, "events"]:
+            return "EventBatch"
         case ["recorder", _, "step"]:
             return "RecorderStep"
         case ["recorder", _, "refused"]:

@@ -29,6 +29,8 @@ RunEnd = pb.RunEnd
 JoinRequest = pb.JoinRequest
 JoinReply = pb.JoinReply
 ReplayControl = pb.ReplayControl
+UspaceStep = pb.UspaceStep
+OperationalIntent = pb.OperationalIntent
 
 MessageKind = pb.MessageKind
 EventKind = pb.EventKind
@@ -42,7 +44,8 @@ PLAN_DONE = pb.STATUS_PLAN_DONE
 EMERGENCY = pb.STATUS_EMERGENCY
 MOTORS = pb.STATUS_MOTORS
 ATTENDED = pb.STATUS_ATTENDED
-AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS | ATTENDED
+AWAITING = pb.STATUS_AWAITING
+AGENT_FLAGS = POWERED | PLAN_DONE | EMERGENCY | MOTORS | ATTENDED | AWAITING
 """The status bits an agent host owns and reports in AgentStep.flags."""
 
 UAV_COUNTS = ("active", "airborne", "on_ground", "powered", "collided", "lost")
@@ -413,6 +416,8 @@ class AgentStep:
     """(S,) uint32 ids of the radio sites (ground stations, satellites) the host runs."""
     yaw: np.ndarray = field(default_factory=lambda: np.zeros(0, np.float32))
     """(N,) float32 radians: the heading setpoint, counterclockwise from east (zeros when absent)."""
+    intents: list[pb.OperationalIntent] = field(default_factory=list)
+    """Flights asking the U-space service for authorisation (or ending) this tick, in UAV order."""
 
     def __post_init__(self) -> None:
         self.transmissions = _transmissions(self.transmissions)
@@ -430,6 +435,7 @@ class AgentStep:
             wire.bytes_field(9, self.transmissions.encode()),
             wire.packed_float(10, self.velocity),
             wire.packed_float(11, self.yaw),
+            *(wire.bytes_field(12, intent.SerializeToString()) for intent in self.intents),
         ))
 
     @classmethod
@@ -442,6 +448,7 @@ class AgentStep:
         records: list[pb.UavMessage] = []  # field 7, as recordings made before field 9 hold them
         columns = Transmissions.empty()
         sites = np.zeros(0, np.uint64)
+        intents: list[pb.OperationalIntent] = []
         for num, _, value in wire.fields(data):
             match num:
                 case 1: tick = wire.as_int(value)
@@ -458,6 +465,9 @@ class AgentStep:
                         columns = Transmissions.decode(wire.as_view(value))
                 case 10: velocity = wire.as_floats(value)
                 case 11: yaw = wire.as_floats(value)
+                case 12:
+                    if transmissions:
+                        intents.append(parse(pb.OperationalIntent, wire.as_bytes(value)))
         n = ids.size
         return cls(tick, host, ids.astype(np.uint32),
                    _finite(_vectors(velocity, n, "velocity") if velocity.size else np.zeros((n, 3), np.float32),
@@ -465,7 +475,7 @@ class AgentStep:
                    _column(flags, n, "flags", np.uint32),
                    _finite(_column(battery, n, "battery", np.float32), "battery"),
                    _with_records(records, columns), sites.astype(np.uint32),
-                   _finite(_column(yaw, n, "yaw", np.float32), "yaw"))
+                   _finite(_column(yaw, n, "yaw", np.float32), "yaw"), intents)
 
 
 @dataclass

@@ -34,7 +34,16 @@ from typing import Any
 
 import numpy as np
 
-from utsim.foxglove import COLLIDED_RGBA, EMERGENCY_RGBA, FLYING, LANDED, LOST_RGBA, STATE_NAMES, states
+from utsim.foxglove import (
+    AWAITING_RGBA,
+    COLLIDED_RGBA,
+    EMERGENCY_RGBA,
+    FLYING,
+    LANDED,
+    LOST_RGBA,
+    STATE_NAMES,
+    states,
+)
 from utsim.messages import StateFrame, uav_counts
 from utsim.scenario import Scenario
 from utsim.scenario.actions import Move
@@ -47,7 +56,7 @@ HOVER_SPEED_MPS = 0.2
 """Below this horizontal speed a UAV keeps its last heading."""
 
 _RGBA_BY_STATE = {"landed": LANDED, "flying": FLYING, "collided": COLLIDED_RGBA, "lost": LOST_RGBA,
-                  "emergency": EMERGENCY_RGBA}
+                  "emergency": EMERGENCY_RGBA, "awaiting": AWAITING_RGBA}
 
 
 class Throttle:

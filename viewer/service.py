@@ -24,7 +24,18 @@ import zenoh
 from utsim.errors import UtsimError, WireError
 from utsim.foxglove import STATE_NAMES, states
 from utsim.keys import ROOT, Keys
-from utsim.messages import AIRBORNE, COLLIDED, EMERGENCY, LOST, PLAN_DONE, POWERED, ReplayControl, StateFrame, parse
+from utsim.messages import (
+    AIRBORNE,
+    AWAITING,
+    COLLIDED,
+    EMERGENCY,
+    LOST,
+    PLAN_DONE,
+    POWERED,
+    ReplayControl,
+    StateFrame,
+    parse,
+)
 from utsim.participant import WORLD, join
 from utsim.scenario import Scenario, load, loads
 from utsim.service import EXIT_INTERRUPTED, service_session
@@ -44,7 +55,7 @@ END_LINGER_S = 1.0
 SLICE_S = 0.05
 
 _BITS = ((POWERED, "powered"), (AIRBORNE, "airborne"), (COLLIDED, "collided"), (LOST, "lost"),
-         (PLAN_DONE, "plan_done"), (EMERGENCY, "emergency"))
+         (PLAN_DONE, "plan_done"), (EMERGENCY, "emergency"), (AWAITING, "awaiting"))
 
 
 def discover_run(session: zenoh.Session, timeout_s: float, stopping: Callable[[], bool] = lambda: False) -> str | None:

@@ -59,6 +59,9 @@ PROGRESS_EVERY_S = 1.0
 
 RECORDER_LOST = "recorder lost"
 """The end reason of a run whose recorder went and did not come back within the answer timeout."""
+USPACE_LOST = "U-space service lost"
+"""The end reason of a run whose U-space service went: its approvals went with it, and no flight may take off
+without one (docs/uspace.md)."""
 TOKEN_GONE = "its liveliness token disappeared"
 """Why a participant is lost when its token goes (between ticks, or while the world waits for its answer)."""
 
@@ -304,6 +307,9 @@ class World:
             if self.recorders.lost():  # after the membership: its participant_lost event is for the one coming back
                 reason = RECORDER_LOST
                 break
+            if self.registry.missing("uspace"):
+                reason = USPACE_LOST
+                break
             self.sim.physics(tick + 1)
             tick += 1
             if (speed := self.config.paced_speed) is not None:
@@ -371,6 +377,8 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
                     "is closed and may lose what it held; give every service of the run --lease %g (utsim run does)",
                     config.link_lease_s, config.answer_timeout_s, lease_for(config.answer_timeout_s))
     scenario = load(config.scenario_path).with_control_period(config.control_period_s)
+    if scenario.airspace.uspace is not None and not any(role == "uspace" for role, _ in config.expect):
+        config = replace(config, expect=(*config.expect, ("uspace", 1)))  # no flight may go without it
     xml = dumps(scenario)  # self-contained: catalogue types inline, so other machines need no files
     keys = Keys(config.run_id)
     fleet = Fleet.from_scenario(scenario)
@@ -401,6 +409,10 @@ def main(config: WorldConfig, zenoh_options: ZenohOptions) -> int:
                 handle.undeclare()
         if end.reason == RECORDER_LOST:
             log.error("the run ended unrecorded from where %s went", ", ".join(registry.missing("recorder")))
+            return 1
+        if end.reason == USPACE_LOST:
+            log.error("the run ended when %s went: its flights cannot be authorised", ", ".join(
+                registry.missing("uspace")))
             return 1
         if world.sim.none_finished_lost:  # (all collided is an outcome, not a failure)
             log.error("no UAV finished its plan: %s", end.reason)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import zenoh
 from google.protobuf.message import DecodeError
 
-from agents.comms.deliveries import MEDIUM_ROLE, Deliveries
+from agents.comms.deliveries import MEDIUM_ROLE, USPACE_ROLE, Deliveries
 from utsim import messages, participant, zconfig
 from utsim.clock import TickGuard
 from utsim.errors import UtsimError
@@ -57,7 +57,7 @@ class HostLink:
     seal (utsim.seal); what it publishes carries it.
     """
 
-    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries, seal: RunSeal,
+    def __init__(self, session: zenoh.Session, keys: Keys, name: str, deliveries: Deliveries[messages.DeliveryBatch], seal: RunSeal,
                  guard: TickGuard | None = None, lease_s: float = zconfig.LEASE_S,
                  world_wait_s: float = 60.0) -> None:
         self.session = session
@@ -72,13 +72,17 @@ class HostLink:
         self._token: participant.Alive | None = None
         self._subscribers = contextlib.ExitStack()
         """What close() undeclares, after the token."""
+        self.uspace: Deliveries[messages.UspaceStep] = Deliveries("U-space answer")
+        """The U-space service's UspaceSteps (its decisions, the constraints in force), held as deliveries are."""
         for key, callback in ((keys.state, self._on_state), (keys.end, self._on_end),
-                              (keys.deliveries_for(name), self._on_delivery)):
+                              (keys.deliveries_for(name), self._on_delivery), (keys.uspace_steps(), self._on_uspace)):
             self._subscribers.enter_context(zconfig.subscriber(session, key, callback))
         self.world = participant.WorldWatch(session, keys, self._on_world_gone, lease_s, world_wait_s,
                                             guard.allow_jump if guard is not None else None)
         self.media = participant.Presence(session, keys, MEDIUM_ROLE, deliveries.wake, lease_s)
         """Which media left: the host does not wait for their deliveries."""
+        self.services = participant.Presence(session, keys, USPACE_ROLE, self.uspace.wake, lease_s)
+        """Which U-space services left: the host does not wait for their answers."""
         step_key = keys.step(ROLE, name)
         self._publisher = zconfig.cached_publisher(session, step_key, keys.message_type(step_key))
         self._mavlink: dict[str, zenoh.Publisher] = {}
@@ -138,6 +142,7 @@ class HostLink:
         self._subscribers.close()
         self.world.undeclare()
         self.media.undeclare()
+        self.services.undeclare()
         self._publisher.undeclare()
         if self._events is not None:
             self._events.undeclare()
@@ -163,6 +168,7 @@ class HostLink:
     def _on_world_gone(self) -> None:
         self.incoming.put(WorldGone())
         self.deliveries.close()
+        self.uspace.close()
 
     def _on_end(self, sample: zenoh.Sample) -> None:
         payload = self._opened(sample)
@@ -179,6 +185,7 @@ class HostLink:
             return
         self.incoming.put(RunEnded(end))
         self.deliveries.close()
+        self.uspace.close()
 
     def _on_delivery(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -194,3 +201,20 @@ class HostLink:
         medium = f"{MEDIUM_ROLE}/{parts[1]}"
         self.media.heard(medium)
         self.deliveries.put(medium, batch)
+
+    def _on_uspace(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        payload = self._opened(sample)
+        if payload is None:
+            return
+        try:
+            name = self.keys.relative(key)[1]
+            step = messages.parse(messages.UspaceStep, payload)
+            if step.name != name:
+                raise UtsimError(f"the UspaceStep of {step.name!r} published on {key}")
+        except UtsimError as exc:
+            log.warning("ignoring U-space answer on %s: %s", key, exc)
+            return
+        service = f"{USPACE_ROLE}/{name}"
+        self.services.heard(service)
+        self.uspace.put(service, step)

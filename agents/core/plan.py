@@ -32,7 +32,7 @@ at a setHeading, after which where the UAV flies is not known beforehand.
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -80,6 +80,8 @@ STATION_CLEARANCE_M = 2.0
 ITEM_COMMANDS = (mav.MAV_CMD_DO_REPOSITION, mav.MAV_CMD_NAV_TAKEOFF, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_LOITER_TIME,
                  mav.MAV_CMD_DO_CHANGE_SPEED, CMD_POWER, CMD_RECHARGE, CMD_REFUEL)
 """The plan's commands that are one mission item each where the plan is shown as a mission."""
+ARMING = (Move, TakeOff, GotoStation, SetAltitude, SetHeading)
+"""The actions that arm a disarmed UAV to fly."""
 
 
 class Plan:
@@ -105,6 +107,9 @@ class Plan:
         """Per row that shows its plan as a mission: the item of each action's first leg."""
         self.next_item = np.zeros(n, dtype=np.int64)
         """(N,) where the plan is shown: the item of the next leg the running action issues."""
+        self.gate: Callable[[int], bool] | None = None
+        """Whether a row on the ground may arm for its next action (False: the plan waits there, and `advance` is
+        called again when it may); None: always (agents.comms.uspace's flight authorisation sets it)."""
 
     @property
     def size(self) -> int:
@@ -136,6 +141,8 @@ class Plan:
                 self._shown_past(row)
                 return
             action = actions[self.next_index[row]]
+            if self.gate is not None and not nav.armed[row] and isinstance(action, ARMING) and not self.gate(row):
+                return
             firsts = self.first_item.get(row)
             if firsts is not None:
                 self.next_item[row] = firsts[self.next_index[row]]
@@ -151,6 +158,13 @@ class Plan:
             self.has_pending[row] = bool(self.pending[row])
             if lasting:
                 return
+
+    def give_up(self, row: int) -> None:
+        """Row's plan ends here, what is left of it not flown (a flight not authorised)."""
+        self._shown_past(row)
+        self.next_index[row] = self.length[row]
+        self.pending[row] = []
+        self.has_pending[row] = False
 
     def request(self, row: int, action: Action, note: str) -> bool:
         """Do what a request asks, now; False if the autopilot refused it.

@@ -25,7 +25,7 @@ from agents.core.nav import Mode, Nav
 from agents.planning.airspace import AirspaceNow, layered, zone_obstacles
 from agents.planning.grid import Blocker, inflate, segment_blocked
 from utsim import messages
-from utsim.scenario.model import Airspace, PassiveObject
+from utsim.scenario.model import Airspace, PassiveObject, Zone
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +44,8 @@ class Routes:
         self.name = name
         self.obstacles = tuple(o for o in obstacles if not o.moving)
         self.airspace = airspace
+        self.constraints: tuple[Zone, ...] = ()
+        """The U-space service's dynamic constraints in force (the scenario's own dynamic zones are not known)."""
         self.takes_airspace = planner is not None and _takes_airspace(planner)
         self.margin_m = float(getattr(planner, "margin_m", DEFAULT_MARGIN_M))
         self.clearance_m = np.asarray(radius_m, dtype=float) + self.margin_m
@@ -83,7 +85,8 @@ class Routes:
         self.has_route[row] = False
         start, goal = nav.position[row].astype(float), nav.target[row].astype(float)
         air = self.airspace
-        now = AirspaceNow.at(air.zones, air.corridors, air.layers, nav.now_ns / 1e9) if air is not None else None
+        zones = [*(z for z in air.zones if not z.dynamic), *self.constraints] if air is not None else []
+        now = AirspaceNow.at(zones, air.corridors, air.layers, nav.now_ns / 1e9) if air is not None else None
         legs = layered(start, goal, air.layers) if air is not None and air.assign_layers else None
         if legs is None:
             waypoints = self._around(row, nav, start, goal, now)

@@ -1,4 +1,4 @@
-"""`utsim world`, `agents`, `medium`, `recorder` and `mavlink-bridge`: one service started by hand."""
+"""`utsim world`, `agents`, `medium`, `uspace`, `recorder` and `mavlink-bridge`: one service started by hand."""
 
 from __future__ import annotations
 
@@ -36,6 +36,12 @@ def _cmd_medium(args: argparse.Namespace) -> int:
     return medium_main(services.medium_config(args), zconfig.options_from_args(args))
 
 
+def _cmd_uspace(args: argparse.Namespace) -> int:
+    from uspace.service import main as uspace_main
+
+    return uspace_main(services.uspace_config(args), zconfig.options_from_args(args))
+
+
 def _cmd_recorder(args: argparse.Namespace) -> int:
     from recorder.service import main as recorder_main
 
@@ -52,7 +58,7 @@ def _cmd_mavlink_bridge(args: argparse.Namespace) -> int:
 
 
 def register(sub: Subcommands) -> None:
-    """world, agents, medium, recorder, mavlink-bridge"""
+    """world, agents, medium, uspace, recorder, mavlink-bridge"""
     world = sub.add_parser("world", help="the world service alone")
     world.add_argument("scenario", help="UTSim scenario XML file")
     world.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")
@@ -69,6 +75,8 @@ def register(sub: Subcommands) -> None:
 
     for name, handler, what in (("agents", _cmd_agents, "an agent host (autopilots)"),
                                 ("medium", _cmd_medium, "the communication medium"),
+                                ("uspace", _cmd_uspace, "the U-space service (flight authorisation, conformance, "
+                                                        "constraints, network Remote ID)"),
                                 ("recorder", _cmd_recorder, "the MCAP recorder")):
         p = sub.add_parser(name, help=f"{what} alone")
         p.add_argument("--run-id", required=True, help="the run's id: the zenoh keys utsim/<RUN_ID>/... it uses")

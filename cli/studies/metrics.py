@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from readers.safety import USPACE_KEYS
 from readers.summary import sweep_row
 from utsim.messages import EventBatch, EventKind
 from utsim.recording import records
@@ -28,7 +29,7 @@ RUN_METRICS = ("collided", "percent_collided", "periodic_messages", "sent_messag
 SAFETY_METRICS = ("los", "los_time_s", "los_severity_mean", "los_severity_max", "nmac", "conflicts",
                   "conflict_time_s", "min_separation_m")
 """The keys of summary.json's ``safety`` (losses of separation, NMACs, conflicts), in the order of the columns."""
-METRICS = (*RUN_METRICS, *SAFETY_METRICS, "exit_code")
+METRICS = (*RUN_METRICS, *SAFETY_METRICS, "infringements", *USPACE_KEYS, "exit_code")
 """Every metric a study's [metrics] may choose (`exit_code` and `error` are always in the table)."""
 EXCEPTION_LINE = re.compile(r"^[A-Za-z_][\w.]*(Error|Exception|Interrupt|Exit)\b.*")
 """The last line of a Python traceback: what went wrong, in one line."""

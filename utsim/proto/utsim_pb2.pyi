@@ -18,6 +18,7 @@ class StatusBit(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     STATUS_EMERGENCY: _ClassVar[StatusBit]
     STATUS_MOTORS: _ClassVar[StatusBit]
     STATUS_ATTENDED: _ClassVar[StatusBit]
+    STATUS_AWAITING: _ClassVar[StatusBit]
 
 class MessageKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     __slots__ = ()
@@ -63,6 +64,12 @@ class EventKind(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     EVENT_MIN_SEPARATION: _ClassVar[EventKind]
     EVENT_ZONE_ENTERED: _ClassVar[EventKind]
     EVENT_ZONE_LEFT: _ClassVar[EventKind]
+    EVENT_AUTHORISED: _ClassVar[EventKind]
+    EVENT_REJECTED: _ClassVar[EventKind]
+    EVENT_NONCONFORMING: _ClassVar[EventKind]
+    EVENT_CONFORMING: _ClassVar[EventKind]
+    EVENT_CONSTRAINT_ON: _ClassVar[EventKind]
+    EVENT_CONSTRAINT_OFF: _ClassVar[EventKind]
 STATUS_NONE: StatusBit
 STATUS_POWERED: StatusBit
 STATUS_AIRBORNE: StatusBit
@@ -72,6 +79,7 @@ STATUS_PLAN_DONE: StatusBit
 STATUS_EMERGENCY: StatusBit
 STATUS_MOTORS: StatusBit
 STATUS_ATTENDED: StatusBit
+STATUS_AWAITING: StatusBit
 MESSAGE_UNKNOWN: MessageKind
 MESSAGE_PERIODIC: MessageKind
 MESSAGE_STATUS: MessageKind
@@ -108,6 +116,12 @@ EVENT_CONFLICT_END: EventKind
 EVENT_MIN_SEPARATION: EventKind
 EVENT_ZONE_ENTERED: EventKind
 EVENT_ZONE_LEFT: EventKind
+EVENT_AUTHORISED: EventKind
+EVENT_REJECTED: EventKind
+EVENT_NONCONFORMING: EventKind
+EVENT_CONFORMING: EventKind
+EVENT_CONSTRAINT_ON: EventKind
+EVENT_CONSTRAINT_OFF: EventKind
 
 class Vec3(_message.Message):
     __slots__ = ("x", "y", "z")
@@ -150,7 +164,7 @@ class StateFrame(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., sim_time_ns: _Optional[int] = ..., step_ns: _Optional[int] = ..., lockstep: _Optional[bool] = ..., answered: _Optional[_Iterable[str]] = ..., ids: _Optional[_Iterable[int]] = ..., position: _Optional[_Iterable[float]] = ..., velocity: _Optional[_Iterable[float]] = ..., status: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., yaw: _Optional[_Iterable[float]] = ..., thrust: _Optional[_Iterable[float]] = ..., physics_step_ns: _Optional[int] = ...) -> None: ...
 
 class AgentStep(_message.Message):
-    __slots__ = ("tick", "host", "ids", "force", "flags", "battery", "transmissions", "sites", "sent", "velocity", "yaw")
+    __slots__ = ("tick", "host", "ids", "force", "flags", "battery", "transmissions", "sites", "sent", "velocity", "yaw", "intents")
     TICK_FIELD_NUMBER: _ClassVar[int]
     HOST_FIELD_NUMBER: _ClassVar[int]
     IDS_FIELD_NUMBER: _ClassVar[int]
@@ -162,6 +176,7 @@ class AgentStep(_message.Message):
     SENT_FIELD_NUMBER: _ClassVar[int]
     VELOCITY_FIELD_NUMBER: _ClassVar[int]
     YAW_FIELD_NUMBER: _ClassVar[int]
+    INTENTS_FIELD_NUMBER: _ClassVar[int]
     tick: int
     host: str
     ids: _containers.RepeatedScalarFieldContainer[int]
@@ -173,7 +188,72 @@ class AgentStep(_message.Message):
     sent: Transmissions
     velocity: _containers.RepeatedScalarFieldContainer[float]
     yaw: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, tick: _Optional[int] = ..., host: _Optional[str] = ..., ids: _Optional[_Iterable[int]] = ..., force: _Optional[_Iterable[float]] = ..., flags: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., transmissions: _Optional[_Iterable[_Union[UavMessage, _Mapping]]] = ..., sites: _Optional[_Iterable[int]] = ..., sent: _Optional[_Union[Transmissions, _Mapping]] = ..., velocity: _Optional[_Iterable[float]] = ..., yaw: _Optional[_Iterable[float]] = ...) -> None: ...
+    intents: _containers.RepeatedCompositeFieldContainer[OperationalIntent]
+    def __init__(self, tick: _Optional[int] = ..., host: _Optional[str] = ..., ids: _Optional[_Iterable[int]] = ..., force: _Optional[_Iterable[float]] = ..., flags: _Optional[_Iterable[int]] = ..., battery: _Optional[_Iterable[float]] = ..., transmissions: _Optional[_Iterable[_Union[UavMessage, _Mapping]]] = ..., sites: _Optional[_Iterable[int]] = ..., sent: _Optional[_Union[Transmissions, _Mapping]] = ..., velocity: _Optional[_Iterable[float]] = ..., yaw: _Optional[_Iterable[float]] = ..., intents: _Optional[_Iterable[_Union[OperationalIntent, _Mapping]]] = ...) -> None: ...
+
+class OperationalIntent(_message.Message):
+    __slots__ = ("uav", "points", "times_s", "start_s", "latest_start_s", "priority", "ended")
+    UAV_FIELD_NUMBER: _ClassVar[int]
+    POINTS_FIELD_NUMBER: _ClassVar[int]
+    TIMES_S_FIELD_NUMBER: _ClassVar[int]
+    START_S_FIELD_NUMBER: _ClassVar[int]
+    LATEST_START_S_FIELD_NUMBER: _ClassVar[int]
+    PRIORITY_FIELD_NUMBER: _ClassVar[int]
+    ENDED_FIELD_NUMBER: _ClassVar[int]
+    uav: int
+    points: _containers.RepeatedScalarFieldContainer[float]
+    times_s: _containers.RepeatedScalarFieldContainer[float]
+    start_s: float
+    latest_start_s: float
+    priority: int
+    ended: bool
+    def __init__(self, uav: _Optional[int] = ..., points: _Optional[_Iterable[float]] = ..., times_s: _Optional[_Iterable[float]] = ..., start_s: _Optional[float] = ..., latest_start_s: _Optional[float] = ..., priority: _Optional[int] = ..., ended: _Optional[bool] = ...) -> None: ...
+
+class UspaceStep(_message.Message):
+    __slots__ = ("tick", "name", "decisions", "constraints")
+    TICK_FIELD_NUMBER: _ClassVar[int]
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    DECISIONS_FIELD_NUMBER: _ClassVar[int]
+    CONSTRAINTS_FIELD_NUMBER: _ClassVar[int]
+    tick: int
+    name: str
+    decisions: _containers.RepeatedCompositeFieldContainer[Authorisation]
+    constraints: _containers.RepeatedCompositeFieldContainer[Constraint]
+    def __init__(self, tick: _Optional[int] = ..., name: _Optional[str] = ..., decisions: _Optional[_Iterable[_Union[Authorisation, _Mapping]]] = ..., constraints: _Optional[_Iterable[_Union[Constraint, _Mapping]]] = ...) -> None: ...
+
+class Authorisation(_message.Message):
+    __slots__ = ("uav", "approved", "start_s", "delay_s", "why")
+    UAV_FIELD_NUMBER: _ClassVar[int]
+    APPROVED_FIELD_NUMBER: _ClassVar[int]
+    START_S_FIELD_NUMBER: _ClassVar[int]
+    DELAY_S_FIELD_NUMBER: _ClassVar[int]
+    WHY_FIELD_NUMBER: _ClassVar[int]
+    uav: int
+    approved: bool
+    start_s: float
+    delay_s: float
+    why: str
+    def __init__(self, uav: _Optional[int] = ..., approved: _Optional[bool] = ..., start_s: _Optional[float] = ..., delay_s: _Optional[float] = ..., why: _Optional[str] = ...) -> None: ...
+
+class Constraint(_message.Message):
+    __slots__ = ("name", "kind", "floor_m", "ceiling_m", "polygon", "centre_x", "centre_y", "radius_m")
+    NAME_FIELD_NUMBER: _ClassVar[int]
+    KIND_FIELD_NUMBER: _ClassVar[int]
+    FLOOR_M_FIELD_NUMBER: _ClassVar[int]
+    CEILING_M_FIELD_NUMBER: _ClassVar[int]
+    POLYGON_FIELD_NUMBER: _ClassVar[int]
+    CENTRE_X_FIELD_NUMBER: _ClassVar[int]
+    CENTRE_Y_FIELD_NUMBER: _ClassVar[int]
+    RADIUS_M_FIELD_NUMBER: _ClassVar[int]
+    name: str
+    kind: str
+    floor_m: float
+    ceiling_m: float
+    polygon: _containers.RepeatedScalarFieldContainer[float]
+    centre_x: float
+    centre_y: float
+    radius_m: float
+    def __init__(self, name: _Optional[str] = ..., kind: _Optional[str] = ..., floor_m: _Optional[float] = ..., ceiling_m: _Optional[float] = ..., polygon: _Optional[_Iterable[float]] = ..., centre_x: _Optional[float] = ..., centre_y: _Optional[float] = ..., radius_m: _Optional[float] = ...) -> None: ...
 
 class UavMessage(_message.Message):
     __slots__ = ("msg_id", "kind", "sender", "receiver", "tick", "sim_time_ns", "position", "direction", "speed_mps", "priority", "battery", "text", "request_id", "attempt", "accepted", "operator")
@@ -298,7 +378,7 @@ class DeliveryBatch(_message.Message):
     def __init__(self, tick: _Optional[int] = ..., host: _Optional[str] = ..., receivers: _Optional[_Iterable[int]] = ..., message_index: _Optional[_Iterable[int]] = ..., messages: _Optional[_Iterable[_Union[UavMessage, _Mapping]]] = ..., carried: _Optional[_Union[Transmissions, _Mapping]] = ...) -> None: ...
 
 class Event(_message.Message):
-    __slots__ = ("kind", "uav", "uav_name", "other", "detail", "position", "sim_time_ns", "distance_m", "other_uav")
+    __slots__ = ("kind", "uav", "uav_name", "other", "detail", "position", "sim_time_ns", "distance_m", "other_uav", "seconds")
     KIND_FIELD_NUMBER: _ClassVar[int]
     UAV_FIELD_NUMBER: _ClassVar[int]
     UAV_NAME_FIELD_NUMBER: _ClassVar[int]
@@ -308,6 +388,7 @@ class Event(_message.Message):
     SIM_TIME_NS_FIELD_NUMBER: _ClassVar[int]
     DISTANCE_M_FIELD_NUMBER: _ClassVar[int]
     OTHER_UAV_FIELD_NUMBER: _ClassVar[int]
+    SECONDS_FIELD_NUMBER: _ClassVar[int]
     kind: EventKind
     uav: int
     uav_name: str
@@ -317,7 +398,8 @@ class Event(_message.Message):
     sim_time_ns: int
     distance_m: float
     other_uav: int
-    def __init__(self, kind: _Optional[_Union[EventKind, str]] = ..., uav: _Optional[int] = ..., uav_name: _Optional[str] = ..., other: _Optional[str] = ..., detail: _Optional[str] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., sim_time_ns: _Optional[int] = ..., distance_m: _Optional[float] = ..., other_uav: _Optional[int] = ...) -> None: ...
+    seconds: float
+    def __init__(self, kind: _Optional[_Union[EventKind, str]] = ..., uav: _Optional[int] = ..., uav_name: _Optional[str] = ..., other: _Optional[str] = ..., detail: _Optional[str] = ..., position: _Optional[_Union[Vec3, _Mapping]] = ..., sim_time_ns: _Optional[int] = ..., distance_m: _Optional[float] = ..., other_uav: _Optional[int] = ..., seconds: _Optional[float] = ...) -> None: ...
 
 class PairEvents(_message.Message):
     __slots__ = ("kind", "uav", "other_uav", "sim_time_ns", "distance_m", "severity", "time_to_los_s", "open_at_end")

@@ -30,7 +30,7 @@ import numpy as np
 from lxml import etree
 
 from utsim.errors import ScenarioError
-from utsim.scenario.model import Airspace, Area, Corridor, Layer, Scenario, Zone
+from utsim.scenario.model import Airspace, Area, Corridor, Layer, Scenario, Uspace, Zone
 from utsim.scenario.values import Source
 from utsim.scenario.xmlread import Reader, children
 
@@ -42,6 +42,15 @@ def parse(reader: Reader, el: etree._Element, area: Area | None) -> Airspace:
     zones = tuple(_zone(reader, z) for z in children(el, "zone"))
     layers = tuple(_layer(reader, layer) for layer in children(el, "layer"))
     corridors = tuple(_corridor(reader, c, area) for c in children(el, "corridor"))
+    services = children(el, "uspace")
+    if len(services) > 1:
+        raise reader.error(services[1], "a second <uspace>: the airspace has one U-space service")
+    uspace = _uspace(reader, services[0]) if services else None
+    if uspace is None and any(z.dynamic for z in zones):
+        dynamic = next(z for z in zones if z.dynamic)
+        raise ScenarioError(dynamic.source.path, dynamic.source.line,
+                            f"zone {dynamic.name!r} is published by the U-space service, and the airspace has no "
+                            "<uspace>")
     named: dict[str, Source] = {}
     for name, source in [(z.name, z.source) for z in zones] + [(c.name, c.source) for c in corridors]:
         if name in named:
@@ -56,7 +65,20 @@ def parse(reader: Reader, el: etree._Element, area: Area | None) -> Airspace:
                                                                   f"both take heading {shared:g} degrees: give each "
                                                                   "heading one layer")
     return Airspace(zones, layers, corridors, el.get("geofence", "hold"),
-                    el.get("assignLayers", "false") in ("true", "1"), el.get("remoteId", "false") in ("true", "1"))
+                    el.get("assignLayers", "false") in ("true", "1"), el.get("remoteId", "false") in ("true", "1"),
+                    uspace)
+
+
+def _uspace(reader: Reader, el: etree._Element) -> Uspace:
+    default = Uspace()
+
+    def number(name: str, fallback: float) -> float:
+        return reader.attribute_number(el, name) if el.get(name) is not None else fallback
+
+    return Uspace(el.get("authorisation", "required") == "required", number("buffer", default.buffer_m),
+                  number("verticalBuffer", default.vertical_buffer_m), number("timeBuffer", default.time_buffer_s),
+                  number("maxDelay", default.max_delay_s), number("piece", default.piece_s),
+                  number("conformanceMargin", default.conformance_margin_m), _source(reader, el))
 
 
 def _source(reader: Reader, el: etree._Element) -> Source:
@@ -86,13 +108,14 @@ def _zone(reader: Reader, el: etree._Element) -> Zone:
     points = _points(reader, el)
     circle = children(el, "circle")
     source = _source(reader, el)
+    dynamic = el.get("publishedBy") == "uspace"
     if circle and points:
         raise reader.error(el, f"{what}: give points (a polygon) or one circle, not both")
     if circle:
         c = circle[0]
         centre = (reader.attribute_number(c, "x"), reader.attribute_number(c, "z"))
         return Zone(name, el.get("kind", ""), floor, ceiling, centre=centre, radius_m=reader.attribute_number(c, "radius"),
-                    active_from_s=start, active_until_s=until, source=source)
+                    active_from_s=start, active_until_s=until, source=source, dynamic=dynamic)
     if len(points) < 3:
         raise reader.error(el, f"{what}: a polygon needs at least 3 points, got {len(points)}")
     crossing = self_intersection(points)
@@ -103,7 +126,7 @@ def _zone(reader: Reader, el: etree._Element) -> Zone:
     if abs(polygon_area(points)) < 1e-9:
         raise reader.error(el, f"{what}: its polygon has no area (its points are on one line)")
     return Zone(name, el.get("kind", ""), floor, ceiling, polygon=points, active_from_s=start, active_until_s=until,
-                source=source)
+                source=source, dynamic=dynamic)
 
 
 def _layer(reader: Reader, el: etree._Element) -> Layer:

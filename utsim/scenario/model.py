@@ -225,6 +225,28 @@ class Zone:
     active_from_s: float | None = None
     active_until_s: float | None = None
     source: Source = field(default=Source("", None), compare=False)
+    dynamic: bool = False
+    """A dynamic constraint (`publishedBy="uspace"`): the autopilots know it only once the U-space service
+    publishes it, while it is active."""
+
+
+@dataclass(frozen=True)
+class Uspace:
+    """The scenario's U-space service (`<uspace>` in `<airspace>`; uspace/, docs/uspace.md): its presence starts
+    the service. With `authorisation` every UAV's flight waits, on the ground, for the service to approve its
+    operational intent: the track of its plan, each piece of at most `piece_s` widened by `buffer_m` horizontally,
+    `vertical_buffer_m` vertically and `time_buffer_s` before and after; a flight that cannot start within
+    `max_delay_s` of asking is rejected. A UAV farther than `conformance_margin_m` outside its intent's volumes
+    does not conform."""
+
+    authorisation: bool = True
+    buffer_m: float = 20.0
+    vertical_buffer_m: float = 10.0
+    time_buffer_s: float = 15.0
+    max_delay_s: float = 900.0
+    piece_s: float = 10.0
+    conformance_margin_m: float = 0.0
+    source: Source = field(default=Source("", None), compare=False)
 
 
 @dataclass(frozen=True)
@@ -271,6 +293,8 @@ class Airspace:
     """Each leg of a flight cruises in the layer of its heading (agents.planning.airspace)."""
     remote_id: bool = False
     """Every UAV broadcasts its Remote ID at 1 Hz (agents.comms.remote_id)."""
+    uspace: Uspace | None = None
+    """The U-space service of the run; None: none."""
 
 
 @dataclass(frozen=True)

@@ -149,6 +149,8 @@ def _airspace(env: etree._Element, a: Airspace) -> None:
         z = _sub(el, "zone")
         z.set("name", zone.name)
         z.set("kind", zone.kind)
+        if zone.dynamic:
+            z.set("publishedBy", "uspace")
         _band(z, zone.floor_m, zone.ceiling_m)
         for attribute, value in (("from", zone.active_from_s), ("until", zone.active_until_s)):
             if value is not None:
@@ -171,6 +173,13 @@ def _airspace(env: etree._Element, a: Airspace) -> None:
         _band(c, corridor.floor_m, corridor.ceiling_m)
         c.set("direction", corridor.direction)
         _points(c, corridor.points)
+    if a.uspace is not None:
+        u = _sub(el, "uspace")
+        u.set("authorisation", "required" if a.uspace.authorisation else "none")
+        for attribute, value in (("buffer", a.uspace.buffer_m), ("verticalBuffer", a.uspace.vertical_buffer_m),
+                                 ("timeBuffer", a.uspace.time_buffer_s), ("maxDelay", a.uspace.max_delay_s),
+                                 ("piece", a.uspace.piece_s), ("conformanceMargin", a.uspace.conformance_margin_m)):
+            u.set(attribute, _num(value))
 
 
 def _algorithm(env: etree._Element, tag: str, ref: AlgorithmRef) -> None:

@@ -21,7 +21,7 @@
   const $ = (id) => document.getElementById(id);
 
   let scene = { bounds: null, objects: [], stations: [], sites: [], uavs: { ids: [], names: [], sensing_m: [], tx_m: [] },
-                states: ["landed", "flying", "collided", "lost", "emergency"],
+                states: ["landed", "flying", "collided", "lost", "emergency", "awaiting"],
                 colours: ["#8c8c8c", "#1f78f2", "#e61a1a", "#ff8c00", "#ffd900"] };
   let uavIndex = new Map();       // id -> index in scene.uavs
   let siteIndex = new Map();      // id -> site

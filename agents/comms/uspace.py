@@ -1,0 +1,190 @@
+"""Flight authorisation on the vehicle's side, and the U-space service's dynamic constraints taken in.
+
+When the scenario's airspace has a U-space service with authorisation (`<uspace>`, docs/uspace.md),
+a UAV whose plan is about to arm it for flight (a takeoff, a move, ... from the ground) stops
+there and submits its operational intent instead: the track its plan will fly from where it is
+(`planned_track`), timed as guidance flies it, to start now. Until the service answers it stays
+on the ground, disarmed, "awaiting authorisation" (the AWAITING status bit the view shows, a
+STATUSTEXT to its ground stations). Approved, it takes off at the start the service gave (later
+than asked when delayed); rejected, its plan is given up (the UAV is done, on the ground). When
+its plan is over it tells the service, which releases its volumes.
+
+The track, per action from the held one: setSpeed changes the speed of what follows; move,
+takeoff and setAltitude fly to their point (a leg's time is that of guidance's approach: at
+cruise speed, then closing the last gap exponentially at the approach gain); land descends at
+the landing speed; wait hovers; gotoStation flies above the station and lands on it; setHeading
+ends the track (where the UAV goes after it is not known beforehand); the others take no time.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mav
+
+from agents.core.guidance import GuidanceGains
+from agents.core.nav import ARRIVE_DISTANCE_M
+from agents.core.plan import STATION_CLEARANCE_M, Plan
+from utsim import messages
+from utsim.constraints import from_wire
+from utsim.proto.utsim_pb2 import OperationalIntent, UspaceStep
+from utsim.scenario import GotoStation, Land, Move, SetAltitude, SetHeading, SetSpeed, TakeOff, Wait
+from utsim.scenario.model import Uspace, Zone
+
+NONE, AWAITING, APPROVED, FLYING, REJECTED = range(5)
+"""A row's authorisation: none asked yet, asked, approved (waiting for its start), flying, rejected."""
+AWAITING_TEXT = "Awaiting flight authorisation"
+
+
+def leg_s(distance_m: float, speed_mps: float, gain_per_s: float) -> float:
+    """How long guidance takes to fly `distance_m` toward a point: at `speed_mps` while farther than speed / gain,
+    then closing the gap at `gain_per_s` until it is ARRIVE_DISTANCE_M."""
+    if distance_m <= ARRIVE_DISTANCE_M:
+        return 0.0
+    knee = speed_mps / gain_per_s
+    cruise = max(distance_m - knee, 0.0) / speed_mps
+    return cruise + math.log(min(distance_m, knee) / ARRIVE_DISTANCE_M) / gain_per_s
+
+
+def landing_s(height_m: float, gains: GuidanceGains) -> float:
+    """How long a landing from `height_m` takes: at the landing speed, slowing near the ground (guidance.landing)."""
+    knee = gains.land_speed_mps / gains.land_slowdown_per_s
+    touch = gains.touchdown_speed_mps / gains.land_slowdown_per_s
+    h = max(height_m, 0.0)
+    t = max(h - knee, 0.0) / gains.land_speed_mps
+    if h > touch:
+        t += math.log(min(h, knee) / touch) / gains.land_slowdown_per_s
+    return t + min(h, touch) / gains.touchdown_speed_mps
+
+
+def planned_track(plan: Plan, row: int, gains: GuidanceGains = GuidanceGains()) -> tuple[np.ndarray, np.ndarray]:
+    """(K + 1, 3) points and (K + 1,) seconds from now of row's plan from its next action, flown from where it is."""
+    nav = plan.nav
+    here = nav.position[row].astype(float).copy()
+    top, fastest = float(nav.fleet.max_elevation_m[row]), float(nav.fleet.max_speed_mps[row])
+    speed = float(nav.cruise_mps[row])
+    points, times = [here.copy()], [0.0]
+
+    def go(to: np.ndarray) -> None:
+        nonlocal here
+        to = to.astype(float).copy()
+        to[2] = min(max(to[2], 0.0), top)
+        times.append(times[-1] + leg_s(float(np.linalg.norm(to - here)), speed, gains.approach_gain_per_s))
+        points.append(to)
+        here = to
+
+    for action in plan.actions[row][int(plan.next_index[row]):]:
+        match action:
+            case SetSpeed(speed_mps=v):
+                speed = min(max(v, 0.1), fastest)
+            case Move(target=target):
+                go(np.asarray(target, float))
+            case TakeOff(altitude_m=altitude):
+                go(np.array([here[0], here[1], max(here[2], altitude)]))
+            case SetAltitude(altitude_m=altitude):
+                go(np.array([here[0], here[1], altitude]))
+            case Land():
+                times.append(times[-1] + landing_s(here[2], gains))
+                here = np.array([here[0], here[1], 0.0])
+                points.append(here)
+            case Wait(seconds=seconds):
+                times.append(times[-1] + max(seconds, 0.0))
+                points.append(here.copy())
+            case GotoStation(station=name):
+                station = next((s for s in plan.handler.power.stations if s.name == name), None)
+                if station is not None:
+                    sx, sy, sz = station.position
+                    go(np.array([sx, sy, max(here[2], sz + STATION_CLEARANCE_M)]))
+                    times.append(times[-1] + landing_s(here[2] - sz, gains))
+                    here = np.array([sx, sy, sz], float)
+                    points.append(here)
+            case SetHeading():
+                break
+    return np.array(points), np.array(times)
+
+
+class FlightAuthorisation:
+    """The authorisation state of N UAVs, and the intents they submit (`outbox`, emptied by the host each tick)."""
+
+    def __init__(self, plan: Plan, rules: Uspace, gains: GuidanceGains = GuidanceGains()) -> None:
+        n = plan.size
+        self.plan = plan
+        self.rules = rules
+        self.gains = gains
+        self.state = np.zeros(n, np.uint8)
+        self.start_s = np.full(n, math.nan)
+        self.outbox: list[OperationalIntent] = []
+        self.notices: list[tuple[int, int, str]] = []
+        """(row, MAV_SEVERITY, text) for the vehicle's STATUSTEXT."""
+        if rules.authorisation:
+            plan.gate = self.may_arm
+
+    def may_arm(self, row: int) -> bool:
+        """Whether row's plan may arm it now (the plan's gate); a row not asked yet submits its intent."""
+        if self.state[row] == FLYING:
+            return True
+        if self.state[row] == NONE:
+            self._submit(row)
+        return False
+
+    def _submit(self, row: int) -> None:
+        nav = self.plan.nav
+        points, times = planned_track(self.plan, row, self.gains)
+        now_s = nav.now_ns / 1e9
+        self.outbox.append(OperationalIntent(
+            uav=int(nav.fleet.ids[row]), points=points.astype(np.float32).ravel().tolist(),
+            times_s=times.tolist(), start_s=now_s, latest_start_s=now_s + self.rules.max_delay_s,
+            priority=int(nav.fleet.priority[row])))
+        self.state[row] = AWAITING
+        self.notices.append((row, mav.MAV_SEVERITY_INFO, AWAITING_TEXT))
+
+    def take(self, step: UspaceStep) -> None:
+        """The service's decisions for this host's UAVs."""
+        ids = self.plan.nav.fleet.ids
+        for decision in step.decisions:
+            at = int(np.searchsorted(ids, decision.uav))
+            if at >= len(ids) or ids[at] != decision.uav or self.state[at] != AWAITING:
+                continue
+            if decision.approved:
+                self.state[at], self.start_s[at] = APPROVED, decision.start_s
+                text = f"Flight authorised: take-off at {decision.start_s:.1f} s"
+                if decision.delay_s > 0:
+                    text += f" ({decision.delay_s:.1f} s later, {decision.why})"
+                self.notices.append((at, mav.MAV_SEVERITY_INFO, text))
+            else:
+                self.state[at] = REJECTED
+                self.plan.give_up(at)
+                self.notices.append((at, mav.MAV_SEVERITY_WARNING, f"Flight not authorised: {decision.why}"[:50]))
+
+    def step(self, now_s: float) -> None:
+        """Approved flights whose start has come take off; flights whose plan is over end their intent."""
+        due = np.flatnonzero((self.state == APPROVED) & (self.start_s <= now_s + 1e-9))
+        for row in due.tolist():
+            self.state[row] = FLYING
+            self.plan.advance(row)
+        over = np.flatnonzero((self.state == FLYING) & self.plan.done)
+        for row in over.tolist():
+            self.outbox.append(OperationalIntent(uav=int(self.plan.nav.fleet.ids[row]), ended=True))
+            self.state[row] = NONE
+
+    @property
+    def awaiting(self) -> np.ndarray:
+        """(N,) bool: on the ground waiting for the service (asked, or approved before its start)."""
+        return (self.state == AWAITING) | (self.state == APPROVED)
+
+    def drain(self) -> list[OperationalIntent]:
+        out, self.outbox = self.outbox, []
+        return out
+
+
+def constraints_of(step: UspaceStep) -> tuple[Zone, ...]:
+    """The zones of the constraints a UspaceStep says are in force (WireError: one is no zone)."""
+    return tuple(from_wire(c) for c in step.constraints)
+
+
+def flags(authorisation: FlightAuthorisation | None, n: int) -> np.ndarray:
+    """(N,) uint32 the AWAITING bit of each row."""
+    if authorisation is None:
+        return np.zeros(n, np.uint32)
+    return np.where(authorisation.awaiting, messages.AWAITING, 0).astype(np.uint32)
