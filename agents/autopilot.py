@@ -33,8 +33,6 @@ from agents.comms.requests import Answers, Radio, ack_message, comply, message
 from agents.comms.rows import Observation, lookup
 from agents.comms.sites import RadioSites
 from agents.comms.status import StatusChanges
-from agents.comms.uspace import FlightAuthorisation, constraints_of
-from agents.comms.uspace import flags as awaiting_flags
 from agents.core.airframes import Airframes, owned_uavs
 from agents.core.battery import Battery
 from agents.core.commands import CommandHandler
@@ -44,6 +42,8 @@ from agents.core.nav import DISARMED_BY_CRASH, Driver, Mode, Nav, Until
 from agents.core.params import INDEX, Params
 from agents.core.plan import DEFAULT_CRUISE_MPS, Plan
 from agents.errors import AgentError
+from agents.planning.authorisation import FlightAuthorisation, constraints_of
+from agents.planning.authorisation import flags as awaiting_flags
 from agents.safety import offboard
 from agents.safety.autodisarm import AutoDisarm
 from agents.safety.failsafe import battery_failsafe
@@ -126,14 +126,15 @@ class Autopilots:
         self._origin = origin
         self._static_zones = tuple(z for z in airspace.zones if not z.dynamic)
         self.constraints: tuple[Zone, ...] = ()
-        """The U-space service's dynamic constraints in force (agents.comms.uspace), for the fence and the planner."""
+        """The U-space service's dynamic constraints in force (agents.planning.authorisation), for the fence and the planner."""
         self.geofence = Geofence(self.handler, Fence.of_airspace(self._static_zones, origin))
         """Each vehicle's geofence (agents.safety.geofence): the scenario's zones (and the U-space service's
         constraints) until a ground station uploads one."""
         rules = airspace.uspace
-        self.authorisation = FlightAuthorisation(self.plan, rules, gains.guidance) \
+        self.authorisation = FlightAuthorisation(self.plan, rules, gains.guidance,
+                                                 airspace.layers if airspace.assign_layers else ()) \
             if rules is not None and rules.authorisation else None
-        """Flights wait for the U-space service's approval (agents.comms.uspace); None: they need none."""
+        """Flights wait for the U-space service's approval (agents.planning.authorisation); None: they need none."""
         self.handler.arming_check = self.geofence.arming_refused
         self.handler.notify = lambda row, severity, text: self.notices.append((row, severity, text))
         self.emergencies: list[tuple[int, str]] = []

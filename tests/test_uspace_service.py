@@ -2,7 +2,7 @@
 conformance monitoring, dynamic constraints and network Remote ID.
 
 First the service's core without zenoh (`Airspace.tick` on frames and agent steps made here),
-then the vehicle's side (agents.comms.uspace on the point-mass world of tests/helpers), then
+then the vehicle's side (agents.planning.authorisation on the point-mass world of tests/helpers), then
 whole runs of tests/data/uspace.xml: two deliveries whose tracks cross at the origin at the same
 time, the second delayed until the first's volumes there are past.
 """
@@ -26,7 +26,7 @@ from helpers.commands import utsim
 from mcap.reader import make_reader
 
 from agents.autopilot import Autopilots
-from agents.comms.uspace import AWAITING_TEXT, planned_track
+from agents.planning.authorisation import AWAITING_TEXT, planned_track
 from uspace.deconfliction import Authority, intent_of_track
 from uspace.service import Airspace as Service
 from utsim import messages

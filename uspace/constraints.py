@@ -4,7 +4,7 @@ A zone of the scenario with `publishedBy="uspace"` is unknown to the autopilots 
 service publishes it: from its `from` time (or the start) until its `until` (or the end).
 Every tick's UspaceStep lists the constraints in force (the whole list: a host that joins late
 or misses a tick has it at the next one); the autopilots' geofence and planner take them in
-(agents.comms.uspace). The world knows every zone from the scenario and sees entries into a
+(agents.planning.authorisation). The world knows every zone from the scenario and sees entries into a
 constraint's volume by its window, as for any zone.
 """
 

@@ -109,7 +109,7 @@ class Plan:
         """(N,) where the plan is shown: the item of the next leg the running action issues."""
         self.gate: Callable[[int], bool] | None = None
         """Whether a row on the ground may arm for its next action (False: the plan waits there, and `advance` is
-        called again when it may); None: always (agents.comms.uspace's flight authorisation sets it)."""
+        called again when it may); None: always (agents.planning.authorisation's flight authorisation sets it)."""
 
     @property
     def size(self) -> int:

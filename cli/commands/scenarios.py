@@ -8,6 +8,7 @@ import sys
 from cli.options import (
     Subcommands,
     count,
+    non_negative,
     out_file,
     positive,
     seed,
@@ -41,6 +42,10 @@ def _cmd_generate(args: argparse.Namespace) -> int:
     if args.kind == "paper3":
         scenario = paper3_scenario(args.uavs, args.seed, args.uav_size or PAPER3_UAV_SIZE_M)
         args.area, args.altitude = 1000.0, 50.0
+    elif args.kind == "city":
+        from utsim.scenario.city import city_scenario
+
+        scenario = city_scenario(args.uavs, args.seed, args.area, args.blocks, args.departures, args.cruise)
     else:
         uav_type = BUILTIN if args.uav_size is None else sized(BUILTIN, args.uav_size)
         scenario = random_scenario(args.uavs, args.area, args.altitude, args.seed, args.cruise, args.period, uav_type)
@@ -52,8 +57,10 @@ def _cmd_generate(args: argparse.Namespace) -> int:
         except OSError as exc:
             raise UtsimError(f"--out {out}: cannot write it ({exc.strerror})") from exc
         size = 2 * scenario.uavs[0].type.radius_m
-        print(f"wrote {args.out}: {args.uavs} UAVs {size:g} m across in {args.area:g} m x {args.area:g} m "
-              f"at {args.altitude:g} m", file=sys.stderr)
+        where = f"at {args.altitude:g} m" if args.kind != "city" else \
+            f"leaving over {args.departures:g} s, {len(scenario.objects)} buildings"
+        print(f"wrote {args.out}: {args.uavs} UAVs {size:g} m across in {args.area:g} m x {args.area:g} m {where}",
+              file=sys.stderr)
     else:
         sys.stdout.buffer.write(data)
     return 0
@@ -84,7 +91,17 @@ def register(sub: Subcommands) -> None:
     paper3.add_argument("--seed", type=seed, default=0, help="random starts and targets from this seed (default 0)")
     paper3.add_argument("--uav-size", type=positive, default=None, metavar="M",
                         help="the UAVs' size across (default: the size calibrated in docs/paper3.md)")
-    for kind in (rand, paper3):
+    city = kinds.add_parser("city", help="deliveries in a city under U-space: buildings, no-fly zones around a "
+                                         "hospital and an airport, altitude layers, corridors, 4 depots "
+                                         "(scenarios/uspace/)")
+    city.add_argument("--uavs", type=count, required=True, metavar="N", help="how many deliveries (one UAV each)")
+    city.add_argument("--seed", type=seed, default=0, help="buildings, departures and destinations (default 0)")
+    city.add_argument("--area", type=positive, default=2000.0, metavar="M", help="side of the city (default 2000)")
+    city.add_argument("--blocks", type=count, default=8, metavar="N", help="N x N city blocks (default 8)")
+    city.add_argument("--departures", type=non_negative, default=600.0, metavar="S",
+                      help="departures spread over this long (default 600)")
+    city.add_argument("--cruise", type=positive, default=10.0, metavar="MPS", help="cruise speed (default 10)")
+    for kind in (rand, paper3, city):
         kind.add_argument("--out", default=None, metavar="FILE",
                           help="output file, its folders made (default: standard output)")
         kind.add_argument("--force", action="store_true", help="replace --out if it exists")

@@ -17,7 +17,7 @@ from cli.studies import values
 from cli.studies.values import ValueRejected
 from utsim.errors import ScenarioError
 from utsim.scenario import Scenario, SetSpeed
-from utsim.scenario.model import AlgorithmRef
+from utsim.scenario.model import AlgorithmRef, Uspace
 from utsim.scenario.values import Source
 
 V = TypeVar("V", int, float, str)
@@ -60,6 +60,19 @@ def _avoid(scenario: Scenario, name: str) -> Scenario:
 
 def _planner(scenario: Scenario, name: str) -> Scenario:
     return replace(scenario, planner=None if name == NO_PLANNER else AlgorithmRef(name=name, source=STUDY_SOURCE))
+
+
+USPACE_VALUES = ("none", "required")
+
+
+def _uspace(scenario: Scenario, value: str) -> Scenario:
+    """`none`: no U-space service (and none of the zones only it publishes); `required`: flights need its
+    authorisation (the scenario's own <uspace> settings kept, if it has one)."""
+    air = scenario.airspace
+    if value == "none":
+        return replace(scenario, airspace=replace(air, uspace=None, zones=tuple(z for z in air.zones if not z.dynamic)))
+    rules = air.uspace if air.uspace is not None else Uspace(source=STUDY_SOURCE)
+    return replace(scenario, airspace=replace(air, uspace=replace(rules, authorisation=True)))
 
 
 def _cruise_speed(scenario: Scenario, speed_mps: float) -> Scenario:
@@ -106,6 +119,7 @@ FACTORS: dict[str, Factor[Any]] = {
     "seed": Factor(values.seed, _seed, generator_argument=True, run_option="--seed"),
     "avoid": Factor(values.one_of(_avoidance_names, "sense-and-avoid algorithm"), _avoid),
     "planner": Factor(values.one_of(_planner_names, "path planner"), _planner),
+    "uspace": Factor(values.one_of(lambda: USPACE_VALUES, "U-space setting"), _uspace),
     "cruise_speed_mps": Factor(values.positive, _cruise_speed),
     "altitude_m": Factor(values.positive, generator_argument=True),
     "control_period_s": Factor(values.positive, _control_period),

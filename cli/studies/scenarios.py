@@ -17,6 +17,7 @@ from typing import Any
 from cli.studies import values
 from utsim.scenario import Scenario, loads
 from utsim.scenario.catalogue import BUILTIN
+from utsim.scenario.city import city_scenario
 from utsim.scenario.generate import PAPER3_AREA_M, PAPER3_UAV_SIZE_M, paper3_scenario, random_scenario, sized
 
 
@@ -43,6 +44,11 @@ def _random(args: Mapping[str, Any]) -> Scenario:
                            float(args["speed_mps"]), float(args["period_s"]), uav_type)
 
 
+def _city(args: Mapping[str, Any]) -> Scenario:
+    return city_scenario(int(args["uavs"]), int(args["seed"]), float(args["area_m"]), int(args["blocks"]),
+                         float(args["departures_s"]), float(args["speed_mps"]))
+
+
 def _paper3(args: Mapping[str, Any]) -> Scenario:
     return paper3_scenario(int(args["uavs"]), int(args["seed"]), float(args["uav_size_m"]), float(args["area_m"]))
 
@@ -56,8 +62,13 @@ GENERATORS: dict[str, Generator] = {
     "paper3": Generator(_paper3, {
         "uavs": Argument(values.count, required=True), "seed": Argument(values.seed, 0),
         "uav_size_m": Argument(values.positive, PAPER3_UAV_SIZE_M), "area_m": Argument(values.positive, PAPER3_AREA_M)}),
+    "city": Generator(_city, {
+        "uavs": Argument(values.count, required=True), "seed": Argument(values.seed, 0),
+        "area_m": Argument(values.positive, 2000.0), "blocks": Argument(values.count, 8),
+        "departures_s": Argument(values.non_negative, 600.0), "speed_mps": Argument(values.positive, 10.0)}),
 }
-"""`utsim generate random` and `utsim generate paper3`, by name; `uav_size_m` of random: None is basicDrone's size."""
+"""`utsim generate random`, `paper3` and `city`, by name; `uav_size_m` of random: None is basicDrone's size; `uavs`
+of city: its deliveries."""
 
 
 @dataclass(frozen=True)

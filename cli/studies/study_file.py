@@ -2,7 +2,7 @@
 
     [study]     name = "..."                    (default: the file's name without .toml)
     [scenario]  file = "x.xml"                  (relative to the study file's folder)
-                or generator = "random"|"paper3" and its arguments (cli.studies.scenarios.GENERATORS)
+                or generator = "random"|"paper3"|"city" and its arguments (cli.studies.scenarios.GENERATORS)
     [factors]   NAME = [v1, v2, ...]            (cli.studies.factors.FACTORS; cases: their cartesian product)
     [run]       until_s = 60                    (optional: `utsim run --until`)
     [metrics]   columns = ["collided", ...]     (optional: the metric columns of results.csv; default all)
@@ -191,8 +191,9 @@ def read_study(path: str | Path) -> Study:
 
 def _scenario(reader: _Reader, table: dict[str, Any], factor_names: set[str]) -> tuple[StudyScenario, int | None]:
     if ("file" in table) == ("generator" in table):
-        raise reader.error("scenario", None, "needs either file = \"scenario.xml\" or generator = \"random\" or "
-                                             f"\"paper3\", not {'both' if 'file' in table else 'neither'}")
+        generators = " or ".join(toml_value(g) for g in GENERATORS)
+        raise reader.error("scenario", None, f"needs either file = \"scenario.xml\" or generator = {generators}, "
+                                             f"not {'both' if 'file' in table else 'neither'}")
     if "file" in table:
         return _file_scenario(reader, table, factor_names), reader.lines.line("scenario", "file")
     generator = table["generator"]

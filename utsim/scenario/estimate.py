@@ -80,5 +80,8 @@ def describe(scenario: Scenario) -> str:
                  + f", {counted(len(air.layers), 'layer')}, {counted(len(air.corridors), 'corridor')}"
                  + (f"; geofence breach: {air.geofence}" if any(z.kind in ("no-fly", "keep-in") for z in air.zones)
                     else ""))
+    if air.uspace is not None:
+        text += ("; U-space service: flights need its authorisation" if air.uspace.authorisation
+                 else "; U-space service: no authorisation")
     text += f". Estimated duration about {longest:.0f} s of sim time (longest plan: {who})."
     return text

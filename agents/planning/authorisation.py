@@ -19,6 +19,7 @@ ends the track (where the UAV goes after it is not known beforehand); the others
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mav
@@ -26,25 +27,28 @@ from pymavlink.dialects.v20 import common as mav
 from agents.core.guidance import GuidanceGains
 from agents.core.nav import ARRIVE_DISTANCE_M
 from agents.core.plan import STATION_CLEARANCE_M, Plan
+from agents.planning.airspace import layered
+from agents.planning.route import PASS_M
 from utsim import messages
 from utsim.constraints import from_wire
 from utsim.proto.utsim_pb2 import OperationalIntent, UspaceStep
 from utsim.scenario import GotoStation, Land, Move, SetAltitude, SetHeading, SetSpeed, TakeOff, Wait
-from utsim.scenario.model import Uspace, Zone
+from utsim.scenario.model import Layer, Uspace, Zone
 
 NONE, AWAITING, APPROVED, FLYING, REJECTED = range(5)
 """A row's authorisation: none asked yet, asked, approved (waiting for its start), flying, rejected."""
 AWAITING_TEXT = "Awaiting flight authorisation"
 
 
-def leg_s(distance_m: float, speed_mps: float, gain_per_s: float) -> float:
+def leg_s(distance_m: float, speed_mps: float, gain_per_s: float, until_m: float = ARRIVE_DISTANCE_M) -> float:
     """How long guidance takes to fly `distance_m` toward a point: at `speed_mps` while farther than speed / gain,
-    then closing the gap at `gain_per_s` until it is ARRIVE_DISTANCE_M."""
-    if distance_m <= ARRIVE_DISTANCE_M:
+    then closing the gap at `gain_per_s` until it is `until_m` (ARRIVE_DISTANCE_M: it arrives; a route's
+    PASS_M: it passes a waypoint on to the next)."""
+    if distance_m <= until_m:
         return 0.0
     knee = speed_mps / gain_per_s
     cruise = max(distance_m - knee, 0.0) / speed_mps
-    return cruise + math.log(min(distance_m, knee) / ARRIVE_DISTANCE_M) / gain_per_s
+    return cruise + math.log(min(distance_m, knee) / until_m) / gain_per_s
 
 
 def landing_s(height_m: float, gains: GuidanceGains) -> float:
@@ -58,21 +62,28 @@ def landing_s(height_m: float, gains: GuidanceGains) -> float:
     return t + min(h, touch) / gains.touchdown_speed_mps
 
 
-def planned_track(plan: Plan, row: int, gains: GuidanceGains = GuidanceGains()) -> tuple[np.ndarray, np.ndarray]:
-    """(K + 1, 3) points and (K + 1,) seconds from now of row's plan from its next action, flown from where it is."""
+def planned_track(plan: Plan, row: int, gains: GuidanceGains = GuidanceGains(),
+                  layers: Sequence[Layer] = ()) -> tuple[np.ndarray, np.ndarray]:
+    """(K + 1, 3) points and (K + 1,) seconds from now of row's plan from its next action, flown from where it is;
+    with `layers` (the scenario assigns them) each move cruises in its heading's layer, as the routes fly it."""
     nav = plan.nav
     here = nav.position[row].astype(float).copy()
     top, fastest = float(nav.fleet.max_elevation_m[row]), float(nav.fleet.max_speed_mps[row])
     speed = float(nav.cruise_mps[row])
     points, times = [here.copy()], [0.0]
 
-    def go(to: np.ndarray) -> None:
+    def straight(to: np.ndarray, until_m: float = ARRIVE_DISTANCE_M) -> None:
         nonlocal here
         to = to.astype(float).copy()
         to[2] = min(max(to[2], 0.0), top)
-        times.append(times[-1] + leg_s(float(np.linalg.norm(to - here)), speed, gains.approach_gain_per_s))
+        times.append(times[-1] + leg_s(float(np.linalg.norm(to - here)), speed, gains.approach_gain_per_s, until_m))
         points.append(to)
         here = to
+
+    def go(to: np.ndarray) -> None:
+        legs = (layered(here, to, layers) if layers else None) or [to]
+        for k, point in enumerate(legs):  # a route's waypoints are passed, its end arrived at
+            straight(point, ARRIVE_DISTANCE_M if k == len(legs) - 1 else PASS_M)
 
     for action in plan.actions[row][int(plan.next_index[row]):]:
         match action:
@@ -81,9 +92,9 @@ def planned_track(plan: Plan, row: int, gains: GuidanceGains = GuidanceGains()) 
             case Move(target=target):
                 go(np.asarray(target, float))
             case TakeOff(altitude_m=altitude):
-                go(np.array([here[0], here[1], max(here[2], altitude)]))
+                straight(np.array([here[0], here[1], max(here[2], altitude)]))
             case SetAltitude(altitude_m=altitude):
-                go(np.array([here[0], here[1], altitude]))
+                straight(np.array([here[0], here[1], altitude]))
             case Land():
                 times.append(times[-1] + landing_s(here[2], gains))
                 here = np.array([here[0], here[1], 0.0])
@@ -107,11 +118,14 @@ def planned_track(plan: Plan, row: int, gains: GuidanceGains = GuidanceGains()) 
 class FlightAuthorisation:
     """The authorisation state of N UAVs, and the intents they submit (`outbox`, emptied by the host each tick)."""
 
-    def __init__(self, plan: Plan, rules: Uspace, gains: GuidanceGains = GuidanceGains()) -> None:
+    def __init__(self, plan: Plan, rules: Uspace, gains: GuidanceGains = GuidanceGains(),
+                 layers: Sequence[Layer] = ()) -> None:
         n = plan.size
         self.plan = plan
         self.rules = rules
         self.gains = gains
+        self.layers = tuple(layers)
+        """The altitude layers each move cruises in (the scenario assigns them), for the tracks."""
         self.state = np.zeros(n, np.uint8)
         self.start_s = np.full(n, math.nan)
         self.outbox: list[OperationalIntent] = []
@@ -130,7 +144,7 @@ class FlightAuthorisation:
 
     def _submit(self, row: int) -> None:
         nav = self.plan.nav
-        points, times = planned_track(self.plan, row, self.gains)
+        points, times = planned_track(self.plan, row, self.gains, self.layers)
         now_s = nav.now_ns / 1e9
         self.outbox.append(OperationalIntent(
             uav=int(nav.fleet.ids[row]), points=points.astype(np.float32).ravel().tolist(),
