@@ -19,7 +19,11 @@ endpoints: what they publish goes nowhere), and times it per tick:
   `Medium.deliver_tick` with this tick's frame, the DeliveryBatches and the MediumStep
   encoded;
 * recorder: every sample checked and written to an MCAP file (chunked, compressed),
-  with the visual layer.
+  with the visual layer;
+* uspace (a run with a U-space service): the AgentSteps of the tick before decoded, then the
+  service's own `Airspace.tick` with this tick's frame (intents decided, conformance,
+  constraints, Remote ID), the UspaceStep and its events encoded. The agents replay takes
+  the recorded UspaceSteps in as the host does.
 
 The world steps its own physics from the recorded commands, so its trajectories follow
 the recording only while nothing differs; the agents see the recorded frames. Times are
@@ -64,7 +68,7 @@ from utsim.errors import UtsimError
 from utsim.foxglove import VisualLayer
 from utsim.garbage import DropCounter
 from utsim.keys import Keys
-from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame
+from utsim.messages import AgentStep, DeliveryBatch, MediumStep, StateFrame, UspaceStep
 from utsim.recording import iter_raw, read_metadata
 from utsim.scenario import Scenario
 from utsim.seal import RunSeal
@@ -92,6 +96,8 @@ class Inputs:
     """DeliveryBatch payloads per tick."""
     medium: dict[int, bytes] = field(default_factory=dict)
     """MediumStep payload per tick (of the one medium)."""
+    uspace: dict[int, bytes] = field(default_factory=dict)
+    """UspaceStep payload per tick (of the one U-space service, if the run had one)."""
     seed: int = 0
     """The run's seed (the world's JoinReply gives it to every participant)."""
     hosts: dict[str, int] = field(default_factory=dict)
@@ -123,6 +129,8 @@ def load(path: str) -> Inputs:
                 inputs.hosts[step.host] = int(step.ids.min())
         elif name == "DeliveryBatch":
             inputs.deliveries[first_tick(data)].append(data)
+        elif name == "UspaceStep":
+            inputs.uspace[first_tick(data)] = data
         elif name == "MediumStep":
             if first_tick(data) in inputs.medium:
                 raise UtsimError(f"{path}: more than one medium; replay a run with one")
@@ -222,7 +230,7 @@ def agents(inputs: Inputs) -> Replay:
             state.pop("host").link.close()
         pilots = Autopilots.for_scenario(scenario, ids, seed=inputs.seed, site_ids=sites)
         attach_algorithms(pilots, scenario, None, inputs.seed, None)
-        deliveries = Deliveries()
+        deliveries: Deliveries[DeliveryBatch] = Deliveries()
         link = HostLink(session, keys, name, deliveries, inputs.seal)
         state["host"] = AgentHost(AgentHostConfig(inputs.run_id, name), pilots, link, deliveries,
                                   s_to_ns(scenario.step_s))
@@ -230,6 +238,8 @@ def agents(inputs: Inputs) -> Replay:
     def work(tick: int) -> bytes:
         frame = StateFrame.decode(inputs.frames[tick])
         batches = [DeliveryBatch.decode(data) for data in inputs.deliveries.get(frame.tick - 1, ())]
+        if (answer := inputs.uspace.get(frame.tick - 1)) is not None:
+            state["host"].take_uspace(UspaceStep.FromString(answer))
         return state["host"].step(frame, batches).encode()  # what the host publishes, once it has its inputs
 
     def close() -> None:
@@ -265,6 +275,31 @@ def medium(inputs: Inputs) -> Replay:
         return out.step.encode()
 
     return Replay(range(len(inputs.frames)), setup, work, lambda tick: inputs.medium.get(tick), session.close)
+
+
+def uspace(inputs: Inputs) -> Replay:
+    from uspace.service import Airspace
+    from utsim.proto.utsim_pb2 import EventBatch
+
+    state: dict[str, Any] = {}
+
+    def setup() -> None:
+        state["airspace"] = Airspace(inputs.scenario, next(
+            (UspaceStep.FromString(data).name for data in inputs.uspace.values()), "uspace"))
+
+    def work(tick: int) -> bytes:
+        frame = StateFrame.decode(inputs.frames[tick])
+        hosts = {p.split("/", 1)[1] for p in frame.answered if p.startswith("agents/")}
+        steps = [step for step in (AgentStep.decode(data) for data in inputs.steps.get(frame.tick - 1, ()))
+                 if step.host in hosts]
+        answer, events = state["airspace"].tick(frame, steps)
+        if events:
+            EventBatch(tick=frame.tick, sim_time_ns=frame.sim_time_ns, events=events).SerializeToString()
+        return answer.SerializeToString()
+
+    if not inputs.uspace:
+        raise UtsimError("the recording holds no UspaceStep: its run had no U-space service")
+    return Replay(range(len(inputs.frames)), setup, work, lambda tick: inputs.uspace.get(tick))
 
 
 def recorder(inputs: Inputs) -> Replay:
@@ -353,7 +388,7 @@ def _state_of(position: np.ndarray, status: np.ndarray) -> bytes:
 
 
 SERVICES: dict[str, Callable[[Inputs], Replay]] = {
-    "world": world, "agents": agents, "medium": medium, "recorder": recorder}
+    "world": world, "agents": agents, "medium": medium, "recorder": recorder, "uspace": uspace}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -362,7 +397,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--skip", type=at_least(0), default=50, metavar="TICKS",
                         help="warm-up ticks not timed (default 50)")
     parser.add_argument("--repeat", type=at_least(1), default=3, metavar="R", help="best of R replays (default 3)")
-    parser.add_argument("--services", default=",".join(SERVICES), help="which, comma-separated (default: all)")
+    parser.add_argument("--services", default="world,agents,medium,recorder",
+                        help=f"which, comma-separated, of {', '.join(SERVICES)} (default: all but uspace)")
     parser.add_argument("--profile", action="store_true",
                         help="print each service's 25 costliest functions (cProfile, own time) after its figure")
     parser.add_argument("--json", action="store_true", help="one JSON object on the last line")
@@ -382,7 +418,12 @@ def main(argv: list[str] | None = None) -> int:
                               "machine": machine(), "ms_per_tick": {}, "as_recorded": {}}
     for name in wanted:
         profiler = cProfile.Profile() if args.profile else None
-        got = measure(SERVICES[name](inputs), skip, args.repeat, profiler)
+        try:
+            replay = SERVICES[name](inputs)
+        except UtsimError as exc:
+            print(f"{name:9s} skipped: {exc}")
+            continue
+        got = measure(replay, skip, args.repeat, profiler)
         result["ms_per_tick"][name] = round(got.ms_per_tick, 4)
         result["as_recorded"][name] = got.as_recorded
         said = {None: ", output not compared", True: f", output as recorded ({got.compared} ticks compared)",

@@ -39,8 +39,10 @@ def test_the_city_flies_every_delivery_on_streets_around_its_no_fly_zones(tmp_pa
     assert air.uspace is not None and air.uspace.authorisation
     assert plan_warnings(scenario) == []  # no leg crosses a no-fly zone
     starts = np.array([u.position for u in scenario.uavs])
-    assert (starts[:, 2] == 0).all() and np.min(np.linalg.norm(starts[:, None, :2] - starts[None, :, :2], axis=2)
-                                                + np.eye(len(starts)) * 1e9) >= 10.0
+    goals = np.array([u.actions[-2].target for u in scenario.uavs])  # type: ignore[attr-defined]
+    ends = np.vstack([starts[:, :2], goals[:, :2]])  # nobody lands on a UAV waiting, or on another's place
+    gaps = np.linalg.norm(ends[:, None] - ends[None, :], axis=2) + np.eye(len(ends)) * 1e9
+    assert (starts[:, 2] == 0).all() and gaps.min() >= 10.0
     for craft in scenario.uavs:
         kinds = [type(a) for a in craft.actions]
         assert kinds[-3:] == [Move, Move, Land][-3:] or kinds[-2:] == [Move, Land]

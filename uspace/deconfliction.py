@@ -27,6 +27,7 @@ randomness: the same submissions give the same answers.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -142,12 +143,13 @@ def segment_distances(p: np.ndarray, q: np.ndarray, ps: np.ndarray, qs: np.ndarr
     return np.asarray(np.hypot(gap[:, 0], gap[:, 1]))
 
 
-CELL_M = 250.0
-"""The side of the index's cells: a volume is filed under every cell its footprint's box touches."""
+CELL_SIZES_M = (50.0, 500.0)
+"""The least and largest side of the index's cells; within them, twice the mean box of the first intent's volumes
+(a volume is filed under every cell its footprint's box touches, and tested against those filed near it)."""
 
 
 class VolumeIndex:
-    """Approved volumes as columns, filed in a grid of CELL_M cells: a new volume is tested (vectorized) against
+    """Approved volumes as columns, filed in a grid of `cell_m` cells: a new volume is tested (vectorized) against
     those filed near it, never against every one."""
 
     def __init__(self) -> None:
@@ -160,6 +162,8 @@ class VolumeIndex:
         self.emergency: list[bool] = []
         self.live: list[bool] = []
         self._widest = 0.0
+        self.cell_m = CELL_SIZES_M[1]
+        """The side of the cells, set by the first intent filed."""
 
     def add(self, intent: Intent) -> None:
         owner = len(self.flights)
@@ -177,14 +181,33 @@ class VolumeIndex:
         self._owner[first:first + len(rows)] = owner
         self._size += len(rows)
         for k, row in enumerate(rows.tolist(), start=first):
-            for cell in _cells_of(row[0], row[1], row[2], row[3], row[4]):
+            for cell in _cells_of(row[0], row[1], row[2], row[3], row[4], self._cell_of(rows)):
                 self._cells.setdefault(cell, []).append(k)
         self._widest = max(self._widest, float(rows[:, 4].max(initial=0.0)))
+
+    def _cell_of(self, rows: np.ndarray) -> float:
+        if not self._cells and len(rows):  # the first volumes filed size the grid
+            extent = np.maximum(np.abs(rows[:, 2] - rows[:, 0]), np.abs(rows[:, 3] - rows[:, 1])) + 2 * rows[:, 4]
+            self.cell_m = float(np.clip(2.0 * extent.mean(), *CELL_SIZES_M))
+        return self.cell_m
 
     def release(self, flight: str) -> None:
         for k, name in enumerate(self.flights):
             if name == flight:
                 self.live[k] = False
+
+    def prune(self, before_s: float) -> None:
+        """Forget the volumes whose windows end before `before_s` (and those of released flights): no intent
+        that starts after it can meet them, and a cell's list stays as short as the traffic of its neighbourhood."""
+        if not self._size:
+            return
+        keep = (self._cols[:self._size, 8] >= before_s) & np.asarray(self.live)[self._owner[:self._size]]
+        for cell, rows in list(self._cells.items()):
+            kept = [k for k in rows if keep[k]]
+            if kept:
+                self._cells[cell] = kept
+            else:
+                del self._cells[cell]
 
     def forbidden(self, intent: Intent, most_s: float, emergencies_only: bool = False) -> list[tuple[float, float, str]]:
         """The open intervals of delays (up to `most_s`) of `intent` that make one of its volumes meet an approved
@@ -196,10 +219,11 @@ class VolumeIndex:
             live = live & np.asarray(self.emergency)
         out = []
         for u in intent.volumes:
-            filed = [self._cells.get(c, ()) for c in _cells_of(*u.a[:2], *u.b[:2], u.radius_m + self._widest)]
+            filed = [self._cells.get(c, ()) for c in _cells_of(*u.a[:2], *u.b[:2], u.radius_m + self._widest,
+                                                                 self.cell_m)]
             if not any(filed):
                 continue
-            rows = np.unique(np.fromiter((k for ks in filed for k in ks), np.int64))
+            rows = np.unique(np.fromiter(itertools.chain.from_iterable(filed), np.int64))
             cols = self._cols[rows]
             near = live[self._owner[rows]] & (cols[:, 8] > u.start_s) & (cols[:, 7] < u.end_s + most_s)  # d >= 0
             near &= (cols[:, 5] < u.ceiling_m) & (u.floor_m < cols[:, 6])
@@ -214,10 +238,10 @@ class VolumeIndex:
         return out
 
 
-def _cells_of(ax: float, ay: float, bx: float, by: float, reach: float) -> list[tuple[int, int]]:
+def _cells_of(ax: float, ay: float, bx: float, by: float, reach: float, cell_m: float) -> list[tuple[int, int]]:
     """The index cells the box around segment a b grown by `reach` touches."""
-    i0, i1 = math.floor((min(ax, bx) - reach) / CELL_M), math.floor((max(ax, bx) + reach) / CELL_M)
-    j0, j1 = math.floor((min(ay, by) - reach) / CELL_M), math.floor((max(ay, by) + reach) / CELL_M)
+    i0, i1 = math.floor((min(ax, bx) - reach) / cell_m), math.floor((max(ax, bx) + reach) / cell_m)
+    j0, j1 = math.floor((min(ay, by) - reach) / cell_m), math.floor((max(ay, by) + reach) / cell_m)
     return [(i, j) for i in range(i0, i1 + 1) for j in range(j0, j1 + 1)]
 
 
@@ -269,3 +293,8 @@ class Authority:
         """The flight ended (landed, cancelled): its volumes free the airspace for the intents that come next."""
         self.approved = [a for a in self.approved if a.flight != flight]
         self.index.release(flight)
+
+    def prune(self, before_s: float) -> None:
+        """Forget what ended before `before_s`: the caller takes no intent whose volumes start before it."""
+        self.approved = [a for a in self.approved if any(v.end_s >= before_s for v in a.volumes)]
+        self.index.prune(before_s)

@@ -52,6 +52,8 @@ from utsim.zconfig import LEASE_S, ZenohOptions, cached_publisher
 log = logging.getLogger(__name__)
 
 ROLE = "uspace"
+PRUNE_EVERY_S = 10.0
+"""How often (sim seconds) the authority forgets the volumes that ended."""
 
 
 class Airspace:
@@ -71,9 +73,15 @@ class Airspace:
         self.flights: dict[int, str] = {}
         """UAV id: the flight name of its intent (a UAV that flies again gets a new one)."""
         self._flown: dict[int, int] = {}
+        self._earliest_s = 0.0
+        self._pruned_s = 0.0
 
     def tick(self, frame: StateFrame, steps: list[AgentStep]) -> tuple[UspaceStep, list[Event]]:
         t_s = frame.sim_time_ns / 1e9
+        self._earliest_s = (frame.sim_time_ns - frame.step_ns) / 1e9  # asked at the tick before: no earlier
+        if t_s >= self._pruned_s + PRUNE_EVERY_S:
+            self._pruned_s = t_s
+            self.authority.prune(self._earliest_s - self.rules.time_buffer_s - 1.0)
         events: list[Event] = []
         decisions = []
         intents = sorted((i for step in steps for i in step.intents), key=lambda i: (i.uav, i.ended))
@@ -105,12 +113,13 @@ class Airspace:
         self._flown[uav] = flown
         name = self.names.get(uav, str(uav)) + ("" if flown == 1 else f"#{flown}")
         rules = self.rules
-        latest = wire.latest_start_s if wire.latest_start_s > 0 else wire.start_s + rules.max_delay_s
+        start = max(wire.start_s, self._earliest_s)  # none starts in the past: what ended there is forgotten
+        latest = wire.latest_start_s if wire.latest_start_s > 0 else start + rules.max_delay_s
         try:
             intent = intent_of_track(name, np.asarray(wire.points, float).reshape(-1, 3),
-                                     np.asarray(wire.times_s, float), wire.start_s, rules.buffer_m,
+                                     np.asarray(wire.times_s, float), start, rules.buffer_m,
                                      rules.vertical_buffer_m, rules.time_buffer_s, rules.piece_s, int(wire.priority),
-                                     min(latest, wire.start_s + rules.max_delay_s))
+                                     min(latest, start + rules.max_delay_s))
         except ValueError as exc:
             decision = Decision(name, False, why=f"its intent cannot be flown: {exc}")
         else:

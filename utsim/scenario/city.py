@@ -29,8 +29,8 @@ from utsim.scenario.values import Source
 
 GENERATED = Source("<generated city>", None)
 MIN_TRIP_M = 300.0
-ORIGIN_GAP_M = 10.0
-"""The least distance between two origins."""
+GAP_M = 10.0
+"""The least distance between two of the origins and destinations."""
 TAKEOFF_M = 30.0
 DROP_M = 10.0
 DETOUR_MARGIN_M = 40.0
@@ -61,12 +61,13 @@ def city_scenario(deliveries: int, seed: int = 0, area_m: float = 2000.0, blocks
              Zone("airport", "no-fly", 0.0, 150.0, centre=airport, radius_m=airport_r, source=GENERATED))
     objects = _buildings(rng, blocks, pitch, half, hospital, airport, airport_r)
     fleet = []
-    origins: list[np.ndarray] = []
+    taken = _Taken()
     for k in range(deliveries):
-        start = _street_point(rng, blocks, pitch, half, zones, lambda p: all(
-            np.hypot(*(p - o)) >= ORIGIN_GAP_M for o in origins[-200:]))
-        origins.append(start)
-        goal = _street_point(rng, blocks, pitch, half, zones, lambda p: bool(np.hypot(*(p - start)) >= MIN_TRIP_M))
+        start = _street_point(rng, blocks, pitch, half, zones, taken.free)
+        taken.add(start)
+        goal = _street_point(rng, blocks, pitch, half, zones,
+                             lambda p: taken.free(p) and bool(np.hypot(*(p - start)) >= MIN_TRIP_M))
+        taken.add(goal)
         route = _around(start, goal, zones)
         leave = round(float(rng.uniform(0.0, departures_s)), 1)
         actions: list[Action] = [SetSpeed(f"setSpeed {speed_mps:g}", GENERATED, speed_mps)]
@@ -119,12 +120,28 @@ def _buildings(rng: np.random.Generator, blocks: int, pitch: float, half: float,
     return tuple(out)
 
 
+class _Taken:
+    """Every origin and destination so far, by GAP_M cell: a new one keeps GAP_M from each (nobody takes off
+    beside another or lands on a UAV waiting)."""
+
+    def __init__(self) -> None:
+        self.cells: dict[tuple[int, int], list[np.ndarray]] = {}
+
+    def free(self, p: np.ndarray) -> bool:
+        i, j = int(p[0] // GAP_M), int(p[1] // GAP_M)
+        return all(np.hypot(*(q - p)) >= GAP_M for di in (-1, 0, 1) for dj in (-1, 0, 1)
+                   for q in self.cells.get((i + di, j + dj), ()))
+
+    def add(self, p: np.ndarray) -> None:
+        self.cells.setdefault((int(p[0] // GAP_M), int(p[1] // GAP_M)), []).append(p)
+
+
 def _street_point(rng: np.random.Generator, blocks: int, pitch: float, half: float, zones: tuple[Zone, ...],
                   fits: Callable[[np.ndarray], bool]) -> np.ndarray:
-    """A random point on a street (between two blocks), outside the no-fly zones, that `fits`."""
+    """A random point of a street (between two blocks, across its width), outside the no-fly zones, that `fits`."""
     for _ in range(1000):
         along = float(rng.uniform(-half + pitch / 2, half - pitch / 2))
-        street = -half + int(rng.integers(1, blocks)) * pitch
+        street = -half + int(rng.integers(1, blocks)) * pitch + float(rng.uniform(-0.15, 0.15)) * pitch
         x, y = (along, street) if rng.random() < 0.5 else (street, along)
         point = np.array([round(x, 2), round(y, 2)])
         near_zone = any(math.dist((x, y), z.centre or (0, 0)) < z.radius_m + DETOUR_MARGIN_M for z in zones)

@@ -1,6 +1,6 @@
 """Strategic deconfliction of many operational intents (uspace.deconfliction), no network.
 
-    .venv/bin/python benchmarks/uspace.py [--intents 5000] [--side-m 5000] [--json]
+    .venv/bin/python benchmarks/deconfliction.py [--intents 5000] [--side-m 5000] [--json]
 
 N delivery flights in a square city of side S: each from a random depot point to a random
 destination and back, 40 to 60 m up at 10 m/s, asking to start at a random time in the first
