@@ -177,17 +177,18 @@ class AgentHost:
         return self._answers_of(frame, self.deliveries, MEDIUM_ROLE, self.link.media.gone)
 
     def _uspace(self, frame: messages.StateFrame) -> list[messages.UspaceStep]:
-        return self._answers_of(frame, self.link.uspace, USPACE_ROLE, self.link.services.gone)
+        return self._answers_of(frame, self.link.uspace, USPACE_ROLE, self.link.services.gone, for_all=True)
 
     def _answers_of(self, frame: messages.StateFrame, store: Deliveries[T], role: str,
-                    gone: Callable[[], Collection[str]]) -> list[T]:
-        """The answers of tick k-1 of the services of `role` frame k lists, waited for in lockstep when they
-        answered this host (it was in frame k-1)."""
+                    gone: Callable[[], Collection[str]], for_all: bool = False) -> list[T]:
+        """The answers of tick k-1 of the services of `role` frame k lists, waited for in lockstep when this host
+        handled frame k-1 and they answered it (it was in that frame's `answered`; `for_all`: an answer to every
+        host, such as a UspaceStep, is waited for whether it was or not)."""
         if frame.tick == 0:
             return []
         if not frame.lockstep:
             return store.available(frame.tick - 1)
-        delivered_to_me = self.was_answered and self.last_tick == frame.tick - 1
+        delivered_to_me = (self.was_answered or for_all) and self.last_tick == frame.tick - 1
         timeout = self.config.wait_timeout_s if delivered_to_me else None
         return store.lockstep(frame.tick - 1, media_of(frame.answered, role), timeout, gone)
 

@@ -41,7 +41,7 @@ from utsim.proto.utsim_pb2 import (
     UspaceStep,
 )
 from utsim.scenario import load
-from utsim.scenario.model import Airspace, Uspace, Zone
+from utsim.scenario.model import Airspace, Area, Uspace, Zone
 
 DATA = Path(__file__).parent / "data"
 CROSSING = DATA / "uspace.xml"
@@ -154,6 +154,53 @@ def test_network_remote_id_holds_each_flights_latest_message_and_answers_for_an_
             airspace.remote_id.answer(bad)
 
 
+def test_what_is_no_intent_is_refused_and_the_service_goes_on() -> None:
+    airspace = service()
+    bad = [OperationalIntent(uav=1, points=[math.nan, 0, 20, 100, 0, 20], times_s=[0, 10]),
+           OperationalIntent(uav=2, points=[0, 0, 20, 100, 0, 20], times_s=[5, 10]),
+           OperationalIntent(uav=3, points=[0, 0, 20, 1e5, 0, 20], times_s=[0, 10]),
+           OperationalIntent(uav=4, points=[0, 0, 20, 9e6, 0, 20], times_s=[0, 1e5])]
+    walled = service()
+    walled.area = Area((-100.0, -100.0, 0.0), (100.0, 100.0, 50.0))
+    answer, _ = walled.tick(frame(1, [(0, 0, 0)], airborne=False),
+                            [step(0, 1, [OperationalIntent(uav=1, points=[0, 0, 20, 150, 0, 20], times_s=[0, 15])])])
+    assert "point 2 of its track is outside the area" in answer.decisions[0].why
+    answer, events = airspace.tick(frame(1, [(0, 0, 0)] * 4, airborne=False), [step(0, 4, bad)])
+    assert [(d.uav, d.approved) for d in answer.decisions] == [(1, False), (2, False), (3, False), (4, False)]
+    whys = [d.why for d in answer.decisions]
+    assert "not a finite number" in whys[0] and "do not rise from 0" in whys[1]
+    assert "faster than 100 m/s" in whys[2] and "more than 86400 s" in whys[3]
+    assert kinds(events) == ["EVENT_REJECTED"] * 4
+
+
+def test_an_end_comes_before_a_new_intent_and_a_host_speaks_only_for_its_own_uavs() -> None:
+    airspace = service()
+    a = straight(1, (-60, 0), (60, 0))
+    airspace.tick(frame(1, [(-60, 0, 0), (0, -60, 0)], airborne=False), [step(0, 2, [a])])
+    again = straight(1, (-60, 0), (60, 0), start_s=0.1)
+    answer, _ = airspace.tick(frame(2, [(-60, 0, 0), (0, -60, 0)], airborne=False),
+                              [step(1, 2, [again, OperationalIntent(uav=1, ended=True)])])
+    assert [(d.uav, d.approved, d.delay_s) for d in answer.decisions] == [(1, True, 0.0)]  # its old volumes freed
+    other = replace(step(2, 2, [straight(1, (0, 0), (10, 0), start_s=0.2)]), host="intruder")
+    answer, _ = airspace.tick(frame(3, [(-60, 0, 0), (0, -60, 0)], airborne=False), [other])
+    assert list(answer.decisions) == []
+    asked = straight(1, (-60, 0), (60, 0), start_s=0.3)  # asked again while authorised: decided afresh
+    answer, _ = airspace.tick(frame(4, [(-60, 0, 0), (0, -60, 0)], airborne=False), [step(3, 2, [asked])])
+    assert [(d.uav, d.approved, d.delay_s) for d in answer.decisions] == [(1, True, 0.0)]
+    assert airspace.flights == {1: "a#3"}
+
+
+def test_the_conformance_monitor_holds_only_the_flights_in_progress() -> None:
+    from uspace.conformance import ConformanceMonitor
+
+    monitor = ConformanceMonitor()
+    intent = intent_of_track("x", np.array([[0, 0, 20], [100, 0, 20]]), np.array([0.0, 10.0]), 0.0, 15, 4, 5, 1)
+    for k in range(3000):
+        monitor.add(k % 7 + 1, intent)
+        monitor.release(k % 7 + 1)
+    assert len(monitor._cols) <= 2048
+
+
 # --- the vehicle's side ------------------------------------------------------------------------------------
 
 PLAN = ("setSpeed 8", "takeoff 20", "move x80 y20 z0", "land")
@@ -194,6 +241,34 @@ def test_a_rejected_flight_is_given_up_on_the_ground() -> None:
     assert log[-1][1].flags[0] & messages.PLAN_DONE and not log[-1][1].flags[0] & messages.AWAITING
     assert world.position[0, 2] == 0.0 and not pilots.nav.armed[0]
     assert pilots.notices[-1][2] == "Flight not authorised: no start before"
+
+
+def test_a_uav_a_ground_station_takes_while_it_waits_ends_its_intent() -> None:
+    from pymavlink.dialects.v20 import common as mav
+
+    from agents.core.cmd import Cmd
+    from agents.core.nav import Driver
+
+    pilots, world = awaiting_pilots()
+    fly(pilots, world, 0.5)
+    assert pilots.handler.handle(0, Cmd(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0), Driver.OPERATOR) == 0
+    assert pilots.handler.handle(0, Cmd(mav.MAV_CMD_NAV_TAKEOFF, z=pilots.handler.frames.amsl(10.0)),
+                                 Driver.OPERATOR) == 0
+    log = fly(pilots, world, 0.5)
+    assert [i.ended for _, command in log for i in command.intents] == [True]
+    assert not log[-1][1].flags[0] & messages.AWAITING
+    pilots.take_uspace(UspaceStep(tick=9, decisions=[Authorisation(uav=1, approved=True, start_s=1.0)]))
+    assert [i.ended for i in pilots.authorisation.drain()] == [True]  # an approval no longer wanted is handed back
+
+
+def test_an_approval_without_a_start_is_not_taken_and_an_unanswered_flight_asks_again() -> None:
+    pilots, world = awaiting_pilots()
+    fly(pilots, world, 0.5)
+    pilots.take_uspace(UspaceStep(tick=1, decisions=[Authorisation(uav=1, approved=True, start_s=math.nan)]))
+    log = fly(pilots, world, 10.0)
+    assert all(cmd.flags[0] & messages.AWAITING for _, cmd in log) and world.position[0, 2] == 0.0
+    asked = [(obs.sim_time_ns / 1e9, i.ended) for obs, cmd in log for i in cmd.intents]
+    assert asked == [(10.0, False)]  # asked again 10 s after the first
 
 
 def test_a_published_constraint_joins_the_fence_and_a_malformed_one_is_refused() -> None:

@@ -51,7 +51,8 @@ class ConformanceMonitor:
                          for v in intent.volumes], float).reshape(-1, 9)
         if self._size + len(rows) > len(self._cols):
             self._compact()
-            grown = max(2 * len(self._cols), self._size + len(rows), 1024)
+        if self._size + len(rows) > len(self._cols):  # still: room for twice the volumes in progress
+            grown = max(2 * (self._size + len(rows)), 1024)
             self._cols = np.vstack([self._cols[:self._size], np.zeros((grown - self._size, 9))])
             self._owner = np.concatenate([self._owner[:self._size], np.zeros(grown - self._size, np.int64)])
             self._live = np.concatenate([self._live[:self._size], np.zeros(grown - self._size, bool)])

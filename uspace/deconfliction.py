@@ -98,6 +98,13 @@ def intent_of_legs(flight: str, points: np.ndarray, speeds_mps: np.ndarray | flo
                            piece_s, priority, latest_start_s)
 
 
+MAX_POINTS = 10_000
+MAX_DURATION_S = 86_400.0
+MAX_EXTENT_M = 1e6
+MAX_SPEED_MPS = 100.0
+"""What an intent may hold: its points, how long it lasts (a day), how far and how fast it goes."""
+
+
 def intent_of_track(flight: str, points: np.ndarray, times_s: np.ndarray, start_s: float, buffer_m: float,
                     vertical_buffer_m: float, time_buffer_s: float, piece_s: float = 10.0, priority: int = 0,
                     latest_start_s: float = math.inf) -> Intent:
@@ -107,8 +114,20 @@ def intent_of_track(flight: str, points: np.ndarray, times_s: np.ndarray, start_
     times = np.asarray(times_s, dtype=float).reshape(-1)
     if len(times) != len(points):
         raise ValueError(f"{flight}: {len(points)} points and {len(times)} times")
-    if len(times) and (not np.isfinite(times).all() or (np.diff(times) < 0).any()):
-        raise ValueError(f"{flight}: its times do not rise")
+    if len(points) > MAX_POINTS:
+        raise ValueError(f"{flight}: {len(points)} points, more than {MAX_POINTS}")
+    if not np.isfinite(points).all() or not np.isfinite([start_s, piece_s]).all() or piece_s <= 0:
+        raise ValueError(f"{flight}: a point, its start or its piece that is not a finite number")
+    if len(times) and (not np.isfinite(times).all() or (np.diff(times) < 0).any() or times[0] != 0):
+        raise ValueError(f"{flight}: its times do not rise from 0")
+    if len(times) and times[-1] > MAX_DURATION_S:
+        raise ValueError(f"{flight}: it lasts {times[-1]:g} s, more than {MAX_DURATION_S:g} s")
+    if len(points) and np.abs(points).max() > MAX_EXTENT_M:
+        raise ValueError(f"{flight}: a point farther than {MAX_EXTENT_M:g} m from the origin")
+    lengths, durations = np.linalg.norm(np.diff(points, axis=0), axis=1), np.diff(times)
+    fast = lengths > MAX_SPEED_MPS * durations + 1e-6
+    if fast.any():
+        raise ValueError(f"{flight}: leg {int(np.argmax(fast)) + 1} is flown faster than {MAX_SPEED_MPS:g} m/s")
     volumes = []
     for (p, q), (t0, t1) in zip(zip(points[:-1], points[1:]), zip(times[:-1], times[1:])):
         duration = float(t1 - t0)
@@ -162,11 +181,14 @@ class VolumeIndex:
         self.emergency: list[bool] = []
         self.live: list[bool] = []
         self._widest = 0.0
+        self._owners: dict[str, list[int]] = {}
+        """Flight: its intents' indexes in `flights`."""
         self.cell_m = CELL_SIZES_M[1]
         """The side of the cells, set by the first intent filed."""
 
     def add(self, intent: Intent) -> None:
         owner = len(self.flights)
+        self._owners.setdefault(intent.flight, []).append(owner)
         self.flights.append(intent.flight)
         self.emergency.append(intent.priority >= EMERGENCY)
         self.live.append(True)
@@ -192,9 +214,8 @@ class VolumeIndex:
         return self.cell_m
 
     def release(self, flight: str) -> None:
-        for k, name in enumerate(self.flights):
-            if name == flight:
-                self.live[k] = False
+        for k in self._owners.pop(flight, ()):
+            self.live[k] = False
 
     def prune(self, before_s: float) -> None:
         """Forget the volumes whose windows end before `before_s` (and those of released flights): no intent

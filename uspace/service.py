@@ -75,6 +75,9 @@ class Airspace:
         self._flown: dict[int, int] = {}
         self._earliest_s = 0.0
         self._pruned_s = 0.0
+        self._hosts: dict[int, str] = {}
+        """UAV id: the agent host whose intents for it are taken (the first that sent one)."""
+        self.area = scenario.area
 
     def tick(self, frame: StateFrame, steps: list[AgentStep]) -> tuple[UspaceStep, list[Event]]:
         t_s = frame.sim_time_ns / 1e9
@@ -84,16 +87,25 @@ class Airspace:
             self.authority.prune(self._earliest_s - self.rules.time_buffer_s - 1.0)
         events: list[Event] = []
         decisions = []
-        intents = sorted((i for step in steps for i in step.intents), key=lambda i: (i.uav, i.ended))
-        for intent in intents:
+        # by UAV, an end before a new intent of the same UAV (one host's intents, for the UAVs it flies)
+        intents = sorted(((step.host, i) for step in steps for i in step.intents),
+                         key=lambda hi: (hi[1].uav, not hi[1].ended))
+        for host, intent in intents:
+            owner = self._hosts.setdefault(int(intent.uav), host)
+            if owner != host:
+                log.warning("tick %d: %s submitted an intent for uav %d, which %s flies: ignored", frame.tick, host,
+                            intent.uav, owner)
+                continue
             if intent.ended:
                 events += self._end(intent.uav, frame)
                 continue
-            decision = self._decide(intent)
-            if decision is None:
-                continue
-            decisions.append(decision[0])
-            events.append(decision[1])
+            if intent.uav in self.flights:  # asked again (its host started again, or missed the answer)
+                log.info("uav %d asks again while %s is authorised: released and decided afresh", intent.uav,
+                         self.flights[intent.uav])
+                events += self._end(intent.uav, frame)
+            authorisation, event = self._decide(intent)
+            decisions.append(authorisation)
+            events.append(event)
         airborne = (frame.status & AIRBORNE) != 0
         for change in self.conformance.check(frame.ids.astype(np.int64), frame.position, airborne, t_s):
             events.append(self._conformance_event(change.uav, change.out, change.distance_m, change.seconds, frame))
@@ -103,12 +115,8 @@ class Airspace:
         step = UspaceStep(tick=frame.tick, name=self.name, decisions=decisions, constraints=constraints)
         return step, events
 
-    def _decide(self, wire: OperationalIntent) -> tuple[Authorisation, Event] | None:
+    def _decide(self, wire: OperationalIntent) -> tuple[Authorisation, Event]:
         uav = int(wire.uav)
-        if uav in self.flights:
-            log.warning("uav %d submitted an intent while its flight %s is authorised: ignored", uav,
-                        self.flights[uav])
-            return None
         flown = self._flown.get(uav, 0) + 1
         self._flown[uav] = flown
         name = self.names.get(uav, str(uav)) + ("" if flown == 1 else f"#{flown}")
@@ -116,15 +124,17 @@ class Airspace:
         start = max(wire.start_s, self._earliest_s)  # none starts in the past: what ended there is forgotten
         latest = wire.latest_start_s if wire.latest_start_s > 0 else start + rules.max_delay_s
         try:
-            intent = intent_of_track(name, np.asarray(wire.points, float).reshape(-1, 3),
-                                     np.asarray(wire.times_s, float), start, rules.buffer_m,
+            points = np.asarray(wire.points, float).reshape(-1, 3)
+            outside = self._outside(points)
+            if outside:
+                raise ValueError(outside)
+            intent = intent_of_track(name, points, np.asarray(wire.times_s, float), start, rules.buffer_m,
                                      rules.vertical_buffer_m, rules.time_buffer_s, rules.piece_s, int(wire.priority),
                                      min(latest, start + rules.max_delay_s))
-        except ValueError as exc:
-            decision = Decision(name, False, why=f"its intent cannot be flown: {exc}")
-        else:
             decision = self.authority.decide(intent) if intent.volumes else \
-                Decision(name, False, why="its intent has no volume")
+                Decision(name, False, why="its plan's track is not known beforehand (no volume)")
+        except ValueError as exc:  # what the vehicle sent is no intent: refused, never a fault of the service
+            decision = Decision(name, False, why=f"its intent cannot be flown: {exc}")
         if decision.approved and decision.intent is not None:
             self.flights[uav] = name
             self.conformance.add(uav, decision.intent)
@@ -141,6 +151,15 @@ class Airspace:
         log.info("uav %d: %s", uav, event.detail if decision.approved else f"rejected: {decision.why}")
         return Authorisation(uav=uav, approved=decision.approved, start_s=start, delay_s=decision.delay_s,
                              why=decision.why), event
+
+    def _outside(self, points: np.ndarray) -> str | None:
+        """Why (K, 3) points are not in the scenario's area (None: they are, or it has none)."""
+        area = self.area
+        if area is None or not len(points):
+            return None
+        low, high = np.asarray(area.low, float), np.asarray(area.high, float)
+        out = ~((points >= low - 1.0) & (points <= high + 1.0)).all(axis=1)
+        return f"point {int(np.argmax(out)) + 1} of its track is outside the area" if out.any() else None
 
     def _end(self, uav: int, frame: StateFrame) -> list[Event]:
         name = self.flights.pop(uav, None)

@@ -18,6 +18,7 @@ ends the track (where the UAV goes after it is not known beforehand); the others
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 
@@ -25,7 +26,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from agents.core.guidance import GuidanceGains
-from agents.core.nav import ARRIVE_DISTANCE_M
+from agents.core.nav import ARRIVE_DISTANCE_M, Driver
 from agents.core.plan import STATION_CLEARANCE_M, Plan
 from agents.planning.airspace import layered
 from agents.planning.route import PASS_M
@@ -38,6 +39,10 @@ from utsim.scenario.model import Layer, Uspace, Zone
 NONE, AWAITING, APPROVED, FLYING, REJECTED = range(5)
 """A row's authorisation: none asked yet, asked, approved (waiting for its start), flying, rejected."""
 AWAITING_TEXT = "Awaiting flight authorisation"
+ASK_AGAIN_S = 10.0
+"""A flight not answered this long after asking asks again (its intent or the answer was lost)."""
+
+log = logging.getLogger(__name__)
 
 
 def leg_s(distance_m: float, speed_mps: float, gain_per_s: float, until_m: float = ARRIVE_DISTANCE_M) -> float:
@@ -128,6 +133,8 @@ class FlightAuthorisation:
         """The altitude layers each move cruises in (the scenario assigns them), for the tracks."""
         self.state = np.zeros(n, np.uint8)
         self.start_s = np.full(n, math.nan)
+        self.asked_s = np.full(n, math.nan)
+        """When each row last submitted its intent (sim s)."""
         self.outbox: list[OperationalIntent] = []
         self.notices: list[tuple[int, int, str]] = []
         """(row, MAV_SEVERITY, text) for the vehicle's STATUSTEXT."""
@@ -150,15 +157,23 @@ class FlightAuthorisation:
             uav=int(nav.fleet.ids[row]), points=points.astype(np.float32).ravel().tolist(),
             times_s=times.tolist(), start_s=now_s, latest_start_s=now_s + self.rules.max_delay_s,
             priority=int(nav.fleet.priority[row])))
-        self.state[row] = AWAITING
-        self.notices.append((row, mav.MAV_SEVERITY_INFO, AWAITING_TEXT))
+        if self.state[row] != AWAITING:
+            self.notices.append((row, mav.MAV_SEVERITY_INFO, AWAITING_TEXT))
+        self.state[row], self.asked_s[row] = AWAITING, now_s
 
     def take(self, step: UspaceStep) -> None:
         """The service's decisions for this host's UAVs."""
         ids = self.plan.nav.fleet.ids
         for decision in step.decisions:
             at = int(np.searchsorted(ids, decision.uav))
-            if at >= len(ids) or ids[at] != decision.uav or self.state[at] != AWAITING:
+            if at >= len(ids) or ids[at] != decision.uav:
+                continue
+            if self.state[at] != AWAITING:
+                if decision.approved and self.state[at] != FLYING:  # no longer wanted (a ground station took it)
+                    self.outbox.append(OperationalIntent(uav=int(decision.uav), ended=True))
+                continue
+            if decision.approved and not math.isfinite(decision.start_s):
+                log.warning("uav %d: an approval without a start (%r): not taken", decision.uav, decision.start_s)
                 continue
             if decision.approved:
                 self.state[at], self.start_s[at] = APPROVED, decision.start_s
@@ -172,20 +187,26 @@ class FlightAuthorisation:
                 self.notices.append((at, mav.MAV_SEVERITY_WARNING, f"Flight not authorised: {decision.why}"[:50]))
 
     def step(self, now_s: float) -> None:
-        """Approved flights whose start has come take off; flights whose plan is over end their intent."""
+        """Approved flights whose start has come take off; flights whose plan is over, or that the plan no longer
+        flies (a ground station took the vehicle), end their intent; a request not answered is asked again."""
+        nav = self.plan.nav
         due = np.flatnonzero((self.state == APPROVED) & (self.start_s <= now_s + 1e-9))
         for row in due.tolist():
             self.state[row] = FLYING
             self.plan.advance(row)
-        over = np.flatnonzero((self.state == FLYING) & self.plan.done)
-        for row in over.tolist():
-            self.outbox.append(OperationalIntent(uav=int(self.plan.nav.fleet.ids[row]), ended=True))
+        held = (self.state == AWAITING) | (self.state == APPROVED)
+        taken = (nav.driver != Driver.PLAN) & (held | (self.state == FLYING))
+        over = ((self.state == FLYING) & self.plan.done) | taken
+        for row in np.flatnonzero(over).tolist():
+            self.outbox.append(OperationalIntent(uav=int(nav.fleet.ids[row]), ended=True))
             self.state[row] = NONE
+        for row in np.flatnonzero((self.state == AWAITING) & (now_s - self.asked_s >= ASK_AGAIN_S)).tolist():
+            self._submit(row)  # the intent, or its answer, was lost on the way
 
     @property
     def awaiting(self) -> np.ndarray:
-        """(N,) bool: on the ground waiting for the service (asked, or approved before its start)."""
-        return (self.state == AWAITING) | (self.state == APPROVED)
+        """(N,) bool: on the ground, disarmed, waiting for the service (asked, or approved before its start)."""
+        return ((self.state == AWAITING) | (self.state == APPROVED)) & ~self.plan.nav.armed
 
     def drain(self) -> list[OperationalIntent]:
         out, self.outbox = self.outbox, []
