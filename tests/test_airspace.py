@@ -17,7 +17,7 @@ from helpers.commands import rid, utsim
 from utsim.errors import ScenarioError
 from utsim.scenario import dumps, load, loads
 from utsim.scenario.airspace import inside_polygon, layer_for, polygon_area, segment_enters, self_intersection
-from utsim.scenario.model import Airspace, Corridor, Layer, Zone
+from utsim.scenario.model import Airspace, Corridor, Layer, Uspace, Zone
 from world.airspace import ZoneMonitor
 
 HEAD = b"""<?xml version="1.0" encoding="utf-8"?>
@@ -70,6 +70,13 @@ def test_the_airspace_is_read_into_the_world_frame_and_written_back() -> None:
     assert hospital.source.line == 6  # where it was written, for the errors and warnings that name it
     assert loads(dumps(scenario), "again.xml") == scenario
     assert loads(scenario_bytes(b""), "none.xml").airspace == Airspace()
+    served = loads(scenario_bytes(b'<uspace buffer="12" timeBuffer="4" authorisation="none"/>\n<zone name="crane" '
+                                  b'kind="no-fly" floor="0" ceiling="50" publishedBy="uspace">'
+                                  b'<circle x="0" z="0" radius="4"/></zone>'), "served.xml")
+    rules = served.airspace.uspace
+    assert rules is not None and (rules.buffer_m, rules.time_buffer_s, rules.authorisation) == (12.0, 4.0, False)
+    assert rules.vertical_buffer_m == Uspace().vertical_buffer_m and served.airspace.zones[0].dynamic
+    assert loads(dumps(served), "again.xml") == served
 
 
 def _line_of(data: bytes, marker: bytes) -> int:
@@ -110,6 +117,11 @@ MALFORMED = [
     (b'<corridor name="c" width="20" floor="10" ceiling="20" direction="up"><point x="0" z="0"/>'
      b'<point x="9" z="0"/></corridor>', b"<corridor", "enumeration"),
     (b'<ceiling height="9"/>', b"<ceiling", "not expected"),
+    (b'<uspace buffer="10"/>\n<uspace buffer="20"/>', b'<uspace buffer="20"', "a second <uspace>"),
+    (b'<uspace authorisation="maybe"/>', b"<uspace", "enumeration"),
+    (b'<uspace timeBuffer="-5"/>', b"<uspace", "minInclusive"),
+    (b'<zone name="crane" kind="no-fly" floor="0" ceiling="50" publishedBy="uspace"><circle x="0" z="0" radius="4"/>'
+     b"</zone>", b'<zone name="crane"', "zone 'crane' is published by the U-space service, and the airspace has no"),
 ]
 
 
