@@ -37,7 +37,14 @@ def test_the_city_flies_every_delivery_on_streets_around_its_no_fly_zones(tmp_pa
     assert sorted(z.name for z in air.zones) == ["airport", "hospital"] and all(z.kind == "no-fly" for z in air.zones)
     assert len(air.layers) == 4 and air.assign_layers and len(air.corridors) == 2
     assert air.uspace is not None and air.uspace.authorisation
-    assert plan_warnings(scenario) == []  # no leg crosses a no-fly zone
+    assert plan_warnings(scenario) == []  # no leg crosses a no-fly zone, and each keeps 20 m from one (a fence
+    for craft in scenario.uavs:          # that predicts its braking holds a UAV that flies close)
+        points = np.array([craft.position[:2], *(a.target[:2] for a in craft.actions if isinstance(a, Move))])
+        for zone in air.zones:
+            centre = np.array(zone.centre)
+            for a, b in zip(points[:-1], points[1:]):
+                t = np.clip((centre - a) @ (b - a) / max(float((b - a) @ (b - a)), 1e-9), 0.0, 1.0)
+                assert np.linalg.norm(a + t * (b - a) - centre) >= zone.radius_m + 20.0, (craft.name, zone.name)
     starts = np.array([u.position for u in scenario.uavs])
     goals = np.array([u.actions[-2].target for u in scenario.uavs])  # type: ignore[attr-defined]
     ends = np.vstack([starts[:, :2], goals[:, :2]])  # nobody lands on a UAV waiting, or on another's place

@@ -66,7 +66,8 @@ def city_scenario(deliveries: int, seed: int = 0, area_m: float = 2000.0, blocks
         start = _street_point(rng, blocks, pitch, half, zones, taken.free)
         taken.add(start)
         goal = _street_point(rng, blocks, pitch, half, zones,
-                             lambda p: taken.free(p) and bool(np.hypot(*(p - start)) >= MIN_TRIP_M))
+                             lambda p: taken.free(p) and bool(np.hypot(*(p - start)) >= MIN_TRIP_M)
+                             and _clear(start, _around(start, p, zones), zones))
         taken.add(goal)
         route = _around(start, goal, zones)
         leave = round(float(rng.uniform(0.0, departures_s)), 1)
@@ -148,6 +149,20 @@ def _street_point(rng: np.random.Generator, blocks: int, pitch: float, half: flo
         if not near_zone and fits(point):
             return point
     raise UtsimError("no room for the deliveries in the city's streets: give a larger --area or fewer --uavs")
+
+
+def _clear(start: np.ndarray, route: list[tuple[float, float]], zones: tuple[Zone, ...]) -> bool:
+    """Whether every leg of `route` from `start` keeps half DETOUR_MARGIN_M outside every no-fly circle (a fence
+    that predicts its braking never stops a UAV flying it)."""
+    points = np.array([start, *route], float)
+    for zone in zones:
+        centre = np.asarray(zone.centre, float)
+        for a, b in zip(points[:-1], points[1:]):
+            d = b - a
+            t = float(np.clip((centre - a) @ d / max(float(d @ d), 1e-9), 0.0, 1.0))
+            if np.linalg.norm(a + t * d - centre) < zone.radius_m + DETOUR_MARGIN_M / 2:
+                return False
+    return True
 
 
 def _around(start: np.ndarray, goal: np.ndarray, zones: tuple[Zone, ...]) -> list[tuple[float, float]]:
