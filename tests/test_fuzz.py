@@ -24,6 +24,7 @@ from test_wire import frame
 from agents.autopilot import Autopilots
 from agents.mavlink.udp import UdpLink
 from agents.mavlink.vehicle import Vehicle
+from utsim.constraints import from_wire
 from utsim.errors import UtsimError
 from utsim.messages import (
     AgentStep,
@@ -126,7 +127,12 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
                      speed_mps=5.0)
     step = AgentStep(tick=9, host="h", ids=np.array([1, 3], np.uint32),
                      velocity=np.array([[0, 0, 14.7], [1, 2, 3]], np.float32), flags=np.array([1, 17], np.uint32),
-                     battery=np.array([0.5, 1.0], np.float32), transmissions=[msg])
+                     battery=np.array([0.5, 1.0], np.float32), transmissions=[msg],
+                     intents=[pb.OperationalIntent(uav=3, points=[0, 0, 0, 0, 0, 20, 90, 0, 20], times_s=[0, 4, 15],
+                                                   start_s=2.0, latest_start_s=600.0, priority=1)])
+    crane = pb.Constraint(name="crane", kind="no-fly", floor_m=0, ceiling_m=50, polygon=[0, 0, 10, 0, 10, 10])
+    answer = pb.UspaceStep(tick=3, name="uspace", constraints=[crane], decisions=[
+        pb.Authorisation(uav=3, approved=True, start_s=12.5, delay_s=10.5, why="after a")])
     medium = MediumStep(4, "medium", np.array([1 << 40, 5], np.uint64), np.array([1, 5], np.uint32),
                         np.array([256, 2], np.uint32), np.array([1, 3], np.uint32), np.array([2, 0], np.uint32),
                         np.array([0, 9], np.uint32), np.array([3, 3], np.uint64))
@@ -145,6 +151,8 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
         "MavlinkFrames": pb.MavlinkFrames(frames=[b"\xfd\x09"], sim_time_ns=7),
         "ReplayControl": pb.ReplayControl(paused=True, speed=2.0, sim_time_ns=9),
         "RefusedSample": pb.RefusedSample(key="utsim/r/world/end", reason="not sealed", payload=b"\x08\x01"),
+        "UspaceStep": answer, "Authorisation": answer.decisions[0], "Constraint": crane,
+        "OperationalIntent": step.intents[0],
     }
     out: dict[str, tuple[Callable[[bytes], object], bytes]] = {
         "StateFrame": (StateFrame.decode, frame(3).encode()),
@@ -153,6 +161,7 @@ def _valid_encodings() -> dict[str, tuple[Callable[[bytes], object], bytes]]:
         "MediumStep": (MediumStep.decode, medium.encode()),
         "DeliveryBatch": (DeliveryBatch.decode, batch.encode()),
         "Transmissions": (Transmissions.decode, Transmissions.of([msg, UavMessage(sender=4, text="status")]).encode()),
+        "Constraint-as-zone": (lambda b: from_wire(parse(pb.Constraint, b)), crane.SerializeToString()),
     }
     for name, message in small.items():
         out[name] = ((lambda b, t=type(message): parse(t, b)), message.SerializeToString())

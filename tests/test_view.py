@@ -378,10 +378,11 @@ def test_the_page_draws_every_uav_and_a_click_opens_its_panel(tmp_path: Path, no
         assert driver.execute_script(f"return {view}.selected()") == uav_id
         name = scenario.uavs[uav_id - 1].name
         _until("the UAV's details", lambda: driver.find_elements(By.ID, "panel-events"), 15, run)
-        assert driver.find_element(By.ID, "panel-name").text == name
-        assert driver.find_element(By.ID, "panel-id").text == str(uav_id)
-        assert driver.find_element(By.ID, "panel-state").text == frame["states"][row] == "flying"
-        assert "sensing" in driver.find_element(By.ID, "panel").text
+        # read in one script: the panel is drawn again as details come, which leaves found elements stale
+        shown = driver.execute_script("return ['panel-name', 'panel-id', 'panel-state', 'panel'].map("
+                                      "(id) => document.getElementById(id).innerText)")
+        assert shown[:3] == [name, str(uav_id), frame["states"][row]] and shown[2] == "flying"
+        assert "sensing" in shown[3]
         driver.save_screenshot(str(tmp_path / "view.png"))
         assert (tmp_path / "view.png").stat().st_size > 10_000
         with connect(f"ws://127.0.0.1:{fox_port}", subprotocols=FOXGLOVE_SUBPROTOCOLS) as fox:  # Foxglove live too
