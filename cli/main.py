@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-from cli.commands import recordings, runs, scenarios, secure, service, studies
+from cli.commands import recordings, runs, scenarios, secure, service, studies, uspace
 from cli.options import Subcommands
 from utsim import zconfig
 from utsim.errors import EXIT_LISTENER_TAKEN, ListenerTaken, UtsimError
@@ -72,7 +72,7 @@ def parser() -> argparse.ArgumentParser:
     top.add_argument("--log-level", default="INFO", choices=("DEBUG", "INFO", "WARNING", "ERROR"),
                      help="what the command and the services it starts log (default INFO)")
     sub = top.add_subparsers(dest="command", required=True)
-    for group in (scenarios, runs, service, recordings, studies, secure):
+    for group in (scenarios, runs, service, recordings, studies, secure, uspace):
         group.register(sub)
     _describe(sub)
     return top

@@ -31,7 +31,9 @@ the others accept from it:
   (utsim.seal) reaches no one but the service it was issued to;
 - an agent host may also publish the MAVLink mirror of the vehicles it flies
   (``utsim/<run>/mavlink/<sysid>/*``; every vehicle when the fleet split is not known);
-- a MAVLink bridge may publish only frames for the vehicles (``utsim/<run>/mavlink/*/in``).
+- a MAVLink bridge may publish only frames for the vehicles (``utsim/<run>/mavlink/*/in``);
+- a U-space service may also answer queries on its own keys (network Remote ID, constraints),
+  which nobody's certificate may ask: in a secured run constraints come from the scenario.
 Everything else is denied.
 """
 
@@ -202,6 +204,9 @@ def access_control(keys: Keys, principals: Sequence[Principal],
         if p.role == "world":
             rules.append(_rule("world-join", "ingress", ("declare_queryable", "reply"), [keys.join]))
             rule_ids.append("world-join")
+        if p.role == "uspace":  # its network Remote ID and constraint queryables, on its own keys
+            rules.append(_rule(f"{p.name}-queryables", "ingress", ("declare_queryable", "reply"), mine))
+            rule_ids.append(f"{p.name}-queryables")
         else:
             rules.append(_rule(f"{p.name}-join", "ingress", ("query",), [keys.join_as(p.role, p.name)]))
             rule_ids.append(f"{p.name}-join")
@@ -218,7 +223,7 @@ def fleet_split(uav_ids: Sequence[int], hosts: Sequence[str]) -> dict[str, list[
 
 def write_run_configs(out_dir: str | Path, run_id: str, hosts: Sequence[str], *,
                       mediums: Sequence[str] = ("medium",), recorders: Sequence[str] = ("recorder",),
-                      bridges: Sequence[str] = (), addresses: Mapping[str, str] | None = None,
+                      bridges: Sequence[str] = (), uspaces: Sequence[str] = (), addresses: Mapping[str, str] | None = None,
                       world_endpoint: str | None = None, authority: Authority | None = None,
                       sysids: Mapping[str, Sequence[int]] | None = None, access: bool = True) -> dict[str, Path]:
     """Write certificates, the user dictionary and one zenoh JSON5 file per service; returns name -> file.
@@ -230,7 +235,8 @@ def write_run_configs(out_dir: str | Path, run_id: str, hosts: Sequence[str], *,
     keys = Keys(run_id)
     addresses = dict(addresses or {})
     principals = [Principal("world", "world", addresses.get("world", "127.0.0.1"))]
-    for role, names in (("medium", mediums), ("recorder", recorders), ("agents", hosts), ("bridge", bridges)):
+    for role, names in (("medium", mediums), ("recorder", recorders), ("agents", hosts), ("bridge", bridges),
+                        ("uspace", uspaces)):
         for name in names:
             check_name(f"{role} name", name)
             principals.append(Principal(role, name, addresses.get(name, "127.0.0.1")))

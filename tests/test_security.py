@@ -422,3 +422,16 @@ def test_secure_config_warns_of_a_service_other_machines_cannot_reach(tmp_path: 
     assert full.returncode == 0 and "warning" not in full.stderr
     local = utsim(["secure-config", "--run-id", "r", "--hosts", "a", "--out", str(tmp_path / "local")], timeout_s=60)
     assert local.returncode == 0 and "warning" not in local.stderr  # one machine: localhost is right
+
+
+def test_a_uspace_service_publishes_and_answers_queries_on_its_own_keys_only(tmp_path: Path) -> None:
+    written = write_run_configs(tmp_path, "r1", ["agents"], uspaces=["uspace"])
+    assert set(written) == {"world", "medium", "recorder", "agents", "uspace"}
+    acl = json.loads(written["uspace"].read_text())["access_control"]
+    rules = {r["id"]: r for r in acl["rules"]}
+    assert rules["uspace-publish"]["key_exprs"] == ["utsim/r1/uspace/uspace/**"]
+    assert rules["uspace-queryables"]["key_exprs"] == ["utsim/r1/uspace/uspace/**"]
+    assert set(rules["uspace-queryables"]["messages"]) == {"declare_queryable", "reply"}
+    own = next(p for p in acl["policies"] if p["id"] == "uspace-own")
+    assert own["subjects"] == ["uspace"] and "uspace-queryables" in own["rules"]
+    assert not any("queryables" in p["rules"] for p in acl["policies"] if p["id"] in ("agents-own", "medium-own"))

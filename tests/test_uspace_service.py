@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -361,3 +362,52 @@ def service_pid(out: Path) -> int | None:
         if b"uspace" in words and any(str(out).encode() in w for w in words):
             return int(cmdline.parent.name)
     return None
+
+
+def test_a_constraint_pushed_at_run_time_is_in_force_until_withdrawn_and_remote_id_answers(tmp_path: Path) -> None:
+    out = tmp_path / "pushed"
+    proc = subprocess.Popen([*utsim_command(), "run", str(CROSSING), "--out", str(out), "--pace", "3", "--until", "40"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        assert proc.stderr is not None
+        said = ""
+        while "world on " not in said:
+            line = proc.stderr.readline()
+            assert line, "utsim run ended before it said where its world listens"
+            said += line
+        run_id, endpoint = re.search(r"run (\S+), world on (\S+) ", said).groups()  # type: ignore[union-attr]
+        where = ["--run-id", run_id, "--connect", endpoint]
+        deadline = time.monotonic() + 60
+        while not (out / "logs" / "progress.json").exists():
+            assert time.monotonic() < deadline, "the run never ticked"
+            time.sleep(0.1)
+        pushed = utsim(["constraint", *where, "--name", "crane", "--circle", "200,200,10", "--ceiling", "60"])
+        assert pushed.returncode == 0 and "constraint 'crane' in force from the next tick" in pushed.stdout, \
+            pushed.stderr
+        again = utsim(["constraint", *where, "--name", "crane", "--circle", "200,200,10"])
+        assert again.returncode != 0 and "already the name" in again.stderr
+        bad = utsim(["constraint", *where, "--name", "x", "--polygon", "0,0;1,1"])
+        assert bad.returncode != 0 and "a polygon of 2 points" in bad.stderr
+        time.sleep(2.0)  # seconds of sim time, at --pace 3: Remote ID every second
+        seen = utsim(["remote-id", *where, "--json"])
+        assert seen.returncode == 0, seen.stderr
+        flights = json.loads(seen.stdout)
+        assert [f["uas_id"] for f in flights] == ["UTSIM0000000001", "UTSIM0000000002"]
+        withdrawn = utsim(["constraint", *where, "--withdraw", "crane"])
+        assert withdrawn.returncode == 0, withdrawn.stderr
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    changes = []
+    with open(out / "run.mcap", "rb") as stream:
+        for _, channel, message in make_reader(stream).iter_messages():
+            if channel.topic.endswith("/uspace/uspace/events"):
+                batch = EventBatch.FromString(message.data)
+                changes += [(EventKind.Name(e.kind), e.other, batch.sim_time_ns) for e in batch.events
+                            if e.kind in (EventKind.EVENT_CONSTRAINT_ON, EventKind.EVENT_CONSTRAINT_OFF)]
+    assert [(kind, name) for kind, name, _ in changes] == [("EVENT_CONSTRAINT_ON", "crane"),
+                                                           ("EVENT_CONSTRAINT_OFF", "crane")]
+    assert changes[1][2] - changes[0][2] >= 2e9  # in force for the seconds between the two commands

@@ -32,7 +32,7 @@ import zenoh
 
 from uspace.config import UspaceConfig
 from uspace.conformance import ConformanceMonitor
-from uspace.constraints import Constraints
+from uspace.constraints import Constraints, request
 from uspace.deconfliction import Authority, Decision, intent_of_track
 from uspace.remote_id import NetworkRemoteId
 from utsim.clock import TickGuard, s_to_ns
@@ -44,6 +44,7 @@ from utsim.participant import input_wait_s, world_wait_s
 from utsim.proto.utsim_pb2 import Authorisation, Event, EventBatch, OperationalIntent
 from utsim.scenario import Scenario
 from utsim.scenario.model import Uspace as Rules
+from utsim.scenario.model import Zone
 from utsim.seal import RunSeal, from_join
 from utsim.service import Joined, participate
 from utsim.stats import StageTimer
@@ -68,19 +69,43 @@ class Airspace:
         self.names = {u.id: u.name for u in scenario.uavs}
         self.authority = Authority()
         self.conformance = ConformanceMonitor(rules.conformance_margin_m)
-        self.constraints = Constraints(scenario.airspace.zones)
+        self.constraints = Constraints(scenario.airspace.zones, [z.name for z in scenario.airspace.zones])
         self.remote_id = NetworkRemoteId(len(scenario.uavs))
         self.flights: dict[int, str] = {}
         """UAV id: the flight name of its intent (a UAV that flies again gets a new one)."""
         self._flown: dict[int, int] = {}
         self._earliest_s = 0.0
         self._pruned_s = 0.0
+        self._requests: list[tuple[str, Zone | str, float | None]] = []
+        """Constraints pushed or withdrawn since the last tick (by a query), in the order they came."""
         self._hosts: dict[int, str] = {}
         """UAV id: the agent host whose intents for it are taken (the first that sent one)."""
         self.area = scenario.area
 
+    def ask(self, payload: bytes) -> str:
+        """A request to push or withdraw a constraint (uspace.constraints.request), taken at the next tick; what
+        it will do (UtsimError: what is wrong with it)."""
+        what, subject, until = request(payload)
+        if what == "withdraw":
+            self._requests.append((what, subject, None))
+            return f"constraint {subject!r} withdrawn from the next tick"
+        assert isinstance(subject, Zone)
+        taken = self.constraints.taken(subject.name) or any(r[0] == "push" and isinstance(r[1], Zone) and
+                                                             r[1].name == subject.name for r in self._requests)
+        if taken:
+            raise UtsimError(f"{subject.name!r} is already the name of a zone or constraint of this run")
+        self._requests.append((what, subject, until))
+        return f"constraint {subject.name!r} in force from the next tick" + (
+            f" until {until:g} s" if until is not None else " until withdrawn")
+
     def tick(self, frame: StateFrame, steps: list[AgentStep]) -> tuple[UspaceStep, list[Event]]:
         t_s = frame.sim_time_ns / 1e9
+        requests, self._requests = self._requests, []
+        for what, subject, until in requests:  # in the order they came
+            why = self.constraints.push(subject, until, t_s) if isinstance(subject, Zone) else \
+                self.constraints.withdraw(subject, t_s)
+            log.info("tick %d: %s %s%s", frame.tick, what, subject.name if isinstance(subject, Zone) else subject,
+                     f": refused, {why}" if why else "")
         self._earliest_s = (frame.sim_time_ns - frame.step_ns) / 1e9  # asked at the tick before: no earlier
         if t_s >= self._pruned_s + PRUNE_EVERY_S:
             self._pruned_s = t_s
@@ -204,11 +229,14 @@ class UspaceService:
         """Between the tick (which takes Remote ID in) and a query (which reads it)."""
 
     def serve(self, stop: threading.Event | None = None) -> int:
-        queryable = self._session.declare_queryable(self._keys.uspace_remote_id(self._config.name), self._on_query)
+        queryables = [
+            self._session.declare_queryable(self._keys.uspace_remote_id(self._config.name), self._on_query),
+            self._session.declare_queryable(self._keys.uspace_constrain(self._config.name), self._on_constrain)]
         try:
             return self.follower.serve(stop)
         finally:
-            queryable.undeclare()
+            for queryable in queryables:
+                queryable.undeclare()
             self.timer.write(self._config.stats_path)
             self._step.undeclare()
             self._events.undeclare()
@@ -222,6 +250,17 @@ class UspaceService:
                 batch = EventBatch(tick=frame.tick, sim_time_ns=frame.sim_time_ns, events=events)
                 self._seal.put(self._events, frame.sim_time_ns, batch.SerializeToString())
             self._seal.put(self._step, frame.sim_time_ns, step.SerializeToString())
+
+    def _on_constrain(self, query: zenoh.Query) -> None:
+        try:
+            with self._lock:
+                said = self.airspace.ask(query.payload.to_bytes() if query.payload else b"")
+        except UtsimError as exc:
+            log.warning("refused a constraint request: %s", exc)
+            query.reply_err(str(exc).encode())
+            return
+        log.info("%s", said)
+        query.reply(query.key_expr, said.encode())
 
     def _on_query(self, query: zenoh.Query) -> None:
         try:

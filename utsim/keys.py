@@ -16,6 +16,7 @@ utsim/<run>/medium/<name>/deliver/<host>        DeliveryBatch          medium
 utsim/<run>/uspace/<name>/step                  UspaceStep             U-space service
 utsim/<run>/uspace/<name>/events                EventBatch             U-space service
 utsim/<run>/uspace/<name>/remote_id             JSON (a query)         U-space service (queryable)
+utsim/<run>/uspace/<name>/constrain             JSON (a query)         U-space service (queryable)
 utsim/<run>/recorder/<name>/step                RecorderStep           recorder
 utsim/<run>/recorder/<name>/refused             RefusedSample          recorder (in its file only)
 utsim/<run>/alive/<role>/<name>                 liveliness token       every participant
@@ -115,6 +116,10 @@ class Keys:
     def uspace_remote_id(self, name: str) -> str:
         """Where the U-space service answers network Remote ID queries (uspace.remote_id)."""
         return f"{self.prefix}/uspace/{name}/remote_id"
+
+    def uspace_constrain(self, name: str) -> str:
+        """Where the U-space service takes constraints pushed at run time (uspace.constraints.request)."""
+        return f"{self.prefix}/uspace/{name}/constrain"
 
     def uspace_steps(self) -> str:
         return f"{self.prefix}/uspace/*/step"

@@ -38,8 +38,8 @@ def _cmd_secure_config(args: argparse.Namespace) -> int:
         authority = security.load_authority(Path(args.ca), Path(args.ca_key))
     written = security.write_run_configs(args.out, args.run_id, hosts, mediums=names(args.mediums),
                                          recorders=names(args.recorders), bridges=names(args.bridges),
-                                         addresses=addresses, world_endpoint=args.world_endpoint,
-                                         authority=authority, sysids=sysids, access=not args.no_access_control)
+                                         uspaces=names(args.uspaces), addresses=addresses,
+                                         world_endpoint=args.world_endpoint, authority=authority, sysids=sysids, access=not args.no_access_control)
     for name, path in written.items():
         print(f"{name}\t{path}")
     if addresses:  # a run across machines: a service without an address listens where no other machine reaches
@@ -58,6 +58,8 @@ def register(sub: Subcommands) -> None:
     p.add_argument("--mediums", default="medium", metavar="NAMES", help="medium names (default medium)")
     p.add_argument("--recorders", default="recorder", metavar="NAMES", help="recorder names (default recorder)")
     p.add_argument("--bridges", default="", metavar="NAMES", help="mavlink-bridge names (default none)")
+    p.add_argument("--uspaces", default="", metavar="NAMES",
+                   help="U-space service names, for a scenario with one (default none; its usual name: uspace)")
     p.add_argument("--address", action="append", default=[], metavar="NAME=ADDRESS",
                    help="address a service listens on, named in its certificate (default 127.0.0.1; repeatable)")
     p.add_argument("--world-endpoint", default=None, metavar="tls/HOST:PORT",
