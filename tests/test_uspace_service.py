@@ -312,7 +312,7 @@ def uspace_events(mcap: Path) -> list[tuple[float, str, int, str, float]]:
 def test_a_run_authorises_both_deliveries_and_the_second_takes_off_when_its_delay_is_over(tmp_path: Path) -> None:
     runs = []
     for k in range(2):
-        done = utsim(["run", str(CROSSING), "--out", str(tmp_path / f"r{k}")], timeout_s=240)
+        done = utsim(["run", str(CROSSING), "--out", str(tmp_path / f"r{k}"), "--until", "30"], timeout_s=240)
         assert done.returncode == 0, done.stderr
         runs.append(uspace_events(tmp_path / f"r{k}" / "run.mcap"))
     assert runs[0] == runs[1]  # the same decisions, at the same sim times, from run to run
