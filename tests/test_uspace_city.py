@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pytest
 from helpers.commands import utsim
 
 from cli.studies.cases import build, plan
@@ -109,3 +110,28 @@ def test_a_small_city_study_reports_the_delays_of_the_flights_it_authorised(tmp_
     assert free["flights_authorised"] == "" and int(managed["flights_authorised"]) == 8
     assert int(managed["flights_rejected"]) == 0 and float(managed["delay_mean_s"]) >= 0
     assert int(free["finished"]) == int(managed["finished"]) == 8 and int(managed["nonconforming"]) == 0
+
+
+def test_the_flight_time_runs_from_the_take_off_to_the_plan_s_end_over_every_move(tmp_path: Path) -> None:
+    """A delivery that waits 10 s (for its departure, or its authorisation), flies 100 m then 50 m at 10 m/s in
+    30 s: its overhead is 30 / 15, whatever it waited."""
+    from cli.studies.metrics import flight_times
+    from recorder.mcap_file import McapRecording
+    from utsim.messages import EventBatch
+    from utsim.proto.utsim_pb2 import EVENT_PLAN_DONE, EVENT_TOOK_OFF, Event
+    from utsim.scenario import loads
+
+    xml = (ROOT / "tests" / "data" / "uspace.xml").read_bytes()
+    scenario = loads(xml.replace(b"<string>move x60 y20 z0</string>", b"<string>move x40 y20 z0</string>"
+                                 b"<string>move x40 y20 z50</string>"), "two-legs.xml")
+    path = tmp_path / "run.mcap"
+    recording = McapRecording.create(path)
+    for at_s, kind in ((10.0, EVENT_TOOK_OFF), (40.0, EVENT_PLAN_DONE)):
+        batch = EventBatch(tick=int(at_s * 10), sim_time_ns=int(at_s * 1e9), events=[Event(kind=kind, uav=1)])
+        recording.write("utsim/r/world/events", "utsim.v1.EventBatch", int(at_s * 1e9), 0, batch.SerializeToString())
+    recording.finish()
+    got = flight_times(path, scenario)
+    a = scenario.uavs[0]
+    assert a.position == (-60.0, 0.0, 0.0) and got["finished"] == 1  # (-60, 0) -> (40, 0) -> (40, 50) at 20 m
+    legs = math.dist(a.position, (40.0, 0.0, 20.0)) + 50.0
+    assert got["flight_time_overhead"] == pytest.approx(30.0 / (legs / 10.0), abs=1e-4)

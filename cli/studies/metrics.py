@@ -41,17 +41,21 @@ ERROR_CHARS = 300
 
 
 def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[str, Any]:
-    """finished, flight_time_overhead and advisories of a run of a generated scenario, from its recording.
+    """finished, flight_time_overhead and advisories of a run, from its recording.
 
-    UAVs that collided or landed in an emergency are not counted as finished.
+    A UAV's flight time runs from its first take-off (from the start when it starts in the air) to its plan's
+    end; its ideal is the straight legs of its plan's moves, from its start, at its first setSpeed (5 m/s without
+    one). The overhead is their mean ratio over the UAVs that finished; UAVs that collided or landed in an
+    emergency did not.
     """
     ideal = {}
     for uav in scenario.uavs:
         speed = next((a.speed_mps for a in uav.actions if isinstance(a, SetSpeed)), 5.0)
-        target = next((a.target for a in uav.actions if isinstance(a, Move)), None)
-        if target is not None and speed > 0:
-            ideal[uav.id] = float(np.linalg.norm(np.subtract(target, uav.position))) / speed
+        points = [uav.position, *(a.target for a in uav.actions if isinstance(a, Move))]
+        if len(points) > 1 and speed > 0:
+            ideal[uav.id] = float(np.linalg.norm(np.diff(np.asarray(points, float), axis=0), axis=1).sum()) / speed
     done_s: dict[int, float] = {}
+    took_off_s: dict[int, float] = {}
     not_flown: set[int] = set()
     advisories = 0
     for record in records(mcap_path, ["EventBatch"]):
@@ -59,11 +63,14 @@ def flight_times(mcap_path: str | os.PathLike[str], scenario: Scenario) -> dict[
         for event in batch.events:
             if event.kind == EventKind.EVENT_PLAN_DONE:
                 done_s.setdefault(int(event.uav), batch.sim_time_ns * 1e-9)
+            elif event.kind == EventKind.EVENT_TOOK_OFF:
+                took_off_s.setdefault(int(event.uav), (event.sim_time_ns or batch.sim_time_ns) * 1e-9)
             elif event.kind in (EventKind.EVENT_COLLIDED, EventKind.EVENT_EMERGENCY):
                 not_flown.add(int(event.uav))  # a crash or an emergency landing did not fly the plan
             elif event.kind == EventKind.EVENT_AVOIDANCE:
                 advisories += 1
-    ratios = [t / ideal[u] for u, t in done_s.items() if u not in not_flown and ideal.get(u, 0) > 0]
+    ratios = [(t - took_off_s.get(u, 0.0)) / ideal[u] for u, t in done_s.items()
+              if u not in not_flown and ideal.get(u, 0) > 0]
     return {"finished": len(ratios), "flight_time_overhead": round(float(np.mean(ratios)), 4) if ratios else None,
             "advisories": advisories}
 
