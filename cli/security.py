@@ -204,12 +204,12 @@ def access_control(keys: Keys, principals: Sequence[Principal],
         if p.role == "world":
             rules.append(_rule("world-join", "ingress", ("declare_queryable", "reply"), [keys.join]))
             rule_ids.append("world-join")
-        if p.role == "uspace":  # its network Remote ID and constraint queryables, on its own keys
-            rules.append(_rule(f"{p.name}-queryables", "ingress", ("declare_queryable", "reply"), mine))
-            rule_ids.append(f"{p.name}-queryables")
         else:
             rules.append(_rule(f"{p.name}-join", "ingress", ("query",), [keys.join_as(p.role, p.name)]))
             rule_ids.append(f"{p.name}-join")
+        if p.role == "uspace":  # its network Remote ID and constraint queryables, on its own keys
+            rules.append(_rule(f"{p.name}-queryables", "ingress", ("declare_queryable", "reply"), mine))
+            rule_ids.append(f"{p.name}-queryables")
         policies.append({"id": f"{p.name}-own", "rules": rule_ids, "subjects": [p.name]})
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

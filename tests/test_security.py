@@ -435,3 +435,5 @@ def test_a_uspace_service_publishes_and_answers_queries_on_its_own_keys_only(tmp
     own = next(p for p in acl["policies"] if p["id"] == "uspace-own")
     assert own["subjects"] == ["uspace"] and "uspace-queryables" in own["rules"]
     assert not any("queryables" in p["rules"] for p in acl["policies"] if p["id"] in ("agents-own", "medium-own"))
+    ids = [r["id"] for r in acl["rules"]]
+    assert len(ids) == len(set(ids)) and "uspace-join" in own["rules"]  # zenoh refuses a list with a rule twice

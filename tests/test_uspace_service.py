@@ -366,7 +366,7 @@ def service_pid(out: Path) -> int | None:
 
 def test_a_constraint_pushed_at_run_time_is_in_force_until_withdrawn_and_remote_id_answers(tmp_path: Path) -> None:
     out = tmp_path / "pushed"
-    proc = subprocess.Popen([*utsim_command(), "run", str(CROSSING), "--out", str(out), "--pace", "3", "--until", "40"],
+    proc = subprocess.Popen([*utsim_command(), "run", str(CROSSING), "--out", str(out), "--pace", "3", "--until", "75"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         assert proc.stderr is not None
@@ -381,7 +381,10 @@ def test_a_constraint_pushed_at_run_time_is_in_force_until_withdrawn_and_remote_
         while not (out / "logs" / "progress.json").exists():
             assert time.monotonic() < deadline, "the run never ticked"
             time.sleep(0.1)
-        pushed = utsim(["constraint", *where, "--name", "crane", "--circle", "200,200,10", "--ceiling", "60"])
+        # the first asks until its session has linked to the service (it learns where from the world): a while on
+        # a loaded machine
+        pushed = utsim(["constraint", *where, "--name", "crane", "--circle", "200,200,10", "--ceiling", "60",
+                        "--timeout", "40"], timeout_s=60)
         assert pushed.returncode == 0 and "constraint 'crane' in force from the next tick" in pushed.stdout, \
             pushed.stderr
         again = utsim(["constraint", *where, "--name", "crane", "--circle", "200,200,10"])

@@ -88,7 +88,8 @@ def register(sub: Subcommands) -> None:
     constraint = sub.add_parser("constraint", help="push a no-fly (or restricted, keep-in) zone to a run's U-space "
                                                    "service, in force from its next tick, or withdraw one")
     constraint.add_argument("--name", help="the zone's name (not one of the scenario's)")
-    constraint.add_argument("--kind", default="no-fly", choices=("no-fly", "restricted", "keep-in"))
+    constraint.add_argument("--kind", default="no-fly", choices=("no-fly", "restricted", "keep-in"),
+                            help="what the zone is (default no-fly)")
     constraint.add_argument("--circle", metavar="X,Z,RADIUS", help="a circle, in the file's x and z (metres)")
     constraint.add_argument("--polygon", metavar="X,Z;X,Z;...", help="a polygon's corners, in the file's x and z")
     constraint.add_argument("--floor", type=float, default=0.0, metavar="M", help="its floor (default 0)")
